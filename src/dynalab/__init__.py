@@ -1,0 +1,19 @@
+"""dynalab: a free simulation lab for nonlinear dynamical systems.
+
+ODE solvers called the way MATLAB/Octave course scripts call them, giving
+GNU Octave's numbers::
+
+    import dynalab
+    opts = dynalab.odeset("RelTol", 1e-6)
+    t, y = dynalab.ode45(lambda t, y: [y[1], -y[0]], [0, 10], [1, 0], opts)
+"""
+
+from .options import OdeOptions, odeget, odeset
+from .result import OdeResult, OdeStats
+from .solvers import ode23, ode45
+from .solvers.adaptive import SolverWarning
+
+__version__ = "0.1.0"
+
+__all__ = ["odeset", "odeget", "OdeOptions", "OdeResult", "OdeStats", "SolverWarning",
+           "ode45", "ode23", "__version__"]

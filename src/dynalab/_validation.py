@@ -1,0 +1,133 @@
+"""Argument checks shared by every solver, with messages that name the argument."""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+import scipy.linalg
+
+__all__ = ["check_fun", "check_tspan", "check_y0", "check_step", "wrap_rhs", "check_options"]
+
+
+def check_fun(fun, name="f"):
+    if not callable(fun):
+        raise TypeError(f"{name} must be a function f(t, y) returning dy/dt, "
+                        f"got {type(fun).__name__}")
+
+
+def check_tspan(tspan):
+    """Return ``tspan`` as a 1-D float array with at least 2 finite, monotonic entries."""
+    if isinstance(tspan, (str, bytes)) or isinstance(tspan, numbers.Number):
+        raise ValueError(f"tspan must be a vector [t0, tf] or [t0, t1, ..., tf], got {tspan!r}")
+    try:
+        arr = np.asarray(tspan, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"tspan must be a vector of numbers, got {tspan!r}") from None
+    if arr.ndim != 1 or arr.size < 2:
+        raise ValueError(f"tspan must have at least 2 elements [t0, tf], got {tspan!r}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"tspan must contain finite numbers, got {tspan!r}")
+    if arr[0] == arr[-1] or arr[0] == arr[1]:
+        raise ValueError(f"tspan must have different start and end times, got {tspan!r}")
+    steps = np.diff(arr) * np.sign(arr[-1] - arr[0])
+    if np.any(steps <= 0):
+        raise ValueError("tspan must be strictly increasing or strictly decreasing")
+    return arr
+
+
+def check_y0(y0):
+    """Return ``y0`` as a 1-D float array of finite numbers."""
+    if isinstance(y0, (str, bytes)):
+        raise ValueError(f"y0 must be a number or a vector of numbers, got {y0!r}")
+    try:
+        arr = np.asarray(y0, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"y0 must be a number or a vector of numbers, got {y0!r}") from None
+    if np.iscomplexobj(np.asarray(y0)):
+        raise ValueError("y0 must be real; complex initial values are not supported")
+    arr = arr.reshape(-1).copy()
+    if arr.size == 0:
+        raise ValueError("y0 must have at least one component")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"y0 must contain finite numbers, got {y0!r}")
+    return arr
+
+
+def check_step(h, name="h"):
+    if isinstance(h, bool) or not isinstance(h, (numbers.Real, np.floating, np.integer)) \
+            or not np.isfinite(h) or h <= 0:
+        raise ValueError(f"{name} must be a positive finite step size, got {h!r}")
+    return float(h)
+
+
+def _mass_solver(mass, n):
+    """Return a function (t, y, rhs) -> M(t, y) \\ rhs, or None without a mass matrix."""
+    if mass is None:
+        return None
+    if callable(mass):
+        def solve(t, y, rhs):
+            m = np.asarray(mass(t, y), dtype=float)
+            if m.shape != (n, n):
+                raise ValueError(f"Mass(t, y) must return a {n}x{n} matrix, got shape {m.shape}")
+            return np.linalg.solve(m, rhs)
+        return solve
+    if mass.shape != (n, n):
+        raise ValueError(f"Mass must be a {n}x{n} matrix for {n} components, got shape {mass.shape}")
+    # As Octave's backslash: Cholesky for a symmetric positive definite matrix, else LU.
+    if np.array_equal(mass, mass.T):
+        try:
+            factor = scipy.linalg.cho_factor(mass, lower=True)
+            return lambda t, y, rhs: scipy.linalg.cho_solve(factor, rhs)
+        except np.linalg.LinAlgError:
+            pass
+    lu = scipy.linalg.lu_factor(mass)
+    if np.any(np.diag(lu[0]) == 0):
+        raise ValueError("Mass must be non-singular (dynalab's explicit solvers need M invertible)")
+    return lambda t, y, rhs: scipy.linalg.lu_solve(lu, rhs)
+
+
+def wrap_rhs(fun, t0, y0, extra, mass=None, name="f"):
+    """Check ``fun`` at the initial point and return ``rhs(t, y) -> ndarray (n,)``.
+
+    The first evaluation is checked for length and finiteness so that a wrong
+    model is reported before any step is taken; later calls are left fast.
+    """
+    check_fun(fun, name)
+    n = y0.size
+    solve = _mass_solver(mass, n)
+    try:
+        first = fun(t0, y0.copy(), *extra)
+    except Exception as exc:  # the user's function: say where it failed
+        raise type(exc)(f"{name}(t0, y0) raised {type(exc).__name__}: {exc}") from exc
+    try:
+        first = np.asarray(first, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}(t, y) must return a vector of {n} numbers, got {first!r}") from None
+    if first.size != n:
+        raise ValueError(f"{name}(t, y) must return {n} values (one per component of y0), "
+                         f"got {first.size}")
+    if not np.all(np.isfinite(first)):
+        raise ValueError(f"{name}(t0, y0) returned non-finite values {first.reshape(-1)!r}")
+    column = first.shape != (n,)
+
+    if solve is None and not column and not extra:
+        def rhs(t, y):
+            return np.asarray(fun(t, y), dtype=float)
+    elif solve is None:
+        def rhs(t, y):
+            return np.asarray(fun(t, y, *extra), dtype=float).reshape(n)
+    else:
+        def rhs(t, y):
+            return solve(t, y, np.asarray(fun(t, y, *extra), dtype=float).reshape(n))
+    return rhs
+
+
+def check_options(options):
+    from .options import OdeOptions
+
+    if options is None:
+        return OdeOptions()
+    if not isinstance(options, OdeOptions):
+        raise TypeError(f"options must be made by dynalab.odeset(...), got {type(options).__name__}")
+    return options

@@ -1,0 +1,442 @@
+"""Model abstraction: named states, inputs and parameters with units.
+
+A model is an object with a right-hand side ``rhs(t, x, u)`` that returns the
+state derivative ``dx/dt`` as a 1-D array, plus the metadata a simulation lab
+needs to label plots and files: the names and units of the states, inputs and
+parameters, a one-line ``description`` and an ``equations`` text.
+
+Two base classes live here:
+
+* `Model` for any first-order system ``dx/dt = f(t, x, u)``;
+* `MechanicalModel` for a Lagrangian system with generalized coordinates
+  ``q``, state ``x = [q, dq]`` and equations of motion
+
+  .. math:: M(q)\\,\\ddot q + C(q, \\dot q)\\,\\dot q + g(q) + f(\\dot q) = \\tau(u)
+
+  where ``M`` is the mass matrix, ``C`` the Coriolis/centrifugal matrix built
+  from the Christoffel symbols of ``M`` (so that ``dM/dt - 2C`` is
+  skew-symmetric), ``g`` the gravity vector, ``f`` the friction forces and
+  ``tau`` the generalized forces of the inputs.
+
+Parameters are plain keyword overrides of the defaults: ``Scara(m1=10)``.
+Models are immutable; `Model.with_params` returns a modified copy.
+
+References
+----------
+.. [1] M. W. Spong, S. Hutchinson, M. Vidyasagar, *Robot Modeling and
+   Control*, Wiley, 2006, ch. 7 (Euler-Lagrange equations, Christoffel
+   symbols, skew symmetry of dM/dt - 2C).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any, ClassVar, Mapping
+
+import numpy as np
+
+__all__ = ["Parameter", "Model", "MechanicalModel"]
+
+_DOMAINS = ("real", "positive", "nonnegative")
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """A named model parameter with a default value and a unit.
+
+    Parameters
+    ----------
+    name : str
+        Keyword used to override the value, e.g. ``"m1"``.
+    default : float
+        Default value, in `unit`.
+    unit : str
+        SI unit as plain text, e.g. ``"kg"``, ``"N m s/rad"``; ``"1"`` for a
+        dimensionless parameter.
+    description : str
+        Short English description, e.g. ``"mass of link 1"``.
+    domain : {"real", "positive", "nonnegative"}, optional
+        Allowed values. Masses and lengths are ``"positive"``, friction
+        coefficients ``"nonnegative"``.
+    """
+
+    name: str
+    default: float
+    unit: str
+    description: str
+    domain: str = "real"
+
+    def __post_init__(self) -> None:
+        if self.domain not in _DOMAINS:
+            raise ValueError(f"Parameter {self.name!r}: domain must be one of {_DOMAINS}, got {self.domain!r}.")
+
+    def check(self, value: Any) -> tuple[float | None, str | None]:
+        """Return ``(clean_value, None)`` or ``(None, problem)`` for `value`."""
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+            return None, f"{self.name} must be a real number, got {value!r}"
+        value = float(value)
+        if not math.isfinite(value):
+            return None, f"{self.name} must be finite, got {value!r}"
+        if self.domain == "positive" and not value > 0:
+            return None, f"{self.name} must be positive, got {value!r}"
+        if self.domain == "nonnegative" and not value >= 0:
+            return None, f"{self.name} must be zero or positive, got {value!r}"
+        return value, None
+
+
+class Model:
+    """Base class of every dynalab model: ``dx/dt = rhs(t, x, u)``.
+
+    Subclasses set the class attributes below and implement `rhs`; they may
+    implement `energy` and compute derived constants in `_setup`.
+
+    Parameters
+    ----------
+    **params : float
+        Overrides of the default parameter values, by name (see the class
+        attribute `parameters`). An unknown name raises `TypeError`; a value
+        that is not a finite real number (or breaks the parameter's domain,
+        e.g. a negative mass) raises `ValueError`.
+
+    Attributes
+    ----------
+    name : str
+        Registry name, e.g. ``"scara"`` (see `dynalab.models.get_model`).
+    description : str
+        One-line description.
+    equations : str
+        The equations of motion in words, for ``dynalab show``.
+    parameters : tuple of Parameter
+        Parameter definitions, with defaults and units.
+    state_names, state_units : tuple of str
+        Names and units of the state components, in state order.
+    input_names, input_units : tuple of str
+        Names and units of the input components (empty for an autonomous
+        system).
+    params : mapping
+        The parameter values of this instance (read-only). Each value is also
+        readable as an attribute: ``Scara().m1``.
+    """
+
+    name: ClassVar[str] = ""
+    description: ClassVar[str] = ""
+    equations: ClassVar[str] = ""
+    parameters: ClassVar[tuple[Parameter, ...]] = ()
+    state_names: ClassVar[tuple[str, ...]] = ()
+    state_units: ClassVar[tuple[str, ...]] = ()
+    input_names: ClassVar[tuple[str, ...]] = ()
+    input_units: ClassVar[tuple[str, ...]] = ()
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if cls.__dict__.get("_abstract", False):
+            return
+        _check_model_class(cls)
+
+    def __init__(self, **params: float) -> None:
+        object.__setattr__(self, "_params", MappingProxyType(self._clean_params(params)))
+        self._setup()
+
+    # -- parameters -------------------------------------------------------------
+
+    @classmethod
+    def _clean_params(cls, overrides: Mapping[str, Any]) -> dict[str, float]:
+        """Merge `overrides` into the defaults; report every problem at once."""
+        known = {p.name: p for p in cls.parameters}
+        unknown = [key for key in overrides if key not in known]
+        if unknown:
+            names = ", ".join(repr(k) for k in unknown)
+            valid = ", ".join(known) if known else "(none)"
+            raise TypeError(f"{cls.__name__}: unknown parameter {names}. Valid parameters: {valid}.")
+        values: dict[str, float] = {}
+        problems = []
+        for p in cls.parameters:
+            value, problem = p.check(overrides.get(p.name, p.default))
+            if problem is not None:
+                problems.append(problem)
+            values[p.name] = value  # type: ignore[assignment]
+        if problems:
+            raise ValueError(f"{cls.__name__}: " + "; ".join(problems) + ".")
+        return values
+
+    def _setup(self) -> None:
+        """Compute derived constants from ``self.params`` (hook for subclasses)."""
+
+    @property
+    def params(self) -> Mapping[str, float]:
+        """The parameter values of this model (read-only mapping)."""
+        return self._params
+
+    def __getattr__(self, key: str) -> float:
+        # Only called when normal lookup fails: expose parameters as attributes.
+        params = self.__dict__.get("_params")
+        if params is not None and key in params:
+            return params[key]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {key!r}")
+
+    def __setattr__(self, key: str, value: Any) -> None:
+        if key in self.__dict__.get("_params", {}):
+            raise AttributeError(
+                f"{type(self).__name__}: parameters are read-only; use with_params({key}=...) for a modified copy."
+            )
+        object.__setattr__(self, key, value)
+
+    def _options(self) -> dict[str, Any]:
+        """Keyword options other than parameters (e.g. ``full=True``), for copies and repr."""
+        return {}
+
+    def with_params(self, **changes: float) -> "Model":
+        """Return a copy of this model with some parameters changed.
+
+        Parameters
+        ----------
+        **changes : float
+            New parameter values, by name.
+
+        Returns
+        -------
+        Model
+            A new model of the same class; this one is unchanged.
+        """
+        return type(self)(**self._options(), **{**self._params, **changes})
+
+    def __repr__(self) -> str:
+        parts = [f"{k}={v!r}" for k, v in self._options().items()]
+        defaults = {p.name: float(p.default) for p in self.parameters}
+        parts += [f"{k}={v!r}" for k, v in self._params.items() if v != defaults[k]]
+        return f"{type(self).__name__}({', '.join(parts)})"
+
+    # -- sizes and defaults -----------------------------------------------------
+
+    @property
+    def n_states(self) -> int:
+        """Number of state components."""
+        return len(self.state_names)
+
+    @property
+    def n_inputs(self) -> int:
+        """Number of input components (0 for an autonomous system)."""
+        return len(self.input_names)
+
+    @property
+    def default_x0(self) -> np.ndarray:
+        """Default initial state, shape ``(n_states,)`` (zeros unless a model says otherwise)."""
+        return np.zeros(self.n_states)
+
+    @property
+    def default_u(self) -> Any:
+        """Default input: a constant array of shape ``(n_inputs,)`` or a signal ``u(t)``.
+
+        Anything returned here is accepted by `dynalab.signals.as_input`.
+        Models whose default is a time signal document the scenario in their
+        class docstring and `equations` text.
+        """
+        return np.zeros(self.n_inputs)
+
+    # -- dynamics ---------------------------------------------------------------
+
+    def rhs(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """State derivative ``dx/dt``.
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+        x : ndarray, shape (n_states,)
+            State, in the order and units of `state_names` / `state_units`.
+        u : ndarray, shape (n_inputs,)
+            Input values at time `t` (an empty array, or None, for an
+            autonomous system).
+
+        Returns
+        -------
+        ndarray, shape (n_states,)
+            The derivative ``dx/dt``.
+        """
+        raise NotImplementedError(f"{type(self).__name__} does not define rhs().")
+
+    @property
+    def has_energy(self) -> bool:
+        """True when `energy` is defined for this model."""
+        return type(self).energy is not Model.energy
+
+    def energy(self, x: np.ndarray) -> np.ndarray | float:
+        """Total energy of the state `x` (J for mechanical models).
+
+        Parameters
+        ----------
+        x : array_like, shape (n_states,) or (n_points, n_states)
+            One state or a trajectory (one state per row, the layout of
+            ``t, y = sol``).
+
+        Returns
+        -------
+        float or ndarray, shape (n_points,)
+        """
+        raise NotImplementedError(f"{type(self).__name__} has no energy function.")
+
+
+def _check_model_class(cls: type) -> None:
+    """Check a concrete model class when it is defined (contract of `Model`)."""
+    problems = []
+    if len(cls.state_names) != len(cls.state_units):
+        problems.append(f"{len(cls.state_names)} state_names but {len(cls.state_units)} state_units")
+    if len(cls.input_names) != len(cls.input_units):
+        problems.append(f"{len(cls.input_names)} input_names but {len(cls.input_units)} input_units")
+    if not cls.state_names:
+        problems.append("no state_names")
+    if not cls.name:
+        problems.append("no registry name")
+    if not cls.description or "\n" in cls.description:
+        problems.append("description must be one non-empty line")
+    if not cls.equations:
+        problems.append("no equations text")
+    names = [p.name for p in cls.parameters]
+    if len(set(names)) != len(names):
+        problems.append("duplicate parameter names")
+    if problems:
+        raise TypeError(f"model class {cls.__name__}: " + "; ".join(problems) + ".")
+
+
+def _solve_spd(M: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve ``M z = b`` for a small symmetric positive definite `M` by Cholesky.
+
+    Sizes 1 and 2 are written out (they are most models, and scipy's call
+    overhead would dominate); larger systems use `scipy.linalg.cho_factor`.
+    """
+    n = b.shape[0]
+    if n == 1:
+        return b / M[0, 0]
+    if n == 2:
+        # M = L L^T with L = [[l11, 0], [l21, l22]].
+        l11 = math.sqrt(M[0, 0])
+        l21 = M[1, 0] / l11
+        l22 = math.sqrt(M[1, 1] - l21 * l21)
+        y0 = b[0] / l11
+        y1 = (b[1] - l21 * y0) / l22
+        z1 = y1 / l22
+        z0 = (y0 - l21 * z1) / l11
+        return np.array([z0, z1])
+    from scipy.linalg import cho_factor, cho_solve
+
+    return cho_solve(cho_factor(M, lower=True, check_finite=False), b, check_finite=False)
+
+
+class MechanicalModel(Model):
+    """A Lagrangian system with state ``x = [q, dq]``.
+
+    The equations of motion are
+
+        M(q) ddq + C(q, dq) dq + g(q) + friction(dq) = tau(u)
+
+    and `rhs` returns ``[dq, M^-1 (tau - C dq - g - friction)]`` using a
+    Cholesky solve (``M`` is symmetric positive definite).
+
+    Subclasses define `coordinates` (names of ``q``), the closed forms
+    `mass_matrix`, `coriolis`, `gravity`, `potential_energy`, optionally
+    `friction` (default: none) and `input_forces` (default: the inputs are
+    the generalized forces). `state_names` and `state_units` are built from
+    `coordinates` and `coordinate_units` as ``q..., dq...``.
+
+    Attributes
+    ----------
+    coordinates : tuple of str
+        Names of the generalized coordinates, e.g. ``("q1", "q2")``.
+    coordinate_units : tuple of str
+        Their units (``"rad"`` or ``"m"``).
+    """
+
+    _abstract = True
+    coordinates: ClassVar[tuple[str, ...]] = ()
+    coordinate_units: ClassVar[tuple[str, ...]] = ()
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        if "coordinates" in cls.__dict__:
+            cls.state_names = tuple(cls.coordinates) + tuple("d" + c for c in cls.coordinates)
+            cls.state_units = tuple(cls.coordinate_units) + tuple(_rate_unit(u) for u in cls.coordinate_units)
+        super().__init_subclass__(**kwargs)
+
+    @property
+    def n_dof(self) -> int:
+        """Number of degrees of freedom (length of ``q``)."""
+        return len(self.coordinates)
+
+    # -- closed forms supplied by subclasses ------------------------------------
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Mass (inertia) matrix ``M(q)``, shape ``(n_dof, n_dof)``, symmetric positive definite."""
+        raise NotImplementedError
+
+    def coriolis(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Coriolis/centrifugal matrix ``C(q, dq)``, shape ``(n_dof, n_dof)``.
+
+        Built from the Christoffel symbols of the first kind,
+        ``C[k, j] = sum_i c_ijk dq_i`` with
+        ``c_ijk = (dM_kj/dq_i + dM_ki/dq_j - dM_ij/dq_k) / 2``, so that
+        ``C dq`` is the Coriolis/centrifugal force and ``dM/dt - 2C`` is
+        skew-symmetric [1]_.
+        """
+        raise NotImplementedError
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """Gravity (potential) forces ``g(q) = dV/dq``, shape ``(n_dof,)``."""
+        raise NotImplementedError
+
+    def friction(self, dq: np.ndarray) -> np.ndarray:
+        """Generalized friction forces, shape ``(n_dof,)`` (default: no friction)."""
+        return np.zeros(self.n_dof)
+
+    def input_forces(self, u: np.ndarray) -> np.ndarray:
+        """Generalized forces ``tau`` produced by the inputs `u`, shape ``(n_dof,)``.
+
+        Default: the inputs are the generalized forces themselves.
+        """
+        return np.asarray(u, dtype=float)
+
+    def potential_energy(self, q: np.ndarray) -> float:
+        """Potential energy ``V(q)`` (J)."""
+        raise NotImplementedError
+
+    def kinetic_energy(self, q: np.ndarray, dq: np.ndarray) -> float:
+        """Kinetic energy ``dq^T M(q) dq / 2`` (J)."""
+        dq = np.asarray(dq, dtype=float)
+        return 0.5 * float(dq @ self.mass_matrix(np.asarray(q, dtype=float)) @ dq)
+
+    # -- derived ----------------------------------------------------------------
+
+    def energy(self, x: np.ndarray) -> np.ndarray | float:
+        """Total mechanical energy ``T + V`` (J); see `Model.energy`."""
+        x = np.asarray(x, dtype=float)
+        n = self.n_dof
+        if x.ndim == 2:
+            return np.array([self.energy(row) for row in x])
+        _check_state(self, x)
+        q, dq = x[:n], x[n:]
+        return self.kinetic_energy(q, dq) + self.potential_energy(q)
+
+    def rhs(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """State derivative ``[dq, ddq]``; see `Model.rhs`."""
+        n = len(self.coordinates)
+        q = x[:n]
+        dq = x[n:]
+        force = self.input_forces(u) - self.coriolis(q, dq) @ dq - self.gravity(q) - self.friction(dq)
+        out = np.empty(2 * n)
+        out[:n] = dq
+        out[n:] = _solve_spd(self.mass_matrix(q), force)
+        return out
+
+
+def _check_state(model: Model, x: np.ndarray) -> None:
+    if x.shape != (model.n_states,):
+        raise ValueError(
+            f"{type(model).__name__}: x must have shape ({model.n_states},) "
+            f"({', '.join(model.state_names)}), got {x.shape}."
+        )
+
+
+def _rate_unit(unit: str) -> str:
+    """Unit of the time derivative of a quantity in `unit` ("rad" -> "rad/s")."""
+    return f"{unit}/s" if unit not in ("", "1") else "1/s"

@@ -1,0 +1,168 @@
+"""The 4-DOF SCARA robot of the source paper (section III.a, eq. 2, Table 1)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .base import MechanicalModel, Parameter
+
+__all__ = ["Scara"]
+
+
+class Scara(MechanicalModel):
+    """SCARA robot with three revolute joints and one prismatic joint.
+
+    Joints 1-3 rotate about vertical axes, so they move in the horizontal
+    plane and store no potential energy; joint 4 is the vertical (prismatic)
+    displacement ``q4`` of the end effector, positive upward, and only the
+    mass ``m4`` moves with it. Joint 3 carries the masses ``m3`` and ``m4``
+    at the end of link 2. The model is the paper's eq. 2 with viscous
+    friction ``B dq`` (errata 1-2 of ``/work/shared/paper/README.md``
+    applied: the velocity vector is ``dq1..dq4`` and ``M`` is symmetric)::
+
+        M(q) ddq + C(q, dq) dq + B dq + g = tau
+
+        M11 = I1+I2+I3+I4 + m1 lc1^2 + m2 l1^2 + m2 (lc2^2 + 2 l1 lc2 cos q2)
+              + (m3+m4)(l1^2 + l2^2 + 2 l1 l2 cos q2)
+        M12 = I2+I3+I4 + m2 (lc2^2 + l1 lc2 cos q2) + (m3+m4)(l2^2 + l1 l2 cos q2)
+        M13 = M23 = M33 = I3+I4,  M22 = I2+I3+I4 + m2 lc2^2 + (m3+m4) l2^2
+        M44 = m4,  M14 = M24 = M34 = 0
+        h = (m2 lc2 + (m3+m4) l2) l1 sin q2
+        C11 = -h dq2,  C12 = -h (dq1+dq2),  C21 = h dq1,  other C entries 0
+        g = [0, 0, 0, m4 g]
+
+    The paper's ``C`` is exactly the Christoffel-symbol choice, so
+    ``dM/dt - 2C`` is skew-symmetric.
+
+    Defaults are Table 1 of the paper; its inertias are given as multiples
+    of the masses (``I1 = 0.02 m1``, ``I2 = 0.08 m2``, ``I3 = 0.05 m3``,
+    ``I4 = 0.02 m4``) and are stored here as numbers, so changing a mass
+    does not change an inertia. Table 1 gives one friction coefficient
+    ``Bi = 0.5`` for every joint: N m s/rad for the revolute joints, N s/m
+    for the prismatic one.
+
+    Default scenario: the paper's run, zero initial state and constant
+    inputs ``tau = [3, 2, 0, 30]`` (N m, N m, N m, N) for 10 s. Note that
+    ``tau4 = 30 N`` slightly exceeds the weight ``m4 g = 29.43 N``, so the
+    end effector slowly rises.
+
+    Parameters
+    ----------
+    **params : float
+        Overrides of the parameters below (see `Model`).
+
+    References
+    ----------
+    .. [1] Torres, Arredondo, Martinez, Ocampo, "GNU-Octave como alternativa
+       de simulacion de sistemas dinamicos no lineales en la ensenanza de la
+       ingenieria", Universidad de Guanajuato, eq. 2 and Table 1.
+    .. [2] F. L. Lewis, D. M. Dawson, C. T. Abdallah, *Robot Manipulator
+       Control*, 2nd ed., CRC Press, 2006.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> robot = Scara()
+    >>> robot.state_names[:4], robot.input_units
+    (('q1', 'q2', 'q3', 'q4'), ('N m', 'N m', 'N m', 'N'))
+    >>> dx = robot.rhs(0.0, robot.default_x0, robot.default_u)
+    >>> round(float(dx[7]), 4)  # (30 - m4 g) / m4, in m/s^2
+    0.19
+    """
+
+    name = "scara"
+    description = "SCARA robot, 4 DOF (3 revolute + 1 prismatic), the paper's case 1"
+    equations = (
+        "M(q) ddq + C(q,dq) dq + B dq + g = tau, with q1, q2, q3 revolute joints in the "
+        "horizontal plane (rad) and q4 the vertical displacement of the end effector (m, up). "
+        "M11 = I1+I2+I3+I4 + m1 lc1^2 + m2 l1^2 + m2 (lc2^2 + 2 l1 lc2 cos q2) "
+        "+ (m3+m4)(l1^2 + l2^2 + 2 l1 l2 cos q2); "
+        "M12 = I2+I3+I4 + m2 (lc2^2 + l1 lc2 cos q2) + (m3+m4)(l2^2 + l1 l2 cos q2); "
+        "M13 = M23 = M33 = I3+I4; M22 = I2+I3+I4 + m2 lc2^2 + (m3+m4) l2^2; M44 = m4. "
+        "With h = (m2 lc2 + (m3+m4) l2) l1 sin q2: C11 = -h dq2, C12 = -h (dq1+dq2), "
+        "C21 = h dq1. Gravity acts on q4 only: g = [0, 0, 0, m4 g]. B = diag(B1..B4). "
+        "Default: the paper's run, tau = [3, 2, 0, 30] from rest."
+    )
+    coordinates = ("q1", "q2", "q3", "q4")
+    coordinate_units = ("rad", "rad", "rad", "m")
+    input_names = ("tau1", "tau2", "tau3", "tau4")
+    input_units = ("N m", "N m", "N m", "N")
+    parameters = (
+        Parameter("m1", 15.0, "kg", "mass of link 1", "positive"),
+        Parameter("m2", 12.0, "kg", "mass of link 2", "positive"),
+        Parameter("m3", 3.0, "kg", "mass of link 3", "positive"),
+        Parameter("m4", 3.0, "kg", "mass of link 4 (moves vertically)", "positive"),
+        Parameter("l1", 0.50, "m", "length of link 1", "positive"),
+        Parameter("l2", 0.40, "m", "length of link 2", "positive"),
+        Parameter("lc1", 0.25, "m", "joint 1 to centre of mass of link 1", "nonnegative"),
+        Parameter("lc2", 0.20, "m", "joint 2 to centre of mass of link 2", "nonnegative"),
+        Parameter("I1", 0.02 * 15.0, "kg m^2", "inertia of link 1 about its centre of mass (0.02 m1)", "positive"),
+        Parameter("I2", 0.08 * 12.0, "kg m^2", "inertia of link 2 about its centre of mass (0.08 m2)", "positive"),
+        Parameter("I3", 0.05 * 3.0, "kg m^2", "inertia of link 3 about the joint 3 axis (0.05 m3)", "positive"),
+        Parameter("I4", 0.02 * 3.0, "kg m^2", "inertia of link 4 about the joint 3 axis (0.02 m4)", "positive"),
+        Parameter("g", 9.81, "m/s^2", "gravitational acceleration", "nonnegative"),
+        Parameter("B1", 0.5, "N m s/rad", "viscous friction of joint 1", "nonnegative"),
+        Parameter("B2", 0.5, "N m s/rad", "viscous friction of joint 2", "nonnegative"),
+        Parameter("B3", 0.5, "N m s/rad", "viscous friction of joint 3", "nonnegative"),
+        Parameter("B4", 0.5, "N s/m", "viscous friction of joint 4 (prismatic)", "nonnegative"),
+    )
+
+    def _setup(self) -> None:
+        p = self.params
+        m34 = p["m3"] + p["m4"]
+        i34 = p["I3"] + p["I4"]
+        # M11 = a11 + 2 b cos q2, M12 = a12 + b cos q2, M22 = a22, with
+        # b = l1 (m2 lc2 + (m3+m4) l2) (so h = b sin q2).
+        self._b = p["l1"] * (p["m2"] * p["lc2"] + m34 * p["l2"])
+        self._a11 = (
+            p["I1"] + p["I2"] + i34
+            + p["m1"] * p["lc1"] ** 2 + p["m2"] * p["l1"] ** 2 + p["m2"] * p["lc2"] ** 2
+            + m34 * (p["l1"] ** 2 + p["l2"] ** 2)
+        )
+        self._a22 = p["I2"] + i34 + p["m2"] * p["lc2"] ** 2 + m34 * p["l2"] ** 2
+        self._a33 = i34
+        self._m4 = p["m4"]
+        self._weight = p["m4"] * p["g"]
+        self._B = np.array([p["B1"], p["B2"], p["B3"], p["B4"]])
+
+    @property
+    def default_u(self) -> np.ndarray:
+        """The paper's torques ``[3, 2, 0, 30]`` (N m, N m, N m, N), eq. 10."""
+        return np.array([3.0, 2.0, 0.0, 30.0])
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Mass matrix of eq. 2, shape (4, 4)."""
+        bc = self._b * math.cos(q[1])
+        a33 = self._a33
+        m12 = self._a22 + bc
+        return np.array(
+            [
+                [self._a11 + 2.0 * bc, m12, a33, 0.0],
+                [m12, self._a22, a33, 0.0],
+                [a33, a33, a33, 0.0],
+                [0.0, 0.0, 0.0, self._m4],
+            ]
+        )
+
+    def coriolis(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Coriolis matrix of eq. 2 (Christoffel form), shape (4, 4)."""
+        h = self._b * math.sin(q[1])
+        C = np.zeros((4, 4))
+        C[0, 0] = -h * dq[1]
+        C[0, 1] = -h * (dq[0] + dq[1])
+        C[1, 0] = h * dq[0]
+        return C
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """Gravity vector ``[0, 0, 0, m4 g]`` (N m, N m, N m, N)."""
+        return np.array([0.0, 0.0, 0.0, self._weight])
+
+    def friction(self, dq: np.ndarray) -> np.ndarray:
+        """Viscous friction ``B dq``."""
+        return self._B * dq
+
+    def potential_energy(self, q: np.ndarray) -> float:
+        """Potential energy ``m4 g q4`` (J), zero at ``q4 = 0``."""
+        return self._weight * float(q[3])
