@@ -10,10 +10,10 @@ GNU Octave's numbers::
 
 from .options import OdeOptions, odeget, odeset
 from .result import OdeResult, OdeStats
-from .solvers import ode23, ode45
+from .solvers import euler, heun, ode15s, ode23, ode23s, ode45, rk4
 from .solvers.adaptive import SolverWarning
 
 __version__ = "0.1.0"
 
 __all__ = ["odeset", "odeget", "OdeOptions", "OdeResult", "OdeStats", "SolverWarning",
-           "ode45", "ode23", "__version__"]
+           "ode45", "ode23", "euler", "heun", "rk4", "ode15s", "ode23s", "__version__"]

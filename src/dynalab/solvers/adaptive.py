@@ -242,6 +242,9 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra):
                                     stage_list, interpolant, refine,
                                     tspan if explicit_times else None, direction,
                                     terminal_event)
+    if nonneg is not None:
+        # Interpolated rows too: a component declared non-negative never shows below 0.
+        y_out[:, nonneg] = np.abs(y_out[:, nonneg])
 
     success = True
     if terminal_event is not None:
