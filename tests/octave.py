@@ -119,9 +119,14 @@ class OdeCase:
 
     ``f`` (and ``events``) are Octave expressions for function handles, e.g.
     ``"@(t,y) -y"``. ``options`` maps Octave option names to values (see
-    :func:`literal`). ``stats=True`` adds a second run in struct form with
-    ``Stats`` on, over ``[tspan(1) tspan(end)]`` (the struct form ignores
-    intermediate output times, and the step sequence is the same).
+    :func:`literal`). ``stats=True`` turns ``Stats`` on and reads the three
+    printed lines (captured with ``evalc``) of the same run.
+
+    ``refine=R``: first solve over ``[tspan(1) tspan(end)]``, then solve again with
+    the explicit output times that split each of those steps into R equal parts
+    (``t_old + (t_new - t_old)*k/R``, k = 1..R, the last one being t_new itself),
+    i.e. the rows Octave >= 8 returns for Refine = R, computed with Octave 7.3's
+    explicit-tspan interpolation (the step sequence is the same in both runs).
     """
 
     name: str
@@ -132,6 +137,7 @@ class OdeCase:
     solver: str = "ode45"
     events: str | None = None
     stats: bool = True
+    refine: int | None = None
 
 
 @dataclass
@@ -188,12 +194,22 @@ def _case_block(case: OdeCase, index: int) -> str:
         f"  dl_y0 = {y0};",
         "  lastwarn('');",
     ]
-    if case.events is not None:
+    if case.refine is not None:
         lines += [
-            f"  [dl_t, dl_y, dl_te, dl_ye, dl_ie] = {case.solver}(dl_f, dl_tspan, dl_y0, dl_opts);",
+            f"  [dl_tb, dl_yb] = {case.solver}(dl_f, dl_tspan([1 end]), dl_y0, dl_opts);",
+            f"  dl_tq = dl_tb(1:end-1) + diff(dl_tb) * ((1:{int(case.refine)}) / {int(case.refine)});",
+            "  dl_tq(:, end) = dl_tb(2:end);",
+            "  dl_tspan = [dl_tb(1); reshape(dl_tq.', [], 1)];",
+        ]
+    outs = "[dl_t, dl_y, dl_te, dl_ye, dl_ie]" if case.events is not None else "[dl_t, dl_y]"
+    if case.stats:
+        # Stats "on" prints three lines; capture them with evalc in the same run.
+        lines += [
+            "  dl_opts = odeset(dl_opts, 'Stats', 'on');",
+            f"  dl_out = evalc('{outs} = {case.solver}(dl_f, dl_tspan, dl_y0, dl_opts);');",
         ]
     else:
-        lines += [f"  [dl_t, dl_y] = {case.solver}(dl_f, dl_tspan, dl_y0, dl_opts);"]
+        lines += [f"  {outs} = {case.solver}(dl_f, dl_tspan, dl_y0, dl_opts);"]
     lines += [
         "  dl_w = lastwarn();",
         "  dl_write_vector(fid, 't', dl_t);",
@@ -207,9 +223,11 @@ def _case_block(case: OdeCase, index: int) -> str:
         ]
     if case.stats:
         lines += [
-            "  dl_sopts = odeset(dl_opts, 'Stats', 'on');",
-            f"  dl_out = evalc('dl_sol = {case.solver}(dl_f, dl_tspan([1 end]), dl_y0, dl_sopts);');",
-            "  fprintf(fid, '#stats %d %d %d\\n', dl_sol.stats.nsteps, dl_sol.stats.nfailed, dl_sol.stats.nfevals);",
+            "  dl_n = regexp(dl_out, ['successful steps:\\s*(\\d+).*failed attempts:\\s*(\\d+)'"
+            " '.*function calls:\\s*(\\d+)'], 'tokens', 'once');",
+            "  if (numel(dl_n) == 3)",
+            "    fprintf(fid, '#stats %s %s %s\\n', dl_n{:});",
+            "  end",
         ]
     lines += [
         "  if (! isempty(dl_w))",
