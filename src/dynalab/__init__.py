@@ -12,8 +12,11 @@ from .options import OdeOptions, odeget, odeset
 from .result import OdeResult, OdeStats
 from .solvers import euler, heun, ode15s, ode23, ode23s, ode45, rk4
 from .solvers.adaptive import SolverWarning
+from . import models, signals
+from .simulate import SimulationResult, simulate
 
 __version__ = "0.1.0"
 
 __all__ = ["odeset", "odeget", "OdeOptions", "OdeResult", "OdeStats", "SolverWarning",
-           "ode45", "ode23", "euler", "heun", "rk4", "ode15s", "ode23s", "__version__"]
+           "ode45", "ode23", "euler", "heun", "rk4", "ode15s", "ode23s", "simulate",
+           "SimulationResult", "models", "signals", "__version__"]

@@ -301,28 +301,73 @@ def _check_model_class(cls: type) -> None:
         raise TypeError(f"model class {cls.__name__}: " + "; ".join(problems) + ".")
 
 
+def _not_spd() -> np.linalg.LinAlgError:
+    return np.linalg.LinAlgError("the mass matrix is not positive definite; check the parameters.")
+
+
 def _solve_spd(M: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Solve ``M z = b`` for a small symmetric positive definite `M` by Cholesky.
 
-    Sizes 1 and 2 are written out (they are most models, and scipy's call
-    overhead would dominate); larger systems use `scipy.linalg.cho_factor`.
+    Sizes 1 to 3 are written out with Python floats (most models; scipy's
+    call overhead would dominate their `rhs`); larger systems use
+    `scipy.linalg.cho_factor` and `scipy.linalg.cho_solve`.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        `M` is not positive definite.
     """
     n = b.shape[0]
     if n == 1:
-        return b / M[0, 0]
+        m = float(M[0, 0])
+        if not m > 0.0:
+            raise _not_spd()
+        return b / m
     if n == 2:
-        # M = L L^T with L = [[l11, 0], [l21, l22]].
-        l11 = math.sqrt(M[0, 0])
-        l21 = M[1, 0] / l11
-        l22 = math.sqrt(M[1, 1] - l21 * l21)
-        y0 = b[0] / l11
-        y1 = (b[1] - l21 * y0) / l22
-        z1 = y1 / l22
-        z0 = (y0 - l21 * z1) / l11
-        return np.array([z0, z1])
-    from scipy.linalg import cho_factor, cho_solve
+        (a11, a12), (a21, a22) = M.tolist()
+        b1, b2 = b.tolist()
+        if not a11 > 0.0:
+            raise _not_spd()
+        l11 = math.sqrt(a11)
+        l21 = a21 / l11
+        s22 = a22 - l21 * l21
+        if not s22 > 0.0:
+            raise _not_spd()
+        l22 = math.sqrt(s22)
+        y1 = b1 / l11
+        y2 = (b2 - l21 * y1) / l22
+        z2 = y2 / l22
+        return np.array([(y1 - l21 * z2) / l11, z2])
+    if n == 3:
+        (a11, _, _), (a21, a22, _), (a31, a32, a33) = M.tolist()
+        b1, b2, b3 = b.tolist()
+        if not a11 > 0.0:
+            raise _not_spd()
+        l11 = math.sqrt(a11)
+        l21 = a21 / l11
+        l31 = a31 / l11
+        s22 = a22 - l21 * l21
+        if not s22 > 0.0:
+            raise _not_spd()
+        l22 = math.sqrt(s22)
+        l32 = (a32 - l31 * l21) / l22
+        s33 = a33 - l31 * l31 - l32 * l32
+        if not s33 > 0.0:
+            raise _not_spd()
+        l33 = math.sqrt(s33)
+        y1 = b1 / l11
+        y2 = (b2 - l21 * y1) / l22
+        y3 = (b3 - l31 * y1 - l32 * y2) / l33
+        z3 = y3 / l33
+        z2 = (y2 - l32 * z3) / l22
+        return np.array([(y1 - l21 * z2 - l31 * z3) / l11, z2, z3])
+    from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
-    return cho_solve(cho_factor(M, lower=True, check_finite=False), b, check_finite=False)
+    try:
+        factor = cho_factor(M, lower=True, check_finite=False)
+    except LinAlgError:
+        raise _not_spd() from None
+    return cho_solve(factor, b, check_finite=False)
 
 
 class MechanicalModel(Model):
@@ -382,7 +427,7 @@ class MechanicalModel(Model):
         raise NotImplementedError
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
-        """Gravity (potential) forces ``g(q) = dV/dq``, shape ``(n_dof,)``."""
+        """Potential forces ``g(q) = dV/dq`` (gravity, springs), shape ``(n_dof,)``."""
         raise NotImplementedError
 
     def friction(self, dq: np.ndarray) -> np.ndarray:
@@ -425,8 +470,16 @@ class MechanicalModel(Model):
         force = self.input_forces(u) - self.coriolis(q, dq) @ dq - self.gravity(q) - self.friction(dq)
         out = np.empty(2 * n)
         out[:n] = dq
-        out[n:] = _solve_spd(self.mass_matrix(q), force)
+        out[n:] = self.solve_mass(q, force)
         return out
+
+    def solve_mass(self, q: np.ndarray, force: np.ndarray) -> np.ndarray:
+        """Accelerations ``M(q)^-1 force`` by a Cholesky solve, shape ``(n_dof,)``.
+
+        Subclasses may override it to exploit the structure of ``M`` (e.g. a
+        block-diagonal mass matrix).
+        """
+        return _solve_spd(self.mass_matrix(q), force)
 
 
 def _check_state(model: Model, x: np.ndarray) -> None:

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .base import MechanicalModel, Parameter
+from .base import MechanicalModel, Parameter, _solve_spd
 
 __all__ = ["Scara"]
 
@@ -76,13 +76,13 @@ class Scara(MechanicalModel):
     description = "SCARA robot, 4 DOF (3 revolute + 1 prismatic), the paper's case 1"
     equations = (
         "M(q) ddq + C(q,dq) dq + B dq + g = tau, with q1, q2, q3 revolute joints in the "
-        "horizontal plane (rad) and q4 the vertical displacement of the end effector (m, up). "
+        "horizontal plane (rad) and q4 the vertical displacement of the end effector (m, up).\n\n"
         "M11 = I1+I2+I3+I4 + m1 lc1^2 + m2 l1^2 + m2 (lc2^2 + 2 l1 lc2 cos q2) "
         "+ (m3+m4)(l1^2 + l2^2 + 2 l1 l2 cos q2); "
         "M12 = I2+I3+I4 + m2 (lc2^2 + l1 lc2 cos q2) + (m3+m4)(l2^2 + l1 l2 cos q2); "
-        "M13 = M23 = M33 = I3+I4; M22 = I2+I3+I4 + m2 lc2^2 + (m3+m4) l2^2; M44 = m4. "
+        "M13 = M23 = M33 = I3+I4; M22 = I2+I3+I4 + m2 lc2^2 + (m3+m4) l2^2; M44 = m4.\n\n"
         "With h = (m2 lc2 + (m3+m4) l2) l1 sin q2: C11 = -h dq2, C12 = -h (dq1+dq2), "
-        "C21 = h dq1. Gravity acts on q4 only: g = [0, 0, 0, m4 g]. B = diag(B1..B4). "
+        "C21 = h dq1. Gravity acts on q4 only: g = [0, 0, 0, m4 g]. B = diag(B1..B4).\n\n"
         "Default: the paper's run, tau = [3, 2, 0, 30] from rest."
     )
     coordinates = ("q1", "q2", "q3", "q4")
@@ -154,6 +154,13 @@ class Scara(MechanicalModel):
         C[0, 1] = -h * (dq[0] + dq[1])
         C[1, 0] = h * dq[0]
         return C
+
+    def solve_mass(self, q: np.ndarray, force: np.ndarray) -> np.ndarray:
+        """``M^-1 force``: ``M`` is block diagonal (revolute 3 x 3 block, then ``m4``)."""
+        out = np.empty(4)
+        out[:3] = _solve_spd(self.mass_matrix(q)[:3, :3], force[:3])
+        out[3] = force[3] / self._m4
+        return out
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """Gravity vector ``[0, 0, 0, m4 g]`` (N m, N m, N m, N)."""

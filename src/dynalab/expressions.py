@@ -1,0 +1,578 @@
+"""Safe input expressions typed on the command line.
+
+An input expression is *data*, not code.  Students type things like::
+
+    dynalab run scara --u "0.02*sin(2*pi*t)"
+    dynalab run scara --u "3, 2*t, 0, 30*exp(-t)"
+    dynalab run pendulum --u "-2*th - 0.5*dth"
+
+and this module turns that text into a fast function of ``t`` and of the
+model states.  The text is parsed with :mod:`ast`, every node of the tree is
+checked against a short whitelist, and the checked tree is compiled into a
+plain Python function whose only global names are the whitelisted math
+functions (no builtins).  Nothing of the text is ever passed to :func:`eval`.
+
+Allowed:
+
+* numbers (``2``, ``0.5``, ``1e-3``), the variables given by the caller
+  (``t`` and the state names), the constants ``pi`` and ``e``;
+* ``+ - * / **``, ``^`` as a synonym of ``**`` (MATLAB users), unary ``-``
+  and ``+``, parentheses; MATLAB's ``.*``, ``./``, ``.^`` and ``~=`` are
+  read as ``*``, ``/``, ``^`` and ``!=``;
+* comparisons ``< <= > >= == !=``, which give 1.0 or 0.0 (``t > 1`` is a
+  step at t = 1), chained comparisons such as ``1 < t < 2``;
+* the functions listed in :data:`FUNCTIONS`.
+
+Powers follow Python, so ``a^b^c`` means ``a^(b^c)`` and ``-2^2`` is -4.
+Arithmetic is done with floats: overflow gives ``inf``, invalid operations
+(``sqrt(-1)``, ``0/0``) give ``nan``, like numpy, never an exception.
+"""
+
+from __future__ import annotations
+
+import ast
+import keyword
+import math
+
+import numpy as np
+
+__all__ = ["Expression", "compile_expression", "compile_input", "FUNCTIONS",
+           "CONSTANTS", "MAX_LENGTH"]
+
+#: Longest accepted text, in characters.
+MAX_LENGTH = 1000
+
+#: Deepest accepted nesting of the expression tree.
+MAX_DEPTH = 200
+
+_PREFIX = "input expression: "
+_INTERNAL = "__dl_"  # prefix of the generated names; the user can never type it
+
+#: Named constants.
+CONSTANTS = {"pi": math.pi, "e": math.e}
+
+
+# ---------------------------------------------------------------------------
+# Functions.  Each one exists twice: a fast version working on Python floats
+# (``math``), and a numpy version used only when the fast one raised (domain
+# error, overflow, division by zero), which gives numpy's inf/nan instead.
+# ---------------------------------------------------------------------------
+
+def _helpers(F):
+    """Build the hand-written functions, returning floats of type ``F``."""
+    one, zero, minus_one = F(1.0), F(0.0), F(-1.0)
+
+    def sign(x):
+        if x > 0:
+            return one
+        if x < 0:
+            return minus_one
+        return x if x != x else zero
+
+    def heaviside(x):
+        if x >= 0:
+            return one
+        if x < 0:
+            return zero
+        return x  # nan
+
+    def mod(x, y):
+        # MATLAB: mod(x, y) = x - floor(x/y)*y, with mod(x, 0) = x.
+        # Python's floored % has the same definition and is exact.
+        if y == 0:
+            return x
+        return x % y
+
+    def fmin(*args):
+        # MATLAB: NaN are ignored unless every argument is NaN.
+        result = args[0]
+        for a in args[1:]:
+            if a < result or result != result:
+                result = a
+        return result
+
+    def fmax(*args):
+        result = args[0]
+        for a in args[1:]:
+            if a > result or result != result:
+                result = a
+        return result
+
+    def clip(x, lo, hi):
+        if x < lo:
+            return lo
+        if x > hi:
+            return hi
+        return x
+
+    return {"sign": sign, "heaviside": heaviside, "step": heaviside, "mod": mod,
+            "min": fmin, "max": fmax, "sat": clip, "clip": clip}
+
+
+def _fast_floor(x):
+    return float(math.floor(x))
+
+
+def _fast_ceil(x):
+    return float(math.ceil(x))
+
+
+_FAST = {
+    "sin": math.sin, "cos": math.cos, "tan": math.tan,
+    "asin": math.asin, "acos": math.acos, "atan": math.atan, "atan2": math.atan2,
+    "sinh": math.sinh, "cosh": math.cosh, "tanh": math.tanh,
+    "exp": math.exp, "log": math.log, "log10": math.log10, "sqrt": math.sqrt,
+    "abs": math.fabs, "floor": _fast_floor, "ceil": _fast_ceil,
+    **_helpers(float),
+}
+
+_SLOW = {
+    "sin": np.sin, "cos": np.cos, "tan": np.tan,
+    "asin": np.arcsin, "acos": np.arccos, "atan": np.arctan, "atan2": np.arctan2,
+    "sinh": np.sinh, "cosh": np.cosh, "tanh": np.tanh,
+    "exp": np.exp, "log": np.log, "log10": np.log10, "sqrt": np.sqrt,
+    "abs": np.abs, "floor": np.floor, "ceil": np.ceil,
+    **_helpers(np.float64),
+}
+
+#: Allowed functions and their number of arguments ``(min, max)``;
+#: ``max`` is None for any number.
+FUNCTIONS = {
+    "sin": (1, 1), "cos": (1, 1), "tan": (1, 1),
+    "asin": (1, 1), "acos": (1, 1), "atan": (1, 1), "atan2": (2, 2),
+    "sinh": (1, 1), "cosh": (1, 1), "tanh": (1, 1),
+    "exp": (1, 1), "log": (1, 1), "log10": (1, 1), "sqrt": (1, 1),
+    "abs": (1, 1), "sign": (1, 1), "floor": (1, 1), "ceil": (1, 1),
+    "min": (2, None), "max": (2, None), "mod": (2, 2),
+    "heaviside": (1, 1), "step": (1, 1), "sat": (3, 3), "clip": (3, 3),
+}
+
+assert set(FUNCTIONS) == set(_FAST) == set(_SLOW)
+
+_FAST_NS = {"__builtins__": {}, _INTERNAL + "pow": math.pow, _INTERNAL + "bool": float,
+            **{_INTERNAL + "f_" + k: v for k, v in _FAST.items()}}
+_SLOW_NS = {"__builtins__": {}, _INTERNAL + "pow": np.power,
+            _INTERNAL + "bool": np.float64,
+            **{_INTERNAL + "f_" + k: v for k, v in _SLOW.items()}}
+
+_BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
+_REFUSED_BINOPS = {ast.Mod: "%", ast.FloorDiv: "//", ast.MatMult: "@",
+                   ast.BitAnd: "&", ast.BitOr: "|", ast.BitXor: "^",
+                   ast.LShift: "<<", ast.RShift: ">>"}
+_HINTS = {"%": " (use mod(x, y))", "//": " (use floor(x/y))"}
+_COMPARES = (ast.Lt, ast.LtE, ast.Gt, ast.GtE, ast.Eq, ast.NotEq)
+_CONSTRUCTS = {
+    ast.Subscript: "indexing [...] is", ast.Slice: "slices are", ast.Lambda: "lambda is",
+    ast.ListComp: "comprehensions are", ast.SetComp: "comprehensions are",
+    ast.DictComp: "comprehensions are", ast.GeneratorExp: "comprehensions are",
+    ast.List: "lists [...] are", ast.Tuple: "tuples are", ast.Set: "sets are",
+    ast.Dict: "dictionaries are", ast.IfExp: "'if ... else' is",
+    ast.BoolOp: "'and' / 'or' are", ast.NamedExpr: "':=' is",
+    ast.JoinedStr: "strings are", ast.FormattedValue: "strings are",
+    ast.Starred: "starred arguments are", ast.Await: "'await' is",
+}
+
+
+def _fail(message):
+    raise ValueError(_PREFIX + message)
+
+
+# ---------------------------------------------------------------------------
+# Text -> checked tree
+# ---------------------------------------------------------------------------
+
+def _translate(text):
+    """Rewrite MATLAB spellings; return the new text and a column map.
+
+    ``columns[i]`` is the position in ``text`` of character ``i`` of the
+    result, so syntax errors point at what the user typed.
+    """
+    out, columns = [], []
+    i, n = 0, len(text)
+    while i < n:
+        pair = text[i:i + 2]
+        if pair in (".*", "./", ".^"):
+            i += 1  # drop the MATLAB element-wise dot
+            continue
+        if pair == "~=":
+            out.append("!=")
+            columns += [i, i + 1]
+            i += 2
+            continue
+        if text[i] in "\n\r\t":
+            out.append(" ")  # one line for the parser, columns unchanged
+            columns.append(i)
+        elif text[i] == "^":
+            out.append("**")
+            columns += [i, i]
+        else:
+            out.append(text[i])
+            columns.append(i)
+        i += 1
+    columns.append(n)
+    return "".join(out), columns
+
+
+def _parse(text):
+    """Parse ``text`` into an :class:`ast.Expression`, with clear errors."""
+    if not isinstance(text, str):
+        raise TypeError(f"{_PREFIX}expected a string, got {type(text).__name__}")
+    if len(text) > MAX_LENGTH:
+        _fail(f"too long ({len(text)} characters, at most {MAX_LENGTH})")
+    if not text.strip():
+        _fail("empty expression")
+    source, columns = _translate(text)
+    try:
+        return ast.parse(source.strip(), mode="eval")
+    except SyntaxError as exc:
+        lead = len(source) - len(source.lstrip())
+        offset = (exc.offset or 1) - 1 + lead if (exc.lineno or 1) == 1 else None
+        if offset is None or offset >= len(columns):
+            where = "the end"
+        else:
+            where = f"column {columns[max(offset, 0)] + 1}"
+        _fail(f"invalid syntax at {where} in {text.strip()!r}")
+    except (ValueError, RecursionError, MemoryError):
+        _fail(f"cannot read {text.strip()[:40]!r}")
+
+
+class _Builder:
+    """Check a parsed tree and build the tree that gets compiled.
+
+    Parameters
+    ----------
+    variables : sequence of str
+        Names the expression may use.
+    slow : bool
+        Build the numpy fallback (constants as ``numpy.float64``).
+    """
+
+    def __init__(self, variables, slow=False):
+        self.variables = tuple(variables)
+        self.slow = slow
+        self.used = set()
+        self.constants = {}
+
+    # -- helpers -------------------------------------------------------------
+    def _allowed(self):
+        return (f"allowed: {', '.join(self.variables)}"
+                + (", " if self.variables else "")
+                + f"{', '.join(CONSTANTS)}, functions {', '.join(FUNCTIONS)}")
+
+    def _number(self, value):
+        if not self.slow:
+            return ast.Constant(float(value))
+        name = f"{_INTERNAL}c{len(self.constants)}"
+        self.constants[name] = np.float64(value)
+        return ast.Name(name, ast.Load())
+
+    @staticmethod
+    def _internal(name):
+        return ast.Name(_INTERNAL + name, ast.Load())
+
+    # -- walk ----------------------------------------------------------------
+    def build(self, node, depth=0):
+        if depth > MAX_DEPTH:
+            _fail("expression is too deeply nested")
+        depth += 1
+        if isinstance(node, ast.Constant):
+            value = node.value
+            if isinstance(value, bool) or value is None or value is Ellipsis:
+                _fail(f"'{value}' is not allowed, use a number")
+            if isinstance(value, complex):
+                _fail("complex numbers are not allowed")
+            if isinstance(value, (str, bytes)):
+                _fail(f"strings are not allowed ({value!r})")
+            if not isinstance(value, (int, float)):
+                _fail(f"{value!r} is not allowed")
+            try:
+                value = float(value)
+            except OverflowError:
+                _fail("number is too large")
+            return self._number(value)
+
+        if isinstance(node, ast.Name):
+            name = node.id
+            if name in self.variables:
+                self.used.add(name)
+                return ast.Name(name, ast.Load())
+            if name in CONSTANTS:
+                return self._number(CONSTANTS[name])
+            if name in FUNCTIONS:
+                _fail(f"'{name}' is a function, call it as {name}(...)")
+            _fail(f"name '{name}' is not allowed ({self._allowed()})")
+
+        if isinstance(node, ast.BinOp):
+            op = type(node.op)
+            if op in _REFUSED_BINOPS:
+                symbol = _REFUSED_BINOPS[op]
+                _fail(f"operator '{symbol}' is not allowed{_HINTS.get(symbol, '')}")
+            left = self.build(node.left, depth)
+            right = self.build(node.right, depth)
+            if op is ast.Pow:
+                # math.pow never makes complex numbers nor huge integers
+                return ast.Call(self._internal("pow"), [left, right], [])
+            return ast.BinOp(left, node.op, right)
+
+        if isinstance(node, ast.UnaryOp):
+            if isinstance(node.op, ast.USub):
+                return ast.UnaryOp(ast.USub(), self.build(node.operand, depth))
+            if isinstance(node.op, ast.UAdd):
+                return ast.UnaryOp(ast.UAdd(), self.build(node.operand, depth))
+            symbol = "not" if isinstance(node.op, ast.Not) else "~"
+            _fail(f"operator '{symbol}' is not allowed")
+
+        if isinstance(node, ast.Compare):
+            for op in node.ops:
+                if not isinstance(op, _COMPARES):
+                    word = {ast.Is: "is", ast.IsNot: "is not", ast.In: "in",
+                            ast.NotIn: "not in"}.get(type(op), type(op).__name__)
+                    _fail(f"operator '{word}' is not allowed")
+            compare = ast.Compare(self.build(node.left, depth), list(node.ops),
+                                  [self.build(c, depth) for c in node.comparators])
+            return ast.Call(self._internal("bool"), [compare], [])
+
+        if isinstance(node, ast.Call):
+            return self._call(node, depth)
+
+        if isinstance(node, ast.Attribute):
+            _fail(f"attribute access '.{node.attr}' is not allowed")
+        what = _CONSTRUCTS.get(type(node), f"'{type(node).__name__}' is")
+        _fail(f"{what} not allowed")
+
+    def _call(self, node, depth):
+        func = node.func
+        if isinstance(func, ast.Attribute):
+            _fail(f"attribute access '.{func.attr}' is not allowed")
+        if not isinstance(func, ast.Name):
+            _fail("only named functions can be called, e.g. sin(t)")
+        name = func.id
+        if name in self.variables or name in CONSTANTS:
+            _fail(f"'{name}' is not a function")
+        if name not in FUNCTIONS:
+            _fail(f"name '{name}' is not allowed ({self._allowed()})")
+        if node.keywords:
+            key = node.keywords[0].arg
+            _fail(f"keyword arguments are not allowed ({name}(..., {key}=...))"
+                  if key else f"'**' arguments are not allowed in {name}()")
+        if any(isinstance(a, ast.Starred) for a in node.args):
+            _fail(f"starred arguments are not allowed in {name}()")
+        low, high = FUNCTIONS[name]
+        count = len(node.args)
+        if count < low or (high is not None and count > high):
+            if high is None:
+                expected = f"at least {low} arguments"
+            else:
+                expected = f"{low} argument" + ("s" if low != 1 else "")
+            _fail(f"{name}() takes {expected}, got {count}")
+        args = [self.build(a, depth) for a in node.args]
+        return ast.Call(self._internal("f_" + name), args, [])
+
+
+def _check_variables(variables):
+    variables = tuple(variables)
+    for name in variables:
+        if (not isinstance(name, str) or not name.isidentifier() or keyword.iskeyword(name)
+                or name.startswith(_INTERNAL)):
+            raise ValueError(f"{_PREFIX}invalid variable name {name!r}")
+    if len(set(variables)) != len(variables):
+        raise ValueError(f"{_PREFIX}duplicate variable names in {variables}")
+    return variables
+
+
+def _lambda(body, positional=(), keyword_only=(), required=()):
+    """Make ``lambda <positional>, *, <keyword_only>: body`` as an AST."""
+    args = ast.arguments(
+        posonlyargs=[], args=[ast.arg(arg=a) for a in positional], vararg=None,
+        kwonlyargs=[ast.arg(arg=a) for a in keyword_only],
+        kw_defaults=[None if a in required else ast.Constant(None) for a in keyword_only],
+        kwarg=None, defaults=[])
+    tree = ast.Expression(ast.Lambda(args, body))
+    return ast.fix_missing_locations(tree)
+
+
+def _make_function(tree, namespace, constants):
+    code = compile(tree, "<input expression>", "eval")
+    return eval(code, {**namespace, **constants})  # only checked, generated nodes
+
+
+def _build_pair(nodes, variables, make_body, make_lambda):
+    """Build the fast and the numpy functions for checked ``nodes``."""
+    functions, used = [], set()
+    for slow, namespace in ((False, _FAST_NS), (True, _SLOW_NS)):
+        builder = _Builder(variables, slow=slow)
+        body = make_body([builder.build(n) for n in nodes])
+        try:
+            functions.append(_make_function(make_lambda(body, builder.used), namespace,
+                                            builder.constants))
+        except (RecursionError, MemoryError, SyntaxError, ValueError):
+            _fail("expression is too complex")
+        used = builder.used
+    return functions[0], functions[1], used
+
+
+# ---------------------------------------------------------------------------
+# Public API
+# ---------------------------------------------------------------------------
+
+class Expression:
+    """A checked, compiled input expression.
+
+    Do not build it directly, use :func:`compile_expression`.
+
+    Attributes
+    ----------
+    text : str
+        The text as typed.
+    variables : tuple of str
+        The variables the expression may use.
+    names : tuple of str
+        The variables it does use, in the order of ``variables``.
+
+    Examples
+    --------
+    >>> f = compile_expression("0.5*sin(2*pi*t)")
+    >>> round(f(t=0.25), 12)
+    0.5
+    """
+
+    __slots__ = ("text", "variables", "names", "_fast", "_slow")
+
+    def __init__(self, text, variables, names, fast, slow):
+        self.text = text
+        self.variables = variables
+        self.names = names
+        self._fast = fast
+        self._slow = slow
+
+    def __call__(self, **values):
+        """Evaluate with the variables given by name; return a float."""
+        try:
+            return float(self._fast(**values))
+        except (ArithmeticError, ValueError, TypeError):
+            return self._fallback(values)
+
+    evaluate = __call__
+
+    def _fallback(self, values):
+        missing = [n for n in self.names if n not in values]
+        if missing:
+            raise TypeError(f"{_PREFIX}missing value for {', '.join(missing)}")
+        unknown = [n for n in values if n not in self.variables]
+        if unknown:
+            raise TypeError(f"{_PREFIX}unknown variable {', '.join(unknown)} "
+                            f"(variables: {', '.join(self.variables)})")
+        with np.errstate(all="ignore"):
+            return float(self._slow(**{k: np.float64(v) for k, v in values.items()}))
+
+    def __repr__(self):
+        return f"Expression({self.text!r})"
+
+
+def compile_expression(text, variables=("t",)):
+    """Check and compile one input expression.
+
+    Parameters
+    ----------
+    text : str
+        The expression, e.g. ``"0.02*sin(2*pi*t)"`` or ``"-2*th - 0.5*dth"``.
+    variables : sequence of str, optional
+        Names the expression may use.  They hide the constants of the same
+        name.
+
+    Returns
+    -------
+    Expression
+        Call it with the variables by name: ``expr(t=1.0)`` or
+        ``expr.evaluate(t=1.0)``; it returns a float.
+
+    Raises
+    ------
+    ValueError
+        If the text is not a valid expression, or uses anything outside the
+        allowed names, functions and operators.
+    """
+    variables = _check_variables(variables)
+    tree = _parse(text)
+    fast, slow, used = _build_pair(
+        [tree.body], variables, lambda bodies: bodies[0],
+        lambda body, used: _lambda(body, keyword_only=variables, required=used))
+    names = tuple(v for v in variables if v in used)
+    return Expression(text, variables, names, fast, slow)
+
+
+def compile_input(text, input_names, state_names, label="--u"):
+    """Compile a comma-separated list of expressions into an input function.
+
+    Parameters
+    ----------
+    text : str
+        One expression per input, separated by commas, e.g.
+        ``"3, 2*t, 0, 30*exp(-t)"``.  Commas inside function calls
+        (``atan2(t, 1)``) do not separate inputs.  The expressions may use
+        ``t`` and the state names.
+    input_names : sequence of str or int
+        Names of the model inputs (used in messages), or their number.
+    state_names : sequence of str
+        Names of the states, bound by position from ``x``.
+    label : str, optional
+        Name of the option in messages, ``"--u"`` by default.
+
+    Returns
+    -------
+    callable
+        ``u(t, x)`` returning a numpy array of shape ``(len(input_names),)``.
+
+    Raises
+    ------
+    ValueError
+        If an expression is invalid or the number of expressions is not the
+        number of inputs.
+    """
+    if isinstance(input_names, int):
+        input_names = tuple(f"u{i + 1}" for i in range(input_names))
+    input_names = tuple(input_names)
+    n_inputs = len(input_names)
+    state_names = _check_variables(state_names)
+    if "t" in state_names:
+        raise ValueError(f"{_PREFIX}a state cannot be named 't'")
+    variables = ("t",) + state_names
+    tree = _parse(text)
+    body = tree.body
+    nodes = list(body.elts) if isinstance(body, ast.Tuple) else [body]
+    if len(nodes) != n_inputs:
+        count = len(nodes)
+        if n_inputs == 0:
+            raise ValueError(f"{label}: this model has no inputs, got {count} "
+                             f"value{'s' if count != 1 else ''}")
+        raise ValueError(f"{label} needs {n_inputs} value{'s' if n_inputs != 1 else ''} "
+                         f"({', '.join(input_names)}), got {count}")
+    fast, slow, used = _build_pair(
+        nodes, variables, lambda bodies: ast.Tuple(bodies, ast.Load()),
+        lambda body, used: _lambda(body, positional=variables))
+    n_states = len(state_names)
+
+    if not used:  # constant input: evaluate once
+        with np.errstate(all="ignore"):
+            value = np.array(slow(*[np.float64(0.0)] * (n_states + 1)), dtype=float)
+
+        def u(t, x=None):
+            return value.copy()
+    else:
+        def u(t, x=()):
+            values = x.tolist() if isinstance(x, np.ndarray) else list(x)
+            try:
+                return np.array(fast(float(t), *values), dtype=float)
+            except (ArithmeticError, ValueError, TypeError):
+                if len(values) != n_states:
+                    raise ValueError(f"{label}: expected {n_states} state values "
+                                     f"({', '.join(state_names)}), got {len(values)}"
+                                     ) from None
+                with np.errstate(all="ignore"):
+                    return np.array(slow(np.float64(t), *map(np.float64, values)),
+                                    dtype=float)
+
+    u.text = text
+    u.names = tuple(v for v in variables if v in used)
+    u.__doc__ = f"Input u(t, x) = [{text}]."
+    return u

@@ -1,0 +1,166 @@
+"""The rotary inverted (Furuta) pendulum of the source paper (section III.b, eqs. 8-9, Table 2)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .. import signals
+from .base import MechanicalModel, Parameter
+
+__all__ = ["FurutaPendulum"]
+
+#: Default scenario: a torque pulse on the arm (see the class docstring).
+PULSE_TORQUE = 0.01  # N m
+PULSE_WIDTH = 0.1  # s
+
+
+class FurutaPendulum(MechanicalModel):
+    """Rotary inverted (Furuta) pendulum: a driven horizontal arm carrying a free pendulum.
+
+    ``th0`` is the arm angle about the vertical motor axis; ``th1`` is the
+    pendulum angle, ``th1 = 0`` upright. The motor torque ``tau`` acts on the
+    arm. With kinetic and potential energy (paper eqs. 5-6, errata 3-4 of
+    ``/work/shared/paper/README.md`` applied)::
+
+        T = I0 dth0^2/2 + I1 dth1^2/2
+            + m1 (L0^2 dth0^2 + l1^2 (dth1^2 + dth0^2 sin^2 th1)
+                  + 2 L0 l1 dth0 dth1 cos th1) / 2
+            [+ I1 sin^2 th1 dth0^2 / 2   with full=True]
+        V = m1 g l1 (cos th1 - 1)
+
+    the Euler-Lagrange equations are the paper's eqs. 8-9 (erratum 5
+    applied: ``sin^2 th1`` multiplies ``ddth0``), plus viscous friction::
+
+        (I0 + L0^2 m1 + l1^2 m1 sin^2 th1) ddth0 + L0 l1 m1 cos th1 ddth1
+            + 2 l1^2 m1 dth0 dth1 sin th1 cos th1 - L0 l1 m1 dth1^2 sin th1 + b0 dth0 = tau
+        L0 l1 m1 cos th1 ddth0 + (I1 + l1^2 m1) ddth1
+            - l1^2 m1 dth0^2 sin th1 cos th1 - m1 g l1 sin th1 + b1 dth1 = 0
+
+    With ``full=True`` the pendulum's inertia about its other transverse axis
+    is kept (erratum 6; Cazzolato & Prime 2011, slender pendulum): every
+    ``l1^2 m1`` in the two ``sin th1 cos th1`` terms and in the arm inertia
+    becomes ``l1^2 m1 + I1``. The paper's model (``full=False``, default)
+    neglects it.
+
+    Default scenario: the paper starts from the zero state (upright
+    pendulum at rest) and states no torque, but with zero torque that state
+    is an equilibrium and nothing moves. dynalab keeps the paper's zero
+    initial state and applies a short torque pulse to the arm,
+    ``tau = 0.01 N m`` for ``0 <= t < 0.1 s``, then zero: the arm starts to
+    turn, its reaction tips the pendulum, which falls after about 0.5 s and,
+    with no friction, keeps swinging over the top while the arm oscillates.
+    This shows the coupling of both joints and the instability of the
+    upright position within the paper's 5 s run.
+
+    Parameters
+    ----------
+    full : bool, optional, keyword-only
+        Keep the pendulum's inertia about its other axes (erratum 6).
+        Default False (the paper's model).
+    **params : float
+        Overrides of the parameters below (see `Model`).
+
+    References
+    ----------
+    .. [1] Torres, Arredondo, Martinez, Ocampo, "GNU-Octave como alternativa
+       de simulacion de sistemas dinamicos no lineales en la ensenanza de la
+       ingenieria", Universidad de Guanajuato, eqs. 5-9 and Table 2.
+    .. [2] B. S. Cazzolato, Z. Prime, "On the dynamics of the Furuta
+       pendulum", Journal of Control Science and Engineering, 2011, 528341.
+
+    Examples
+    --------
+    >>> pendulum = FurutaPendulum()
+    >>> pendulum.state_names
+    ('th0', 'th1', 'dth0', 'dth1')
+    >>> FurutaPendulum(full=True)
+    FurutaPendulum(full=True)
+    """
+
+    name = "furuta"
+    description = "rotary inverted (Furuta) pendulum, the paper's case 2"
+    equations = (
+        "th0 arm angle (rad), th1 pendulum angle (rad, 0 = upright), tau motor torque on the arm.\n\n"
+        "(I0 + L0^2 m1 + l1^2 m1 sin^2 th1) ddth0 + L0 l1 m1 cos th1 ddth1 "
+        "+ 2 l1^2 m1 dth0 dth1 sin th1 cos th1 - L0 l1 m1 dth1^2 sin th1 + b0 dth0 = tau\n\n"
+        "L0 l1 m1 cos th1 ddth0 + (I1 + l1^2 m1) ddth1 - l1^2 m1 dth0^2 sin th1 cos th1 "
+        "- m1 g l1 sin th1 + b1 dth1 = 0\n\n"
+        "full=True keeps the pendulum inertia about its other axes: l1^2 m1 becomes l1^2 m1 + I1 "
+        "in the sin^2 th1 and sin th1 cos th1 terms.\n\n"
+        "Default: from the paper's zero state, a torque pulse of 0.01 N m during 0.1 s tips the "
+        "pendulum (with zero torque the upright rest state never moves)."
+    )
+    coordinates = ("th0", "th1")
+    coordinate_units = ("rad", "rad")
+    input_names = ("tau",)
+    input_units = ("N m",)
+    parameters = (
+        Parameter("m1", 0.2866, "kg", "mass of the pendulum", "positive"),
+        Parameter("L0", 0.201, "m", "length of the arm (motor axis to pendulum pivot)", "positive"),
+        Parameter("L1", 0.30997, "m", "length of the pendulum (not used by the equations)", "positive"),
+        Parameter("l1", 0.15498, "m", "pivot to centre of mass of the pendulum", "positive"),
+        Parameter("I0", 0.0052, "kg m^2", "inertia of the arm about the motor axis", "positive"),
+        Parameter("I1", 0.0023, "kg m^2", "inertia of the pendulum about its centre of mass", "positive"),
+        Parameter("g", 9.81, "m/s^2", "gravitational acceleration", "nonnegative"),
+        Parameter("b0", 0.0, "N m s/rad", "viscous friction of the arm joint", "nonnegative"),
+        Parameter("b1", 0.0, "N m s/rad", "viscous friction of the pendulum joint", "nonnegative"),
+    )
+
+    def __init__(self, *, full: bool = False, **params: float) -> None:
+        if not isinstance(full, (bool, np.bool_)):
+            raise TypeError(f"FurutaPendulum: full must be True or False, got {full!r}.")
+        object.__setattr__(self, "full", bool(full))
+        super().__init__(**params)
+
+    def _options(self) -> dict[str, Any]:
+        return {"full": True} if self.full else {}
+
+    def _setup(self) -> None:
+        p = self.params
+        self._a = p["I0"] + p["m1"] * p["L0"] ** 2  # arm inertia with the pendulum mass at its tip
+        self._k = p["m1"] * p["l1"] ** 2 + (p["I1"] if self.full else 0.0)  # sin^2 th1 coefficient
+        self._d = p["m1"] * p["L0"] * p["l1"]  # coupling
+        self._e = p["I1"] + p["m1"] * p["l1"] ** 2  # pendulum inertia about its pivot
+        self._mgl = p["m1"] * p["g"] * p["l1"]
+        self._b0 = p["b0"]
+        self._b1 = p["b1"]
+
+    @property
+    def default_u(self) -> signals.Signal:
+        """Torque pulse: 0.01 N m for ``0 <= t < 0.1 s``, then 0 (see the class docstring)."""
+        return signals.pulse(0.0, PULSE_WIDTH, PULSE_TORQUE)
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Mass matrix, shape (2, 2)."""
+        s = math.sin(q[1])
+        m01 = self._d * math.cos(q[1])
+        return np.array([[self._a + self._k * s * s, m01], [m01, self._e]])
+
+    def coriolis(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Coriolis matrix (Christoffel form), shape (2, 2).
+
+        With ``k = l1^2 m1 (+ I1)``: ``C = [[k s c dth1, k s c dth0 - L0 l1 m1 s dth1],
+        [-k s c dth0, 0]]``, ``s = sin th1``, ``c = cos th1``.
+        """
+        s = math.sin(q[1])
+        ksc = self._k * s * math.cos(q[1])
+        return np.array([[ksc * dq[1], ksc * dq[0] - self._d * s * dq[1]], [-ksc * dq[0], 0.0]])
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """Gravity forces ``[0, -m1 g l1 sin th1]`` (N m)."""
+        return np.array([0.0, -self._mgl * math.sin(q[1])])
+
+    def friction(self, dq: np.ndarray) -> np.ndarray:
+        """Viscous friction ``[b0 dth0, b1 dth1]`` (N m)."""
+        return np.array([self._b0 * dq[0], self._b1 * dq[1]])
+
+    def input_forces(self, u: np.ndarray) -> np.ndarray:
+        """The motor torque acts on the arm: ``[tau, 0]``."""
+        return np.array([u[0], 0.0])
+
+    def potential_energy(self, q: np.ndarray) -> float:
+        """Potential energy ``m1 g l1 (cos th1 - 1)`` (J), zero upright (paper eq. 6)."""
+        return self._mgl * (math.cos(q[1]) - 1.0)

@@ -1,0 +1,88 @@
+"""Look models up by name: `get_model` and `list_models`."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .base import Model
+from .dc_motor import DCMotor
+from .furuta import FurutaPendulum
+from .lorenz import Lorenz
+from .oscillators import Duffing, MassSpringDamper, VanDerPol
+from .pendulums import CartPole, DoublePendulum, DrivenPendulum
+from .scara import Scara
+
+__all__ = ["MODELS", "get_model", "list_models"]
+
+#: Model classes by registry name, in the order `list_models` shows them.
+MODELS: dict[str, type[Model]] = {
+    cls.name: cls
+    for cls in (
+        Scara,
+        FurutaPendulum,
+        DrivenPendulum,
+        DoublePendulum,
+        CartPole,
+        MassSpringDamper,
+        Duffing,
+        VanDerPol,
+        Lorenz,
+        DCMotor,
+    )
+}
+
+
+def _key(name: str) -> str:
+    return name.strip().lower().replace("-", "_")
+
+
+def get_model(name: str, **params: Any) -> Model:
+    """Create a model by its registry name.
+
+    Parameters
+    ----------
+    name : str
+        Registry name, case-insensitive (``"scara"``, ``"Furuta"``; ``-``
+        and ``_`` are interchangeable). `list_models` gives the names.
+    **params
+        Parameter overrides and options passed to the model class, e.g.
+        ``get_model("furuta", full=True, b0=0.01)``.
+
+    Returns
+    -------
+    Model
+
+    Raises
+    ------
+    ValueError
+        `name` is not a known model; the message lists the valid names.
+    TypeError
+        `name` is not a string, or a parameter name is unknown.
+
+    Examples
+    --------
+    >>> get_model("SCARA", m1=10.0)
+    Scara(m1=10.0)
+    """
+    if not isinstance(name, str):
+        raise TypeError(f"model name must be a string, got {name!r}.")
+    cls = MODELS.get(_key(name))
+    if cls is None:
+        raise ValueError(f"unknown model {name!r}. Valid models: {', '.join(MODELS)}.")
+    return cls(**params)
+
+
+def list_models() -> list[tuple[str, str]]:
+    """Registry names and one-line descriptions of every model.
+
+    Returns
+    -------
+    list of (str, str)
+        ``(name, description)`` pairs.
+
+    Examples
+    --------
+    >>> list_models()[0]
+    ('scara', "SCARA robot, 4 DOF (3 revolute + 1 prismatic), the paper's case 1")
+    """
+    return [(name, cls.description) for name, cls in MODELS.items()]

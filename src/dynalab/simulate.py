@@ -1,0 +1,228 @@
+"""Simulate a model: close the model over its input, call a solver, name the results.
+
+``simulate(Scara(), (0, 10), u=[3, 2, 0, 30])`` is the paper's SCARA run and
+returns exactly what ``ode45`` returns on ``model.rhs`` with that input.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from typing import Any, Callable
+
+import numpy as np
+
+from . import solvers as _solvers
+from ._validation import check_y0
+from .models import Model, get_model
+from .result import OdeResult
+from .signals import as_input
+
+__all__ = ["simulate", "SimulationResult", "SOLVERS"]
+
+#: Solvers by name. The fixed-step ones need the step ``h``.
+SOLVERS: dict[str, Callable] = {
+    "ode45": _solvers.ode45, "ode23": _solvers.ode23,
+    "ode15s": _solvers.ode15s, "ode23s": _solvers.ode23s,
+    "euler": _solvers.euler, "heun": _solvers.heun, "rk4": _solvers.rk4,
+}
+FIXED_STEP = ("euler", "heun", "rk4")
+
+
+class SimulationResult:
+    """What :func:`simulate` returns: the trajectory with names, units and exports.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Times (s).
+    x : ndarray, shape (n, n_states)
+        States, one column per state in ``model.state_names`` order.
+    u : ndarray, shape (n, n_inputs)
+        The input at each output time.
+    model : Model
+    solution : OdeResult
+        The solver's own result (``stats``, events, dense output).
+    """
+
+    def __init__(self, model: Model, solution: OdeResult, u_history: np.ndarray, solver: str):
+        self.model = model
+        self.solution = solution
+        self.t = solution.t
+        self.x = solution.y
+        self.u = u_history
+        self.solver = solver
+
+    # -- access ---------------------------------------------------------------
+    @property
+    def stats(self):
+        return self.solution.stats
+
+    @property
+    def success(self) -> bool:
+        return self.solution.success
+
+    @property
+    def message(self) -> str:
+        return self.solution.message
+
+    @property
+    def state_names(self) -> tuple:
+        return tuple(self.model.state_names)
+
+    @property
+    def input_names(self) -> tuple:
+        return tuple(self.model.input_names)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """A state or input by name: ``res["q1"]``, ``res["tau1"]``, or ``res["t"]``."""
+        if name == "t":
+            return self.t
+        if name in self.state_names:
+            return self.x[:, self.state_names.index(name)]
+        if name in self.input_names:
+            return self.u[:, self.input_names.index(name)]
+        valid = ", ".join(("t",) + self.state_names + self.input_names)
+        raise KeyError(f"{name!r} is not a state or input of {self.model.name}; valid: {valid}")
+
+    def __call__(self, tq):
+        """States at any time(s) inside the run (dense output of the solver)."""
+        return self.solution(tq)
+
+    def energy(self) -> np.ndarray:
+        """Total energy at each output time (J), for models that define it."""
+        return np.asarray(self.model.energy(self.x), dtype=float)
+
+    def __repr__(self) -> str:
+        return (f"SimulationResult(model={self.model.name!r}, solver={self.solver!r}, "
+                f"rows={len(self.t)}, nsteps={self.stats.nsteps}, success={self.success})")
+
+    # -- export -----------------------------------------------------------------
+    def columns(self, inputs: bool = True):
+        """Column names and the matrix behind :meth:`to_csv`."""
+        names = ["t", *self.state_names]
+        blocks = [self.t[:, None], self.x]
+        if inputs and self.u.shape[1]:
+            names += list(self.input_names)
+            blocks.append(self.u)
+        return names, np.hstack(blocks)
+
+    def to_csv(self, path: str | os.PathLike, inputs: bool = True) -> str:
+        """Write ``t``, the states (and inputs) as CSV with a header row.
+
+        Values are written with 17 significant digits, so reading the file
+        back gives the same doubles.
+        """
+        names, data = self.columns(inputs)
+        with open(path, "w", newline="") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(names)
+            for row in data:
+                writer.writerow([f"{v:.17g}" for v in row])
+        return os.fspath(path)
+
+    def to_mat(self, path: str | os.PathLike) -> str:
+        """Write a MATLAB/Octave ``.mat`` file (``load('scara.mat')`` in MATLAB).
+
+        Variables: ``t`` (n x 1), ``x`` (n x n_states), ``u`` (n x n_inputs),
+        one variable per state and input by name, ``state_names``,
+        ``state_units``, ``input_names``, ``params`` (a struct) and ``stats``.
+        """
+        from scipy.io import savemat
+
+        data: dict[str, Any] = {
+            "t": self.t[:, None], "x": self.x, "u": self.u,
+            "state_names": np.array(self.state_names, dtype=object),
+            "state_units": np.array(self.model.state_units, dtype=object),
+            "input_names": np.array(self.input_names, dtype=object),
+            "params": {k: float(v) for k, v in self.model.params.items()},
+            "stats": {"nsteps": self.stats.nsteps, "nfailed": self.stats.nfailed,
+                      "nfevals": self.stats.nfevals},
+            "model": self.model.name, "solver": self.solver,
+        }
+        for i, name in enumerate(self.state_names):
+            data.setdefault(name, self.x[:, i][:, None])
+        for i, name in enumerate(self.input_names):
+            data.setdefault(name, self.u[:, i][:, None])
+        savemat(os.fspath(path), data, oned_as="column")
+        return os.fspath(path)
+
+    def plot(self, path: str | os.PathLike | None = None, **kwargs):
+        """Plot the run (see :func:`dynalab.plotting.plot_simulation`); save it if ``path``."""
+        from .plotting import plot_simulation
+
+        fig = plot_simulation(self, **kwargs)
+        if path is not None:
+            fig.savefig(os.fspath(path), dpi=kwargs.get("dpi", 150))
+        return fig
+
+
+def _resolve_solver(solver):
+    if callable(solver):
+        return getattr(solver, "__name__", "solver"), solver
+    if isinstance(solver, str) and solver.lower() in SOLVERS:
+        return solver.lower(), SOLVERS[solver.lower()]
+    raise ValueError(f"solver must be one of {', '.join(SOLVERS)} (or a function), got {solver!r}")
+
+
+def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None):
+    """Simulate ``model`` over ``tspan`` with input ``u``.
+
+    Parameters
+    ----------
+    model : Model or str
+        A model instance (``Scara(m1=10)``) or a registry name (``"scara"``).
+    tspan : array_like
+        ``(t0, tf)`` or explicit output times, in seconds.
+    x0 : array_like, optional
+        Initial state (``model.default_x0`` if omitted).
+    u : None, number, array_like, callable u(t) or u(t, x), optional
+        Input: a constant vector, a signal of time, or a feedback law
+        (``model.default_u`` if omitted; see :func:`dynalab.signals.as_input`).
+    solver : str or callable, optional
+        ``"ode45"`` (default), ``"ode23"``, ``"ode15s"``, ``"ode23s"``, or a
+        fixed-step ``"euler"``, ``"heun"``, ``"rk4"`` (these need ``h``).
+    options : OdeOptions, optional
+        From :func:`dynalab.odeset`.
+    h : float, optional
+        Step size for the fixed-step solvers (s).
+
+    Returns
+    -------
+    SimulationResult
+    """
+    if isinstance(model, str):
+        model = get_model(model)
+    if not isinstance(model, Model):
+        raise TypeError(f"model must be a dynalab model or a model name, got {type(model).__name__}")
+    name, solve = _resolve_solver(solver)
+    x0 = model.default_x0 if x0 is None else x0
+    x0 = check_y0(x0)
+    if x0.size != model.n_states:
+        raise ValueError(f"x0 must have {model.n_states} values "
+                         f"({', '.join(model.state_names)}), got {x0.size}")
+    u_fun = as_input(model.default_u if u is None else u, model.n_inputs)
+    rhs_model = model.rhs
+    if u_fun.kind == "constant":
+        u_const = u_fun(0.0, x0)
+
+        def rhs(t, x):
+            return rhs_model(t, x, u_const)
+    else:
+        def rhs(t, x):
+            return rhs_model(t, x, u_fun(t, x))
+
+    if name in FIXED_STEP:
+        if h is None:
+            raise ValueError(f"solver {name!r} is fixed-step: give the step size h")
+        solution = solve(rhs, tspan, x0, h)
+    else:
+        if h is not None:
+            raise ValueError(f"h is only for the fixed-step solvers ({', '.join(FIXED_STEP)})")
+        solution = solve(rhs, tspan, x0, options)
+    if model.n_inputs:
+        u_history = np.array([u_fun(t, x) for t, x in zip(solution.t, solution.y)], dtype=float)
+        u_history = u_history.reshape(len(solution.t), model.n_inputs)
+    else:
+        u_history = np.empty((len(solution.t), 0))
+    return SimulationResult(model, solution, u_history, name)

@@ -1,0 +1,78 @@
+"""The paper's SCARA run against GNU Octave's ode45 on the same equations, at test time.
+
+The Octave right-hand side is written here from the paper's equation 2 (with the errata
+in shared/paper), independently of dynalab's Python model; Octave's backslash solves
+M(q) ddq = tau - C(q, dq) dq - B dq - g.
+"""
+
+import numpy as np
+import pytest
+
+import dynalab
+from dynalab.models import Scara
+from dynalab.simulate import simulate
+from octave import OdeCase, run_cases
+
+pytestmark = pytest.mark.requires_octave
+
+TAU = [3.0, 2.0, 0.0, 30.0]
+
+
+def scara_octave_rhs(p):
+    """An Octave anonymous function for the SCARA model with parameters ``p``."""
+    v = {k: f"{float(x):.17g}" for k, x in p.items()}
+    m34 = f"({v['m3']}+{v['m4']})"
+    i234 = f"({v['I2']}+{v['I3']}+{v['I4']})"
+    i34 = f"({v['I3']}+{v['I4']})"
+    m11 = (f"({v['I1']}+{i234}+{v['m1']}*{v['lc1']}^2+{v['m2']}*{v['l1']}^2"
+           f"+{v['m2']}*({v['lc2']}^2+2*{v['l1']}*{v['lc2']}*cos(x(2)))"
+           f"+{m34}*({v['l1']}^2+{v['l2']}^2+2*{v['l1']}*{v['l2']}*cos(x(2))))")
+    m12 = (f"({i234}+{v['m2']}*({v['lc2']}^2+{v['l1']}*{v['lc2']}*cos(x(2)))"
+           f"+{m34}*({v['l2']}^2+{v['l1']}*{v['l2']}*cos(x(2))))")
+    m22 = f"({i234}+{v['m2']}*{v['lc2']}^2+{m34}*{v['l2']}^2)"
+    h = f"(({v['m2']}*{v['lc2']}+{m34}*{v['l2']})*{v['l1']}*sin(x(2)))"
+    mass = (f"[{m11} {m12} {i34} 0; {m12} {m22} {i34} 0; {i34} {i34} {i34} 0; "
+            f"0 0 0 {v['m4']}]")
+    coriolis = f"[-{h}*x(6) -{h}*(x(5)+x(6)) 0 0; {h}*x(5) 0 0 0; 0 0 0 0; 0 0 0 0]"
+    friction = f"[{v['B1']}; {v['B2']}; {v['B3']}; {v['B4']}].*x(5:8)"
+    gravity = f"[0; 0; 0; {v['m4']}*{v['g']}]"
+    tau = "[" + "; ".join(f"{x:.17g}" for x in TAU) + "]"
+    return (f"@(t,x) [x(5:8); {mass} \\ ({tau} - {coriolis}*x(5:8) - {friction} "
+            f"- {gravity})]")
+
+
+CASES = {
+    "scara_paper": {"Refine": 1},
+    "scara_tight": {"Refine": 1, "RelTol": 1e-7, "AbsTol": 1e-9},
+}
+# Allowed relative differences (t, y): the same accepted and rejected steps, with round-off
+# (Cholesky in Octave's backslash vs dynalab's solve, BLAS sums) in each step size, which
+# accumulates over the 210 steps of the tight run.
+BOUNDS = {"scara_paper": (1e-12, 1e-9), "scara_tight": (1e-8, 1e-7)}
+
+
+@pytest.fixture(scope="module")
+def octave_scara():
+    f = scara_octave_rhs(Scara().params)
+    cases = [OdeCase(name, f, [0, 10], [0.0] * 8, opts) for name, opts in CASES.items()]
+    return run_cases(cases, raise_on_error=True)
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_scara_run_matches_octave(octave_scara, name):
+    ref = octave_scara[name]
+    res = simulate(Scara(), (0, 10), u=TAU, options=dynalab.odeset(**CASES[name]))
+    assert (res.stats.nsteps, res.stats.nfailed, res.stats.nfevals) == \
+        (ref.nsteps, ref.nfailed, ref.nfevals)
+    assert res.t.shape == ref.t.shape
+    rtol_t, rtol_y = BOUNDS[name]
+    np.testing.assert_allclose(res.t, ref.t, rtol=rtol_t, atol=0)
+    scale = np.max(np.abs(ref.y), axis=0)
+    assert np.max(np.abs(res.x - ref.y) / scale) < rtol_y
+
+
+def test_paper_run_octave_stats_as_documented(octave_scara):
+    # docs: "on the paper's SCARA run, 327 real calls vs 325 reported", first step 1e-4.
+    ref = octave_scara["scara_paper"]
+    assert ref.nfevals == 325
+    assert ref.t[1] == pytest.approx(1e-4, rel=1e-12)
