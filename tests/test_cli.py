@@ -68,9 +68,12 @@ def test_run_with_options_parameters_and_expression(tmp_path, capsys):
     model = get_model("pendulum", m=2.0)
     ref = simulate(model, (0, 5), x0=[1, 0], u=lambda t: [0.1 * np.sin(2 * np.pi * t)],
                    options=dynalab.odeset(RelTol=1e-6, AbsTol=1e-9, Refine=1))
-    np.testing.assert_array_equal(data[:, 0], ref.t)
-    np.testing.assert_allclose(data[:, 1:3], ref.x, rtol=1e-14, atol=1e-15)
-    np.testing.assert_allclose(data[:, 3], 0.1 * np.sin(2 * np.pi * ref.t), atol=1e-15)
+    # The expression uses math.sin, the reference np.sin: ulps apart on some platforms,
+    # which shifts the step sizes by round-off only.
+    assert data.shape == (len(ref.t), 4)
+    np.testing.assert_allclose(data[:, 0], ref.t, rtol=1e-9)
+    np.testing.assert_allclose(data[:, 1:3], ref.x, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(data[:, 3], 0.1 * np.sin(2 * np.pi * data[:, 0]), atol=1e-15)
 
 
 def test_paper_writes_its_four_files(tmp_path, capsys):

@@ -10,6 +10,7 @@ import pytest
 
 import dynalab.models
 import dynalab.models.base
+import dynalab.models.furuta
 import dynalab.models.registry
 import dynalab.models.scara
 from dynalab.models import (

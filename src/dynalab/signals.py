@@ -618,6 +618,7 @@ def as_input(u: Any, n_inputs: int, *, name: str = "u") -> Input:
 
     Examples
     --------
+    >>> import numpy as np
     >>> f = as_input(lambda t, x: -2.0 * x[:1], 1)
     >>> f.kind, f(0.0, np.array([3.0, 0.0]))
     ('feedback', array([-6.]))

@@ -116,7 +116,10 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra):
 
     pair = method.pair
     stages = pair.stages
-    a, b, b_hat, c = pair.a, pair.b[:-1], pair.b_hat, pair.c
+    a, b, b_hat = pair.a, pair.b[:-1], pair.b_hat
+    c = [float(ci) for ci in pair.c]  # Python floats: cheaper scalar arithmetic per stage
+    last = stages - 1
+    dot = np.dot
     exponent = 1 / (pair.order + 1)
     fac = SAFETY_ERR ** exponent
 
@@ -138,6 +141,7 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra):
         events_found = []
         attempts = accepted = rejected_in_row = 0
         t_old, x_old = t0, x0
+        abs_old = np.abs(x0)
         comp = 0.0
         t_last = t0
         K = np.empty((stages, n))
@@ -156,11 +160,11 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra):
             comp = (t_new - t_old) - y_
 
             A = dt * a
-            for i in range(1, stages - 1):
-                K[i] = rhs(t_old + dt * c[i], x_old + A[i, :i] @ K[:i])
-            x_new = x_old + (dt * b) @ K[:-1]
-            K[-1] = rhs(t_new, x_new)
-            x_est = x_old + (dt * b_hat) @ K
+            for i in range(1, last):
+                K[i] = rhs(t_old + dt * c[i], x_old + dot(A[i, :i], K[:i]))
+            x_new = x_old + dot(dt * b, K[:last])
+            K[last] = rhs(t_new, x_new)
+            x_est = x_old + dot(dt * b_hat, K)
             attempts += 1
             if nonneg is not None:
                 x_new[nonneg] = np.abs(x_new[nonneg])
@@ -171,8 +175,14 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra):
                 err = np.sqrt(d @ d) / max(np.max(atol), rtol * max(np.sqrt(x_new @ x_new),
                                                                     np.sqrt(x_old @ x_old)))
             else:
-                scale = np.maximum(atol, rtol * np.maximum(np.abs(x_new), np.abs(x_old)))
-                err = np.max(np.abs(x_new - x_est) / scale)
+                abs_new = np.abs(x_new)
+                scale = np.maximum(abs_new, abs_old)
+                scale *= rtol
+                np.maximum(scale, atol, out=scale)
+                d = x_new - x_est
+                np.abs(d, out=d)
+                d /= scale
+                err = d.max()
 
             if err <= 1:
                 accepted += 1
@@ -203,6 +213,7 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra):
                     if rows_t.size and output_fcn(rows_t, rows_y, ""):
                         stop_reason = "stopped by OutputFcn"
                 t_old, x_old = t_new, x_new
+                abs_old = abs_new if not normcontrol else None
                 K = K_next
                 if explicit_times:
                     reached = np.flatnonzero(direction * tspan <= direction * t_new)
