@@ -120,6 +120,13 @@ def _summary(result, elapsed, written):
     final = ", ".join(f"{n}={v:.6g}{(' ' + u) if u else ''}"
                       for n, u, v in zip(names, units, result.x[-1]))
     lines.append(f"  final state: {final}")
+    check = getattr(result, "check", None)
+    if check is not None:
+        lines.append(f"  check: {check.verdict()}")
+        if check.energy_drift is not None:
+            lines.append(f"  energy drift of the reference run (from t = "
+                         f"{check.energy_drift_from:g} s, no input, no friction): "
+                         f"{check.energy_drift:.2g} of the energy exchanged")
     lines.extend(f"  wrote {path}" for path in written)
     return "\n".join(lines)
 
@@ -181,7 +188,7 @@ def cmd_run(args) -> int:
     try:
         result = simulate(model, tspan, x0=x0, u=u, solver=args.solver,
                           options=None if args.solver in ("euler", "heun", "rk4") else options,
-                          h=args.h)
+                          h=args.h, check=args.check)
     except (TypeError, ValueError) as exc:
         raise CliError(str(exc)) from None
     elapsed = time.perf_counter() - start
@@ -197,7 +204,7 @@ def cmd_paper(args) -> int:
     for name, tspan, u in PAPER_RUNS:
         model = get_model(name)
         start = time.perf_counter()
-        result = simulate(model, tspan, u=u)
+        result = simulate(model, tspan, u=u, check=True)
         elapsed = time.perf_counter() - start
         written = _write_outputs(result, args.out, name, ("csv", "png"))
         print(_summary(result, elapsed, written))
@@ -253,6 +260,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--initialstep", type=float)
     p.add_argument("--format", default="csv,png", help=f"any of {','.join(FORMATS)}")
     p.add_argument("--out", default="out", help="output folder, default ./out")
+    p.add_argument("--check", action="store_true",
+                   help="also solve 1000x tighter and say whether the curves are converged")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("paper", help="reproduce the paper's two runs (CSV + figures)")

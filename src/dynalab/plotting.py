@@ -68,8 +68,17 @@ def plot_simulation(result, states=None, title=None, figsize=None, dpi=None):
         figsize = figsize or (6.0 * cols, 2.3 * rows + 1.0)
         fig = Figure(figsize=figsize, dpi=dpi or 100, layout="constrained")
         axes = np.atleast_1d(fig.subplots(rows, cols, sharex=True, squeeze=False)).reshape(-1)
+        check = getattr(result, "check", None)
         for ax, k in zip(axes, order):
-            ax.plot(result.t, result.x[:, k], color="C0" if k < (n_dof or len(names)) else "C1")
+            ax.plot(result.t, result.x[:, k], color="C0" if k < (n_dof or len(names)) else "C1",
+                    label=f"{result.solver}")
+            if check is not None:
+                ref = check.reference
+                ax.plot(ref.t, ref.x[:, k], color="k", linewidth=0.8, alpha=0.8,
+                        label=f"reference ({check.tighten:g}x tighter)")
+                if check.diverges_at is not None:
+                    ax.axvspan(check.diverges_at, result.t[-1], color="C3", alpha=0.12,
+                               label="not converged")
             ax.set_ylabel(_label(names[k], units[k]))
             ax.set_title(names[k], loc="left", fontsize=PROJECTOR_STYLE["axes.titlesize"])
         for ax in axes[len(order):]:
@@ -78,8 +87,12 @@ def plot_simulation(result, states=None, title=None, figsize=None, dpi=None):
             if index + cols >= len(order):  # the lowest panel of each column
                 ax.set_xlabel("t [s]")
                 ax.xaxis.set_tick_params(labelbottom=True)
+        if check is not None:
+            axes[0].legend(loc="best", framealpha=0.8)
         if title is None:
             title = f"{model.description or model.name} ({result.solver}, " \
                     f"{result.stats.nsteps} steps)"
+            if check is not None:
+                title += "\n" + check.verdict()
         fig.suptitle(title)
     return fig

@@ -52,6 +52,7 @@ class SimulationResult:
         self.x = solution.y
         self.u = u_history
         self.solver = solver
+        self.check = None  # a ConvergenceCheck when simulate(..., check=True)
 
     # -- access ---------------------------------------------------------------
     @property
@@ -165,7 +166,8 @@ def _resolve_solver(solver):
     raise ValueError(f"solver must be one of {', '.join(SOLVERS)} (or a function), got {solver!r}")
 
 
-def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None):
+def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None,
+             check=False, check_band=None, check_tighten=None):
     """Simulate ``model`` over ``tspan`` with input ``u``.
 
     Parameters
@@ -186,10 +188,19 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
         From :func:`dynalab.odeset`.
     h : float, optional
         Step size for the fixed-step solvers (s).
+    check : bool, optional
+        Also solve with both tolerances ``check_tighten`` (default 1000) times
+        tighter and attach ``res.check`` (a :class:`dynalab.check.ConvergenceCheck`):
+        is every state within ``check_band`` (default 0.01, i.e. 1%) of its range
+        of that reference, and from when not. For the fixed-step solvers the
+        reference is ode45 at RelTol 1e-9, AbsTol 1e-12.
+    check_band, check_tighten : float, optional
+        Thresholds of the check (defaults 0.01 and 1000).
 
     Returns
     -------
     SimulationResult
+        With ``res.check`` set when ``check=True`` (else None).
     """
     if isinstance(model, str):
         model = get_model(model)
@@ -202,6 +213,30 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
         raise ValueError(f"x0 must have {model.n_states} values "
                          f"({', '.join(model.state_names)}), got {x0.size}")
     u_fun = as_input(model.default_u if u is None else u, model.n_inputs)
+    result = _run(model, tspan, x0, u_fun, name, solve, options, h)
+    if check:
+        from .check import BAND, TIGHTEN, compare_runs, reference_options
+
+        band = BAND if check_band is None else check_band
+        tighten = TIGHTEN if check_tighten is None else check_tighten
+        if name in FIXED_STEP:
+            ref_name, ref_solve = "ode45", SOLVERS["ode45"]
+            ref_options, ref_h = _solvers_odeset(RelTol=1e-9, AbsTol=1e-12), None
+        else:
+            ref_name, ref_solve, ref_h = name, solve, None
+            ref_options = reference_options(options, tighten)
+        reference = _run(model, tspan, x0, u_fun, ref_name, ref_solve, ref_options, ref_h)
+        result.check = compare_runs(result, reference, band=band, tighten=tighten)
+    return result
+
+
+def _solvers_odeset(**kw):
+    from .options import odeset
+
+    return odeset(**kw)
+
+
+def _run(model, tspan, x0, u_fun, name, solve, options, h):
     rhs_model = model.rhs
     if u_fun.kind == "constant":
         u_const = u_fun(0.0, x0)

@@ -1,0 +1,152 @@
+"""Is a run converged? Compare it with the same run at much tighter tolerances.
+
+With ode45's default tolerances (RelTol 1e-3) a sensitive system, such as the
+Furuta pendulum released near upright, leaves its true trajectory after about a
+second and is wholly different later, while its curves still look smooth. The
+check makes that visible: it solves the run again with both tolerances 1000x
+tighter, compares the two at the run's own output times, and says from when a
+state leaves a band of 1% of its range.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+__all__ = ["ConvergenceCheck", "compare_runs", "reference_options"]
+
+#: Defaults of the check: tighten both tolerances by this factor ...
+TIGHTEN = 1000.0
+#: ... and call a state converged while it stays within this fraction of its range.
+BAND = 0.01
+
+
+@dataclass
+class ConvergenceCheck:
+    """The verdict of a convergence check, attached to a run as ``res.check``.
+
+    Attributes
+    ----------
+    converged : bool
+        Every state stays within ``band`` (a fraction of its range over the
+        reference run) of the reference at every output time.
+    diverges_at : float or None
+        The first output time (s) at which a state leaves its band.
+    first_state : str or None
+        The state that leaves first.
+    max_deviation : dict
+        Largest absolute difference from the reference, per state name.
+    band : float
+        The fraction of each state's range used as threshold (default 0.01).
+    band_abs : dict
+        The resulting absolute threshold per state (in the state's unit).
+    tighten : float
+        How much tighter the reference run's tolerances were (default 1000).
+    reference : SimulationResult
+        The reference run (its dense output gives the values compared).
+    energy_drift : float or None
+        For models with an energy: the largest change of the reference run's
+        energy over the part of the run where it should be conserved (no input,
+        no friction), relative to the energy exchanged in the run (the largest
+        kinetic energy, or the swing of the potential energy); None if there is
+        no such part.
+    energy_drift_from : float or None
+        Where that part starts (s).
+    """
+
+    converged: bool
+    diverges_at: Optional[float]
+    first_state: Optional[str]
+    max_deviation: dict
+    band: float
+    band_abs: dict
+    tighten: float
+    reference: object = field(repr=False)
+    energy_drift: Optional[float] = None
+    energy_drift_from: Optional[float] = None
+
+    def verdict(self) -> str:
+        """One line for a student: "converged" or from when it is not."""
+        if self.converged:
+            return (f"converged: every state within {100 * self.band:g}% of its range of a run "
+                    f"{self.tighten:g}x tighter")
+        return (f"not converged after t = {self.diverges_at:.3g} s ({self.first_state} leaves "
+                f"the {100 * self.band:g}% band): tighten RelTol")
+
+
+def reference_options(options, tighten=TIGHTEN):
+    """The run's options with RelTol and AbsTol divided by ``tighten`` (defaults 1e-3, 1e-6)."""
+    from .options import odeset
+
+    rtol = options.RelTol if options is not None and options.RelTol is not None else 1e-3
+    atol = options.AbsTol if options is not None and options.AbsTol is not None else 1e-6
+    base = odeset() if options is None else options
+    # Not below what double precision can deliver.
+    return odeset(base, RelTol=max(rtol / tighten, 1e-13), AbsTol=np.maximum(atol / tighten, 1e-16))
+
+
+def _conservative_part(model, result):
+    """Index from which no input acts and no friction dissipates (or None)."""
+    if not hasattr(model, "friction") or not hasattr(model, "n_dof"):
+        return None
+    n = model.n_dof
+    dq = result.x[:, n:]
+    try:
+        friction = np.array([model.friction(v) for v in dq])
+        forces = np.array([model.input_forces(u) for u in result.u]) if result.u.shape[1] \
+            else np.zeros_like(friction)
+    except (NotImplementedError, TypeError, ValueError):
+        return None
+    active = np.any(friction != 0, axis=1) | np.any(forces != 0, axis=1)
+    if active[-1]:
+        return None
+    if not active.any():
+        return 0
+    return int(np.flatnonzero(active)[-1]) + 1
+
+
+def _energy_scale(model, x):
+    """The energy that moves around in the run: max kinetic energy or swing of potential.
+
+    (The total energy itself can be near 0 by the choice of the potential's zero.)
+    """
+    n = model.n_dof
+    kinetic = [model.kinetic_energy(row[:n], row[n:]) for row in x]
+    potential = [model.potential_energy(row[:n]) for row in x]
+    return max(float(np.max(kinetic)), float(np.ptp(potential)), 1e-300)
+
+
+def compare_runs(result, reference, band=BAND, tighten=TIGHTEN) -> ConvergenceCheck:
+    """Compare ``result`` with ``reference`` (a tighter run) at ``result``'s times."""
+    if not 0 < band < 1:
+        raise ValueError(f"band must be a fraction between 0 and 1, got {band!r}")
+    names = list(result.model.state_names)
+    ref_x = np.asarray(reference(result.t), dtype=float)
+    deviation = np.abs(result.x - ref_x)
+    extent = np.ptp(reference.x, axis=0)
+    # A state that hardly moves is measured against its size instead (or 1e-12).
+    fallback = np.maximum(np.max(np.abs(reference.x), axis=0), 1e-12)
+    extent = np.where(extent > 1e-9 * fallback, extent, fallback)
+    threshold = band * extent
+    outside = deviation > threshold
+    diverges_at = first_state = None
+    if outside.any():
+        row = int(np.flatnonzero(outside.any(axis=1))[0])
+        diverges_at = float(result.t[row])
+        first_state = names[int(np.argmax(deviation[row] / threshold))]
+    drift = drift_from = None
+    model = result.model
+    if getattr(model, "has_energy", False):
+        start = _conservative_part(model, reference)
+        if start is not None and start < len(reference.t) - 1:
+            energy = np.asarray(model.energy(reference.x[start:]), dtype=float)
+            scale = _energy_scale(model, reference.x)
+            drift = float(np.max(np.abs(energy - energy[0])) / scale)
+            drift_from = float(reference.t[start])
+    return ConvergenceCheck(
+        converged=diverges_at is None, diverges_at=diverges_at, first_state=first_state,
+        max_deviation={n: float(d) for n, d in zip(names, deviation.max(axis=0))},
+        band=band, band_abs={n: float(v) for n, v in zip(names, threshold)}, tighten=tighten,
+        reference=reference, energy_drift=drift, energy_drift_from=drift_from)
