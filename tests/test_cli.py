@@ -48,11 +48,14 @@ def test_run_writes_csv_mat_png_equal_to_the_api(tmp_path, capsys):
     model = Scara()
     sol = dynalab.ode45(lambda t, x: model.rhs(t, x, np.array([3.0, 2, 0, 30])), [0, 10],
                         np.zeros(8))
-    np.testing.assert_array_equal(data[:, 0], sol.t)
-    np.testing.assert_array_equal(data[:, 1:9], sol.y)
+    # Same steps and rows as ode45 on the NumPy rhs; values to round-off (dynalab solves
+    # the built-in models through the scalar fast path, see dynalab.solvers.fast).
+    assert data.shape == (len(sol.t), 13)
+    np.testing.assert_allclose(data[:, 0], sol.t, rtol=1e-12)
+    np.testing.assert_allclose(data[:, 1:9], sol.y, rtol=1e-10, atol=1e-12)
     from scipy.io import loadmat
 
-    np.testing.assert_array_equal(loadmat(tmp_path / "scara.mat")["x"], sol.y)
+    np.testing.assert_array_equal(loadmat(tmp_path / "scara.mat")["x"], data[:, 1:9])
     assert (tmp_path / "scara.png").stat().st_size > 20000
 
 

@@ -19,12 +19,16 @@ def scara_run():
     return simulate(Scara(), (0, 10), u=PAPER_U)
 
 
-def test_paper_run_is_exactly_ode45_on_the_model(scara_run):
+def test_paper_run_is_ode45_on_the_model(scara_run):
+    # The same steps, rows and stats as ode45 on the NumPy rhs; values to round-off
+    # (simulate uses the model's scalar form through the generated fast loop).
     model = Scara()
     sol = dynalab.ode45(lambda t, x: model.rhs(t, x, PAPER_U), [0, 10], np.zeros(8))
-    np.testing.assert_array_equal(scara_run.t, sol.t)
-    np.testing.assert_array_equal(scara_run.x, sol.y)
     assert scara_run.stats == sol.stats
+    assert scara_run.x.shape == sol.y.shape
+    np.testing.assert_allclose(scara_run.t, sol.t, rtol=1e-11)
+    scale = np.max(np.abs(sol.y), axis=0)
+    assert np.max(np.abs(scara_run.x - sol.y) / scale) < 1e-10
     np.testing.assert_array_equal(scara_run.u, np.tile(PAPER_U, (len(sol.t), 1)))
 
 

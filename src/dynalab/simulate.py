@@ -1,7 +1,11 @@
 """Simulate a model: close the model over its input, call a solver, name the results.
 
 ``simulate(Scara(), (0, 10), u=[3, 2, 0, 30])`` is the paper's SCARA run and
-returns exactly what ``ode45`` returns on ``model.rhs`` with that input.
+returns what ``ode45`` returns on ``model.rhs`` with that input: the same steps,
+rows and statistics, values equal to round-off. Models that give a scalar form
+of their right-hand side (``model.scalar_rhs``) are solved by the generated
+scalar loop of :mod:`dynalab.solvers.fast`, several times faster for small
+systems; the rules, and so the step sequence, are those of ``ode45``.
 """
 
 from __future__ import annotations
@@ -236,7 +240,23 @@ def _solvers_odeset(**kw):
     return odeset(**kw)
 
 
+def _fast_solution(model, tspan, x0, u_fun, name, options):
+    """Solve through the generated scalar loop when the model and options allow it."""
+    from .solvers import fast
+    from .solvers.ode23 import ODE23
+    from .solvers.ode45 import ODE45
+
+    method = {"ode45": ODE45, "ode23": ODE23}.get(name)
+    scalar_rhs = getattr(model, "scalar_rhs", None)
+    if method is None or scalar_rhs is None or not fast.use_fast_path(options, model.n_states):
+        return None
+    return fast.integrate_scalar(method, scalar_rhs(u_fun), tspan, x0, options)
+
+
 def _run(model, tspan, x0, u_fun, name, solve, options, h):
+    solution = _fast_solution(model, tspan, x0, u_fun, name, options)
+    if solution is not None:
+        return SimulationResult(model, solution, _input_history(model, u_fun, solution), name)
     rhs_model = model.rhs
     if u_fun.kind == "constant":
         u_const = u_fun(0.0, x0)
@@ -255,9 +275,13 @@ def _run(model, tspan, x0, u_fun, name, solve, options, h):
         if h is not None:
             raise ValueError(f"h is only for the fixed-step solvers ({', '.join(FIXED_STEP)})")
         solution = solve(rhs, tspan, x0, options)
-    if model.n_inputs:
-        u_history = np.array([u_fun(t, x) for t, x in zip(solution.t, solution.y)], dtype=float)
-        u_history = u_history.reshape(len(solution.t), model.n_inputs)
-    else:
-        u_history = np.empty((len(solution.t), 0))
-    return SimulationResult(model, solution, u_history, name)
+    return SimulationResult(model, solution, _input_history(model, u_fun, solution), name)
+
+
+def _input_history(model, u_fun, solution):
+    if not model.n_inputs:
+        return np.empty((len(solution.t), 0))
+    if u_fun.kind == "constant":
+        return np.tile(np.asarray(u_fun(0.0, None), dtype=float), (len(solution.t), 1))
+    u_history = np.array([u_fun(t, x) for t, x in zip(solution.t, solution.y)], dtype=float)
+    return u_history.reshape(len(solution.t), model.n_inputs)

@@ -1,0 +1,258 @@
+"""A fast path for small systems: the adaptive loop as generated straight-line Python.
+
+For a system of ``n`` equations whose right-hand side is given in *scalar form*
+(``f(t, x) -> list of floats`` with ``x`` a list of floats, see
+``Model.scalar_rhs``), NumPy's per-call overhead dominates the cost of a step:
+a Dormand–Prince step on 8 states is some 50 NumPy calls on tiny arrays. Here
+the whole loop of :mod:`dynalab.solvers.adaptive` is generated once per
+``(method, n)`` as plain Python with every stage combination written out
+component by component, compiled, and cached. It follows the same rules as the
+NumPy driver, step for step (initial step, Kahan time update, error norm,
+step-size law, stats), so results agree to round-off and the step sequence is
+Octave's; the output rows, interpolant and dense output are built by the same
+code as the NumPy path.
+
+Supported: RelTol, AbsTol (scalar or vector), NormControl, InitialStep,
+MaxStep, Refine and explicit output times. Events, OutputFcn, Mass and
+NonNegative use the NumPy path (:func:`use_fast_path` says which).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+
+from .._validation import check_options, check_tspan, check_y0
+from ..result import OdeResult, OdeStats
+from .adaptive import (FACMAX, FACMIN, MAX_CONSECUTIVE_REJECTIONS, SAFETY_ERR, AdaptiveMethod,
+                       SolverWarning, _assemble_output, _tolerances, initial_step)
+from .dense import PiecewiseInterpolant
+
+__all__ = ["use_fast_path", "integrate_scalar", "integrator_source"]
+
+#: Above this many equations the NumPy path is as fast (and the generated code long).
+MAX_FAST_STATES = 24
+
+
+def _spacing(x: float) -> float:
+    """eps(x) for a Python float (what np.spacing gives, without NumPy's call overhead)."""
+    return math.ulp(x) if hasattr(math, "ulp") else float(np.spacing(x))
+
+
+def use_fast_path(options, n: int) -> bool:
+    """True if a run with these options on ``n`` states can take the scalar path."""
+    if n > MAX_FAST_STATES:
+        return False
+    if options is None:
+        return True
+    return all(getattr(options, name) is None
+               for name in ("Events", "OutputFcn", "Mass", "NonNegative"))
+
+
+def _r(value: float) -> str:
+    return repr(float(value))
+
+
+def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explicit: bool) -> str:
+    """Python source of the adaptive loop for ``method`` on ``n`` states.
+
+    ``explicit``: output at given times (``times``, direction-aware), which only
+    changes ``t_last``, the last output time used by the step-collapse test.
+    """
+    pair = method.pair
+    s = pair.stages
+    a, b, bh, c = pair.a, pair.b, pair.b_hat, pair.c
+    comps = range(n)
+    out = []
+    emit = out.append
+
+    emit("def integrate(f, t0, tf, x, k0, dt, direction, rtol, atol, maxstep, spacing, times):")
+    emit("    " + ", ".join(f"x{i}" for i in comps) + (", = x" if n == 1 else " = x"))
+    emit("    " + ", ".join(f"k0_{i}" for i in comps) + (", = k0" if n == 1 else " = k0"))
+    emit("    " + ", ".join(f"at{i}" for i in comps) + (", = atol" if n == 1 else " = atol"))
+    if not normcontrol:
+        emit("    " + ", ".join(f"ax{i}" for i in comps)
+             + " = " + ", ".join(f"abs(x{i})" for i in comps))
+    emit("    t_old = t0; t_last = t0; comp = 0.0; next_out = 1; n_times = len(times)")
+    if normcontrol:
+        emit("    atmax = max(atol)")
+    emit("    attempts = 0; accepted = 0; rejected = 0; stop = None")
+    emit("    steps = []; append = steps.append")
+    emit(f"    exponent = {_r(1 / (pair.order + 1))}; fac = {_r(SAFETY_ERR ** (1 / (pair.order + 1)))}")
+    emit("    while direction * t_old < direction * tf:")
+    emit("        y_ = dt - comp; t_new = t_old + y_; comp = (t_new - t_old) - y_")
+    # Pre-multiplied coefficients, as Octave: A = dt*a, B = dt*b, B* = dt*b*.
+    for i in range(1, s):
+        for j in range(i):
+            if a[i, j] != 0:
+                emit(f"        A{i}{j} = dt * {_r(a[i, j])}")
+    for j in range(s):
+        if b[j] != 0:
+            emit(f"        B{j} = dt * {_r(b[j])}")
+        if bh[j] != 0:
+            emit(f"        E{j} = dt * {_r(bh[j])}")
+    for i in range(1, s - 1):
+        args = []
+        for m in comps:
+            terms = [f"k{j}_{m}*A{i}{j}" for j in range(i) if a[i, j] != 0]
+            args.append(f"x{m} + ({' + '.join(terms)})" if terms else f"x{m}")
+        lhs = ", ".join(f"k{i}_{m}" for m in comps) + ("," if n == 1 else "")
+        emit(f"        {lhs} = f(t_old + dt * {_r(c[i])}, [{', '.join(args)}])")
+    for m in comps:
+        terms = [f"k{j}_{m}*B{j}" for j in range(s - 1) if b[j] != 0]
+        emit(f"        n{m} = x{m} + ({' + '.join(terms)})")
+    last = s - 1
+    lhs = ", ".join(f"k{last}_{m}" for m in comps) + ("," if n == 1 else "")
+    emit(f"        {lhs} = f(t_new, [{', '.join(f'n{m}' for m in comps)}])")
+    for m in comps:
+        terms = [f"k{j}_{m}*E{j}" for j in range(s) if bh[j] != 0]
+        emit(f"        e{m} = x{m} + ({' + '.join(terms)})")
+    emit("        attempts += 1")
+    if normcontrol:
+        for m in comps:
+            emit(f"        d{m} = n{m} - e{m}")
+        emit("        dn = sqrt(" + " + ".join(f"d{m}*d{m}" for m in comps) + ")")
+        emit("        nn = sqrt(" + " + ".join(f"n{m}*n{m}" for m in comps) + ")")
+        emit("        no = sqrt(" + " + ".join(f"x{m}*x{m}" for m in comps) + ")")
+        emit("        sc = rtol * (nn if nn > no else no)")
+        emit("        err = dn / (sc if sc > atmax else atmax)")
+    else:
+        emit("        err = 0.0")
+        for m in comps:
+            emit(f"        an{m} = abs(n{m}); sc = rtol * (an{m} if an{m} > ax{m} else ax{m})")
+            emit(f"        q = abs(n{m} - e{m}) / (sc if sc > at{m} else at{m})")
+            emit("        if q > err: err = q")
+    # A non-finite solution is never accepted (NaN would slip through the comparisons).
+    total = " + ".join([f"n{m}" for m in comps] + [f"e{m}" for m in comps])
+    emit(f"        chk = {total}")
+    emit("        if chk - chk != 0.0: err = float('inf')")
+    emit("        if err <= 1.0:")
+    emit("            accepted += 1; rejected = 0")
+    # One flat row per accepted step: t_old, h, x_old (n), x_new (n), K (stages x n).
+    flat = ["t_old", "t_new - t_old"] + [f"x{m}" for m in comps] + [f"n{m}" for m in comps] \
+        + [f"k{j}_{m}" for j in range(s) for m in comps]
+    emit(f"            append(({', '.join(flat)}))")
+    xs_new = ", ".join(f"n{m}" for m in comps)
+    if explicit:
+        emit("            while next_out < n_times and direction * times[next_out] <= direction * t_new:")
+        emit("                next_out += 1")
+        emit("            t_old = t_new; t_last = times[next_out - 1]")
+    else:
+        emit("            t_old = t_new; t_last = t_new")
+    emit("            " + ", ".join(f"x{m}" for m in comps) + " = " + xs_new)
+    if not normcontrol:
+        emit("            " + ", ".join(f"ax{m}" for m in comps) + " = "
+             + ", ".join(f"an{m}" for m in comps))
+    emit("            " + ", ".join(f"k0_{m}" for m in comps) + " = "
+         + ", ".join(f"k{last}_{m}" for m in comps))
+    emit("        else:")
+    emit("            rejected += 1")
+    emit(f"            if rejected >= {MAX_CONSECUTIVE_REJECTIONS}:")
+    emit("                stop = 'rejections'; break")
+    emit("        err += 2.220446049250313e-16")
+    emit(f"        factor = fac * (1.0 / err) ** exponent")
+    emit(f"        if not factor > {_r(FACMIN)}: factor = {_r(FACMIN)}")
+    emit(f"        if factor > {_r(FACMAX)}: factor = {_r(FACMAX)}")
+    emit("        dt = dt * factor")
+    emit("        adt = abs(dt)")
+    emit("        if adt > maxstep: adt = maxstep")
+    emit("        dt = direction * adt")
+    emit("        if not adt > spacing(abs(t_last)):")
+    emit("            stop = 'small'; break")
+    emit("        rest = abs(tf - t_old)")
+    emit("        if adt > rest: dt = direction * rest")
+    emit("    return steps, attempts, accepted, stop, t_old")
+    return "\n".join(out) + "\n"
+
+
+_CACHE: dict = {}
+
+
+def _compiled(method: AdaptiveMethod, n: int, normcontrol: bool, explicit: bool):
+    """The compiled loop, generated once per (method, n, NormControl, explicit times)."""
+    key = (method.name, n, normcontrol, explicit)
+    if key not in _CACHE:
+        source = integrator_source(method, n, normcontrol, explicit)
+        namespace: dict = {"sqrt": math.sqrt}
+        exec(compile(source, f"<dynalab {method.name} n={n}>", "exec"), namespace)
+        _CACHE[key] = namespace["integrate"]
+    return _CACHE[key]
+
+
+def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None) -> OdeResult:
+    """Solve ``y' = f(t, y)`` with ``f`` in scalar form (lists of floats in and out).
+
+    Same rules, result and messages as :func:`dynalab.solvers.adaptive.integrate_adaptive`
+    (the options listed in the module docstring).
+    """
+    opts = check_options(options)
+    tspan = check_tspan(tspan)
+    x0 = check_y0(y0)
+    n = x0.size
+    if not use_fast_path(opts, n):
+        raise ValueError("these options need the NumPy path (integrate_adaptive)")
+    t0, tf = float(tspan[0]), float(tspan[-1])
+    direction = 1.0 if tf > t0 else -1.0
+    rtol, atol = _tolerances(opts, n)
+    atol_list = [float(v) for v in np.broadcast_to(atol, (n,))]
+    normcontrol = bool(opts.NormControl)
+    maxstep = 0.1 * abs(tf - t0) if opts.MaxStep is None else opts.MaxStep
+    refine = method.refine_default if opts.Refine is None else opts.Refine
+    explicit_times = tspan.size > 2
+
+    x0_list = x0.tolist()
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        f0 = [float(v) for v in f(t0, x0_list)]
+        if len(f0) != n:
+            raise ValueError(f"f(t, y) must return {n} values (one per component of y0), "
+                             f"got {len(f0)}")
+        if not np.all(np.isfinite(f0)):
+            raise ValueError(f"f(t0, y0) returned non-finite values {f0!r}")
+        if opts.InitialStep is None:
+            def rhs_np(t, y):
+                return np.array(f(t, y.tolist()), dtype=float)
+            h = initial_step(rhs_np, t0, x0, np.array(f0), direction, method.pair.order,
+                             rtol, atol, normcontrol)
+        else:
+            h = opts.InitialStep
+        dt = direction * min(abs(h), maxstep)
+        integrate = _compiled(method, n, normcontrol, explicit_times)
+        times = tspan.tolist() if explicit_times else [t0]
+        try:
+            steps, attempts, accepted, stop, t_old = integrate(
+                f, t0, tf, x0_list, f0, dt, direction, rtol, atol_list, maxstep, _spacing, times)
+        except (OverflowError, ZeroDivisionError) as exc:
+            raise ArithmeticError(f"{method.name}: the right-hand side failed: {exc}") from exc
+
+    stages = method.pair.stages
+    if steps:
+        table = np.array(steps, dtype=float)
+        t_olds, hs = table[:, 0], table[:, 1]
+        x_olds = table[:, 2:2 + n]
+        x_news = table[:, 2 + n:2 + 2 * n]
+        stage_arr = table[:, 2 + 2 * n:].reshape(-1, stages, n)
+        interpolant = PiecewiseInterpolant(t_olds, hs, x_olds, x_news, stage_arr,
+                                           method.kernel, t_old)
+    else:
+        t_olds = hs = x_olds = x_news = stage_arr = []
+        interpolant = None
+    t_out, y_out = _assemble_output(method.kernel, t0, x0, t_olds, hs, x_olds, x_news,
+                                    stage_arr, interpolant, refine,
+                                    tspan if explicit_times else None, direction, None)
+    stats = OdeStats(nsteps=accepted, nfailed=attempts - accepted,
+                     nfevals=(stages - 1) * attempts + 1)
+    success = stop is None
+    if stop is None:
+        message = "integration reached tf"
+    else:
+        reason = (f"{MAX_CONSECUTIVE_REJECTIONS} consecutive step rejections at t = {t_old:.17g}: "
+                  "the problem may be stiff or singular" if stop == "rejections" else
+                  f"step size became too small at t = {t_old:.17g} (a singularity or blow-up?)")
+        message = f"integration stopped before tf = {tf:g}: {reason}"
+        warnings.warn(f"{method.name}: {message}", SolverWarning, stacklevel=3)
+    if opts.Stats:
+        print(stats.report())
+    return OdeResult(t=t_out, y=y_out, stats=stats, success=success, message=message,
+                     solver=method.name, interpolant=interpolant)

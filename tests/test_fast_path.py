@@ -1,0 +1,110 @@
+"""The generated scalar loop (dynalab.solvers.fast) against Octave and the NumPy path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import dynalab
+from dynalab.models import FurutaPendulum, Scara
+from dynalab.signals import as_input
+from dynalab.simulate import simulate
+from dynalab.solvers import fast
+from dynalab.solvers.ode23 import ODE23
+from dynalab.solvers.ode45 import ODE45
+from octave import run_cases
+from parity_common import PROBLEMS, describe_mismatch, standard_cases
+
+CASES = standard_cases()
+METHODS = {"ode45": ODE45, "ode23": ODE23}
+
+
+def scalar_form(f):
+    """A NumPy right-hand side in the fast path's form: lists of floats in and out."""
+    return lambda t, x: np.asarray(f(t, np.array(x)), dtype=float).tolist()
+
+
+@pytest.fixture(scope="module")
+def octave_results(requires_octave):
+    cases = [c.octave_case(solver) for solver in METHODS for c in CASES]
+    for case, c in zip(cases, [c for _ in METHODS for c in CASES]):
+        case.name = f"{case.solver}:{c.name}"
+    return run_cases(cases, raise_on_error=True)
+
+
+@pytest.mark.parametrize("solver", METHODS)
+@pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
+def test_fast_path_matches_octave(solver, case, octave_results):
+    ref = octave_results[f"{solver}:{case.name}"]
+    f = scalar_form(PROBLEMS[case.problem][1])
+    sol = fast.integrate_scalar(METHODS[solver], f, case.tspan, case.y0,
+                                dynalab.odeset(**case.solver_options()))
+    problems = describe_mismatch(case.name, sol.t, sol.y, sol.stats, ref, case.rtol_t,
+                                 case.rtol_y)
+    assert not problems, "\n".join(problems)
+
+
+@pytest.mark.parametrize("solver", METHODS)
+@pytest.mark.parametrize("opts", [{}, {"RelTol": 1e-7, "AbsTol": 1e-9}, {"NormControl": "on"},
+                                  {"Refine": 7}, {"MaxStep": 0.3, "InitialStep": 0.05}])
+def test_fast_path_equals_numpy_path_on_the_paper_models(solver, opts):
+    for model, u, x0 in ((Scara(), np.array([3.0, 2, 0, 30]), np.zeros(8)),
+                         (FurutaPendulum(b0=0.01), np.array([0.0]), np.array([0, 0.1, 0, 0]))):
+        numpy_sol = getattr(dynalab, solver)(lambda t, x: model.rhs(t, x, u), [0, 4], x0,
+                                             dynalab.odeset(**opts))
+        fast_sol = fast.integrate_scalar(METHODS[solver], model.scalar_rhs(as_input(u, len(u))),
+                                         [0, 4], x0, dynalab.odeset(**opts))
+        assert fast_sol.stats == numpy_sol.stats
+        assert fast_sol.y.shape == numpy_sol.y.shape
+        # Round-off (summation order) grows along the run; more steps, more growth.
+        bound = 1e-9 if "RelTol" not in opts else 1e-7
+        scale = np.max(np.abs(numpy_sol.y), axis=0)
+        assert np.max(np.abs(fast_sol.y - numpy_sol.y) / scale) < bound
+        tq = np.linspace(0, 4, 101)
+        assert np.max(np.abs(fast_sol(tq) - numpy_sol(tq)) / scale) < bound
+
+
+@pytest.mark.parametrize("model", [Scara(), FurutaPendulum(), FurutaPendulum(full=True, b1=0.3)])
+def test_scalar_rhs_equals_rhs(model):
+    rng = np.random.default_rng(7)
+    for _ in range(100):
+        x = rng.normal(scale=2.0, size=model.n_states)
+        u = rng.normal(size=model.n_inputs)
+        expected = model.rhs(0.3, x, u)
+        got = np.array(model.scalar_rhs(as_input(u, model.n_inputs))(0.3, x.tolist()))
+        np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12 * np.max(np.abs(expected)))
+    # Time-varying input: the signal is called with t.
+    f = model.scalar_rhs(as_input(lambda t: np.full(model.n_inputs, np.sin(t)), model.n_inputs))
+    x = rng.normal(size=model.n_states)
+    np.testing.assert_allclose(f(1.2, x.tolist()),
+                               model.rhs(1.2, x, np.full(model.n_inputs, np.sin(1.2))),
+                               rtol=1e-12, atol=1e-14)
+
+
+def test_blow_up_in_the_fast_path():
+    with pytest.warns(dynalab.SolverWarning, match="step size became too small"):
+        sol = fast.integrate_scalar(ODE45, lambda t, y: [y[0] * y[0]], [0, 2], [1.0])
+    with pytest.warns(dynalab.SolverWarning):
+        ref = dynalab.ode45(lambda t, y: y ** 2, [0, 2], [1.0])
+    assert not sol.success and sol.stats == ref.stats
+    assert sol.t[-1] == pytest.approx(ref.t[-1], rel=1e-12)
+
+
+def test_simulate_uses_the_numpy_path_when_options_need_it():
+    model = FurutaPendulum()
+    with_events = simulate(model, (0, 5), options=dynalab.odeset(
+        Events=lambda t, x: (abs(x[1]) - 1.0, True, 1)))
+    assert with_events.solution.terminated_by_event
+    assert with_events.t[-1] == pytest.approx(with_events.solution.te[0])
+    plain = simulate(model, (0, 5))
+    assert plain.stats.nsteps > with_events.stats.nsteps
+    assert not fast.use_fast_path(dynalab.odeset(Mass=np.eye(4)), 4)
+    assert not fast.use_fast_path(None, fast.MAX_FAST_STATES + 1)
+
+
+def test_generated_source_is_deterministic_and_readable():
+    a = fast.integrator_source(ODE45, 3, False, False)
+    b = fast.integrator_source(ODE45, 3, False, False)
+    assert a == b
+    compile(a, "<test>", "exec")
+    assert "comp = (t_new - t_old) - y_" in a  # the Kahan time update
