@@ -5,7 +5,6 @@ from __future__ import annotations
 import numbers
 
 import numpy as np
-import scipy.linalg
 
 __all__ = ["check_fun", "check_tspan", "check_y0", "check_step", "wrap_rhs", "check_options"]
 
@@ -65,6 +64,8 @@ def _mass_solver(mass, n):
     """Return a function (t, y, rhs) -> M(t, y) \\ rhs, or None without a mass matrix."""
     if mass is None:
         return None
+    import scipy.linalg  # only here: importing scipy costs a third of a second at start-up
+
     if callable(mass):
         def solve(t, y, rhs):
             m = np.asarray(mass(t, y), dtype=float)

@@ -1,4 +1,5 @@
-"""The ``dynalab`` command line: ``list``, ``show``, ``run``, ``paper``, ``demo``.
+"""The ``dynalab`` command line: ``list``, ``show``, ``run``, ``paper``, ``demo``,
+``export-m``, ``compare``.
 
 Every user mistake ends in one clear line on stderr and exit code 2, never a
 traceback.
@@ -230,6 +231,98 @@ def cmd_demo(args) -> int:
     return 0
 
 
+# -- export-m and compare (issue 4) ---------------------------------------------
+
+
+def _add_scenario_flags(p, t_default="0,10"):
+    """The scenario flags of ``run`` (model, span, state, input, parameters, solver options)."""
+    p.add_argument("model")
+    p.add_argument("--t", default=t_default,
+                   help="time span t0,tf or output times (s), default "
+                        + (t_default or "the file's first and last time"))
+    p.add_argument("--x0", help="initial state, comma-separated, in state order")
+    p.add_argument("--u", help="input: numbers '3,2,0,30' or expressions of t and the "
+                               "states, e.g. '0.02*sin(2*pi*t)'")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="change a parameter (repeatable), e.g. --set m1=10")
+    p.add_argument("--solver", default="ode45", choices=("ode45", "ode23"))
+    p.add_argument("--reltol", type=float)
+    p.add_argument("--abstol", type=float)
+    p.add_argument("--refine", type=int)
+    p.add_argument("--maxstep", type=float)
+    p.add_argument("--initialstep", type=float)
+    p.add_argument("--out", default="out", help="output folder, default ./out")
+
+
+def _scenario_from_args(args):
+    """Model, tspan (None if not given), x0, u (array or expression text) and options."""
+    model = _model_from_args(args.model, args.set)
+    tspan = None
+    if args.t is not None:
+        tspan = _numbers(args.t, "--t")
+        if len(tspan) < 2:
+            raise CliError(f"--t: expected at least two times t0,tf, got {args.t!r}")
+    x0 = None if args.x0 is None else _numbers(args.x0, "--x0")
+    if x0 is not None and len(x0) != model.n_states:
+        raise CliError(f"--x0 needs {model.n_states} values "
+                       f"({', '.join(model.state_names)}), got {len(x0)}")
+    u = None
+    if args.u is not None:
+        try:
+            u = np.array(_numbers(args.u, "--u"))
+        except CliError:
+            u = args.u  # an input expression, checked by the export or the simulation
+        if isinstance(u, np.ndarray) and u.size != model.n_inputs:
+            raise CliError(f"--u needs {model.n_inputs} values "
+                           f"({', '.join(model.input_names)}), got {u.size}")
+    return model, tspan, x0, u, _options_from_args(args)
+
+
+def cmd_export_m(args) -> int:
+    from .export_m import ExportError, export_m
+
+    model, tspan, x0, u, options = _scenario_from_args(args)
+    try:
+        files = export_m(model, args.out, tspan=tspan, x0=x0, u=u, options=options,
+                         solver=args.solver)
+    except ExportError as exc:
+        raise CliError(str(exc)) from None
+    print(f"{model.name}: exported for GNU Octave and MATLAB")
+    print(f"  wrote {files.rhs}")
+    print(f"  wrote {files.run}")
+    print(f"  run it: cd {args.out} && octave-cli {files.name}_run.m  "
+          f"(writes {os.path.basename(files.csv)})")
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from .compare import CompareError, compare_with_file, compare_with_octave
+    from .export_m import ExportError
+
+    model, tspan, x0, u, options = _scenario_from_args(args)
+    if args.timeout is not None and not args.timeout > 0:
+        raise CliError(f"--timeout must be positive, got {args.timeout:g}")
+    try:
+        if args.octave:
+            cmp = compare_with_octave(model, args.out, tspan=tspan or (0.0, 10.0), x0=x0, u=u,
+                                      options=options, solver=args.solver,
+                                      timeout=args.timeout or 300.0)
+        else:
+            cmp = compare_with_file(model, args.with_file, args.out, tspan=tspan, x0=x0, u=u,
+                                    options=options, solver=args.solver)
+    except (CompareError, ExportError) as exc:
+        raise CliError(str(exc)) from None
+    print(cmp.table())
+    if not cmp.result.success:
+        print(f"  warning: {cmp.result.message}")
+    for path in cmp.info["files"].values():
+        print(f"  wrote {path}")
+    if args.tol is not None and cmp.max_rel_diff > args.tol:
+        print(f"  max_rel_diff {cmp.max_rel_diff:.3e} exceeds --tol {args.tol:g}")
+        return 1
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="dynalab",
                      description="dynalab: simulate nonlinear dynamical systems.")
@@ -270,6 +363,22 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("demo", help="solve a small problem with ode45 and ode23")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("export-m", help="write the model and scenario as Octave/MATLAB .m files")
+    _add_scenario_flags(p)
+    p.set_defaults(func=cmd_export_m)
+
+    p = sub.add_parser("compare", help="compare dynalab with GNU Octave or with a results file")
+    _add_scenario_flags(p, t_default=None)
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--octave", action="store_true",
+                        help="export the scenario, run it in octave-cli and compare")
+    source.add_argument("--with", dest="with_file", metavar="FILE",
+                        help="compare with a CSV (t, states) or .mat (t, x) file")
+    p.add_argument("--timeout", type=float, help="seconds Octave may take, default 300")
+    p.add_argument("--tol", type=float,
+                   help="exit with code 1 if max_rel_diff exceeds this value")
+    p.set_defaults(func=cmd_compare)
     return parser
 
 

@@ -7,6 +7,8 @@ with ``fig.savefig("run.png")`` (or ``.svg``, ``.pdf``).
 
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -21,7 +23,8 @@ PROJECTOR_STYLE = {
 
 
 def _label(name: str, unit: str) -> str:
-    return f"{name} [{unit}]" if unit else name
+    # Dimensionless states ("1" or "-") get no unit brackets.
+    return f"{name} [{unit}]" if unit and unit not in ("1", "-") else name
 
 
 def plot_simulation(result, states=None, title=None, figsize=None, dpi=None):
@@ -65,8 +68,17 @@ def plot_simulation(result, states=None, title=None, figsize=None, dpi=None):
             order = [names.index(name) for name in chosen]
             cols = 1 if len(order) <= 3 else 2
             rows = int(np.ceil(len(order) / cols))
-        figsize = figsize or (6.0 * cols, 2.3 * rows + 1.0)
-        fig = Figure(figsize=figsize, dpi=dpi or 100, layout="constrained")
+        figsize = figsize or (max(6.0 * cols, 8.0), 2.3 * rows + 1.2)
+        fig = Figure(figsize=figsize, dpi=dpi or 100)
+        # Fixed margins in inches instead of a layout engine: a constrained layout
+        # draws every figure twice, which doubles the time of `dynalab paper`.
+        width, height = figsize
+        left, right, bottom, top, gap_w, gap_h = 0.95, 0.25, 0.65, 0.95, 1.0, 0.55
+        axis_w = (width - left - right - gap_w * (cols - 1)) / cols
+        axis_h = (height - bottom - top - gap_h * (rows - 1)) / rows
+        fig.subplots_adjust(left=left / width, right=1 - right / width,
+                            bottom=bottom / height, top=1 - top / height,
+                            wspace=gap_w / axis_w, hspace=gap_h / axis_h)
         axes = np.atleast_1d(fig.subplots(rows, cols, sharex=True, squeeze=False)).reshape(-1)
         check = getattr(result, "check", None)
         for ax, k in zip(axes, order):
@@ -92,6 +104,7 @@ def plot_simulation(result, states=None, title=None, figsize=None, dpi=None):
         if title is None:
             title = f"{model.description or model.name} ({result.solver}, " \
                     f"{result.stats.nsteps} steps)"
+            title = "\n".join(textwrap.wrap(title, width=int(9 * width)))
             if check is not None:
                 title += "\n" + check.verdict()
         fig.suptitle(title)

@@ -9,7 +9,6 @@ finding (Brent's method) on the step's interpolant, not by a straight line.
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import brentq
 
 __all__ = ["EventTracker"]
 
@@ -80,6 +79,8 @@ class EventTracker:
         crossed = (previous * current < 0) | ((current == 0) & (previous != 0))
         wanted = (self.direction == 0) | (self.direction == np.sign(current - previous))
         found = []
+        if (crossed & wanted).any():
+            from scipy.optimize import brentq  # imported when an event fires
         for i in np.flatnonzero(crossed & wanted):
             if current[i] == 0:
                 te = t_new

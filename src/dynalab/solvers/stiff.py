@@ -12,7 +12,6 @@ MATLAB's or Octave's.
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from .._validation import check_options, check_tspan, check_y0, wrap_rhs
 from ..result import OdeResult, OdeStats
@@ -37,6 +36,8 @@ def _scipy_events(events, extra, t0, y0):
 
 
 def _solve_stiff(method, name, f, tspan, y0, options, extra):
+    from scipy.integrate import solve_ivp  # imported when needed: it is slow to import
+
     opts = check_options(options)
     tspan = check_tspan(tspan)
     x0 = check_y0(y0)
