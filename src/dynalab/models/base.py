@@ -258,6 +258,61 @@ class Model:
         """
         raise NotImplementedError(f"{type(self).__name__} does not define rhs().")
 
+    # -- scalar kernel (fast path and sweeps) ---------------------------------------
+    #
+    # A model may define ``_kernel(x, u, c, lib)`` (static): the derivative written with
+    # plain arithmetic and ``lib.cos``/``lib.sin``/``lib.sqrt``, so that the same code runs
+    # on floats (``lib = math``, the fast scalar solver) and on one NumPy array per
+    # component (``lib = numpy``, many variants at once in `dynalab.sweep`), and
+    # ``_kernel_constants(params, **options)`` (static) computing its constants ``c`` from
+    # parameter values that may be floats or arrays.
+
+    _kernel = None
+
+    @property
+    def has_kernel(self) -> bool:
+        """True when the model has a scalar kernel (fast solver path, vectorised sweeps)."""
+        return type(self)._kernel is not None
+
+    def _kernel_options(self) -> dict:
+        """Keyword options of `_kernel_constants` besides the parameters (e.g. ``full``)."""
+        return {}
+
+    def kernel_constants(self, params: Mapping[str, Any] | None = None) -> tuple:
+        """Constants of the kernel for ``params`` (default: this model's own values)."""
+        values = dict(self.params) if params is None else params
+        return type(self)._kernel_constants(values, **self._kernel_options())
+
+    def scalar_rhs(self, u):
+        """``rhs`` in scalar form for the fast solver path: ``f(t, x) -> list``.
+
+        Parameters
+        ----------
+        u : Input
+            From `dynalab.signals.as_input` (constant, ``u(t)`` or ``u(t, x)``).
+
+        Returns
+        -------
+        callable or None
+            ``f(t, x)`` with ``x`` a list of floats, equal to `rhs` to round-off;
+            None when the model has no scalar kernel.
+        """
+        if not self.has_kernel:
+            return None
+        import math
+
+        kernel = type(self)._kernel
+        c = tuple(float(v) for v in self.kernel_constants())
+        if u.kind == "constant":
+            u_const = tuple(float(v) for v in u(0.0, None))
+
+            def f(t, x):
+                return kernel(x, u_const, c, math)
+        else:
+            def f(t, x):
+                return kernel(x, u(t, x).tolist(), c, math)
+        return f
+
     @property
     def has_energy(self) -> bool:
         """True when `energy` is defined for this model."""

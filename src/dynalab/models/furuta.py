@@ -165,36 +165,33 @@ class FurutaPendulum(MechanicalModel):
         """Potential energy ``m1 g l1 (cos th1 - 1)`` (J), zero upright (paper eq. 6)."""
         return self._mgl * (math.cos(q[1]) - 1.0)
 
-    def scalar_rhs(self, u):
-        """``rhs`` in scalar form for the fast solver path: ``f(t, x) -> list``.
+    @staticmethod
+    def _kernel_constants(p, full=False):
+        """Constants of :meth:`_kernel` from the parameters (floats, or arrays for a sweep)."""
+        k = p["m1"] * p["l1"] ** 2 + (p["I1"] if full else 0.0)
+        return (p["I0"] + p["m1"] * p["L0"] ** 2, k, p["m1"] * p["L0"] * p["l1"],
+                p["I1"] + p["m1"] * p["l1"] ** 2, p["m1"] * p["g"] * p["l1"], p["b0"], p["b1"])
 
-        The 2 x 2 mass matrix is solved in closed form (Cramer's rule). Equal
-        to :meth:`rhs` to round-off.
+    def _kernel_options(self):
+        return {"full": self.full}
 
-        Parameters
-        ----------
-        u : Input
-            From :func:`dynalab.signals.as_input` (constant or a function).
+    @staticmethod
+    def _kernel(x, u, c, lib):
+        """The state derivative in scalar form (floats, or one array per component).
+
+        The 2 x 2 mass matrix is solved in closed form (Cramer's rule). Equal to
+        :meth:`rhs` to round-off.
         """
-        cos, sin = math.cos, math.sin
-        a, k, d, e, mgl = self._a, self._k, self._d, self._e, self._mgl
-        b0, b1 = float(self._b0), float(self._b1)
-        constant = u.kind == "constant"
-        if constant:
-            tau_c = float(u(0.0, None)[0])
-
-        def f(t, x):
-            tau = tau_c if constant else float(u(t, x)[0])
-            th1, dth0, dth1 = x[1], x[2], x[3]
-            s = sin(th1)
-            c = cos(th1)
-            m00 = a + k * s * s
-            m01 = d * c
-            ksc = k * s * c
-            # tau - C dq - friction - gravity
-            f0 = tau - (ksc * dth1 * dth0 + (ksc * dth0 - d * s * dth1) * dth1) - b0 * dth0
-            f1 = -(-ksc * dth0 * dth0) - b1 * dth1 + mgl * s
-            det = m00 * e - m01 * m01
-            return [dth0, dth1, (e * f0 - m01 * f1) / det, (m00 * f1 - m01 * f0) / det]
-
-        return f
+        a, k, d, e, mgl, b0, b1 = c
+        tau = u[0]
+        th1, dth0, dth1 = x[1], x[2], x[3]
+        s = lib.sin(th1)
+        co = lib.cos(th1)
+        m00 = a + k * s * s
+        m01 = d * co
+        ksc = k * s * co
+        # tau - C dq - friction - gravity
+        f0 = tau - (ksc * dth1 * dth0 + (ksc * dth0 - d * s * dth1) * dth1) - b0 * dth0
+        f1 = -(-ksc * dth0 * dth0) - b1 * dth1 + mgl * s
+        det = m00 * e - m01 * m01
+        return [dth0, dth1, (e * f0 - m01 * f1) / det, (m00 * f1 - m01 * f0) / det]

@@ -174,53 +174,48 @@ class Scara(MechanicalModel):
         """Potential energy ``m4 g q4`` (J), zero at ``q4 = 0``."""
         return self._weight * float(q[3])
 
-    def scalar_rhs(self, u):
-        """``rhs`` in scalar form for the fast solver path: ``f(t, x) -> list``.
+    @staticmethod
+    def _kernel_constants(p):
+        """Constants of :meth:`_kernel` from the parameters (floats, or arrays for a sweep)."""
+        m34 = p["m3"] + p["m4"]
+        i34 = p["I3"] + p["I4"]
+        b = p["l1"] * (p["m2"] * p["lc2"] + m34 * p["l2"])
+        a11 = (p["I1"] + p["I2"] + i34
+               + p["m1"] * p["lc1"] ** 2 + p["m2"] * p["l1"] ** 2 + p["m2"] * p["lc2"] ** 2
+               + m34 * (p["l1"] ** 2 + p["l2"] ** 2))
+        a22 = p["I2"] + i34 + p["m2"] * p["lc2"] ** 2 + m34 * p["l2"] ** 2
+        return (a11, a22, i34, a22 - i34, b, p["m4"], p["m4"] * p["g"],
+                p["B1"], p["B2"], p["B3"], p["B4"])
 
-        Plain floats and ``math``; the 3 x 3 revolute block of ``M`` is solved
-        in closed form from its structure (rows 1-2 and 2-3 differ only in two
-        entries). Equal to :meth:`rhs` to round-off.
+    @staticmethod
+    def _kernel(x, u, c, lib):
+        """The state derivative in scalar form (floats, or one array per component).
 
-        Parameters
-        ----------
-        u : Input
-            From :func:`dynalab.signals.as_input` (constant or a function).
+        The 3 x 3 revolute block of ``M`` is solved in closed form from its
+        structure (rows 1-2 and 2-3 differ only in two entries). Equal to
+        :meth:`rhs` to round-off.
         """
-        cos, sin = math.cos, math.sin
-        a11, a22, a33, b = self._a11, self._a22, self._a33, self._b
-        a2233 = a22 - a33
-        m4, weight = self._m4, self._weight
-        B1, B2, B3, B4 = (float(v) for v in self._B)
-        constant = u.kind == "constant"
-        if constant:
-            t1, t2, t3, t4 = (float(v) for v in u(0.0, None))
-
-        def f(t, x):
-            if constant:
-                tau1, tau2, tau3, tau4 = t1, t2, t3, t4
-            else:
-                tau1, tau2, tau3, tau4 = u(t, x).tolist()
-            q2 = x[1]
-            dq1, dq2, dq3, dq4 = x[4], x[5], x[6], x[7]
-            bc = b * cos(q2)
-            h = b * sin(q2)
-            m11 = a11 + 2.0 * bc
-            m12 = a22 + bc
-            # tau - C dq - B dq - g, with C11 = -h dq2, C12 = -h (dq1 + dq2), C21 = h dq1
-            f1 = tau1 - (-h * dq2 * dq1 - h * (dq1 + dq2) * dq2) - B1 * dq1
-            f2 = tau2 - h * dq1 * dq1 - B2 * dq2
-            f3 = tau3 - B3 * dq3
-            f4 = tau4 - B4 * dq4 - weight
-            # M z = f for the revolute block [[m11, m12, a33], [m12, a22, a33], [a33]*3]:
-            # row differences leave a 2 x 2 system in z1, z2 (closed form), then z3.
-            g12 = f1 - f2
-            g23 = f2 - f3
-            p11 = m11 - m12
-            p21 = m12 - a33
-            det = p11 * a2233 - bc * p21
-            z1 = (g12 * a2233 - bc * g23) / det
-            z2 = (p11 * g23 - p21 * g12) / det
-            z3 = f3 / a33 - z1 - z2
-            return [dq1, dq2, dq3, dq4, z1, z2, z3, f4 / m4]
-
-        return f
+        a11, a22, a33, a2233, b, m4, weight, B1, B2, B3, B4 = c
+        tau1, tau2, tau3, tau4 = u
+        q2 = x[1]
+        dq1, dq2, dq3, dq4 = x[4], x[5], x[6], x[7]
+        bc = b * lib.cos(q2)
+        h = b * lib.sin(q2)
+        m11 = a11 + 2.0 * bc
+        m12 = a22 + bc
+        # tau - C dq - B dq - g, with C11 = -h dq2, C12 = -h (dq1 + dq2), C21 = h dq1
+        f1 = tau1 - (-h * dq2 * dq1 - h * (dq1 + dq2) * dq2) - B1 * dq1
+        f2 = tau2 - h * dq1 * dq1 - B2 * dq2
+        f3 = tau3 - B3 * dq3
+        f4 = tau4 - B4 * dq4 - weight
+        # M z = f for the block [[m11, m12, a33], [m12, a22, a33], [a33, a33, a33]]:
+        # row differences leave a 2 x 2 system in z1, z2 (closed form), then z3.
+        g12 = f1 - f2
+        g23 = f2 - f3
+        p11 = m11 - m12
+        p21 = m12 - a33
+        det = p11 * a2233 - bc * p21
+        z1 = (g12 * a2233 - bc * g23) / det
+        z2 = (p11 * g23 - p21 * g12) / det
+        z3 = f3 / a33 - z1 - z2
+        return [dq1, dq2, dq3, dq4, z1, z2, z3, f4 / m4]
