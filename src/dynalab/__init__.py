@@ -14,9 +14,10 @@ from .solvers import euler, heun, ode15s, ode23, ode23s, ode45, rk4
 from .solvers.adaptive import SolverWarning
 from . import models, signals
 from .simulate import SimulationResult, simulate
+from .sweep import SweepResult, sweep
 
 __version__ = "0.1.0"
 
 __all__ = ["odeset", "odeget", "OdeOptions", "OdeResult", "OdeStats", "SolverWarning",
            "ode45", "ode23", "euler", "heun", "rk4", "ode15s", "ode23s", "simulate",
-           "SimulationResult", "models", "signals", "__version__"]
+           "SimulationResult", "sweep", "SweepResult", "models", "signals", "__version__"]

@@ -247,10 +247,12 @@ def _fast_solution(model, tspan, x0, u_fun, name, options):
     from .solvers.ode45 import ODE45
 
     method = {"ode45": ODE45, "ode23": ODE23}.get(name)
-    scalar_rhs = getattr(model, "scalar_rhs", None)
-    if method is None or scalar_rhs is None or not fast.use_fast_path(options, model.n_states):
+    if method is None or not fast.use_fast_path(options, model.n_states):
         return None
-    return fast.integrate_scalar(method, scalar_rhs(u_fun), tspan, x0, options)
+    f = model.scalar_rhs(u_fun)  # None for models without a scalar form
+    if f is None:
+        return None
+    return fast.integrate_scalar(method, f, tspan, x0, options)
 
 
 def _run(model, tspan, x0, u_fun, name, solve, options, h):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 from .base import Model
@@ -41,9 +42,11 @@ def get_model(name: str, **params: Any) -> Model:
 
     Parameters
     ----------
-    name : str
+    name : str or os.PathLike
         Registry name, case-insensitive (``"scara"``, ``"Furuta"``; ``-``
-        and ``_`` are interchangeable). `list_models` gives the names.
+        and ``_`` are interchangeable). `list_models` gives the names. A
+        path ending in ``.toml`` is a model file, derived by
+        `dynalab.symbolic.load_model` (needs sympy).
     **params
         Parameter overrides and options passed to the model class, e.g.
         ``get_model("furuta", full=True, b0=0.01)``.
@@ -64,12 +67,27 @@ def get_model(name: str, **params: Any) -> Model:
     >>> get_model("SCARA", m1=10.0)
     Scara(m1=10.0)
     """
+    if isinstance(name, os.PathLike):
+        name = os.fspath(name)
     if not isinstance(name, str):
         raise TypeError(f"model name must be a string, got {name!r}.")
+    if name.strip().lower().endswith(".toml"):
+        return _load_model_file(name.strip(), params)
     cls = MODELS.get(_key(name))
     if cls is None:
         raise ValueError(f"unknown model {name!r}. Valid models: {', '.join(MODELS)}.")
     return cls(**params)
+
+
+def _load_model_file(path: str, params: dict) -> Model:
+    """A model file (see `dynalab.symbolic.model_file`); sympy is imported only here."""
+    try:
+        from ..symbolic.model_file import load_model
+    except ImportError as exc:
+        missing = getattr(exc, "name", None) or "sympy"
+        raise ValueError(f"{path}: model files need the package {missing!r} "
+                         "(pip install 'dynalab[symbolic]').") from None
+    return load_model(path, **params)
 
 
 def list_models() -> list[tuple[str, str]]:

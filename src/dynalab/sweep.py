@@ -1,0 +1,534 @@
+"""``dynalab.sweep``: many variants of one model in one call.
+
+Any of ``x0``, ``u`` or a parameter given with a leading batch axis makes that
+many variants (``u`` of shape ``(1000, 4)``, ``params={"m1": masses}``). For
+models with a scalar kernel (``model.has_kernel``) all variants are integrated
+together: the adaptive loop of :mod:`dynalab.solvers.fast` runs on NumPy arrays,
+one entry per variant, and every variant keeps its own step size, its own
+accept/reject decisions and its own statistics. Each variant therefore takes
+the steps its own single run takes (``simulate`` on that variant), with values
+equal to round-off. Other models, and options the vectorised loop does not
+handle (Events, OutputFcn, Mass, NonNegative), run the variants one by one.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+import warnings
+from typing import Any, Mapping
+
+import numpy as np
+
+from ._validation import check_options, check_tspan
+from .models import Model, get_model
+from .result import OdeResult, OdeStats
+from .simulate import SimulationResult, simulate
+from .solvers import fast
+from .solvers.adaptive import (FACMAX, FACMIN, MAX_CONSECUTIVE_REJECTIONS, SAFETY_ERR,
+                               SolverWarning, _assemble_output, _tolerances)
+from .solvers.dense import PiecewiseInterpolant
+from .solvers.ode23 import ODE23
+from .solvers.ode45 import ODE45
+
+__all__ = ["sweep", "SweepResult"]
+
+_METHODS = {"ode45": ODE45, "ode23": ODE23}
+_EPS = np.finfo(float).eps
+
+
+class SweepResult:
+    """The variants of a sweep: ``len(batch)``, ``batch[i]`` (a SimulationResult).
+
+    Attributes
+    ----------
+    model : Model
+        The base model (each variant's own model has its parameters).
+    size : int
+        Number of variants.
+    x0 : ndarray, shape (size, n_states)
+    u : ndarray, shape (size, n_inputs), or None for a shared signal
+    params : dict
+        Parameter values per variant, name -> ndarray (size,), for the swept ones.
+    stats : list of OdeStats
+    success : ndarray of bool, shape (size,)
+    vectorised : bool
+        True if the variants were integrated together.
+    """
+
+    def __init__(self, model, size, x0, u, params, builder, stats, success, vectorised):
+        self.model = model
+        self.size = size
+        self.x0 = x0
+        self.u = u
+        self.params = params
+        self._builder = builder
+        self._cache: dict = {}
+        self.stats = stats
+        self.success = success
+        self.vectorised = vectorised
+
+    def __len__(self) -> int:
+        return self.size
+
+    def __getitem__(self, i: int) -> SimulationResult:
+        if not isinstance(i, (int, np.integer)) or isinstance(i, bool):
+            raise TypeError(f"batch index must be an integer, got {type(i).__name__}")
+        if not -self.size <= i < self.size:
+            raise IndexError(f"variant {i} out of range (the sweep has {self.size})")
+        i = int(i) % self.size
+        if i not in self._cache:
+            self._cache[i] = self._builder(i)
+        return self._cache[i]
+
+    def __iter__(self):
+        return (self[i] for i in range(self.size))
+
+    def final_states(self) -> np.ndarray:
+        """The state at the end of each variant's run, shape (size, n_states)."""
+        return np.array([self[i].x[-1] for i in range(self.size)])
+
+    def __repr__(self) -> str:
+        return (f"SweepResult(model={self.model.name!r}, size={self.size}, "
+                f"vectorised={self.vectorised}, failed={int(np.sum(~self.success))})")
+
+
+def _batch_size(name, value, current):
+    if current is not None and value != current:
+        raise ValueError(f"{name} makes {value} variants but another argument makes {current}")
+    return value
+
+
+def _prepare(model, x0, u, params):
+    """Batch the arguments: returns size, X0 (B, n), U (B, m) or signal, params arrays."""
+    size = None
+    n, m = model.n_states, model.n_inputs
+    x0 = model.default_x0 if x0 is None else x0
+    try:
+        x0_arr = np.asarray(x0, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"x0 must be numbers, shape ({n},) or (variants, {n})") from None
+    if x0_arr.ndim == 2:
+        size = _batch_size("x0", x0_arr.shape[0], size)
+    if x0_arr.shape[-1:] != (n,) or x0_arr.ndim > 2 or not np.all(np.isfinite(x0_arr)):
+        raise ValueError(f"x0 must have shape ({n},) or (variants, {n}) with finite values "
+                         f"({', '.join(model.state_names)}), got shape {x0_arr.shape}")
+    signal = None
+    u = model.default_u if u is None else u
+    if callable(u):
+        signal = u
+        u_arr = None
+    else:
+        try:
+            u_arr = np.asarray(u, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"u must be numbers of shape ({m},) or (variants, {m}), or a "
+                             "signal u(t)") from None
+        if u_arr.ndim == 0 and m == 1:
+            u_arr = u_arr.reshape(1)
+        if u_arr.ndim == 2:
+            size = _batch_size("u", u_arr.shape[0], size)
+        if u_arr.shape[-1:] != (m,) or u_arr.ndim > 2 or not np.all(np.isfinite(u_arr)):
+            raise ValueError(f"u must have shape ({m},) or (variants, {m}) with finite values "
+                             f"({', '.join(model.input_names)}), got shape {u_arr.shape}")
+    swept: dict[str, np.ndarray] = {}
+    valid = {p.name: p for p in model.parameters}
+    for name, value in (params or {}).items():
+        if name not in valid:
+            raise TypeError(f"params: {type(model).__name__} has no parameter {name!r}; "
+                            f"valid: {', '.join(valid)}")
+        arr = np.asarray(value, dtype=float)
+        if arr.ndim > 1:
+            raise ValueError(f"params[{name!r}] must be a number or a 1-D array of values")
+        if arr.ndim == 1:
+            size = _batch_size(f"params[{name!r}]", arr.shape[0], size)
+        for v in np.unique(arr):
+            _, problem = valid[name].check(float(v))
+            if problem:
+                raise ValueError(f"params[{name!r}]: {problem}")
+        swept[name] = arr
+    size = 1 if size is None else size
+    if size == 0:
+        raise ValueError("the sweep has no variants (a batch axis of length 0)")
+    X0 = np.broadcast_to(x0_arr, (size, n)).astype(float)
+    U = None if u_arr is None else np.broadcast_to(u_arr, (size, m)).astype(float)
+    P = {name: np.broadcast_to(arr, (size,)).astype(float) for name, arr in swept.items()}
+    return size, X0, U, signal, P
+
+
+def _variant_model(model, P, i):
+    if not P:
+        return model
+    return model.with_params(**{name: float(arr[i]) for name, arr in P.items()})
+
+
+def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None,
+          options=None, solver="ode45", progress=None) -> SweepResult:
+    """Simulate many variants of ``model`` at once.
+
+    Parameters
+    ----------
+    model : Model or str
+    tspan : array_like
+        Shared by all variants (s).
+    x0 : array_like, optional
+        Shape ``(n_states,)`` (shared) or ``(variants, n_states)``.
+    u : array_like or callable, optional
+        Constant input, shape ``(n_inputs,)`` (shared) or ``(variants, n_inputs)``,
+        or one signal ``u(t)`` shared by all variants.
+    params : dict, optional
+        Parameter name -> a number (shared) or a 1-D array (one value per variant).
+    options : OdeOptions, optional
+    solver : {"ode45", "ode23"} or any name :func:`simulate` takes
+        The vectorised loop serves ode45 and ode23; other solvers run one by one.
+    progress : bool, optional
+        Show progress on stderr (default: when stderr is a terminal and there
+        are at least 100 variants).
+
+    Returns
+    -------
+    SweepResult
+        ``batch[i]`` equals ``simulate`` of variant ``i`` (same steps and
+        statistics, values to round-off).
+
+    Examples
+    --------
+    >>> import numpy as np, dynalab
+    >>> from dynalab.models import Scara
+    >>> torques = np.column_stack([np.linspace(1, 5, 50), np.full(50, 2.0),
+    ...                            np.zeros(50), np.full(50, 30.0)])
+    >>> batch = dynalab.sweep(Scara(), (0, 10), u=torques)
+    >>> len(batch), batch[0].stats.nsteps > 0
+    (50, True)
+    """
+    if isinstance(model, str):
+        model = get_model(model)
+    if not isinstance(model, Model):
+        raise TypeError(f"model must be a dynalab model or a model name, got {type(model).__name__}")
+    tspan_arr = check_tspan(tspan)
+    opts = check_options(options)
+    size, X0, U, signal, P = _prepare(model, x0, u, params)
+    if progress is None:
+        progress = size >= 100 and hasattr(sys.stderr, "isatty") and sys.stderr.isatty()
+    method = _METHODS.get(solver) if isinstance(solver, str) else None
+    vectorisable = (method is not None and model.has_kernel and signal is None
+                    and fast.use_fast_path(opts, model.n_states))
+    if not vectorisable:
+        return _one_by_one(model, tspan_arr, X0, U, signal, P, opts, solver, progress)
+    return _vectorised(model, method, tspan_arr, X0, U, P, opts, progress)
+
+
+def _one_by_one(model, tspan, X0, U, signal, P, opts, solver, progress):
+    results = []
+    bar = _Progress(len(X0), progress)
+    for i in range(len(X0)):
+        u_i = signal if U is None else U[i]
+        results.append(simulate(_variant_model(model, P, i), tspan, x0=X0[i], u=u_i,
+                                solver=solver, options=opts))
+        bar.update(i + 1)
+    bar.close()
+    return SweepResult(model, len(X0), X0, U, P, lambda i: results[i],
+                       [r.stats for r in results], np.array([r.success for r in results]),
+                       vectorised=False)
+
+
+class _Progress:
+    """A one-line progress report on stderr, at most every 0.2 s."""
+
+    def __init__(self, total, enabled):
+        self.total, self.enabled, self.last = total, enabled, 0.0
+
+    def update(self, done):
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if now - self.last > 0.2 or done == self.total:
+            self.last = now
+            sys.stderr.write(f"\rsweep: {done}/{self.total} variants done")
+            sys.stderr.flush()
+
+    def close(self):
+        if self.enabled:
+            sys.stderr.write("\n")
+
+
+class _LibmArrays:
+    """``lib`` for the kernels on arrays, with the C library's transcendental functions.
+
+    Some NumPy builds (e.g. NumPy 1.24 on Debian 12) vectorise sin, cos, exp, ... with
+    their own algorithms, which differ from ``math`` in the last bit; the kernel then
+    gives slightly different numbers for a variant than its single run does, and a
+    sensitive run (a pendulum falling over) amplifies that. Where NumPy disagrees with
+    ``math`` on a sample, these functions are computed element by element with ``math``.
+    """
+
+    def __init__(self):
+        sample = np.linspace(-7.0, 7.0, 997)
+        self._exact = {}
+        for name in ("sin", "cos", "tan", "exp", "log", "sinh", "cosh", "tanh", "arctan"):
+            fn = getattr(math, name.replace("arctan", "atan"))
+            values = sample if name != "log" else np.abs(sample) + 0.01
+            ref = np.array([fn(v) for v in values.tolist()])
+            if not np.array_equal(getattr(np, name)(values), ref):
+                self._exact[name] = fn
+
+    def __getattr__(self, name):
+        fn = self.__dict__.get("_exact", {}).get(name)
+        if fn is None:
+            return getattr(np, name)
+
+        def elementwise(x, fn=fn):
+            arr = np.asarray(x, dtype=float)
+            return np.array([fn(v) for v in arr.ravel().tolist()]).reshape(arr.shape)
+        return elementwise
+
+
+_LIB = None
+
+
+def _array_lib():
+    global _LIB
+    if _LIB is None:
+        _LIB = _LibmArrays()
+    return _LIB
+
+
+def _pow(values, exponent):
+    """``values ** exponent`` with the C library's pow, as Python floats compute it.
+
+    NumPy's vectorised power differs from it in the last bit for some inputs; the step
+    sizes of a sweep must be those of the single runs, which use Python floats.
+    """
+    return np.array([v ** exponent for v in values.tolist()])
+
+
+def _norm_vv(v, rtol, atol, normcontrol):
+    """Octave's N(v, v) for each variant (columns of v, shape (n, k))."""
+    if normcontrol:
+        nv = np.sqrt(np.sum(v * v, axis=0))
+        return nv / np.maximum(np.max(atol), rtol * nv)
+    av = np.abs(v)
+    return np.max(av / np.maximum(atol[:, None], rtol * av), axis=0)
+
+
+def _vectorised(model, method, tspan, X0, U, P, opts, progress):
+    n, size = model.n_states, len(X0)
+    t0, tf = float(tspan[0]), float(tspan[-1])
+    direction = 1.0 if tf > t0 else -1.0
+    rtol, atol = _tolerances(opts, n)
+    atol = np.broadcast_to(np.asarray(atol, dtype=float), (n,)).copy()
+    normcontrol = bool(opts.NormControl)
+    maxstep = 0.1 * abs(tf - t0) if opts.MaxStep is None else opts.MaxStep
+    refine = method.refine_default if opts.Refine is None else opts.Refine
+    explicit = tspan.size > 2
+    pair = method.pair
+    s = pair.stages
+    a, b, bh, c = pair.a, pair.b, pair.b_hat, [float(v) for v in pair.c]
+    exponent = 1 / (pair.order + 1)
+    fac = SAFETY_ERR ** exponent
+    kernel = type(model)._kernel
+
+    params = dict(model.params)
+    params.update(P)
+    C = [np.broadcast_to(np.asarray(v, dtype=float), (size,)).copy()
+         for v in model.kernel_constants(params)]
+    Uc = [U[:, j].copy() for j in range(model.n_inputs)] if U is not None else []
+
+    lib = _array_lib()
+
+    def f(x, cc, uu):
+        out = kernel(x, uu, cc, lib)
+        return np.stack(np.broadcast_arrays(*out))
+
+    with np.errstate(all="ignore"):
+        x = X0.T.copy()                      # (n, k): one column per variant
+        k0 = f(x, C, Uc)
+        bad = ~np.all(np.isfinite(k0), axis=0)
+        if bad.any():
+            raise ValueError(f"the right-hand side is not finite at t0 for variant "
+                             f"{int(np.argmax(bad))}")
+        if opts.InitialStep is None:
+            d0 = _norm_vv(x, rtol, atol, normcontrol)
+            d1 = _norm_vv(k0, rtol, atol, normcontrol)
+            h0 = np.where((d0 < 1e-5) | (d1 < 1e-5), 1e-6, 0.01 * (d0 / d1))
+            f1 = f(x + h0 * k0, C, Uc)
+            df = f1 - k0
+            d2 = (1 / h0) * _norm_vv(df, rtol, atol, normcontrol)
+            dmax = np.maximum(d1, d2)
+            h1 = np.where(dmax <= 1e-15, np.maximum(1e-6, h0 * 1e-3),
+                          _pow(0.01 / dmax, exponent))
+            h = np.minimum(100 * h0, h1)
+        else:
+            h = np.full(size, float(opts.InitialStep))
+        dt = direction * np.minimum(np.abs(h), maxstep)
+
+        idx = np.arange(size)
+        t_old = np.full(size, t0)
+        t_last = t_old.copy()
+        comp = np.zeros(size)
+        ax = np.abs(x)
+        attempts = np.zeros(size, dtype=np.int64)
+        accepted = np.zeros(size, dtype=np.int64)
+        rejected = np.zeros(size, dtype=np.int64)
+        final_attempts = np.zeros(size, dtype=np.int64)
+        final_accepted = np.zeros(size, dtype=np.int64)
+        final_t = np.full(size, t0)
+        stop = np.zeros(size, dtype=np.int8)  # 0 reached tf, 1 step too small, 2 rejections
+        store = []  # per iteration: (variant, t_old, h, x_old, x_new, K) of accepted steps
+        bar = _Progress(size, progress)
+        done_count = 0
+        times = tspan if explicit else None
+
+        while idx.size:
+            y_ = dt - comp
+            t_new = t_old + y_
+            comp = (t_new - t_old) - y_
+            K = [k0]
+            for i in range(1, s - 1):
+                acc = None
+                for j in range(i):
+                    if a[i, j] != 0:
+                        term = K[j] * (dt * a[i, j])
+                        acc = term if acc is None else acc + term
+                K.append(f(x + acc, C, Uc))
+            acc = None
+            for j in range(s - 1):
+                if b[j] != 0:
+                    term = K[j] * (dt * b[j])
+                    acc = term if acc is None else acc + term
+            x_new = x + acc
+            K.append(f(x_new, C, Uc))
+            acc = None
+            for j in range(s):
+                if bh[j] != 0:
+                    term = K[j] * (dt * bh[j])
+                    acc = term if acc is None else acc + term
+            x_est = x + acc
+            attempts += 1
+            if normcontrol:
+                d = x_new - x_est
+                dn = np.sqrt(np.sum(d * d, axis=0))
+                nn = np.sqrt(np.sum(x_new * x_new, axis=0))
+                no = np.sqrt(np.sum(x * x, axis=0))
+                err = dn / np.maximum(rtol * np.maximum(nn, no), np.max(atol))
+                an = None
+            else:
+                an = np.abs(x_new)
+                sc = rtol * np.maximum(an, ax)
+                err = np.max(np.abs(x_new - x_est) / np.maximum(sc, atol[:, None]), axis=0)
+            finite = np.all(np.isfinite(x_new), axis=0) & np.all(np.isfinite(x_est), axis=0)
+            err = np.where(finite, err, np.inf)
+            ok = err <= 1.0
+            if ok.any():
+                sel = np.flatnonzero(ok)
+                Ks = np.stack([kj[:, sel] for kj in K], axis=0)  # (s, n, accepted)
+                store.append((idx[sel], t_old[sel], (t_new - t_old)[sel], x[:, sel].T,
+                              x_new[:, sel].T, Ks.transpose(2, 0, 1)))
+                t_old = np.where(ok, t_new, t_old)
+                if explicit:
+                    reached = np.searchsorted(direction * times, direction * t_new, side="right")
+                    t_last = np.where(ok, times[np.maximum(reached, 1) - 1], t_last)
+                else:
+                    t_last = np.where(ok, t_new, t_last)
+                x = np.where(ok, x_new, x)
+                if an is not None:
+                    ax = np.where(ok, an, ax)
+                k0 = np.where(ok, K[-1], k0)
+                accepted += ok
+            rejected = np.where(ok, 0, rejected + 1)
+            too_many = rejected >= MAX_CONSECUTIVE_REJECTIONS
+
+            err = err + _EPS
+            factor = fac * _pow(1.0 / err, exponent)
+            factor = np.where(factor > FACMIN, factor, FACMIN)
+            factor = np.minimum(factor, FACMAX)
+            dt = dt * factor
+            adt = np.minimum(np.abs(dt), maxstep)
+            dt = direction * adt
+            small = ~(adt > np.spacing(np.abs(t_last)))
+            rest = np.abs(tf - t_old)
+            dt = np.where(adt > rest, direction * rest, dt)
+
+            finished = ~(direction * t_old < direction * tf) | too_many | small
+            if finished.any():
+                gone = np.flatnonzero(finished)
+                g = idx[gone]
+                final_attempts[g] = attempts[gone]
+                final_accepted[g] = accepted[gone]
+                final_t[g] = t_old[gone]
+                reason = np.where(too_many[gone], 2, np.where(small[gone], 1, 0))
+                # reaching tf wins over a collapse test made on the same attempt
+                reason = np.where(~(direction * t_old[gone] < direction * tf) & ~too_many[gone],
+                                  0, reason)
+                stop[g] = reason
+                keep = np.flatnonzero(~finished)
+                idx, t_old, t_last, comp, dt = idx[keep], t_old[keep], t_last[keep], comp[keep], dt[keep]
+                attempts, accepted, rejected = attempts[keep], accepted[keep], rejected[keep]
+                x, ax, k0 = x[:, keep], ax[:, keep], k0[:, keep]
+                C = [cc[keep] for cc in C]
+                Uc = [uu[keep] for uu in Uc]
+                done_count += gone.size
+                bar.update(done_count)
+        bar.close()
+
+    return _collect(model, method, tspan, X0, U, P, store, final_attempts, final_accepted,
+                    final_t, stop, refine, direction, explicit)
+
+
+def _collect(model, method, tspan, X0, U, P, store, attempts, accepted, final_t, stop, refine,
+             direction, explicit):
+    size, n = X0.shape
+    stages = method.pair.stages
+    if store:
+        # Concatenate once; each variant's rows are gathered when batch[i] is asked for.
+        var = np.concatenate([st[0] for st in store])
+        order = np.argsort(var, kind="stable")  # per variant, in time order
+        bounds = np.searchsorted(var[order], np.arange(size + 1))
+        T_OLD = np.concatenate([st[1] for st in store])
+        H = np.concatenate([st[2] for st in store])
+        XO = np.concatenate([st[3] for st in store])
+        XN = np.concatenate([st[4] for st in store])
+        KK = np.concatenate([st[5] for st in store])
+    else:
+        order = np.zeros(0, dtype=int)
+        T_OLD = H = np.empty(0)
+        XO = XN = np.empty((0, n))
+        KK = np.empty((0, stages, n))
+        bounds = np.zeros(size + 1, dtype=int)
+    stats = [OdeStats(nsteps=int(accepted[i]), nfailed=int(attempts[i] - accepted[i]),
+                      nfevals=int((stages - 1) * attempts[i] + 1)) for i in range(size)]
+    success = stop == 0
+    if not success.all():
+        warnings.warn(f"sweep: {int(np.sum(~success))} of {size} variants stopped before the "
+                      "end of tspan (see batch[i].message)", SolverWarning, stacklevel=3)
+    t0, tf = float(tspan[0]), float(tspan[-1])
+
+    def build(i):
+        lo, hi = bounds[i], bounds[i + 1]
+        rows = order[lo:hi]
+        t_olds, hs, x_olds, x_news, ks = T_OLD[rows], H[rows], XO[rows], XN[rows], KK[rows]
+        interpolant = None
+        if hi > lo:
+            interpolant = PiecewiseInterpolant(t_olds, hs, x_olds, x_news, ks, method.kernel,
+                                               final_t[i])
+        t_out, y_out = _assemble_output(method.kernel, t0, X0[i], t_olds, hs, x_olds, x_news,
+                                        ks, interpolant, refine, tspan if explicit else None,
+                                        direction, None)
+        if stop[i] == 0:
+            message = "integration reached tf"
+        elif stop[i] == 1:
+            message = (f"integration stopped before tf = {tf:g}: step size became too small "
+                       f"at t = {final_t[i]:.17g} (a singularity or blow-up?)")
+        else:
+            message = (f"integration stopped before tf = {tf:g}: {MAX_CONSECUTIVE_REJECTIONS} "
+                       f"consecutive step rejections at t = {final_t[i]:.17g}")
+        solution = OdeResult(t=t_out, y=y_out, stats=stats[i], success=bool(success[i]),
+                             message=message, solver=method.name, interpolant=interpolant)
+        variant = _variant_model(model, P, i)
+        u_const = U[i] if U is not None else np.zeros(0)
+        u_hist = np.tile(u_const, (len(t_out), 1)) if model.n_inputs else np.empty((len(t_out), 0))
+        return SimulationResult(variant, solution, u_hist, method.name)
+
+    return SweepResult(model, size, X0, U, P, build, stats, success, vectorised=True)
+

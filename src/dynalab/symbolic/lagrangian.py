@@ -1,0 +1,584 @@
+"""Equations of motion from a Lagrangian, as a dynalab model.
+
+`from_lagrangian` derives the Euler-Lagrange equations with
+`sympy.physics.mechanics.LagrangesMethod`, adds the generalized forces and
+the Rayleigh dissipation, and returns a model like the built-in ones::
+
+    M(q) ddq = F(q, dq, u),   F = forcing of L + Q(q, dq, u, t) - dR/ddq
+
+The numeric functions are generated Python source (see
+`dynalab.symbolic.codegen`): no symbolic inverse, no lambdify.
+"""
+
+from __future__ import annotations
+
+import keyword
+import numbers
+import re
+from typing import Any, Mapping
+
+import numpy as np
+import sympy as sp
+from sympy.physics.mechanics import LagrangesMethod, dynamicsymbols
+
+from ..models.base import MechanicalModel, Parameter, _check_state, _rate_unit
+from . import codegen
+
+__all__ = ["from_lagrangian", "LagrangianModel", "Derivation"]
+
+_T = dynamicsymbols._t
+
+
+class Derivation:
+    """The symbolic side of a derived model (shared by all its instances).
+
+    Attributes
+    ----------
+    lagrangian : sympy.Expr
+        ``L`` as given, in the dynamic symbols.
+    coordinates : tuple of sympy.Function
+        The generalized coordinates ``q(t)``.
+    inputs : tuple of sympy.Symbol or sympy.Function
+        The input symbols as given.
+    parameters : tuple of sympy.Symbol
+        The parameter symbols, in parameter order.
+    forces : tuple of sympy.Expr
+        Generalized force on each coordinate.
+    dissipation : sympy.Expr
+        Rayleigh dissipation function.
+    mass_matrix, forcing : sympy.Matrix
+        ``M(q)`` and ``F(q, dq, u)`` of ``M ddq = F``, in the dynamic symbols.
+    """
+
+    def __init__(self, lagrangian, coordinates, inputs, parameters, forces, dissipation,
+                 mass_matrix, forcing, to_dynamic):
+        self.lagrangian = lagrangian
+        self.coordinates = coordinates
+        self.inputs = inputs
+        self.parameters = parameters
+        self.forces = forces
+        self.dissipation = dissipation
+        self.mass_matrix = mass_matrix
+        self.forcing = forcing
+        self._to_dynamic = to_dynamic
+
+    def equations(self) -> list:
+        """``[Eq(sum_j M_ij q_j'', F_i), ...]``, one per coordinate."""
+        qdd = [q.diff(_T, 2) for q in self.coordinates]
+        n = len(qdd)
+        out = []
+        for i in range(n):
+            lhs = sp.Add(*[self.mass_matrix[i, j] * qdd[j] for j in range(n)
+                           if self.mass_matrix[i, j] != 0])
+            out.append(sp.Eq(lhs, self.forcing[i], evaluate=False))
+        return out
+
+    def matrix_equation(self):
+        """``Eq(M(q) * q'', F)`` as one matrix equation (unevaluated)."""
+        qdd = sp.Matrix([q.diff(_T, 2) for q in self.coordinates])
+        return sp.Eq(sp.MatMul(self.mass_matrix, qdd, evaluate=False), self.forcing, evaluate=False)
+
+    def latex(self) -> str:
+        """The equations as a LaTeX ``aligned`` block, dots for time derivatives."""
+        from sympy.physics.vector import vlatex
+
+        rows = [f"{vlatex(eq.lhs)} &= {vlatex(eq.rhs)}" for eq in self.equations()]
+        return "\\begin{aligned}\n" + " \\\\\n".join(rows) + "\n\\end{aligned}"
+
+
+class _EquationsText(str):
+    """The ``equations`` text of a derived model, also callable.
+
+    ``model.equations`` is the plain text ``dynalab show`` prints (as for
+    every model); ``model.equations()`` returns the sympy equations
+    ``M(q) q'' = F(q, q', u)``, one `sympy.Eq` per coordinate.
+    """
+
+    derivation: Derivation
+
+    def __call__(self) -> list:
+        return self.derivation.equations()
+
+
+class LagrangianModel(MechanicalModel):
+    """Base class of the models made by `from_lagrangian` (one subclass per model).
+
+    Attributes
+    ----------
+    source : str
+        The generated Python source of the numeric functions (the same text
+        for the same symbolic model). Each instance calls it once with its
+        parameter values; ``rhs`` and ``mass_matrix`` are then the generated
+        functions themselves, and `scalar_rhs` gives the list form used by
+        the fast solver path of `dynalab.simulate`.
+    derivation : Derivation
+        The symbolic equations.
+    equations : str, callable
+        Plain text for ``dynalab show``; call it, ``model.equations()``, for
+        the sympy equations ``M(q) q'' = F(q, q', u)``.
+    """
+
+    _abstract = True
+    source: str = ""
+    derivation: Derivation
+    _make: Any = None
+    _x0: tuple = ()
+    _u0: tuple = ()
+
+    def _setup(self) -> None:
+        funcs = type(self)._make(*[self.params[p.name] for p in self.parameters])
+        # Instance attributes shadow the methods: simulate calls the generated function directly.
+        for key, fn in funcs.items():
+            object.__setattr__(self, "_gen_" + key, fn)
+        object.__setattr__(self, "rhs", funcs["rhs"])
+        object.__setattr__(self, "mass_matrix", funcs["mass_matrix"])
+
+    @property
+    def default_x0(self) -> np.ndarray:
+        """Initial state given to `from_lagrangian` (zeros by default)."""
+        return np.array(self._x0, dtype=float) if self._x0 else np.zeros(self.n_states)
+
+    @property
+    def default_u(self) -> np.ndarray:
+        """Constant input given to `from_lagrangian` (zeros by default)."""
+        return np.array(self._u0, dtype=float) if self._u0 else np.zeros(self.n_inputs)
+
+    def rhs(self, t, x, u):  # replaced per instance by the generated function
+        """State derivative ``[dq, ddq]`` with ``M(q) ddq = F(q, dq, u)``; see `Model.rhs`."""
+        return self._gen_rhs(t, x, u)
+
+    def scalar_rhs(self, u):
+        """``rhs`` in scalar form for the fast solver path: ``f(t, x) -> list`` of floats.
+
+        Parameters
+        ----------
+        u : Input
+            From `dynalab.signals.as_input` (constant or a function).
+        """
+        make = self._gen_scalar_rhs
+        if not self.n_inputs:
+            return make(None, ())
+        if u.kind == "constant":
+            return make(None, [float(v) for v in u(0.0, None)])
+        return make(u, None)
+
+    def mass_matrix(self, q):  # replaced per instance by the generated function
+        """Mass matrix ``M(q)``, the Hessian of ``L`` in the velocities."""
+        return self._gen_mass_matrix(q)
+
+    def energy(self, x):
+        """Energy function ``h = dq . dL/ddq - L`` (``T + V`` for ``L = T - V``); see `Model.energy`."""
+        x = np.asarray(x, dtype=float)
+        if x.ndim == 2:
+            if x.shape[1] != self.n_states:
+                _check_state(self, np.zeros(x.shape[1]))
+            fn = self._gen_energy
+            return np.array([fn(row) for row in x.tolist()])
+        _check_state(self, x)
+        return self._gen_energy(x)
+
+    def potential_energy(self, q):
+        """Potential energy ``V(q) = -L(q, dq=0)``."""
+        return self._gen_potential_energy(q)
+
+    def gravity(self, q):
+        """Potential forces ``dV/dq``."""
+        return self._gen_gravity(q)
+
+    def coriolis(self, q, dq):
+        """Coriolis matrix from the Christoffel symbols of ``M`` (``L`` quadratic in ``dq``)."""
+        fn = self.__dict__.get("_gen_coriolis")
+        if fn is None:
+            raise NotImplementedError(f"{type(self).__name__}: L has terms linear in the velocities; "
+                                      "no Coriolis matrix of the form M ddq + C dq + g.")
+        return fn(q, dq)
+
+    def friction(self, dq):
+        """Generalized friction forces ``dR/ddq`` (when they depend on the velocities only)."""
+        fn = self.__dict__.get("_gen_friction")
+        if fn is None:
+            raise NotImplementedError(f"{type(self).__name__}: the dissipation depends on q.")
+        return fn(dq)
+
+    def input_forces(self, u):
+        """Generalized forces of the inputs (when the forces depend on the inputs only)."""
+        fn = self.__dict__.get("_gen_input_forces")
+        if fn is None:
+            raise NotImplementedError(f"{type(self).__name__}: the generalized forces depend on "
+                                      "the state or on time.")
+        return fn(u)
+
+    def latex(self) -> str:
+        """The equations of motion as LaTeX (``aligned`` block, dot notation)."""
+        return self.derivation.latex()
+
+
+# -- argument checks ------------------------------------------------------------------------
+
+
+def _name_of(sym) -> str:
+    if isinstance(sym, sp.Symbol):
+        return sym.name
+    if isinstance(sym, sp.core.function.AppliedUndef):
+        return sym.func.__name__
+    raise TypeError(f"expected a sympy symbol or dynamicsymbol, got {sym!r}")
+
+
+_RESERVED = codegen.FUNCTION_NAMES
+
+
+def _check_name(name: str, what: str) -> None:
+    if not name.isidentifier() or keyword.iskeyword(name):
+        raise ValueError(f"{what} name {name!r} is not a valid identifier")
+    if name.startswith("_"):
+        raise ValueError(f"{what} name {name!r} must not start with '_'")
+    if name in _RESERVED or hasattr(LagrangianModel, name):
+        raise ValueError(f"{what} name {name!r} is reserved; choose another name")
+
+
+def _parameter(sym_name: str, value: Any, domain: str) -> Parameter:
+    if isinstance(value, Parameter):
+        if value.name != sym_name:
+            raise ValueError(f"parameter {sym_name!r}: its Parameter is named {value.name!r}")
+        return value
+    unit, description = "", f"parameter {sym_name}"
+    if isinstance(value, (tuple, list)):
+        if not 1 <= len(value) <= 3:
+            raise ValueError(f"parameter {sym_name!r}: expected value, (value, unit) or "
+                             f"(value, unit, description), got {value!r}")
+        value, *rest = value
+        if rest:
+            unit = str(rest[0])
+        if len(rest) > 1:
+            description = str(rest[1])
+    if isinstance(value, sp.Basic):
+        if not value.is_number:
+            raise ValueError(f"parameter {sym_name!r}: value must be a number, got {value}")
+        value = float(value)
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"parameter {sym_name!r}: value must be a real number, got {value!r}")
+    return Parameter(sym_name, float(value), unit, description, domain)
+
+
+def _domain(sym) -> str:
+    if getattr(sym, "is_positive", None):
+        return "positive"
+    if getattr(sym, "is_nonnegative", None):
+        return "nonnegative"
+    return "real"
+
+
+def _units(values, count: int, what: str) -> tuple:
+    if values is None:
+        return ("",) * count
+    values = (values,) if isinstance(values, str) else tuple(values)
+    if len(values) != count:
+        raise ValueError(f"{what}: expected {count} units, got {len(values)}")
+    return tuple(str(v) for v in values)
+
+
+def _class_name(name: str) -> str:
+    parts = [p for p in re.split(r"[^0-9A-Za-z]+", name) if p]
+    text = "".join(p[:1].upper() + p[1:] for p in parts)
+    return text if text.isidentifier() else "DerivedModel"
+
+
+def _sstr(expr) -> str:
+    return sp.sstr(expr).replace("**", "^")
+
+
+# -- main entry point ------------------------------------------------------------------------
+
+
+def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name="lagrangian",
+                    description=None, coordinate_units=None, input_units=None, x0=None, u0=None,
+                    simplify=True) -> LagrangianModel:
+    """Derive the equations of motion of a Lagrangian and return a dynalab model.
+
+    Parameters
+    ----------
+    L : sympy.Expr
+        The Lagrangian ``T - V`` in the coordinates `q` (dynamic symbols),
+        their first time derivatives and the parameter symbols. ``L`` must be
+        at most quadratic in the velocities and must not depend on time
+        explicitly.
+    q : sequence of sympy.Function
+        Generalized coordinates, made with
+        `sympy.physics.mechanics.dynamicsymbols`; their names name the states
+        (``q1`` gives the states ``q1`` and ``dq1``).
+    params : mapping
+        Each parameter symbol (or its name) to its value: a number,
+        ``(value, unit)``, ``(value, unit, description)`` or a
+        `dynalab.models.Parameter`. A symbol declared ``positive=True``
+        (``nonnegative=True``) gets that domain, so a bad override is refused.
+    inputs : sequence of sympy.Symbol, optional
+        Input symbols (plain or dynamic symbols), in input order; they name
+        the inputs.
+    forces : sequence or mapping, optional
+        Generalized (non-conservative) force on each coordinate, in the
+        inputs, states, parameters and time ``dynamicsymbols._t``: a
+        sequence in coordinate order, or a mapping from coordinate to force.
+        Default zero.
+    dissipation : sympy.Expr, optional
+        Rayleigh dissipation function ``R(q, dq)``, e.g. ``c*q1.diff(t)**2/2``;
+        its friction forces are ``-dR/ddq``.
+    name : str, optional
+        Registry-style name of the model (file names of ``dynalab run``).
+    description : str, optional
+        One line for ``dynalab list``/``show`` and plot titles.
+    coordinate_units, input_units : sequence of str, optional
+        Units of the coordinates and inputs (default empty).
+    x0, u0 : sequence of float, optional
+        Default initial state (``2 n`` values) and constant input.
+    simplify : bool, optional
+        Bring the expressions into a fast form before generating code
+        (default True; see `dynalab.symbolic.codegen.reduce_expression`).
+
+    Returns
+    -------
+    LagrangianModel
+        An instance of a new model class; ``model.with_params(...)`` and
+        keyword overrides ``type(model)(m=2.0)`` work as for the built-in
+        models. ``model.equations()`` gives the sympy equations,
+        ``model.latex()`` their LaTeX, ``model.source`` the generated code.
+
+    Raises
+    ------
+    ValueError
+        A symbol that is neither a coordinate, a velocity, an input nor a
+        parameter; a Lagrangian not quadratic in the velocities; a bad name
+        or value.
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> from sympy.physics.mechanics import dynamicsymbols
+    >>> th = dynamicsymbols("th")
+    >>> m, l, g, b, tau = sp.symbols("m l g b tau")
+    >>> t = dynamicsymbols._t
+    >>> L = m * l**2 * th.diff(t)**2 / 2 + m * g * l * sp.cos(th)
+    >>> model = from_lagrangian(L, [th], params={m: 1.0, l: 1.0, g: 9.81, b: 0.1},
+    ...                         inputs=[tau], forces=[tau], dissipation=b * th.diff(t)**2 / 2)
+    >>> model.state_names, model.input_names
+    (('th', 'dth'), ('tau',))
+    >>> model.equations()
+    [Eq(l**2*m*Derivative(th(t), (t, 2)), -b*Derivative(th(t), t) - g*l*m*sin(th(t)) + tau)]
+    """
+    if isinstance(q, sp.Basic):
+        q = [q]
+    q = tuple(q)
+    if not q:
+        raise ValueError("q: give at least one generalized coordinate")
+    for qi in q:
+        if not isinstance(qi, sp.core.function.AppliedUndef) or qi.args != (_T,):
+            raise ValueError(f"coordinate {qi!r} must be a dynamicsymbol, e.g. dynamicsymbols('q1')")
+    n = len(q)
+    qnames = [_name_of(qi) for qi in q]
+    dqnames = ["d" + s for s in qnames]
+    inputs = tuple([inputs] if isinstance(inputs, sp.Basic) else inputs)
+    unames = [_name_of(ui) for ui in inputs]
+    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_\-]*", name):
+        raise ValueError(f"model name must be letters, digits, '_' or '-', got {name!r}")
+
+    # parameters, by name
+    if not isinstance(params, Mapping):
+        raise TypeError("params must be a mapping of parameter symbols to values")
+    psyms: dict[str, Any] = {}
+    pvalues: dict[str, Any] = {}
+    for key, value in params.items():
+        pname = key if isinstance(key, str) else _name_of(key)
+        if pname in pvalues:
+            raise ValueError(f"parameter {pname!r} is given twice")
+        psyms[pname] = key
+        pvalues[pname] = value
+
+    names = qnames + dqnames + unames + list(pvalues)
+    for what, group in (("coordinate", qnames), ("velocity", dqnames), ("input", unames),
+                        ("parameter", list(pvalues))):
+        for s in group:
+            _check_name(s, what)
+    dup = sorted({s for s in names if names.count(s) > 1})
+    if dup:
+        raise ValueError(f"names used twice (coordinates, velocities d<name>, inputs, parameters): "
+                         f"{', '.join(dup)}")
+
+    # plain symbols for the generated code
+    qp = tuple(sp.Symbol(s, real=True) for s in qnames)
+    dqp = tuple(sp.Symbol(s, real=True) for s in dqnames)
+    up = tuple(sp.Symbol(s, real=True) for s in unames)
+    tp = sp.Symbol("t", real=True)
+    to_plain: dict = {}
+    for qi, a, b in zip(q, qp, dqp):
+        to_plain[qi.diff(_T)] = b
+        to_plain[qi] = a
+    for ui, a in zip(inputs, up):
+        to_plain[ui] = a
+    to_plain[_T] = tp
+
+    L = sp.sympify(L)
+    dissipation = sp.sympify(dissipation)
+    if forces is None:
+        forces = [sp.S.Zero] * n
+    elif isinstance(forces, Mapping):
+        unknown = [k for k in forces if k not in q and k not in qnames]
+        if unknown:
+            raise ValueError(f"forces: {unknown[0]!r} is not a coordinate ({', '.join(qnames)})")
+        forces = [sp.sympify(forces.get(qi, forces.get(s, 0))) for qi, s in zip(q, qnames)]
+    else:
+        forces = [sp.sympify(f) for f in (forces if isinstance(forces, (list, tuple)) else list(forces))]
+        if len(forces) != n:
+            raise ValueError(f"forces: expected {n} generalized forces ({', '.join(qnames)}), "
+                             f"got {len(forces)}")
+
+    # map the parameter symbols found in the expressions by name
+    by_name: dict[str, sp.Symbol] = {}
+    allowed_plain = {"L": set(), "dissipation": set(), "forces": {"t"}}
+    for label, exprs in (("L", [L]), ("dissipation", [dissipation]), ("forces", forces)):
+        for e in exprs:
+            for d in e.atoms(sp.Derivative):
+                if d not in to_plain:
+                    raise ValueError(f"{label}: {d} is not a first derivative of a coordinate "
+                                     f"({', '.join(qnames)})")
+            for fn in e.atoms(sp.core.function.AppliedUndef):
+                if fn not in to_plain:
+                    raise ValueError(f"{label}: {fn} is neither a coordinate nor an input")
+                if fn in inputs and label != "forces":
+                    raise ValueError(f"{label}: the input {fn} may appear only in the forces")
+            for s in e.xreplace(to_plain).free_symbols:
+                if s in qp or s in dqp or s in up or s == tp:
+                    if s in up and label != "forces":
+                        raise ValueError(f"{label}: the input {s} may appear only in the forces")
+                    if s == tp and "t" not in allowed_plain[label]:
+                        raise ValueError(f"{label}: must not depend on time explicitly "
+                                         "(use an input or a time-dependent force)")
+                    continue
+                if s.name in qnames or s.name in dqnames:
+                    raise ValueError(f"{label}: {s.name!r} is a plain symbol; use the dynamicsymbol "
+                                     f"of the coordinate (and its .diff(t)) instead")
+                if s.name not in pvalues:
+                    raise ValueError(f"{label}: symbol {s.name!r} is neither a coordinate, a "
+                                     f"velocity, an input nor a parameter (give its value in params)")
+                other = by_name.setdefault(s.name, s)
+                if other != s:
+                    raise ValueError(f"two different symbols are named {s.name!r} "
+                                     "(different assumptions?)")
+    pplain = {}
+    for pname in pvalues:
+        sym = by_name.get(pname)
+        key = psyms[pname]
+        if sym is None:
+            sym = key if isinstance(key, sp.Symbol) else sp.Symbol(pname)
+        pplain[pname] = sym
+    parameters = tuple(_parameter(pname, pvalues[pname], _domain(pplain[pname])) for pname in pvalues)
+    psym_tuple = tuple(pplain[p] for p in pvalues)
+    # the generated code uses plain, assumption-free parameter symbols of the same names
+    gen_p = tuple(sp.Symbol(p) for p in pvalues)
+    to_plain.update({s: g for s, g in zip(psym_tuple, gen_p)})
+
+    # derivation
+    lm = LagrangesMethod(L, list(q))
+    lm.form_lagranges_equations()
+    M = sp.Matrix(lm.mass_matrix)
+    F = sp.Matrix(lm.forcing)
+    for i, qi in enumerate(q):
+        F[i] = F[i] + forces[i] - dissipation.diff(qi.diff(_T))
+    Mp = M.xreplace(to_plain)
+    Fp = F.xreplace(to_plain)
+    bad = Mp.free_symbols - set(qp) - set(gen_p)
+    if bad or Mp.has(sp.Derivative):
+        raise ValueError("L must be at most quadratic in the velocities (its mass matrix depends "
+                         f"on {', '.join(sorted(str(s) for s in bad)) or 'accelerations'})")
+    if Fp.has(sp.Derivative):
+        raise ValueError("the forcing depends on accelerations; check L and the forces")
+
+    Lp = L.xreplace(to_plain)
+    zero_v = {v: 0 for v in dqp}
+    L0 = Lp.xreplace(zero_v)
+    L1 = sp.expand(sum((Lp.diff(v).xreplace(zero_v) * v for v in dqp), sp.S.Zero))
+    energy = sum((v * Lp.diff(v) for v in dqp), sp.S.Zero) - Lp
+    Qp = [f.xreplace(to_plain) for f in forces]
+    Rp = dissipation.xreplace(to_plain)
+
+    red = lambda e: codegen.reduce_expression(e, gen_p, simplify)  # noqa: E731
+    Mr = sp.Matrix(n, n, lambda i, j: red(Mp[max(i, j), min(i, j)]))
+    Fr = sp.Matrix([red(e) for e in Fp])
+    V = red(-L0)
+    spec = codegen.Spec(
+        params=gen_p, q=qp, dq=dqp, u=up, t=tp, M=Mr, F=Fr,
+        energy=red(energy), potential=V,
+        gravity=sp.Matrix([red(V.diff(a)) for a in qp]),
+    )
+    fric = [Rp.diff(v) for v in dqp]
+    if all(e.free_symbols <= set(dqp) | set(gen_p) for e in fric):
+        spec.friction = sp.Matrix([red(e) for e in fric])
+    if all(e.free_symbols <= set(up) | set(gen_p) for e in Qp):
+        spec.input_forces = sp.Matrix([red(e) for e in Qp])
+    if red(L1) == 0:
+        C = sp.zeros(n, n)
+        for k in range(n):
+            for j in range(n):
+                C[k, j] = red(sum((Mr[k, j].diff(qp[i]) + Mr[k, i].diff(qp[j]) - Mr[i, j].diff(qp[k]))
+                                  / 2 * dqp[i] for i in range(n)))
+        spec.coriolis = C
+    source, make = codegen.generate(spec, title=name)
+
+    # symbolic side, back in the dynamic symbols
+    to_dynamic = {v: k for k, v in to_plain.items()}
+    derivation = Derivation(
+        L, q, inputs, psym_tuple, tuple(forces), dissipation,
+        Mr.xreplace(to_dynamic), Fr.xreplace(to_dynamic), to_dynamic)
+
+    text = _equations_text(qnames, Lp, Rp, Qp, Mr, Fr)
+    equations = _EquationsText(text)
+    equations.derivation = derivation
+
+    cunits = _units(coordinate_units, n, "coordinate_units")
+    iunits = _units(input_units, len(unames), "input_units")
+    ns = {
+        "__doc__": f"Model derived from a Lagrangian by dynalab.symbolic: {description or name}.",
+        "__module__": __name__,
+        "name": name,
+        "description": description or f"model derived from a Lagrangian ({', '.join(qnames)})",
+        "equations": equations,
+        "coordinates": tuple(qnames),
+        "coordinate_units": cunits,
+        "input_names": tuple(unames),
+        "input_units": iunits,
+        "parameters": parameters,
+        "source": source,
+        "derivation": derivation,
+        "_make": staticmethod(make),
+        "_x0": _defaults(x0, 2 * n, "x0"),
+        "_u0": _defaults(u0, len(unames), "u0"),
+    }
+    if "\n" in ns["description"] or not ns["description"].strip():
+        raise ValueError("description must be one non-empty line")
+    cls = type(_class_name(name), (LagrangianModel,), ns)
+    cls.state_units = cunits + tuple(_rate_unit(u) if u else "" for u in cunits)
+    return cls()
+
+
+def _defaults(values, count, what) -> tuple:
+    if values is None:
+        return ()
+    values = tuple(float(v) for v in np.ravel(np.asarray(values, dtype=float)))
+    if len(values) != count:
+        raise ValueError(f"{what}: expected {count} values, got {len(values)}")
+    if not all(np.isfinite(values)):
+        raise ValueError(f"{what}: values must be finite")
+    return values
+
+
+def _equations_text(qnames, L, R, Q, M, F) -> str:
+    n = len(qnames)
+    parts = ["Derived with sympy's LagrangesMethod: M(q) ddq = F(q, dq, u), from the Lagrangian "
+             f"L = {_sstr(L)}"]
+    if R != 0:
+        parts.append(f"Rayleigh dissipation R = {_sstr(R)} (friction forces -dR/ddq).")
+    if any(f != 0 for f in Q):
+        parts.append("Generalized forces: " + "; ".join(f"Q_{s} = {_sstr(f)}" for s, f in zip(qnames, Q)))
+    entries = [f"M{i + 1}{j + 1} = {_sstr(M[i, j])}" for i in range(n) for j in range(i, n) if M[i, j] != 0]
+    parts.append("Mass matrix (symmetric, upper triangle): " + "; ".join(entries) + ".")
+    parts.append("Forcing: " + "; ".join(f"F{i + 1} = {_sstr(F[i])}" for i in range(n)) + ".")
+    return "\n\n".join(parts)
+

@@ -1,0 +1,496 @@
+"""Model files: a mechanical system described as data (TOML), no Python needed.
+
+A model file names the generalized coordinates, the parameters (values and
+units), the inputs, and gives the kinetic energy, the potential energy, the
+Rayleigh dissipation and the generalized forces as expressions::
+
+    name = "damped_pendulum"
+    description = "pendulum with viscous friction and a torque at the pivot"
+    kinetic = "m*l^2*dth^2/2"
+    potential = "m*g*l*(1 - cos(th))"
+    dissipation = "b*dth^2/2"
+    x0 = [1.0, 0.0]                 # optional: th, dth
+
+    [coordinates]
+    th = { unit = "rad", description = "angle from the downward vertical" }
+
+    [inputs]
+    tau = { unit = "N m", default = 0.0 }
+
+    [parameters]
+    m = { value = 1.0, unit = "kg", domain = "positive" }
+    l = { value = 1.0, unit = "m", domain = "positive" }
+    g = { value = 9.81, unit = "m/s^2" }
+    b = { value = 0.2, unit = "N m s/rad", domain = "nonnegative" }
+
+    [forces]                         # optional: generalized force on each coordinate
+    th = "tau"
+
+The velocity of a coordinate ``th`` is written ``dth`` (the name of its
+state). Top-level keys must come before the first ``[table]``, as TOML
+wants. A coordinate, input or parameter may also be given in short form:
+``th = "rad"`` (its unit), ``m = 1.0`` (a parameter value). The lists
+``coordinates = ["x", "y"]`` and ``inputs = ["F"]`` are accepted as well.
+
+The file is data: each expression is parsed by `ast` and checked against a
+whitelist (numbers, ``+ - * / ^ **``, parentheses, the declared names,
+``pi``, ``e`` and the functions in `FUNCTIONS`) before sympy's parser reads
+it; anything else (attribute access, ``__import__``, strings, indexing,
+lambdas...) is refused. Every error names the file, the line and the key.
+"""
+
+from __future__ import annotations
+
+import ast
+import os
+import re
+from typing import Any
+
+import sympy as sp
+from sympy.physics.mechanics import dynamicsymbols
+
+from ..models.base import Parameter
+from .lagrangian import LagrangianModel, _check_name, from_lagrangian
+
+try:  # Python 3.11+
+    import tomllib as _toml
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as _toml  # type: ignore[no-redef]
+
+__all__ = ["load_model", "parse_model_text", "parse_expression", "ModelFileError", "FUNCTIONS",
+           "CONSTANTS", "MAX_EXPRESSION"]
+
+#: Functions an expression may call, with their sympy counterparts.
+FUNCTIONS = {
+    "sin": sp.sin, "cos": sp.cos, "tan": sp.tan, "asin": sp.asin, "acos": sp.acos,
+    "atan": sp.atan, "atan2": sp.atan2, "sinh": sp.sinh, "cosh": sp.cosh, "tanh": sp.tanh,
+    "exp": sp.exp, "log": sp.log, "sqrt": sp.sqrt,
+}
+_ARITY = {"atan2": 2}
+#: Named constants (a declared name of the same spelling hides them).
+CONSTANTS = {"pi": sp.pi, "e": sp.E}
+#: Longest accepted expression, in characters.
+MAX_EXPRESSION = 5000
+
+_TOP_KEYS = ("name", "description", "coordinates", "parameters", "inputs", "kinetic",
+             "potential", "dissipation", "forces", "x0")
+_DOMAINS = ("real", "positive", "nonnegative")
+
+
+class ModelFileError(ValueError):
+    """A model file is not valid; the message names the file, line and key."""
+
+
+# -- line numbers --------------------------------------------------------------------------
+
+_HEADER = re.compile(r"^\s*\[\s*([^\[\]]+?)\s*\]\s*(#.*)?$")
+
+
+def _key_pattern(key: str) -> re.Pattern:
+    k = re.escape(key)
+    return re.compile(rf"^\s*(?:{k}|\"{k}\"|'{k}')\s*(?:=|\.)")
+
+
+def _find_line(text: str, table: str | None, key: str | None) -> int | None:
+    """Line number (1-based) of ``key`` in ``[table]`` (None: the top level) of `text`."""
+    current = None
+    first = None
+    for number, line in enumerate(text.splitlines(), start=1):
+        header = _HEADER.match(line)
+        if header:
+            current = header.group(1).strip().strip("\"'")
+            if key is None and current == table:
+                return number
+            continue
+        if key is None:
+            continue
+        if _key_pattern(key).match(line):
+            if current == table:
+                return number
+            first = first or number
+        elif table is not None and current is None and re.match(
+                rf"^\s*{re.escape(table)}\s*=", line) and re.search(rf"\b{re.escape(key)}\b", line):
+            return number  # inline table: coordinates = { th = ... }
+        elif table is not None and re.match(rf"^\s*{re.escape(table)}\.{re.escape(key)}\s*=", line):
+            return number  # dotted key: parameters.m = 1.0
+    if key is not None and table is not None:
+        return _find_line(text, table, None) or first
+    return first
+
+
+class _Source:
+    """The text of a model file and how to point into it."""
+
+    def __init__(self, text: str, path: str):
+        self.text = text
+        self.path = path
+
+    def error(self, table, key, message) -> ModelFileError:
+        line = _find_line(self.text, table, key)
+        where = f"{self.path}, line {line}" if line else self.path
+        label = ".".join(k for k in (table, key) if k)
+        return ModelFileError(f"{where}: {label}: {message}" if label else f"{where}: {message}")
+
+
+# -- expressions -----------------------------------------------------------------------------
+
+
+def _check_tree(node, names: dict, allow: str, depth: int = 0):
+    """Raise ValueError for anything outside the whitelist."""
+    if depth > 100:
+        raise ValueError("expression is too deeply nested")
+    depth += 1
+    if isinstance(node, ast.Expression):
+        return _check_tree(node.body, names, allow, depth)
+    if isinstance(node, ast.Constant):
+        if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
+            raise ValueError(f"{node.value!r} is not allowed, only numbers")
+        return
+    if isinstance(node, ast.Name):
+        if node.id in names or node.id in CONSTANTS:
+            return
+        if node.id in FUNCTIONS:
+            raise ValueError(f"'{node.id}' is a function, call it as {node.id}(...)")
+        raise ValueError(f"unknown name '{node.id}' ({allow})")
+    if isinstance(node, ast.BinOp):
+        if not isinstance(node.op, (ast.Add, ast.Sub, ast.Mult, ast.Div, ast.Pow)):
+            raise ValueError(f"operator {type(node.op).__name__} is not allowed (use + - * / ^)")
+        _check_tree(node.left, names, allow, depth)
+        _check_tree(node.right, names, allow, depth)
+        return
+    if isinstance(node, ast.UnaryOp):
+        if not isinstance(node.op, (ast.USub, ast.UAdd)):
+            raise ValueError(f"operator {type(node.op).__name__} is not allowed")
+        _check_tree(node.operand, names, allow, depth)
+        return
+    if isinstance(node, ast.Call):
+        func = node.func
+        if isinstance(func, ast.Attribute):
+            _check_tree(func.value, names, allow, depth)  # report the innermost problem first
+            raise ValueError(f"attribute access '.{func.attr}' is not allowed")
+        if not isinstance(func, ast.Name):
+            raise ValueError("only the named functions can be called, e.g. sin(th)")
+        if func.id not in FUNCTIONS:
+            if func.id in names:
+                raise ValueError(f"'{func.id}' is not a function")
+            raise ValueError(f"unknown function '{func.id}' (functions: {', '.join(FUNCTIONS)})")
+        if node.keywords or any(isinstance(a, ast.Starred) for a in node.args):
+            raise ValueError(f"{func.id}() takes plain arguments only")
+        arity = _ARITY.get(func.id, 1)
+        if len(node.args) != arity:
+            raise ValueError(f"{func.id}() takes {arity} argument{'s' if arity > 1 else ''}, "
+                             f"got {len(node.args)}")
+        for a in node.args:
+            _check_tree(a, names, allow, depth)
+        return
+    if isinstance(node, ast.Attribute):
+        _check_tree(node.value, names, allow, depth)
+        raise ValueError(f"attribute access '.{node.attr}' is not allowed")
+    kind = type(node).__name__
+    raise ValueError(f"{kind} is not allowed in an expression")
+
+
+def parse_expression(text: Any, names: dict, allow: str):
+    """Check `text` against the whitelist, then parse it with sympy.
+
+    Parameters
+    ----------
+    text : str
+        The expression; ``^`` is a power, as ``**``.
+    names : dict
+        Declared names to sympy objects.
+    allow : str
+        What may be used, for the error message.
+
+    Returns
+    -------
+    sympy.Expr
+
+    Raises
+    ------
+    ValueError
+        The text is not a string, is empty, too long, not valid syntax or
+        uses anything outside the whitelist.
+    """
+    from sympy.parsing.sympy_parser import parse_expr, standard_transformations
+
+    if isinstance(text, (int, float)) and not isinstance(text, bool):
+        text = repr(text)
+    if not isinstance(text, str):
+        raise ValueError(f"expected an expression in quotes, got {type(text).__name__}")
+    if not text.strip():
+        raise ValueError("empty expression")
+    if len(text) > MAX_EXPRESSION:
+        raise ValueError(f"expression too long ({len(text)} characters, at most {MAX_EXPRESSION})")
+    source = " ".join(text.replace("^", "**").split())
+    try:
+        tree = ast.parse(source, mode="eval")
+    except SyntaxError as exc:
+        col = f" at column {exc.offset}" if exc.offset else ""
+        raise ValueError(f"invalid syntax{col} in {text.strip()!r}") from None
+    except (ValueError, RecursionError, MemoryError):
+        raise ValueError(f"cannot read {text.strip()[:40]!r}") from None
+    _check_tree(tree, names, allow)
+    # Only numbers, operators, declared names and whitelisted calls are left: sympy reads it.
+    local = {**CONSTANTS, **FUNCTIONS, **names}
+    global_dict = {"__builtins__": {}, "Integer": sp.Integer, "Float": sp.Float,
+                   "Rational": sp.Rational, "Symbol": sp.Symbol}
+    try:
+        expr = parse_expr(source, local_dict=local, global_dict=global_dict,
+                          transformations=standard_transformations)
+    except (SyntaxError, TypeError, ValueError, ZeroDivisionError, RecursionError) as exc:
+        raise ValueError(f"cannot read {text.strip()!r} ({exc})") from None
+    if not isinstance(expr, sp.Expr):
+        raise ValueError(f"{text.strip()!r} is not a scalar expression")
+    if expr.has(sp.zoo, sp.nan, sp.oo, -sp.oo) or expr.has(sp.I):
+        raise ValueError(f"{text.strip()!r} is not a finite real expression")
+    return expr
+
+
+# -- the file --------------------------------------------------------------------------------
+
+
+def _entries(src: _Source, data: dict, table: str, field_names: tuple, short: str | None):
+    """Entries of a declaration table as ``[(name, {field: value})]``, in file order."""
+    value = data.get(table, {})
+    if isinstance(value, list):
+        out = []
+        for item in value:
+            if not isinstance(item, str):
+                raise src.error(None, table, f"expected names in quotes, got {item!r}")
+            out.append((item, {}))
+        return out
+    if not isinstance(value, dict):
+        raise src.error(None, table, "expected a table [" + table + "] or a list of names")
+    out = []
+    for name, spec in value.items():
+        if isinstance(spec, dict):
+            unknown = [k for k in spec if k not in field_names]
+            if unknown:
+                raise src.error(table, name, f"unknown field {unknown[0]!r} "
+                                f"(fields: {', '.join(field_names)})")
+            out.append((name, dict(spec)))
+        elif short is not None and not isinstance(spec, (dict, list, bool)):
+            out.append((name, {short: spec}))
+        else:
+            raise src.error(table, name, f"expected a table of {', '.join(field_names)}, "
+                            f"got {spec!r}")
+    return out
+
+
+def _number(src, table, key, value, what):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise src.error(table, key, f"{what} must be a number, got {value!r}")
+    return float(value)
+
+
+def _string(src, table, key, value, what):
+    if not isinstance(value, str):
+        raise src.error(table, key, f"{what} must be text in quotes, got {value!r}")
+    return value
+
+
+def parse_model_text(text: str, path: str = "<model file>", **params: float) -> LagrangianModel:
+    """Build a model from the text of a model file.
+
+    Parameters
+    ----------
+    text : str
+        TOML text (see the module docstring for the format).
+    path : str, optional
+        File name for the messages; its stem is the default model name.
+    **params : float
+        Parameter overrides.
+
+    Returns
+    -------
+    LagrangianModel
+
+    Raises
+    ------
+    ModelFileError
+        (a `ValueError`) with the file, line and key of the problem.
+    """
+    src = _Source(text, path)
+    try:
+        data = _toml.loads(text)
+    except _toml.TOMLDecodeError as exc:
+        raise ModelFileError(f"{path}: not valid TOML: {exc}") from None
+    for key in data:
+        if key not in _TOP_KEYS:
+            raise src.error(None, key, f"unknown key (keys: {', '.join(_TOP_KEYS)})")
+
+    stem = os.path.splitext(os.path.basename(path))[0]
+    name = data.get("name", stem)
+    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_\-]*", name):
+        raise src.error(None, "name", f"must be letters, digits, '_' or '-', starting with a letter, "
+                        f"got {name!r}")
+    description = data.get("description", f"model file {os.path.basename(path)}")
+    _string(src, None, "description", description, "description")
+    if "\n" in description.strip() or not description.strip():
+        raise src.error(None, "description", "must be one non-empty line")
+
+    coords = _entries(src, data, "coordinates", ("unit", "description"), "unit")
+    if not coords:
+        raise src.error(None, "coordinates", "declare at least one coordinate") if "coordinates" in data \
+            else ModelFileError(f"{path}: no [coordinates] table: declare the generalized coordinates")
+    inputs = _entries(src, data, "inputs", ("unit", "description", "default"), "unit")
+    param_entries = _entries(src, data, "parameters", ("value", "unit", "description", "domain"),
+                             "value")
+
+    # declared names -> sympy objects
+    t = dynamicsymbols._t
+    names: dict = {}
+    declared: dict = {}
+
+    def declare(table, key, obj, what):
+        if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", key):
+            raise src.error(table, key, f"{what} names are letters, digits and '_', "
+                            "starting with a letter")
+        if key in declared:
+            raise src.error(table, key, f"the name {key!r} is already used ({declared[key]})")
+        if key in FUNCTIONS:
+            raise src.error(table, key, f"{key!r} is a function name")
+        if key == "t":
+            raise src.error(table, key, "'t' is the time; choose another name")
+        try:
+            _check_name(key, what.split()[-1])
+        except ValueError as exc:
+            raise src.error(table, key, str(exc)) from None
+        declared[key] = what
+        names[key] = obj
+
+    q = []
+    units = []
+    for key, spec in coords:
+        qi = dynamicsymbols(key)
+        declare("coordinates", key, qi, "a coordinate")
+        declare("coordinates", "d" + key, qi.diff(t), f"the velocity of {key}")
+        q.append(qi)
+        units.append(_string(src, "coordinates", key, spec.get("unit", ""), "unit"))
+    u_syms, u_units, u_default = [], [], []
+    for key, spec in inputs:
+        ui = sp.Symbol(key, real=True)
+        declare("inputs", key, ui, "an input")
+        u_syms.append(ui)
+        u_units.append(_string(src, "inputs", key, spec.get("unit", ""), "unit"))
+        u_default.append(_number(src, "inputs", key, spec.get("default", 0.0), "default"))
+    pvalues = {}
+    for key, spec in param_entries:
+        if "value" not in spec:
+            raise src.error("parameters", key, "give its value, e.g. { value = 1.0, unit = \"kg\" }")
+        domain = spec.get("domain", "real")
+        if domain not in _DOMAINS:
+            raise src.error("parameters", key, f"domain must be one of {', '.join(_DOMAINS)}")
+        sym = sp.Symbol(key, real=True)
+        declare("parameters", key, sym, "a parameter")
+        value = _number(src, "parameters", key, spec["value"], "value")
+        unit = _string(src, "parameters", key, spec.get("unit", ""), "unit")
+        text_d = _string(src, "parameters", key, spec.get("description", f"parameter {key}"),
+                         "description")
+        param = Parameter(key, value, unit, text_d, domain)
+        _, problem = param.check(value)
+        if problem:
+            raise src.error("parameters", key, problem)
+        pvalues[sym] = param
+
+    qnames = [str(k) for k, _ in coords]
+    base_allow = (f"coordinates: {', '.join(qnames)}; velocities: {', '.join('d' + k for k in qnames)}; "
+                  f"parameters: {', '.join(k for k, _ in param_entries) or '(none)'}")
+    input_allow = f"; inputs: {', '.join(k for k, _ in inputs) or '(none)'}"
+    energy_names = {k: v for k, v in names.items() if declared[k] != "an input"}
+
+    def expr(table, key, value, allow_inputs):
+        scope = dict(names) if allow_inputs else energy_names
+        allow = base_allow + (input_allow + "; time: t" if allow_inputs else "")
+        if allow_inputs and "t" not in declared:
+            scope["t"] = t
+        try:
+            return parse_expression(value, scope, allow)
+        except ValueError as exc:
+            raise src.error(table, key, str(exc)) from None
+
+    if "kinetic" not in data:
+        raise ModelFileError(f"{path}: no kinetic energy: add kinetic = \"...\" (before any [table])")
+    T = expr(None, "kinetic", data["kinetic"], False)
+    V = expr(None, "potential", data["potential"], False) if "potential" in data else sp.S.Zero
+    R = expr(None, "dissipation", data["dissipation"], False) if "dissipation" in data else sp.S.Zero
+    forces = [sp.S.Zero] * len(q)
+    table = data.get("forces", {})
+    if not isinstance(table, dict):
+        raise src.error(None, "forces", "expected a table [forces] of coordinate = \"expression\"")
+    for key, value in table.items():
+        if key not in qnames:
+            raise src.error("forces", key, f"not a coordinate ({', '.join(qnames)})")
+        forces[qnames.index(key)] = expr("forces", key, value, True)
+
+    x0 = data.get("x0")
+    if x0 is not None:
+        if not isinstance(x0, list) or len(x0) != 2 * len(q):
+            states = [*qnames, *("d" + k for k in qnames)]
+            raise src.error(None, "x0", f"expected {2 * len(q)} numbers ({', '.join(states)})")
+        x0 = [_number(src, None, "x0", v, "x0") for v in x0]
+
+    try:
+        model = from_lagrangian(
+            T - V, q, params=pvalues, inputs=u_syms, forces=forces, dissipation=R, name=name,
+            description=description, coordinate_units=units, input_units=u_units, x0=x0,
+            u0=u_default or None)
+    except ValueError as exc:
+        raise src.error(None, "kinetic", str(exc)) from None
+    if params:
+        try:
+            model = type(model)(**params)
+        except ValueError as exc:
+            raise ModelFileError(f"{path}: {exc}") from None
+    return model
+
+
+_CACHE: dict = {}
+
+
+def load_model(path, **params: float) -> LagrangianModel:
+    """Read a model file and return its model.
+
+    The derivation is done once per file content (later calls with the same
+    text only apply the parameter overrides).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The ``.toml`` file.
+    **params : float
+        Parameter overrides (``--set m=2`` on the command line).
+
+    Returns
+    -------
+    LagrangianModel
+
+    Raises
+    ------
+    ModelFileError
+        (a `ValueError`) naming the line and key of the problem.
+    OSError
+        The file cannot be read.
+    TypeError
+        An unknown parameter override.
+
+    Examples
+    --------
+    >>> from dynalab.models import get_model
+    >>> model = get_model("examples/models/damped_pendulum.toml")  # doctest: +SKIP
+    """
+    path = os.fspath(path)
+    with open(path, encoding="utf-8") as handle:
+        text = handle.read()
+    key = (os.path.abspath(path), text)
+    cls = _CACHE.get(key)
+    if cls is None:
+        cls = type(parse_model_text(text, path))
+        if len(_CACHE) > 32:
+            _CACHE.clear()
+        _CACHE[key] = cls
+    try:
+        return cls(**params)
+    except ValueError as exc:
+        raise ModelFileError(f"{path}: {exc}") from None

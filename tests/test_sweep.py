@@ -1,0 +1,88 @@
+"""sweep(): every variant equals its own single run (same steps, values to round-off)."""
+
+import numpy as np
+import pytest
+
+import dynalab
+from dynalab import odeset, simulate, sweep
+from dynalab.models import FurutaPendulum, Scara
+
+
+def assert_same_run(batch_run, single):
+    # Same steps; values to round-off (NumPy's vectorised sin/cos may differ from math's
+    # by an ulp, which grows along a sensitive run).
+    assert batch_run.stats == single.stats
+    assert batch_run.x.shape == single.x.shape
+    np.testing.assert_allclose(batch_run.t, single.t, rtol=1e-9, atol=0)
+    scale = np.max(np.abs(single.x), axis=0)
+    assert np.max(np.abs(batch_run.x - single.x) / scale) < 1e-9
+
+
+def test_sweep_over_inputs_equals_single_runs():
+    rng = np.random.default_rng(3)
+    B = 40
+    U = np.column_stack([rng.uniform(1, 5, B), rng.uniform(0, 3, B), np.zeros(B),
+                         rng.uniform(29, 31, B)])
+    batch = sweep(Scara(), (0, 10), u=U)
+    assert len(batch) == B and batch.vectorised
+    # Different torques give different step sequences: the test covers per-variant control.
+    assert len({s.nsteps for s in batch.stats}) > 3
+    for i in range(0, B, 3):
+        assert_same_run(batch[i], simulate(Scara(), (0, 10), u=U[i]))
+    np.testing.assert_array_equal(batch[5]["tau1"], U[5, 0])
+
+
+@pytest.mark.parametrize("opts", [{}, {"RelTol": 1e-7, "AbsTol": 1e-9}, {"NormControl": "on"},
+                                  {"Refine": 1, "MaxStep": 0.2, "InitialStep": 1e-3}])
+def test_sweep_over_parameters_and_initial_states(opts):
+    masses = np.linspace(0.2, 0.4, 7)
+    x0 = np.column_stack([np.zeros(7), np.linspace(0.3, 1.0, 7), np.zeros(7), np.zeros(7)])
+    # 2 s: the pendulum falls over; longer runs amplify the ulps of sin/cos (NumPy 1.24).
+    batch = sweep(FurutaPendulum(b0=0.01), (0, 2), x0=x0, u=[0.0], params={"m1": masses},
+                  options=odeset(**opts))
+    for i in range(7):
+        single = simulate(FurutaPendulum(b0=0.01, m1=masses[i]), (0, 2), x0=x0[i], u=[0.0],
+                          options=odeset(**opts))
+        assert_same_run(batch[i], single)
+        assert batch[i].model.params["m1"] == masses[i]
+
+
+def test_sweep_with_explicit_times_backward_and_ode23():
+    times = np.linspace(3, 0, 13)
+    x0 = np.array([[0.0, 0.2, 0.0, 0.0], [0.1, -0.3, 0.5, 0.0]])
+    for solver in ("ode45", "ode23"):
+        batch = sweep(FurutaPendulum(), times, x0=x0, u=[0.0], solver=solver)
+        for i in range(2):
+            single = simulate(FurutaPendulum(), times, x0=x0[i], u=[0.0], solver=solver)
+            assert_same_run(batch[i], single)
+            np.testing.assert_array_equal(batch[i].t, times)
+
+
+def test_models_without_kernel_and_signals_run_one_by_one():
+    batch = sweep("vanderpol", (0, 5), params={"mu": [0.5, 1.0, 2.0]})
+    assert not batch.vectorised and len(batch) == 3
+    for i, mu in enumerate([0.5, 1.0, 2.0]):
+        single = simulate(dynalab.models.get_model("vanderpol", mu=mu), (0, 5))
+        np.testing.assert_array_equal(batch[i].x, single.x)
+    shared_signal = sweep(FurutaPendulum(), (0, 2), x0=np.zeros((2, 4)))  # default pulse input
+    assert not shared_signal.vectorised
+    assert_same_run(shared_signal[1], simulate(FurutaPendulum(), (0, 2)))
+
+
+def test_failed_variants_are_reported():
+    # A huge torque on one variant is fine; a non-finite parameter is refused up front.
+    with pytest.raises(ValueError, match="params\\['m1'\\]"):
+        sweep(Scara(), (0, 1), params={"m1": [1.0, np.nan]})
+    with pytest.raises(ValueError, match="another argument makes"):
+        sweep(Scara(), (0, 1), u=np.zeros((3, 4)), params={"m1": [1.0, 2.0]})
+    with pytest.raises(ValueError, match="u must have shape"):
+        sweep(Scara(), (0, 1), u=np.zeros((3, 5)))
+    with pytest.raises(TypeError, match="no parameter 'mass'"):
+        sweep(Scara(), (0, 1), params={"mass": [1.0]})
+    with pytest.raises(IndexError):
+        sweep(Scara(), (0, 1), u=np.zeros((2, 4)))[2]
+
+
+def test_progress_is_written_when_asked(capsys):
+    sweep(Scara(), (0, 1), u=np.zeros((5, 4)), progress=True)
+    assert "sweep: 5/5 variants done" in capsys.readouterr().err
