@@ -165,17 +165,25 @@ def cmd_show(args) -> int:
     return 0
 
 
-def cmd_run(args) -> int:
-    from .simulate import simulate
-
-    model = _model_from_args(args.model, args.set)
-    tspan = _numbers(args.t, "--t")
-    if len(tspan) < 2:
-        raise CliError(f"--t: expected at least two times t0,tf, got {args.t!r}")
+def _time_and_state(args, model):
+    """``--t`` (None if not given) and ``--x0`` (None if not given), checked."""
+    tspan = None
+    if args.t is not None:
+        tspan = _numbers(args.t, "--t")
+        if len(tspan) < 2:
+            raise CliError(f"--t: expected at least two times t0,tf, got {args.t!r}")
     x0 = None if args.x0 is None else _numbers(args.x0, "--x0")
     if x0 is not None and len(x0) != model.n_states:
         raise CliError(f"--x0 needs {model.n_states} values "
                        f"({', '.join(model.state_names)}), got {len(x0)}")
+    return tspan, x0
+
+
+def cmd_run(args) -> int:
+    from .simulate import simulate
+
+    model = _model_from_args(args.model, args.set)
+    tspan, x0 = _time_and_state(args, model)
     u = _input_from_args(model, args.u)
     if isinstance(u, np.ndarray) and u.size != model.n_inputs:
         raise CliError(f"--u needs {model.n_inputs} values ({', '.join(model.input_names)}), "
@@ -257,15 +265,7 @@ def _add_scenario_flags(p, t_default="0,10"):
 def _scenario_from_args(args):
     """Model, tspan (None if not given), x0, u (array or expression text) and options."""
     model = _model_from_args(args.model, args.set)
-    tspan = None
-    if args.t is not None:
-        tspan = _numbers(args.t, "--t")
-        if len(tspan) < 2:
-            raise CliError(f"--t: expected at least two times t0,tf, got {args.t!r}")
-    x0 = None if args.x0 is None else _numbers(args.x0, "--x0")
-    if x0 is not None and len(x0) != model.n_states:
-        raise CliError(f"--x0 needs {model.n_states} values "
-                       f"({', '.join(model.state_names)}), got {len(x0)}")
+    tspan, x0 = _time_and_state(args, model)
     u = None
     if args.u is not None:
         try:

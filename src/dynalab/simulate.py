@@ -252,7 +252,8 @@ def _fast_solution(model, tspan, x0, u_fun, name, options):
     f = model.scalar_rhs(u_fun)  # None for models without a scalar form
     if f is None:
         return None
-    return fast.integrate_scalar(method, f, tspan, x0, options)
+    spec = model.kernel_spec(u_fun) if hasattr(model, "kernel_spec") else None
+    return fast.integrate_scalar(method, f, tspan, x0, options, kernel=spec)
 
 
 def _run(model, tspan, x0, u_fun, name, solve, options, h):

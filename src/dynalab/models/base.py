@@ -283,6 +283,19 @@ class Model:
         values = dict(self.params) if params is None else params
         return type(self)._kernel_constants(values, **self._kernel_options())
 
+    def kernel_spec(self, u):
+        """``(kernel, c, u_const, ufun)`` for the solver to inline the kernel, or None.
+
+        ``u_const`` is the constant input as a tuple of floats (then ``ufun`` is
+        None), else None and ``ufun(t, x) -> list`` evaluates the input.
+        """
+        if not self.has_kernel:
+            return None
+        c = tuple(float(v) for v in self.kernel_constants())
+        if u.kind == "constant":
+            return type(self)._kernel, c, tuple(float(v) for v in u(0.0, None)), None
+        return type(self)._kernel, c, None, lambda t, x: u(t, x).tolist()
+
     def scalar_rhs(self, u):
         """``rhs`` in scalar form for the fast solver path: ``f(t, x) -> list``.
 

@@ -35,20 +35,19 @@ def dp5_quartic(x_old, x_new, K, h, s):
         Fourth-order accurate values; ``s = 1`` gives ``x_new`` to round-off.
     """
     h = h[:, None]
-    u_half = x_old + (h / 2) * np.einsum("j,mjn->mn", DP5_MIDPOINT_WEIGHTS, K)
+    u_half = x_old + (h / 2) * np.matmul(DP5_MIDPOINT_WEIGHTS, K)
     s2 = s * s
     s3 = s2 * s
     s4 = s3 * s
-    p0 = 1 - 11 * s2 + 18 * s3 - 8 * s4
-    p1 = s - 4 * s2 + 5 * s3 - 2 * s4
-    p2 = 16 * s2 - 32 * s3 + 16 * s4
-    p3 = -5 * s2 + 14 * s3 - 8 * s4
-    p4 = s2 - 3 * s3 + 2 * s4
-    hk1 = h * K[:, 0]
-    hk7 = h * K[:, -1]
-    return (p0[..., None] * x_old[:, None] + p1[..., None] * hk1[:, None]
-            + p2[..., None] * u_half[:, None] + p3[..., None] * x_new[:, None]
-            + p4[..., None] * hk7[:, None])
+    # The five basis polynomials at each point, shape (m, k, 5) ...
+    basis = np.stack((1 - 11 * s2 + 18 * s3 - 8 * s4,
+                      s - 4 * s2 + 5 * s3 - 2 * s4,
+                      16 * s2 - 32 * s3 + 16 * s4,
+                      -5 * s2 + 14 * s3 - 8 * s4,
+                      s2 - 3 * s3 + 2 * s4), axis=-1)
+    # ... times the five vectors of each step, shape (m, 5, n): one matrix product.
+    vectors = np.stack((x_old, h * K[:, 0], u_half, x_new, h * K[:, -1]), axis=1)
+    return np.matmul(basis, vectors)
 
 
 def hermite_cubic(x_old, x_new, K, h, s):

@@ -19,6 +19,7 @@ NonNegative use the NumPy path (:func:`use_fast_path` says which).
 
 from __future__ import annotations
 
+import array
 import math
 import warnings
 
@@ -27,7 +28,7 @@ import numpy as np
 from .._validation import check_options, check_tspan, check_y0
 from ..result import OdeResult, OdeStats
 from .adaptive import (FACMAX, FACMIN, MAX_CONSECUTIVE_REJECTIONS, SAFETY_ERR, AdaptiveMethod,
-                       SolverWarning, _assemble_output, _tolerances, initial_step)
+                       SolverWarning, _assemble_output, _tolerances)
 from .dense import PiecewiseInterpolant
 
 __all__ = ["use_fast_path", "integrate_scalar", "integrator_source"]
@@ -36,9 +37,8 @@ __all__ = ["use_fast_path", "integrate_scalar", "integrator_source"]
 MAX_FAST_STATES = 24
 
 
-def _spacing(x: float) -> float:
-    """eps(x) for a Python float (what np.spacing gives, without NumPy's call overhead)."""
-    return math.ulp(x) if hasattr(math, "ulp") else float(np.spacing(x))
+#: eps(x) for a Python float: what np.spacing gives, without NumPy's call overhead.
+_spacing = math.ulp
 
 
 def use_fast_path(options, n: int) -> bool:
@@ -55,11 +55,14 @@ def _r(value: float) -> str:
     return repr(float(value))
 
 
-def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explicit: bool) -> str:
+def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explicit: bool,
+                      inliner=None, time_varying_u: bool = False) -> str:
     """Python source of the adaptive loop for ``method`` on ``n`` states.
 
     ``explicit``: output at given times (``times``, direction-aware), which only
     changes ``t_last``, the last output time used by the step-collapse test.
+    ``inliner``: a :class:`~dynalab.solvers.inline.KernelInliner` whose kernel body
+    is pasted into each stage instead of calling ``f``.
     """
     pair = method.pair
     s = pair.stages
@@ -68,7 +71,15 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
     out = []
     emit = out.append
 
-    emit("def integrate(f, t0, tf, x, k0, dt, direction, rtol, atol, maxstep, spacing, times):")
+    emit("def integrate(f, t0, tf, x, k0, dt, direction, rtol, atol, maxstep, spacing, times,"
+         " __c=None, __u=None, ufun=None):")
+
+    def call(t_expr, inputs, outputs):
+        if inliner is None:
+            lhs = ", ".join(outputs) + ("," if n == 1 else "")
+            return [f"{lhs} = f({t_expr}, [{', '.join(inputs)}])"]
+        return inliner.stage_lines(t_expr, inputs, outputs, time_varying_u)
+
     emit("    " + ", ".join(f"x{i}" for i in comps) + (", = x" if n == 1 else " = x"))
     emit("    " + ", ".join(f"k0_{i}" for i in comps) + (", = k0" if n == 1 else " = k0"))
     emit("    " + ", ".join(f"at{i}" for i in comps) + (", = atol" if n == 1 else " = atol"))
@@ -79,8 +90,11 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
     if normcontrol:
         emit("    atmax = max(atol)")
     emit("    attempts = 0; accepted = 0; rejected = 0; stop = None")
-    emit("    steps = []; append = steps.append")
+    emit("    steps = array('d'); append = steps.extend")
     emit(f"    exponent = {_r(1 / (pair.order + 1))}; fac = {_r(SAFETY_ERR ** (1 / (pair.order + 1)))}")
+    if inliner is not None:
+        for line in inliner.setup_lines(time_varying_u):
+            emit("    " + line)
     emit("    while direction * t_old < direction * tf:")
     emit("        y_ = dt - comp; t_new = t_old + y_; comp = (t_new - t_old) - y_")
     # Pre-multiplied coefficients, as Octave: A = dt*a, B = dt*b, B* = dt*b*.
@@ -98,14 +112,14 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
         for m in comps:
             terms = [f"k{j}_{m}*A{i}{j}" for j in range(i) if a[i, j] != 0]
             args.append(f"x{m} + ({' + '.join(terms)})" if terms else f"x{m}")
-        lhs = ", ".join(f"k{i}_{m}" for m in comps) + ("," if n == 1 else "")
-        emit(f"        {lhs} = f(t_old + dt * {_r(c[i])}, [{', '.join(args)}])")
+        for line in call(f"t_old + dt * {_r(c[i])}", args, [f"k{i}_{m}" for m in comps]):
+            emit("        " + line)
     for m in comps:
         terms = [f"k{j}_{m}*B{j}" for j in range(s - 1) if b[j] != 0]
         emit(f"        n{m} = x{m} + ({' + '.join(terms)})")
     last = s - 1
-    lhs = ", ".join(f"k{last}_{m}" for m in comps) + ("," if n == 1 else "")
-    emit(f"        {lhs} = f(t_new, [{', '.join(f'n{m}' for m in comps)}])")
+    for line in call("t_new", [f"n{m}" for m in comps], [f"k{last}_{m}" for m in comps]):
+        emit("        " + line)
     for m in comps:
         terms = [f"k{j}_{m}*E{j}" for j in range(s) if bh[j] != 0]
         emit(f"        e{m} = x{m} + ({' + '.join(terms)})")
@@ -167,25 +181,71 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
     return "\n".join(out) + "\n"
 
 
+def _norm_vv_scalar(v, rtol, atol, normcontrol):
+    """Octave's N(v, v) on a list of floats (the arithmetic of adaptive._norm_scaled)."""
+    if normcontrol:
+        nv = math.sqrt(sum(vi * vi for vi in v))
+        return nv / max(max(atol), rtol * nv)
+    worst = 0.0
+    for vi, ai in zip(v, atol):
+        av = abs(vi)
+        sc = rtol * av
+        q = av / (sc if sc > ai else ai)
+        if q > worst or q != q:
+            worst = q
+    return worst
+
+
+def _initial_step_scalar(f, t0, x0, f0, order, rtol, atol, normcontrol):
+    """adaptive.initial_step for lists of floats (Octave's automatic first step)."""
+    d0 = _norm_vv_scalar(x0, rtol, atol, normcontrol)
+    d1 = _norm_vv_scalar(f0, rtol, atol, normcontrol)
+    h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * (d0 / d1)
+    f1 = f(t0 + h0, [x + h0 * fx for x, fx in zip(x0, f0)])
+    df = [a - b for a, b in zip(f1, f0)]
+    d2 = (1 / h0) * _norm_vv_scalar(df, rtol, atol, normcontrol)
+    dmax = d1 if d1 > d2 else d2
+    if dmax <= 1e-15:
+        h1 = max(1e-6, h0 * 1e-3)
+    else:
+        h1 = (0.01 / dmax) ** (1 / (order + 1))
+    return min(100 * h0, h1)
+
+
 _CACHE: dict = {}
 
 
-def _compiled(method: AdaptiveMethod, n: int, normcontrol: bool, explicit: bool):
-    """The compiled loop, generated once per (method, n, NormControl, explicit times)."""
-    key = (method.name, n, normcontrol, explicit)
+def _compiled(method: AdaptiveMethod, n: int, normcontrol: bool, explicit: bool,
+              kernel=None, time_varying_u: bool = False):
+    """The compiled loop, generated once per (method, n, NormControl, explicit times, kernel)."""
+    key = (method.name, n, normcontrol, explicit, kernel, time_varying_u)
     if key not in _CACHE:
-        source = integrator_source(method, n, normcontrol, explicit)
-        namespace: dict = {"sqrt": math.sqrt}
+        inliner = None
+        if kernel is not None:
+            from .inline import KernelInliner
+
+            inliner = KernelInliner(kernel, n)
+        source = integrator_source(method, n, normcontrol, explicit, inliner, time_varying_u)
+        namespace: dict = {"sqrt": math.sqrt, "array": array.array}
+        if inliner is not None:
+            namespace.update(inliner.namespace())
         exec(compile(source, f"<dynalab {method.name} n={n}>", "exec"), namespace)
         _CACHE[key] = namespace["integrate"]
     return _CACHE[key]
 
 
-def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None) -> OdeResult:
+def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
+                     kernel=None) -> OdeResult:
     """Solve ``y' = f(t, y)`` with ``f`` in scalar form (lists of floats in and out).
 
     Same rules, result and messages as :func:`dynalab.solvers.adaptive.integrate_adaptive`
     (the options listed in the module docstring).
+
+    ``kernel``: optionally ``(kernel, c, u, ufun)`` of a model (see
+    ``Model.scalar_rhs``): its body is pasted into the loop
+    (:mod:`dynalab.solvers.inline`) and ``f`` serves only the initial step. ``u``
+    is the constant input tuple, or None with ``ufun(t, x) -> list`` for a
+    time-varying one. Falls back to calling ``f`` if the kernel cannot be inlined.
     """
     opts = check_options(options)
     tspan = check_tspan(tspan)
@@ -211,24 +271,37 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None) -> OdeR
         if not np.all(np.isfinite(f0)):
             raise ValueError(f"f(t0, y0) returned non-finite values {f0!r}")
         if opts.InitialStep is None:
-            def rhs_np(t, y):
-                return np.array(f(t, y.tolist()), dtype=float)
-            h = initial_step(rhs_np, t0, x0, np.array(f0), direction, method.pair.order,
-                             rtol, atol, normcontrol)
+            h = _initial_step_scalar(f, t0, x0_list, f0, method.pair.order, rtol, atol_list,
+                                     normcontrol)
         else:
             h = opts.InitialStep
         dt = direction * min(abs(h), maxstep)
-        integrate = _compiled(method, n, normcontrol, explicit_times)
+        extra = {}
+        integrate = None
+        if kernel is not None:
+            kernel_fn, c_values, u_values, ufun = kernel
+            from .inline import NotInlinable
+
+            try:
+                integrate = _compiled(method, n, normcontrol, explicit_times, kernel_fn,
+                                      u_values is None)
+                extra = {"__c": tuple(c_values), "__u": u_values, "ufun": ufun}
+            except NotInlinable:
+                integrate = None
+        if integrate is None:
+            integrate = _compiled(method, n, normcontrol, explicit_times)
         times = tspan.tolist() if explicit_times else [t0]
         try:
             steps, attempts, accepted, stop, t_old = integrate(
-                f, t0, tf, x0_list, f0, dt, direction, rtol, atol_list, maxstep, _spacing, times)
+                f, t0, tf, x0_list, f0, dt, direction, rtol, atol_list, maxstep, _spacing, times,
+                **extra)
         except (OverflowError, ZeroDivisionError) as exc:
             raise ArithmeticError(f"{method.name}: the right-hand side failed: {exc}") from exc
 
     stages = method.pair.stages
     if steps:
-        table = np.array(steps, dtype=float)
+        # One flat row per accepted step, see integrator_source.
+        table = np.frombuffer(steps, dtype=float).reshape(-1, 2 + 2 * n + stages * n)
         t_olds, hs = table[:, 0], table[:, 1]
         x_olds = table[:, 2:2 + n]
         x_news = table[:, 2 + n:2 + 2 * n]

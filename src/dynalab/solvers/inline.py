@@ -1,0 +1,146 @@
+"""Inline a model's scalar kernel into the generated solver loop.
+
+A model's ``_kernel(x, u, c, lib)`` (see ``dynalab.models.base``) is plain
+arithmetic on the components ``x[0], x[1], ...``. Calling it six times per
+step costs more than its arithmetic; here its body is copied into the loop of
+:mod:`dynalab.solvers.fast`, once per stage, with ``x[k]`` replaced by the
+stage's own variables. The statements are the kernel's own, in its order, so
+the numbers are exactly those of calling it. Only this restricted form is
+accepted: anything else raises :class:`NotInlinable` and the loop calls the
+function instead.
+"""
+
+from __future__ import annotations
+
+import ast
+import inspect
+import math
+import textwrap
+
+__all__ = ["KernelInliner", "NotInlinable"]
+
+
+class NotInlinable(Exception):
+    """The kernel is not in the form that can be copied into the loop."""
+
+
+class _Rename(ast.NodeTransformer):
+    def __init__(self, x, u, c, lib):
+        self.x, self.u, self.c, self.lib = x, u, c, lib
+
+    def visit_Subscript(self, node):
+        if isinstance(node.value, ast.Name) and node.value.id == self.x:
+            index = node.slice
+            if isinstance(index, ast.Constant) and isinstance(index.value, int) \
+                    and not isinstance(index.value, bool) and index.value >= 0:
+                return ast.copy_location(ast.Name(id=f"__s{index.value}", ctx=node.ctx), node)
+            raise NotInlinable("x is indexed by something other than a constant")
+        return self.generic_visit(node)
+
+    def visit_Attribute(self, node):
+        if isinstance(node.value, ast.Name) and node.value.id == self.lib:
+            if not hasattr(math, node.attr):
+                raise NotInlinable(f"lib.{node.attr} is not a math function")
+            return ast.copy_location(ast.Name(id=f"__lib_{node.attr}", ctx=ast.Load()), node)
+        return self.generic_visit(node)
+
+    def visit_Name(self, node):
+        if node.id == self.x:
+            raise NotInlinable("x is used other than as x[k]")
+        if node.id == self.lib:
+            raise NotInlinable("lib is used other than as lib.function")
+        if node.id == self.u:
+            return ast.copy_location(ast.Name(id="__u", ctx=node.ctx), node)
+        if node.id == self.c:
+            return ast.copy_location(ast.Name(id="__c", ctx=node.ctx), node)
+        if node.id in ("float", "abs", "min", "max"):
+            return node
+        return ast.copy_location(ast.Name(id=f"__k_{node.id}", ctx=node.ctx), node)
+
+
+class KernelInliner:
+    """The body of ``kernel`` as source lines, ready to paste into each stage.
+
+    Parameters
+    ----------
+    kernel : function
+        ``kernel(x, u, c, lib) -> [dx0, dx1, ...]`` of a model.
+    n : int
+        Number of states (the returned list must have this length).
+    """
+
+    def __init__(self, kernel, n: int):
+        try:
+            source = textwrap.dedent(inspect.getsource(kernel))
+        except (OSError, TypeError) as exc:
+            raise NotInlinable(f"no source: {exc}") from None
+        tree = ast.parse(source)
+        func = tree.body[0]
+        if isinstance(func, ast.FunctionDef) is False:
+            raise NotInlinable("not a function definition")
+        args = [a.arg for a in func.args.args]
+        if len(args) != 4 or func.args.vararg or func.args.kwarg or func.args.kwonlyargs:
+            raise NotInlinable("the kernel must take exactly (x, u, c, lib)")
+        body = list(func.body)
+        if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
+            body = body[1:]  # the docstring
+        if not body or not isinstance(body[-1], ast.Return) \
+                or not isinstance(body[-1].value, (ast.List, ast.Tuple)):
+            raise NotInlinable("the kernel must end with return [dx0, dx1, ...]")
+        for stmt in body[:-1]:
+            if not isinstance(stmt, (ast.Assign, ast.AugAssign)):
+                raise NotInlinable("only assignments may precede the return")
+        results = body[-1].value.elts
+        if len(results) != n:
+            raise NotInlinable(f"the kernel returns {len(results)} values, not {n}")
+        rename = _Rename(*args)
+        statements = [rename.visit(stmt) for stmt in body[:-1]]
+        # Leading statements that read only the constants (c, and u when it is constant)
+        # can run once before the loop instead of in every stage.
+        self._hoistable = 0
+        known = {"__c", "__u"}
+        for stmt in statements:
+            reads = {node.id for node in ast.walk(stmt.value)
+                     if isinstance(node, ast.Name) and isinstance(node.ctx, ast.Load)}
+            if not isinstance(stmt, ast.Assign) or not reads <= known:
+                break
+            known |= {node.id for target in stmt.targets for node in ast.walk(target)
+                      if isinstance(node, ast.Name)}
+            self._hoistable += 1
+        self._uses_u_first = [("__u" in {node.id for node in ast.walk(stmt)
+                                          if isinstance(node, ast.Name)})
+                              for stmt in statements]
+        self._statements = [ast.unparse(stmt) for stmt in statements]
+        self._results = [ast.unparse(rename.visit(expr)) for expr in results]
+        self.n = n
+
+    @staticmethod
+    def namespace() -> dict:
+        """Names the pasted code needs: the math functions as ``__lib_<name>``."""
+        return {f"__lib_{name}": getattr(math, name) for name in dir(math)
+                if not name.startswith("_")}
+
+    def _split(self, time_varying_u: bool) -> int:
+        """How many leading statements can be hoisted out of the loop."""
+        if not time_varying_u:
+            return self._hoistable
+        count = 0
+        for uses_u in self._uses_u_first[:self._hoistable]:
+            if uses_u:
+                break
+            count += 1
+        return count
+
+    def setup_lines(self, time_varying_u: bool) -> list[str]:
+        """Lines to run once before the loop (the kernel's constant unpacking)."""
+        return self._statements[:self._split(time_varying_u)]
+
+    def stage_lines(self, t_expr: str, inputs: list[str], outputs: list[str],
+                    time_varying_u: bool) -> list[str]:
+        """Lines computing ``outputs`` (one name per state) at stage input ``inputs``."""
+        lines = [f"__s{m} = {expr}" for m, expr in enumerate(inputs)]
+        if time_varying_u:
+            lines.append(f"__u = ufun({t_expr}, [{', '.join(f'__s{m}' for m in range(self.n))}])")
+        lines += self._statements[self._split(time_varying_u):]
+        lines += [f"{name} = {expr}" for name, expr in zip(outputs, self._results)]
+        return lines
