@@ -17,6 +17,12 @@ def check_fun(fun, name="f"):
 
 def check_tspan(tspan):
     """Return ``tspan`` as a 1-D float array with at least 2 finite, monotonic entries."""
+    if type(tspan) in (tuple, list) and len(tspan) == 2 \
+            and all(type(v) in (int, float) for v in tspan):
+        # The common call (t0, tf): checked without NumPy's per-call overhead.
+        t0, tf = float(tspan[0]), float(tspan[1])
+        if t0 - t0 == 0.0 and tf - tf == 0.0 and t0 != tf:
+            return np.array((t0, tf))
     if isinstance(tspan, (str, bytes)) or isinstance(tspan, numbers.Number):
         raise ValueError(f"tspan must be a vector [t0, tf] or [t0, t1, ..., tf], got {tspan!r}")
     try:

@@ -24,6 +24,12 @@ input expression (the text typed after ``--u``); a Python function cannot be
 translated and is refused with a message, as is a model class that has no
 Octave form here.
 
+A model derived by `dynalab.symbolic.from_lagrangian` (also from a TOML model
+file, `dynalab.symbolic.load_model`) exports from its sympy derivation: the
+mass matrix ``M(q)`` and the forcing ``F(q, dq, u, t)`` are printed with
+sympy's Octave printer (common subexpressions named ``w1, w2, ...``), the
+states and inputs are bound by name, and ``dx = [dq; M \\ F]``.
+
 Examples
 --------
 >>> from dynalab.models import Scara
@@ -37,6 +43,7 @@ from __future__ import annotations
 import ast
 import math
 import os
+import re
 import textwrap
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
@@ -500,6 +507,207 @@ GENERATORS: dict[type, Callable[[Any], list[str]]] = {
 }
 
 
+# ----------------------------------------------------------------------------- Lagrangian models
+#
+# A model made by `dynalab.symbolic.from_lagrangian` (or read from a TOML model file)
+# keeps its sympy derivation M(q) ddq = F(q, dq, u, t). Its Octave form is printed from
+# those expressions with sympy's Octave printer: the states and inputs are bound by
+# name, common subexpressions become w1, w2, ..., and ddq = M \ F.
+
+#: Words of the Octave and MATLAB languages, never usable as variable names.
+_OCTAVE_KEYWORDS = frozenset("""
+    break case catch classdef continue do else elseif end end_try_catch end_unwind_protect
+    endclassdef endenumeration endevents endfor endfunction endif endmethods endparfor
+    endproperties endspmd endswitch endwhile enumeration events for function global if
+    methods otherwise parfor persistent properties return spmd switch try until
+    unwind_protect unwind_protect_cleanup while""".split())
+
+#: Built-in names the exported code may use; a model symbol of these names is renamed.
+_OCTAVE_BUILTINS = frozenset("""
+    pi e i j Inf inf NaN nan eps true false double sin cos tan asin acos atan atan2 sinh cosh
+    tanh asinh acosh atanh exp log sqrt abs sign floor ceil mod min max interp1 zeros""".split())
+
+#: The arguments of the rhs function and its result: a model symbol of these names is renamed.
+_FIXED_NAMES = frozenset({"t", "x", "u", "dx"})
+
+#: sympy functions whose Octave spelling (by sympy's printer) is core MATLAB too.
+_SYMPY_FUNCTIONS = frozenset({
+    "sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh", "asinh",
+    "acosh", "atanh", "exp", "log", "Abs", "sign", "floor", "ceiling", "Max", "Min", "Mod",
+    "Heaviside", "Piecewise"})
+
+_IDENTIFIER = r"[A-Za-z][A-Za-z0-9_]{0,62}"
+
+
+def _is_lagrangian(model: Model) -> bool:
+    """True for a model made by `dynalab.symbolic.from_lagrangian` (sympy not imported here)."""
+    import sys
+
+    module = sys.modules.get("dynalab.symbolic.lagrangian")
+    return (module is not None and isinstance(model, module.LagrangianModel)
+            and "derivation" in type(model).__dict__)  # a further subclass may change rhs
+
+
+def _octave_printer():
+    """sympy's Octave printer, with the few spellings MATLAB does not share replaced."""
+    from sympy.printing.octave import OctaveCodePrinter
+
+    class Printer(OctaveCodePrinter):
+        def _print_Relational(self, expr):  # ~= (MATLAB), not != (Octave only)
+            op = {"!=": "~=", "==": "=="}.get(expr.rel_op, expr.rel_op)
+            return f"{self.parenthesize(expr.lhs, 40)} {op} {self.parenthesize(expr.rhs, 40)}"
+
+        def _print_Heaviside(self, expr):  # heaviside() is not core MATLAB/Octave
+            arg = self._print(expr.args[0])
+            h0 = expr.args[1] if len(expr.args) > 1 else 0.5
+            return f"(double({arg} > 0) + {self._print(h0)}*double({arg} == 0))"
+
+    return Printer({"precision": 17, "human": True})
+
+
+def _octave_expression(printer, expr) -> str:
+    """One scalar expression in Octave; scalar operators (``*``, ``/``, ``^``) for readability."""
+    import sympy as sp
+
+    for fn in expr.atoms(sp.Function):
+        if type(fn).__name__ not in _SYMPY_FUNCTIONS:
+            raise ExportError(f"the function {type(fn).__name__} has no MATLAB/Octave form here")
+    text = printer.doprint(expr)
+    if getattr(printer, "_not_supported", None):
+        raise ExportError(f"cannot print {sorted(map(str, printer._not_supported))[0]} in Octave")
+    # every operand is a scalar, so the element-wise operators are the scalar ones
+    return text.replace(".*", "*").replace("./", "/").replace(".^", "^")
+
+
+def _rename_for_octave(names: Sequence[str], reserved: set[str]) -> dict[str, str]:
+    """Octave variable name of each model symbol: itself, or with ``_`` appended on a clash."""
+    out: dict[str, str] = {}
+    taken = set(reserved) | set(names)
+    for name in names:
+        if not re.fullmatch(_IDENTIFIER, name):
+            raise ExportError(f"the name {name!r} is not an Octave identifier (ASCII letters, "
+                              "digits and '_', starting with a letter); rename it to export")
+        new = name
+        if name in reserved:
+            while new in taken:
+                new += "_"
+            taken.add(new)
+        out[name] = new
+    return out
+
+
+def _fresh(base: str, taken: set[str]) -> str:
+    name = base
+    while name in taken:
+        name += "_"
+    taken.add(name)
+    return name
+
+
+def _lagrangian_equations(model: Model, u_lines: Sequence[str]) -> tuple[list[str], dict[str, str]]:
+    """Octave statements of ``dx = [dq; M(q) \\ F(q, dq, u, t)]`` from the sympy derivation.
+
+    Returns the statements and the Octave variable name of each parameter (its own
+    name unless it would hide a name the exported code uses).
+    """
+    import sympy as sp
+    from sympy.physics.mechanics import dynamicsymbols
+
+    d = model.derivation
+    n = len(d.coordinates)
+    qn = list(model.coordinates)
+    dqn = list(model.state_names[n:])
+    un = list(model.input_names)
+    pn = [p.name for p in model.parameters]
+    # names the input block assigns or calls must not be hidden by a parameter
+    used_by_input = set(re.findall(r"[A-Za-z]\w*", " ".join(line.split("%", 1)[0]
+                                                         for line in u_lines)))
+    reserved = (set(_FIXED_NAMES) | _OCTAVE_KEYWORDS | _OCTAVE_BUILTINS | used_by_input)
+    oct_name = _rename_for_octave(qn + dqn + un + pn, reserved)
+
+    # the derivation is in the dynamic symbols q(t), q(t)', the inputs and parameter symbols
+    t = dynamicsymbols._t
+    plain = {}
+    for qi, a, b in zip(d.coordinates, qn, dqn):
+        plain[qi.diff(t)] = sp.Symbol(oct_name[b])
+        plain[qi] = sp.Symbol(oct_name[a])
+    for ui, a in zip(d.inputs, un):
+        plain[ui] = sp.Symbol(oct_name[a])
+    for pi_, a in zip(d.parameters, pn):
+        plain[pi_] = sp.Symbol(oct_name[a])
+    plain[t] = sp.Symbol("t")
+    M = sp.Matrix(d.mass_matrix).xreplace(plain)
+    F = sp.Matrix(d.forcing).xreplace(plain)
+    known = set(plain.values())
+    stray = (M.free_symbols | F.free_symbols) - known
+    if stray or M.has(sp.Derivative) or F.has(sp.Derivative):
+        raise ExportError("the derivation has symbols that are neither states, inputs nor "
+                          f"parameters: {', '.join(sorted(map(str, stray))) or 'derivatives'}")
+
+    taken = reserved | set(oct_name.values())
+    names = {key: _fresh(key, taken) for key in ("dq", "M", "F", "ddq")}
+    # common subexpressions over M (both triangles) and F, named w1, w2, ...
+    prefix = "w"
+    while any(re.fullmatch(rf"{prefix}\d+", s) for s in taken):
+        prefix += "w"
+    entries = list(M) + list(F)
+    subs, reduced = sp.cse(entries, symbols=sp.numbered_symbols("_cse", start=1),
+                           optimizations=None, order="canonical")
+    # keep the ones worth a name (a function call or a few operations), inline the rest
+    kept, inline = [], {}
+    for s, e in subs:
+        e = e.xreplace(inline)
+        if e.has(sp.Function) or sp.count_ops(e) > 2:
+            kept.append((s, e))
+        else:
+            inline[s] = e
+    rename = {s: sp.Symbol(f"{prefix}{k + 1}") for k, (s, _) in enumerate(kept)}
+    subs = [(rename[s], e.xreplace(rename)) for s, e in kept]
+    reduced = [e.xreplace(inline).xreplace(rename) for e in reduced]
+    Mr = sp.Matrix(n, n, reduced[:n * n])
+    Fr = reduced[n * n:]
+    printer = _octave_printer()
+    code = lambda e: _octave_expression(printer, e)  # noqa: E731
+
+    def aligned(pairs):  # (statement, comment) with the comments in one column
+        width = max(len(s) for s, _ in pairs)
+        return [f"{s:<{width}}  % {c}" if c else s for s, c in pairs]
+
+    def unit(text):
+        return f" [{text}]" if text else ""
+
+    lines = ["% The states and inputs, by name"]
+    pairs = []
+    for k, (a, un_) in enumerate(zip(qn, model.coordinate_units)):
+        pairs.append((f"{oct_name[a]} = x({k + 1});", f"coordinate {a}{unit(un_)}"))
+    for k, (b, un_) in enumerate(zip(dqn, model.state_units[n:])):
+        pairs.append((f"{oct_name[b]} = x({n + k + 1});", f"velocity of {qn[k]}{unit(un_)}"))
+    for k, (a, un_) in enumerate(zip(un, model.input_units)):
+        pairs.append((f"{oct_name[a]} = u({k + 1});", f"input {a}{unit(un_)}"))
+    velocities = "; ".join(oct_name[b] for b in dqn)
+    pairs.append((f"{names['dq']} = {velocities if n == 1 else '[' + velocities + ']'};",
+                  "the velocities, a column"))
+    lines += aligned(pairs)
+    if subs:
+        lines += ["", "% Common subexpressions"]
+        lines += [f"{s} = {code(e)};" for s, e in subs]
+    def matrix(name, rows):
+        if len(rows) == 1 and ", " not in rows[0]:
+            return [f"{name} = {rows[0]};"]
+        pad = " " * (len(name) + 4)
+        return [f"{name} = [" + (";\n" + pad).join(rows) + "];"]
+
+    lines += ["", "% Mass matrix M(q), symmetric: M(q) ddq = F(q, dq, u, t) (sympy's LagrangesMethod)"]
+    lines += matrix(names["M"], [", ".join(code(Mr[i, j]) for j in range(n)) for i in range(n)])
+    lines += ["", "% Forcing F(q, dq, u, t): the forcing of the Lagrangian, the generalized forces",
+              "% and the friction forces -dR/ddq of the Rayleigh dissipation R"]
+    lines += matrix(names["F"], [code(e) for e in Fr])
+    lines += ["", "% Solve M(q) ddq = F for the accelerations with backslash",
+              f"{names['ddq']} = {names['M']} \\ {names['F']};",
+              f"dx = [{names['dq']}; {names['ddq']}];"]
+    return [piece for line in lines for piece in line.split("\n")], {p: oct_name[p] for p in pn}
+
+
 # ----------------------------------------------------------------------------- files
 
 
@@ -537,15 +745,23 @@ def _rhs_file(model: Model, name: str, u_lines: list[str], u_what: str) -> str:
         "",
         "% Parameters",
     ]
-    width = max(len(f"{p.name} = {octave_number(model.params[p.name])};") for p in model.parameters)
+    if _is_lagrangian(model):  # printed from the sympy derivation
+        equations, var = _lagrangian_equations(model, u_lines)
+        if not model.parameters:
+            lines.append("% (none)")
+    else:
+        equations, var = GENERATORS[type(model)](model), {p.name: p.name for p in model.parameters}
+    width = max((len(f"{var[p.name]} = {octave_number(model.params[p.name])};")
+                 for p in model.parameters), default=0)
     for p in model.parameters:
-        stmt = f"{p.name} = {octave_number(model.params[p.name])};"
+        stmt = f"{var[p.name]} = {octave_number(model.params[p.name])};"
         unit = f" [{p.unit}]" if p.unit and p.unit != "1" else ""
-        lines.append(f"{stmt:<{width}}  % {p.description}{unit}")
+        renamed = f" (parameter {p.name})" if var[p.name] != p.name else ""
+        lines.append(f"{stmt:<{width}}  % {p.description}{unit}{renamed}")
     if u_lines:
         lines += ["", f"% Input: {u_what}"] + u_lines
     lines += ["", "% Equations"]
-    lines += GENERATORS[type(model)](model)
+    lines += equations
     lines.append("end")
     return "\n".join(lines) + "\n"
 
@@ -690,7 +906,9 @@ def export_m(model: Model, out_dir: str | os.PathLike, tspan: Sequence[float] = 
     Parameters
     ----------
     model : Model
-        A built-in model instance (see `GENERATORS`), with its parameter values.
+        A built-in model instance (see `GENERATORS`) or a model made by
+        `dynalab.symbolic.from_lagrangian` / a TOML model file, with its
+        parameter values.
     out_dir : str or path
         Folder to write into (created if needed).
     tspan : sequence of float, optional
@@ -705,8 +923,8 @@ def export_m(model: Model, out_dir: str | os.PathLike, tspan: Sequence[float] = 
         becomes 1-based); Events, OutputFcn and Mass do not.
     solver : {"ode45", "ode23"}, optional
     name : str, optional
-        Stem of the file and function names (default ``model.name``); a valid
-        Octave identifier.
+        Stem of the file and function names (default ``model.name``, ``-``
+        read as ``_`` for a derived model); a valid Octave identifier.
 
     Returns
     -------
@@ -720,15 +938,18 @@ def export_m(model: Model, out_dir: str | os.PathLike, tspan: Sequence[float] = 
     """
     if not isinstance(model, Model):
         raise ExportError(f"expected a dynalab model, got {type(model).__name__}")
-    if type(model) not in GENERATORS:
+    lagrangian = _is_lagrangian(model)
+    if type(model) not in GENERATORS and not lagrangian:
         raise ExportError(
             f"cannot export the model {model.name or type(model).__name__!r} "
             f"(class {type(model).__name__}): dynalab has no Octave form of its equations; "
-            f"the built-in models export: {', '.join(cls.name for cls in GENERATORS)}")
+            f"the built-in models and those of dynalab.symbolic (from_lagrangian, TOML model "
+            f"files) export: {', '.join(cls.name for cls in GENERATORS)}")
     if solver not in EXPORT_SOLVERS:
         raise ExportError(f"solver {solver!r} cannot be exported: use {' or '.join(EXPORT_SOLVERS)}, "
                           "which Octave and MATLAB have with the same steps")
-    name = model.name if name is None else name
+    if name is None:
+        name = model.name.replace("-", "_") if lagrangian else model.name
     if not (name.isidentifier() and name.isascii() and len(name) <= 50):
         raise ExportError(f"name {name!r} is not a valid Octave identifier")
     tspan = np.asarray((0.0, 10.0) if tspan is None else tspan, dtype=float).reshape(-1)
@@ -741,13 +962,16 @@ def export_m(model: Model, out_dir: str | os.PathLike, tspan: Sequence[float] = 
     u_lines, u_what = octave_input(model, u)
     odeset_text, _ = _odeset_call(options, model.n_states)
 
+    rhs_text = _rhs_file(model, name, u_lines, u_what)  # both texts first: no half-written files
+    run_text = _run_file(model, name, tspan, x0, odeset_text, solver, u_what)
+
     os.makedirs(out_dir, exist_ok=True)
     rhs_path = os.path.join(os.fspath(out_dir), f"{name}_rhs.m")
     run_path = os.path.join(os.fspath(out_dir), f"{name}_run.m")
     with open(rhs_path, "w", encoding="utf-8", newline="\n") as fh:
-        fh.write(_rhs_file(model, name, u_lines, u_what))
+        fh.write(rhs_text)
     with open(run_path, "w", encoding="utf-8", newline="\n") as fh:
-        fh.write(_run_file(model, name, tspan, x0, odeset_text, solver, u_what))
+        fh.write(run_text)
     return ExportedFiles(rhs=rhs_path, run=run_path,
                          csv=os.path.join(os.fspath(out_dir), f"{name}_octave.csv"), name=name)
 

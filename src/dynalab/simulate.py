@@ -249,11 +249,13 @@ def _fast_solution(model, tspan, x0, u_fun, name, options):
     method = {"ode45": ODE45, "ode23": ODE23}.get(name)
     if method is None or not fast.use_fast_path(options, model.n_states):
         return None
+    spec = model.kernel_spec(u_fun) if hasattr(model, "kernel_spec") else None
+    if spec is not None:
+        return fast.integrate_scalar(method, None, tspan, x0, options, kernel=spec)
     f = model.scalar_rhs(u_fun)  # None for models without a scalar form
     if f is None:
         return None
-    spec = model.kernel_spec(u_fun) if hasattr(model, "kernel_spec") else None
-    return fast.integrate_scalar(method, f, tspan, x0, options, kernel=spec)
+    return fast.integrate_scalar(method, f, tspan, x0, options)
 
 
 def _run(model, tspan, x0, u_fun, name, solve, options, h):

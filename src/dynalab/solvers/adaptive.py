@@ -23,7 +23,7 @@ import numpy as np
 
 from .._validation import check_options, check_tspan, check_y0, wrap_rhs
 from ..result import OdeResult, OdeStats
-from .dense import PiecewiseInterpolant
+from .dense import PiecewiseInterpolant, dp5_quartic
 from .events import EventTracker
 from .tableaus import EmbeddedPair
 
@@ -356,7 +356,7 @@ def _assemble_output(kernel, t0, x0, t_olds, hs, x_olds, x_news, stage_list, int
         # The same points as linspace(t_old, t_new, refine + 1)[1:] in each step.
         t_rows = t_old_a[:, None] + h_a[:, None] * frac[None, :]
         t_rows[:, -1] = t_old_a + h_a
-        s = np.broadcast_to(frac[:-1], (m, refine - 1))
+        s = frac[:-1] if kernel is dp5_quartic else np.broadcast_to(frac[:-1], (m, refine - 1))
         inner = kernel(np.asarray(x_olds), x_new_a, np.asarray(stage_list), h_a, s)
         y_rows = np.concatenate((inner, x_new_a[:, None, :]), axis=1).reshape(-1, n)
         t_rows = t_rows.reshape(-1)

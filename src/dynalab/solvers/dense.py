@@ -26,8 +26,8 @@ def dp5_quartic(x_old, x_new, K, h, s):
         The seven stage derivatives of each step (``K[:, 6]`` is f at the end).
     h : ndarray, shape (m,)
         Signed step sizes.
-    s : ndarray, shape (m, k)
-        Where to evaluate, as fractions of each step.
+    s : ndarray, shape (m, k) or (k,)
+        Where to evaluate, as fractions of each step (``(k,)``: the same in all).
 
     Returns
     -------
@@ -36,6 +36,8 @@ def dp5_quartic(x_old, x_new, K, h, s):
     """
     h = h[:, None]
     u_half = x_old + (h / 2) * np.matmul(DP5_MIDPOINT_WEIGHTS, K)
+    # s: (m, k) points per step, or (k,) the same fractions in every step (Refine rows).
+    s = np.asarray(s, dtype=float)
     s2 = s * s
     s3 = s2 * s
     s4 = s3 * s

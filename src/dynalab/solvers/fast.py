@@ -29,7 +29,8 @@ from .._validation import check_options, check_tspan, check_y0
 from ..result import OdeResult, OdeStats
 from .adaptive import (FACMAX, FACMIN, MAX_CONSECUTIVE_REJECTIONS, SAFETY_ERR, AdaptiveMethod,
                        SolverWarning, _assemble_output, _tolerances)
-from .dense import PiecewiseInterpolant
+from .dense import PiecewiseInterpolant, dp5_quartic
+from .tableaus import DP5_MIDPOINT_WEIGHTS
 
 __all__ = ["use_fast_path", "integrate_scalar", "integrator_source"]
 
@@ -47,8 +48,36 @@ def use_fast_path(options, n: int) -> bool:
         return False
     if options is None:
         return True
-    return all(getattr(options, name) is None
-               for name in ("Events", "OutputFcn", "Mass", "NonNegative"))
+    values = options._values
+    return all(values[name] is None for name in ("Events", "OutputFcn", "Mass", "NonNegative"))
+
+
+def stored_stages(method: AdaptiveMethod) -> tuple:
+    """Stages kept per accepted step: those the interpolant uses, but the last (FSAL)."""
+    from .dense import hermite_cubic
+
+    s = method.pair.stages
+    if method.kernel is dp5_quartic:
+        return tuple(j for j in range(s - 1) if j == 0 or DP5_MIDPOINT_WEIGHTS[j] != 0)
+    if method.kernel is hermite_cubic:
+        return (0,)
+    return tuple(range(s - 1))
+
+
+def _unpack_steps(method, steps, t0, x0, k_last, n):
+    """Arrays t_old, h, x_old, x_new, K (m, stages, n) from the loop's flat rows."""
+    stages = method.pair.stages
+    kept = stored_stages(method)
+    table = np.frombuffer(steps, dtype=float).reshape(-1, 1 + n + len(kept) * n)
+    t_new = table[:, 0]
+    x_news = table[:, 1:1 + n]
+    t_olds = np.concatenate(([t0], t_new[:-1]))
+    x_olds = np.vstack((x0[None, :], x_news[:-1]))
+    K = np.zeros((len(table), stages, n))
+    K[:, list(kept)] = table[:, 1 + n:].reshape(-1, len(kept), n)
+    K[:-1, -1] = K[1:, 0]           # first same as last
+    K[-1, -1] = k_last
+    return t_olds, t_new - t_olds, x_olds, x_news, K
 
 
 def _r(value: float) -> str:
@@ -144,9 +173,11 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
     emit("        if chk - chk != 0.0: err = float('inf')")
     emit("        if err <= 1.0:")
     emit("            accepted += 1; rejected = 0")
-    # One flat row per accepted step: t_old, h, x_old (n), x_new (n), K (stages x n).
-    flat = ["t_old", "t_new - t_old"] + [f"x{m}" for m in comps] + [f"n{m}" for m in comps] \
-        + [f"k{j}_{m}" for j in range(s) for m in comps]
+    # One flat row per accepted step: t_new, x_new (n), and the stages the interpolant
+    # needs except the last (it is the next step's first: FSAL). t_old and x_old are the
+    # previous row's; see _unpack_steps.
+    flat = ["t_new"] + [f"n{m}" for m in comps] \
+        + [f"k{j}_{m}" for j in stored_stages(method) for m in comps]
     emit(f"            append(({', '.join(flat)}))")
     xs_new = ", ".join(f"n{m}" for m in comps)
     if explicit:
@@ -177,7 +208,8 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
     emit("            stop = 'small'; break")
     emit("        rest = abs(tf - t_old)")
     emit("        if adt > rest: dt = direction * rest")
-    emit("    return steps, attempts, accepted, stop, t_old")
+    emit("    return steps, attempts, accepted, stop, t_old, ("
+         + ", ".join(f"k0_{m}" for m in comps) + ",)")
     return "\n".join(out) + "\n"
 
 
@@ -210,6 +242,14 @@ def _initial_step_scalar(f, t0, x0, f0, order, rtol, atol, normcontrol):
     else:
         h1 = (0.01 / dmax) ** (1 / (order + 1))
     return min(100 * h0, h1)
+
+
+def _kernel_function(spec):
+    """``f(t, x) -> list`` from a kernel spec ``(kernel, c, u, ufun)`` (see integrate_scalar)."""
+    kernel, c, u, ufun = spec
+    if ufun is None:
+        return lambda t, x: kernel(x, u, c, math)
+    return lambda t, x: kernel(x, ufun(t, x), c, math)
 
 
 _CACHE: dict = {}
@@ -257,11 +297,16 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
     direction = 1.0 if tf > t0 else -1.0
     rtol, atol = _tolerances(opts, n)
     atol_list = [float(v) for v in np.broadcast_to(atol, (n,))]
-    normcontrol = bool(opts.NormControl)
-    maxstep = 0.1 * abs(tf - t0) if opts.MaxStep is None else opts.MaxStep
-    refine = method.refine_default if opts.Refine is None else opts.Refine
+    values = opts._values  # plain dict reads: this runs once per solve, but solves are short
+    normcontrol = bool(values["NormControl"])
+    maxstep = 0.1 * abs(tf - t0) if values["MaxStep"] is None else values["MaxStep"]
+    refine = method.refine_default if values["Refine"] is None else values["Refine"]
     explicit_times = tspan.size > 2
 
+    if f is None:
+        if kernel is None:
+            raise TypeError("integrate_scalar needs f or a kernel")
+        f = _kernel_function(kernel)
     x0_list = x0.tolist()
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         f0 = [float(v) for v in f(t0, x0_list)]
@@ -270,11 +315,11 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
                              f"got {len(f0)}")
         if not np.all(np.isfinite(f0)):
             raise ValueError(f"f(t0, y0) returned non-finite values {f0!r}")
-        if opts.InitialStep is None:
+        if values["InitialStep"] is None:
             h = _initial_step_scalar(f, t0, x0_list, f0, method.pair.order, rtol, atol_list,
                                      normcontrol)
         else:
-            h = opts.InitialStep
+            h = values["InitialStep"]
         dt = direction * min(abs(h), maxstep)
         extra = {}
         integrate = None
@@ -292,7 +337,7 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
             integrate = _compiled(method, n, normcontrol, explicit_times)
         times = tspan.tolist() if explicit_times else [t0]
         try:
-            steps, attempts, accepted, stop, t_old = integrate(
+            steps, attempts, accepted, stop, t_old, k_last = integrate(
                 f, t0, tf, x0_list, f0, dt, direction, rtol, atol_list, maxstep, _spacing, times,
                 **extra)
         except (OverflowError, ZeroDivisionError) as exc:
@@ -300,12 +345,7 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
 
     stages = method.pair.stages
     if steps:
-        # One flat row per accepted step, see integrator_source.
-        table = np.frombuffer(steps, dtype=float).reshape(-1, 2 + 2 * n + stages * n)
-        t_olds, hs = table[:, 0], table[:, 1]
-        x_olds = table[:, 2:2 + n]
-        x_news = table[:, 2 + n:2 + 2 * n]
-        stage_arr = table[:, 2 + 2 * n:].reshape(-1, stages, n)
+        t_olds, hs, x_olds, x_news, stage_arr = _unpack_steps(method, steps, t0, x0, k_last, n)
         interpolant = PiecewiseInterpolant(t_olds, hs, x_olds, x_news, stage_arr,
                                            method.kernel, t_old)
     else:
@@ -325,7 +365,7 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
                   f"step size became too small at t = {t_old:.17g} (a singularity or blow-up?)")
         message = f"integration stopped before tf = {tf:g}: {reason}"
         warnings.warn(f"{method.name}: {message}", SolverWarning, stacklevel=3)
-    if opts.Stats:
+    if values["Stats"]:
         print(stats.report())
     return OdeResult(t=t_out, y=y_out, stats=stats, success=success, message=message,
                      solver=method.name, interpolant=interpolant)
