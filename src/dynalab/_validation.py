@@ -43,6 +43,9 @@ def check_tspan(tspan):
 
 def check_y0(y0):
     """Return ``y0`` as a 1-D float array of finite numbers."""
+    if type(y0) is np.ndarray and y0.dtype == np.float64 and y0.ndim == 1 and y0.size \
+            and np.isfinite(y0).all():
+        return y0.copy()  # already a clean vector (the common case inside dynalab)
     if isinstance(y0, (str, bytes)):
         raise ValueError(f"y0 must be a number or a vector of numbers, got {y0!r}")
     try:

@@ -17,6 +17,9 @@ from typing import Any, Callable
 import numpy as np
 
 from . import solvers as _solvers
+from .solvers import fast
+from .solvers.ode23 import ODE23
+from .solvers.ode45 import ODE45
 from ._validation import check_y0
 from .models import Model, get_model
 from .result import OdeResult
@@ -31,6 +34,7 @@ SOLVERS: dict[str, Callable] = {
     "euler": _solvers.euler, "heun": _solvers.heun, "rk4": _solvers.rk4,
 }
 FIXED_STEP = ("euler", "heun", "rk4")
+_FAST_METHODS = {"ode45": ODE45, "ode23": ODE23}
 
 
 class SimulationResult:
@@ -242,11 +246,7 @@ def _solvers_odeset(**kw):
 
 def _fast_solution(model, tspan, x0, u_fun, name, options):
     """Solve through the generated scalar loop when the model and options allow it."""
-    from .solvers import fast
-    from .solvers.ode23 import ODE23
-    from .solvers.ode45 import ODE45
-
-    method = {"ode45": ODE45, "ode23": ODE23}.get(name)
+    method = _FAST_METHODS.get(name)
     if method is None or not fast.use_fast_path(options, model.n_states):
         return None
     spec = model.kernel_spec(u_fun) if hasattr(model, "kernel_spec") else None
@@ -287,6 +287,7 @@ def _input_history(model, u_fun, solution):
     if not model.n_inputs:
         return np.empty((len(solution.t), 0))
     if u_fun.kind == "constant":
-        return np.tile(np.asarray(u_fun(0.0, None), dtype=float), (len(solution.t), 1))
+        u_const = np.asarray(u_fun(0.0, None), dtype=float)
+        return np.repeat(u_const[None, :], len(solution.t), axis=0)
     u_history = np.array([u_fun(t, x) for t, x in zip(solution.t, solution.y)], dtype=float)
     return u_history.reshape(len(solution.t), model.n_inputs)

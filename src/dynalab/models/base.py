@@ -280,8 +280,13 @@ class Model:
 
     def kernel_constants(self, params: Mapping[str, Any] | None = None) -> tuple:
         """Constants of the kernel for ``params`` (default: this model's own values)."""
-        values = dict(self.params) if params is None else params
-        return type(self)._kernel_constants(values, **self._kernel_options())
+        if params is None:
+            cached = self.__dict__.get("_kernel_constants_cache")
+            if cached is None:  # parameters are read-only, so once per model is enough
+                cached = type(self)._kernel_constants(dict(self.params), **self._kernel_options())
+                self.__dict__["_kernel_constants_cache"] = cached
+            return cached
+        return type(self)._kernel_constants(params, **self._kernel_options())
 
     def kernel_spec(self, u):
         """``(kernel, c, u_const, ufun)`` for the solver to inline the kernel, or None.

@@ -38,18 +38,38 @@ def dp5_quartic(x_old, x_new, K, h, s):
     u_half = x_old + (h / 2) * np.matmul(DP5_MIDPOINT_WEIGHTS, K)
     # s: (m, k) points per step, or (k,) the same fractions in every step (Refine rows).
     s = np.asarray(s, dtype=float)
+    basis = _quartic_basis(s)  # (m, k, 5) or (k, 5)
+    # The five vectors of each step, shape (m, 5, n); one matrix product with the basis.
+    m, n = x_old.shape
+    vectors = np.empty((m, 5, n))
+    vectors[:, 0] = x_old
+    np.multiply(h, K[:, 0], out=vectors[:, 1])
+    vectors[:, 2] = u_half
+    vectors[:, 3] = x_new
+    np.multiply(h, K[:, -1], out=vectors[:, 4])
+    return np.matmul(basis, vectors)
+
+
+_BASIS_CACHE: dict = {}
+
+
+def _quartic_basis(s):
+    """P0..P4 of the DP5 interpolant at ``s``, stacked on a last axis of 5."""
+    key = s.tobytes() if s.ndim == 1 and s.size <= 16 else None
+    if key is not None and key in _BASIS_CACHE:
+        return _BASIS_CACHE[key]
     s2 = s * s
     s3 = s2 * s
     s4 = s3 * s
-    # The five basis polynomials at each point, shape (m, k, 5) ...
     basis = np.stack((1 - 11 * s2 + 18 * s3 - 8 * s4,
                       s - 4 * s2 + 5 * s3 - 2 * s4,
                       16 * s2 - 32 * s3 + 16 * s4,
                       -5 * s2 + 14 * s3 - 8 * s4,
                       s2 - 3 * s3 + 2 * s4), axis=-1)
-    # ... times the five vectors of each step, shape (m, 5, n): one matrix product.
-    vectors = np.stack((x_old, h * K[:, 0], u_half, x_new, h * K[:, -1]), axis=1)
-    return np.matmul(basis, vectors)
+    if key is not None:
+        basis.setflags(write=False)
+        _BASIS_CACHE[key] = basis
+    return basis
 
 
 def hermite_cubic(x_old, x_new, K, h, s):

@@ -52,8 +52,17 @@ def use_fast_path(options, n: int) -> bool:
     return all(values[name] is None for name in ("Events", "OutputFcn", "Mass", "NonNegative"))
 
 
+_STORED: dict = {}
+
+
 def stored_stages(method: AdaptiveMethod) -> tuple:
     """Stages kept per accepted step: those the interpolant uses, but the last (FSAL)."""
+    if method.name not in _STORED:
+        _STORED[method.name] = _stored_stages(method)
+    return _STORED[method.name]
+
+
+def _stored_stages(method: AdaptiveMethod) -> tuple:
     from .dense import hermite_cubic
 
     s = method.pair.stages
@@ -69,12 +78,19 @@ def _unpack_steps(method, steps, t0, x0, k_last, n):
     stages = method.pair.stages
     kept = stored_stages(method)
     table = np.frombuffer(steps, dtype=float).reshape(-1, 1 + n + len(kept) * n)
+    m = len(table)
     t_new = table[:, 0]
     x_news = table[:, 1:1 + n]
-    t_olds = np.concatenate(([t0], t_new[:-1]))
-    x_olds = np.vstack((x0[None, :], x_news[:-1]))
-    K = np.zeros((len(table), stages, n))
-    K[:, list(kept)] = table[:, 1 + n:].reshape(-1, len(kept), n)
+    t_olds = np.empty(m)
+    t_olds[0] = t0
+    t_olds[1:] = t_new[:-1]
+    x_olds = np.empty((m, n))
+    x_olds[0] = x0
+    x_olds[1:] = x_news[:-1]
+    K = np.zeros((m, stages, n))
+    blocks = table[:, 1 + n:].reshape(m, len(kept), n)
+    for slot, j in enumerate(kept):
+        K[:, j] = blocks[:, slot]
     K[:-1, -1] = K[1:, 0]           # first same as last
     K[-1, -1] = k_last
     return t_olds, t_new - t_olds, x_olds, x_news, K
@@ -161,16 +177,15 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
         emit("        no = sqrt(" + " + ".join(f"x{m}*x{m}" for m in comps) + ")")
         emit("        sc = rtol * (nn if nn > no else no)")
         emit("        err = dn / (sc if sc > atmax else atmax)")
+        emit("        if err != err or " + " or ".join(f"n{m} - n{m} != 0.0" for m in comps)
+             + ": err = float('nan')")
     else:
         emit("        err = 0.0")
         for m in comps:
             emit(f"        an{m} = abs(n{m}); sc = rtol * (an{m} if an{m} > ax{m} else ax{m})")
             emit(f"        q = abs(n{m} - e{m}) / (sc if sc > at{m} else at{m})")
-            emit("        if q > err: err = q")
-    # A non-finite solution is never accepted (NaN would slip through the comparisons).
-    total = " + ".join([f"n{m}" for m in comps] + [f"e{m}" for m in comps])
-    emit(f"        chk = {total}")
-    emit("        if chk - chk != 0.0: err = float('inf')")
+            # NaN wins (as NumPy's max): a non-finite solution is never accepted.
+            emit("        if q > err or q != q: err = q")
     emit("        if err <= 1.0:")
     emit("            accepted += 1; rejected = 0")
     # One flat row per accepted step: t_new, x_new (n), and the stages the interpolant
@@ -296,7 +311,7 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
     t0, tf = float(tspan[0]), float(tspan[-1])
     direction = 1.0 if tf > t0 else -1.0
     rtol, atol = _tolerances(opts, n)
-    atol_list = [float(v) for v in np.broadcast_to(atol, (n,))]
+    atol_list = atol.tolist() if isinstance(atol, np.ndarray) else [float(atol)] * n
     values = opts._values  # plain dict reads: this runs once per solve, but solves are short
     normcontrol = bool(values["NormControl"])
     maxstep = 0.1 * abs(tf - t0) if values["MaxStep"] is None else values["MaxStep"]
@@ -308,12 +323,12 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
             raise TypeError("integrate_scalar needs f or a kernel")
         f = _kernel_function(kernel)
     x0_list = x0.tolist()
-    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+    if True:  # (plain floats from here: no NumPy error state to manage)
         f0 = [float(v) for v in f(t0, x0_list)]
         if len(f0) != n:
             raise ValueError(f"f(t, y) must return {n} values (one per component of y0), "
                              f"got {len(f0)}")
-        if not np.all(np.isfinite(f0)):
+        if not all(v - v == 0.0 for v in f0):
             raise ValueError(f"f(t0, y0) returned non-finite values {f0!r}")
         if values["InitialStep"] is None:
             h = _initial_step_scalar(f, t0, x0_list, f0, method.pair.order, rtol, atol_list,
