@@ -108,3 +108,29 @@ def test_generated_source_is_deterministic_and_readable():
     assert a == b
     compile(a, "<test>", "exec")
     assert "comp = (t_new - t_old) - y_" in a  # the Kahan time update
+
+
+def test_compiled_loop_is_cached_on_disk(tmp_path, monkeypatch):
+    monkeypatch.setenv("DYNALAB_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(fast, "_CACHE", {})
+    first = simulate(Scara(), (0, 2), u=[3.0, 2.0, 0.0, 30.0])
+    files = list(tmp_path.glob("loop-*.marshal"))
+    assert len(files) == 1
+    monkeypatch.setattr(fast, "_CACHE", {})  # as a new process: load from disk
+    again = simulate(Scara(), (0, 2), u=[3.0, 2.0, 0.0, 30.0])
+    np.testing.assert_array_equal(first.x, again.x)
+    files[0].write_bytes(b"not marshal data")  # a damaged cache file is regenerated
+    monkeypatch.setattr(fast, "_CACHE", {})
+    np.testing.assert_array_equal(simulate(Scara(), (0, 2), u=[3.0, 2.0, 0.0, 30.0]).x, first.x)
+
+
+def test_command_line_run_imports_neither_scipy_nor_matplotlib(tmp_path):
+    import subprocess
+    import sys
+
+    code = ("import sys; from dynalab.cli import main; "
+            f"main(['run', 'scara', '--format', 'csv', '--out', {str(tmp_path)!r}]); "
+            "print(sorted(m for m in ('scipy', 'matplotlib', 'sympy') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, check=True).stdout
+    assert out.strip().splitlines()[-1] == "[]"

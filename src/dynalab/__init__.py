@@ -14,9 +14,19 @@ from .solvers import euler, heun, ode15s, ode23, ode23s, ode45, rk4
 from .solvers.adaptive import SolverWarning
 from . import models, signals
 from .simulate import SimulationResult, simulate
-from .sweep import SweepResult, sweep
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name):
+    # Imported on first use, so that `dynalab run ...` starts without them.
+    if name in ("sweep", "SweepResult"):
+        import importlib
+
+        module = importlib.import_module(".batch", __name__)
+        globals().update(sweep=module.sweep, SweepResult=module.SweepResult)
+        return globals()[name]
+    raise AttributeError(f"module 'dynalab' has no attribute {name!r}")
 
 __all__ = ["odeset", "odeget", "OdeOptions", "OdeResult", "OdeStats", "SolverWarning",
            "ode45", "ode23", "euler", "heun", "rk4", "ode15s", "ode23s", "simulate",

@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import textwrap
 import time
 
 import numpy as np
@@ -159,6 +158,8 @@ def cmd_show(args) -> int:
         print(f"  {p.name:<8} = {model.params[p.name]:g}{unit}  {p.description}")
     if model.equations:
         print("\nequations:")
+        import textwrap
+
         for paragraph in model.equations.strip().split("\n\n"):
             print(textwrap.fill(" ".join(paragraph.split()), width=88, initial_indent="  ",
                                 subsequent_indent="  "))

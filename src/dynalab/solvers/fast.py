@@ -272,21 +272,82 @@ _CACHE: dict = {}
 
 def _compiled(method: AdaptiveMethod, n: int, normcontrol: bool, explicit: bool,
               kernel=None, time_varying_u: bool = False):
-    """The compiled loop, generated once per (method, n, NormControl, explicit times, kernel)."""
+    """The compiled loop, generated once per (method, n, NormControl, explicit times, kernel).
+
+    The compiled code is also kept on disk (see :func:`_disk_cache_path`), so that a new
+    process (``dynalab run ...``) does not pay for generating it again.
+    """
     key = (method.name, n, normcontrol, explicit, kernel, time_varying_u)
-    if key not in _CACHE:
+    if key in _CACHE:
+        return _CACHE[key]
+    namespace: dict = {"sqrt": math.sqrt, "array": array.array}
+    cache_file = _disk_cache_path(key)
+    code = _load_code(cache_file)
+    if kernel is not None:
+        namespace.update({f"__lib_{name}": getattr(math, name) for name in dir(math)
+                          if not name.startswith("_")})
+    if code is None:
         inliner = None
         if kernel is not None:
             from .inline import KernelInliner
 
             inliner = KernelInliner(kernel, n)
         source = integrator_source(method, n, normcontrol, explicit, inliner, time_varying_u)
-        namespace: dict = {"sqrt": math.sqrt, "array": array.array}
-        if inliner is not None:
-            namespace.update(inliner.namespace())
-        exec(compile(source, f"<dynalab {method.name} n={n}>", "exec"), namespace)
-        _CACHE[key] = namespace["integrate"]
+        code = compile(source, f"<dynalab {method.name} n={n}>", "exec")
+        _store_code(cache_file, code)
+    exec(code, namespace)
+    _CACHE[key] = namespace["integrate"]
     return _CACHE[key]
+
+
+def _disk_cache_path(key):
+    """Where the compiled loop for ``key`` is kept: a file named by a hash of everything
+    the code depends on (this module, the kernel's bytecode, the Python version)."""
+    import os
+    import sys
+    import zlib  # (not hashlib: it costs ~5 ms to import, a cold start lives on less)
+
+    base = os.environ.get("DYNALAB_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
+        "dynalab")
+    name, n, normcontrol, explicit, kernel, time_varying_u = key
+    parts = [repr((name, n, normcontrol, explicit, time_varying_u, sys.version,
+                   os.path.getmtime(__file__))).encode()]
+    if kernel is not None:
+        code = kernel.__code__
+        parts.append(code.co_code)
+        parts.append(repr((code.co_consts, code.co_names, code.co_varnames)).encode())
+        parts.append(repr(os.path.getmtime(os.path.join(os.path.dirname(__file__),
+                                                        "inline.py"))).encode())
+    blob = b"\0".join(parts)
+    digest = f"{zlib.crc32(blob):08x}{zlib.adler32(blob):08x}{len(blob):x}"
+    return os.path.join(base, f"loop-{digest}.marshal")
+
+
+def _load_code(path):
+    import marshal
+
+    try:
+        with open(path, "rb") as handle:
+            return marshal.load(handle)
+    except (OSError, ValueError, EOFError, TypeError):
+        return None
+
+
+def _store_code(path, code):
+    """Keep ``code`` at ``path`` if the cache folder is writable; never fail the solve."""
+    import marshal
+    import os
+    import tempfile
+
+    try:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), suffix=".tmp")
+        with os.fdopen(fd, "wb") as handle:
+            marshal.dump(code, handle)
+        os.replace(tmp, path)
+    except OSError:
+        pass
 
 
 def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,

@@ -1,4 +1,4 @@
-"""``dynalab.sweep``: many variants of one model in one call.
+"""``dynalab.sweep`` (module ``dynalab.batch``): many variants of one model in one call.
 
 Any of ``x0``, ``u`` or a parameter given with a leading batch axis makes that
 many variants (``u`` of shape ``(1000, 4)``, ``params={"m1": masses}``). For
