@@ -266,12 +266,16 @@ class _LibmArrays:
     def __init__(self):
         sample = np.linspace(-7.0, 7.0, 997)
         self._exact = {}
+        for name in ("sqrt", "abs", "minimum", "maximum", "where", "pi", "e"):
+            setattr(self, name, getattr(np, name))
         for name in ("sin", "cos", "tan", "exp", "log", "sinh", "cosh", "tanh", "arctan"):
             fn = getattr(math, name.replace("arctan", "atan"))
             values = sample if name != "log" else np.abs(sample) + 0.01
             ref = np.array([fn(v) for v in values.tolist()])
             if not np.array_equal(getattr(np, name)(values), ref):
                 self._exact[name] = fn
+            else:
+                setattr(self, name, getattr(np, name))  # plain attribute: no __getattr__
 
     def __getattr__(self, name):
         fn = self.__dict__.get("_exact", {}).get(name)
@@ -301,6 +305,25 @@ def _pow(values, exponent):
     sizes of a sweep must be those of the single runs, which use Python floats.
     """
     return np.array([v ** exponent for v in values.tolist()])
+
+
+def _combine(x, K, weights, dt, count, tmp):
+    """``x + (K0*(dt*w0) + K1*(dt*w1) + ...)`` over the first ``count`` stages.
+
+    The same operations, in the same order, as the scalar loop (terms with a zero weight
+    left out), done in place to spare NumPy temporaries.
+    """
+    acc = None
+    for j in range(count):
+        if weights[j] != 0:
+            coef = dt * weights[j]
+            if acc is None:
+                acc = K[j] * coef
+            else:
+                np.multiply(K[j], coef, out=tmp)
+                acc += tmp
+    acc += x  # x + acc: addition commutes exactly in IEEE arithmetic
+    return acc
 
 
 def _norm_vv(v, rtol, atol, normcontrol):
@@ -339,7 +362,10 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
 
     def f(x, cc, uu):
         out = kernel(x, uu, cc, lib)
-        return np.stack(np.broadcast_arrays(*out))
+        result = np.empty((n, x.shape[1]))
+        for m, value in enumerate(out):  # (a component may come back as a plain number)
+            result[m] = value
+        return result
 
     with np.errstate(all="ignore"):
         x = X0.T.copy()                      # (n, k): one column per variant
@@ -363,6 +389,7 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
             h = np.full(size, float(opts.InitialStep))
         dt = direction * np.minimum(np.abs(h), maxstep)
 
+        atol_col = atol[:, None]
         idx = np.arange(size)
         t_old = np.full(size, t0)
         t_last = t_old.copy()
@@ -374,6 +401,8 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
         final_attempts = np.zeros(size, dtype=np.int64)
         final_accepted = np.zeros(size, dtype=np.int64)
         final_t = np.full(size, t0)
+        k_final = np.zeros((size, n))        # each variant's first stage after its last step
+        kept = fast.stored_stages(method)
         stop = np.zeros(size, dtype=np.int8)  # 0 reached tf, 1 step too small, 2 rejections
         store = []  # per iteration: (variant, t_old, h, x_old, x_new, K) of accepted steps
         bar = _Progress(size, progress)
@@ -385,26 +414,12 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
             t_new = t_old + y_
             comp = (t_new - t_old) - y_
             K = [k0]
+            tmp = np.empty_like(x)
             for i in range(1, s - 1):
-                acc = None
-                for j in range(i):
-                    if a[i, j] != 0:
-                        term = K[j] * (dt * a[i, j])
-                        acc = term if acc is None else acc + term
-                K.append(f(x + acc, C, Uc))
-            acc = None
-            for j in range(s - 1):
-                if b[j] != 0:
-                    term = K[j] * (dt * b[j])
-                    acc = term if acc is None else acc + term
-            x_new = x + acc
+                K.append(f(_combine(x, K, a[i], dt, i, tmp), C, Uc))
+            x_new = _combine(x, K, b, dt, s - 1, tmp)
             K.append(f(x_new, C, Uc))
-            acc = None
-            for j in range(s):
-                if bh[j] != 0:
-                    term = K[j] * (dt * bh[j])
-                    acc = term if acc is None else acc + term
-            x_est = x + acc
+            x_est = _combine(x, K, bh, dt, s, tmp)
             attempts += 1
             if normcontrol:
                 d = x_new - x_est
@@ -415,26 +430,33 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
                 an = None
             else:
                 an = np.abs(x_new)
-                sc = rtol * np.maximum(an, ax)
-                err = np.max(np.abs(x_new - x_est) / np.maximum(sc, atol[:, None]), axis=0)
-            finite = np.all(np.isfinite(x_new), axis=0) & np.all(np.isfinite(x_est), axis=0)
-            err = np.where(finite, err, np.inf)
+                sc = np.maximum(an, ax)
+                sc *= rtol
+                np.maximum(sc, atol_col, out=sc)
+                d = np.subtract(x_new, x_est, out=x_est)
+                np.abs(d, out=d)
+                d /= sc
+                # NaN propagates through the max: a non-finite solution is never accepted.
+                err = d.max(axis=0)
+            if normcontrol:
+                err = np.where(np.all(np.isfinite(x_new), axis=0), err, np.nan)
             ok = err <= 1.0
             if ok.any():
                 sel = np.flatnonzero(ok)
-                Ks = np.stack([kj[:, sel] for kj in K], axis=0)  # (s, n, accepted)
-                store.append((idx[sel], t_old[sel], (t_new - t_old)[sel], x[:, sel].T,
-                              x_new[:, sel].T, Ks.transpose(2, 0, 1)))
+                # The stages the interpolant needs, but the last (it is the next step's
+                # first); stacked once at the end (_collect), not per iteration.
+                store.append((idx[sel], t_old[sel], (t_new - t_old)[sel], x[:, sel],
+                              x_new[:, sel], [K[j][:, sel] for j in kept]))
                 t_old = np.where(ok, t_new, t_old)
                 if explicit:
                     reached = np.searchsorted(direction * times, direction * t_new, side="right")
                     t_last = np.where(ok, times[np.maximum(reached, 1) - 1], t_last)
                 else:
                     t_last = np.where(ok, t_new, t_last)
-                x = np.where(ok, x_new, x)
+                np.copyto(x, x_new, where=ok)
                 if an is not None:
-                    ax = np.where(ok, an, ax)
-                k0 = np.where(ok, K[-1], k0)
+                    np.copyto(ax, an, where=ok)
+                np.copyto(k0, K[-1], where=ok)
                 accepted += ok
             rejected = np.where(ok, 0, rejected + 1)
             too_many = rejected >= MAX_CONSECUTIVE_REJECTIONS
@@ -457,6 +479,7 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
                 final_attempts[g] = attempts[gone]
                 final_accepted[g] = accepted[gone]
                 final_t[g] = t_old[gone]
+                k_final[g] = k0[:, gone].T
                 reason = np.where(too_many[gone], 2, np.where(small[gone], 1, 0))
                 # reaching tf wins over a collapse test made on the same attempt
                 reason = np.where(~(direction * t_old[gone] < direction * tf) & ~too_many[gone],
@@ -472,11 +495,13 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
                 bar.update(done_count)
         bar.close()
 
-    return _collect(model, method, tspan, X0, U, P, store, final_attempts, final_accepted,
+    return _collect(model, method, tspan, X0, U, P, store, kept, k_final, final_attempts,
+                    final_accepted,
                     final_t, stop, refine, direction, explicit)
 
 
-def _collect(model, method, tspan, X0, U, P, store, attempts, accepted, final_t, stop, refine,
+def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, accepted, final_t,
+             stop, refine,
              direction, explicit):
     size, n = X0.shape
     stages = method.pair.stages
@@ -487,9 +512,22 @@ def _collect(model, method, tspan, X0, U, P, store, attempts, accepted, final_t,
         bounds = np.searchsorted(var[order], np.arange(size + 1))
         T_OLD = np.concatenate([st[1] for st in store])
         H = np.concatenate([st[2] for st in store])
-        XO = np.concatenate([st[3] for st in store])
-        XN = np.concatenate([st[4] for st in store])
-        KK = np.concatenate([st[5] for st in store])
+        XO = np.concatenate([st[3] for st in store], axis=1).T
+        XN = np.concatenate([st[4] for st in store], axis=1).T
+        KK = np.zeros((len(var), stages, n))
+        for slot, j in enumerate(kept):
+            KK[:, j] = np.concatenate([st[5][slot] for st in store], axis=1).T
+        # The last stage of a step is the first of the variant's next one (FSAL); the
+        # last step of each variant gets its final first stage, k_final.
+        following = np.empty(len(var), dtype=np.int64)
+        by_variant = order
+        following[by_variant[:-1]] = by_variant[1:]
+        last_of_variant = np.ones(len(var), dtype=bool)
+        sorted_var = var[by_variant]
+        last_of_variant[by_variant[:-1]] = sorted_var[:-1] != sorted_var[1:]
+        inner = ~last_of_variant
+        KK[inner, -1] = KK[following[inner], 0]
+        KK[last_of_variant, -1] = k_final[var[last_of_variant]]
     else:
         order = np.zeros(0, dtype=int)
         T_OLD = H = np.empty(0)
