@@ -550,9 +550,11 @@ def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, acc
         if hi > lo:
             interpolant = PiecewiseInterpolant(t_olds, hs, x_olds, x_news, ks, method.kernel,
                                                final_t[i])
+        # Each step ends where the next begins (exactly: t_old = t_new in the loop).
+        t_news = np.append(t_olds[1:], final_t[i]) if hi > lo else None
         t_out, y_out = _assemble_output(method.kernel, t0, X0[i], t_olds, hs, x_olds, x_news,
                                         ks, interpolant, refine, tspan if explicit else None,
-                                        direction, None)
+                                        direction, None, t_news)
         if stop[i] == 0:
             message = "integration reached tf"
         elif stop[i] == 1:

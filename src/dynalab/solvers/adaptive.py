@@ -137,7 +137,7 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra):
         dt = direction * min(abs(h), maxstep)
 
         # Per accepted step: start time, size, start/end state, stages.
-        t_olds, hs, x_olds, x_news, stage_list = [], [], [], [], []
+        t_olds, t_news, hs, x_olds, x_news, stage_list = [], [], [], [], [], []
         events_found = []
         attempts = accepted = rejected_in_row = 0
         t_old, x_old = t0, x0
@@ -189,6 +189,7 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra):
                 rejected_in_row = 0
                 step_h = t_new - t_old
                 t_olds.append(t_old)
+                t_news.append(t_new)
                 hs.append(step_h)
                 x_olds.append(x_old)
                 x_news.append(x_new)
@@ -252,7 +253,7 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra):
     t_out, y_out = _assemble_output(method.kernel, t0, x0, t_olds, hs, x_olds, x_news,
                                     stage_list, interpolant, refine,
                                     tspan if explicit_times else None, direction,
-                                    terminal_event)
+                                    terminal_event, t_news)
     if nonneg is not None:
         # Interpolated rows too: a component declared non-negative never shows below 0.
         y_out[:, nonneg] = np.abs(y_out[:, nonneg])
@@ -318,7 +319,7 @@ def _step_rows(kernel, t_old, h, x_old, x_new, K, refine, times, out_index, t_en
 
 
 def _assemble_output(kernel, t0, x0, t_olds, hs, x_olds, x_news, stage_list, interpolant,
-                     refine, times, direction, terminal_event):
+                     refine, times, direction, terminal_event, t_news=None):
     """Build the output rows from the stored steps, vectorised over the steps."""
     n = x0.size
     m = len(t_olds)
@@ -348,21 +349,30 @@ def _assemble_output(kernel, t0, x0, t_olds, hs, x_olds, x_news, stage_list, int
     t_old_a = np.asarray(t_olds)
     h_a = np.asarray(hs)
     x_new_a = np.asarray(x_news)
+    # The step ends as computed by the loop (t_old + h can differ from t_new by an ulp).
+    t_end_a = t_old_a + h_a if t_news is None else np.asarray(t_news)
+    rows = 1 + refine * m
+    t_out = np.empty(rows)
+    y_out = np.empty((rows, n))
+    t_out[0] = t0
+    y_out[0] = x0
     if refine == 1:
-        t_rows = t_old_a + h_a
-        y_rows = x_new_a.copy()
+        t_out[1:] = t_end_a
+        y_out[1:] = x_new_a
     else:
         frac = _refine_fractions(refine)
         # The same points as linspace(t_old, t_new, refine + 1)[1:] in each step.
-        t_rows = t_old_a[:, None] + h_a[:, None] * frac[None, :]
-        t_rows[:, -1] = t_old_a + h_a
+        t_grid = t_out[1:].reshape(m, refine)
+        np.multiply(h_a[:, None], frac[None, :-1], out=t_grid[:, :-1])
+        t_grid[:, :-1] += t_old_a[:, None]
+        t_grid[:, -1] = t_end_a
         s = frac[:-1] if kernel is dp5_quartic else np.broadcast_to(frac[:-1], (m, refine - 1))
-        inner = kernel(np.asarray(x_olds), x_new_a, np.asarray(stage_list), h_a, s)
-        y_rows = np.concatenate((inner, x_new_a[:, None, :]), axis=1).reshape(-1, n)
-        t_rows = t_rows.reshape(-1)
+        y_grid = y_out[1:].reshape(m, refine, n)
+        y_grid[:, :-1] = kernel(np.asarray(x_olds), x_new_a, np.asarray(stage_list), h_a, s)
+        y_grid[:, -1] = x_new_a
     if terminal_event is not None:
         te, ye = terminal_event[0], terminal_event[1]
-        keep = direction * t_rows < direction * te
-        t_rows = np.append(t_rows[keep], te)
-        y_rows = np.vstack((y_rows[keep], ye[None, :]))
-    return np.concatenate(([t0], t_rows)), np.vstack((x0[None, :], y_rows))
+        keep = np.concatenate(([True], direction * t_out[1:] < direction * te))
+        t_out = np.append(t_out[keep], te)
+        y_out = np.vstack((y_out[keep], ye[None, :]))
+    return t_out, y_out

@@ -93,7 +93,7 @@ def _unpack_steps(method, steps, t0, x0, k_last, n):
         K[:, j] = blocks[:, slot]
     K[:-1, -1] = K[1:, 0]           # first same as last
     K[-1, -1] = k_last
-    return t_olds, t_new - t_olds, x_olds, x_news, K
+    return t_olds, t_new - t_olds, x_olds, x_news, K, t_new
 
 
 def _r(value: float) -> str:
@@ -421,15 +421,16 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
 
     stages = method.pair.stages
     if steps:
-        t_olds, hs, x_olds, x_news, stage_arr = _unpack_steps(method, steps, t0, x0, k_last, n)
+        t_olds, hs, x_olds, x_news, stage_arr, t_news = _unpack_steps(method, steps, t0, x0,
+                                                                      k_last, n)
         interpolant = PiecewiseInterpolant(t_olds, hs, x_olds, x_news, stage_arr,
                                            method.kernel, t_old)
     else:
-        t_olds = hs = x_olds = x_news = stage_arr = []
+        t_olds = hs = x_olds = x_news = stage_arr = t_news = []
         interpolant = None
     t_out, y_out = _assemble_output(method.kernel, t0, x0, t_olds, hs, x_olds, x_news,
                                     stage_arr, interpolant, refine,
-                                    tspan if explicit_times else None, direction, None)
+                                    tspan if explicit_times else None, direction, None, t_news)
     stats = OdeStats(nsteps=accepted, nfailed=attempts - accepted,
                      nfevals=(stages - 1) * attempts + 1)
     success = stop is None
