@@ -47,7 +47,10 @@ def test_fast_path_matches_octave(solver, case, octave_results):
 @pytest.mark.parametrize("solver", METHODS)
 @pytest.mark.parametrize("opts", [{}, {"RelTol": 1e-7, "AbsTol": 1e-9}, {"NormControl": "on"},
                                   {"Refine": 7}, {"MaxStep": 0.3, "InitialStep": 0.05}])
-def test_fast_path_equals_numpy_path_on_the_paper_models(solver, opts):
+def test_fast_path_equals_numpy_path_on_the_paper_models(solver, opts, monkeypatch):
+    from dynalab.solvers import adaptive
+
+    monkeypatch.setattr(adaptive, "PREFER_SCALAR_LOOP", False)  # ode45 below: the NumPy loop
     for model, u, x0 in ((Scara(), np.array([3.0, 2, 0, 30]), np.zeros(8)),
                          (FurutaPendulum(b0=0.01), np.array([0.0]), np.array([0, 0.1, 0, 0]))):
         numpy_sol = getattr(dynalab, solver)(lambda t, x: model.rhs(t, x, u), [0, 4], x0,
@@ -81,7 +84,10 @@ def test_scalar_rhs_equals_rhs(model):
                                rtol=1e-12, atol=1e-14)
 
 
-def test_blow_up_in_the_fast_path():
+def test_blow_up_in_the_fast_path(monkeypatch):
+    from dynalab.solvers import adaptive
+
+    monkeypatch.setattr(adaptive, "PREFER_SCALAR_LOOP", False)
     with pytest.warns(dynalab.SolverWarning, match="step size became too small"):
         sol = fast.integrate_scalar(ODE45, lambda t, y: [y[0] * y[0]], [0, 2], [1.0])
     with pytest.warns(dynalab.SolverWarning):

@@ -44,6 +44,15 @@ def _octave_cases():
     return cases
 
 
+@pytest.fixture(params=["scalar loop", "numpy loop"], autouse=True)
+def driver(request, monkeypatch):
+    """Run every comparison through both of dynalab's loops (see adaptive.PREFER_SCALAR_LOOP)."""
+    from dynalab.solvers import adaptive
+
+    monkeypatch.setattr(adaptive, "PREFER_SCALAR_LOOP", request.param == "scalar loop")
+    return request.param
+
+
 @pytest.fixture(scope="module")
 def octave_results(requires_octave):
     return run_cases(_octave_cases(), raise_on_error=True)

@@ -35,6 +35,11 @@ _EPS = np.finfo(float).eps
 FACMIN, FACMAX, SAFETY_ERR = 0.8, 1.5, 0.38
 MAX_CONSECUTIVE_REJECTIONS = 5000
 
+#: Solve small systems with simple options through the generated scalar loop of
+#: dynalab.solvers.fast (the same rules, step for step; several times less overhead per
+#: step than this NumPy loop). Tests switch it off to check this loop against Octave too.
+PREFER_SCALAR_LOOP = True
+
 
 class SolverWarning(UserWarning):
     """The integration stopped before the end of tspan."""
@@ -113,6 +118,14 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra):
         else:
             nonneg = np.array(opts.NonNegative, dtype=int)
     rhs = wrap_rhs(fun, t0, x0, extra, opts.Mass)
+
+    from . import fast  # (fast imports this module)
+
+    if PREFER_SCALAR_LOOP and fast.use_fast_path(opts, n):
+        def scalar_rhs(t, x):
+            return rhs(t, np.array(x)).tolist()
+
+        return fast.integrate_scalar(method, scalar_rhs, tspan, x0, opts)
 
     pair = method.pair
     stages = pair.stages
