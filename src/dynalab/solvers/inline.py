@@ -58,6 +58,54 @@ class _Rename(ast.NodeTransformer):
         return ast.copy_location(ast.Name(id=f"__k_{node.id}", ctx=node.ctx), node)
 
 
+def _names_in(node):
+    return [n for n in ast.walk(node) if isinstance(n, ast.Name)]
+
+
+def _drop_aliases(statements, results):
+    """Remove ``a = b`` and ``a, b = (c, d)`` renamings (``q2 = x[1]``), using the names.
+
+    Only names assigned once, from names never assigned afterwards, are replaced, so the
+    arithmetic is untouched; it saves a store and a load per alias in every stage.
+    """
+    stores: dict = {}
+    for stmt in statements:
+        for node in _names_in(stmt):
+            if isinstance(node.ctx, ast.Store):
+                stores[node.id] = stores.get(node.id, 0) + 1
+
+    def pairs(stmt):
+        if not isinstance(stmt, ast.Assign) or len(stmt.targets) != 1:
+            return None
+        target, value = stmt.targets[0], stmt.value
+        if isinstance(target, ast.Name) and isinstance(value, ast.Name):
+            return [(target.id, value.id)]
+        if isinstance(target, ast.Tuple) and isinstance(value, ast.Tuple) \
+                and len(target.elts) == len(value.elts) \
+                and all(isinstance(e, ast.Name) for e in target.elts + value.elts):
+            return [(t.id, v.id) for t, v in zip(target.elts, value.elts)]
+        return None
+
+    alias: dict = {}
+    kept = []
+    for stmt in statements:
+        found = pairs(stmt)
+        if found and all(stores.get(t, 0) == 1 and stores.get(v, 0) == 0 for t, v in found):
+            for t, v in found:
+                alias[t] = alias.get(v, v)
+            continue
+        kept.append(stmt)
+
+    class Substitute(ast.NodeTransformer):
+        def visit_Name(self, node):
+            if isinstance(node.ctx, ast.Load) and node.id in alias:
+                return ast.copy_location(ast.Name(id=alias[node.id], ctx=ast.Load()), node)
+            return node
+
+    sub = Substitute()
+    return [sub.visit(stmt) for stmt in kept], [sub.visit(expr) for expr in results]
+
+
 class KernelInliner:
     """The body of ``kernel`` as source lines, ready to paste into each stage.
 
@@ -95,6 +143,8 @@ class KernelInliner:
             raise NotInlinable(f"the kernel returns {len(results)} values, not {n}")
         rename = _Rename(*args)
         statements = [rename.visit(stmt) for stmt in body[:-1]]
+        results = [rename.visit(expr) for expr in results]
+        statements, results = _drop_aliases(statements, results)
         # Leading statements that read only the constants (c, and u when it is constant)
         # can run once before the loop instead of in every stage.
         self._hoistable = 0
@@ -111,7 +161,7 @@ class KernelInliner:
                                           if isinstance(node, ast.Name)})
                               for stmt in statements]
         self._statements = [ast.unparse(stmt) for stmt in statements]
-        self._results = [ast.unparse(rename.visit(expr)) for expr in results]
+        self._results = [ast.unparse(expr) for expr in results]
         self.n = n
 
     @staticmethod
