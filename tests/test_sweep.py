@@ -86,3 +86,10 @@ def test_failed_variants_are_reported():
 def test_progress_is_written_when_asked(capsys):
     sweep(Scara(), (0, 1), u=np.zeros((5, 4)), progress=True)
     assert "sweep: 5/5 variants done" in capsys.readouterr().err
+
+
+def test_final_states_are_each_runs_last_row():
+    U = np.array([[3.0, 2.0, 0.0, 30.0], [1.0, 0.0, 0.0, 29.0], [0.0, 0.0, 0.0, 29.43]])
+    batch = sweep(Scara(), (0, 2), u=U)
+    expected = np.array([simulate(Scara(), (0, 2), u=row).x[-1] for row in U])
+    np.testing.assert_allclose(batch.final_states(), expected, rtol=1e-12, atol=1e-14)

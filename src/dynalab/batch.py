@@ -28,7 +28,7 @@ from .simulate import SimulationResult, simulate
 from .solvers import fast
 from .solvers.adaptive import (FACMAX, FACMIN, MAX_CONSECUTIVE_REJECTIONS, SAFETY_ERR,
                                SolverWarning, _assemble_output, _tolerances)
-from .solvers.dense import PiecewiseInterpolant
+from .solvers.dense import PiecewiseInterpolant, dp5_quartic
 from .solvers.ode23 import ODE23
 from .solvers.ode45 import ODE45
 
@@ -87,6 +87,9 @@ class SweepResult:
 
     def final_states(self) -> np.ndarray:
         """The state at the end of each variant's run, shape (size, n_states)."""
+        cached = getattr(self, "_final_states", None)
+        if cached is not None:
+            return cached.copy()
         return np.array([self[i].x[-1] for i in range(self.size)])
 
     def __repr__(self) -> str:
@@ -445,7 +448,7 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
                 sel = np.flatnonzero(ok)
                 # The stages the interpolant needs, but the last (it is the next step's
                 # first); stacked once at the end (_collect), not per iteration.
-                store.append((idx[sel], t_old[sel], (t_new - t_old)[sel], x[:, sel],
+                store.append((idx[sel], t_old[sel], (t_new - t_old)[sel], None,
                               x_new[:, sel], [K[j][:, sel] for j in kept]))
                 t_old = np.where(ok, t_new, t_old)
                 if explicit:
@@ -506,13 +509,12 @@ def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, acc
     size, n = X0.shape
     stages = method.pair.stages
     if store:
-        # Concatenate once; each variant's rows are gathered when batch[i] is asked for.
+        # Concatenate once, in the order the loop produced them.
         var = np.concatenate([st[0] for st in store])
         order = np.argsort(var, kind="stable")  # per variant, in time order
         bounds = np.searchsorted(var[order], np.arange(size + 1))
         T_OLD = np.concatenate([st[1] for st in store])
         H = np.concatenate([st[2] for st in store])
-        XO = np.concatenate([st[3] for st in store], axis=1).T
         XN = np.concatenate([st[4] for st in store], axis=1).T
         KK = np.zeros((len(var), stages, n))
         for slot, j in enumerate(kept):
@@ -531,9 +533,15 @@ def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, acc
     else:
         order = np.zeros(0, dtype=int)
         T_OLD = H = np.empty(0)
-        XO = XN = np.empty((0, n))
+        XN = np.empty((0, n))
         KK = np.empty((0, stages, n))
         bounds = np.zeros(size + 1, dtype=int)
+    # Each variant's rows are gathered when batch[i] is asked for (most sweeps only need
+    # a few runs, or the final states, which come straight from the arrays below).
+    last_rows = None
+    if len(order):
+        has_steps = bounds[1:] > bounds[:-1]
+        last_rows = np.where(has_steps, order[np.maximum(bounds[1:] - 1, 0)], -1)
     stats = [OdeStats(nsteps=int(accepted[i]), nfailed=int(attempts[i] - accepted[i]),
                       nfevals=int((stages - 1) * attempts[i] + 1)) for i in range(size)]
     success = stop == 0
@@ -545,13 +553,15 @@ def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, acc
     def build(i):
         lo, hi = bounds[i], bounds[i + 1]
         rows = order[lo:hi]
-        t_olds, hs, x_olds, x_news, ks = T_OLD[rows], H[rows], XO[rows], XN[rows], KK[rows]
-        interpolant = None
+        t_olds, hs, x_news, ks = T_OLD[rows], H[rows], XN[rows], KK[rows]
+        x_olds = np.empty_like(x_news)
+        interpolant = t_news = None
         if hi > lo:
+            x_olds[0] = X0[i]      # a step starts where the previous one ended
+            x_olds[1:] = x_news[:-1]
+            t_news = np.append(t_olds[1:], final_t[i])  # exactly: t_old = t_new in the loop
             interpolant = PiecewiseInterpolant(t_olds, hs, x_olds, x_news, ks, method.kernel,
                                                final_t[i])
-        # Each step ends where the next begins (exactly: t_old = t_new in the loop).
-        t_news = np.append(t_olds[1:], final_t[i]) if hi > lo else None
         t_out, y_out = _assemble_output(method.kernel, t0, X0[i], t_olds, hs, x_olds, x_news,
                                         ks, interpolant, refine, tspan if explicit else None,
                                         direction, None, t_news)
@@ -566,9 +576,16 @@ def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, acc
         solution = OdeResult(t=t_out, y=y_out, stats=stats[i], success=bool(success[i]),
                              message=message, solver=method.name, interpolant=interpolant)
         variant = _variant_model(model, P, i)
-        u_const = U[i] if U is not None else np.zeros(0)
-        u_hist = np.tile(u_const, (len(t_out), 1)) if model.n_inputs else np.empty((len(t_out), 0))
+        if model.n_inputs:
+            u_hist = np.repeat(U[i][None, :], len(t_out), axis=0)
+        else:
+            u_hist = np.empty((len(t_out), 0))
         return SimulationResult(variant, solution, u_hist, method.name)
 
-    return SweepResult(model, size, X0, U, P, build, stats, success, vectorised=True)
+    final_states = X0.copy()
+    if last_rows is not None:
+        final_states[last_rows >= 0] = XN[last_rows[last_rows >= 0]]
+    result = SweepResult(model, size, X0, U, P, build, stats, success, vectorised=True)
+    result._final_states = final_states
+    return result
 

@@ -39,8 +39,18 @@ def dp5_quartic(x_old, x_new, K, h, s):
     # s: (m, k) points per step, or (k,) the same fractions in every step (Refine rows).
     s = np.asarray(s, dtype=float)
     basis = _quartic_basis(s)  # (m, k, 5) or (k, 5)
-    # The five vectors of each step, shape (m, 5, n); one matrix product with the basis.
     m, n = x_old.shape
+    if basis.ndim == 2:
+        # The same points in every step: one matrix product (k, 5) @ (5, m*n) for all steps.
+        vectors = np.empty((5, m, n))
+        vectors[0] = x_old
+        np.multiply(h, K[:, 0], out=vectors[1])
+        vectors[2] = u_half
+        vectors[3] = x_new
+        np.multiply(h, K[:, -1], out=vectors[4])
+        k = basis.shape[0]
+        return (basis @ vectors.reshape(5, m * n)).reshape(k, m, n).transpose(1, 0, 2)
+    # Points of their own in each step: (m, k, 5) @ (m, 5, n).
     vectors = np.empty((m, 5, n))
     vectors[:, 0] = x_old
     np.multiply(h, K[:, 0], out=vectors[:, 1])
