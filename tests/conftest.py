@@ -54,3 +54,13 @@ def requires_octave():
     """Fixture form of the marker; returns the ``tests/octave.py`` harness module."""
     check_octave()
     return octave
+
+
+@pytest.fixture(params=["scalar loop", "numpy loop"])
+def both_loops(request, monkeypatch):
+    """Run a test through the generated scalar loop and through the NumPy loop of
+    dynalab.solvers.adaptive (``PREFER_SCALAR_LOOP``): both must give Octave's numbers."""
+    from dynalab.solvers import adaptive
+
+    monkeypatch.setattr(adaptive, "PREFER_SCALAR_LOOP", request.param == "scalar loop")
+    return request.param

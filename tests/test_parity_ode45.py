@@ -15,6 +15,9 @@ import dynalab
 from octave import OdeCase, run_cases
 from parity_common import PROBLEMS, ParityCase, describe_mismatch, standard_cases
 
+#: Every comparison runs through both of dynalab's loops (conftest.both_loops).
+pytestmark = pytest.mark.usefixtures("both_loops")
+
 SOLVER = "ode45"
 CASES = standard_cases()
 #: Default Refine (4): every 4th row is a step end, the rows between are interpolated.
@@ -33,15 +36,6 @@ def _octave_cases():
         cases.append(OdeCase(c.name + ":refined", PROBLEMS[c.problem][0], c.tspan, c.y0,
                              dict(c.options), solver=SOLVER, refine=4))
     return cases
-
-
-@pytest.fixture(params=["scalar loop", "numpy loop"], autouse=True)
-def driver(request, monkeypatch):
-    """Run every comparison through both of dynalab's loops (see adaptive.PREFER_SCALAR_LOOP)."""
-    from dynalab.solvers import adaptive
-
-    monkeypatch.setattr(adaptive, "PREFER_SCALAR_LOOP", request.param == "scalar loop")
-    return request.param
 
 
 @pytest.fixture(scope="module")
