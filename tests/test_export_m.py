@@ -75,21 +75,24 @@ CASES = {
 }
 
 
-@pytest.fixture(scope="module")
-def exported(tmp_path_factory, requires_octave):
-    """Export every case into one folder and run them all with one octave-cli call."""
-    folder = tmp_path_factory.mktemp("export_m")
-    for name, (model, scenario, _) in CASES.items():
+def export_and_run(cases, folder, octave):
+    """Export every case into ``folder`` and run them all with one octave-cli call."""
+    for name, (model, scenario, _) in cases.items():
         export_m(model, folder, name=name, **scenario)
     calls = "\n".join(
         f"try\n  {name}_run;\ncatch err\n  fprintf('FAILED {name}: %s\\n', err.message);\nend"
-        for name in CASES)
-    proc = subprocess.run([requires_octave.OCTAVE, "--no-gui", "--norc", "--quiet", "--eval",
+        for name in cases)
+    proc = subprocess.run([octave.OCTAVE, "--no-gui", "--norc", "--quiet", "--eval",
                            "dynalab_no_plot = true;\n" + calls],
                           cwd=folder, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "FAILED" not in proc.stdout, proc.stdout
     return folder
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory, requires_octave):
+    return export_and_run(CASES, tmp_path_factory.mktemp("export_m"), requires_octave)
 
 
 def _dynalab_run(model, scenario):

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import os
 import re
-import subprocess
 
 import numpy as np
 import pytest
@@ -22,12 +21,11 @@ from sympy.physics.mechanics import dynamicsymbols  # noqa: E402
 
 from dynalab import signals  # noqa: E402
 from dynalab.cli import main  # noqa: E402
-from dynalab.compare import _simulation_input, compare_result, read_results  # noqa: E402
+from dynalab.compare import compare_result, read_results  # noqa: E402
 from dynalab.export_m import ExportError, export_m, octave_number  # noqa: E402
 from dynalab.models import get_model  # noqa: E402
-from dynalab.simulate import simulate  # noqa: E402
 from dynalab.symbolic import from_lagrangian, load_model  # noqa: E402
-from test_export_m import _code_lines  # noqa: E402  (the MATLAB syntax rules of test_export_m)
+from test_export_m import _code_lines, _dynalab_run, export_and_run  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 EXAMPLES = os.path.join(os.path.dirname(HERE), "examples", "models")
@@ -100,26 +98,7 @@ CASES = {
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory, requires_octave):
-    """Export every case into one folder and run them all with one octave-cli call."""
-    folder = tmp_path_factory.mktemp("export_symbolic")
-    for name, (model, scenario, _) in CASES.items():
-        export_m(model, folder, name=name, **scenario)
-    calls = "\n".join(
-        f"try\n  {name}_run;\ncatch err\n  fprintf('FAILED {name}: %s\\n', err.message);\nend"
-        for name in CASES)
-    proc = subprocess.run([requires_octave.OCTAVE, "--no-gui", "--norc", "--quiet", "--eval",
-                           "dynalab_no_plot = true;\n" + calls],
-                          cwd=folder, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
-    assert "FAILED" not in proc.stdout, proc.stdout
-    return folder
-
-
-def _dynalab_run(model, scenario):
-    scenario = dict(scenario)
-    tspan = scenario.pop("tspan", (0, 10))
-    u = _simulation_input(model, scenario.pop("u", None))
-    return simulate(model, tspan, u=u, **scenario)
+    return export_and_run(CASES, tmp_path_factory.mktemp("export_symbolic"), requires_octave)
 
 
 @pytest.mark.parametrize("name", list(CASES))

@@ -28,7 +28,7 @@ from .simulate import SimulationResult, simulate
 from .solvers import fast
 from .solvers.adaptive import (FACMAX, FACMIN, MAX_CONSECUTIVE_REJECTIONS, SAFETY_ERR,
                                SolverWarning, _assemble_output, _tolerances)
-from .solvers.dense import PiecewiseInterpolant, dp5_quartic
+from .solvers.dense import PiecewiseInterpolant
 from .solvers.ode23 import ODE23
 from .solvers.ode45 import ODE45
 
@@ -350,7 +350,8 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
     explicit = tspan.size > 2
     pair = method.pair
     s = pair.stages
-    a, b, bh, c = pair.a, pair.b, pair.b_hat, [float(v) for v in pair.c]
+    # (no stage times: a kernel sees time only through u, constant in a vectorised sweep)
+    a, b, bh = pair.a, pair.b, pair.b_hat
     exponent = 1 / (pair.order + 1)
     fac = SAFETY_ERR ** exponent
     kernel = type(model)._kernel

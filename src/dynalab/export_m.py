@@ -837,7 +837,7 @@ def _run_file(model: Model, name: str, tspan: np.ndarray, x0: np.ndarray, odeset
         "% unless they were changed)",
         f"opts = {odeset};",
         "",
-        f"% Solve: t is a column of times, x has one column per state",
+        "% Solve: t is a column of times, x has one column per state",
         f"[t, x] = {solver}(@(t, x) {name}_rhs(t, x), tspan, x0, opts);",
         "",
         "% Write t and the states next to this script",

@@ -212,7 +212,7 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
     emit(f"            if rejected >= {MAX_CONSECUTIVE_REJECTIONS}:")
     emit("                stop = 'rejections'; break")
     emit("        err += 2.220446049250313e-16")
-    emit(f"        factor = fac * (1.0 / err) ** exponent")
+    emit("        factor = fac * (1.0 / err) ** exponent")
     emit(f"        if not factor > {_r(FACMIN)}: factor = {_r(FACMIN)}")
     emit(f"        if factor > {_r(FACMAX)}: factor = {_r(FACMAX)}")
     emit("        dt = dt * factor")
