@@ -310,21 +310,15 @@ def _pow(values, exponent):
     return np.array([v ** exponent for v in values.tolist()])
 
 
-def _combine(x, K, weights, dt, count, tmp):
+def _combine(x, K, weights, dt, count):
     """``x + (K0*(dt*w0) + K1*(dt*w1) + ...)`` over the first ``count`` stages.
 
-    The same operations, in the same order, as the scalar loop (terms with a zero weight
-    left out), done in place to spare NumPy temporaries.
+    The same products, summed in the same order (stage after stage), as the scalar loop:
+    einsum's sum of products runs over the stage index sequentially. A zero weight adds
+    exactly 0 (the scalar loop leaves the term out).
     """
-    acc = None
-    for j in range(count):
-        if weights[j] != 0:
-            coef = dt * weights[j]
-            if acc is None:
-                acc = K[j] * coef
-            else:
-                np.multiply(K[j], coef, out=tmp)
-                acc += tmp
+    coefs = np.multiply.outer(weights[:count], dt)  # (count, k): dt * w_j, per variant
+    acc = np.einsum("jk,jnk->nk", coefs, K[:count])
     acc += x  # x + acc: addition commutes exactly in IEEE arithmetic
     return acc
 
@@ -364,9 +358,10 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
 
     lib = _array_lib()
 
-    def f(x, cc, uu):
+    def f(x, cc, uu, result=None):
         out = kernel(x, uu, cc, lib)
-        result = np.empty((n, x.shape[1]))
+        if result is None:
+            result = np.empty((n, x.shape[1]))
         for m, value in enumerate(out):  # (a component may come back as a plain number)
             result[m] = value
         return result
@@ -417,13 +412,13 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
             y_ = dt - comp
             t_new = t_old + y_
             comp = (t_new - t_old) - y_
-            K = [k0]
-            tmp = np.empty_like(x)
+            K = np.empty((s,) + x.shape)
+            K[0] = k0
             for i in range(1, s - 1):
-                K.append(f(_combine(x, K, a[i], dt, i, tmp), C, Uc))
-            x_new = _combine(x, K, b, dt, s - 1, tmp)
-            K.append(f(x_new, C, Uc))
-            x_est = _combine(x, K, bh, dt, s, tmp)
+                f(_combine(x, K, a[i], dt, i), C, Uc, K[i])
+            x_new = _combine(x, K, b, dt, s - 1)
+            f(x_new, C, Uc, K[s - 1])
+            x_est = _combine(x, K, bh, dt, s)
             attempts += 1
             if normcontrol:
                 d = x_new - x_est
@@ -516,26 +511,15 @@ def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, acc
         bounds = np.searchsorted(var[order], np.arange(size + 1))
         T_OLD = np.concatenate([st[1] for st in store])
         H = np.concatenate([st[2] for st in store])
-        XN = np.concatenate([st[4] for st in store], axis=1).T
-        KK = np.zeros((len(var), stages, n))
-        for slot, j in enumerate(kept):
-            KK[:, j] = np.concatenate([st[5][slot] for st in store], axis=1).T
-        # The last stage of a step is the first of the variant's next one (FSAL); the
-        # last step of each variant gets its final first stage, k_final.
-        following = np.empty(len(var), dtype=np.int64)
-        by_variant = order
-        following[by_variant[:-1]] = by_variant[1:]
-        last_of_variant = np.ones(len(var), dtype=bool)
-        sorted_var = var[by_variant]
-        last_of_variant[by_variant[:-1]] = sorted_var[:-1] != sorted_var[1:]
-        inner = ~last_of_variant
-        KK[inner, -1] = KK[following[inner], 0]
-        KK[last_of_variant, -1] = k_final[var[last_of_variant]]
+        # States and stages stay one column per step; a variant's rows are gathered (and
+        # its stage array built, with the FSAL last stage) only when batch[i] is built.
+        XN = np.concatenate([st[4] for st in store], axis=1)
+        KS = [np.concatenate([st[5][slot] for st in store], axis=1) for slot in range(len(kept))]
     else:
         order = np.zeros(0, dtype=int)
         T_OLD = H = np.empty(0)
-        XN = np.empty((0, n))
-        KK = np.empty((0, stages, n))
+        XN = np.empty((n, 0))
+        KS = [np.empty((n, 0)) for _ in kept]
         bounds = np.zeros(size + 1, dtype=int)
     # Each variant's rows are gathered when batch[i] is asked for (most sweeps only need
     # a few runs, or the final states, which come straight from the arrays below).
@@ -554,7 +538,13 @@ def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, acc
     def build(i):
         lo, hi = bounds[i], bounds[i + 1]
         rows = order[lo:hi]
-        t_olds, hs, x_news, ks = T_OLD[rows], H[rows], XN[rows], KK[rows]
+        t_olds, hs, x_news = T_OLD[rows], H[rows], XN[:, rows].T
+        ks = np.zeros((hi - lo, stages, n))
+        for slot, j in enumerate(kept):
+            ks[:, j] = KS[slot][:, rows].T
+        if hi > lo:
+            ks[:-1, -1] = ks[1:, 0]  # first same as last
+            ks[-1, -1] = k_final[i]
         x_olds = np.empty_like(x_news)
         interpolant = t_news = None
         if hi > lo:
@@ -585,7 +575,7 @@ def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, acc
 
     final_states = X0.copy()
     if last_rows is not None:
-        final_states[last_rows >= 0] = XN[last_rows[last_rows >= 0]]
+        final_states[last_rows >= 0] = XN[:, last_rows[last_rows >= 0]].T
     result = SweepResult(model, size, X0, U, P, build, stats, success, vectorised=True)
     result._final_states = final_states
     return result
