@@ -143,17 +143,26 @@ def _code_lines(text):
     return out
 
 
+OCTAVE_ONLY = (r"(?<![fs])printf\(|\bend(function|if|for|while|_try_catch)\b"
+               r"|\+\+|\+=|-=|\bunwind_protect\b")
+
+
+def assert_plain_matlab(path, also_forbidden=""):
+    """No Octave-only syntax (#, !, double quotes, printf, endfunction, ++, ...) in code."""
+    text = open(path, encoding="utf-8").read()
+    assert text.isascii()
+    pattern = OCTAVE_ONLY + (f"|{also_forbidden}" if also_forbidden else "")
+    for line in _code_lines(text):
+        assert "#" not in line and "!" not in line and '"' not in line, line
+        assert not re.search(pattern, line), line
+
+
 @pytest.mark.parametrize("name", list(CASES))
 def test_files_are_plain_matlab_syntax(tmp_path, name):
     model, scenario, _ = CASES[name]
     files = export_m(model, tmp_path, name=name, **scenario)
     for path in (files.rhs, files.run):
-        text = open(path, encoding="utf-8").read()
-        assert text.isascii()
-        for line in _code_lines(text):
-            assert "#" not in line and "!" not in line and '"' not in line, line
-            assert not re.search(r"(?<![fs])printf\(|\bend(function|if|for|while|_try_catch)\b"
-                                 r"|\+\+|\+=|-=|\bunwind_protect\b", line), line
+        assert_plain_matlab(path)
     rhs = open(files.rhs).read()
     assert rhs.startswith(f"function dx = {name}_rhs(t, x)\n")
     for p in model.parameters:  # every parameter, with its value and unit

@@ -25,7 +25,7 @@ from dynalab.compare import compare_result, read_results  # noqa: E402
 from dynalab.export_m import ExportError, export_m, octave_number  # noqa: E402
 from dynalab.models import get_model  # noqa: E402
 from dynalab.symbolic import from_lagrangian, load_model  # noqa: E402
-from test_export_m import _code_lines, _dynalab_run, export_and_run  # noqa: E402
+from test_export_m import _dynalab_run, assert_plain_matlab, export_and_run  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 EXAMPLES = os.path.join(os.path.dirname(HERE), "examples", "models")
@@ -117,12 +117,7 @@ def test_files_are_plain_matlab_syntax(tmp_path, name):
     model, scenario, _ = CASES[name]
     files = export_m(model, tmp_path, name=name, **scenario)
     for path in (files.rhs, files.run):
-        text = open(path, encoding="utf-8").read()
-        assert text.isascii()
-        for line in _code_lines(text):
-            assert "#" not in line and "!" not in line and '"' not in line, line
-            assert not re.search(r"(?<![fs])printf\(|\bend(function|if|for|while|_try_catch)\b"
-                                 r"|\+\+|\+=|-=|\bunwind_protect\b|\.\*|\./|\.\^", line), line
+        assert_plain_matlab(path, also_forbidden=r"\.\*|\./|\.\^")  # scalar operators only
     rhs = open(files.rhs).read()
     assert rhs.startswith(f"function dx = {name}_rhs(t, x)\n")
     for p in model.parameters:  # every parameter with its value, under its name or name_
