@@ -84,6 +84,48 @@ def test_scalar_rhs_equals_rhs(model):
                                rtol=1e-12, atol=1e-14)
 
 
+def _edge_kernel(x, u, c, lib):
+    """A kernel with the cases the inliner treats apart (see test below)."""
+    k, = c
+    a = x[2]               # an alias of a stage input
+    w = a * k
+    w = w + x[0]           # a local assigned twice
+    z = lib.sin(x[0])      # a local assigned once, returned
+    return [x[1], x[1], w, z, -k * x[3] + u[0], k]  # x[1] twice, x[4] unread, a constant
+
+
+def _kernel_writing_x(x, u, c, lib):
+    x[0] = x[0] * c[0]     # writes its input: inlined without renaming the inputs
+    return [x[1], -x[0] + u[0]]
+
+
+INLINED = [(Scara._kernel, Scara().kernel_constants(), (3.0, 2.0, 0.0, 30.0), np.zeros(8)),
+           (FurutaPendulum._kernel, FurutaPendulum(b0=0.01).kernel_constants(), (0.2,),
+            np.array([0, 0.1, 0, 0])),
+           (FurutaPendulum._kernel, FurutaPendulum(full=True, b1=0.3).kernel_constants(), (0.2,),
+            np.array([0, 0.1, 0, 0])),
+           (_edge_kernel, (0.7,), (0.3,), np.array([0.1, 1.0, -0.5, 0.2, 0.0, 1.0])),
+           (_kernel_writing_x, (2.0,), (0.5,), np.array([1.0, 0.0]))]
+
+
+@pytest.mark.parametrize("solver", METHODS)
+@pytest.mark.parametrize("opts", [{}, {"NormControl": "on", "RelTol": 1e-6}])
+@pytest.mark.parametrize("case", INLINED, ids=["scara", "furuta", "furuta-full", "edge", "writes-x"])
+def test_inlined_kernel_gives_the_numbers_of_calling_it(solver, opts, case, monkeypatch):
+    monkeypatch.setattr(fast, "_CACHE", {})
+    kernel, c, u, x0 = case
+    ufun = lambda t, x: [u[0] * np.cos(t)] + list(u[1:])  # noqa: E731
+    for spec in ((kernel, tuple(c), u, None), (kernel, tuple(c), None, ufun)):
+        options = dynalab.odeset(**opts)
+        inlined = fast.integrate_scalar(METHODS[solver], None, [0, 3], x0, options, kernel=spec)
+        assert any(key[4] is kernel for key in fast._CACHE)  # the body was pasted in
+        called = fast.integrate_scalar(METHODS[solver], fast._kernel_function(spec), [0, 3], x0,
+                                       options)
+        assert inlined.stats == called.stats
+        np.testing.assert_array_equal(inlined.t, called.t)
+        np.testing.assert_array_equal(inlined.y, called.y)
+
+
 def test_blow_up_in_the_fast_path(monkeypatch):
     from dynalab.solvers import adaptive
 

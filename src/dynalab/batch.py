@@ -17,6 +17,7 @@ import math
 import sys
 import time
 import warnings
+from itertools import repeat
 from typing import Any, Mapping
 
 import numpy as np
@@ -307,10 +308,11 @@ def _pow(values, exponent):
     NumPy's vectorised power differs from it in the last bit for some inputs; the step
     sizes of a sweep must be those of the single runs, which use Python floats.
     """
-    return np.array([v ** exponent for v in values.tolist()])
+    return np.fromiter(map(pow, values.tolist(), repeat(exponent, len(values))), float,
+                       len(values))
 
 
-def _combine(x, K, weights, dt, count):
+def _combine(x, K, weights, dt, count, out=None):
     """``x + (K0*(dt*w0) + K1*(dt*w1) + ...)`` over the first ``count`` stages.
 
     The same products, summed in the same order (stage after stage), as the scalar loop:
@@ -318,7 +320,7 @@ def _combine(x, K, weights, dt, count):
     exactly 0 (the scalar loop leaves the term out).
     """
     coefs = np.multiply.outer(weights[:count], dt)  # (count, k): dt * w_j, per variant
-    acc = np.einsum("jk,jnk->nk", coefs, K[:count])
+    acc = np.einsum("jk,jnk->nk", coefs, K[:count], out=out)
     acc += x  # x + acc: addition commutes exactly in IEEE arithmetic
     return acc
 
@@ -330,6 +332,89 @@ def _norm_vv(v, rtol, atol, normcontrol):
         return nv / np.maximum(np.max(atol), rtol * nv)
     av = np.abs(v)
     return np.max(av / np.maximum(atol[:, None], rtol * av), axis=0)
+
+
+#: When this few variants are left, each one finishes in the scalar loop of
+#: :mod:`dynalab.solvers.fast` (the arithmetic of the vectorised loop, operation for
+#: operation: the same steps and values), cheaper than NumPy iterations on so few.
+SCALAR_TAIL = 24
+
+
+def _scalar_loop(method, n, normcontrol, explicit, kernel):
+    """The scalar loop for the tail: ``(integrate, inlined)``."""
+    from .solvers.inline import NotInlinable
+
+    try:
+        return fast._compiled(method, n, normcontrol, explicit, kernel, False), True
+    except NotInlinable:
+        return fast._compiled(method, n, normcontrol, explicit), False
+
+
+class _StepStore:
+    """The accepted steps of all variants, one column per step, in the order they come.
+
+    Rows: ``t_old``, ``h``, ``x_new`` (n rows), then the stages ``0 .. depth - 1``
+    (n rows each); ``variant`` says whose step a column is. Columns are written in
+    place (no list of pieces to concatenate at the end); the arrays grow by doubling.
+    """
+
+    def __init__(self, n, depth, capacity):
+        self.n, self.depth = n, depth
+        self.data = np.empty((2 + n * (1 + depth), max(capacity, 16)))
+        self.variant = np.empty(self.data.shape[1], dtype=np.intp)
+        self.used = 0
+
+    def add(self, variants, t_old, h, block, sel):
+        """Append the steps ``sel`` (indices into the active variants, or None for all).
+
+        ``block``: shape (1 + depth, n, k), ``x_new`` then the stages, k active variants.
+        """
+        count = len(variants)
+        self._reserve(count)
+        cols = slice(self.used, self.used + count)
+        self.variant[cols] = variants
+        flat = block.reshape(-1, block.shape[-1])
+        if sel is None:
+            self.data[0, cols] = t_old
+            self.data[1, cols] = h
+            self.data[2:, cols] = flat
+        else:
+            np.take(t_old, sel, out=self.data[0, cols])
+            np.take(h, sel, out=self.data[1, cols])
+            np.take(flat, sel, axis=1, out=self.data[2:, cols], mode="clip")
+        self.used += count
+
+    def add_rows(self, variant, t_start, rows, kept):
+        """Append the steps of one variant from the scalar loop's packed rows
+        (``t_new, x_new, stages kept``: see :func:`dynalab.solvers.fast.integrator_source`)."""
+        n = self.n
+        table = np.frombuffer(b"".join(rows), dtype=float).reshape(len(rows), -1)
+        count = len(table)
+        self._reserve(count)
+        cols = slice(self.used, self.used + count)
+        self.variant[cols] = variant
+        t_new = table[:, 0]
+        t_old = self.data[0, cols]
+        t_old[0] = t_start
+        t_old[1:] = t_new[:-1]      # a step starts where the previous one ended
+        np.subtract(t_new, t_old, out=self.data[1, cols])
+        self.data[2:2 + n, cols] = table[:, 1:1 + n].T
+        for slot, j in enumerate(kept):
+            self.data[2 + n * (1 + j):2 + n * (2 + j), cols] = \
+                table[:, 1 + n * (1 + slot):1 + n * (2 + slot)].T
+        self.used += count
+
+    def _reserve(self, count):
+        if self.used + count > self.data.shape[1]:
+            grown = np.empty((self.data.shape[0], 2 * (self.used + count)))
+            grown[:, :self.used] = self.data[:, :self.used]
+            self.data = grown
+            self.variant = np.concatenate((self.variant[:self.used],
+                                           np.empty(grown.shape[1] - self.used, np.intp)))
+
+    def columns(self):
+        """``(variant, data)`` of the steps stored so far."""
+        return self.variant[:self.used], self.data[:, :self.used]
 
 
 def _vectorised(model, method, tspan, X0, U, P, opts, progress):
@@ -403,20 +488,54 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
         k_final = np.zeros((size, n))        # each variant's first stage after its last step
         kept = fast.stored_stages(method)
         stop = np.zeros(size, dtype=np.int8)  # 0 reached tf, 1 step too small, 2 rejections
-        store = []  # per iteration: (variant, t_old, h, x_old, x_new, K) of accepted steps
+        # Stages the interpolant needs, but the last (it is the next step's first): 0..depth-1.
+        depth = max(kept) + 1
+        # Room for 64 steps per variant at first (untouched memory costs nothing).
+        store = _StepStore(n, depth, size * 64)
         bar = _Progress(size, progress)
         done_count = 0
         times = tspan if explicit else None
 
+        tail = _scalar_loop(method, n, normcontrol, explicit, kernel) if SCALAR_TAIL else None
         while idx.size:
+            if tail is not None and idx.size <= SCALAR_TAIL:
+                left = []
+                for pos, outcome in enumerate(_finish_in_scalar_loop(
+                        tail, kernel, idx, t_old, dt, comp, rejected, x, k0, C, Uc, tf,
+                        direction, rtol, atol, maxstep, tspan if explicit else None)):
+                    if outcome is None:  # the scalar loop met 1/0 or an overflow: stay here
+                        left.append(pos)
+                        continue
+                    rows, more_attempts, more_accepted, why, t_end, k_last = outcome
+                    var = idx[pos]
+                    if rows:
+                        store.add_rows(var, t_old[pos], rows, kept)
+                    final_attempts[var] = attempts[pos] + more_attempts
+                    final_accepted[var] = accepted[pos] + more_accepted
+                    final_t[var] = t_end
+                    k_final[var] = k_last
+                    stop[var] = {None: 0, "small": 1, "rejections": 2}[why]
+                    done_count += 1
+                bar.update(done_count)
+                tail = None
+                if not left:
+                    break
+                keep = np.array(left, dtype=np.intp)
+                idx, t_old, t_last, comp, dt = idx[keep], t_old[keep], t_last[keep], comp[keep], dt[keep]
+                attempts, accepted, rejected = attempts[keep], accepted[keep], rejected[keep]
+                x, ax, k0 = x[:, keep], ax[:, keep], k0[:, keep]
+                C = [cc[keep] for cc in C]
+                Uc = [uu[keep] for uu in Uc]
             y_ = dt - comp
             t_new = t_old + y_
             comp = (t_new - t_old) - y_
-            K = np.empty((s,) + x.shape)
+            # x_new and the stages side by side, so that a step is stored by one copy.
+            W = np.empty((1 + s,) + x.shape)
+            K = W[1:]
             K[0] = k0
             for i in range(1, s - 1):
                 f(_combine(x, K, a[i], dt, i), C, Uc, K[i])
-            x_new = _combine(x, K, b, dt, s - 1)
+            x_new = _combine(x, K, b, dt, s - 1, out=W[0])
             f(x_new, C, Uc, K[s - 1])
             x_est = _combine(x, K, bh, dt, s)
             attempts += 1
@@ -441,11 +560,9 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
                 err = np.where(np.all(np.isfinite(x_new), axis=0), err, np.nan)
             ok = err <= 1.0
             if ok.any():
-                sel = np.flatnonzero(ok)
-                # The stages the interpolant needs, but the last (it is the next step's
-                # first); stacked once at the end (_collect), not per iteration.
-                store.append((idx[sel], t_old[sel], (t_new - t_old)[sel], None,
-                              x_new[:, sel], [K[j][:, sel] for j in kept]))
+                sel = None if ok.all() else np.flatnonzero(ok)
+                store.add(idx if sel is None else idx[sel], t_old, t_new - t_old,
+                          W[:1 + depth], sel)
                 t_old = np.where(ok, t_new, t_old)
                 if explicit:
                     reached = np.searchsorted(direction * times, direction * t_new, side="right")
@@ -499,36 +616,61 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
                     final_t, stop, refine, direction, explicit)
 
 
+def _finish_in_scalar_loop(tail, kernel, idx, t_old, dt, comp, rejected, x, k0, C, Uc, tf,
+                           direction, rtol, atol, maxstep, times):
+    """Run each active variant to its end in the scalar loop, from where it stands.
+
+    Yields, per variant, what the loop returns (or None if it raised on 1/0 or an
+    overflow, where NumPy gives inf or nan: that variant stays in the vectorised loop).
+    """
+    integrate, inlined = tail
+    atol_list = atol.tolist()
+    consts = [cc.tolist() for cc in C]
+    inputs = [uu.tolist() for uu in Uc]
+    states, firsts = x.T.tolist(), k0.T.tolist()
+    if times is not None:
+        times_list = times.tolist()
+        # the next output time, as the loop counts it (t_last = times[next_out - 1])
+        next_outs = np.maximum(np.searchsorted(direction * times, direction * t_old,
+                                               side="right"), 1).tolist()
+    for pos, (t_j, dt_j, comp_j, rejected_j) in enumerate(zip(
+            t_old.tolist(), dt.tolist(), comp.tolist(), rejected.tolist())):
+        c_j = tuple(col[pos] for col in consts)
+        u_j = tuple(col[pos] for col in inputs)
+        if times is None:
+            times_j, next_out = [t_j], 1
+        else:
+            times_j, next_out = times_list, next_outs[pos]
+        if inlined:
+            f, extra = None, {"__c": c_j, "__u": u_j}
+        else:
+            f, extra = (lambda t, xx, c=c_j, u=u_j: kernel(xx, u, c, math)), {}
+        try:
+            yield integrate(f, t_j, tf, states[pos], firsts[pos], dt_j, direction, rtol,
+                            atol_list, maxstep, math.ulp, times_j, comp=comp_j,
+                            rejected=rejected_j, next_out=next_out, **extra)
+        except (OverflowError, ZeroDivisionError):
+            yield None
+
+
 def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, accepted, final_t,
              stop, refine,
              direction, explicit):
     size, n = X0.shape
     stages = method.pair.stages
-    if store:
-        # Concatenate once, in the order the loop produced them.
-        var = np.concatenate([st[0] for st in store])
-        order = np.argsort(var, kind="stable")  # per variant, in time order
-        bounds = np.searchsorted(var[order], np.arange(size + 1))
-        T_OLD = np.concatenate([st[1] for st in store])
-        H = np.concatenate([st[2] for st in store])
-        # States and stages stay one column per step; a variant's rows are gathered (and
-        # its stage array built, with the FSAL last stage) only when batch[i] is built.
-        XN = np.concatenate([st[4] for st in store], axis=1)
-        KS = [np.concatenate([st[5][slot] for st in store], axis=1) for slot in range(len(kept))]
-    else:
-        order = np.zeros(0, dtype=int)
-        T_OLD = H = np.empty(0)
-        XN = np.empty((n, 0))
-        KS = [np.empty((n, 0)) for _ in kept]
-        bounds = np.zeros(size + 1, dtype=int)
+    var, data = store.columns()
+    order = np.argsort(var, kind="stable")  # per variant, in time order
+    bounds = np.searchsorted(var[order], np.arange(size + 1))
+    T_OLD, H, XN = data[0], data[1], data[2:2 + n]
+    KS = [data[2 + n * (1 + j):2 + n * (2 + j)] for j in kept]
     # Each variant's rows are gathered when batch[i] is asked for (most sweeps only need
     # a few runs, or the final states, which come straight from the arrays below).
     last_rows = None
     if len(order):
         has_steps = bounds[1:] > bounds[:-1]
         last_rows = np.where(has_steps, order[np.maximum(bounds[1:] - 1, 0)], -1)
-    stats = [OdeStats(nsteps=int(accepted[i]), nfailed=int(attempts[i] - accepted[i]),
-                      nfevals=int((stages - 1) * attempts[i] + 1)) for i in range(size)]
+    stats = [OdeStats(nsteps=a, nfailed=t - a, nfevals=(stages - 1) * t + 1)
+             for a, t in zip(accepted.tolist(), attempts.tolist())]
     success = stop == 0
     if not success.all():
         warnings.warn(f"sweep: {int(np.sum(~success))} of {size} variants stopped before the "

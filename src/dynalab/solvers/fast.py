@@ -19,8 +19,8 @@ NonNegative use the NumPy path (:func:`use_fast_path` says which).
 
 from __future__ import annotations
 
-import array
 import math
+import struct
 import warnings
 
 import numpy as np
@@ -77,7 +77,7 @@ def _unpack_steps(method, steps, t0, x0, k_last, n):
     """Arrays t_old, h, x_old, x_new, K (m, stages, n) from the loop's flat rows."""
     stages = method.pair.stages
     kept = stored_stages(method)
-    table = np.frombuffer(steps, dtype=float).reshape(-1, 1 + n + len(kept) * n)
+    table = np.frombuffer(b"".join(steps), dtype=float).reshape(-1, 1 + n + len(kept) * n)
     m = len(table)
     t_new = table[:, 0]
     x_news = table[:, 1:1 + n]
@@ -116,8 +116,9 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
     out = []
     emit = out.append
 
+    # comp, rejected, next_out: to resume a run (dynalab.sweep hands over its last variants).
     emit("def integrate(f, t0, tf, x, k0, dt, direction, rtol, atol, maxstep, spacing, times,"
-         " __c=None, __u=None, ufun=None):")
+         " __c=None, __u=None, ufun=None, comp=0.0, rejected=0, next_out=1):")
 
     def call(t_expr, inputs, outputs):
         if inliner is None:
@@ -131,11 +132,14 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
     if not normcontrol:
         emit("    " + ", ".join(f"ax{i}" for i in comps)
              + " = " + ", ".join(f"abs(x{i})" for i in comps))
-    emit("    t_old = t0; t_last = t0; comp = 0.0; next_out = 1; n_times = len(times)")
+    emit("    t_old = t0; t_last = times[next_out - 1]; n_times = len(times)")
     if normcontrol:
         emit("    atmax = max(atol)")
-    emit("    attempts = 0; accepted = 0; rejected = 0; stop = None")
-    emit("    steps = array('d'); append = steps.extend")
+    emit("    attempts = 0; accepted = 0; stop = None")
+    # Each accepted step is packed to bytes at once: list.append of a struct is some
+    # 5x cheaper than array.extend of a tuple, which converts the floats one by one.
+    width = 1 + n + len(stored_stages(method)) * n
+    emit(f"    steps = []; append = steps.append; pack = Struct('{width}d').pack")
     emit(f"    exponent = {_r(1 / (pair.order + 1))}; fac = {_r(SAFETY_ERR ** (1 / (pair.order + 1)))}")
     if inliner is not None:
         for line in inliner.setup_lines(time_varying_u):
@@ -193,7 +197,7 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
     # previous row's; see _unpack_steps.
     flat = ["t_new"] + [f"n{m}" for m in comps] \
         + [f"k{j}_{m}" for j in stored_stages(method) for m in comps]
-    emit(f"            append(({', '.join(flat)}))")
+    emit(f"            append(pack({', '.join(flat)}))")
     xs_new = ", ".join(f"n{m}" for m in comps)
     if explicit:
         emit("            while next_out < n_times and direction * times[next_out] <= direction * t_new:")
@@ -280,7 +284,7 @@ def _compiled(method: AdaptiveMethod, n: int, normcontrol: bool, explicit: bool,
     key = (method.name, n, normcontrol, explicit, kernel, time_varying_u)
     if key in _CACHE:
         return _CACHE[key]
-    namespace: dict = {"sqrt": math.sqrt, "array": array.array}
+    namespace: dict = {"sqrt": math.sqrt, "Struct": struct.Struct}
     cache_file = _disk_cache_path(key)
     code = _load_code(cache_file)
     if kernel is not None:

@@ -13,6 +13,7 @@ function instead.
 from __future__ import annotations
 
 import ast
+import copy
 import inspect
 import math
 import textwrap
@@ -160,9 +161,20 @@ class KernelInliner:
         self._uses_u_first = [("__u" in {node.id for node in ast.walk(stmt)
                                           if isinstance(node, ast.Name)})
                               for stmt in statements]
+        self._statement_trees = statements
+        self._result_trees = results
         self._statements = [ast.unparse(stmt) for stmt in statements]
         self._results = [ast.unparse(expr) for expr in results]
         self.n = n
+        # Which stage inputs the body reads, and which results are a stage input as it is
+        # (dq in "d/dt q = dq"): the loop then skips the unread ones and names the others
+        # after the result they become. Off if the body writes to x[k].
+        names = [node for tree in statements + results for node in ast.walk(tree)
+                 if isinstance(node, ast.Name) and node.id.startswith("__s")]
+        self._plain = not any(isinstance(node.ctx, ast.Store) for node in names)
+        self._reads = {int(node.id[3:]) for node in names}
+        self._state_results = [int(expr.id[3:]) if isinstance(expr, ast.Name)
+                               and expr.id.startswith("__s") else None for expr in results]
 
     @staticmethod
     def namespace() -> dict:
@@ -187,10 +199,65 @@ class KernelInliner:
 
     def stage_lines(self, t_expr: str, inputs: list[str], outputs: list[str],
                     time_varying_u: bool) -> list[str]:
-        """Lines computing ``outputs`` (one name per state) at stage input ``inputs``."""
-        lines = [f"__s{m} = {expr}" for m, expr in enumerate(inputs)]
-        if time_varying_u:
-            lines.append(f"__u = ufun({t_expr}, [{', '.join(f'__s{m}' for m in range(self.n))}])")
-        lines += self._statements[self._split(time_varying_u):]
-        lines += [f"{name} = {expr}" for name, expr in zip(outputs, self._results)]
+        """Lines computing ``outputs`` (one name per state) at stage input ``inputs``.
+
+        The arithmetic is the kernel's, operation for operation; what changes is only
+        where values are kept: an input the body never reads is not computed, a plain
+        name as input is used as it is, and an input that is also a result is computed
+        straight into the result's name.
+        """
+        body = self._statements[self._split(time_varying_u):]
+        if time_varying_u or not self._plain:
+            # The input function sees the whole stage state, so every input is needed.
+            lines = [f"__s{m} = {expr}" for m, expr in enumerate(inputs)]
+            if time_varying_u:
+                lines.append(f"__u = ufun({t_expr}, [{', '.join(f'__s{m}' for m in range(self.n))}])")
+            lines += body
+            lines += [f"{name} = {expr}" for name, expr in zip(outputs, self._results)]
+            return lines
+        where = {}  # stage input -> the name holding it
+        lines = []
+        for m, expr in enumerate(inputs):
+            if m not in self._reads:
+                continue
+            if expr.isidentifier():
+                where[m] = expr
+                continue
+            first = next((i for i, j in enumerate(self._state_results) if j == m), None)
+            where[m] = outputs[first] if first is not None else f"__s{m}"
+            lines.append(f"{where[m]} = {expr}")
+        statements = self._statement_trees[self._split(time_varying_u):]
+        renames = {f"__s{m}": name for m, name in where.items()}
+        # A result that is a local of the body assigned once is computed straight into
+        # the result's name (z1 in "return [..., z1, ...]").
+        stores: dict = {}
+        for stmt in statements:
+            for node in ast.walk(stmt):
+                if isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
+                    stores[node.id] = stores.get(node.id, 0) + 1
+        direct = set()
+        for i, (name, expr) in enumerate(zip(outputs, self._result_trees)):
+            if isinstance(expr, ast.Name) and stores.get(expr.id) == 1 \
+                    and expr.id not in renames:
+                renames[expr.id] = name
+                direct.add(i)
+        rename = _StageNames(renames)
+        lines += [ast.unparse(rename.visit(copy.deepcopy(stmt))) for stmt in statements]
+        for i, (name, expr, state) in enumerate(zip(outputs, self._result_trees,
+                                                    self._state_results)):
+            if i in direct or (state is not None and where[state] == name):
+                continue  # computed above, straight into its name
+            lines.append(f"{name} = {ast.unparse(rename.visit(copy.deepcopy(expr)))}")
         return lines
+
+
+class _StageNames(ast.NodeTransformer):
+    """Replace the stage-input names ``__s<m>`` by the names that hold them."""
+
+    def __init__(self, names):
+        self.names = names
+
+    def visit_Name(self, node):
+        if node.id in self.names:
+            return ast.copy_location(ast.Name(id=self.names[node.id], ctx=node.ctx), node)
+        return node
