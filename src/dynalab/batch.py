@@ -263,33 +263,50 @@ class _LibmArrays:
     Some NumPy builds (e.g. NumPy 1.24 on Debian 12) vectorise sin, cos, exp, ... with
     their own algorithms, which differ from ``math`` in the last bit; the kernel then
     gives slightly different numbers for a variant than its single run does, and a
-    sensitive run (a pendulum falling over) amplifies that. Where NumPy disagrees with
-    ``math`` on a sample, these functions are computed element by element with ``math``.
+    sensitive run (a pendulum falling over) amplifies that. Each function is checked
+    against ``math`` on a sample of its domain when first used; where NumPy disagrees,
+    it is computed element by element with ``math``.
     """
 
+    #: math names whose NumPy function is named otherwise
+    NUMPY_NAMES = {"asin": "arcsin", "acos": "arccos", "atan": "arctan", "atan2": "arctan2",
+                   "asinh": "arcsinh", "acosh": "arccosh", "atanh": "arctanh"}
+
     def __init__(self):
-        sample = np.linspace(-7.0, 7.0, 997)
-        self._exact = {}
-        for name in ("sqrt", "abs", "minimum", "maximum", "where", "pi", "e"):
+        for name in ("abs", "minimum", "maximum", "where", "pi", "e"):
             setattr(self, name, getattr(np, name))
-        for name in ("sin", "cos", "tan", "exp", "log", "sinh", "cosh", "tanh", "arctan"):
-            fn = getattr(math, name.replace("arctan", "atan"))
-            values = sample if name != "log" else np.abs(sample) + 0.01
-            ref = np.array([fn(v) for v in values.tolist()])
-            if not np.array_equal(getattr(np, name)(values), ref):
-                self._exact[name] = fn
-            else:
-                setattr(self, name, getattr(np, name))  # plain attribute: no __getattr__
+
+    @staticmethod
+    def _sample(name):
+        wide = np.linspace(-7.0, 7.0, 997)
+        if name in ("log", "log10", "log2", "sqrt"):
+            return (np.abs(wide) + 0.01,)
+        if name in ("asin", "acos", "atanh"):
+            return (np.linspace(-0.999, 0.999, 997),)
+        if name == "acosh":
+            return (np.abs(wide) + 1.0,)
+        if name == "log1p":
+            return (np.linspace(-0.99, 7.0, 997),)
+        if name in ("atan2", "hypot", "copysign"):
+            return wide, 0.3 - 0.7 * wide[::-1]
+        return (wide,)
 
     def __getattr__(self, name):
-        fn = self.__dict__.get("_exact", {}).get(name)
-        if fn is None:
+        fn = getattr(math, name, None)
+        if name.startswith("_") or not callable(fn):
             return getattr(np, name)
-
-        def elementwise(x, fn=fn):
-            arr = np.asarray(x, dtype=float)
-            return np.array([fn(v) for v in arr.ravel().tolist()]).reshape(arr.shape)
-        return elementwise
+        vectorised = getattr(np, self.NUMPY_NAMES.get(name, name))
+        sample = self._sample(name)
+        reference = np.array([fn(*args) for args in zip(*[a.tolist() for a in sample])])
+        if np.array_equal(vectorised(*sample), reference):
+            chosen = vectorised
+        else:
+            def chosen(*arrays, fn=fn):
+                arrays = np.broadcast_arrays(*[np.asarray(a, dtype=float) for a in arrays])
+                values = [fn(*args) for args in zip(*[a.ravel().tolist() for a in arrays])]
+                return np.array(values, dtype=float).reshape(arrays[0].shape)
+        setattr(self, name, chosen)  # once: later lookups find the attribute
+        return chosen
 
 
 _LIB = None

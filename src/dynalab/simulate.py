@@ -249,13 +249,13 @@ def _fast_solution(model, tspan, x0, u_fun, name, options):
     method = _FAST_METHODS.get(name)
     if method is None or not fast.use_fast_path(options, model.n_states):
         return None
-    spec = model.kernel_spec(u_fun) if hasattr(model, "kernel_spec") else None
-    if spec is not None:
-        return fast.integrate_scalar(method, None, tspan, x0, options, kernel=spec)
     f = model.scalar_rhs(u_fun)  # None for models without a scalar form
     if f is None:
         return None
-    return fast.integrate_scalar(method, f, tspan, x0, options)
+    # With a kernel the loop runs its body inline; f (the same numbers, with the model's
+    # own checks, e.g. a mass matrix that is not positive definite) gives the first slope.
+    spec = model.kernel_spec(u_fun) if hasattr(model, "kernel_spec") else None
+    return fast.integrate_scalar(method, f, tspan, x0, options, kernel=spec)
 
 
 def _run(model, tspan, x0, u_fun, name, solve, options, h):

@@ -119,10 +119,13 @@ class KernelInliner:
     """
 
     def __init__(self, kernel, n: int):
-        try:
-            source = textwrap.dedent(inspect.getsource(kernel))
-        except (OSError, TypeError) as exc:
-            raise NotInlinable(f"no source: {exc}") from None
+        # Generated kernels (dynalab.symbolic) carry their source; others have a file.
+        source = getattr(kernel, "__dynalab_source__", None)
+        if source is None:
+            try:
+                source = textwrap.dedent(inspect.getsource(kernel))
+            except (OSError, TypeError) as exc:
+                raise NotInlinable(f"no source: {exc}") from None
         tree = ast.parse(source)
         func = tree.body[0]
         if isinstance(func, ast.FunctionDef) is False:

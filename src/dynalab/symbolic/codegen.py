@@ -29,6 +29,7 @@ one run to the next.
 
 from __future__ import annotations
 
+import ast
 import math
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
@@ -372,7 +373,7 @@ class Spec:
     coriolis: sp.Matrix | None = None
 
 
-def generate(spec: Spec, title: str = "model") -> tuple[str, Callable]:
+def generate(spec: Spec, title: str = "model") -> tuple[str, Callable, tuple | None]:
     """Source text and compiled factory of the numeric functions of `spec`.
 
     Parameters
@@ -391,6 +392,10 @@ def generate(spec: Spec, title: str = "model") -> tuple[str, Callable]:
         ``scalar_rhs`` (``scalar_rhs(u_function, u_constant)`` gives the same
         as ``f(t, x) -> list``), ``mass_matrix``, ``energy``, ``potential_energy``, ``gravity`` and,
         when defined, ``friction``, ``input_forces``, ``coriolis``.
+    kernel : tuple or None
+        ``(kernel, kernel_constants)``: the right-hand side in the kernel form of the
+        built-in models (see `_kernel_source`), or None when it cannot have that form
+        (more than `MAX_UNROLLED` coordinates, explicit time, other functions).
     """
     n = len(spec.q)
     consts = _Constants(spec.params)
@@ -509,16 +514,114 @@ def generate(spec: Spec, title: str = "model") -> tuple[str, Callable]:
     names = ", ".join(f'"{g.name}": {g.name}' for g in functions)
     source = "\n".join(head + const_lines + pre + [g.text() for g in functions]
                        + [f"    return {{{names}}}", ""])
+    kernel_text = None
+    if unrolled and not _depends_on_time(spec):
+        kernel_text = _kernel_source(spec, qn, dqn, un, f.lines[start:-1], consts, prelude,
+                                     dqn + acc)
+    if kernel_text is not None:
+        source += "\n\n" + kernel_text
     namespace = dict(NAMESPACE)
     code = compile(source, f"<dynalab generated: {title}>", "exec")
     _check_names(code)
     exec(code, namespace)  # our own generated text, checked above
-    return source, namespace["make"]
+    kernel = None
+    if kernel_text is not None:
+        kernel = namespace["kernel"], namespace["kernel_constants"]
+        # the inliner of the fast solver path reads the kernel's source
+        kernel[0].__dynalab_source__ = kernel_text.split("\n\n\n")[-1]
+    return source, namespace["make"], kernel
+
+
+def _depends_on_time(spec: Spec) -> bool:
+    return any(spec.t in e.free_symbols for e in list(spec.M) + list(spec.F))
+
+
+#: The functions a kernel may call (as ``_lib.<name>``: math on floats, NumPy on arrays).
+KERNEL_FUNCTIONS = frozenset({
+    "sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh", "asinh",
+    "acosh", "atanh", "exp", "log", "sqrt", "copysign", "hypot", "log10", "log2", "expm1",
+    "log1p"})
+
+
+class _KernelCalls(ast.NodeTransformer):
+    """``cos(a)`` -> ``_lib.cos(a)``; any other call, or anything but arithmetic (a
+    conditional expression, a comparison), makes the body no kernel: it must run on
+    arrays as well as on floats."""
+
+    ALLOWED = (ast.Module, ast.FunctionDef, ast.arguments, ast.arg, ast.Expr, ast.Assign,
+               ast.Return, ast.Name, ast.Constant, ast.BinOp, ast.UnaryOp, ast.Call,
+               ast.Attribute, ast.Subscript, ast.Tuple, ast.List, ast.Load, ast.Store,
+               ast.Add, ast.Sub, ast.Mult, ast.Div, ast.Pow, ast.USub, ast.UAdd)
+
+    def generic_visit(self, node):
+        if not isinstance(node, self.ALLOWED):
+            raise _NoKernel(type(node).__name__)
+        return super().generic_visit(node)
+
+    def visit_Call(self, node):
+        self.generic_visit(node)
+        if isinstance(node.func, ast.Name) and node.func.id in KERNEL_FUNCTIONS:
+            node.func = ast.Attribute(value=ast.Name(id="_lib", ctx=ast.Load()),
+                                      attr=node.func.id, ctx=ast.Load())
+            return node
+        if isinstance(node.func, ast.Name) and node.func.id == "abs":
+            return node
+        raise _NoKernel(ast.unparse(node.func))
+
+
+class _NoKernel(Exception):
+    pass
+
+
+def _kernel_source(spec, qn, dqn, un, rhs_lines, consts, prelude, results):
+    """Source of ``kernel_constants(params...)`` and ``kernel(_x, _u, _c, _lib)``, or None.
+
+    The kernel is the body of ``rhs`` (the same lines, so the same numbers) in the form of
+    the built-in models' ``_kernel`` (see `dynalab.models.base`): it runs on floats with
+    ``_lib = math`` (the fast solver path pastes it into its loop) and on one array per
+    component with NumPy (`dynalab.sweep`). Its constants (parameter-only terms, the
+    constant part of the factorization) come from ``kernel_constants``. Not made when
+    the body calls something else than a math function (``Heaviside``, ``min``).
+    """
+    # the parameters themselves (a lone parameter is not hoisted), then what is made of them
+    const_names = [sym.name for sym in spec.params] + [sym.name for sym, _ in consts.lines]
+    const_names += [line.split(" = ")[0] for line in prelude if " = " in line
+                    and not line.startswith(("if ", " "))]
+    constants = [f"def kernel_constants({', '.join(s.name for s in spec.params)}):",
+                 '    """Constants of `kernel` from the parameter values (generated)."""']
+    constants += [f"    {sym.name} = {_code(value)}" for sym, value in consts.lines]
+    constants += ["    " + line for line in prelude]
+    constants.append(f"    return {_tuple(const_names)}")
+    body = []
+    if const_names:
+        body.append(f"{', '.join(const_names)}{',' if len(const_names) == 1 else ''} = _c")
+    body += [f"{name} = _x[{k}]" for k, name in enumerate(qn + dqn)]
+    body += [f"{name} = _u[{k}]" for k, name in enumerate(un)]
+    skip = False
+    for line in rhs_lines:
+        # The check of a varying pivot (an if on a float) cannot run on arrays: the
+        # kernel leaves it out (the constant ones are in kernel_constants).
+        if line.startswith("if not ") and line.endswith(" > 0.0:"):
+            skip = True
+            continue
+        if skip and line.strip() == "raise _not_spd()":
+            skip = False
+            continue
+        body.append(line)
+    body.append(f"return [{', '.join(results)}]")
+    text = "def kernel(_x, _u, _c, _lib):\n" \
+        + '    """State derivative in kernel form (generated)."""\n' \
+        + "\n".join("    " + line for line in body)
+    try:
+        tree = _KernelCalls().visit(ast.parse(text))
+    except _NoKernel:
+        return None
+    return "\n".join(constants) + "\n\n\n" + ast.unparse(tree) + "\n"
 
 
 def _check_names(code) -> None:
     """Every global name the generated code uses is in `NAMESPACE` (else a printer gap)."""
-    allowed = set(NAMESPACE) | {"make"}
+    allowed = set(NAMESPACE) | {"make", "kernel", "kernel_constants"}
     stack = [code]
     while stack:
         c = stack.pop()

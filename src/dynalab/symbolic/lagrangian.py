@@ -213,6 +213,25 @@ class LagrangianModel(MechanicalModel):
         return self.derivation.latex()
 
 
+def _kernel_constants_from(constants, names):
+    """``_kernel_constants(params)`` from the generated ``kernel_constants(*values)``.
+
+    Parameter values may be arrays (a sweep): the constants are then computed for each
+    variant with floats, as its own model computes them, so a variant's numbers are
+    exactly those of its single run.
+    """
+
+    def kernel_constants(params):
+        values = [params[name] for name in names]
+        if not any(np.ndim(v) for v in values):
+            return constants(*[float(v) for v in values])
+        arrays = np.broadcast_arrays(*[np.asarray(v, dtype=float) for v in values])
+        rows = [constants(*row) for row in zip(*[a.ravel().tolist() for a in arrays])]
+        return tuple(np.array(column).reshape(arrays[0].shape) for column in zip(*rows))
+
+    return kernel_constants
+
+
 # -- argument checks ------------------------------------------------------------------------
 
 
@@ -520,7 +539,7 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
                 C[k, j] = red(sum((Mr[k, j].diff(qp[i]) + Mr[k, i].diff(qp[j]) - Mr[i, j].diff(qp[k]))
                                   / 2 * dqp[i] for i in range(n)))
         spec.coriolis = C
-    source, make = codegen.generate(spec, title=name)
+    source, make, kernel = codegen.generate(spec, title=name)
 
     # symbolic side, back in the dynamic symbols
     to_dynamic = {v: k for k, v in to_plain.items()}
@@ -548,6 +567,9 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
         "source": source,
         "derivation": derivation,
         "_make": staticmethod(make),
+        "_kernel": None if kernel is None else staticmethod(kernel[0]),
+        "_kernel_constants": None if kernel is None else staticmethod(
+            _kernel_constants_from(kernel[1], tuple(p.name for p in parameters))),
         "_x0": _defaults(x0, 2 * n, "x0"),
         "_u0": _defaults(u0, len(unames), "u0"),
     }
