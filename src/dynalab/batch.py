@@ -29,6 +29,7 @@ from .simulate import SimulationResult, simulate
 from .solvers import fast
 from .solvers.adaptive import (FACMAX, FACMIN, MAX_CONSECUTIVE_REJECTIONS, SAFETY_ERR,
                                SolverWarning, _assemble_output, _tolerances)
+from .solvers.array_kernel import ArrayKernel, NotCompilable
 from .solvers.dense import PiecewiseInterpolant
 from .solvers.ode23 import ODE23
 from .solvers.ode45 import ODE45
@@ -299,7 +300,11 @@ class _LibmArrays:
         sample = self._sample(name)
         reference = np.array([fn(*args) for args in zip(*[a.tolist() for a in sample])])
         if np.array_equal(vectorised(*sample), reference):
-            chosen = vectorised
+            def chosen(*arrays, fn=fn, vectorised=vectorised):
+                if all(type(a) is float for a in arrays):  # a constant: as its single run
+                    return fn(*arrays)
+                return vectorised(*arrays)
+            chosen.ufunc = vectorised  # (solvers.array_kernel calls it with an out buffer)
         else:
             def chosen(*arrays, fn=fn):
                 arrays = np.broadcast_arrays(*[np.asarray(a, dtype=float) for a in arrays])
@@ -319,6 +324,21 @@ def _array_lib():
     return _LIB
 
 
+_ARRAY_KERNELS: dict = {}
+
+
+def _array_kernel(kernel, n, lib):
+    """The kernel as ufunc calls into buffers of their own (the same numbers, faster), or
+    None if it cannot be translated; made once per kernel."""
+    key = (kernel, n)
+    if key not in _ARRAY_KERNELS:
+        try:
+            _ARRAY_KERNELS[key] = ArrayKernel(kernel, n, lib)
+        except NotCompilable:
+            _ARRAY_KERNELS[key] = None
+    return _ARRAY_KERNELS[key]
+
+
 def _pow(values, exponent):
     """``values ** exponent`` with the C library's pow, as Python floats compute it.
 
@@ -329,14 +349,29 @@ def _pow(values, exponent):
                        len(values))
 
 
-def _combine(x, K, weights, dt, count, out=None):
+def _step_factor(err, exponent, fac):
+    """The step law's factor ``fac * (1/err)**exponent`` clipped to [FACMIN, FACMAX].
+
+    The power is libm's (`_pow`) where the factor is not clipped; elsewhere NumPy's (at
+    most an ulp or two off, far from the bounds) decides the clipping alone.
+    """
+    inverse = 1.0 / err
+    factor = fac * np.power(inverse, exponent)
+    near = np.flatnonzero((factor > FACMIN * (1 - 1e-9)) & (factor < FACMAX * (1 + 1e-9)))
+    if near.size:
+        factor[near] = fac * _pow(inverse[near], exponent)
+    factor = np.where(factor > FACMIN, factor, FACMIN)  # (NaN gives FACMIN, as 'not >')
+    return np.minimum(factor, FACMAX)
+
+
+def _combine(x, K, coefs, count, out=None):
     """``x + (K0*(dt*w0) + K1*(dt*w1) + ...)`` over the first ``count`` stages.
 
-    The same products, summed in the same order (stage after stage), as the scalar loop:
-    einsum's sum of products runs over the stage index sequentially. A zero weight adds
-    exactly 0 (the scalar loop leaves the term out).
+    ``coefs``: ``dt * w_j`` per stage and variant, shape (count, k). The same products,
+    summed in the same order (stage after stage), as the scalar loop: einsum's sum of
+    products runs over the stage index sequentially. A zero weight adds exactly 0 (the
+    scalar loop leaves the term out).
     """
-    coefs = np.multiply.outer(weights[:count], dt)  # (count, k): dt * w_j, per variant
     acc = np.einsum("jk,jnk->nk", coefs, K[:count], out=out)
     acc += x  # x + acc: addition commutes exactly in IEEE arithmetic
     return acc
@@ -381,8 +416,10 @@ class _StepStore:
         self.variant = np.empty(self.data.shape[1], dtype=np.intp)
         self.used = 0
 
-    def add(self, variants, t_old, h, block, sel):
-        """Append the steps ``sel`` (indices into the active variants, or None for all).
+    def add(self, variants, t_old, h, block):
+        """Append one attempt of every active variant: ``variants`` holds each one's
+        index, or -1 where the attempt was rejected (such a column belongs to nobody:
+        copying all columns at once is cheaper than picking the accepted ones).
 
         ``block``: shape (1 + depth, n, k), ``x_new`` then the stages, k active variants.
         """
@@ -390,15 +427,9 @@ class _StepStore:
         self._reserve(count)
         cols = slice(self.used, self.used + count)
         self.variant[cols] = variants
-        flat = block.reshape(-1, block.shape[-1])
-        if sel is None:
-            self.data[0, cols] = t_old
-            self.data[1, cols] = h
-            self.data[2:, cols] = flat
-        else:
-            np.take(t_old, sel, out=self.data[0, cols])
-            np.take(h, sel, out=self.data[1, cols])
-            np.take(flat, sel, axis=1, out=self.data[2:, cols], mode="clip")
+        self.data[0, cols] = t_old
+        self.data[1, cols] = h
+        self.data[2:, cols] = block.reshape(-1, count)
         self.used += count
 
     def add_rows(self, variant, t_start, rows, kept):
@@ -448,22 +479,37 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
     s = pair.stages
     # (no stage times: a kernel sees time only through u, constant in a vectorised sweep)
     a, b, bh = pair.a, pair.b, pair.b_hat
+    # The weights of the stages 1 .. s-2, the solution and the error estimate, one after
+    # the other (a_i0 .. a_i,i-1, then b_0 .. b_s-2, then b*_0 .. b*_s-1); rows[r] slices them.
+    lines = [a[i, :i] for i in range(1, s - 1)] + [b[:s - 1], bh[:s]]
+    weights = np.concatenate(lines)
+    ends = np.cumsum([len(w) for w in lines])
+    rows = [slice(end - len(w), end) for end, w in zip(ends, lines)]
     exponent = 1 / (pair.order + 1)
     fac = SAFETY_ERR ** exponent
     kernel = type(model)._kernel
 
     params = dict(model.params)
     params.update(P)
-    C = [np.broadcast_to(np.asarray(v, dtype=float), (size,)).copy()
-         for v in model.kernel_constants(params)]
-    Uc = [U[:, j].copy() for j in range(model.n_inputs)] if U is not None else []
+    # A constant or input the same in every variant stays a float: one array fewer to
+    # read in each operation of the kernel, and nothing to compact when variants finish.
+    C = [_per_variant(v, size) for v in model.kernel_constants(params)]
+    Uc = [_per_variant(U[:, j], size) for j in range(model.n_inputs)] if U is not None else []
 
     lib = _array_lib()
 
+    compiled, bound = _array_kernel(kernel, n, lib), {}
+
     def f(x, cc, uu, result=None):
-        out = kernel(x, uu, cc, lib)
+        k = x.shape[1]
         if result is None:
-            result = np.empty((n, x.shape[1]))
+            result = np.empty((n, k))
+        if compiled is not None:
+            evaluate = bound.get(k)
+            if evaluate is None:
+                evaluate = bound[k] = compiled.bind(k)
+            return evaluate(x, uu, cc, result)
+        out = kernel(x, uu, cc, lib)
         for m, value in enumerate(out):  # (a component may come back as a plain number)
             result[m] = value
         return result
@@ -490,7 +536,9 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
             h = np.full(size, float(opts.InitialStep))
         dt = direction * np.minimum(np.abs(h), maxstep)
 
-        atol_col = atol[:, None]
+        # AbsTol as a full (n, size) array: a broadcast column would send NumPy's ufunc
+        # down its buffered path. Its columns are all alike, so the first k serve k variants.
+        atol_full = np.repeat(atol[:, None], size, axis=1)
         idx = np.arange(size)
         t_old = np.full(size, t0)
         t_last = t_old.copy()
@@ -514,6 +562,7 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
         times = tspan if explicit else None
 
         tail = _scalar_loop(method, n, normcontrol, explicit, kernel) if SCALAR_TAIL else None
+        scratch: dict = {}
         while idx.size:
             if tail is not None and idx.size <= SCALAR_TAIL:
                 left = []
@@ -541,8 +590,8 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
                 idx, t_old, t_last, comp, dt = idx[keep], t_old[keep], t_last[keep], comp[keep], dt[keep]
                 attempts, accepted, rejected = attempts[keep], accepted[keep], rejected[keep]
                 x, ax, k0 = x[:, keep], ax[:, keep], k0[:, keep]
-                C = [cc[keep] for cc in C]
-                Uc = [uu[keep] for uu in Uc]
+                C = [cc[keep] if isinstance(cc, np.ndarray) else cc for cc in C]
+                Uc = [uu[keep] if isinstance(uu, np.ndarray) else uu for uu in Uc]
             y_ = dt - comp
             t_new = t_old + y_
             comp = (t_new - t_old) - y_
@@ -550,11 +599,17 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
             W = np.empty((1 + s,) + x.shape)
             K = W[1:]
             K[0] = k0
+            k = idx.size
+            if k not in scratch:  # work arrays for k variants, reused while k stays
+                scratch.clear()
+                scratch[k] = (np.empty((len(weights), k)), np.empty((n, k)), np.empty((n, k)))
+            coefs, stage_x, x_est = scratch[k]
+            np.multiply.outer(weights, dt, out=coefs)  # every dt * a_ij, dt * b_j, dt * b*_j
             for i in range(1, s - 1):
-                f(_combine(x, K, a[i], dt, i), C, Uc, K[i])
-            x_new = _combine(x, K, b, dt, s - 1, out=W[0])
+                f(_combine(x, K, coefs[rows[i - 1]], i, out=stage_x), C, Uc, K[i])
+            x_new = _combine(x, K, coefs[rows[s - 2]], s - 1, out=W[0])
             f(x_new, C, Uc, K[s - 1])
-            x_est = _combine(x, K, bh, dt, s)
+            _combine(x, K, coefs[rows[s - 1]], s, out=x_est)
             attempts += 1
             if normcontrol:
                 d = x_new - x_est
@@ -567,7 +622,7 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
                 an = np.abs(x_new)
                 sc = np.maximum(an, ax)
                 sc *= rtol
-                np.maximum(sc, atol_col, out=sc)
+                np.maximum(sc, atol_full[:, :idx.size], out=sc)
                 d = np.subtract(x_new, x_est, out=x_est)
                 np.abs(d, out=d)
                 d /= sc
@@ -577,27 +632,38 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
                 err = np.where(np.all(np.isfinite(x_new), axis=0), err, np.nan)
             ok = err <= 1.0
             if ok.any():
-                sel = None if ok.all() else np.flatnonzero(ok)
-                store.add(idx if sel is None else idx[sel], t_old, t_new - t_old,
-                          W[:1 + depth], sel)
-                t_old = np.where(ok, t_new, t_old)
+                all_ok = ok.all()
+                store.add(idx if all_ok else np.where(ok, idx, -1), t_old, t_new - t_old,
+                          W[:1 + depth])
                 if explicit:
                     reached = np.searchsorted(direction * times, direction * t_new, side="right")
                     t_last = np.where(ok, times[np.maximum(reached, 1) - 1], t_last)
+                if all_ok:  # the new arrays become the state (W is fresh each attempt)
+                    t_old = t_new
+                    if not explicit:
+                        t_last = t_new
+                    x, k0 = x_new, K[-1]
+                    if an is not None:
+                        ax = an
+                    accepted += 1
                 else:
-                    t_last = np.where(ok, t_new, t_last)
-                np.copyto(x, x_new, where=ok)
-                if an is not None:
-                    np.copyto(ax, an, where=ok)
-                np.copyto(k0, K[-1], where=ok)
-                accepted += ok
+                    t_old = np.where(ok, t_new, t_old)
+                    if not explicit:
+                        t_last = np.where(ok, t_new, t_last)
+                    # The new arrays become the state, with the few rejected columns put
+                    # back (cheaper than a masked copy of every column); W was stored above.
+                    back = np.flatnonzero(~ok)
+                    x_new[:, back] = x[:, back]
+                    K[-1][:, back] = k0[:, back]
+                    x, k0 = x_new, K[-1]
+                    if an is not None:
+                        an[:, back] = ax[:, back]
+                        ax = an
+                    accepted += ok
             rejected = np.where(ok, 0, rejected + 1)
             too_many = rejected >= MAX_CONSECUTIVE_REJECTIONS
 
-            err = err + _EPS
-            factor = fac * _pow(1.0 / err, exponent)
-            factor = np.where(factor > FACMIN, factor, FACMIN)
-            factor = np.minimum(factor, FACMAX)
+            factor = _step_factor(err + _EPS, exponent, fac)
             dt = dt * factor
             adt = np.minimum(np.abs(dt), maxstep)
             dt = direction * adt
@@ -622,8 +688,8 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
                 idx, t_old, t_last, comp, dt = idx[keep], t_old[keep], t_last[keep], comp[keep], dt[keep]
                 attempts, accepted, rejected = attempts[keep], accepted[keep], rejected[keep]
                 x, ax, k0 = x[:, keep], ax[:, keep], k0[:, keep]
-                C = [cc[keep] for cc in C]
-                Uc = [uu[keep] for uu in Uc]
+                C = [cc[keep] if isinstance(cc, np.ndarray) else cc for cc in C]
+                Uc = [uu[keep] if isinstance(uu, np.ndarray) else uu for uu in Uc]
                 done_count += gone.size
                 bar.update(done_count)
         bar.close()
@@ -631,6 +697,15 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
     return _collect(model, method, tspan, X0, U, P, store, kept, k_final, final_attempts,
                     final_accepted,
                     final_t, stop, refine, direction, explicit)
+
+
+def _per_variant(values, size):
+    """A float if ``values`` is the same for all ``size`` variants, else an array (size,)."""
+    values = np.broadcast_to(np.asarray(values, dtype=float), (size,))
+    bits = values.view(np.int64)  # the same bits: -0.0 and 0.0 stay apart
+    if size and np.all(bits == bits[0]):
+        return float(values[0])
+    return values.copy()
 
 
 def _finish_in_scalar_loop(tail, kernel, idx, t_old, dt, comp, rejected, x, k0, C, Uc, tf,
@@ -642,8 +717,8 @@ def _finish_in_scalar_loop(tail, kernel, idx, t_old, dt, comp, rejected, x, k0, 
     """
     integrate, inlined = tail
     atol_list = atol.tolist()
-    consts = [cc.tolist() for cc in C]
-    inputs = [uu.tolist() for uu in Uc]
+    consts = [cc.tolist() if isinstance(cc, np.ndarray) else [cc] * len(idx) for cc in C]
+    inputs = [uu.tolist() if isinstance(uu, np.ndarray) else [uu] * len(idx) for uu in Uc]
     states, firsts = x.T.tolist(), k0.T.tolist()
     if times is not None:
         times_list = times.tolist()
@@ -676,7 +751,8 @@ def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, acc
     size, n = X0.shape
     stages = method.pair.stages
     var, data = store.columns()
-    order = np.argsort(var, kind="stable")  # per variant, in time order
+    # per variant, in time order (rejected, -1, first); 16-bit keys sort by radix
+    order = np.argsort(var.astype(np.int16) if size < 2 ** 15 else var, kind="stable")
     bounds = np.searchsorted(var[order], np.arange(size + 1))
     T_OLD, H, XN = data[0], data[1], data[2:2 + n]
     KS = [data[2 + n * (1 + j):2 + n * (2 + j)] for j in kept]
