@@ -67,9 +67,16 @@ class SweepResult:
         self.params = params
         self._builder = builder
         self._cache: dict = {}
-        self.stats = stats
+        self._stats = stats  # a list, or a function making it (on first use)
         self.success = success
         self.vectorised = vectorised
+
+    @property
+    def stats(self) -> list:
+        """Each variant's `OdeStats` (steps, failed attempts, evaluations)."""
+        if callable(self._stats):
+            self._stats = self._stats()
+        return self._stats
 
     def __len__(self) -> int:
         return self.size
@@ -356,10 +363,13 @@ def _step_factor(err, exponent, fac):
     most an ulp or two off, far from the bounds) decides the clipping alone.
     """
     inverse = 1.0 / err
-    factor = fac * np.power(inverse, exponent)
-    near = np.flatnonzero((factor > FACMIN * (1 - 1e-9)) & (factor < FACMAX * (1 + 1e-9)))
-    if near.size:
-        factor[near] = fac * _pow(inverse[near], exponent)
+    if inverse.size <= 256:  # few: libm for all (the sorting out would cost more)
+        factor = fac * _pow(inverse, exponent)
+    else:
+        factor = fac * np.power(inverse, exponent)
+        near = np.flatnonzero((factor > FACMIN * (1 - 1e-9)) & (factor < FACMAX * (1 + 1e-9)))
+        if near.size:
+            factor[near] = fac * _pow(inverse[near], exponent)
     factor = np.where(factor > FACMIN, factor, FACMIN)  # (NaN gives FACMIN, as 'not >')
     return np.minimum(factor, FACMAX)
 
@@ -372,7 +382,10 @@ def _combine(x, K, coefs, count, out=None):
     products runs over the stage index sequentially. A zero weight adds exactly 0 (the
     scalar loop leaves the term out).
     """
-    acc = np.einsum("jk,jnk->nk", coefs, K[:count], out=out)
+    if count == 1:  # (einsum's setup costs more than this product)
+        acc = np.multiply(K[0], coefs[0], out=out)
+    else:
+        acc = np.einsum("jk,jnk->nk", coefs, K[:count], out=out)
     acc += x  # x + acc: addition commutes exactly in IEEE arithmetic
     return acc
 
@@ -762,8 +775,13 @@ def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, acc
     if len(order):
         has_steps = bounds[1:] > bounds[:-1]
         last_rows = np.where(has_steps, order[np.maximum(bounds[1:] - 1, 0)], -1)
-    stats = [OdeStats(nsteps=a, nfailed=t - a, nfevals=(stages - 1) * t + 1)
-             for a, t in zip(accepted.tolist(), attempts.tolist())]
+    def all_stats():
+        return [OdeStats(nsteps=a, nfailed=t - a, nfevals=(stages - 1) * t + 1)
+                for a, t in zip(accepted.tolist(), attempts.tolist())]
+
+    def stats_of(i):
+        a, t = int(accepted[i]), int(attempts[i])
+        return OdeStats(nsteps=a, nfailed=t - a, nfevals=(stages - 1) * t + 1)
     success = stop == 0
     if not success.all():
         warnings.warn(f"sweep: {int(np.sum(~success))} of {size} variants stopped before the "
@@ -799,7 +817,7 @@ def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, acc
         else:
             message = (f"integration stopped before tf = {tf:g}: {MAX_CONSECUTIVE_REJECTIONS} "
                        f"consecutive step rejections at t = {final_t[i]:.17g}")
-        solution = OdeResult(t=t_out, y=y_out, stats=stats[i], success=bool(success[i]),
+        solution = OdeResult(t=t_out, y=y_out, stats=stats_of(i), success=bool(success[i]),
                              message=message, solver=method.name, interpolant=interpolant)
         variant = _variant_model(model, P, i)
         if model.n_inputs:
@@ -811,7 +829,7 @@ def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, acc
     final_states = X0.copy()
     if last_rows is not None:
         final_states[last_rows >= 0] = XN[:, last_rows[last_rows >= 0]].T
-    result = SweepResult(model, size, X0, U, P, build, stats, success, vectorised=True)
+    result = SweepResult(model, size, X0, U, P, build, all_stats, success, vectorised=True)
     result._final_states = final_states
     return result
 

@@ -116,6 +116,31 @@ class ArrayKernel:
             if isinstance(expr, ast.Name) and stores.get(expr.id) == 1 and expr.id not in direct:
                 direct[expr.id] = m
         lines = []
+        # Results that are states as they are (dq in "d/dt q = dq"), in runs of rows:
+        # one copy per run, at the start (x is all there is then).
+        state_rows = {}
+        for _, target, value in pairs:
+            if isinstance(target, ast.Name) and target.id in direct \
+                    and isinstance(value, ast.Subscript) and isinstance(value.value, ast.Name) \
+                    and value.value.id == x_name and isinstance(value.slice, ast.Constant) \
+                    and isinstance(value.slice.value, int):
+                state_rows[direct[target.id]] = (value.slice.value, target.id)
+        copied = set()
+        for m in sorted(state_rows):
+            if m in copied:
+                continue
+            end = m + 1
+            while end in state_rows and state_rows[end][0] == state_rows[m][0] + end - m:
+                end += 1
+            j = state_rows[m][0]
+            if end - m == 1:
+                lines.append(f"_copyto(R{m}, x[{j}])")
+            else:
+                lines.append(f"_copyto(out[{m}:{end}], x[{j}:{j + end - m}])")
+            for row in range(m, end):
+                name = state_rows[row][1]
+                self._names[name] = (f"R{row}", None)  # an output row: never reused
+                copied.add(row)
         i_prev = None
         batch = []
         for i, target, value in pairs + [(len(statements), None, None)]:
@@ -130,16 +155,16 @@ class ArrayKernel:
             if target is None:
                 break
             row = direct.get(target.id) if isinstance(target, ast.Name) else None
-            if row is not None and not isinstance(target, ast.Name):
-                row = None
+            if row in copied:
+                continue  # bound to its output row above
             code, buf = self._code(value, lines, None if row is None else f"R{row}")
             if row is not None and buf != f"R{row}":
                 lines.append(f"_copyto(R{row}, {code})")
                 code, buf = f"R{row}", f"R{row}"
             batch.append((target, code, buf))
         for m, expr in enumerate(results):
-            if isinstance(expr, ast.Name) and direct.get(expr.id) == m \
-                    and self._names.get(expr.id, (None, None))[1] == f"R{m}":
+            if m in copied or (isinstance(expr, ast.Name) and direct.get(expr.id) == m
+                               and self._names.get(expr.id, (None, None))[1] == f"R{m}"):
                 continue  # computed into R<m> above
             code, buf = self._code(expr, lines, f"R{m}")
             lines.append(code if buf == f"R{m}" else f"_copyto(R{m}, {code})")
