@@ -324,7 +324,7 @@ def inprocess(name, factory, tspan, u, repeat, octave_repeat, blocks, use_octave
 # ----------------------------------------------------------------------------- parts 2, 3
 
 
-def _timed_process(cmd, cwd):
+def _timed_process(cmd, cwd, env=None):
     """Wall time (s) and peak RSS (MiB) of one process; RSS from GNU time -v if present."""
     use_gnu_time = os.path.exists(GNU_TIME)
     full = [GNU_TIME, "-v", *cmd] if use_gnu_time else list(cmd)
@@ -332,7 +332,7 @@ def _timed_process(cmd, cwd):
         import resource
         before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     start = time.perf_counter()
-    proc = subprocess.run(full, cwd=cwd, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(full, cwd=cwd, capture_output=True, text=True, timeout=600, env=env)
     wall = time.perf_counter() - start
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} exited with {proc.returncode}:\n{proc.stderr[-2000:]}")
@@ -348,15 +348,15 @@ def _timed_process(cmd, cwd):
 
 
 def _median_processes(commands, repeat):
-    """Run each command (name -> (cmd, cwd)) once to warm the disk cache, then ``repeat``
-    interleaved rounds; return name -> {wall_s, peak_mib (median), peak_mib_max}."""
+    """Run each command (name -> (cmd, cwd[, env])) once to warm the disk cache, then
+    ``repeat`` interleaved rounds; return name -> {wall_s, peak_mib (median), peak_mib_max}."""
     walls = {name: [] for name in commands}
     rss = {name: [] for name in commands}
-    for cmd, cwd in commands.values():
-        _timed_process(cmd, cwd)
+    for cmd, cwd, *env in commands.values():
+        _timed_process(cmd, cwd, *env)
     for _ in range(repeat):
-        for name, (cmd, cwd) in commands.items():
-            w, r = _timed_process(cmd, cwd)
+        for name, (cmd, cwd, *env) in commands.items():
+            w, r = _timed_process(cmd, cwd, *env)
             walls[name].append(w)
             if r is not None:
                 rss[name].append(r)
@@ -370,8 +370,14 @@ def _median_processes(commands, repeat):
 
 def cold_start(repeat, use_octave, tmp):
     out = os.path.join(tmp, "cold_dynalab")
-    commands = {"dynalab_run": ([sys.executable, "-m", "dynalab", "run", "scara", "--format", "csv",
-                                 "--out", out], tmp),
+    run = [sys.executable, "-m", "dynalab", "run", "scara", "--format", "csv", "--out", out]
+    # As installed: Python keeps the compiled modules (__pycache__). This machine sets
+    # PYTHONDONTWRITEBYTECODE=1, which makes every run compile them again; that is
+    # measured too, as information.
+    cached = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    uncached = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
+    commands = {"dynalab_run": (run, tmp, cached),
+                "dynalab_run_no_bytecode_cache": (run, tmp, uncached),
                 # the floor of any Python command that uses NumPy (information only)
                 "python_import_numpy": ([sys.executable, "-c", "import numpy"], tmp)}
     if use_octave:
@@ -549,6 +555,10 @@ def verdicts(res):
     d = cold["dynalab_run"]
     o = cold.get("octave_cli")
     out.append(("cold start: dynalab run scara --format csv, wall", _fmt_t(d["wall_s"]), "-", None))
+    nocache = cold.get("dynalab_run_no_bytecode_cache")
+    if nocache:
+        out.append(("cold start: same, modules compiled every run (info)",
+                    _fmt_t(nocache["wall_s"]), "-", None))
     floor = cold.get("python_import_numpy")
     if floor:
         out.append(("cold start: python -c 'import numpy' (floor, info)",
@@ -598,7 +608,7 @@ def main(argv=None):
     use_octave = (not args.no_octave) and shutil.which(OCTAVE) is not None
     rep = {"inproc": 30 if quick else 200, "inproc_furuta": 15 if quick else 100,
            "octave": 5 if quick else 40, "cold": 3 if quick else 7, "paper": 1 if quick else 3,
-           "sweep": 1 if quick else 5, "one_by_one": 20 if quick else 100,
+           "sweep": 1 if quick else 10, "one_by_one": 20 if quick else 200,
            "blocks": 1 if quick else 5}
     res = {"date": _dt.datetime.now().isoformat(timespec="seconds"), "quick": quick,
            "machine": machine(), "targets": TARGETS, "repeats": rep}
