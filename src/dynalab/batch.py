@@ -504,10 +504,11 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
 
     params = dict(model.params)
     params.update(P)
-    # A constant or input the same in every variant stays a float: one array fewer to
-    # read in each operation of the kernel, and nothing to compact when variants finish.
-    C = [_per_variant(v, size) for v in model.kernel_constants(params)]
-    Uc = [_per_variant(U[:, j], size) for j in range(model.n_inputs)] if U is not None else []
+    # One array per constant and input, even where all variants share the value: NumPy
+    # takes an array operand faster than a Python float.
+    C = [np.broadcast_to(np.asarray(v, dtype=float), (size,)).copy()
+         for v in model.kernel_constants(params)]
+    Uc = [U[:, j].copy() for j in range(model.n_inputs)] if U is not None else []
 
     lib = _array_lib()
 
@@ -603,8 +604,8 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
                 idx, t_old, t_last, comp, dt = idx[keep], t_old[keep], t_last[keep], comp[keep], dt[keep]
                 attempts, accepted, rejected = attempts[keep], accepted[keep], rejected[keep]
                 x, ax, k0 = x[:, keep], ax[:, keep], k0[:, keep]
-                C = [cc[keep] if isinstance(cc, np.ndarray) else cc for cc in C]
-                Uc = [uu[keep] if isinstance(uu, np.ndarray) else uu for uu in Uc]
+                C = [cc[keep] for cc in C]
+                Uc = [uu[keep] for uu in Uc]
             y_ = dt - comp
             t_new = t_old + y_
             comp = (t_new - t_old) - y_
@@ -701,8 +702,8 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
                 idx, t_old, t_last, comp, dt = idx[keep], t_old[keep], t_last[keep], comp[keep], dt[keep]
                 attempts, accepted, rejected = attempts[keep], accepted[keep], rejected[keep]
                 x, ax, k0 = x[:, keep], ax[:, keep], k0[:, keep]
-                C = [cc[keep] if isinstance(cc, np.ndarray) else cc for cc in C]
-                Uc = [uu[keep] if isinstance(uu, np.ndarray) else uu for uu in Uc]
+                C = [cc[keep] for cc in C]
+                Uc = [uu[keep] for uu in Uc]
                 done_count += gone.size
                 bar.update(done_count)
         bar.close()
@@ -710,15 +711,6 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
     return _collect(model, method, tspan, X0, U, P, store, kept, k_final, final_attempts,
                     final_accepted,
                     final_t, stop, refine, direction, explicit)
-
-
-def _per_variant(values, size):
-    """A float if ``values`` is the same for all ``size`` variants, else an array (size,)."""
-    values = np.broadcast_to(np.asarray(values, dtype=float), (size,))
-    bits = values.view(np.int64)  # the same bits: -0.0 and 0.0 stay apart
-    if size and np.all(bits == bits[0]):
-        return float(values[0])
-    return values.copy()
 
 
 def _finish_in_scalar_loop(tail, kernel, idx, t_old, dt, comp, rejected, x, k0, C, Uc, tf,
@@ -730,8 +722,8 @@ def _finish_in_scalar_loop(tail, kernel, idx, t_old, dt, comp, rejected, x, k0, 
     """
     integrate, inlined = tail
     atol_list = atol.tolist()
-    consts = [cc.tolist() if isinstance(cc, np.ndarray) else [cc] * len(idx) for cc in C]
-    inputs = [uu.tolist() if isinstance(uu, np.ndarray) else [uu] * len(idx) for uu in Uc]
+    consts = [cc.tolist() for cc in C]
+    inputs = [uu.tolist() for uu in Uc]
     states, firsts = x.T.tolist(), k0.T.tolist()
     if times is not None:
         times_list = times.tolist()
