@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import dynalab
-from dynalab.models import FurutaPendulum, Scara
+from dynalab.models import DoublePendulum, FurutaPendulum, Scara
+from dynalab.models.registry import MODELS
 from dynalab.signals import as_input
 from dynalab.simulate import simulate
 from dynalab.solvers import fast
@@ -67,8 +68,11 @@ def test_fast_path_equals_numpy_path_on_the_paper_models(solver, opts, monkeypat
         assert np.max(np.abs(fast_sol(tq) - numpy_sol(tq)) / scale) < bound
 
 
-@pytest.mark.parametrize("model", [Scara(), FurutaPendulum(), FurutaPendulum(full=True, b1=0.3)])
+@pytest.mark.parametrize("model", [cls() for cls in MODELS.values()]
+                         + [FurutaPendulum(full=True, b1=0.3), DoublePendulum(b1=0.2, b2=0.1)],
+                         ids=[*MODELS, "furuta-full", "double_pendulum-friction"])
 def test_scalar_rhs_equals_rhs(model):
+    assert model.has_kernel
     rng = np.random.default_rng(7)
     for _ in range(100):
         x = rng.normal(scale=2.0, size=model.n_states)

@@ -6,6 +6,7 @@ import pytest
 import dynalab
 from dynalab import odeset, simulate, sweep
 from dynalab.models import FurutaPendulum, Scara
+from dynalab.models.registry import MODELS
 
 
 def assert_same_run(batch_run, single):
@@ -58,12 +59,31 @@ def test_sweep_with_explicit_times_backward_and_ode23():
             np.testing.assert_array_equal(batch[i].t, times)
 
 
+class _NoKernel(dynalab.models.Model):
+    """A model with a NumPy rhs only."""
+
+    name = "no_kernel"
+    description = "x' = -a x"
+    equations = "x' = -a x"
+    state_names = ("x",)
+    state_units = ("1",)
+    parameters = (dynalab.models.Parameter("a", 1.0, "1/s", "rate"),)
+
+    @property
+    def default_x0(self):
+        return np.array([1.0])
+
+    def rhs(self, t, x, u):
+        return -self.params["a"] * x
+
+
 def test_models_without_kernel_and_signals_run_one_by_one():
-    batch = sweep("vanderpol", (0, 5), params={"mu": [0.5, 1.0, 2.0]})
+    batch = sweep(_NoKernel(), (0, 5), params={"a": [0.5, 1.0, 2.0]})
     assert not batch.vectorised and len(batch) == 3
-    for i, mu in enumerate([0.5, 1.0, 2.0]):
-        single = simulate(dynalab.models.get_model("vanderpol", mu=mu), (0, 5))
+    for i, a in enumerate([0.5, 1.0, 2.0]):
+        single = simulate(_NoKernel(a=a), (0, 5))
         np.testing.assert_array_equal(batch[i].x, single.x)
+        np.testing.assert_allclose(batch[i].x[:, 0], np.exp(-a * batch[i].t), rtol=1e-3, atol=1e-5)
     shared_signal = sweep(FurutaPendulum(), (0, 2), x0=np.zeros((2, 4)))  # default pulse input
     assert not shared_signal.vectorised
     assert_same_run(shared_signal[1], simulate(FurutaPendulum(), (0, 2)))
@@ -93,3 +113,20 @@ def test_final_states_are_each_runs_last_row():
     batch = sweep(Scara(), (0, 2), u=U)
     expected = np.array([simulate(Scara(), (0, 2), u=row).x[-1] for row in U])
     np.testing.assert_allclose(batch.final_states(), expected, rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_every_builtin_model_sweeps_vectorised(name):
+    """Each built-in model's first parameter varied by +-10 %: all variants at once."""
+    model = MODELS[name]()
+    first = model.parameters[0].name
+    values = model.params[first] * np.linspace(0.9, 1.1, 5)
+    u = np.full(model.n_inputs, 0.5)
+    x0 = np.asarray(model.default_x0, dtype=float) + 0.1
+    batch = sweep(model, (0, 2), x0=x0, u=u, params={first: values})
+    assert batch.vectorised
+    for i in (0, 2, 4):
+        single = simulate(type(model)(**{first: values[i]}), (0, 2), x0=x0, u=u)
+        assert batch[i].stats == single.stats
+        np.testing.assert_array_equal(batch[i].t, single.t)
+        np.testing.assert_array_equal(batch[i].x, single.x)

@@ -278,7 +278,7 @@ class _LibmArrays:
 
     #: math names whose NumPy function is named otherwise
     NUMPY_NAMES = {"asin": "arcsin", "acos": "arccos", "atan": "arctan", "atan2": "arctan2",
-                   "asinh": "arcsinh", "acosh": "arccosh", "atanh": "arctanh"}
+                   "asinh": "arcsinh", "acosh": "arccosh", "atanh": "arctanh", "pow": "power"}
 
     def __init__(self):
         for name in ("abs", "minimum", "maximum", "where", "pi", "e"):
@@ -297,6 +297,8 @@ class _LibmArrays:
             return (np.linspace(-0.99, 7.0, 997),)
         if name in ("atan2", "hypot", "copysign"):
             return wide, 0.3 - 0.7 * wide[::-1]
+        if name == "pow":
+            return np.abs(wide) + 0.01, np.round(wide[::-1] / 2.0)  # (integer exponents too)
         return (wide,)
 
     def __getattr__(self, name):
@@ -313,7 +315,12 @@ class _LibmArrays:
                 return vectorised(*arrays)
             chosen.ufunc = vectorised  # (solvers.array_kernel calls it with an out buffer)
         else:
-            def chosen(*arrays, fn=fn):
+            def safe(*args, fn=fn):
+                try:
+                    return fn(*args)
+                except (ValueError, OverflowError):  # where NumPy gives nan or inf
+                    return math.nan
+            def chosen(*arrays, fn=safe):
                 arrays = np.broadcast_arrays(*[np.asarray(a, dtype=float) for a in arrays])
                 values = [fn(*args) for args in zip(*[a.ravel().tolist() for a in arrays])]
                 return np.array(values, dtype=float).reshape(arrays[0].shape)

@@ -78,3 +78,16 @@ class DCMotor(Model):
             return np.array([self.energy(row) for row in x])
         _check_state(self, x)
         return 0.5 * self._J * x[1] ** 2 + 0.5 * self._L * x[2] ** 2
+
+
+    @staticmethod
+    def _kernel_constants(p):
+        """Constants of :meth:`_kernel` (floats, or arrays for a sweep)."""
+        return p["J"], p["b"], p["K"], p["R"], p["L"]
+
+    @staticmethod
+    def _kernel(x, u, c, lib):
+        """The state derivative in scalar form (see `Model`); equal to :meth:`rhs`."""
+        inertia, b, k, r, inductance = c
+        w, i = x[1], x[2]
+        return [w, (k * i - b * w - u[1]) / inertia, (u[0] - r * i - k * w) / inductance]

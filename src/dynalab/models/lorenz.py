@@ -63,3 +63,16 @@ class Lorenz(Model):
         """Lorenz vector field; see `Model.rhs` (`u` is ignored)."""
         a, b, c = x[0], x[1], x[2]
         return np.array([self._sigma * (b - a), a * (self._rho - c) - b, a * b - self._beta * c])
+
+
+    @staticmethod
+    def _kernel_constants(p):
+        """Constants of :meth:`_kernel` (floats, or arrays for a sweep)."""
+        return p["sigma"], p["rho"], p["beta"]
+
+    @staticmethod
+    def _kernel(x, u, c, lib):
+        """The state derivative in scalar form (see `Model`); equal to :meth:`rhs`."""
+        sigma, rho, beta = c
+        a, b, z = x[0], x[1], x[2]
+        return [sigma * (b - a), a * (rho - z) - b, a * b - beta * z]

@@ -78,6 +78,19 @@ class MassSpringDamper(MechanicalModel):
         return 0.5 * self._k * float(q[0]) ** 2
 
 
+    @staticmethod
+    def _kernel_constants(p):
+        """Constants of :meth:`_kernel` (floats, or arrays for a sweep)."""
+        return p["m"], p["c"], p["k"]
+
+    @staticmethod
+    def _kernel(x, u, c, lib):
+        """The state derivative in scalar form (see `Model`); equal to :meth:`rhs`."""
+        m, damping, k = c
+        pos, vel = x[0], x[1]
+        return [vel, (u[0] - k * pos - damping * vel) / m]
+
+
 class Duffing(Model):
     """Duffing oscillator, per unit mass::
 
@@ -148,6 +161,19 @@ class Duffing(Model):
         return 0.5 * vel**2 + 0.5 * self._alpha * pos**2 + 0.25 * self._beta * pos**4
 
 
+    @staticmethod
+    def _kernel_constants(p):
+        """Constants of :meth:`_kernel` (floats, or arrays for a sweep)."""
+        return p["delta"], p["alpha"], p["beta"]
+
+    @staticmethod
+    def _kernel(x, u, c, lib):
+        """The state derivative in scalar form (see `Model`); equal to :meth:`rhs`."""
+        delta, alpha, beta = c
+        pos, vel = x[0], x[1]
+        return [vel, u[0] - delta * vel - alpha * pos - beta * lib.pow(pos, 3.0)]
+
+
 class VanDerPol(Model):
     """Van der Pol oscillator (unforced)::
 
@@ -193,3 +219,16 @@ class VanDerPol(Model):
         """``[y, mu (1 - x^2) y - x]``; see `Model.rhs` (`u` is ignored)."""
         pos, vel = x[0], x[1]
         return np.array([vel, self._mu * (1.0 - pos * pos) * vel - pos])
+
+
+    @staticmethod
+    def _kernel_constants(p):
+        """Constants of :meth:`_kernel` (floats, or arrays for a sweep)."""
+        return (p["mu"],)
+
+    @staticmethod
+    def _kernel(x, u, c, lib):
+        """The state derivative in scalar form (see `Model`); equal to :meth:`rhs`."""
+        mu, = c
+        pos, vel = x[0], x[1]
+        return [vel, mu * (1.0 - pos * pos) * vel - pos]

@@ -90,6 +90,19 @@ class DrivenPendulum(MechanicalModel):
         return self._mgl * (1.0 - math.cos(q[0]))
 
 
+    @staticmethod
+    def _kernel_constants(p):
+        """Constants of :meth:`_kernel` (floats, or arrays for a sweep)."""
+        return p["m"] * p["l"] ** 2, p["m"] * p["g"] * p["l"], p["b"]
+
+    @staticmethod
+    def _kernel(x, u, c, lib):
+        """The state derivative in scalar form (see `Model`); equal to :meth:`rhs`."""
+        ml2, mgl, b = c
+        th, dth = x[0], x[1]
+        return [dth, (u[0] - mgl * lib.sin(th) - b * dth) / ml2]
+
+
 class DoublePendulum(MechanicalModel):
     """Planar double pendulum: two point masses on massless rods, absolute angles.
 
@@ -183,6 +196,30 @@ class DoublePendulum(MechanicalModel):
         return -self._g1 * math.cos(q[0]) - self._g2 * math.cos(q[1])
 
 
+    @staticmethod
+    def _kernel_constants(p):
+        """Constants of :meth:`_kernel` (floats, or arrays for a sweep)."""
+        return ((p["m1"] + p["m2"]) * p["l1"] ** 2, p["m2"] * p["l2"] ** 2,
+                p["m2"] * p["l1"] * p["l2"], (p["m1"] + p["m2"]) * p["g"] * p["l1"],
+                p["m2"] * p["g"] * p["l2"], p["b1"], p["b2"])
+
+    @staticmethod
+    def _kernel(x, u, c, lib):
+        """The state derivative in scalar form (see `Model`): ``tau - C dq - g - friction``
+        as :meth:`rhs` forms it, the 2 x 2 mass matrix solved by Cramer's rule (equal to
+        :meth:`rhs` to round-off)."""
+        a, cc, k, g1, g2, b1, b2 = c
+        th1, th2, dth1, dth2 = x[0], x[1], x[2], x[3]
+        d = th1 - th2
+        m01 = k * lib.cos(d)
+        ks = k * lib.sin(d)
+        w = b2 * (dth2 - dth1)
+        f0 = u[0] - u[1] - ks * dth2 * dth2 - g1 * lib.sin(th1) - (b1 * dth1 - w)
+        f1 = u[1] + ks * dth1 * dth1 - g2 * lib.sin(th2) - w
+        det = a * cc - m01 * m01
+        return [dth1, dth2, (cc * f0 - m01 * f1) / det, (a * f1 - m01 * f0) / det]
+
+
 class CartPole(MechanicalModel):
     """Cart-pole: an inverted pendulum (rigid pole) on a cart driven by a horizontal force.
 
@@ -272,3 +309,23 @@ class CartPole(MechanicalModel):
     def potential_energy(self, q: np.ndarray) -> float:
         """``mp g l cos th`` (J), zero at the pivot height."""
         return self._mgl * math.cos(q[1])
+
+
+    @staticmethod
+    def _kernel_constants(p):
+        """Constants of :meth:`_kernel` (floats, or arrays for a sweep)."""
+        return (p["mc"] + p["mp"], p["mp"] * p["l"], p["J"] + p["mp"] * p["l"] ** 2,
+                p["mp"] * p["g"] * p["l"], p["bc"], p["bp"])
+
+    @staticmethod
+    def _kernel(x, u, c, lib):
+        """The state derivative in scalar form (see `Model`), the 2 x 2 mass matrix solved
+        by Cramer's rule (equal to :meth:`rhs` to round-off)."""
+        mt, ml, e, mgl, bc, bp = c
+        th, dx, dth = x[1], x[2], x[3]
+        s = lib.sin(th)
+        m01 = ml * lib.cos(th)
+        f0 = u[0] + ml * s * dth * dth - bc * dx
+        f1 = mgl * s - bp * dth
+        det = mt * e - m01 * m01
+        return [dx, dth, (e * f0 - m01 * f1) / det, (mt * f1 - m01 * f0) / det]
