@@ -371,13 +371,11 @@ def _median_processes(commands, repeat):
 def cold_start(repeat, use_octave, tmp):
     out = os.path.join(tmp, "cold_dynalab")
     run = [sys.executable, "-m", "dynalab", "run", "scara", "--format", "csv", "--out", out]
-    # As installed: Python keeps the compiled modules (__pycache__). This machine sets
-    # PYTHONDONTWRITEBYTECODE=1, which makes every run compile them again; that is
-    # measured too, as information.
+    # As installed: Python keeps the compiled modules (__pycache__), whatever the caller's
+    # PYTHONDONTWRITEBYTECODE (set on the machine this was written on; with it, every run
+    # compiles dynalab's modules again).
     cached = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
-    uncached = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
     commands = {"dynalab_run": (run, tmp, cached),
-                "dynalab_run_no_bytecode_cache": (run, tmp, uncached),
                 # the floor of any Python command that uses NumPy (information only)
                 "python_import_numpy": ([sys.executable, "-c", "import numpy"], tmp)}
     if use_octave:
@@ -555,10 +553,6 @@ def verdicts(res):
     d = cold["dynalab_run"]
     o = cold.get("octave_cli")
     out.append(("cold start: dynalab run scara --format csv, wall", _fmt_t(d["wall_s"]), "-", None))
-    nocache = cold.get("dynalab_run_no_bytecode_cache")
-    if nocache:
-        out.append(("cold start: same, modules compiled every run (info)",
-                    _fmt_t(nocache["wall_s"]), "-", None))
     floor = cold.get("python_import_numpy")
     if floor:
         out.append(("cold start: python -c 'import numpy' (floor, info)",
