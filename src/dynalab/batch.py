@@ -353,12 +353,27 @@ def _array_kernel(kernel, n, lib):
     return _ARRAY_KERNELS[key]
 
 
+_POWER_IS_LIBM: dict = {}
+
+
+def _power_is_libm(exponent) -> bool:
+    """Whether NumPy's power gives libm's pow for this exponent (checked on a sample once:
+    some builds vectorise it with their own algorithm, e.g. on x86 with AVX-512)."""
+    if exponent not in _POWER_IS_LIBM:
+        sample = np.geomspace(1e-4, 1e4, 4001)
+        reference = [v ** exponent for v in sample.tolist()]
+        _POWER_IS_LIBM[exponent] = np.array_equal(np.power(sample, exponent), reference)
+    return _POWER_IS_LIBM[exponent]
+
+
 def _pow(values, exponent):
     """``values ** exponent`` with the C library's pow, as Python floats compute it.
 
-    NumPy's vectorised power differs from it in the last bit for some inputs; the step
-    sizes of a sweep must be those of the single runs, which use Python floats.
+    The step sizes of a sweep must be those of the single runs, which use Python floats:
+    NumPy's power is used where it agrees with libm, else pow element by element.
     """
+    if _power_is_libm(exponent):
+        return np.power(values, exponent)
     return np.fromiter(map(pow, values.tolist(), repeat(exponent, len(values))), float,
                        len(values))
 
@@ -370,7 +385,7 @@ def _step_factor(err, exponent, fac):
     most an ulp or two off, far from the bounds) decides the clipping alone.
     """
     inverse = 1.0 / err
-    if inverse.size <= 256:  # few: libm for all (the sorting out would cost more)
+    if inverse.size <= 256 or _power_is_libm(exponent):  # (sorting out would cost more)
         factor = fac * _pow(inverse, exponent)
     else:
         factor = fac * np.power(inverse, exponent)
