@@ -6,7 +6,37 @@ import numbers
 
 import numpy as np
 
-__all__ = ["check_fun", "check_tspan", "check_y0", "check_step", "wrap_rhs", "check_options"]
+__all__ = ["check_fun", "check_tspan", "check_y0", "check_step", "wrap_rhs", "check_options",
+           "is_failed_evaluation", "nan_on_failure"]
+
+
+def is_failed_evaluation(exc: BaseException) -> bool:
+    """True if ``exc``, raised by a right-hand side inside a step, means a non-finite value.
+
+    Python's floats raise where IEEE arithmetic (NumPy, Octave) gives inf or nan:
+    ``math.exp(1000)``, ``1e200 ** 2``, ``1 / 0.0``, ``math.sqrt(-1)``. Inside a step,
+    such a value is a failed step (rejected, the step shrinks), as in Octave. Other
+    errors (a wrong length, a bug in the user's function) are not.
+    """
+    if isinstance(exc, ArithmeticError):  # OverflowError, ZeroDivisionError, FloatingPointError
+        return True
+    return isinstance(exc, ValueError) and str(exc) == "math domain error"
+
+
+def nan_on_failure(rhs, n):
+    """``rhs`` that gives nan where Python's floats raise (see :func:`is_failed_evaluation`).
+
+    For solvers that take ``rhs`` as a black box (fixed-step, scipy's stiff solvers): a
+    non-finite value is what IEEE arithmetic would give, and those solvers handle it.
+    """
+    def guarded(t, y):
+        try:
+            return rhs(t, y)
+        except Exception as exc:
+            if not is_failed_evaluation(exc):
+                raise
+            return np.full(n, np.nan)
+    return guarded
 
 
 def check_fun(fun, name="f"):
@@ -80,7 +110,11 @@ def _mass_solver(mass, n):
             m = np.asarray(mass(t, y), dtype=float)
             if m.shape != (n, n):
                 raise ValueError(f"Mass(t, y) must return a {n}x{n} matrix, got shape {m.shape}")
-            return np.linalg.solve(m, rhs)
+            try:
+                return np.linalg.solve(m, rhs)
+            except np.linalg.LinAlgError:
+                raise ValueError(f"Mass(t, y) is singular at t = {t:.6g} (dynalab's explicit "
+                                 "solvers need M invertible)") from None
         return solve
     if mass.shape != (n, n):
         raise ValueError(f"Mass must be a {n}x{n} matrix for {n} components, got shape {mass.shape}")
@@ -109,6 +143,9 @@ def wrap_rhs(fun, t0, y0, extra, mass=None, name="f"):
     try:
         first = fun(t0, y0.copy(), *extra)
     except Exception as exc:  # the user's function: say where it failed
+        if is_failed_evaluation(exc):  # (no step to shrink at the initial point)
+            raise ValueError(f"{name}(t0, y0) has no finite value: {type(exc).__name__}: "
+                             f"{exc}") from None
         raise type(exc)(f"{name}(t0, y0) raised {type(exc).__name__}: {exc}") from exc
     try:
         first = np.asarray(first, dtype=float)
@@ -121,15 +158,28 @@ def wrap_rhs(fun, t0, y0, extra, mass=None, name="f"):
         raise ValueError(f"{name}(t0, y0) returned non-finite values {first.reshape(-1)!r}")
     column = first.shape != (n,)
 
+    # Checked at every call (a shape test costs little next to f): an f whose output
+    # changes length later in the run is named, not a broadcasting error.
+    def wrong_length(value, t):
+        return ValueError(f"{name}(t, y) must return {n} values at every call; at "
+                          f"t = {t:.6g} it returned {np.size(value)}")
+
+    shape = (n,)
     if solve is None and not column and not extra:
         def rhs(t, y):
-            return np.asarray(fun(t, y), dtype=float)
-    elif solve is None:
-        def rhs(t, y):
-            return np.asarray(fun(t, y, *extra), dtype=float).reshape(n)
+            value = np.asarray(fun(t, y), dtype=float)
+            if value.shape != shape:
+                if value.size != n:
+                    raise wrong_length(value, t)
+                value = value.reshape(n)
+            return value
     else:
         def rhs(t, y):
-            return solve(t, y, np.asarray(fun(t, y, *extra), dtype=float).reshape(n))
+            value = np.asarray(fun(t, y, *extra), dtype=float)
+            if value.size != n:
+                raise wrong_length(value, t)
+            value = value.reshape(n)
+            return value if solve is None else solve(t, y, value)
     return rhs
 
 

@@ -28,6 +28,7 @@ from .result import OdeResult, OdeStats
 from .simulate import SimulationResult, simulate
 from .solvers import fast
 from .solvers.adaptive import (FACMAX, FACMIN, MAX_CONSECUTIVE_REJECTIONS, SAFETY_ERR,
+                               stop_message, work_limits,
                                SolverWarning, _assemble_output, _tolerances)
 from .solvers.array_kernel import ArrayKernel, NotCompilable
 from .solvers.dense import PiecewiseInterpolant
@@ -510,6 +511,7 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
     maxstep = 0.1 * abs(tf - t0) if opts.MaxStep is None else opts.MaxStep
     refine = method.refine_default if opts.Refine is None else opts.Refine
     explicit = tspan.size > 2
+    max_attempts, max_accepted = work_limits(opts, t0, tf, maxstep, refine, explicit)
     pair = method.pair
     s = pair.stages
     # (no stage times: a kernel sees time only through u, constant in a vectorised sweep)
@@ -588,7 +590,7 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
         final_t = np.full(size, t0)
         k_final = np.zeros((size, n))        # each variant's first stage after its last step
         kept = fast.stored_stages(method)
-        stop = np.zeros(size, dtype=np.int8)  # 0 reached tf, 1 step too small, 2 rejections
+        stop = np.zeros(size, dtype=np.int8)  # an index into _STOP_CODES
         # Stages the interpolant needs, but the last (it is the next step's first): 0..depth-1.
         depth = max(kept) + 1
         # Room for 64 steps per variant at first (untouched memory costs nothing).
@@ -604,7 +606,8 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
                 left = []
                 for pos, outcome in enumerate(_finish_in_scalar_loop(
                         tail, kernel, idx, t_old, dt, comp, rejected, x, k0, C, Uc, tf,
-                        direction, rtol, atol, maxstep, tspan if explicit else None)):
+                        direction, rtol, atol, maxstep, tspan if explicit else None,
+                        max_attempts - attempts, max_accepted - accepted)):
                     if outcome is None:  # the scalar loop met 1/0 or an overflow: stay here
                         left.append(pos)
                         continue
@@ -616,7 +619,7 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
                     final_accepted[var] = accepted[pos] + more_accepted
                     final_t[var] = t_end
                     k_final[var] = k_last
-                    stop[var] = {None: 0, "small": 1, "rejections": 2}[why]
+                    stop[var] = _STOP_CODES.index(why)
                     done_count += 1
                 bar.update(done_count)
                 tail = None
@@ -698,6 +701,9 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
                     accepted += ok
             rejected = np.where(ok, 0, rejected + 1)
             too_many = rejected >= MAX_CONSECUTIVE_REJECTIONS
+            # the work limits, as the scalar loop tests them (rows first: on an accepted step)
+            over = (attempts >= max_attempts) | (accepted >= max_accepted)
+            limit = np.where(ok & (accepted >= max_accepted), 4, 3)
 
             factor = _step_factor(err + _EPS, exponent, fac)
             dt = dt * factor
@@ -707,7 +713,8 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
             rest = np.abs(tf - t_old)
             dt = np.where(adt > rest, direction * rest, dt)
 
-            finished = ~(direction * t_old < direction * tf) | too_many | small
+            going = direction * t_old < direction * tf
+            finished = ~going | too_many | small | over
             if finished.any():
                 gone = np.flatnonzero(finished)
                 g = idx[gone]
@@ -715,10 +722,11 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
                 final_accepted[g] = accepted[gone]
                 final_t[g] = t_old[gone]
                 k_final[g] = k0[:, gone].T
-                reason = np.where(too_many[gone], 2, np.where(small[gone], 1, 0))
-                # reaching tf wins over a collapse test made on the same attempt
-                reason = np.where(~(direction * t_old[gone] < direction * tf) & ~too_many[gone],
-                                  0, reason)
+                # In the scalar loop's order: tf reached, rejections, limits, collapse.
+                reason = np.where(small[gone], 1, 0)
+                reason = np.where(over[gone], limit[gone], reason)
+                reason = np.where(too_many[gone], 2, reason)
+                reason = np.where(~going[gone], 0, reason)
                 stop[g] = reason
                 keep = np.flatnonzero(~finished)
                 idx, t_old, t_last, comp, dt = idx[keep], t_old[keep], t_last[keep], comp[keep], dt[keep]
@@ -732,11 +740,16 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
 
     return _collect(model, method, tspan, X0, U, P, store, kept, k_final, final_attempts,
                     final_accepted,
-                    final_t, stop, refine, direction, explicit)
+                    final_t, stop, refine, direction, explicit, opts)
+
+
+#: Why a variant stopped (``stop`` holds the index): the scalar loop's codes.
+_STOP_CODES = (None, "small", "rejections", "maxsteps", "maxrows")
 
 
 def _finish_in_scalar_loop(tail, kernel, idx, t_old, dt, comp, rejected, x, k0, C, Uc, tf,
-                           direction, rtol, atol, maxstep, times):
+                           direction, rtol, atol, maxstep, times, attempts_left,
+                           accepted_left):
     """Run each active variant to its end in the scalar loop, from where it stands.
 
     Yields, per variant, what the loop returns (or None if it raised on 1/0 or an
@@ -752,8 +765,9 @@ def _finish_in_scalar_loop(tail, kernel, idx, t_old, dt, comp, rejected, x, k0, 
         # the next output time, as the loop counts it (t_last = times[next_out - 1])
         next_outs = np.maximum(np.searchsorted(direction * times, direction * t_old,
                                                side="right"), 1).tolist()
-    for pos, (t_j, dt_j, comp_j, rejected_j) in enumerate(zip(
-            t_old.tolist(), dt.tolist(), comp.tolist(), rejected.tolist())):
+    for pos, (t_j, dt_j, comp_j, rejected_j, attempts_j, accepted_j) in enumerate(zip(
+            t_old.tolist(), dt.tolist(), comp.tolist(), rejected.tolist(),
+            attempts_left.tolist(), accepted_left.tolist())):
         c_j = tuple(col[pos] for col in consts)
         u_j = tuple(col[pos] for col in inputs)
         if times is None:
@@ -767,14 +781,14 @@ def _finish_in_scalar_loop(tail, kernel, idx, t_old, dt, comp, rejected, x, k0, 
         try:
             yield integrate(f, t_j, tf, states[pos], firsts[pos], dt_j, direction, rtol,
                             atol_list, maxstep, math.ulp, times_j, comp=comp_j,
-                            rejected=rejected_j, next_out=next_out, **extra)
-        except (OverflowError, ZeroDivisionError):
+                            rejected=rejected_j, next_out=next_out, max_attempts=attempts_j,
+                            max_accepted=accepted_j, **extra)
+        except (OverflowError, ZeroDivisionError):  # (the loop rejects such steps itself)
             yield None
 
 
 def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, accepted, final_t,
-             stop, refine,
-             direction, explicit):
+             stop, refine, direction, explicit, opts):
     size, n = X0.shape
     stages = method.pair.stages
     var, data = store.columns()
@@ -825,12 +839,8 @@ def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, acc
                                         direction, None, t_news)
         if stop[i] == 0:
             message = "integration reached tf"
-        elif stop[i] == 1:
-            message = (f"integration stopped before tf = {tf:g}: step size became too small "
-                       f"at t = {final_t[i]:.17g} (a singularity or blow-up?)")
         else:
-            message = (f"integration stopped before tf = {tf:g}: {MAX_CONSECUTIVE_REJECTIONS} "
-                       f"consecutive step rejections at t = {final_t[i]:.17g}")
+            message = stop_message(_STOP_CODES[stop[i]], final_t[i], tf, opts)
         solution = OdeResult(t=t_out, y=y_out, stats=stats_of(i), success=bool(success[i]),
                              message=message, solver=method.name, interpolant=interpolant)
         variant = _variant_model(model, P, i)

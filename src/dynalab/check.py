@@ -15,12 +15,17 @@ from typing import Optional
 
 import numpy as np
 
-__all__ = ["ConvergenceCheck", "compare_runs", "reference_options"]
+__all__ = ["ConvergenceCheck", "compare_runs", "reference_options", "cannot_check"]
 
 #: Defaults of the check: tighten both tolerances by this factor ...
 TIGHTEN = 1000.0
 #: ... and call a state converged while it stays within this fraction of its range.
 BAND = 0.01
+#: The tightest RelTol a reference run may have: below 100 eps round-off dominates (the
+#: solvers warn there too), so a reference tighter than this is no better a reference.
+RTOL_FLOOR = 100 * np.finfo(float).eps
+#: A reference less than this many times tighter than the run is no check at all.
+MIN_TIGHTEN = 10.0
 
 
 @dataclass
@@ -44,8 +49,12 @@ class ConvergenceCheck:
         The resulting absolute threshold per state (in the state's unit).
     tighten : float
         How much tighter the reference run's tolerances were (default 1000).
-    reference : SimulationResult
-        The reference run (its dense output gives the values compared).
+        When the run's RelTol is so tight that ``RelTol / tighten`` would fall below
+        ``RTOL_FLOOR`` (100 eps), the reference is made as tight as that floor and
+        ``tighten`` is the factor really used.
+    reference : SimulationResult or None
+        The reference run (its dense output gives the values compared); None when
+        the check could not be made (``checked`` False).
     energy_drift : float or None
         For models with an energy: the largest change of the reference run's
         energy over the part of the run where it should be conserved (no input,
@@ -66,9 +75,15 @@ class ConvergenceCheck:
     reference: object = field(repr=False)
     energy_drift: Optional[float] = None
     energy_drift_from: Optional[float] = None
+    #: False when the run's tolerances leave no room for a tighter reference (see
+    #: :func:`reference_options`): then ``converged`` is False and nothing was compared.
+    checked: bool = True
+    limit_reason: str = ""
 
     def verdict(self) -> str:
-        """One line for a student: "converged" or from when it is not."""
+        """One line for a student: "converged", from when it is not, or why no check."""
+        if not self.checked:
+            return f"cannot check: tolerances already at the limit ({self.limit_reason})"
         if self.converged:
             return (f"converged: every state within {100 * self.band:g}% of its range of a run "
                     f"{self.tighten:g}x tighter")
@@ -77,14 +92,35 @@ class ConvergenceCheck:
 
 
 def reference_options(options, tighten=TIGHTEN):
-    """The run's options with RelTol and AbsTol divided by ``tighten`` (defaults 1e-3, 1e-6)."""
+    """The run's options with RelTol and AbsTol divided by ``tighten`` (defaults 1e-3, 1e-6).
+
+    Returns
+    -------
+    options : OdeOptions or None
+        None when no reference at least ``MIN_TIGHTEN`` times tighter than the run
+        fits above ``RTOL_FLOOR``: a check would compare the run with itself.
+    factor : float
+        The factor used: ``tighten``, or less where RelTol reaches ``RTOL_FLOOR``.
+    """
     from .options import odeset
 
     rtol = options.RelTol if options is not None and options.RelTol is not None else 1e-3
     atol = options.AbsTol if options is not None and options.AbsTol is not None else 1e-6
+    factor = min(float(tighten), rtol / RTOL_FLOOR)
+    if factor < MIN_TIGHTEN:
+        return None, factor
     base = odeset() if options is None else options
-    # Not below what double precision can deliver.
-    return odeset(base, RelTol=max(rtol / tighten, 1e-13), AbsTol=np.maximum(atol / tighten, 1e-16))
+    return odeset(base, RelTol=rtol / factor, AbsTol=np.asarray(atol) / factor), factor
+
+
+def cannot_check(result, options, band=BAND, tighten=TIGHTEN) -> ConvergenceCheck:
+    """The verdict for a run whose tolerances leave no room for a tighter reference."""
+    rtol = options.RelTol if options is not None and options.RelTol is not None else 1e-3
+    reason = (f"RelTol = {rtol:g}; a reference {tighten:g}x tighter would be below "
+              f"100*eps = {RTOL_FLOOR:.2g}")
+    return ConvergenceCheck(converged=False, diverges_at=None, first_state=None,
+                            max_deviation={}, band=band, band_abs={}, tighten=tighten,
+                            reference=None, checked=False, limit_reason=reason)
 
 
 def _conservative_part(model, result):

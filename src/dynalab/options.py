@@ -27,7 +27,14 @@ OPTION_NAMES = {
     "Stats": "'on'/'off' or True/False: print step statistics (default off)",
     "NonNegative": "indices (0-based) of components kept non-negative",
     "Mass": "mass matrix M (constant, or a function M(t, y)) in M y' = f(t, y)",
+    # dynalab's own work limits (not in Octave or MATLAB): a run never hangs or fills memory.
+    "MaxSteps": "most step attempts per run, a positive integer (default 1000000)",
+    "MaxRows": "most output rows per run, a positive integer (default 5000000)",
 }
+
+#: Defaults of the work limits (see OPTION_NAMES): generous for a course, never a hang.
+MAX_STEPS_DEFAULT = 1_000_000
+MAX_ROWS_DEFAULT = 5_000_000
 
 _CANONICAL = {name.lower(): name for name in OPTION_NAMES}
 
@@ -75,9 +82,10 @@ def _validate(name: str, value: Any) -> Any:
         return arr.copy()
     if name in ("NormControl", "Stats"):
         return _on_off(name, value)
-    if name == "Refine":
-        if isinstance(value, bool) or not _is_real_scalar(value) or value != int(value) or value < 1:
-            raise ValueError(f"Refine must be a positive integer, got {value!r}")
+    if name in ("Refine", "MaxSteps", "MaxRows"):
+        if (isinstance(value, bool) or not _is_real_scalar(value) or not np.isfinite(value)
+                or value != int(value) or value < 1):
+            raise ValueError(f"{name} must be a positive integer, got {value!r}")
         return int(value)
     if name in ("Events", "OutputFcn"):
         if not callable(value):

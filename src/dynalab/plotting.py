@@ -84,7 +84,7 @@ def plot_simulation(result, states=None, title=None, figsize=None, dpi=None):
         for ax, k in zip(axes, order):
             ax.plot(result.t, result.x[:, k], color="C0" if k < (n_dof or len(names)) else "C1",
                     label=f"{result.solver}")
-            if check is not None:
+            if check is not None and check.reference is not None:
                 ref = check.reference
                 ax.plot(ref.t, ref.x[:, k], color="k", linewidth=0.8, alpha=0.8,
                         label=f"reference ({check.tighten:g}x tighter)")
@@ -99,7 +99,7 @@ def plot_simulation(result, states=None, title=None, figsize=None, dpi=None):
             if index + cols >= len(order):  # the lowest panel of each column
                 ax.set_xlabel("t [s]")
                 ax.xaxis.set_tick_params(labelbottom=True)
-        if check is not None:
+        if check is not None and check.reference is not None:
             axes[0].legend(loc="best", framealpha=0.8)
         if title is None:
             title = f"{model.description or model.name} ({result.solver}, " \

@@ -223,7 +223,7 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
     u_fun = as_input(model.default_u if u is None else u, model.n_inputs)
     result = _run(model, tspan, x0, u_fun, name, solve, options, h)
     if check:
-        from .check import BAND, TIGHTEN, compare_runs, reference_options
+        from .check import BAND, TIGHTEN, cannot_check, compare_runs, reference_options
 
         band = BAND if check_band is None else check_band
         tighten = TIGHTEN if check_tighten is None else check_tighten
@@ -232,9 +232,14 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
             ref_options, ref_h = _solvers_odeset(RelTol=1e-9, AbsTol=1e-12), None
         else:
             ref_name, ref_solve, ref_h = name, solve, None
-            ref_options = reference_options(options, tighten)
-        reference = _run(model, tspan, x0, u_fun, ref_name, ref_solve, ref_options, ref_h)
-        result.check = compare_runs(result, reference, band=band, tighten=tighten)
+            ref_options, used = reference_options(options, tighten)
+        if ref_options is None:  # no tighter run fits in double precision
+            result.check = cannot_check(result, options, band=band, tighten=tighten)
+        else:
+            if name not in FIXED_STEP:
+                tighten = used  # (less than asked where RelTol meets its floor)
+            reference = _run(model, tspan, x0, u_fun, ref_name, ref_solve, ref_options, ref_h)
+            result.check = compare_runs(result, reference, band=band, tighten=tighten)
     return result
 
 

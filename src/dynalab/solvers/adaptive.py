@@ -15,19 +15,22 @@ interpolant; ``Refine = 1`` gives Octave 7.3's rows.
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
-from .._validation import check_options, check_tspan, check_y0, wrap_rhs
+from .._validation import check_options, check_tspan, check_y0, is_failed_evaluation, wrap_rhs
+from ..options import MAX_ROWS_DEFAULT, MAX_STEPS_DEFAULT
 from ..result import OdeResult, OdeStats
 from .dense import PiecewiseInterpolant, dp5_quartic
 from .events import EventTracker
 from .tableaus import EmbeddedPair
 
-__all__ = ["AdaptiveMethod", "integrate_adaptive", "SolverWarning"]
+__all__ = ["AdaptiveMethod", "integrate_adaptive", "SolverWarning", "work_limits",
+           "stop_message", "is_failed_evaluation"]
 
 _EPS = np.finfo(float).eps
 
@@ -43,6 +46,57 @@ PREFER_SCALAR_LOOP = True
 
 class SolverWarning(UserWarning):
     """The integration stopped before the end of tspan."""
+
+
+def work_limits(opts, t0: float, tf: float, maxstep: float, refine: int, explicit: bool):
+    """Most step attempts and most accepted steps of a run (options MaxSteps, MaxRows).
+
+    A run that cannot fit them even at its largest steps (``MaxStep``) is refused
+    before it starts, so that a typo such as ``MaxStep = 1e-12`` or
+    ``Refine = 1e8`` is answered at once instead of filling memory. With explicit
+    output times the rows are the caller's, and only MaxSteps applies.
+
+    Returns
+    -------
+    max_attempts, max_accepted : int
+    """
+    max_steps = MAX_STEPS_DEFAULT if opts.MaxSteps is None else opts.MaxSteps
+    max_rows = MAX_ROWS_DEFAULT if opts.MaxRows is None else opts.MaxRows
+    least = math.ceil(abs(tf - t0) / maxstep)  # steps needed at MaxStep
+    if least > max_steps:
+        raise ValueError(f"MaxStep = {maxstep:g} s needs at least {least:.3g} steps over tspan, "
+                         f"more than MaxSteps = {max_steps}: take a larger MaxStep, or raise "
+                         "MaxSteps")
+    if explicit:
+        return max_steps, max_steps
+    if 1 + refine * least > max_rows:
+        raise ValueError(f"Refine = {refine} gives at least {1 + refine * least:.3g} output rows, "
+                         f"more than MaxRows = {max_rows}: lower Refine, or raise MaxRows")
+    return max_steps, (max_rows - 1) // refine
+
+
+def stop_message(why: str, t: float, tf: float, opts) -> str:
+    """The message of a run that stopped early, for every loop (``why`` is its reason code).
+
+    Codes: ``"rejections"``, ``"small"`` (step size collapsed), ``"maxsteps"``,
+    ``"maxrows"``; ``opts`` gives the limits named in the last two.
+    """
+    max_attempts = MAX_STEPS_DEFAULT if opts.MaxSteps is None else opts.MaxSteps
+    max_rows = MAX_ROWS_DEFAULT if opts.MaxRows is None else opts.MaxRows
+    if why == "rejections":
+        reason = (f"{MAX_CONSECUTIVE_REJECTIONS} consecutive step rejections at t = {t:.17g}: "
+                  "the problem may be stiff or singular")
+    elif why == "small":
+        reason = f"step size became too small at t = {t:.17g} (a singularity or blow-up?)"
+    elif why == "maxsteps":
+        reason = (f"{max_attempts} step attempts (MaxSteps) reached at t = {t:.6g}: raise "
+                  "MaxSteps, or check the model (if it is stiff, try ode15s)")
+    elif why == "maxrows":
+        reason = (f"the output reached MaxRows = {max_rows} rows at t = {t:.6g}: lower "
+                  "Refine, give output times in tspan, or raise MaxRows")
+    else:  # pragma: no cover - the loops only make the codes above
+        raise AssertionError(why)
+    return f"integration stopped before tf = {tf:g}: {reason}"
 
 
 @dataclass(frozen=True)
@@ -72,9 +126,14 @@ def initial_step(rhs, t0, x0, f0, direction, order, rtol, atol, normcontrol):
     d1 = _norm_scaled(f0, f0, rtol, atol, normcontrol)
     h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * (d0 / d1)
     # The probe always goes forward, also when integrating backward.
-    f1 = rhs(t0 + h0, x0 + h0 * f0)
-    df = f1 - f0
-    d2 = (1 / h0) * _norm_scaled(df, df, rtol, atol, normcontrol)
+    try:
+        f1 = rhs(t0 + h0, x0 + h0 * f0)
+        df = f1 - f0
+        d2 = (1 / h0) * _norm_scaled(df, df, rtol, atol, normcontrol)
+    except Exception as exc:  # an overflow in the probe: inf, as IEEE arithmetic gives
+        if not is_failed_evaluation(exc):
+            raise
+        d2 = np.inf
     if max(d1, d2) <= 1e-15:
         h1 = max(1e-6, h0 * 1e-3)
     else:
@@ -117,6 +176,7 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra):
                           stacklevel=3)
         else:
             nonneg = np.array(opts.NonNegative, dtype=int)
+    max_attempts, max_accepted = work_limits(opts, t0, tf, maxstep, refine, explicit_times)
     rhs = wrap_rhs(fun, t0, x0, extra, opts.Mass)
 
     from . import fast  # (fast imports this module)
@@ -173,10 +233,16 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra):
             comp = (t_new - t_old) - y_
 
             A = dt * a
-            for i in range(1, last):
-                K[i] = rhs(t_old + dt * c[i], x_old + dot(A[i, :i], K[:i]))
-            x_new = x_old + dot(dt * b, K[:last])
-            K[last] = rhs(t_new, x_new)
+            try:
+                for i in range(1, last):
+                    K[i] = rhs(t_old + dt * c[i], x_old + dot(A[i, :i], K[:i]))
+                x_new = x_old + dot(dt * b, K[:last])
+                K[last] = rhs(t_new, x_new)
+            except Exception as exc:
+                if not is_failed_evaluation(exc):
+                    raise
+                K[1:] = np.nan  # a failed evaluation: the step is rejected and shrinks
+                x_new = x_old + np.nan
             x_est = x_old + dot(dt * b_hat, K)
             attempts += 1
             if nonneg is not None:
@@ -239,20 +305,24 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra):
                     break
                 if stop_reason is not None:
                     break
+                if accepted >= max_accepted and direction * t_old < direction * tf:
+                    stop_reason = "maxrows"
+                    break
             else:
                 rejected_in_row += 1
                 if rejected_in_row >= MAX_CONSECUTIVE_REJECTIONS:
-                    stop_reason = (f"{MAX_CONSECUTIVE_REJECTIONS} consecutive step rejections "
-                                   f"at t = {t_old:.17g}: the problem may be stiff or singular")
+                    stop_reason = "rejections"
                     break
+            if attempts >= max_attempts and direction * t_old < direction * tf:
+                stop_reason = "maxsteps"
+                break
 
             # New step size, after accepted and rejected attempts alike.
             err += _EPS
             dt = dt * min(FACMAX, max(FACMIN, fac * (1 / err) ** exponent))
             dt = direction * min(abs(dt), maxstep)
             if not abs(dt) > np.spacing(abs(t_last)):
-                stop_reason = (f"step size became too small at t = {t_old:.17g} "
-                               "(a singularity or blow-up?)")
+                stop_reason = "small"
                 break
             dt = direction * min(abs(dt), abs(tf - t_old))
 
@@ -278,7 +348,7 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra):
         message = "stopped by OutputFcn"
     elif stop_reason is not None:
         success = False
-        message = f"integration stopped before tf = {tf:g}: {stop_reason}"
+        message = stop_message(stop_reason, t_old, tf, opts)
         warnings.warn(f"{method.name}: {message}", SolverWarning, stacklevel=3)
     else:
         message = "integration reached tf"

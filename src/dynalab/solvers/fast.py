@@ -27,8 +27,9 @@ import numpy as np
 
 from .._validation import check_options, check_tspan, check_y0
 from ..result import OdeResult, OdeStats
-from .adaptive import (FACMAX, FACMIN, MAX_CONSECUTIVE_REJECTIONS, SAFETY_ERR, AdaptiveMethod,
-                       SolverWarning, _assemble_output, _tolerances)
+from . import adaptive
+from .adaptive import (AdaptiveMethod, SolverWarning, _assemble_output, _tolerances,
+                       is_failed_evaluation, stop_message, work_limits)
 from .dense import PiecewiseInterpolant, dp5_quartic
 from .tableaus import DP5_MIDPOINT_WEIGHTS
 
@@ -36,6 +37,11 @@ __all__ = ["use_fast_path", "integrate_scalar", "integrator_source"]
 
 #: Above this many equations the NumPy path is as fast (and the generated code long).
 MAX_FAST_STATES = 24
+
+#: Version of the code generator: raise it whenever the generated loop changes in a way
+#: the cache key would not see (the key already holds this module's and inline.py's text,
+#: the tableaus and the step-law constants).
+GENERATOR_VERSION = 2
 
 
 #: eps(x) for a Python float: what np.spacing gives, without NumPy's call overhead.
@@ -117,8 +123,10 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
     emit = out.append
 
     # comp, rejected, next_out: to resume a run (dynalab.sweep hands over its last variants).
+    # max_attempts, max_accepted: the work limits (adaptive.work_limits), counted per call.
     emit("def integrate(f, t0, tf, x, k0, dt, direction, rtol, atol, maxstep, spacing, times,"
-         " __c=None, __u=None, ufun=None, comp=0.0, rejected=0, next_out=1):")
+         " __c=None, __u=None, ufun=None, comp=0.0, rejected=0, next_out=1,"
+         " max_attempts=1000000, max_accepted=1000000):")
 
     def call(t_expr, inputs, outputs):
         if inliner is None:
@@ -140,7 +148,11 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
     # 5x cheaper than array.extend of a tuple, which converts the floats one by one.
     width = 1 + n + len(stored_stages(method)) * n
     emit(f"    steps = []; append = steps.append; pack = Struct('{width}d').pack")
-    emit(f"    exponent = {_r(1 / (pair.order + 1))}; fac = {_r(SAFETY_ERR ** (1 / (pair.order + 1)))}")
+    # (the step law's constants are read from adaptive at generation time: the cache key
+    # holds their values, so a changed constant makes a new loop)
+    facmin, facmax = adaptive.FACMIN, adaptive.FACMAX
+    emit(f"    exponent = {_r(1 / (pair.order + 1))}; "
+         f"fac = {_r(adaptive.SAFETY_ERR ** (1 / (pair.order + 1)))}")
     if inliner is not None:
         for line in inliner.setup_lines(time_varying_u):
             emit("    " + line)
@@ -156,40 +168,47 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
             emit(f"        B{j} = dt * {_r(b[j])}")
         if bh[j] != 0:
             emit(f"        E{j} = dt * {_r(bh[j])}")
+    # The stages and the error norm run in a try block (free in CPython >= 3.11 unless it
+    # raises): where Python's floats raise (overflow, 1/0, math domain) IEEE arithmetic
+    # gives inf or nan, and the step fails and shrinks, as in the NumPy loop and Octave.
+    emit("        try:")
     for i in range(1, s - 1):
         args = []
         for m in comps:
             terms = [f"k{j}_{m}*A{i}{j}" for j in range(i) if a[i, j] != 0]
             args.append(f"x{m} + ({' + '.join(terms)})" if terms else f"x{m}")
         for line in call(f"t_old + dt * {_r(c[i])}", args, [f"k{i}_{m}" for m in comps]):
-            emit("        " + line)
+            emit("            " + line)
     for m in comps:
         terms = [f"k{j}_{m}*B{j}" for j in range(s - 1) if b[j] != 0]
-        emit(f"        n{m} = x{m} + ({' + '.join(terms)})")
+        emit(f"            n{m} = x{m} + ({' + '.join(terms)})")
     last = s - 1
     for line in call("t_new", [f"n{m}" for m in comps], [f"k{last}_{m}" for m in comps]):
-        emit("        " + line)
+        emit("            " + line)
     for m in comps:
         terms = [f"k{j}_{m}*E{j}" for j in range(s) if bh[j] != 0]
-        emit(f"        e{m} = x{m} + ({' + '.join(terms)})")
-    emit("        attempts += 1")
+        emit(f"            e{m} = x{m} + ({' + '.join(terms)})")
     if normcontrol:
         for m in comps:
-            emit(f"        d{m} = n{m} - e{m}")
-        emit("        dn = sqrt(" + " + ".join(f"d{m}*d{m}" for m in comps) + ")")
-        emit("        nn = sqrt(" + " + ".join(f"n{m}*n{m}" for m in comps) + ")")
-        emit("        no = sqrt(" + " + ".join(f"x{m}*x{m}" for m in comps) + ")")
-        emit("        sc = rtol * (nn if nn > no else no)")
-        emit("        err = dn / (sc if sc > atmax else atmax)")
-        emit("        if err != err or " + " or ".join(f"n{m} - n{m} != 0.0" for m in comps)
-             + ": err = float('nan')")
+            emit(f"            d{m} = n{m} - e{m}")
+        emit("            dn = sqrt(" + " + ".join(f"d{m}*d{m}" for m in comps) + ")")
+        emit("            nn = sqrt(" + " + ".join(f"n{m}*n{m}" for m in comps) + ")")
+        emit("            no = sqrt(" + " + ".join(f"x{m}*x{m}" for m in comps) + ")")
+        emit("            sc = rtol * (nn if nn > no else no)")
+        emit("            err = dn / (sc if sc > atmax else atmax)")
+        emit("            if err != err or " + " or ".join(f"n{m} - n{m} != 0.0" for m in comps)
+             + ": err = __nan")
     else:
-        emit("        err = 0.0")
+        emit("            err = 0.0")
         for m in comps:
-            emit(f"        an{m} = abs(n{m}); sc = rtol * (an{m} if an{m} > ax{m} else ax{m})")
-            emit(f"        q = abs(n{m} - e{m}) / (sc if sc > at{m} else at{m})")
+            emit(f"            an{m} = abs(n{m}); sc = rtol * (an{m} if an{m} > ax{m} else ax{m})")
+            emit(f"            q = abs(n{m} - e{m}) / (sc if sc > at{m} else at{m})")
             # NaN wins (as NumPy's max): a non-finite solution is never accepted.
-            emit("        if q > err or q != q: err = q")
+            emit("            if q > err or q != q: err = q")
+    emit("        except Exception as exc:")
+    emit("            if not __failed(exc): raise")
+    emit("            err = __nan")
+    emit("        attempts += 1")
     emit("        if err <= 1.0:")
     emit("            accepted += 1; rejected = 0")
     # One flat row per accepted step: t_new, x_new (n), and the stages the interpolant
@@ -211,14 +230,18 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
              + ", ".join(f"an{m}" for m in comps))
     emit("            " + ", ".join(f"k0_{m}" for m in comps) + " = "
          + ", ".join(f"k{last}_{m}" for m in comps))
+    emit("            if accepted >= max_accepted and direction * t_old < direction * tf:")
+    emit("                stop = 'maxrows'; break")
     emit("        else:")
     emit("            rejected += 1")
-    emit(f"            if rejected >= {MAX_CONSECUTIVE_REJECTIONS}:")
+    emit(f"            if rejected >= {adaptive.MAX_CONSECUTIVE_REJECTIONS}:")
     emit("                stop = 'rejections'; break")
+    emit("        if attempts >= max_attempts and direction * t_old < direction * tf:")
+    emit("            stop = 'maxsteps'; break")
     emit("        err += 2.220446049250313e-16")
     emit("        factor = fac * (1.0 / err) ** exponent")
-    emit(f"        if not factor > {_r(FACMIN)}: factor = {_r(FACMIN)}")
-    emit(f"        if factor > {_r(FACMAX)}: factor = {_r(FACMAX)}")
+    emit(f"        if not factor > {_r(facmin)}: factor = {_r(facmin)}")
+    emit(f"        if factor > {_r(facmax)}: factor = {_r(facmax)}")
     emit("        dt = dt * factor")
     emit("        adt = abs(dt)")
     emit("        if adt > maxstep: adt = maxstep")
@@ -252,9 +275,14 @@ def _initial_step_scalar(f, t0, x0, f0, order, rtol, atol, normcontrol):
     d0 = _norm_vv_scalar(x0, rtol, atol, normcontrol)
     d1 = _norm_vv_scalar(f0, rtol, atol, normcontrol)
     h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * (d0 / d1)
-    f1 = f(t0 + h0, [x + h0 * fx for x, fx in zip(x0, f0)])
-    df = [a - b for a, b in zip(f1, f0)]
-    d2 = (1 / h0) * _norm_vv_scalar(df, rtol, atol, normcontrol)
+    try:
+        f1 = f(t0 + h0, [x + h0 * fx for x, fx in zip(x0, f0)])
+        df = [a - b for a, b in zip(f1, f0)]
+        d2 = (1 / h0) * _norm_vv_scalar(df, rtol, atol, normcontrol)
+    except Exception as exc:  # an overflow in the probe: inf, as IEEE arithmetic gives
+        if not is_failed_evaluation(exc):
+            raise
+        d2 = math.inf
     dmax = d1 if d1 > d2 else d2
     if dmax <= 1e-15:
         h1 = max(1e-6, h0 * 1e-3)
@@ -274,19 +302,30 @@ def _kernel_function(spec):
 _CACHE: dict = {}
 
 
+def _step_law() -> tuple:
+    """The step-law constants the generated loop bakes in (read where they are defined)."""
+    return (adaptive.FACMIN, adaptive.FACMAX, adaptive.SAFETY_ERR,
+            adaptive.MAX_CONSECUTIVE_REJECTIONS)
+
+
 def _compiled(method: AdaptiveMethod, n: int, normcontrol: bool, explicit: bool,
               kernel=None, time_varying_u: bool = False):
     """The compiled loop, generated once per (method, n, NormControl, explicit times, kernel).
 
-    The compiled code is also kept on disk (see :func:`_disk_cache_path`), so that a new
+    The compiled code is also kept on disk (:mod:`dynalab.solvers.code_cache`, under a name
+    made from everything generation reads: :func:`_generation_inputs`), so that a new
     process (``dynalab run ...``) does not pay for generating it again.
     """
-    key = (method.name, n, normcontrol, explicit, kernel, time_varying_u)
+    key = (method.name, n, normcontrol, explicit, kernel, time_varying_u, _step_law())
     if key in _CACHE:
         return _CACHE[key]
-    namespace: dict = {"sqrt": math.sqrt, "Struct": struct.Struct}
-    cache_file = _disk_cache_path(key)
-    code = _load_code(cache_file)
+    from . import code_cache
+
+    namespace: dict = {"sqrt": math.sqrt, "Struct": struct.Struct, "__nan": math.nan,
+                       "__failed": is_failed_evaluation}
+    entry = code_cache.entry_name(_generation_inputs(method, n, normcontrol, explicit, kernel,
+                                                     time_varying_u))
+    code = code_cache.load(entry)
     if kernel is not None:
         namespace.update({f"__lib_{name}": getattr(math, name) for name in dir(math)
                           if not name.startswith("_")})
@@ -298,60 +337,41 @@ def _compiled(method: AdaptiveMethod, n: int, normcontrol: bool, explicit: bool,
             inliner = KernelInliner(kernel, n)
         source = integrator_source(method, n, normcontrol, explicit, inliner, time_varying_u)
         code = compile(source, f"<dynalab {method.name} n={n}>", "exec")
-        _store_code(cache_file, code)
+        code_cache.store(entry, code)
     exec(code, namespace)
     _CACHE[key] = namespace["integrate"]
     return _CACHE[key]
 
 
-def _disk_cache_path(key):
-    """Where the compiled loop for ``key`` is kept: a file named by a hash of everything
-    the code depends on (this module, the kernel's bytecode, the Python version)."""
+_GENERATOR_SOURCES: list = []
+
+
+def _generation_inputs(method, n, normcontrol, explicit, kernel, time_varying_u) -> list:
+    """Everything the generated loop depends on, as bytes: the cache entry's name."""
+    import marshal
     import os
     import sys
-    import zlib  # (not hashlib: it costs ~5 ms to import, a cold start lives on less)
 
-    base = os.environ.get("DYNALAB_CACHE_DIR") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
-        "dynalab")
-    name, n, normcontrol, explicit, kernel, time_varying_u = key
-    parts = [repr((name, n, normcontrol, explicit, time_varying_u, sys.version,
-                   os.path.getmtime(__file__))).encode()]
+    from .. import __version__
+
+    if not _GENERATOR_SOURCES:  # the generator's own text (this module and the inliner)
+        here = os.path.dirname(__file__)
+        for module in ("fast.py", "inline.py"):
+            try:
+                with open(os.path.join(here, module), "rb") as handle:
+                    _GENERATOR_SOURCES.append(handle.read())
+            except OSError:  # (no source next to the bytecode: its version must do)
+                _GENERATOR_SOURCES.append(b"")
+    pair = method.pair
+    parts = [repr((GENERATOR_VERSION, __version__, sys.version, method.name, n, normcontrol,
+                   explicit, time_varying_u, _step_law(), pair.order,
+                   getattr(method.kernel, "__qualname__", ""), stored_stages(method))).encode(),
+             pair.a.tobytes(), pair.b.tobytes(), pair.b_hat.tobytes(), pair.c.tobytes(),
+             DP5_MIDPOINT_WEIGHTS.tobytes(), *_GENERATOR_SOURCES]
     if kernel is not None:
-        code = kernel.__code__
-        parts.append(code.co_code)
-        parts.append(repr((code.co_consts, code.co_names, code.co_varnames)).encode())
-        parts.append(repr(os.path.getmtime(os.path.join(os.path.dirname(__file__),
-                                                        "inline.py"))).encode())
-    blob = b"\0".join(parts)
-    digest = f"{zlib.crc32(blob):08x}{zlib.adler32(blob):08x}{len(blob):x}"
-    return os.path.join(base, f"loop-{digest}.marshal")
-
-
-def _load_code(path):
-    import marshal
-
-    try:
-        with open(path, "rb") as handle:
-            return marshal.load(handle)
-    except (OSError, ValueError, EOFError, TypeError):
-        return None
-
-
-def _store_code(path, code):
-    """Keep ``code`` at ``path`` if the cache folder is writable; never fail the solve."""
-    import marshal
-    import os
-    import tempfile
-
-    try:
-        os.makedirs(os.path.dirname(path), exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), suffix=".tmp")
-        with os.fdopen(fd, "wb") as handle:
-            marshal.dump(code, handle)
-        os.replace(tmp, path)
-    except OSError:
-        pass
+        parts.append(marshal.dumps(kernel.__code__))
+        parts.append(getattr(kernel, "__dynalab_source__", "").encode())
+    return parts
 
 
 def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
@@ -382,6 +402,7 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
     maxstep = 0.1 * abs(tf - t0) if values["MaxStep"] is None else values["MaxStep"]
     refine = method.refine_default if values["Refine"] is None else values["Refine"]
     explicit_times = tspan.size > 2
+    max_attempts, max_accepted = work_limits(opts, t0, tf, maxstep, refine, explicit_times)
 
     if f is None:
         if kernel is None:
@@ -389,7 +410,12 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
         f = _kernel_function(kernel)
     x0_list = x0.tolist()
     if True:  # (plain floats from here: no NumPy error state to manage)
-        f0 = [float(v) for v in f(t0, x0_list)]
+        try:
+            f0 = [float(v) for v in f(t0, x0_list)]
+        except Exception as exc:
+            if not is_failed_evaluation(exc):
+                raise
+            raise ValueError(f"f(t0, y0) has no finite value ({exc}) at t0 = {t0:g}") from None
         if len(f0) != n:
             raise ValueError(f"f(t, y) must return {n} values (one per component of y0), "
                              f"got {len(f0)}")
@@ -419,9 +445,13 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
         try:
             steps, attempts, accepted, stop, t_old, k_last = integrate(
                 f, t0, tf, x0_list, f0, dt, direction, rtol, atol_list, maxstep, _spacing, times,
-                **extra)
-        except (OverflowError, ZeroDivisionError) as exc:
-            raise ArithmeticError(f"{method.name}: the right-hand side failed: {exc}") from exc
+                max_attempts=max_attempts, max_accepted=max_accepted, **extra)
+        except ValueError as exc:
+            if "values to unpack" not in str(exc):
+                raise
+            # (the loop unpacks f's list into n names: a length that changed is said here)
+            raise ValueError(f"f(t, y) must return {n} values at every call, as at t0; "
+                             f"later it did not ({exc})") from None
 
     stages = method.pair.stages
     if steps:
@@ -441,10 +471,7 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
     if stop is None:
         message = "integration reached tf"
     else:
-        reason = (f"{MAX_CONSECUTIVE_REJECTIONS} consecutive step rejections at t = {t_old:.17g}: "
-                  "the problem may be stiff or singular" if stop == "rejections" else
-                  f"step size became too small at t = {t_old:.17g} (a singularity or blow-up?)")
-        message = f"integration stopped before tf = {tf:g}: {reason}"
+        message = stop_message(stop, t_old, tf, opts)
         warnings.warn(f"{method.name}: {message}", SolverWarning, stacklevel=3)
     if values["Stats"]:
         print(stats.report())

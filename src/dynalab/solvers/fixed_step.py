@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validation import check_step, check_tspan, check_y0, wrap_rhs
+from .._validation import check_step, check_tspan, check_y0, nan_on_failure, wrap_rhs
 from ..result import OdeResult, OdeStats
 from .dense import PiecewiseInterpolant, hermite_cubic
 from .tableaus import EULER, HEUN, RK4, FixedTableau
@@ -37,7 +37,7 @@ def integrate_fixed(tableau: FixedTableau, name, f, tspan, y0, h, extra):
     if expected > MAX_FIXED_STEPS:
         raise ValueError(f"h = {h:g} would take about {expected:.3g} steps "
                          f"(more than {MAX_FIXED_STEPS:.0e}); choose a larger h")
-    rhs = wrap_rhs(f, tspan[0], x0, extra)
+    rhs = nan_on_failure(wrap_rhs(f, tspan[0], x0, extra), x0.size)
     explicit = tspan.size > 2
     grid = np.concatenate([_grid(a, b, h)[(1 if i else 0):]
                            for i, (a, b) in enumerate(zip(tspan[:-1], tspan[1:]))])

@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validation import check_options, check_tspan, check_y0, wrap_rhs
+from .._validation import check_options, check_tspan, check_y0, nan_on_failure, wrap_rhs
+from ..options import MAX_STEPS_DEFAULT
 from ..result import OdeResult, OdeStats
+from .adaptive import work_limits
 
 __all__ = ["ode15s", "ode23s"]
 
@@ -35,6 +37,26 @@ def _scipy_events(events, extra, t0, y0):
     return out
 
 
+def _budgeted(rhs, max_steps, name):
+    """``rhs`` that refuses to be called more than a budget of times (never a hang).
+
+    scipy's solvers have no step limit and do not expose their loop: the budget is
+    ``4 * MaxSteps`` evaluations of f (a step takes one to a few, and a
+    finite-difference Jacobian takes n now and then).
+    """
+    budget = 4 * max_steps
+    calls = 0
+
+    def counted(t, y):
+        nonlocal calls
+        calls += 1
+        if calls > budget:
+            raise ValueError(f"{name}: more than {budget} evaluations of f (MaxSteps = "
+                             f"{max_steps}) at t = {t:.6g}: raise MaxSteps, or check the model")
+        return rhs(t, y)
+    return counted
+
+
 def _solve_stiff(method, name, f, tspan, y0, options, extra):
     from scipy.integrate import solve_ivp  # imported when needed: it is slow to import
 
@@ -42,7 +64,8 @@ def _solve_stiff(method, name, f, tspan, y0, options, extra):
     tspan = check_tspan(tspan)
     x0 = check_y0(y0)
     n = x0.size
-    rhs = wrap_rhs(f, tspan[0], x0, extra, opts.Mass)
+    rhs = _budgeted(nan_on_failure(wrap_rhs(f, tspan[0], x0, extra, opts.Mass), n),
+                    MAX_STEPS_DEFAULT if opts.MaxSteps is None else opts.MaxSteps, name)
     rtol = 1e-3 if opts.RelTol is None else opts.RelTol
     atol = 1e-6 if opts.AbsTol is None else opts.AbsTol
     if isinstance(atol, np.ndarray) and atol.size != n:
@@ -50,6 +73,7 @@ def _solve_stiff(method, name, f, tspan, y0, options, extra):
                          f"got {atol.size}")
     kwargs = dict(method=method, rtol=rtol, atol=atol, dense_output=True)
     kwargs["max_step"] = 0.1 * abs(tspan[-1] - tspan[0]) if opts.MaxStep is None else opts.MaxStep
+    work_limits(opts, tspan[0], tspan[-1], kwargs["max_step"], 1, True)  # a tiny MaxStep: refused
     if opts.InitialStep is not None:
         kwargs["first_step"] = opts.InitialStep
     if tspan.size > 2:
