@@ -1,13 +1,16 @@
 """The ``dynalab`` command line: ``list``, ``show``, ``run``, ``paper``, ``demo``,
 ``export-m``, ``compare``.
 
-Every user mistake ends in one clear line on stderr and exit code 2, never a
-traceback.
+Every failure ends in one clear line on stderr and exit code 2, never a traceback
+(Ctrl-C: one line and exit code 130). Exit code 1 means the run finished but with a
+warning (stopped early, or ``compare --tol`` exceeded). Every output file is written
+atomically: a failed write leaves the old file as it was.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -23,10 +26,30 @@ PAPER_RUNS = (
     ("furuta", (0.0, 10.0), None),
 )
 FORMATS = ("csv", "mat", "png", "svg", "pdf")
+DATA_FORMATS = ("csv", "mat")
+FIXED_STEP = ("euler", "heun", "rk4")
+STIFF = ("ode15s", "ode23s")
+#: The solver option flags and their odeset names.
+OPTION_FLAGS = (("--reltol", "reltol"), ("--abstol", "abstol"), ("--refine", "refine"),
+                ("--maxstep", "maxstep"), ("--initialstep", "initialstep"))
+#: Deepest ``--out`` accepted (os.makedirs recurses once per missing level).
+MAX_OUT_DEPTH = 256
+#: Exit code after Ctrl-C (128 + SIGINT), as shells report it.
+EXIT_INTERRUPTED = 130
+
+FORMAT_HELP = (f"any of {','.join(FORMATS)}, comma-separated (default csv,png). Data files "
+               "are written first; if a figure cannot be drawn (values too large to plot) "
+               "the data files are kept and dynalab stops with one error line, exit code 2")
 
 
 class CliError(Exception):
     """A user error: printed as one line, exit code 2."""
+
+
+def _one_line(exc: BaseException) -> str:
+    """A message on one line (library messages may span several)."""
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
 
 
 class _Parser(argparse.ArgumentParser):
@@ -44,6 +67,54 @@ def _numbers(text: str, what: str) -> list[float]:
     if not values or not all(np.isfinite(values)):
         raise CliError(f"{what}: expected finite numbers separated by commas, got {text!r}")
     return values
+
+
+def _finite_float(minimum: float, strict: bool):
+    """An argparse type: a finite number > `minimum` (strict) or >= `minimum`."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        ok = math.isfinite(value) and (value > minimum if strict else value >= minimum)
+        if not ok:
+            bound = f"{'>' if strict else '>='} {minimum:g}"
+            raise argparse.ArgumentTypeError(f"expected a finite number {bound}, got {text!r}")
+        return value
+    parse.__name__ = "number"
+    return parse
+
+
+def _out_folder(text: str) -> str:
+    """Check an ``--out`` folder before anything runs: a clear line, not an OS error later."""
+    if not text.strip() or "\0" in text:
+        raise CliError(f"--out: expected a folder name, got {text!r}")
+    full = os.path.abspath(text)
+    try:
+        path_max = os.pathconf(os.path.dirname(full) if os.path.isdir(os.path.dirname(full))
+                               else "/", "PC_PATH_MAX")
+        name_max = os.pathconf("/", "PC_NAME_MAX")
+    except (OSError, ValueError, AttributeError):
+        path_max, name_max = 4096, 255
+    depth = full.count(os.sep)
+    if depth > MAX_OUT_DEPTH:
+        raise CliError(f"--out: the folder is {depth} levels deep; use one at most "
+                       f"{MAX_OUT_DEPTH} levels deep")
+    longest = max(len(os.fsencode(part)) for part in full.split(os.sep))
+    if longest > name_max:
+        raise CliError(f"--out: a folder name is {longest} bytes long; the system allows "
+                       f"{name_max}")
+    # 64 bytes of room for the file names written inside (e.g. double_pendulum_octave.csv)
+    if len(os.fsencode(full)) + 64 > path_max:
+        raise CliError(f"--out: the folder path is {len(os.fsencode(full))} bytes long; "
+                       f"the system allows {path_max} with the file names (use a shorter path)")
+    if os.path.exists(full) and not os.path.isdir(full):
+        raise CliError(f"--out {text}: this is a file, not a folder")
+    return text
+
+
+def _wrote(path: str, existed: bool) -> str:
+    return f"  wrote {path}{' (replaced)' if existed else ''}"
 
 
 def _model_from_args(name: str, settings):
@@ -95,21 +166,38 @@ def _options_from_args(args):
 
 
 def _write_outputs(result, out_dir, stem, formats):
+    """Write the data files, then the figures; return the lines and a figure error.
+
+    Returns
+    -------
+    lines : list of str
+        ``"  wrote <path>"``, with ``(replaced)`` when the file existed.
+    error : str or None
+        Why a figure could not be drawn (the data files are written by then).
+    """
+    from .simulate import FigureError
+
     os.makedirs(out_dir, exist_ok=True)
-    written = []
-    for fmt in formats:
+    lines = []
+    ordered = [f for f in formats if f in DATA_FORMATS] + [f for f in formats
+                                                           if f not in DATA_FORMATS]
+    for fmt in ordered:
         path = os.path.join(out_dir, f"{stem}.{fmt}")
+        existed = os.path.exists(path)
         if fmt == "csv":
             result.to_csv(path)
         elif fmt == "mat":
             result.to_mat(path)
         else:
-            result.plot(path)
-        written.append(path)
-    return written
+            try:
+                result.plot(path)
+            except FigureError as exc:
+                return lines, str(exc)
+        lines.append(_wrote(path, existed))
+    return lines, None
 
 
-def _summary(result, elapsed, written):
+def _summary(result, elapsed, wrote_lines):
     names = result.model.state_names
     units = result.model.state_units
     lines = [f"{result.model.name}: {result.solver}, t = {result.t[0]:g} .. {result.t[-1]:g} s, "
@@ -127,7 +215,7 @@ def _summary(result, elapsed, written):
             lines.append(f"  energy drift of the reference run (from t = "
                          f"{check.energy_drift_from:g} s, no input, no friction): "
                          f"{check.energy_drift:.2g} of the energy exchanged")
-    lines.extend(f"  wrote {path}" for path in written)
+    lines.extend(wrote_lines)
     return "\n".join(lines)
 
 
@@ -180,30 +268,76 @@ def _time_and_state(args, model):
     return tspan, x0
 
 
+def _formats(text: str) -> list[str]:
+    formats = []
+    for item in text.split(","):
+        fmt = item.strip().lower()
+        if fmt and fmt not in formats:
+            formats.append(fmt)
+    if not formats:
+        raise CliError(f"--format: expected one or more of {', '.join(FORMATS)}, got {text!r}")
+    unknown = [f for f in formats if f not in FORMATS]
+    if unknown:
+        raise CliError(f"--format: unknown format {unknown[0]!r}; choose from {', '.join(FORMATS)}")
+    return formats
+
+
+def _check_solver_flags(args) -> None:
+    """Refuse every flag the chosen solver would not use (nothing is silently ignored)."""
+    given = [flag for flag, name in OPTION_FLAGS if getattr(args, name, None) is not None]
+    h = getattr(args, "h", None)
+    if args.solver in FIXED_STEP:
+        if given:
+            raise CliError(f"{given[0]} is not used by the fixed-step solver {args.solver}, "
+                           "which takes only --h (the step size); remove it or choose "
+                           "--solver ode45")
+        if h is None:
+            raise CliError(f"--solver {args.solver} is fixed-step: give the step size h "
+                           "with --h (s), e.g. --h 0.01")
+        return
+    if h is not None:
+        raise CliError(f"--h is only for the fixed-step solvers ({', '.join(FIXED_STEP)}); "
+                       f"{args.solver} chooses its own steps (use --reltol, --abstol, --maxstep)")
+    if args.solver in STIFF and args.refine is not None:
+        raise CliError(f"--refine is not used by {args.solver} (scipy's solver returns its "
+                       "own steps); remove it or choose --solver ode45")
+
+
+def _finish_outputs(summary_first, wrote_lines, figure_error) -> int:
+    print(summary_first)
+    if figure_error is not None:
+        sys.stdout.flush()
+        raise CliError(f"{figure_error} (the data files were written)"
+                       if wrote_lines else figure_error)
+    return 0
+
+
 def cmd_run(args) -> int:
     from .simulate import simulate
 
+    formats = _formats(args.format)
+    _check_solver_flags(args)
+    _out_folder(args.out)
     model = _model_from_args(args.model, args.set)
     tspan, x0 = _time_and_state(args, model)
     u = _input_from_args(model, args.u)
     if isinstance(u, np.ndarray) and u.size != model.n_inputs:
         raise CliError(f"--u needs {model.n_inputs} values ({', '.join(model.input_names)}), "
                        f"got {u.size}")
-    formats = [f.strip().lower() for f in args.format.split(",") if f.strip()]
-    unknown = [f for f in formats if f not in FORMATS]
-    if unknown:
-        raise CliError(f"--format: unknown format {unknown[0]!r}; choose from {', '.join(FORMATS)}")
     options = _options_from_args(args)
     start = time.perf_counter()
     try:
         result = simulate(model, tspan, x0=x0, u=u, solver=args.solver,
-                          options=None if args.solver in ("euler", "heun", "rk4") else options,
+                          options=None if args.solver in FIXED_STEP else options,
                           h=args.h, check=args.check)
+    except ArithmeticError as exc:
+        raise CliError(f"the model's equations overflowed ({_one_line(exc)}); check "
+                       "--x0, --u and --set") from None
     except (TypeError, ValueError) as exc:
-        raise CliError(str(exc)) from None
+        raise CliError(_one_line(exc)) from None
     elapsed = time.perf_counter() - start
-    written = _write_outputs(result, args.out, model.name, formats)
-    print(_summary(result, elapsed, written))
+    wrote_lines, figure_error = _write_outputs(result, args.out, model.name, formats)
+    _finish_outputs(_summary(result, elapsed, wrote_lines), wrote_lines, figure_error)
     return 0 if result.success else 1
 
 
@@ -211,13 +345,14 @@ def cmd_paper(args) -> int:
     from .models import get_model
     from .simulate import simulate
 
+    _out_folder(args.out)
     for name, tspan, u in PAPER_RUNS:
         model = get_model(name)
         start = time.perf_counter()
         result = simulate(model, tspan, u=u, check=True)
         elapsed = time.perf_counter() - start
-        written = _write_outputs(result, args.out, name, ("csv", "png"))
-        print(_summary(result, elapsed, written))
+        wrote_lines, figure_error = _write_outputs(result, args.out, name, ("csv", "png"))
+        _finish_outputs(_summary(result, elapsed, wrote_lines), wrote_lines, figure_error)
     return 0
 
 
@@ -282,15 +417,18 @@ def _scenario_from_args(args):
 def cmd_export_m(args) -> int:
     from .export_m import ExportError, export_m
 
+    _out_folder(args.out)
     model, tspan, x0, u, options = _scenario_from_args(args)
+    stem = os.path.join(args.out, model.name)
+    existed = {p for p in (f"{stem}_rhs.m", f"{stem}_run.m") if os.path.exists(p)}
     try:
         files = export_m(model, args.out, tspan=tspan, x0=x0, u=u, options=options,
                          solver=args.solver)
     except ExportError as exc:
-        raise CliError(str(exc)) from None
+        raise CliError(_one_line(exc)) from None
     print(f"{model.name}: exported for GNU Octave and MATLAB")
-    print(f"  wrote {files.rhs}")
-    print(f"  wrote {files.run}")
+    print(_wrote(files.rhs, files.rhs in existed))
+    print(_wrote(files.run, files.run in existed))
     print(f"  run it: cd {args.out} && octave-cli {files.name}_run.m  "
           f"(writes {os.path.basename(files.csv)})")
     return 0
@@ -300,24 +438,26 @@ def cmd_compare(args) -> int:
     from .compare import CompareError, compare_with_file, compare_with_octave
     from .export_m import ExportError
 
+    _out_folder(args.out)
     model, tspan, x0, u, options = _scenario_from_args(args)
-    if args.timeout is not None and not args.timeout > 0:
-        raise CliError(f"--timeout must be positive, got {args.timeout:g}")
     try:
         if args.octave:
             cmp = compare_with_octave(model, args.out, tspan=tspan or (0.0, 10.0), x0=x0, u=u,
                                       options=options, solver=args.solver,
-                                      timeout=args.timeout or 300.0)
+                                      timeout=300.0 if args.timeout is None else args.timeout)
         else:
             cmp = compare_with_file(model, args.with_file, args.out, tspan=tspan, x0=x0, u=u,
                                     options=options, solver=args.solver)
     except (CompareError, ExportError) as exc:
-        raise CliError(str(exc)) from None
+        raise CliError(_one_line(exc)) from None
     print(cmp.table())
     if not cmp.result.success:
         print(f"  warning: {cmp.result.message}")
     for path in cmp.info["files"].values():
-        print(f"  wrote {path}")
+        print(_wrote(path, path in cmp.replaced))
+    if cmp.figure_error is not None:
+        sys.stdout.flush()
+        raise CliError(f"{cmp.figure_error} (compare.json was written)")
     if args.tol is not None and cmp.max_rel_diff > args.tol:
         print(f"  max_rel_diff {cmp.max_rel_diff:.3e} exceeds --tol {args.tol:g}")
         return 1
@@ -336,7 +476,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("model")
     p.set_defaults(func=cmd_show)
 
-    p = sub.add_parser("run", help="simulate a model and write CSV/MAT/figures")
+    p = sub.add_parser("run", help="simulate a model and write CSV/MAT/figures",
+                       description="Simulate a model and write CSV/MAT/figures. Exit code 0: "
+                                   "done; 1: the run stopped early (warning printed); 2: an "
+                                   "error (one line on stderr; files already written are "
+                                   "kept, none is left half-written); 130: interrupted.")
     p.add_argument("model")
     p.add_argument("--t", default="0,10", help="time span t0,tf or output times (s), default 0,10")
     p.add_argument("--x0", help="initial state, comma-separated, in state order")
@@ -346,13 +490,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="change a parameter (repeatable), e.g. --set m1=10")
     p.add_argument("--solver", default="ode45",
                    choices=("ode45", "ode23", "ode15s", "ode23s", "euler", "heun", "rk4"))
-    p.add_argument("--h", type=float, help="step size for euler/heun/rk4 (s)")
+    p.add_argument("--h", type=_finite_float(0.0, strict=True),
+                   help="step size for euler/heun/rk4 (s); refused for the other solvers")
     p.add_argument("--reltol", type=float)
     p.add_argument("--abstol", type=float)
     p.add_argument("--refine", type=int)
     p.add_argument("--maxstep", type=float)
     p.add_argument("--initialstep", type=float)
-    p.add_argument("--format", default="csv,png", help=f"any of {','.join(FORMATS)}")
+    p.add_argument("--format", default="csv,png", help=FORMAT_HELP)
     p.add_argument("--out", default="out", help="output folder, default ./out")
     p.add_argument("--check", action="store_true",
                    help="also solve 1000x tighter and say whether the curves are converged")
@@ -376,14 +521,28 @@ def build_parser() -> argparse.ArgumentParser:
                         help="export the scenario, run it in octave-cli and compare")
     source.add_argument("--with", dest="with_file", metavar="FILE",
                         help="compare with a CSV (t, states) or .mat (t, x) file")
-    p.add_argument("--timeout", type=float, help="seconds Octave may take, default 300")
-    p.add_argument("--tol", type=float,
-                   help="exit with code 1 if max_rel_diff exceeds this value")
+    p.add_argument("--timeout", type=_finite_float(0.0, strict=True),
+                   help="seconds Octave may take (finite, > 0), default 300")
+    p.add_argument("--tol", type=_finite_float(0.0, strict=False),
+                   help="exit with code 1 if max_rel_diff exceeds this value (finite, >= 0)")
     p.set_defaults(func=cmd_compare)
     return parser
 
 
+def _error(message: str) -> int:
+    print(f"dynalab: error: {message}", file=sys.stderr)
+    return 2
+
+
 def main(argv=None) -> int:
+    """Run the ``dynalab`` command; return its exit code (0, 1, 2 or 130).
+
+    Everything a user can trigger ends in one line on stderr: user errors and
+    library errors (exit 2), Ctrl-C (exit 130). Only an unexpected bug gets the
+    line ``internal error: ... (please report)``, still without a traceback.
+    """
+    from ._files import FileWriteError
+
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
@@ -392,9 +551,22 @@ def main(argv=None) -> int:
             return 0
         return args.func(args)
     except CliError as exc:
-        print(f"dynalab: error: {exc}", file=sys.stderr)
-        return 2
+        return _error(_one_line(exc))
+    except KeyboardInterrupt:
+        print("dynalab: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except FileWriteError as exc:
+        return _error(_one_line(exc))
     except OSError as exc:
-        print(f"dynalab: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "),
-              file=sys.stderr)
-        return 2
+        text = f"{exc.strerror or _one_line(exc)}: {exc.filename or ''}".rstrip(": ")
+        return _error(text)
+    except MemoryError:
+        return _error("out of memory (use a shorter --t, fewer output times or --refine 1)")
+    except RecursionError:
+        return _error("too deeply nested (a path or an expression): make it shorter")
+    except (ValueError, TypeError, ArithmeticError) as exc:
+        return _error(_one_line(exc))
+    except SystemExit as exc:  # --help and --version exit through argparse
+        return exc.code if isinstance(exc.code, int) else 0
+    except Exception as exc:  # a bug: still one line, so a lab sheet shows what to report
+        return _error(f"internal error: {type(exc).__name__}: {_one_line(exc)} (please report)")

@@ -24,11 +24,13 @@ import math
 import os
 import shutil
 import subprocess
+import tempfile
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import numpy as np
 
+from ._files import atomic_open
 from .export_m import effective_tolerances, export_m
 from .models import Model
 
@@ -148,7 +150,8 @@ def _read_mat(path: str, model: Model) -> tuple[np.ndarray, np.ndarray]:
             x = x.T
         if x.shape != (n, model.n_states):
             raise CompareError(f"{path}: x must be {n} x {model.n_states} "
-                               f"({','.join(model.state_names)}), got {x.shape[0]} x {x.shape[1]}")
+                               f"({','.join(model.state_names)}), got "
+                               f"{' x '.join(str(k) for k in x.shape)}")
     else:
         missing = [s for s in model.state_names if s not in data]
         if missing:
@@ -268,6 +271,10 @@ class Comparison:
     reference_name: str
     alignment: str
     info: dict = field(default_factory=dict)
+    #: Output files that existed before and were replaced (for "wrote ... (replaced)").
+    replaced: set = field(default_factory=set)
+    #: Why ``compare.png`` could not be drawn (None when it was); ``compare.json`` is kept.
+    figure_error: str | None = None
 
     @property
     def diff(self) -> np.ndarray:
@@ -323,9 +330,9 @@ class Comparison:
 
     def to_json(self, path: str | os.PathLike) -> str:
         """Write `to_dict` as JSON; return the path."""
-        with open(path, "w", encoding="utf-8") as fh:
-            json.dump(self.to_dict(), fh, indent=2)
-            fh.write("\n")
+        text = json.dumps(self.to_dict(), indent=2) + "\n"  # complete before the file is opened
+        with atomic_open(path, "w", encoding="utf-8") as fh:
+            fh.write(text)
         return os.fspath(path)
 
     def table(self) -> str:
@@ -384,7 +391,10 @@ class Comparison:
             fig.suptitle(f"{self.model.name}: dynalab vs {self.reference_name} "
                          f"(max_rel_diff {self.max_rel_diff:.2e})")
         if path is not None:
-            fig.savefig(os.fspath(path), dpi=dpi)
+            from .simulate import save_figure
+
+            save_figure(fig, path, np.concatenate((self.reference.ravel(), self.dynalab.ravel())),
+                        dpi=dpi)
         return fig
 
 
@@ -439,18 +449,36 @@ def _simulate(model, tspan, x0, u, solver, options):
     try:
         return simulate(model, tspan, x0=x0, u=_simulation_input(model, u), solver=solver,
                         options=options)
+    except ArithmeticError as exc:
+        raise CompareError(f"dynalab's run overflowed ({exc}); check the initial state, "
+                           "the input and the parameters") from None
     except (TypeError, ValueError) as exc:
         raise CompareError(str(exc)) from None
 
 
 def _finish(cmp: Comparison, out_dir: str) -> Comparison:
+    """Write ``compare.json``, then ``compare.png``; a figure that fails leaves the JSON.
+
+    The figure's failure is kept in ``cmp.figure_error`` (and in the JSON), not raised:
+    the numbers of the comparison are the result, the figure only shows them.
+    """
+    from .simulate import FigureError
+
     os.makedirs(out_dir, exist_ok=True)
     json_path = os.path.join(out_dir, "compare.json")
     png_path = os.path.join(out_dir, "compare.png")
     cmp.info.setdefault("files", {})
     cmp.info["files"].update({"json": json_path, "png": png_path})
-    cmp.plot(png_path)
+    cmp.replaced.update(p for p in (json_path, png_path) if os.path.exists(p))
     cmp.to_json(json_path)
+    try:
+        cmp.plot(png_path)
+    except FigureError as exc:
+        cmp.figure_error = str(exc)
+        del cmp.info["files"]["png"]
+        cmp.replaced.discard(png_path)
+        cmp.info["figure_error"] = cmp.figure_error
+        cmp.to_json(json_path)  # say in the JSON that there is no figure
     return cmp
 
 
@@ -484,14 +512,26 @@ def compare_with_octave(model: Model, out_dir: str | os.PathLike, tspan=(0.0, 10
         Octave is missing or failed, or its output cannot be read.
     """
     out_dir = os.fspath(out_dir)
-    files = export_m(model, out_dir, tspan=tspan, x0=x0, u=u, options=options, solver=solver)
-    if os.path.exists(files.csv):
-        os.remove(files.csv)  # never compare with an old run
-    _, version = run_octave_script(out_dir, f"{files.name}_run", timeout=timeout)
-    if not os.path.isfile(files.csv):
-        raise CompareError(f"Octave ran but did not write {files.csv}")
-    t_ref, x_ref = read_results(files.csv, model)
-    result = _simulate(model, tspan, x0, u, solver, options)
+    os.makedirs(out_dir, exist_ok=True)
+    # Export and run in a fresh sub-folder: an old <model>_octave.csv is never compared
+    # with, and the user's files in out_dir stay as they are until Octave has succeeded.
+    work = tempfile.mkdtemp(prefix=".dynalab-octave-", dir=out_dir)
+    try:
+        staged = export_m(model, work, tspan=tspan, x0=x0, u=u, options=options, solver=solver)
+        _, version = run_octave_script(work, f"{staged.name}_run", timeout=timeout)
+        if not os.path.isfile(staged.csv):
+            raise CompareError(f"Octave ran but did not write {os.path.basename(staged.csv)}")
+        t_ref, x_ref = read_results(staged.csv, model)
+        result = _simulate(model, tspan, x0, u, solver, options)
+        files, replaced = {}, set()
+        for key, path in (("rhs", staged.rhs), ("run", staged.run), ("octave_csv", staged.csv)):
+            target = os.path.join(out_dir, os.path.basename(path))
+            if os.path.exists(target):
+                replaced.add(target)
+            os.replace(path, target)  # same file system: atomic
+            files[key] = target
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
     name = f"GNU Octave {version}".strip()
     alignment = (f"dynalab's dense output ({solver} interpolant) evaluated at Octave's "
                  f"{len(t_ref)} output times; dynalab returned {len(result.t)} rows "
@@ -499,8 +539,30 @@ def compare_with_octave(model: Model, out_dir: str | os.PathLike, tspan=(0.0, 10
     info = {"octave_version": version, "octave_solver": solver,
             "tolerances": effective_tolerances(options),
             "tspan": [float(v) for v in np.asarray(tspan, dtype=float).reshape(-1)],
-            "files": {"rhs": files.rhs, "run": files.run, "octave_csv": files.csv}}
-    return _finish(compare_result(result, t_ref, x_ref, name, alignment, info), out_dir)
+            "files": files}
+    cmp = compare_result(result, t_ref, x_ref, name, alignment, info)
+    cmp.replaced.update(replaced)
+    return _finish(cmp, out_dir)
+
+
+#: A gap between two times of a results file larger than this many times the file's
+#: median gap is taken as a mistake (a row from another run, a time in ms): the run over
+#: the file's span would take dynalab (and the file's solver) hours, so it is refused.
+MAX_GAP_RATIO = 1e4
+
+
+def _check_sampling(t_ref: np.ndarray, path: str) -> None:
+    """Refuse a file whose times leave one absurd gap (a run of that span would not end)."""
+    gaps = np.diff(t_ref)
+    if gaps.size < 3:
+        return
+    typical = float(np.median(gaps))
+    widest = int(np.argmax(gaps))
+    if typical > 0 and gaps[widest] > MAX_GAP_RATIO * typical:
+        raise CompareError(
+            f"{path}: the times jump from {t_ref[widest]:g} to {t_ref[widest + 1]:g} s, "
+            f"{gaps[widest] / typical:.3g} times the file's usual spacing of {typical:.3g} s; "
+            "check the file (a row from another run?) or give the span with --t")
 
 
 def compare_with_file(model: Model, path: str | os.PathLike, out_dir: str | os.PathLike,
@@ -535,6 +597,7 @@ def compare_with_file(model: Model, path: str | os.PathLike, out_dir: str | os.P
     if tspan is None:
         if t_ref[-1] <= t_ref[0]:
             raise CompareError(f"{path}: the times do not span an interval; give --t")
+        _check_sampling(t_ref, path)
         tspan = (float(t_ref[0]), float(t_ref[-1]))
     result = _simulate(model, tspan, x0, u, solver, options)
     info = {"tolerances": effective_tolerances(options),

@@ -20,12 +20,13 @@ from . import solvers as _solvers
 from .solvers import fast
 from .solvers.ode23 import ODE23
 from .solvers.ode45 import ODE45
+from ._files import atomic_open
 from ._validation import check_y0
 from .models import Model, get_model
 from .result import OdeResult
 from .signals import as_input
 
-__all__ = ["simulate", "SimulationResult", "SOLVERS"]
+__all__ = ["simulate", "SimulationResult", "SOLVERS", "FigureError", "save_figure"]
 
 #: Solvers by name. The fixed-step ones need the step ``h``.
 SOLVERS: dict[str, Callable] = {
@@ -123,7 +124,7 @@ class SimulationResult:
         back gives the same doubles.
         """
         names, data = self.columns(inputs)
-        with open(path, "w", newline="") as handle:
+        with atomic_open(path, "w", newline="") as handle:
             writer = csv.writer(handle)
             writer.writerow(names)
             for row in data:
@@ -153,17 +154,87 @@ class SimulationResult:
             data.setdefault(name, self.x[:, i][:, None])
         for i, name in enumerate(self.input_names):
             data.setdefault(name, self.u[:, i][:, None])
-        savemat(os.fspath(path), data, oned_as="column")
+        with atomic_open(path, "wb") as handle:
+            savemat(handle, data, oned_as="column")
         return os.fspath(path)
 
     def plot(self, path: str | os.PathLike | None = None, **kwargs):
-        """Plot the run (see :func:`dynalab.plotting.plot_simulation`); save it if ``path``."""
+        """Plot the run (see :func:`dynalab.plotting.plot_simulation`); save it if ``path``.
+
+        The figure format follows the suffix of ``path`` (``.png``, ``.svg``, ``.pdf``).
+        The file is written atomically: if the figure cannot be drawn, an existing
+        file of that name is left as it was.
+
+        Raises
+        ------
+        FigureError
+            The figure cannot be drawn (e.g. values near 1e308, whose axis range
+            overflows) or saved in that format; the message names the file.
+        FileWriteError
+            The file cannot be written (full disk, no permission).
+        """
         from .plotting import plot_simulation
 
         fig = plot_simulation(self, **kwargs)
         if path is not None:
-            fig.savefig(os.fspath(path), dpi=kwargs.get("dpi", 150))
+            save_figure(fig, path, self.x, dpi=kwargs.get("dpi") or 150)
         return fig
+
+
+class FigureError(ValueError):
+    """A figure cannot be drawn or saved; the message names the file."""
+
+
+#: Figure formats by file suffix (what ``savefig`` is told explicitly: the temporary
+#: file it writes has no meaningful suffix).
+FIGURE_FORMATS = ("png", "svg", "pdf")
+
+
+def save_figure(fig, path, data=None, dpi=150) -> str:
+    """Draw `fig` into `path` atomically, in the format of its suffix.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    path : str or path
+        ``*.png``, ``*.svg`` or ``*.pdf``.
+    data : array_like, optional
+        The plotted values, only to explain a failure (largest finite magnitude).
+    dpi : float, optional
+
+    Returns
+    -------
+    str
+        The path written.
+
+    Raises
+    ------
+    FigureError
+        Unknown suffix, or matplotlib cannot draw the figure.
+    FileWriteError
+        The file cannot be written.
+    """
+    path = os.fspath(path)
+    fmt = os.path.splitext(path)[1].lstrip(".").lower()
+    if fmt not in FIGURE_FORMATS:
+        raise FigureError(f"cannot draw the figure {path}: unknown format {fmt!r} "
+                          f"(use {', '.join('.' + f for f in FIGURE_FORMATS)})")
+    try:
+        with atomic_open(path, "wb") as handle:
+            fig.savefig(handle, format=fmt, dpi=dpi)
+    except OSError:
+        raise
+    except (ValueError, ArithmeticError, RuntimeError, MemoryError) as exc:
+        # matplotlib fails deep inside its tick locators when an axis range overflows
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        hint = ""
+        if data is not None:
+            values = np.asarray(data, dtype=float)
+            finite = values[np.isfinite(values)]
+            if finite.size and np.max(np.abs(finite)) > 1e300:
+                hint = f" (values up to {np.max(np.abs(finite)):.3g} are too large to plot)"
+        raise FigureError(f"cannot draw the figure {path}: {reason}{hint}") from None
+    return path
 
 
 def _resolve_solver(solver):
@@ -172,6 +243,45 @@ def _resolve_solver(solver):
     if isinstance(solver, str) and solver.lower() in SOLVERS:
         return solver.lower(), SOLVERS[solver.lower()]
     raise ValueError(f"solver must be one of {', '.join(SOLVERS)} (or a function), got {solver!r}")
+
+
+#: The options each built-in solver reads; any other option set is refused, not ignored.
+_USED_OPTIONS = {
+    "ode15s": ("RelTol", "AbsTol", "MaxStep", "InitialStep", "Events", "Mass"),
+    "ode23s": ("RelTol", "AbsTol", "MaxStep", "InitialStep", "Events", "Mass"),
+}
+
+
+def _check_solver_arguments(name, solve, options, h):
+    """Refuse a step size for an adaptive solver and options a solver does not read."""
+    if solve is not SOLVERS.get(name):
+        return  # a user's own solver function: it decides what it takes
+    if name in FIXED_STEP:
+        if h is None:
+            raise ValueError(f"solver {name!r} is fixed-step: give the step size h")
+        set_options = [] if options is None else _option_names(options)
+        if set_options:
+            raise ValueError(f"options ({', '.join(set_options)}) are not used by the "
+                             f"fixed-step solver {name!r}; it takes only the step size h")
+        return
+    if h is not None:
+        raise ValueError(f"h is only for the fixed-step solvers ({', '.join(FIXED_STEP)}); "
+                         f"{name} chooses its own steps (set RelTol, AbsTol, MaxStep instead)")
+    used = _USED_OPTIONS.get(name)
+    if used is not None and options is not None:
+        unused = [k for k in _option_names(options) if k not in used]
+        if unused:
+            raise ValueError(f"option {unused[0]} is not used by {name}; it reads "
+                             f"{', '.join(used)}")
+
+
+def _option_names(options):
+    """Names of the options that are set."""
+    from .options import OdeOptions
+
+    if not isinstance(options, OdeOptions):
+        raise TypeError(f"options must be made by dynalab.odeset(...), got {type(options).__name__}")
+    return [k for k, _ in options.items()]
 
 
 def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None,
@@ -193,9 +303,11 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
         ``"ode45"`` (default), ``"ode23"``, ``"ode15s"``, ``"ode23s"``, or a
         fixed-step ``"euler"``, ``"heun"``, ``"rk4"`` (these need ``h``).
     options : OdeOptions, optional
-        From :func:`dynalab.odeset`.
+        From :func:`dynalab.odeset`. Refused (ValueError) for the fixed-step
+        solvers unless None or empty, and when it sets an option the solver does
+        not read (``Refine`` with ``ode15s``): nothing is silently ignored.
     h : float, optional
-        Step size for the fixed-step solvers (s).
+        Step size for the fixed-step solvers (s); refused for the others.
     check : bool, optional
         Also solve with both tolerances ``check_tighten`` (default 1000) times
         tighter and attach ``res.check`` (a :class:`dynalab.check.ConvergenceCheck`):
@@ -215,6 +327,7 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
     if not isinstance(model, Model):
         raise TypeError(f"model must be a dynalab model or a model name, got {type(model).__name__}")
     name, solve = _resolve_solver(solver)
+    _check_solver_arguments(name, solve, options, h)
     x0 = model.default_x0 if x0 is None else x0
     x0 = check_y0(x0)
     if x0.size != model.n_states:
