@@ -330,10 +330,13 @@ def cmd_run(args) -> int:
         result = simulate(model, tspan, x0=x0, u=u, solver=args.solver,
                           options=None if args.solver in FIXED_STEP else options,
                           h=args.h, check=args.check)
-    except ArithmeticError as exc:
-        raise CliError(f"the model's equations overflowed ({_one_line(exc)}); check "
-                       "--x0, --u and --set") from None
-    except (TypeError, ValueError) as exc:
+    except (ArithmeticError, ValueError) as exc:
+        if isinstance(exc, ArithmeticError) or str(exc).startswith("math "):
+            # math.sin(inf), x**3 of 1e308: the state or input is out of any sensible range
+            raise CliError(f"the model's equations cannot be evaluated ({_one_line(exc)}); "
+                           "check --x0, --u and --set") from None
+        raise CliError(_one_line(exc)) from None
+    except TypeError as exc:
         raise CliError(_one_line(exc)) from None
     elapsed = time.perf_counter() - start
     wrote_lines, figure_error = _write_outputs(result, args.out, model.name, formats)

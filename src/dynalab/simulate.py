@@ -220,7 +220,8 @@ def save_figure(fig, path, data=None, dpi=150) -> str:
         raise FigureError(f"cannot draw the figure {path}: unknown format {fmt!r} "
                           f"(use {', '.join('.' + f for f in FIGURE_FORMATS)})")
     try:
-        with atomic_open(path, "wb") as handle:
+        # overflow warnings of matplotlib's axis arithmetic would be lines of noise
+        with np.errstate(all="ignore"), atomic_open(path, "wb") as handle:
             fig.savefig(handle, format=fmt, dpi=dpi)
     except OSError:
         raise
