@@ -14,6 +14,7 @@ import math
 import os
 import sys
 import time
+import warnings
 
 import numpy as np
 
@@ -34,6 +35,9 @@ OPTION_FLAGS = (("--reltol", "reltol"), ("--abstol", "abstol"), ("--refine", "re
                 ("--maxstep", "maxstep"), ("--initialstep", "initialstep"))
 #: Deepest ``--out`` accepted (os.makedirs recurses once per missing level).
 MAX_OUT_DEPTH = 256
+#: Largest --refine accepted: more output points per step than this only fills the disk
+#: (1e5 made a 1 s pendulum run take over 20 s, writing the CSV).
+MAX_REFINE = 1000
 #: Exit code after Ctrl-C (128 + SIGINT), as shells report it.
 EXIT_INTERRUPTED = 130
 
@@ -157,6 +161,9 @@ def _input_from_args(model, text):
 def _options_from_args(args):
     from . import odeset
 
+    if args.refine is not None and not 1 <= args.refine <= MAX_REFINE:
+        raise CliError(f"--refine: expected an integer from 1 to {MAX_REFINE} (output points "
+                       f"per step), got {args.refine}")
     values = {"RelTol": args.reltol, "AbsTol": args.abstol, "Refine": args.refine,
               "MaxStep": args.maxstep, "InitialStep": args.initialstep}
     try:
@@ -532,6 +539,33 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Flags whose value may start with "-" (a negative number or expression: --x0 -0.1,0).
+_VALUE_FLAGS = ("--t", "--x0", "--u", "--set", "--h", "--reltol", "--abstol", "--refine",
+                "--maxstep", "--initialstep", "--tol", "--timeout")
+
+
+def _glue_negative_values(argv):
+    """``--x0 -0.1,0`` as ``--x0=-0.1,0``: argparse would take ``-0.1,0`` for a flag."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    out, i = [], 0
+    while i < len(argv):
+        token = argv[i]
+        nxt = argv[i + 1] if i + 1 < len(argv) else None
+        if (token in _VALUE_FLAGS and isinstance(nxt, str) and nxt.startswith("-")
+                and not nxt.startswith("--")):
+            out.append(f"{token}={nxt}")
+            i += 2
+        else:
+            out.append(token)
+            i += 1
+    return out
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """A library warning (e.g. RelTol below 100*eps) as one line, without source lines."""
+    print(f"dynalab: warning: {_one_line(message)}", file=sys.stderr)
+
+
 def _error(message: str) -> int:
     print(f"dynalab: error: {message}", file=sys.stderr)
     return 2
@@ -547,12 +581,14 @@ def main(argv=None) -> int:
     from ._files import FileWriteError
 
     try:
-        parser = build_parser()
-        args = parser.parse_args(argv)
-        if args.command is None:
-            parser.print_help()
-            return 0
-        return args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning
+            parser = build_parser()
+            args = parser.parse_args(_glue_negative_values(argv))
+            if args.command is None:
+                parser.print_help()
+                return 0
+            return args.func(args)
     except CliError as exc:
         return _error(_one_line(exc))
     except KeyboardInterrupt:
