@@ -32,7 +32,8 @@ FIXED_STEP = ("euler", "heun", "rk4")
 STIFF = ("ode15s", "ode23s")
 #: The solver option flags and their odeset names.
 OPTION_FLAGS = (("--reltol", "reltol"), ("--abstol", "abstol"), ("--refine", "refine"),
-                ("--maxstep", "maxstep"), ("--initialstep", "initialstep"))
+                ("--maxstep", "maxstep"), ("--initialstep", "initialstep"),
+                ("--maxsteps", "maxsteps"), ("--maxrows", "maxrows"))
 #: Deepest ``--out`` accepted (os.makedirs recurses once per missing level).
 MAX_OUT_DEPTH = 256
 #: Largest --refine accepted: more output points per step than this only fills the disk
@@ -165,7 +166,8 @@ def _options_from_args(args):
         raise CliError(f"--refine: expected an integer from 1 to {MAX_REFINE} (output points "
                        f"per step), got {args.refine}")
     values = {"RelTol": args.reltol, "AbsTol": args.abstol, "Refine": args.refine,
-              "MaxStep": args.maxstep, "InitialStep": args.initialstep}
+              "MaxStep": args.maxstep, "InitialStep": args.initialstep,
+              "MaxSteps": args.maxsteps, "MaxRows": args.maxrows}
     try:
         return odeset(**{k: v for k, v in values.items() if v is not None})
     except (TypeError, ValueError) as exc:
@@ -400,12 +402,23 @@ def _add_scenario_flags(p, t_default="0,10"):
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="change a parameter (repeatable), e.g. --set m1=10")
     p.add_argument("--solver", default="ode45", choices=("ode45", "ode23"))
-    p.add_argument("--reltol", type=float)
-    p.add_argument("--abstol", type=float)
-    p.add_argument("--refine", type=int)
-    p.add_argument("--maxstep", type=float)
-    p.add_argument("--initialstep", type=float)
+    _add_option_flags(p)
     p.add_argument("--out", default="out", help="output folder, default ./out")
+
+
+def _add_option_flags(p):
+    """The solver option flags (odeset's options), with their defaults in the help."""
+    p.add_argument("--reltol", type=float, help="relative tolerance RelTol (default 1e-3)")
+    p.add_argument("--abstol", type=float, help="absolute tolerance AbsTol (default 1e-6)")
+    p.add_argument("--refine", type=int,
+                   help="output rows per step, Refine (default 4 for ode45, 1 for ode23)")
+    p.add_argument("--maxstep", type=float, help="largest step MaxStep in s (default |tf-t0|/10)")
+    p.add_argument("--initialstep", type=float,
+                   help="first step InitialStep in s (default: chosen automatically)")
+    p.add_argument("--maxsteps", type=int,
+                   help="stop after this many step attempts, MaxSteps (default 1000000)")
+    p.add_argument("--maxrows", type=int,
+                   help="stop when the output reaches this many rows, MaxRows (default 5000000)")
 
 
 def _scenario_from_args(args):
@@ -502,11 +515,7 @@ def build_parser() -> argparse.ArgumentParser:
                    choices=("ode45", "ode23", "ode15s", "ode23s", "euler", "heun", "rk4"))
     p.add_argument("--h", type=_finite_float(0.0, strict=True),
                    help="step size for euler/heun/rk4 (s); refused for the other solvers")
-    p.add_argument("--reltol", type=float)
-    p.add_argument("--abstol", type=float)
-    p.add_argument("--refine", type=int)
-    p.add_argument("--maxstep", type=float)
-    p.add_argument("--initialstep", type=float)
+    _add_option_flags(p)
     p.add_argument("--format", default="csv,png", help=FORMAT_HELP)
     p.add_argument("--out", default="out", help="output folder, default ./out")
     p.add_argument("--check", action="store_true",
@@ -541,7 +550,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 #: Flags whose value may start with "-" (a negative number or expression: --x0 -0.1,0).
 _VALUE_FLAGS = ("--t", "--x0", "--u", "--set", "--h", "--reltol", "--abstol", "--refine",
-                "--maxstep", "--initialstep", "--tol", "--timeout")
+                "--maxstep", "--initialstep", "--maxsteps", "--maxrows", "--tol", "--timeout")
 
 
 def _glue_negative_values(argv):

@@ -248,8 +248,8 @@ def _resolve_solver(solver):
 
 #: The options each built-in solver reads; any other option set is refused, not ignored.
 _USED_OPTIONS = {
-    "ode15s": ("RelTol", "AbsTol", "MaxStep", "InitialStep", "Events", "Mass"),
-    "ode23s": ("RelTol", "AbsTol", "MaxStep", "InitialStep", "Events", "Mass"),
+    "ode15s": ("RelTol", "AbsTol", "MaxStep", "InitialStep", "Events", "Mass", "MaxSteps"),
+    "ode23s": ("RelTol", "AbsTol", "MaxStep", "InitialStep", "Events", "Mass", "MaxSteps"),
 }
 
 

@@ -401,9 +401,18 @@ def _step_rows(kernel, t_old, h, x_old, x_new, K, refine, times, out_index, t_en
     return tq, y
 
 
-def _assemble_output(kernel, t0, x0, t_olds, hs, x_olds, x_news, stage_list, interpolant,
-                     refine, times, direction, terminal_event, t_news=None):
-    """Build the output rows from the stored steps, vectorised over the steps."""
+def _assemble_output(*args):
+    """Build the output rows from the stored steps, vectorised over the steps.
+
+    (Under NumPy's "ignore": a run near the overflow limit has steps whose interpolant
+    overflows, and inf is then the value, as the loop itself computes it.)
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _assemble_rows(*args)
+
+
+def _assemble_rows(kernel, t0, x0, t_olds, hs, x_olds, x_news, stage_list, interpolant,
+                   refine, times, direction, terminal_event, t_news=None):
     n = x0.size
     m = len(t_olds)
     if times is not None:
