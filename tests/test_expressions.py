@@ -360,8 +360,27 @@ def test_syntax_error_column_refers_to_typed_text():
         compile_expression("t^2 + )")
 
 
-def test_multiline_text_is_one_expression():
-    assert compile_expression("1 +\n 2")(t=0.0) == 3.0
+@pytest.mark.parametrize("text, column, what", [
+    ("1 # 2*t", 3, "'#' (comments are not allowed)"),
+    ("1 +\n 2", 4, "U+000A"),
+    ("1 +\r 2", 4, "U+000D"),
+    ("t\t+ 1", 2, "U+0009"),
+    ("t + 1\u2028", 6, "U+2028"),
+    ("t\x85", 2, "U+0085"),
+    ("t; 1", 2, "';'"),
+    ("t \\ 2", 3, "'\\\\'"),
+    ("th\u00e9", 3, "U+00E9"),
+])
+def test_characters_outside_the_grammar_refused(text, column, what):
+    """A comment or a line break would survive as code where the text is shown
+    (Python's parser drops ``# ...``: ``1 # 2*t`` would run as u = 1)."""
+    with pytest.raises(ValueError) as info:
+        compile_expression(text)
+    message = str(info.value)
+    assert message.startswith(f"input expression: invalid syntax at column {column} ")
+    assert what in message and "\n" not in message and "\r" not in message
+    with pytest.raises(ValueError, match=f"column {column} "):
+        compile_input(text, ("tau",), ("th", "dth"))
 
 
 def test_too_long_refused():

@@ -24,6 +24,10 @@ Allowed:
 * the functions listed in :data:`FUNCTIONS`.
 
 Powers follow Python, so ``a^b^c`` means ``a^(b^c)`` and ``-2^2`` is -4.
+The text is one line of printable ASCII: comments (``#``), ``;``, line breaks,
+control characters and anything else outside the grammar are refused with
+the character and its column (Python's parser would silently drop a ``#``
+comment, so ``1 # 2*t`` would run as ``1``).
 Arithmetic is done with floats: overflow gives ``inf``, invalid operations
 (``sqrt(-1)``, ``0/0``) give ``nan``, like numpy, never an exception.
 """
@@ -181,6 +185,29 @@ def _fail(message):
 # Text -> checked tree
 # ---------------------------------------------------------------------------
 
+#: Printable ASCII characters that are no part of any expression (``#`` starts a
+#: comment for Python's parser, ``;`` separates statements for Octave's).
+_FOREIGN = frozenset("#;\\$?`")
+
+
+def _character_problem(text):
+    """``(column, description)`` of the first character outside the grammar, or None.
+
+    Only printable ASCII is accepted (a space is the only blank): a line break
+    or a ``#`` would let the text end a comment or a statement wherever it is
+    shown, and Python's parser drops ``# ...`` silently.
+    """
+    for i, ch in enumerate(text):
+        if " " <= ch <= "~" and ch not in _FOREIGN:
+            continue
+        if ch == "#":
+            return i, "'#' (comments are not allowed)"
+        if " " < ch <= "~":
+            return i, f"{ch!r} is not allowed"
+        return i, f"U+{ord(ch):04X} is not allowed (one line of ASCII text)"
+    return None
+
+
 def _translate(text):
     """Rewrite MATLAB spellings; return the new text and a column map.
 
@@ -199,10 +226,7 @@ def _translate(text):
             columns += [i, i + 1]
             i += 2
             continue
-        if text[i] in "\n\r\t":
-            out.append(" ")  # one line for the parser, columns unchanged
-            columns.append(i)
-        elif text[i] == "^":
+        if text[i] == "^":
             out.append("**")
             columns += [i, i]
         else:
@@ -219,8 +243,12 @@ def _parse(text):
         raise TypeError(f"{_PREFIX}expected a string, got {type(text).__name__}")
     if len(text) > MAX_LENGTH:
         _fail(f"too long ({len(text)} characters, at most {MAX_LENGTH})")
-    if not text.strip():
+    if not text.strip(" \t\r\n"):
         _fail("empty expression")
+    problem = _character_problem(text)
+    if problem is not None:
+        column, what = problem
+        _fail(f"invalid syntax at column {column + 1} in {text.strip()!r}: character {what}")
     source, columns = _translate(text)
     try:
         return ast.parse(source.strip(), mode="eval")
