@@ -25,12 +25,21 @@ coefficients ``c_k`` become constants computed when the model is made, and
 the state-dependent parts are shared by `sympy.cse`. The text depends only
 on the symbolic model, never on the parameter values, and is the same from
 one run to the next.
+
+No text from outside reaches the source unchecked: a symbol is printed by its
+name only when the name is a plain ASCII identifier that is no Python keyword
+and no name of the generated code (`GENERATED_NAMES`); any other symbol is
+renamed ``_n0, _n1, ...`` (the user's names never start with ``_``). Numbers
+are printed from floats, the functions are sympy's own (an undefined function
+is refused), and the title goes into a comment as printable ASCII only.
 """
 
 from __future__ import annotations
 
 import ast
+import keyword
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -68,6 +77,27 @@ NAMESPACE: dict[str, object] = {
 
 #: Names a user symbol may not take (they would hide a function of the generated code).
 FUNCTION_NAMES = frozenset(NAMESPACE) | {"make", "t"}
+
+#: Every name the generated code defines or calls besides the ``_``-prefixed ones; a
+#: symbol of one of these names is renamed in the code (``f`` would hide the scalar rhs).
+GENERATED_NAMES = FUNCTION_NAMES | {
+    "f", "rhs", "scalar_rhs", "mass_matrix", "energy", "potential_energy", "gravity",
+    "friction", "input_forces", "coriolis", "kernel", "kernel_constants", "dtype"}
+
+#: What a symbol printed by its own name looks like (internal names start with ``_``).
+_PRINTABLE_NAME = re.compile(r"_?[A-Za-z][A-Za-z0-9_]*")
+_USER_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
+
+
+def python_comment_text(text) -> str:
+    """`text` for one Python comment line: printable ASCII only, anything else as ``?``."""
+    return "".join(ch if " " <= ch <= "~" else "?" for ch in str(text))[:200]
+
+
+def _code_name(name: str) -> bool:
+    """True when a user symbol can be printed under its own name."""
+    return (bool(_USER_NAME.fullmatch(name)) and not keyword.iskeyword(name)
+            and name not in GENERATED_NAMES)
 
 
 class _Printer(PythonCodePrinter):
@@ -107,6 +137,9 @@ class _Printer(PythonCodePrinter):
         return super()._print_Pow(expr, rational=rational)
 
     def _print_Symbol(self, expr):
+        # `generate` renamed every other symbol: a name reaching here is one token
+        if not _PRINTABLE_NAME.fullmatch(expr.name) or keyword.iskeyword(expr.name):
+            raise ValueError(f"cannot print the symbol {expr.name!r} as Python code")
         return expr.name
 
 
@@ -151,6 +184,40 @@ def _collect(expr, constants: frozenset):
     return sp.Add(*[sp.factor_terms(c) * m for m, c in groups.items() if c != 0])
 
 
+#: Expressions whose expansion would have more terms than this are not expanded.
+MAX_EXPANDED_TERMS = 2000
+#: Sums raised to a larger integer power are not expanded.
+MAX_EXPANDED_POWER = 24
+
+
+def _expanded_terms(expr, cap: float = 1e12) -> float:
+    """An upper bound of the number of terms of ``expand(expr)`` (cheap, no expansion).
+
+    ``(a + b)^3000`` has 3001 terms with huge coefficients and ``(a + b + c + d)^100``
+    176851: `sympy.expand` would take minutes for a text of a dozen characters.
+    """
+    if expr.is_Atom:
+        return 1.0
+    if expr.is_Add:
+        return min(cap, sum(_expanded_terms(a, cap) for a in expr.args))
+    if expr.is_Mul:
+        out = 1.0
+        for a in expr.args:
+            out = min(cap, out * _expanded_terms(a, cap))
+        return out
+    if expr.is_Pow:
+        base = _expanded_terms(expr.base, cap)
+        if expr.exp.is_Integer and base > 1:
+            if abs(expr.exp) > MAX_EXPANDED_POWER:
+                return cap  # its coefficients alone would be huge numbers
+            n = abs(int(expr.exp))
+            k = min(base, 10**6)
+            # multinomial terms: C(n + k - 1, k - 1), bounded without big numbers
+            return min(cap, math.exp(math.lgamma(n + k) - math.lgamma(k) - math.lgamma(n + 1)))
+        return min(cap, base + _expanded_terms(expr.exp, cap))
+    return min(cap, sum(_expanded_terms(a, cap) for a in expr.args) or 1.0)
+
+
 def reduce_expression(expr, constants: Sequence[sp.Symbol], simplify: bool = True):
     """A fast-to-evaluate form of `expr`, equal to it as a function.
 
@@ -171,11 +238,12 @@ def reduce_expression(expr, constants: Sequence[sp.Symbol], simplify: bool = Tru
     -------
     sympy.Expr
     """
-    expr = sp.sympify(expr)
+    expr = sp.sympify(expr, strict=True)
     consts = frozenset(constants)
     if expr.free_symbols <= consts:
         return expr
-    if not simplify or sp.count_ops(expr, visual=False) > MAX_SIMPLIFY_OPS:
+    if (not simplify or sp.count_ops(expr, visual=False) > MAX_SIMPLIFY_OPS
+            or _expanded_terms(expr) > MAX_EXPANDED_TERMS):
         return expr  # large expressions go to cse as they are (expanding could blow up)
     plain = _collect(sp.expand(expr), consts)
     reduced = _collect(sp.expand(_reduce_pythagoras(sp.expand(sp.expand_trig(expr)))), consts)
@@ -397,6 +465,8 @@ def generate(spec: Spec, title: str = "model") -> tuple[str, Callable, tuple | N
         built-in models (see `_kernel_source`), or None when it cannot have that form
         (more than `MAX_UNROLLED` coordinates, explicit time, other functions).
     """
+    spec = _safe_names(spec)
+    title = python_comment_text(title)
     n = len(spec.q)
     consts = _Constants(spec.params)
     qn = [s.name for s in spec.q]
@@ -530,6 +600,51 @@ def generate(spec: Spec, title: str = "model") -> tuple[str, Callable, tuple | N
         # the inliner of the fast solver path reads the kernel's source
         kernel[0].__dynalab_source__ = kernel_text.split("\n\n\n")[-1]
     return source, namespace["make"], kernel
+
+
+def _safe_names(spec: Spec) -> Spec:
+    """`spec` with every symbol the code cannot print under its own name renamed.
+
+    A name is kept when it is an ASCII identifier, no keyword and no name the generated
+    code uses (`GENERATED_NAMES`: a parameter ``f`` would be hidden by the scalar rhs
+    ``f``); others become ``_n0, _n1, ...``. The expressions may then hold only these
+    symbols, time and sympy's own functions.
+    """
+    import dataclasses
+
+    groups = {"params": spec.params, "q": spec.q, "dq": spec.dq, "u": spec.u}
+    symbols = [s for g in groups.values() for s in g]
+    if len(set(symbols)) != len(symbols) or spec.t in symbols:
+        raise ValueError("the coordinates, velocities, inputs, parameters and time must be "
+                         "different symbols")
+    rename, k = {}, 0
+    for s in symbols:
+        if not isinstance(s, sp.Symbol):
+            raise TypeError(f"expected sympy symbols in the spec, got {s!r}")
+        if not _code_name(s.name):
+            rename[s] = sp.Symbol(f"_n{k}")
+            k += 1
+    if spec.t.name != "t":
+        rename[spec.t] = sp.Symbol("t")
+    known = set(symbols) | {spec.t}
+    changes: dict = {key: tuple(rename.get(s, s) for s in g) for key, g in groups.items()}
+    changes["t"] = rename.get(spec.t, spec.t)
+    for key in ("M", "F", "energy", "potential", "gravity", "friction", "input_forces",
+                "coriolis"):
+        value = getattr(spec, key)
+        if value is None:
+            continue
+        value = sp.sympify(value, strict=True)
+        stray = value.free_symbols - known
+        if stray:
+            raise ValueError(f"{key}: symbols that are neither states, inputs, parameters nor "
+                             f"time: {', '.join(sorted(map(str, stray)))}")
+        undefined = value.atoms(sp.core.function.AppliedUndef)
+        if undefined:
+            raise ValueError(f"{key}: undefined functions cannot be generated: "
+                             f"{', '.join(sorted(map(str, undefined)))}")
+        changes[key] = value.xreplace(rename) if rename else value
+    return dataclasses.replace(spec, **changes)
 
 
 def _depends_on_time(spec: Spec) -> bool:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import keyword
 import numbers
 import re
+import unicodedata
 from typing import Any, Mapping
 
 import numpy as np
@@ -255,10 +256,46 @@ def _check_name(name: str, what: str) -> None:
         raise ValueError(f"{what} name {name!r} is reserved; choose another name")
 
 
+#: Most coordinates, inputs and parameters of one model (each table).
+MAX_NAMES = 1000
+
+#: Unicode categories refused in text fields (they could end a comment in generated code).
+_CONTROL_CATEGORIES = frozenset({"Cc", "Cf", "Zl", "Zp", "Cs"})
+
+
+def _expression(value, what: str):
+    """`value` as a sympy expression; text is refused (sympify would evaluate it as Python)."""
+    if isinstance(value, str):
+        raise TypeError(f"{what}: expected a sympy expression, got a string; build it from "
+                        "sympy symbols (a model written as text is a TOML model file: "
+                        "dynalab.symbolic.load_model)")
+    try:
+        expr = sp.sympify(value, strict=True)
+    except (sp.SympifyError, TypeError, ValueError):
+        raise TypeError(f"{what}: expected a sympy expression or a number, got "
+                        f"{type(value).__name__}") from None
+    if not isinstance(expr, sp.Expr):
+        raise TypeError(f"{what}: expected a scalar sympy expression, got {type(expr).__name__}")
+    return expr
+
+
+def _one_line_text(value: Any, what: str) -> str:
+    """A text field (description, unit): a string of one line without control characters."""
+    if not isinstance(value, str):
+        raise TypeError(f"{what}: expected text (str), got {type(value).__name__}")
+    for i, ch in enumerate(value):
+        if unicodedata.category(ch) in _CONTROL_CATEGORIES:
+            raise ValueError(f"{what}: control character U+{ord(ch):04X} at position {i + 1}; "
+                             "text fields are one line without control characters")
+    return value
+
+
 def _parameter(sym_name: str, value: Any, domain: str) -> Parameter:
     if isinstance(value, Parameter):
         if value.name != sym_name:
             raise ValueError(f"parameter {sym_name!r}: its Parameter is named {value.name!r}")
+        _one_line_text(value.unit, f"parameter {sym_name!r}: unit")
+        _one_line_text(value.description, f"parameter {sym_name!r}: description")
         return value
     unit, description = "", f"parameter {sym_name}"
     if isinstance(value, (tuple, list)):
@@ -267,9 +304,9 @@ def _parameter(sym_name: str, value: Any, domain: str) -> Parameter:
                              f"(value, unit, description), got {value!r}")
         value, *rest = value
         if rest:
-            unit = str(rest[0])
+            unit = _one_line_text(rest[0], f"parameter {sym_name!r}: unit")
         if len(rest) > 1:
-            description = str(rest[1])
+            description = _one_line_text(rest[1], f"parameter {sym_name!r}: description")
     if isinstance(value, sp.Basic):
         if not value.is_number:
             raise ValueError(f"parameter {sym_name!r}: value must be a number, got {value}")
@@ -293,7 +330,7 @@ def _units(values, count: int, what: str) -> tuple:
     values = (values,) if isinstance(values, str) else tuple(values)
     if len(values) != count:
         raise ValueError(f"{what}: expected {count} units, got {len(values)}")
-    return tuple(str(v) for v in values)
+    return tuple(_one_line_text(v, f"{what}[{k}]") for k, v in enumerate(values))
 
 
 def _class_name(name: str) -> str:
@@ -388,6 +425,8 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
     q = tuple(q)
     if not q:
         raise ValueError("q: give at least one generalized coordinate")
+    if len(q) > MAX_NAMES:
+        raise ValueError(f"q: {len(q)} coordinates, at most {MAX_NAMES}")
     for qi in q:
         if not isinstance(qi, sp.core.function.AppliedUndef) or qi.args != (_T,):
             raise ValueError(f"coordinate {qi!r} must be a dynamicsymbol, e.g. dynamicsymbols('q1')")
@@ -395,6 +434,8 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
     qnames = [_name_of(qi) for qi in q]
     dqnames = ["d" + s for s in qnames]
     inputs = tuple([inputs] if isinstance(inputs, sp.Basic) else inputs)
+    if len(inputs) > MAX_NAMES:
+        raise ValueError(f"inputs: {len(inputs)} inputs, at most {MAX_NAMES}")
     unames = [_name_of(ui) for ui in inputs]
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_\-]*", name):
         raise ValueError(f"model name must be letters, digits, '_' or '-', got {name!r}")
@@ -402,6 +443,8 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
     # parameters, by name
     if not isinstance(params, Mapping):
         raise TypeError("params must be a mapping of parameter symbols to values")
+    if len(params) > MAX_NAMES:
+        raise ValueError(f"params: {len(params)} parameters, at most {MAX_NAMES}")
     psyms: dict[str, Any] = {}
     pvalues: dict[str, Any] = {}
     for key, value in params.items():
@@ -416,7 +459,8 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
                         ("parameter", list(pvalues))):
         for s in group:
             _check_name(s, what)
-    dup = sorted({s for s in names if names.count(s) > 1})
+    seen: set = set()
+    dup = sorted({s for s in names if s in seen or seen.add(s)})  # linear: a set, no count()
     if dup:
         raise ValueError(f"names used twice (coordinates, velocities d<name>, inputs, parameters): "
                          f"{', '.join(dup)}")
@@ -434,17 +478,21 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
         to_plain[ui] = a
     to_plain[_T] = tp
 
-    L = sp.sympify(L)
-    dissipation = sp.sympify(dissipation)
+    L = _expression(L, "L")
+    dissipation = _expression(dissipation, "dissipation")
     if forces is None:
         forces = [sp.S.Zero] * n
     elif isinstance(forces, Mapping):
         unknown = [k for k in forces if k not in q and k not in qnames]
         if unknown:
             raise ValueError(f"forces: {unknown[0]!r} is not a coordinate ({', '.join(qnames)})")
-        forces = [sp.sympify(forces.get(qi, forces.get(s, 0))) for qi, s in zip(q, qnames)]
+        forces = [_expression(forces.get(qi, forces.get(s, 0)), f"forces[{s!r}]")
+                  for qi, s in zip(q, qnames)]
     else:
-        forces = [sp.sympify(f) for f in (forces if isinstance(forces, (list, tuple)) else list(forces))]
+        if isinstance(forces, (str, sp.Expr)):
+            forces = [forces]
+        forces = [_expression(f, f"forces[{k}]") for k, f in enumerate(
+            forces if isinstance(forces, (list, tuple)) else list(forces))]
         if len(forces) != n:
             raise ValueError(f"forces: expected {n} generalized forces ({', '.join(qnames)}), "
                              f"got {len(forces)}")
@@ -573,7 +621,8 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
         "_x0": _defaults(x0, 2 * n, "x0"),
         "_u0": _defaults(u0, len(unames), "u0"),
     }
-    if "\n" in ns["description"] or not ns["description"].strip():
+    _one_line_text(ns["description"], "description")
+    if not ns["description"].strip():
         raise ValueError("description must be one non-empty line")
     cls = type(_class_name(name), (LagrangianModel,), ns)
     cls.state_units = cunits + tuple(_rate_unit(u) if u else "" for u in cunits)

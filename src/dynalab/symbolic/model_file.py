@@ -34,16 +34,28 @@ wants. A coordinate, input or parameter may also be given in short form:
 
 The file is data: each expression is parsed by `ast` and checked against a
 whitelist (numbers, ``+ - * / ^ **``, parentheses, the declared names,
-``pi``, ``e`` and the functions in `FUNCTIONS`) before sympy's parser reads
-it; anything else (attribute access, ``__import__``, strings, indexing,
-lambdas...) is refused. Every error names the file, the line and the key.
+``pi``, ``e`` and the functions in `FUNCTIONS`); the sympy expression is then
+built from the checked tree node by node (no text is ever evaluated);
+anything else (attribute access, ``__import__``, strings, indexing,
+lambdas, comments, line breaks...) is refused. Every error names the file,
+the line and the key.
+
+Small inputs must not cost much: the file is read up to `MAX_FILE_BYTES`,
+at most `MAX_DECLARED` names are declared per table (`MAX_COORDINATES`
+coordinates), and an expression is refused before sympy sees it when it is
+too long, has too many parts, is nested too deeply, or has a power whose
+literal exponent exceeds `MAX_EXPONENT` (``(th + 1)^3000`` would be expanded,
+``10^10^10`` computed exactly). Text fields (description, units) are one
+line without control characters: they end up in comments of generated code.
 """
 
 from __future__ import annotations
 
 import ast
+import math
 import os
 import re
+import unicodedata
 from typing import Any
 
 import sympy as sp
@@ -58,7 +70,8 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as _toml  # type: ignore[no-redef]
 
 __all__ = ["load_model", "parse_model_text", "parse_expression", "ModelFileError", "FUNCTIONS",
-           "CONSTANTS", "MAX_EXPRESSION"]
+           "CONSTANTS", "MAX_EXPRESSION", "MAX_FILE_BYTES", "MAX_DECLARED", "MAX_COORDINATES",
+           "MAX_NODES", "MAX_EXPONENT"]
 
 #: Functions an expression may call, with their sympy counterparts.
 FUNCTIONS = {
@@ -71,6 +84,28 @@ _ARITY = {"atan2": 2}
 CONSTANTS = {"pi": sp.pi, "e": sp.E}
 #: Longest accepted expression, in characters.
 MAX_EXPRESSION = 5000
+#: Most parts (nodes of the syntax tree) of one expression.
+MAX_NODES = 2000
+#: Deepest nesting of one expression.
+MAX_DEPTH = 100
+#: Largest literal exponent (in absolute value), also as the product of nested powers.
+MAX_EXPONENT = 100
+#: Largest literal number (in absolute value).
+MAX_NUMBER = 1e300
+#: Largest model file, in bytes (a model file is a page of text).
+MAX_FILE_BYTES = 1 << 20
+#: Most entries of one table (parameters, inputs).
+MAX_DECLARED = 1000
+#: Most generalized coordinates (the derivation grows fast with their number).
+MAX_COORDINATES = 50
+#: Longest text field (description, unit), in characters.
+MAX_TEXT = 200
+
+#: Unicode categories refused in text: control and format characters, line and
+#: paragraph separators, surrogates (each could end a comment or a line).
+_CONTROL_CATEGORIES = frozenset({"Cc", "Cf", "Zl", "Zp", "Cs"})
+#: Printable ASCII characters that are no part of an expression.
+_FOREIGN = frozenset("#;\\$?`")
 
 _TOP_KEYS = ("name", "description", "coordinates", "parameters", "inputs", "kinetic",
              "potential", "dissipation", "forces", "x0")
@@ -79,6 +114,22 @@ _DOMAINS = ("real", "positive", "nonnegative")
 
 class ModelFileError(ValueError):
     """A model file is not valid; the message names the file, line and key."""
+
+
+def _control_character(text: str):
+    """Index of the first control character (see `_CONTROL_CATEGORIES`) of `text`, or None."""
+    for i, ch in enumerate(text):
+        if unicodedata.category(ch) in _CONTROL_CATEGORIES:
+            return i
+    return None
+
+
+def _one_line(text: str) -> str:
+    """`text` with every control character written as ``U+XXXX`` (messages stay one line)."""
+    if _control_character(text) is None:
+        return text
+    return "".join(f"U+{ord(ch):04X}" if unicodedata.category(ch) in _CONTROL_CATEGORIES else ch
+                   for ch in text)
 
 
 # -- line numbers --------------------------------------------------------------------------
@@ -129,7 +180,8 @@ class _Source:
         line = _find_line(self.text, table, key)
         where = f"{self.path}, line {line}" if line else self.path
         label = ".".join(k for k in (table, key) if k)
-        return ModelFileError(f"{where}: {label}: {message}" if label else f"{where}: {message}")
+        text = f"{where}: {label}: {message}" if label else f"{where}: {message}"
+        return ModelFileError(_one_line(text))
 
 
 # -- expressions -----------------------------------------------------------------------------
@@ -137,8 +189,8 @@ class _Source:
 
 def _check_tree(node, names: dict, allow: str, depth: int = 0):
     """Raise ValueError for anything outside the whitelist."""
-    if depth > 100:
-        raise ValueError("expression is too deeply nested")
+    if depth > MAX_DEPTH:
+        raise ValueError(f"expression is too deeply nested (at most {MAX_DEPTH} levels)")
     depth += 1
     if isinstance(node, ast.Expression):
         return _check_tree(node.body, names, allow, depth)
@@ -190,6 +242,95 @@ def _check_tree(node, names: dict, allow: str, depth: int = 0):
     raise ValueError(f"{kind} is not allowed in an expression")
 
 
+def _literal(node):
+    """The value of a subtree made of numbers and operators only (float, maybe inf/nan), or None."""
+    if isinstance(node, ast.Constant):
+        return float(node.value)
+    if isinstance(node, ast.UnaryOp):
+        value = _literal(node.operand)
+        return None if value is None else (-value if isinstance(node.op, ast.USub) else value)
+    if isinstance(node, ast.BinOp):
+        a, b = _literal(node.left), _literal(node.right)
+        if a is None or b is None:
+            return None
+        try:
+            if isinstance(node.op, ast.Pow):
+                return math.pow(a, b)
+            if isinstance(node.op, ast.Div):
+                return a / b
+            return {ast.Add: a + b, ast.Sub: a - b, ast.Mult: a * b}[type(node.op)]
+        except OverflowError:
+            return math.inf
+        except (ValueError, ZeroDivisionError):
+            return math.nan
+    return None
+
+
+def _power_scale(node) -> float:
+    """Product of the literal exponents of directly nested powers: ``(a^b)^c`` is ``a^(b c)``."""
+    while isinstance(node, ast.UnaryOp):
+        node = node.operand
+    if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):
+        exponent = _literal(node.right)
+        if exponent is not None and math.isfinite(exponent):
+            return abs(exponent) * _power_scale(node.left)
+    return 1.0
+
+
+def _check_numbers(tree) -> None:
+    """Refuse the small texts sympy would spend minutes or gigabytes on.
+
+    Literal numbers above `MAX_NUMBER`; powers whose literal exponent (also as the
+    product of nested powers, or a tower ``10^10^10``) exceeds `MAX_EXPONENT` in
+    absolute value: sympy expands ``(th + 1)^3000`` and computes ``10^10^10`` exactly.
+    """
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Constant):
+            value = node.value
+            if (abs(value) > 10 ** 300) if isinstance(value, int) else not abs(value) <= MAX_NUMBER:
+                raise ValueError(f"number too large (at most {MAX_NUMBER:g} in absolute value)")
+        elif isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):
+            exponent = _literal(node.right)
+            if exponent is not None and not abs(exponent) <= MAX_EXPONENT:
+                raise ValueError(f"exponent {exponent:g} is too large (at most {MAX_EXPONENT} "
+                                 "in absolute value)")
+            if _power_scale(node) > MAX_EXPONENT:
+                raise ValueError("nested powers with exponents multiplying to more than "
+                                 f"{MAX_EXPONENT}")
+            value = _literal(node)
+            if value is not None and not abs(value) <= MAX_NUMBER and not math.isnan(value):
+                raise ValueError(f"number too large (at most {MAX_NUMBER:g} in absolute value)")
+
+
+_BINARY = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b,
+           ast.Mult: lambda a, b: a * b, ast.Div: lambda a, b: a / b,
+           ast.Pow: lambda a, b: a ** b}
+
+
+def _build(node, source: str, scope: dict):
+    """The sympy expression of a checked tree (what sympy's parser would make of the text).
+
+    Numbers become `sympy.Integer` / `sympy.Float` of their text, as sympy's
+    ``auto_number`` makes them; operators act on sympy objects.
+    """
+    if isinstance(node, ast.Constant):
+        if isinstance(node.value, int):
+            return sp.Integer(node.value)
+        token = (ast.get_source_segment(source, node) or repr(node.value)).replace("_", "")
+        return sp.Float(token)
+    if isinstance(node, ast.Name):
+        return scope[node.id]
+    if isinstance(node, ast.BinOp):
+        return _BINARY[type(node.op)](_build(node.left, source, scope),
+                                      _build(node.right, source, scope))
+    if isinstance(node, ast.UnaryOp):
+        operand = _build(node.operand, source, scope)
+        return -operand if isinstance(node.op, ast.USub) else operand
+    if isinstance(node, ast.Call):
+        return FUNCTIONS[node.func.id](*[_build(a, source, scope) for a in node.args])
+    raise ValueError(f"{type(node).__name__} is not allowed in an expression")  # checked before
+
+
 def parse_expression(text: Any, names: dict, allow: str):
     """Check `text` against the whitelist, then parse it with sympy.
 
@@ -209,20 +350,25 @@ def parse_expression(text: Any, names: dict, allow: str):
     Raises
     ------
     ValueError
-        The text is not a string, is empty, too long, not valid syntax or
+        The text is not a string, is empty, too long or too large, not valid
+        syntax, has a character outside the grammar (``#``, a line break...),
+        an exponent above `MAX_EXPONENT` or a number above `MAX_NUMBER`, or
         uses anything outside the whitelist.
     """
-    from sympy.parsing.sympy_parser import parse_expr, standard_transformations
-
     if isinstance(text, (int, float)) and not isinstance(text, bool):
         text = repr(text)
     if not isinstance(text, str):
         raise ValueError(f"expected an expression in quotes, got {type(text).__name__}")
-    if not text.strip():
-        raise ValueError("empty expression")
     if len(text) > MAX_EXPRESSION:
         raise ValueError(f"expression too long ({len(text)} characters, at most {MAX_EXPRESSION})")
-    source = " ".join(text.replace("^", "**").split())
+    if not text.strip(" \t\r\n"):
+        raise ValueError("empty expression")
+    for i, ch in enumerate(text):
+        if not (" " <= ch <= "~") or ch in _FOREIGN:
+            what, why = ((repr(ch), " (no comments)" if ch == "#" else "") if " " < ch <= "~"
+                         else (f"U+{ord(ch):04X}", " (one line of ASCII text)"))
+            raise ValueError(f"character {what} at column {i + 1} is not allowed{why}")
+    source = text.strip().replace("^", "**")
     try:
         tree = ast.parse(source, mode="eval")
     except SyntaxError as exc:
@@ -230,16 +376,17 @@ def parse_expression(text: Any, names: dict, allow: str):
         raise ValueError(f"invalid syntax{col} in {text.strip()!r}") from None
     except (ValueError, RecursionError, MemoryError):
         raise ValueError(f"cannot read {text.strip()[:40]!r}") from None
+    size = sum(1 for _ in ast.walk(tree))
+    if size > MAX_NODES:
+        raise ValueError(f"expression too large ({size} parts, at most {MAX_NODES})")
     _check_tree(tree, names, allow)
-    # Only numbers, operators, declared names and whitelisted calls are left: sympy reads it.
-    local = {**CONSTANTS, **FUNCTIONS, **names}
-    global_dict = {"__builtins__": {}, "Integer": sp.Integer, "Float": sp.Float,
-                   "Rational": sp.Rational, "Symbol": sp.Symbol}
+    _check_numbers(tree)
+    # Only numbers, operators, declared names and whitelisted calls are left: the sympy
+    # expression is built from the checked tree (the same objects sympy's parser makes).
     try:
-        expr = parse_expr(source, local_dict=local, global_dict=global_dict,
-                          transformations=standard_transformations)
-    except (SyntaxError, TypeError, ValueError, ZeroDivisionError, RecursionError) as exc:
-        raise ValueError(f"cannot read {text.strip()!r} ({exc})") from None
+        expr = _build(tree.body, source, {**CONSTANTS, **names})
+    except (TypeError, ValueError, ZeroDivisionError, OverflowError, RecursionError) as exc:
+        raise ValueError(f"cannot read {text.strip()!r} ({_one_line(str(exc))[:80]})") from None
     if not isinstance(expr, sp.Expr):
         raise ValueError(f"{text.strip()!r} is not a scalar expression")
     if expr.has(sp.zoo, sp.nan, sp.oo, -sp.oo) or expr.has(sp.I):
@@ -253,6 +400,9 @@ def parse_expression(text: Any, names: dict, allow: str):
 def _entries(src: _Source, data: dict, table: str, field_names: tuple, short: str | None):
     """Entries of a declaration table as ``[(name, {field: value})]``, in file order."""
     value = data.get(table, {})
+    limit = MAX_COORDINATES if table == "coordinates" else MAX_DECLARED
+    if isinstance(value, (list, dict)) and len(value) > limit:
+        raise src.error(table, None, f"{len(value)} entries, at most {limit} {table}")
     if isinstance(value, list):
         out = []
         for item in value:
@@ -285,8 +435,16 @@ def _number(src, table, key, value, what):
 
 
 def _string(src, table, key, value, what):
+    """A text field: one line, no control characters (it is written into generated code)."""
     if not isinstance(value, str):
         raise src.error(table, key, f"{what} must be text in quotes, got {value!r}")
+    bad = _control_character(value)
+    if bad is not None:
+        raise src.error(table, key, f"{what} has the control character U+{ord(value[bad]):04X} "
+                        f"at position {bad + 1}; write it on one line without control characters")
+    if len(value) > MAX_TEXT:
+        raise src.error(table, key, f"{what} is too long ({len(value)} characters, "
+                        f"at most {MAX_TEXT})")
     return value
 
 
@@ -311,11 +469,17 @@ def parse_model_text(text: str, path: str = "<model file>", **params: float) -> 
     ModelFileError
         (a `ValueError`) with the file, line and key of the problem.
     """
+    if not isinstance(text, str):
+        raise TypeError(f"text: expected the model file's text as str, got {type(text).__name__}")
+    if len(text) > MAX_FILE_BYTES:
+        raise ModelFileError(f"{_one_line(path)}: too large ({len(text)} characters, a model "
+                             f"file has at most {MAX_FILE_BYTES} bytes)")
+    path = _one_line(path)
     src = _Source(text, path)
     try:
         data = _toml.loads(text)
     except _toml.TOMLDecodeError as exc:
-        raise ModelFileError(f"{path}: not valid TOML: {exc}") from None
+        raise ModelFileError(_one_line(f"{path}: not valid TOML: {exc}")) from None
     for key in data:
         if key not in _TOP_KEYS:
             raise src.error(None, key, f"unknown key (keys: {', '.join(_TOP_KEYS)})")
@@ -449,6 +613,34 @@ def parse_model_text(text: str, path: str = "<model file>", **params: float) -> 
 _CACHE: dict = {}
 
 
+def read_model_text(path) -> str:
+    """The text of a model file, read with a size cap and decoded as UTF-8.
+
+    At most ``MAX_FILE_BYTES + 1`` bytes are read, so an endless or huge file
+    (``/dev/zero``) is refused at once instead of filling the memory.
+
+    Raises
+    ------
+    ModelFileError
+        The file is larger than `MAX_FILE_BYTES` or not UTF-8 text (the
+        message names the file).
+    OSError
+        The file cannot be read.
+    """
+    path = os.fspath(path)
+    shown = _one_line(path)
+    with open(path, "rb") as handle:
+        data = handle.read(MAX_FILE_BYTES + 1)
+    if len(data) > MAX_FILE_BYTES:
+        raise ModelFileError(f"{shown}: too large (more than {MAX_FILE_BYTES} bytes; a model "
+                             "file is a page of text)")
+    try:
+        return data.decode("utf-8-sig")  # a byte-order mark (Windows editors) is dropped
+    except UnicodeDecodeError as exc:
+        raise ModelFileError(f"{shown}: not UTF-8 text (byte {exc.start + 1} is "
+                             f"0x{data[exc.start]:02x}); save the model file as UTF-8") from None
+
+
 def load_model(path, **params: float) -> LagrangianModel:
     """Read a model file and return its model.
 
@@ -481,8 +673,7 @@ def load_model(path, **params: float) -> LagrangianModel:
     >>> model = get_model("examples/models/damped_pendulum.toml")  # doctest: +SKIP
     """
     path = os.fspath(path)
-    with open(path, encoding="utf-8") as handle:
-        text = handle.read()
+    text = read_model_text(path)
     key = (os.path.abspath(path), text)
     cls = _CACHE.get(key)
     if cls is None:
