@@ -16,6 +16,15 @@ paper's annex:
 Both files use only syntax that GNU Octave and MATLAB share (``%`` comments,
 ``fprintf``, ``~=``, ``end``), so they run unchanged in either.
 
+No text becomes code: whatever a user typed or a model file holds reaches the
+files only through a printer that can emit nothing but the token it means.
+Names pass `octave_name` (an ASCII identifier, no keyword), numbers
+`octave_number` (printed from floats), free text (descriptions, units, the
+input expression shown in a comment) `octave_comment_text` (one line: control
+characters and line separators become spaces, no block-comment marker) and
+`octave_string` (the same, in quotes, ``'`` doubled). The finished files are
+checked once more for any line-breaking character before they are written.
+
 The Octave form of each built-in model is written by hand in this module
 (table `GENERATORS`, keyed by model class) from the model's documented
 equations, with the parameter values of the model instance. Inputs export
@@ -45,6 +54,7 @@ import math
 import os
 import re
 import textwrap
+import unicodedata
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
@@ -55,7 +65,7 @@ from .models import (CartPole, DCMotor, DoublePendulum, DrivenPendulum, Duffing,
                      Lorenz, MassSpringDamper, Model, Scara, VanDerPol)
 
 __all__ = ["export_m", "ExportError", "ExportedFiles", "GENERATORS", "EXPORT_SOLVERS",
-           "octave_input", "octave_number"]
+           "octave_input", "octave_number", "octave_name", "octave_comment_text", "octave_string"]
 
 #: Solvers with an Octave/MATLAB counterpart that takes the same steps.
 EXPORT_SOLVERS = ("ode45", "ode23")
@@ -120,8 +130,71 @@ def _vector(values: Sequence[float], column: bool = True) -> str:
     return "[" + sep.join(octave_number(v) for v in values) + "]"
 
 
-def _quote(text: str) -> str:
-    return "'" + str(text).replace("'", "''") + "'"
+#: Unicode categories that never reach a generated line: control characters (``\n``,
+#: ``\r``, U+0085...), format characters, line and paragraph separators (U+2028,
+#: U+2029), surrogates. Each could end a comment or a string, or not encode.
+_UNSAFE_CATEGORIES = frozenset({"Cc", "Cf", "Zl", "Zp", "Cs"})
+
+#: Octave/MATLAB identifiers (MATLAB's length limit is 63).
+_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,62}")
+
+
+def _one_line(text: Any) -> str:
+    """`text` with every unsafe character (see `_UNSAFE_CATEGORIES`) replaced by a space."""
+    text = str(text)
+    return "".join(" " if unicodedata.category(ch) in _UNSAFE_CATEGORIES else ch for ch in text)
+
+
+def octave_comment_text(text: Any) -> str:
+    """`text` made safe to follow ``%`` on one line of an Octave/MATLAB file.
+
+    Line breaks (``\n``, ``\r``, U+0085, U+2028...), other control and format
+    characters become spaces, so nothing can end the comment; the block-comment
+    markers ``%{ %} #{ #}`` get a space inside, so no line can open or close one.
+
+    Examples
+    --------
+    >>> octave_comment_text("kg\nsystem('touch x'); %{")
+    "kg system('touch x'); % {"
+    """
+    text = _one_line(text)
+    for marker in ("%{", "%}", "#{", "#}"):
+        text = text.replace(marker, marker[0] + " " + marker[1])
+    return text
+
+
+def octave_string(text: Any) -> str:
+    """`text` as a single-quoted Octave/MATLAB string literal on one line (``'`` doubled).
+
+    Examples
+    --------
+    >>> octave_string("it's\r%")
+    "'it''s %'"
+    """
+    return "'" + _one_line(text).replace("'", "''") + "'"
+
+
+_quote = octave_string
+
+
+def octave_name(name: Any, what: str = "name") -> str:
+    """`name` when it is an Octave/MATLAB variable name, else `ExportError`.
+
+    An ASCII letter, then letters, digits or ``_`` (63 at most), and no keyword.
+    """
+    if not isinstance(name, str) or not _NAME.fullmatch(name) or name in _OCTAVE_KEYWORDS:
+        raise ExportError(f"{what} {_one_line(name)!r} is not an Octave identifier (ASCII "
+                          "letters, digits and '_', starting with a letter, no keyword)")
+    return name
+
+
+def _check_generated(text: str, file: str) -> None:
+    """The last line of defence: no character of a generated file may break a line."""
+    for number, line in enumerate(text.split("\n"), start=1):
+        for ch in line:
+            if unicodedata.category(ch) in _UNSAFE_CATEGORIES:
+                raise ExportError(f"{file}, line {number}: unexpected character U+{ord(ch):04X} "
+                                  "(a dynalab bug: please report it)")
 
 
 def _atom(value: float) -> str:
@@ -199,7 +272,7 @@ def _expression_input(text: str, model: Model) -> tuple[list[str], str]:
     body = tree.body
     nodes = list(body.elts) if isinstance(body, ast.Tuple) else [body]
     items = [_expression_to_octave(n, model.state_names) for n in nodes]
-    return [f"u = [{'; '.join(items)}];"], f"the expression u = [{text.strip()}]"
+    return [f"u = [{'; '.join(items)}];"], f"the expression u = [{octave_comment_text(text.strip())}]"
 
 
 def _channel(value: np.ndarray, j: int) -> float:
@@ -671,7 +744,7 @@ def _lagrangian_equations(model: Model, u_lines: Sequence[str]) -> tuple[list[st
 
     def aligned(pairs):  # (statement, comment) with the comments in one column
         width = max(len(s) for s, _ in pairs)
-        return [f"{s:<{width}}  % {c}" if c else s for s, c in pairs]
+        return [f"{s:<{width}}  % {octave_comment_text(c)}" if c else s for s, c in pairs]
 
     def unit(text):
         return f" [{text}]" if text else ""
@@ -712,11 +785,14 @@ def _lagrangian_equations(model: Model, u_lines: Sequence[str]) -> tuple[list[st
 
 
 def _comment_block(text: str, width: int = 88, indent: str = "%   ") -> list[str]:
+    """`text` as comment lines, wrapped; paragraphs (blank-line separated) kept."""
     lines = []
-    for paragraph in text.strip().split("\n\n"):
+    for paragraph in str(text).strip().split("\n\n"):
         if lines:
             lines.append("")
-        lines += textwrap.wrap(" ".join(paragraph.split()), width=width - len(indent)) or [""]
+        words = octave_comment_text(" ".join(paragraph.split()))
+        lines += textwrap.wrap(" ".join(words.split()), width=width - len(indent),
+                               break_on_hyphens=False) or [""]
     return [(indent + line) if line else indent.rstrip() for line in lines]
 
 
@@ -726,11 +802,12 @@ def _label(name: str, unit: str) -> str:
 
 def _rhs_file(model: Model, name: str, u_lines: list[str], u_what: str) -> str:
     fn = f"{name}_rhs"
+    text = octave_comment_text
     states = ", ".join(_label(n, u) for n, u in zip(model.state_names, model.state_units))
     lines = [
         f"function dx = {fn}(t, x)",
-        f"%{fn.upper()}  State derivative of the {model.name} model: dx = {fn}(t, x).",
-        f"%   {model.description}.",
+        f"%{fn.upper()}  State derivative of the {text(model.name)} model: dx = {fn}(t, x).",
+        f"%   {text(model.description)}.",
     ]
     lines += _comment_block(f"State x = [{states}].")
     if model.n_inputs:
@@ -740,7 +817,7 @@ def _rhs_file(model: Model, name: str, u_lines: list[str], u_what: str) -> str:
     lines += _comment_block(model.equations)
     lines += [
         "%",
-        f"%   Written by dynalab export-m from {model!r}; runs in GNU Octave and MATLAB.",
+        f"%   Written by dynalab export-m from {text(repr(model))}; runs in GNU Octave and MATLAB.",
         f"%   Solve it with {name}_run.m.",
         "",
         "% Parameters",
@@ -750,16 +827,17 @@ def _rhs_file(model: Model, name: str, u_lines: list[str], u_what: str) -> str:
         if not model.parameters:
             lines.append("% (none)")
     else:
-        equations, var = GENERATORS[type(model)](model), {p.name: p.name for p in model.parameters}
+        equations = GENERATORS[type(model)](model)
+        var = {p.name: octave_name(p.name, "parameter name") for p in model.parameters}
     width = max((len(f"{var[p.name]} = {octave_number(model.params[p.name])};")
                  for p in model.parameters), default=0)
     for p in model.parameters:
         stmt = f"{var[p.name]} = {octave_number(model.params[p.name])};"
         unit = f" [{p.unit}]" if p.unit and p.unit != "1" else ""
         renamed = f" (parameter {p.name})" if var[p.name] != p.name else ""
-        lines.append(f"{stmt:<{width}}  % {p.description}{unit}{renamed}")
+        lines.append(f"{stmt:<{width}}  % {text(p.description + unit + renamed)}")
     if u_lines:
-        lines += ["", f"% Input: {u_what}"] + u_lines
+        lines += ["", f"% Input: {text(u_what)}"] + u_lines
     lines += ["", "% Equations"]
     lines += equations
     lines.append("end")
@@ -815,9 +893,10 @@ def _run_file(model: Model, name: str, tspan: np.ndarray, x0: np.ndarray, odeset
     units = "{" + ", ".join(_quote(u) for u in model.state_units) + "}"
     tspan_text = "[" + " ".join(octave_number(v) for v in tspan) + "]"
     csv = f"{name}_octave.csv"
+    text = octave_comment_text
     lines = [
-        f"%{name.upper()}_RUN  Simulate the {model.name} model with {solver} and write {csv}.",
-        f"%   {model.description}.",
+        f"%{name.upper()}_RUN  Simulate the {text(model.name)} model with {solver} and write {csv}.",
+        f"%   {text(model.description)}.",
         *_comment_block(f"The equations, the parameters and the input are in {name}_rhs.m"
                         + (f" (input: {u_what})." if model.n_inputs else ".")),
         *_comment_block(f"Run this script from its folder, in GNU Octave (octave-cli "
@@ -825,7 +904,7 @@ def _run_file(model: Model, name: str, tspan: np.ndarray, x0: np.ndarray, odeset
         f"%   It writes {csv} next to it: a header line t,<states> and one row per output",
         "%   time at full precision (17 significant digits), and plots the states. To skip",
         "%   the plot, set dynalab_no_plot = true before running it.",
-        f"%   Written by dynalab export-m from {model!r}.",
+        f"%   Written by dynalab export-m from {text(repr(model))}.",
         "",
         *_comment_block(f"Initial state: {states}", indent="% "),
         f"x0 = {_vector(x0)};",
@@ -950,8 +1029,12 @@ def export_m(model: Model, out_dir: str | os.PathLike, tspan: Sequence[float] = 
                           "which Octave and MATLAB have with the same steps")
     if name is None:
         name = model.name.replace("-", "_") if lagrangian else model.name
-    if not (name.isidentifier() and name.isascii() and len(name) <= 50):
-        raise ExportError(f"name {name!r} is not a valid Octave identifier")
+    if not (isinstance(name, str) and _NAME.fullmatch(name) and len(name) <= 50
+            and name not in _OCTAVE_KEYWORDS):
+        raise ExportError(f"name {_one_line(name)!r} is not a valid Octave identifier (ASCII "
+                          "letters, digits and '_', starting with a letter, at most 50)")
+    for state in model.state_names:  # the CSV header and the plot labels
+        octave_name(state, "state name")
     tspan = np.asarray((0.0, 10.0) if tspan is None else tspan, dtype=float).reshape(-1)
     if tspan.size < 2 or not np.all(np.isfinite(tspan)):
         raise ExportError(f"tspan must be at least two finite times, got {tspan.tolist()}")
@@ -964,6 +1047,8 @@ def export_m(model: Model, out_dir: str | os.PathLike, tspan: Sequence[float] = 
 
     rhs_text = _rhs_file(model, name, u_lines, u_what)  # both texts first: no half-written files
     run_text = _run_file(model, name, tspan, x0, odeset_text, solver, u_what)
+    _check_generated(rhs_text, f"{name}_rhs.m")
+    _check_generated(run_text, f"{name}_run.m")
 
     os.makedirs(out_dir, exist_ok=True)
     rhs_path = os.path.join(os.fspath(out_dir), f"{name}_rhs.m")
