@@ -146,7 +146,7 @@ def _one_line(text: Any) -> str:
 
 
 def octave_comment_text(text: Any) -> str:
-    """`text` made safe to follow ``%`` on one line of an Octave/MATLAB file.
+    r"""`text` made safe to follow ``%`` on one line of an Octave/MATLAB file.
 
     Line breaks (``\n``, ``\r``, U+0085, U+2028...), other control and format
     characters become spaces, so nothing can end the comment; the block-comment
@@ -164,7 +164,7 @@ def octave_comment_text(text: Any) -> str:
 
 
 def octave_string(text: Any) -> str:
-    """`text` as a single-quoted Octave/MATLAB string literal on one line (``'`` doubled).
+    r"""`text` as a single-quoted Octave/MATLAB string literal on one line (``'`` doubled).
 
     Examples
     --------
