@@ -345,10 +345,13 @@ def test_costly_or_foreign_expressions_refused_quickly(tmp_path, potential, word
     ('description = "{}"\n', "a\\u0085b", "description"),
     ('description = "{}"\n', "a\\tb", "description"),
     ("", "kg\\nx", "parameters.k"),
+    ("[inputs]", "N\\u2029m", "inputs.F"),
 ])
 def test_control_characters_in_text_fields_refused(tmp_path, field, value, key):
-    text = (field.format(value) + BASE.format(potential="th^2")) if field else \
-        BASE.format(potential="th^2") + f'k = {{ value = 1.0, unit = "{value}" }}\n'
+    text = (field.format(value) + BASE.format(potential="th^2")) if field.startswith("desc") \
+        else BASE.format(potential="th^2") + f'k = {{ value = 1.0, unit = "{value}" }}\n'
+    if field == "[inputs]":
+        text = BASE.format(potential="th^2") + f'[inputs]\nF = {{ description = "{value}" }}\n'
     path = tmp_path / "model.toml"
     path.write_text(text, encoding="utf-8")
     message = _timed_error(path)

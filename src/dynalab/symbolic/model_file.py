@@ -532,12 +532,14 @@ def parse_model_text(text: str, path: str = "<model file>", **params: float) -> 
         declare("coordinates", "d" + key, qi.diff(t), f"the velocity of {key}")
         q.append(qi)
         units.append(_string(src, "coordinates", key, spec.get("unit", ""), "unit"))
+        _string(src, "coordinates", key, spec.get("description", ""), "description")
     u_syms, u_units, u_default = [], [], []
     for key, spec in inputs:
         ui = sp.Symbol(key, real=True)
         declare("inputs", key, ui, "an input")
         u_syms.append(ui)
         u_units.append(_string(src, "inputs", key, spec.get("unit", ""), "unit"))
+        _string(src, "inputs", key, spec.get("description", ""), "description")
         u_default.append(_number(src, "inputs", key, spec.get("default", 0.0), "default"))
     pvalues = {}
     for key, spec in param_entries:
