@@ -181,11 +181,14 @@ def test_plot_raises_figure_error(tmp_path):
 
 
 def test_x0_1e308_is_one_line(tmp_path, capsys):
-    (tmp_path / "pendulum.csv").write_text("old\n")
+    # The pendulum can be solved from there (trial steps that overflow are rejected, as in
+    # Octave): the data is written, the figure cannot be drawn, one line says so.
     code, _, err = run(capsys, "run", "pendulum", "--x0", "1e308,1e308", "--format", "csv,png",
                        "--out", tmp_path)
-    assert_one_line_error(code, err, "--x0")
-    assert (tmp_path / "pendulum.csv").read_text() == "old\n"
+    assert_one_line_error(code, err, "cannot draw the figure", "the data files were written")
+    data = np.loadtxt(tmp_path / "pendulum.csv", delimiter=",", skiprows=1)
+    assert data[0, 1] == 1e308 and data[-1, 0] == 10.0
+    assert not (tmp_path / "pendulum.png").exists()
     code, _, err = run(capsys, "run", "duffing", "--x0", "1e308,1e308", "--out", tmp_path)
     assert_one_line_error(code, err, "cannot be evaluated", "--x0")
 

@@ -213,7 +213,7 @@ def test_blow_up_with_math_exp_stops_with_a_partial_solution(both_loops):
 
 
 def test_overflow_at_the_initial_point_is_one_clear_error():
-    with pytest.raises(ValueError, match=r"f\(t0, y0\) has no finite value"):
+    with pytest.raises(ValueError, match=r"f\(t0, y0\) cannot be evaluated: no finite value"):
         dynalab.ode45(lambda t, y: [math.exp(y[0])], (0, 1), [1000.0])
 
 

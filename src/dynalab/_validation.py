@@ -144,8 +144,8 @@ def wrap_rhs(fun, t0, y0, extra, mass=None, name="f"):
         first = fun(t0, y0.copy(), *extra)
     except Exception as exc:  # the user's function: say where it failed
         if is_failed_evaluation(exc):  # (no step to shrink at the initial point)
-            raise ValueError(f"{name}(t0, y0) has no finite value: {type(exc).__name__}: "
-                             f"{exc}") from None
+            raise ValueError(f"{name}(t0, y0) cannot be evaluated: no finite value "
+                             f"({type(exc).__name__}: {exc})") from None
         raise type(exc)(f"{name}(t0, y0) raised {type(exc).__name__}: {exc}") from exc
     try:
         first = np.asarray(first, dtype=float)

@@ -340,7 +340,8 @@ def cmd_run(args) -> int:
                           options=None if args.solver in FIXED_STEP else options,
                           h=args.h, check=args.check)
     except (ArithmeticError, ValueError) as exc:
-        if isinstance(exc, ArithmeticError) or str(exc).startswith("math "):
+        if (isinstance(exc, ArithmeticError) or str(exc).startswith("math ")
+                or "cannot be evaluated: no finite value" in str(exc)):
             # math.sin(inf), x**3 of 1e308: the state or input is out of any sensible range
             raise CliError(f"the model's equations cannot be evaluated ({_one_line(exc)}); "
                            "check --x0, --u and --set") from None

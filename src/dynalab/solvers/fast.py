@@ -415,7 +415,7 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
         except Exception as exc:
             if not is_failed_evaluation(exc):
                 raise
-            raise ValueError(f"f(t0, y0) has no finite value ({exc}) at t0 = {t0:g}") from None
+            raise ValueError(f"f(t0, y0) cannot be evaluated: no finite value ({exc})") from None
         if len(f0) != n:
             raise ValueError(f"f(t, y) must return {n} values (one per component of y0), "
                              f"got {len(f0)}")
