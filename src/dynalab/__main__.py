@@ -2,6 +2,10 @@
 
 import sys
 
-from .cli import main
+try:
+    from .cli import EXIT_INTERRUPTED, main
+except KeyboardInterrupt:  # Ctrl-C while the modules load: as inside main, one line
+    print("dynalab: interrupted", file=sys.stderr)
+    sys.exit(130)
 
 sys.exit(main())

@@ -50,10 +50,12 @@ def _budgeted(rhs, max_steps, name):
     def counted(t, y):
         nonlocal calls
         calls += 1
+        counted.last_t = t
         if calls > budget:
             raise ValueError(f"{name}: more than {budget} evaluations of f (MaxSteps = "
                              f"{max_steps}) at t = {t:.6g}: raise MaxSteps, or check the model")
         return rhs(t, y)
+    counted.last_t = None
     return counted
 
 
@@ -81,7 +83,13 @@ def _solve_stiff(method, name, f, tspan, y0, options, extra):
     if opts.Events is not None:
         kwargs["events"] = _scipy_events(opts.Events, extra, tspan[0], x0)
     with np.errstate(over="ignore", invalid="ignore"):
-        sol = solve_ivp(rhs, (tspan[0], tspan[-1]), x0, **kwargs)
+        try:
+            sol = solve_ivp(rhs, (tspan[0], tspan[-1]), x0, **kwargs)
+        except ValueError as exc:
+            if "infs or NaNs" not in str(exc):  # (scipy's LU of a non-finite Jacobian)
+                raise
+            raise ValueError(f"{name}: f became non-finite near t = {rhs.last_t:.6g}, so its "
+                             "Jacobian cannot be formed (a blow-up?)") from None
     terminated = sol.status == 1
     success = sol.status >= 0
     stats = OdeStats(nsteps=max(len(sol.sol.ts) - 1, 0) if sol.sol is not None else 0,
