@@ -106,10 +106,11 @@ def test_fixed_step_solver_and_bad_arguments():
 def test_plot_has_the_paper_layout_and_content(tmp_path, scara_run):
     fig = scara_run.plot(tmp_path / "scara.png")
     axes = [ax for ax in fig.axes if ax.get_visible()]
-    assert len(axes) == 8  # position and velocity of each of the 4 joints
+    assert len(axes) == 12  # position and velocity of each of the 4 joints, 4 inputs
     labels = [ax.get_ylabel() for ax in axes]
     assert labels == ["q1 [rad]", "dq1 [rad/s]", "q2 [rad]", "dq2 [rad/s]",
-                      "q3 [rad]", "dq3 [rad/s]", "q4 [m]", "dq4 [m/s]"]
+                      "q3 [rad]", "dq3 [rad/s]", "q4 [m]", "dq4 [m/s]",
+                      "tau1 [N m]", "tau2 [N m]", "tau3 [N m]", "tau4 [N]"]
     assert axes[-1].get_xlabel() == "t [s]"
     line = axes[0].get_lines()[0]
     np.testing.assert_array_equal(line.get_ydata(), scara_run["q1"])

@@ -161,6 +161,12 @@ class SimulationResult:
     def plot(self, path: str | os.PathLike | None = None, **kwargs):
         """Plot the run (see :func:`dynalab.plotting.plot_simulation`); save it if ``path``.
 
+        ``res.plot()`` draws the states and inputs against time;
+        ``res.plot(wrap=True)`` shows the angles in (-pi, pi];
+        ``res.plot(phase=("th", "dth"))`` draws a phase portrait (one or more pairs).
+        The other keywords (``states``, ``inputs``, ``title``, ``figsize``, ``dpi``,
+        ``input_label``) are those of ``plot_simulation``.
+
         The figure format follows the suffix of ``path`` (``.png``, ``.svg``, ``.pdf``).
         The file is written atomically: if the figure cannot be drawn, an existing
         file of that name is left as it was.
