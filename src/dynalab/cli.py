@@ -174,8 +174,10 @@ def _options_from_args(args):
         raise CliError(str(exc)) from None
 
 
-def _write_outputs(result, out_dir, stem, formats):
+def _write_outputs(result, out_dir, stem, formats, figures=(("", {}),)):
     """Write the data files, then the figures; return the lines and a figure error.
+
+    `figures` lists (file name suffix, keywords of ``result.plot``), one file each.
 
     Returns
     -------
@@ -191,22 +193,25 @@ def _write_outputs(result, out_dir, stem, formats):
     ordered = [f for f in formats if f in DATA_FORMATS] + [f for f in formats
                                                            if f not in DATA_FORMATS]
     for fmt in ordered:
-        path = os.path.join(out_dir, f"{stem}.{fmt}")
-        existed = os.path.exists(path)
-        if fmt == "csv":
-            result.to_csv(path)
-        elif fmt == "mat":
-            result.to_mat(path)
-        else:
-            try:
-                result.plot(path)
-            except FigureError as exc:
-                return lines, str(exc)
-        lines.append(_wrote(path, existed))
+        for suffix, plot_kwargs in (figures if fmt not in DATA_FORMATS else (("", {}),)):
+            path = os.path.join(out_dir, f"{stem}{suffix}.{fmt}")
+            existed = os.path.exists(path)
+            if fmt == "csv":
+                result.to_csv(path)
+            elif fmt == "mat":
+                result.to_mat(path)
+            else:
+                try:
+                    result.plot(path, **plot_kwargs)
+                except FigureError as exc:
+                    return lines, str(exc)
+            lines.append(_wrote(path, existed))
     return lines, None
 
 
 def _summary(result, elapsed, wrote_lines):
+    from .plotting import unit_suffix
+
     names = result.model.state_names
     units = result.model.state_units
     lines = [f"{result.model.name}: {result.solver}, t = {result.t[0]:g} .. {result.t[-1]:g} s, "
@@ -214,7 +219,7 @@ def _summary(result, elapsed, wrote_lines):
              f"{result.stats.nfevals} f-evals, {len(result.t)} rows, {elapsed * 1e3:.0f} ms"]
     if not result.success:
         lines.append(f"  warning: {result.message}")
-    final = ", ".join(f"{n}={v:.6g}{(' ' + u) if u else ''}"
+    final = ", ".join(f"{n}={v:.6g}{unit_suffix(u)}"
                       for n, u, v in zip(names, units, result.x[-1]))
     lines.append(f"  final state: {final}")
     check = getattr(result, "check", None)
@@ -334,6 +339,7 @@ def cmd_run(args) -> int:
         raise CliError(f"--u needs {model.n_inputs} values ({', '.join(model.input_names)}), "
                        f"got {u.size}")
     options = _options_from_args(args)
+    figures = _plot_figures(args, model, formats)
     start = time.perf_counter()
     try:
         result = simulate(model, tspan, x0=x0, u=u, solver=args.solver,
@@ -349,9 +355,38 @@ def cmd_run(args) -> int:
     except TypeError as exc:
         raise CliError(_one_line(exc)) from None
     elapsed = time.perf_counter() - start
-    wrote_lines, figure_error = _write_outputs(result, args.out, model.name, formats)
+    wrote_lines, figure_error = _write_outputs(result, args.out, model.name, formats, figures)
     _finish_outputs(_summary(result, elapsed, wrote_lines), wrote_lines, figure_error)
     return 0 if result.success else 1
+
+
+def _add_plot_flags(p):
+    """The figure flags of ``run``: ``--plot`` (which figures) and ``--wrap`` (angles)."""
+    p.add_argument("--plot", metavar="VIEWS",
+                   help="figures, comma-separated: 'time' (states and inputs against t, "
+                        "the default: <model>.png) and/or 'phase:X,Y' (phase portrait, state "
+                        "Y against state X: <model>_phase.png; more pairs: phase:X,Y,X2,Y2). "
+                        "Both: time,phase:th,dth (two files, as two MATLAB figures)")
+    p.add_argument("--wrap", action="store_true",
+                   help="show angles (states in rad) in (-pi, pi], the line broken at each "
+                        "wrap; velocities (rad/s) are never wrapped")
+
+
+def _plot_figures(args, model, formats):
+    """(file suffix, plot keywords) per figure of ``--plot``/``--wrap``, checked before the run."""
+    from .plotting import parse_plot_spec
+
+    if (args.plot is not None or args.wrap) and all(f in DATA_FORMATS for f in formats):
+        flag = "--plot" if args.plot is not None else "--wrap"
+        raise CliError(f"{flag} is for figures: add png, svg or pdf to --format")
+    try:
+        views = parse_plot_spec("time" if args.plot is None else args.plot, model.state_names)
+    except ValueError as exc:
+        raise CliError(f"--plot: {_one_line(exc)}") from None
+    label = args.u if args.u is not None else model.default_u  # for the title
+    base = {"wrap": args.wrap, "input_label": label}
+    return tuple(("", base) if kind == "time" else ("_phase", {**base, "phase": pairs})
+                 for kind, pairs in views)
 
 
 def cmd_paper(args) -> int:
@@ -364,7 +399,10 @@ def cmd_paper(args) -> int:
         start = time.perf_counter()
         result = simulate(model, tspan, u=u, check=True)
         elapsed = time.perf_counter() - start
-        wrote_lines, figure_error = _write_outputs(result, args.out, name, ("csv", "png"))
+        # the paper's own title (the model's description names the paper's case)
+        title = f"{model.description} ({result.solver}, {result.stats.nsteps} steps)"
+        wrote_lines, figure_error = _write_outputs(result, args.out, name, ("csv", "png"),
+                                                   (("", {"title": title}),))
         _finish_outputs(_summary(result, elapsed, wrote_lines), wrote_lines, figure_error)
     return 0
 
@@ -521,6 +559,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out", help="output folder, default ./out")
     p.add_argument("--check", action="store_true",
                    help="also solve 1000x tighter and say whether the curves are converged")
+    _add_plot_flags(p)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("paper", help="reproduce the paper's two runs (CSV + figures)")

@@ -205,7 +205,7 @@ def parse_plot_spec(text: str, state_names) -> list[tuple[str, list]]:
         if pending is not None:  # the phase view ends here: check its pairs
             if len(pending) % 2:
                 raise ValueError(f"phase: expected pairs of states X,Y, got "
-                                 f"{','.join(pending)!r} ({len(pending)} names)")
+                                 f"{','.join(pending)!r} (an odd number of names)")
             for name in pending:
                 if name not in names:
                     raise ValueError(f"phase: {name!r} is not a state; valid: {', '.join(names)}")
@@ -241,9 +241,13 @@ def _input_text(result, input_label) -> str:
         if len(text) > 70:
             text = f"{', '.join(names)} = [{', '.join(f'{v:g}' for v in u[0])}]"
         return text
-    if input_label is None or isinstance(input_label, (np.ndarray, list, tuple, int, float)):
+    from .signals import Signal
+
+    if isinstance(input_label, Signal):
+        input_label = repr(input_label)  # e.g. Pulse(t0=0.0, width=0.1, amplitude=0.01, ...)
+    if not isinstance(input_label, str):  # a function or array says nothing short
         return ""
-    text = " ".join(str(input_label).split())
+    text = " ".join(input_label.split())
     if len(text) > 80:
         text = text[:77] + "..."
     return f"{', '.join(names)} = {text}"
@@ -474,7 +478,15 @@ def _time_figure(result, states, title, figsize, dpi, wrap, inputs, input_label)
         else:
             ax.xaxis.set_tick_params(labelbottom=False)
     if reference is not None:
-        fig.axes[0].legend(loc="best", framealpha=0.8)
+        used = {(row, c) for _, row, col, span in cells for c in range(col, col + span)}
+        free = [(r, c) for r in range(rows) for c in range(cols) if (r, c) not in used]
+        if free:  # an empty cell of the grid holds the legend, off the curves
+            box = grid[free[-1]].get_position(fig)
+            handles, labels = fig.axes[0].get_legend_handles_labels()
+            fig.legend(handles, labels, loc="center", bbox_to_anchor=box.bounds,
+                       bbox_transform=fig.transFigure, framealpha=0.8)
+        else:
+            fig.axes[0].legend(loc="best", framealpha=0.8)
     fig.suptitle(heading)
     return fig
 
