@@ -37,7 +37,9 @@ A model derived by `dynalab.symbolic.from_lagrangian` (also from a TOML model
 file, `dynalab.symbolic.load_model`) exports from its sympy derivation: the
 mass matrix ``M(q)`` and the forcing ``F(q, dq, u, t)`` are printed with
 sympy's Octave printer (common subexpressions named ``w1, w2, ...``), the
-states and inputs are bound by name, and ``dx = [dq; M \\ F]``.
+states and inputs are bound by name, and ``dx = [dq; M \\ F]``. A first-order
+model (`dynalab.symbolic.from_equations`, a model file with ``[states]``) exports
+its derivatives the same way, one statement ``dx(k) = ...`` per state.
 
 Examples
 --------
@@ -677,6 +679,33 @@ def _fresh(base: str, taken: set[str]) -> str:
     return name
 
 
+def _named_subexpressions(entries, taken: set[str]):
+    """Common subexpressions of `entries` worth a name (a function call or a few
+    operations), named ``w1, w2, ...`` (a prefix no model name uses); the rest inlined.
+
+    Returns ``(subs, reduced)``: the ``(symbol, expression)`` pairs in order and the
+    entries in terms of them.
+    """
+    import sympy as sp
+
+    prefix = "w"
+    while any(re.fullmatch(rf"{prefix}\d+", s) for s in taken):
+        prefix += "w"
+    subs, reduced = sp.cse(entries, symbols=sp.numbered_symbols("_cse", start=1),
+                           optimizations=None, order="canonical")
+    kept, inline = [], {}
+    for s, e in subs:
+        e = e.xreplace(inline)
+        if e.has(sp.Function) or sp.count_ops(e) > 2:
+            kept.append((s, e))
+        else:
+            inline[s] = e
+    rename = {s: sp.Symbol(f"{prefix}{k + 1}") for k, (s, _) in enumerate(kept)}
+    subs = [(rename[s], e.xreplace(rename)) for s, e in kept]
+    reduced = [e.xreplace(inline).xreplace(rename) for e in reduced]
+    return subs, reduced
+
+
 def _lagrangian_equations(model: Model, u_lines: Sequence[str]) -> tuple[list[str], dict[str, str]]:
     """Octave statements of ``dx = [dq; M(q) \\ F(q, dq, u, t)]`` from the sympy derivation.
 
@@ -720,23 +749,7 @@ def _lagrangian_equations(model: Model, u_lines: Sequence[str]) -> tuple[list[st
     taken = reserved | set(oct_name.values())
     names = {key: _fresh(key, taken) for key in ("dq", "M", "F", "ddq")}
     # common subexpressions over M (both triangles) and F, named w1, w2, ...
-    prefix = "w"
-    while any(re.fullmatch(rf"{prefix}\d+", s) for s in taken):
-        prefix += "w"
-    entries = list(M) + list(F)
-    subs, reduced = sp.cse(entries, symbols=sp.numbered_symbols("_cse", start=1),
-                           optimizations=None, order="canonical")
-    # keep the ones worth a name (a function call or a few operations), inline the rest
-    kept, inline = [], {}
-    for s, e in subs:
-        e = e.xreplace(inline)
-        if e.has(sp.Function) or sp.count_ops(e) > 2:
-            kept.append((s, e))
-        else:
-            inline[s] = e
-    rename = {s: sp.Symbol(f"{prefix}{k + 1}") for k, (s, _) in enumerate(kept)}
-    subs = [(rename[s], e.xreplace(rename)) for s, e in kept]
-    reduced = [e.xreplace(inline).xreplace(rename) for e in reduced]
+    subs, reduced = _named_subexpressions(list(M) + list(F), taken)
     Mr = sp.Matrix(n, n, reduced[:n * n])
     Fr = reduced[n * n:]
     printer = _octave_printer()
@@ -781,6 +794,76 @@ def _lagrangian_equations(model: Model, u_lines: Sequence[str]) -> tuple[list[st
     return [piece for line in lines for piece in line.split("\n")], {p: oct_name[p] for p in pn}
 
 
+# ----------------------------------------------------------------------------- first-order models
+#
+# A model made by `dynalab.symbolic.from_equations` (or read from a TOML model file with
+# a [states] table) keeps its derivatives dx/dt = f(t, x, u) as sympy expressions: they
+# are printed as the user wrote them (after sympy's parsing), one line per state.
+
+
+def _is_first_order(model: Model) -> bool:
+    """True for a model made by `dynalab.symbolic.from_equations` (sympy not imported here)."""
+    import sys
+
+    module = sys.modules.get("dynalab.symbolic.first_order")
+    return (module is not None and isinstance(model, module.FirstOrderModel)
+            and "system" in type(model).__dict__)  # a further subclass may change rhs
+
+
+def _first_order_equations(model: Model, u_lines: Sequence[str]
+                           ) -> tuple[list[str], dict[str, str]]:
+    """Octave statements of ``dx = f(t, x, u)`` from the model's sympy derivatives.
+
+    Returns the statements and the Octave variable name of each parameter.
+    """
+    import sympy as sp
+
+    system = model.system
+    xn = list(model.state_names)
+    un = list(model.input_names)
+    pn = [p.name for p in model.parameters]
+    used_by_input = set(re.findall(r"[A-Za-z]\w*", " ".join(line.split("%", 1)[0]
+                                                         for line in u_lines)))
+    reserved = set(_FIXED_NAMES) | _OCTAVE_KEYWORDS | _OCTAVE_BUILTINS | used_by_input
+    oct_name = _rename_for_octave(xn + un + pn, reserved)
+    plain = {s: sp.Symbol(oct_name[s.name]) for s in (*system.states, *system.inputs,
+                                                       *system.parameters)}
+    plain[system.time] = sp.Symbol("t")
+    f = [sp.sympify(e).xreplace(plain) for e in system.derivatives]
+    stray = set().union(*(e.free_symbols for e in f)) - set(plain.values())
+    if stray:
+        raise ExportError("the derivatives have symbols that are neither states, inputs nor "
+                          f"parameters: {', '.join(sorted(map(str, stray)))}")
+    taken = reserved | set(oct_name.values())
+    subs, reduced = _named_subexpressions(f, taken)
+    printer = _octave_printer()
+    code = lambda e: _octave_expression(printer, e)  # noqa: E731
+
+    def aligned(pairs):  # (statement, comment) with the comments in one column
+        width = max(len(s) for s, _ in pairs)
+        return [f"{s:<{width}}  % {octave_comment_text(c)}" if c else s for s, c in pairs]
+
+    def about(kind, name, unit, text):
+        return f"{kind} {name}" + (f" [{unit}]" if unit else "") + (f": {text}" if text else "")
+
+    sdesc = getattr(model, "state_descriptions", ()) or ("",) * len(xn)
+    idesc = getattr(model, "input_descriptions", ()) or ("",) * len(un)
+    lines = ["% The states and inputs, by name"]
+    pairs = [(f"{oct_name[a]} = x({k + 1});", about("state", a, unit, text))
+             for k, (a, unit, text) in enumerate(zip(xn, model.state_units, sdesc))]
+    pairs += [(f"{oct_name[a]} = u({k + 1});", about("input", a, unit, text))
+              for k, (a, unit, text) in enumerate(zip(un, model.input_units, idesc))]
+    lines += aligned(pairs)
+    if subs:
+        lines += ["", "% Common subexpressions"]
+        lines += [f"{s} = {code(e)};" for s, e in subs]
+    lines += ["", "% The derivatives dx/dt = f(t, x, u), one per state",
+              f"dx = zeros({len(xn)}, 1);"]
+    rate = [f"d{a}/dt" + (f" [{unit}/s]" if unit else "") for a, unit in zip(xn, model.state_units)]
+    lines += aligned([(f"dx({k + 1}) = {code(e)};", rate[k]) for k, e in enumerate(reduced)])
+    return lines, {p: oct_name[p] for p in pn}
+
+
 # ----------------------------------------------------------------------------- files
 
 
@@ -822,8 +905,9 @@ def _rhs_file(model: Model, name: str, u_lines: list[str], u_what: str) -> str:
         "",
         "% Parameters",
     ]
-    if _is_lagrangian(model):  # printed from the sympy derivation
-        equations, var = _lagrangian_equations(model, u_lines)
+    if _is_lagrangian(model) or _is_first_order(model):  # printed from the sympy equations
+        make = _lagrangian_equations if _is_lagrangian(model) else _first_order_equations
+        equations, var = make(model, u_lines)
         if not model.parameters:
             lines.append("% (none)")
     else:
@@ -1017,13 +1101,13 @@ def export_m(model: Model, out_dir: str | os.PathLike, tspan: Sequence[float] = 
     """
     if not isinstance(model, Model):
         raise ExportError(f"expected a dynalab model, got {type(model).__name__}")
-    lagrangian = _is_lagrangian(model)
+    lagrangian = _is_lagrangian(model) or _is_first_order(model)
     if type(model) not in GENERATORS and not lagrangian:
         raise ExportError(
             f"cannot export the model {model.name or type(model).__name__!r} "
             f"(class {type(model).__name__}): dynalab has no Octave form of its equations; "
-            f"the built-in models and those of dynalab.symbolic (from_lagrangian, TOML model "
-            f"files) export: {', '.join(cls.name for cls in GENERATORS)}")
+            f"the built-in models and those of dynalab.symbolic (from_lagrangian, from_equations, "
+            f"TOML model files) export: {', '.join(cls.name for cls in GENERATORS)}")
     if solver not in EXPORT_SOLVERS:
         raise ExportError(f"solver {solver!r} cannot be exported: use {' or '.join(EXPORT_SOLVERS)}, "
                           "which Octave and MATLAB have with the same steps")

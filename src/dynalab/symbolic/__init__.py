@@ -3,8 +3,12 @@
 * `from_lagrangian` derives ``M(q) ddq = F(q, dq, u)`` with
   `sympy.physics.mechanics.LagrangesMethod` and returns a dynalab model whose
   numeric functions are generated Python code (`dynalab.symbolic.codegen`);
+* `from_equations` makes a first-order model ``dx/dt = f(t, x, u)`` from one
+  derivative expression per state (circuits, tanks, reactors, epidemics), with
+  optional named outputs (`FirstOrderModel.outputs`);
 * `load_model` reads a model file (TOML: coordinates, parameters with units,
-  inputs, kinetic and potential energy, dissipation as expressions), which
+  inputs, kinetic and potential energy, dissipation as expressions; or a
+  ``[states]`` table with each state's derivative, and ``[outputs]``), which
   is data: its expressions are checked against a whitelist and parsed,
   never executed. ``dynalab run my_system.toml`` uses it.
 
@@ -23,7 +27,9 @@ Examples
 array([ 0., -4.])
 """
 
+from .first_order import FirstOrderModel, FirstOrderSystem, from_equations
 from .lagrangian import Derivation, LagrangianModel, from_lagrangian
 from .model_file import load_model, parse_model_text
 
-__all__ = ["from_lagrangian", "LagrangianModel", "Derivation", "load_model", "parse_model_text"]
+__all__ = ["from_lagrangian", "LagrangianModel", "Derivation", "from_equations",
+           "FirstOrderModel", "FirstOrderSystem", "load_model", "parse_model_text"]

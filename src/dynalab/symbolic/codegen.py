@@ -49,7 +49,8 @@ from sympy.printing.pycode import PythonCodePrinter
 
 from ..models.base import _not_spd, _solve_spd
 
-__all__ = ["generate", "reduce_expression", "FUNCTION_NAMES", "MAX_UNROLLED"]
+__all__ = ["generate", "generate_first_order", "FirstOrderSpec", "reduce_expression",
+           "FUNCTION_NAMES", "MAX_UNROLLED"]
 
 #: Largest number of coordinates whose solve is unrolled; above it the
 #: generated code calls a Cholesky solve on an array.
@@ -82,7 +83,7 @@ FUNCTION_NAMES = frozenset(NAMESPACE) | {"make", "t"}
 #: symbol of one of these names is renamed in the code (``f`` would hide the scalar rhs).
 GENERATED_NAMES = FUNCTION_NAMES | {
     "f", "rhs", "scalar_rhs", "mass_matrix", "energy", "potential_energy", "gravity",
-    "friction", "input_forces", "coriolis", "kernel", "kernel_constants", "dtype"}
+    "friction", "input_forces", "coriolis", "kernel", "kernel_constants", "dtype", "outputs"}
 
 #: What a symbol printed by its own name looks like (internal names start with ``_``).
 _PRINTABLE_NAME = re.compile(r"_?[A-Za-z][A-Za-z0-9_]*")
@@ -748,3 +749,166 @@ def _check_names(code) -> None:
         if unknown:
             raise ValueError("the generated code needs unsupported functions: "
                              + ", ".join(sorted(unknown)))
+
+
+# -- first-order systems dx/dt = f(t, x, u) ------------------------------------------------
+
+
+@dataclass
+class FirstOrderSpec:
+    """What `generate_first_order` needs, in plain symbols.
+
+    Attributes
+    ----------
+    params : tuple of sympy.Symbol
+        Parameters, in the order of the factory's arguments.
+    x : tuple of sympy.Symbol
+        The states, in state order.
+    u : tuple of sympy.Symbol
+        The inputs, in input order.
+    t : sympy.Symbol
+        Time (may appear in the derivatives and outputs).
+    f : tuple of sympy.Expr
+        ``dx/dt``, one expression per state (already reduced).
+    outputs : tuple of sympy.Expr
+        Named outputs ``y(t, x, u)`` computed after a run (may be empty).
+    """
+
+    params: tuple
+    x: tuple
+    u: tuple
+    t: sp.Symbol
+    f: tuple
+    outputs: tuple = ()
+
+
+def _safe_first_order(spec: FirstOrderSpec) -> FirstOrderSpec:
+    """`spec` with every symbol the code cannot print under its own name renamed
+    (the rules of `_safe_names`); stray symbols and undefined functions are refused."""
+    import dataclasses
+
+    groups = {"params": spec.params, "x": spec.x, "u": spec.u}
+    symbols = [s for g in groups.values() for s in g]
+    if len(set(symbols)) != len(symbols) or spec.t in symbols:
+        raise ValueError("the states, inputs, parameters and time must be different symbols")
+    rename, k = {}, 0
+    for s in symbols:
+        if not isinstance(s, sp.Symbol):
+            raise TypeError(f"expected sympy symbols in the spec, got {s!r}")
+        if not _code_name(s.name):
+            rename[s] = sp.Symbol(f"_n{k}")
+            k += 1
+    if spec.t.name != "t":
+        rename[spec.t] = sp.Symbol("t")
+    known = set(symbols) | {spec.t}
+    changes: dict = {key: tuple(rename.get(s, s) for s in g) for key, g in groups.items()}
+    changes["t"] = rename.get(spec.t, spec.t)
+    for key in ("f", "outputs"):
+        values = []
+        for value in getattr(spec, key):
+            value = sp.sympify(value, strict=True)
+            stray = value.free_symbols - known
+            if stray:
+                raise ValueError(f"{key}: symbols that are neither states, inputs, parameters "
+                                 f"nor time: {', '.join(sorted(map(str, stray)))}")
+            undefined = value.atoms(sp.core.function.AppliedUndef)
+            if undefined:
+                raise ValueError(f"{key}: undefined functions cannot be generated: "
+                                 f"{', '.join(sorted(map(str, undefined)))}")
+            values.append(value.xreplace(rename) if rename else value)
+        changes[key] = tuple(values)
+    return dataclasses.replace(spec, **changes)
+
+
+def generate_first_order(spec: FirstOrderSpec, title: str = "model"
+                         ) -> tuple[str, Callable, tuple | None]:
+    """Source text and compiled factory of a first-order system ``dx/dt = f(t, x, u)``.
+
+    The generated factory has the shape of `generate`'s: ``make(*param_values)``
+    computes the parameter-only subexpressions once and returns the functions
+    ``rhs(t, x, u)`` (an array), ``scalar_rhs(u_function, u_constant)`` (``f(t, x) ->
+    list`` for the fast solver path) and ``outputs(t, x, u)`` (a list of floats).
+
+    Parameters
+    ----------
+    spec : FirstOrderSpec
+        The symbolic system, already reduced (see `reduce_expression`).
+    title : str, optional
+        Name written in the header comment.
+
+    Returns
+    -------
+    source : str
+        The generated Python source (deterministic).
+    make : callable
+        The factory.
+    kernel : tuple or None
+        ``(kernel, kernel_constants)`` in the kernel form of the built-in models, or
+        None when the derivatives depend on time explicitly (a kernel has no ``t``).
+    """
+    spec = _safe_first_order(spec)
+    title = python_comment_text(title)
+    consts = _Constants(spec.params)
+    xn = [s.name for s in spec.x]
+    un = [s.name for s in spec.u]
+    functions: list[_Function] = []
+
+    f = _Function("rhs", "t, _x, _u", "State derivative dx/dt (generated).")
+    f.lines.append(_unpack(xn, "_x"))
+    if un:
+        f.lines.append(_unpack(un, "_u"))
+    lines, reduced = _cse_lines(list(spec.f), consts, "_s")
+    body = list(lines)
+    results = []
+    for k, e in enumerate(reduced):
+        code = _code(e)
+        if _PRINTABLE_NAME.fullmatch(code) and (code in xn or code.startswith("_")):
+            results.append(code)  # a state or a local as it is (dq/dt = i)
+        else:
+            body.append(f"_f{k} = {code}")
+            results.append(f"_f{k}")
+    f.lines += body + [f"return _array({_tuple(results)}, dtype=float)"]
+    functions.append(f)
+
+    g = _Function("f", "t, _x", "State derivative as a list (generated).")
+    g.lines.append(_unpack(xn, "_x"))
+    if un:
+        g.lines += ["if _uf is None:", "    " + _unpack(un, "_uc"), "else:",
+                    "    _u = _uf(t, _x)", "    " + _unpack(un, "_u")]
+    g.lines += body + [f"return [{', '.join(results)}]"]
+    scalar = _Function("scalar_rhs", "_uf, _uc", "The scalar form f(t, x) -> list (generated).")
+    scalar.lines = [line[4:] for line in g.text().splitlines()] + ["return f"]
+    functions.append(scalar)
+
+    out = _Function("outputs", "t, _x, _u", "The outputs y(t, x, u) as a list (generated).")
+    if spec.outputs:
+        out.lines.append(_unpack(xn, "_x"))
+        if un:
+            out.lines.append(_unpack(un, "_u"))
+        lines, red = _cse_lines(list(spec.outputs), consts, "_s")
+        out.lines += lines
+        out.lines.append(f"return [{', '.join(f'float({_code(e)})' for e in red)}]")
+    else:
+        out.lines.append("return []")
+    functions.append(out)
+
+    head = [f"# Generated by dynalab.symbolic for {title!s}; do not edit.",
+            f"def make({', '.join(s.name for s in spec.params)}):"]
+    const_lines = [f"    {sym.name} = {_code(value)}" for sym, value in consts.lines]
+    names = ", ".join(f'"{fn.name}": {fn.name}' for fn in functions)
+    source = "\n".join(head + const_lines + [fn.text() for fn in functions]
+                       + [f"    return {{{names}}}", ""])
+    kernel_text = None
+    if not any(spec.t in e.free_symbols for e in spec.f):
+        kernel_text = _kernel_source(spec, xn, [], un, body, consts, [], results)
+    if kernel_text is not None:
+        source += "\n\n" + kernel_text
+    namespace = dict(NAMESPACE)
+    code = compile(source, f"<dynalab generated: {title}>", "exec")
+    _check_names(code)
+    exec(code, namespace)  # our own generated text, checked above
+    kernel = None
+    if kernel_text is not None:
+        kernel = namespace["kernel"], namespace["kernel_constants"]
+        kernel[0].__dynalab_source__ = kernel_text.split("\n\n\n")[-1]
+    return source, namespace["make"], kernel

@@ -62,6 +62,7 @@ import sympy as sp
 from sympy.physics.mechanics import dynamicsymbols
 
 from ..models.base import Parameter
+from .first_order import _check_first_order_name, from_equations
 from .lagrangian import LagrangianModel, _check_name, from_lagrangian
 
 try:  # Python 3.11+
@@ -107,8 +108,18 @@ _CONTROL_CATEGORIES = frozenset({"Cc", "Cf", "Zl", "Zp", "Cs"})
 #: Printable ASCII characters that are no part of an expression.
 _FOREIGN = frozenset("#;\\$?`")
 
-_TOP_KEYS = ("name", "description", "coordinates", "parameters", "inputs", "kinetic",
-             "potential", "dissipation", "forces", "x0")
+_TOP_KEYS = ("name", "description", "coordinates", "states", "parameters", "inputs", "outputs",
+             "kinetic", "potential", "dissipation", "forces", "x0")
+#: Keys of a Lagrangian model file only (with [coordinates]).
+_LAGRANGIAN_KEYS = ("coordinates", "kinetic", "potential", "dissipation", "forces")
+#: Keys of a first-order model file only (with [states]).
+_FIRST_ORDER_KEYS = ("states", "outputs")
+#: Top-level keys whose value is one line of TOML (not a table), with the type it has:
+#: found inside a table they were written after that table's header.
+_TOP_VALUE_TYPES = {"name": str, "description": str, "x0": list, "kinetic": str,
+                    "potential": str, "dissipation": str, "coordinates": list, "inputs": list}
+#: Most states of a first-order model file.
+MAX_STATES = 100
 _DOMAINS = ("real", "positive", "nonnegative")
 
 
@@ -483,6 +494,19 @@ def parse_model_text(text: str, path: str = "<model file>", **params: float) -> 
     for key in data:
         if key not in _TOP_KEYS:
             raise src.error(None, key, f"unknown key (keys: {', '.join(_TOP_KEYS)})")
+    first_order = "states" in data
+    _check_misplaced(src, data, first_order)
+    if first_order:
+        mixed = [k for k in _LAGRANGIAN_KEYS if k in data]
+        if mixed:
+            raise src.error(None, mixed[0], "a model file with [states] gives dx/dt of each "
+                            "state; kinetic, potential, dissipation, [coordinates] and [forces] "
+                            "belong to a Lagrangian model file: write one form or the other")
+    else:
+        stray = [k for k in _FIRST_ORDER_KEYS if k in data]
+        if stray:
+            raise src.error(None, stray[0], "[outputs] belong to a first-order model file, one "
+                            "with a [states] table of derivatives")
 
     stem = os.path.splitext(os.path.basename(path))[0]
     name = data.get("name", stem)
@@ -494,10 +518,15 @@ def parse_model_text(text: str, path: str = "<model file>", **params: float) -> 
     if "\n" in description.strip() or not description.strip():
         raise src.error(None, "description", "must be one non-empty line")
 
-    coords = _entries(src, data, "coordinates", ("unit", "description"), "unit")
-    if not coords:
+    if first_order:
+        coords = []
+    else:
+        coords = _entries(src, data, "coordinates", ("unit", "description"), "unit")
+    if not coords and not first_order:
         raise src.error(None, "coordinates", "declare at least one coordinate") if "coordinates" in data \
-            else ModelFileError(f"{path}: no [coordinates] table: declare the generalized coordinates")
+            else ModelFileError(f"{path}: no [coordinates] or [states] table: declare the "
+                                "generalized coordinates (Lagrangian form) or the states with "
+                                "their derivatives (first-order form)")
     inputs = _entries(src, data, "inputs", ("unit", "description", "default"), "unit")
     param_entries = _entries(src, data, "parameters", ("value", "unit", "description", "domain"),
                              "value")
@@ -518,7 +547,7 @@ def parse_model_text(text: str, path: str = "<model file>", **params: float) -> 
         if key == "t":
             raise src.error(table, key, "'t' is the time; choose another name")
         try:
-            _check_name(key, what.split()[-1])
+            (_check_first_order_name if first_order else _check_name)(key, what.split()[-1])
         except ValueError as exc:
             raise src.error(table, key, str(exc)) from None
         declared[key] = what
@@ -533,6 +562,9 @@ def parse_model_text(text: str, path: str = "<model file>", **params: float) -> 
         q.append(qi)
         units.append(_string(src, "coordinates", key, spec.get("unit", ""), "unit"))
         _string(src, "coordinates", key, spec.get("description", ""), "description")
+    state_entries = _state_entries(src, data) if first_order else []
+    for key, _ in state_entries:
+        declare("states", key, sp.Symbol(key, real=True), "a state")
     u_syms, u_units, u_default = [], [], []
     for key, spec in inputs:
         ui = sp.Symbol(key, real=True)
@@ -559,6 +591,9 @@ def parse_model_text(text: str, path: str = "<model file>", **params: float) -> 
         if problem:
             raise src.error("parameters", key, problem)
         pvalues[sym] = param
+    if first_order:
+        return _first_order_model(src, data, params, name, description, state_entries, names,
+                                  declare, u_syms, u_units, u_default, inputs, pvalues)
 
     qnames = [str(k) for k, _ in coords]
     base_allow = (f"coordinates: {', '.join(qnames)}; velocities: {', '.join('d' + k for k in qnames)}; "
@@ -609,6 +644,104 @@ def parse_model_text(text: str, path: str = "<model file>", **params: float) -> 
             model = type(model)(**params)
         except ValueError as exc:
             raise ModelFileError(f"{path}: {exc}") from None
+    return model
+
+
+def _check_misplaced(src: _Source, data: dict, first_order: bool) -> None:
+    """A top-level key written after a ``[table]`` line is, for TOML, a key of that table:
+    say so instead of "not a coordinate" (``[forces]`` then ``x0 = [...]``)."""
+    own = _FIRST_ORDER_KEYS if first_order else _LAGRANGIAN_KEYS
+    expected = {k: v for k, v in _TOP_VALUE_TYPES.items()
+                if k in own or k not in _LAGRANGIAN_KEYS + _FIRST_ORDER_KEYS}
+    first = next((m.group(1).strip().strip("\"'") for m in map(_HEADER.match, src.text.splitlines())
+                  if m), None)
+    for table, value in data.items():
+        if not isinstance(value, dict):
+            continue
+        for key, item in value.items():
+            if key in expected and isinstance(item, expected[key]):
+                where = f"[{first}]" if first else "the first [table]"
+                raise src.error(table, key, f"{key!r} is a top-level key: move it above {where}"
+                                f" (TOML reads a key written after a [table] line as part of "
+                                f"that table)")
+
+
+def _state_entries(src: _Source, data: dict):
+    """The ``[states]`` table as ``[(name, {unit, derivative, description})]``."""
+    value = data["states"]
+    if not isinstance(value, dict):
+        raise src.error(None, "states", 'expected a table [states] of name = { derivative = '
+                        '"...", unit = "..." }')
+    if len(value) > MAX_STATES:
+        raise src.error("states", None, f"{len(value)} entries, at most {MAX_STATES} states")
+    if not value:
+        raise src.error("states", None, "declare at least one state with its derivative")
+    fields = ("derivative", "unit", "description")
+    for key, spec in value.items():
+        if not isinstance(spec, dict):
+            raise src.error("states", key, f'expected {{ derivative = "...", unit = "..." }}, '
+                            f"got {spec!r}")
+        unknown = [k for k in spec if k not in fields]
+        if unknown:
+            raise src.error("states", key, f"unknown field {unknown[0]!r} (fields: "
+                            f"{', '.join(fields)})")
+        if "derivative" not in spec:
+            raise src.error("states", key, f'give its derivative d{key}/dt, e.g. '
+                            f'{{ derivative = "-a*{key}", unit = "..." }}')
+    return list(value.items())
+
+
+def _first_order_model(src, data, params, name, description, state_entries, names, declare,
+                       u_syms, u_units, u_default, inputs, pvalues):
+    """The model of a file with ``[states]``, built by `from_equations`."""
+    snames = [k for k, _ in state_entries]
+    outputs = _entries(src, data, "outputs", ("expression", "unit", "description"), "expression")
+    for key, _ in outputs:
+        declare("outputs", key, sp.Symbol(key, real=True), "an output")
+    scope = {k: v for k, v in names.items() if k not in dict(outputs)}
+    if "t" not in scope:
+        scope["t"] = sp.Symbol("t", real=True)
+    allow = (f"states: {', '.join(snames)}; inputs: {', '.join(k for k, _ in inputs) or '(none)'};"
+             f" parameters: {', '.join(p.name for p in pvalues.values()) or '(none)'}; time: t")
+
+    def expr(table, key, value):
+        try:
+            return parse_expression(value, scope, allow)
+        except ValueError as exc:
+            raise src.error(table, key, str(exc)) from None
+
+    units, texts, derivatives = [], [], {}
+    for key, spec in state_entries:
+        units.append(_string(src, "states", key, spec.get("unit", ""), "unit"))
+        texts.append(_string(src, "states", key, spec.get("description", ""), "description"))
+        derivatives[names[key]] = expr("states", key, spec["derivative"])
+    out = {}
+    for key, spec in outputs:
+        if "expression" not in spec:
+            raise src.error("outputs", key, 'give its expression, e.g. { expression = "q/C", '
+                            'unit = "V" }')
+        unit = _string(src, "outputs", key, spec.get("unit", ""), "unit")
+        text = _string(src, "outputs", key, spec.get("description", ""), "description")
+        out[key] = (expr("outputs", key, spec["expression"]), unit, text)
+    x0 = data.get("x0")
+    if x0 is not None:
+        if not isinstance(x0, list) or len(x0) != len(snames):
+            raise src.error(None, "x0", f"expected {len(snames)} numbers ({', '.join(snames)})")
+        x0 = [_number(src, None, "x0", v, "x0") for v in x0]
+    input_texts = [_string(src, "inputs", k, spec.get("description", ""), "description")
+                   for k, spec in inputs]
+    try:
+        model = from_equations(
+            derivatives, params=pvalues, inputs=u_syms, outputs=out, name=name,
+            description=description, state_units=units, input_units=u_units, x0=x0,
+            u0=u_default or None, state_descriptions=texts, input_descriptions=input_texts)
+    except ValueError as exc:
+        raise src.error("states", None, str(exc)) from None
+    if params:
+        try:
+            model = type(model)(**params)
+        except ValueError as exc:
+            raise ModelFileError(f"{src.path}: {exc}") from None
     return model
 
 

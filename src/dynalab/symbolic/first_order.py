@@ -1,0 +1,423 @@
+"""First-order systems ``dx/dt = f(t, x, u)`` from their equations, as dynalab models.
+
+Many course systems are written directly as one derivative per state: a DC motor
+with inductance, coupled tanks, an RLC circuit, a chemical reactor, an epidemic,
+predator and prey. `from_equations` takes those derivatives as sympy expressions
+(and optional named outputs ``y(t, x, u)``, e.g. a capacitor voltage) and returns
+a model like the built-in ones: its ``rhs``, the scalar form of the fast solver
+path and the kernel that `dynalab.simulate` inlines and `dynalab.sweep`
+vectorises are generated Python source (`dynalab.symbolic.codegen`), as for the
+models of `dynalab.symbolic.from_lagrangian`. A TOML model file with a
+``[states]`` table (`dynalab.symbolic.load_model`) is built through it.
+
+Examples
+--------
+>>> import sympy as sp
+>>> from dynalab.symbolic import from_equations
+>>> i, q, v, R, L, C = sp.symbols("i q v R L C")
+>>> model = from_equations({i: (v - R*i - q/C)/L, q: i},
+...                        params={R: (10.0, "ohm"), L: (0.5, "H"), C: (0.01, "F")},
+...                        inputs=[v], outputs={"vC": (q/C, "V")}, name="rlc")
+>>> model.state_names, model.output_names
+(('i', 'q'), ('vC',))
+>>> model.rhs(0.0, [0.0, 0.001], [1.0]).tolist()
+[1.8, 0.0]
+>>> model.outputs([0.0, 0.001]).tolist()
+[0.1]
+"""
+
+from __future__ import annotations
+
+import keyword
+import re
+from typing import Any, Mapping
+
+import numpy as np
+import sympy as sp
+
+from ..models.base import Model
+from . import codegen
+from .lagrangian import (MAX_NAMES, _class_name, _defaults, _domain, _expression,
+                         _kernel_constants_from, _one_line_text, _parameter, _sstr, _units)
+
+__all__ = ["from_equations", "FirstOrderModel", "FirstOrderSystem"]
+
+
+class FirstOrderSystem:
+    """The symbolic side of a first-order model (shared by all its instances).
+
+    Attributes
+    ----------
+    states, inputs, parameters : tuple of sympy.Symbol
+        Plain symbols named as the model's states, inputs and parameters.
+    time : sympy.Symbol
+        The symbol ``t``.
+    derivatives : tuple of sympy.Expr
+        ``dx/dt`` as given, one per state.
+    outputs : tuple of sympy.Expr
+        The output expressions as given, one per output.
+    """
+
+    def __init__(self, states, inputs, parameters, time, derivatives, outputs):
+        self.states = states
+        self.inputs = inputs
+        self.parameters = parameters
+        self.time = time
+        self.derivatives = derivatives
+        self.outputs = outputs
+
+    def equations(self) -> list:
+        """``[Eq(Derivative(x_k(t), t), f_k), ...]``, one per state, in dynamic symbols."""
+        t = self.time
+        funcs = {s: sp.Function(s.name)(t) for s in self.states}
+        return [sp.Eq(sp.Derivative(funcs[s], t), f.xreplace(funcs), evaluate=False)
+                for s, f in zip(self.states, self.derivatives)]
+
+    def latex(self) -> str:
+        """The equations as a LaTeX ``aligned`` block, ``\\dot x`` for the derivatives."""
+        rows = [f"\\dot{{{sp.latex(s)}}} &= {sp.latex(f)}"
+                for s, f in zip(self.states, self.derivatives)]
+        return "\\begin{aligned}\n" + " \\\\\n".join(rows) + "\n\\end{aligned}"
+
+
+class FirstOrderModel(Model):
+    """Base class of the models made by `from_equations` (one subclass per model).
+
+    Attributes
+    ----------
+    source : str
+        The generated Python source of the numeric functions.
+    system : FirstOrderSystem
+        The symbolic equations (``model.system.derivatives``).
+    output_names, output_units, output_descriptions : tuple of str
+        The named outputs (see `outputs`), empty when the model has none.
+    state_descriptions, input_descriptions : tuple of str
+        One line per state and input ("" when none was given).
+    """
+
+    _abstract = True
+    source: str = ""
+    system: FirstOrderSystem
+    output_names: tuple = ()
+    output_units: tuple = ()
+    output_descriptions: tuple = ()
+    state_descriptions: tuple = ()
+    input_descriptions: tuple = ()
+    _make: Any = None
+    _x0: tuple = ()
+    _u0: tuple = ()
+
+    def _setup(self) -> None:
+        funcs = type(self)._make(*[self.params[p.name] for p in self.parameters])
+        for key, fn in funcs.items():
+            object.__setattr__(self, "_gen_" + key, fn)
+        # an instance attribute shadows the method: simulate calls the generated function
+        object.__setattr__(self, "rhs", funcs["rhs"])
+
+    @property
+    def default_x0(self) -> np.ndarray:
+        """Initial state given to `from_equations` (zeros by default)."""
+        return np.array(self._x0, dtype=float) if self._x0 else np.zeros(self.n_states)
+
+    @property
+    def default_u(self) -> np.ndarray:
+        """Constant input given to `from_equations` (zeros by default)."""
+        return np.array(self._u0, dtype=float) if self._u0 else np.zeros(self.n_inputs)
+
+    @property
+    def n_outputs(self) -> int:
+        """Number of named outputs."""
+        return len(self.output_names)
+
+    def rhs(self, t, x, u):  # replaced per instance by the generated function
+        """State derivative ``dx/dt = f(t, x, u)``; see `Model.rhs`."""
+        return self._gen_rhs(t, x, u)
+
+    def scalar_rhs(self, u):
+        """``rhs`` in scalar form for the fast solver path: ``f(t, x) -> list`` of floats.
+
+        Parameters
+        ----------
+        u : Input
+            From `dynalab.signals.as_input` (constant or a function).
+        """
+        make = self._gen_scalar_rhs
+        if not self.n_inputs:
+            return make(None, ())
+        if u.kind == "constant":
+            return make(None, [float(v) for v in u(0.0, None)])
+        return make(u, None)
+
+    def outputs(self, x, u=None, t=None) -> np.ndarray:
+        """The named outputs ``y(t, x, u)`` of one state or of a whole run.
+
+        Parameters
+        ----------
+        x : array_like or SimulationResult
+            One state, shape ``(n_states,)``, or a trajectory, shape ``(n, n_states)``
+            (``res.x``). A result of `dynalab.simulate` stands for its ``x``, ``u``
+            and ``t``: ``model.outputs(res)``.
+        u : array_like, optional
+            The input: shape ``(n_inputs,)`` (constant) or ``(n, n_inputs)`` (``res.u``).
+            Default: the model's default input.
+        t : float or array_like, optional
+            Time(s) in s, scalar or shape ``(n,)`` (``res.t``); default 0. Needed only
+            when an output uses ``t``.
+
+        Returns
+        -------
+        ndarray
+            Shape ``(n_outputs,)`` for one state, ``(n, n_outputs)`` for a trajectory;
+            the columns follow `output_names` (units in `output_units`).
+
+        Raises
+        ------
+        ValueError
+            `x`, `u` or `t` of the wrong shape.
+        """
+        if hasattr(x, "x") and hasattr(x, "t") and not isinstance(x, np.ndarray):
+            x, u, t = x.x, (x.u if u is None else u), (x.t if t is None else t)
+        X = np.asarray(x, dtype=float)
+        single = X.ndim == 1
+        X = X.reshape(1, -1) if single else X
+        name = type(self).__name__
+        if X.ndim != 2 or X.shape[1] != self.n_states:
+            raise ValueError(f"{name}.outputs: x must have shape ({self.n_states},) or "
+                             f"(n, {self.n_states}) ({', '.join(self.state_names)}), "
+                             f"got {np.shape(x)}")
+        n = X.shape[0]
+        U = np.asarray(self.default_u if u is None else u, dtype=float)
+        U = np.broadcast_to(U.reshape(1, -1), (n, U.size)) if U.ndim <= 1 else U
+        if U.shape != (n, self.n_inputs) and not (self.n_inputs == 0 and U.size == 0):
+            raise ValueError(f"{name}.outputs: u must have shape ({self.n_inputs},) or "
+                             f"({n}, {self.n_inputs}), got {np.shape(u)}")
+        T = np.broadcast_to(np.asarray(0.0 if t is None else t, dtype=float), (n,)) \
+            if np.ndim(0.0 if t is None else t) == 0 else np.asarray(t, dtype=float)
+        if T.shape != (n,):
+            raise ValueError(f"{name}.outputs: t must be a number or have shape ({n},), "
+                             f"got {np.shape(t)}")
+        fn = self._gen_outputs
+        rows = [fn(ti, xi, ui) for ti, xi, ui in zip(T.tolist(), X.tolist(),
+                                                      U.reshape(n, -1).tolist())]
+        out = np.array(rows, dtype=float).reshape(n, self.n_outputs)
+        return out[0] if single else out
+
+    def latex(self) -> str:
+        """The equations ``\\dot x = f(t, x, u)`` as LaTeX (``aligned`` block)."""
+        return self.system.latex()
+
+
+# -- the constructor ---------------------------------------------------------------------
+
+
+def _symbol_name(key, what: str) -> str:
+    if isinstance(key, str):
+        return key
+    if isinstance(key, sp.Symbol):
+        return key.name
+    if isinstance(key, sp.core.function.AppliedUndef):
+        raise TypeError(f"{what} {key}: use a plain symbol, sympy.Symbol({key.func.__name__!r}), "
+                        "not a dynamicsymbol (time is the symbol t)")
+    raise TypeError(f"{what}: expected a sympy symbol or a name, got {key!r}")
+
+
+def _check_first_order_name(name: str, what: str) -> None:
+    """A plain identifier, not ``_``-prefixed, not a name of the generated code nor an
+    attribute of the model class (a parameter ``rhs`` would be hidden by the method)."""
+    if not name.isidentifier() or keyword.iskeyword(name):
+        raise ValueError(f"{what} name {name!r} is not a valid identifier")
+    if name.startswith("_"):
+        raise ValueError(f"{what} name {name!r} must not start with '_'")
+    if name in codegen.FUNCTION_NAMES or hasattr(FirstOrderModel, name):
+        raise ValueError(f"{what} name {name!r} is reserved; choose another name")
+
+
+def _to_plain(expr, by_name: dict, what: str):
+    """`expr` in the plain symbols of `by_name`; anything unknown is refused by name."""
+    for d in expr.atoms(sp.Derivative):
+        raise ValueError(f"{what}: {d} is a derivative; give dx/dt as the state's own "
+                         "expression (states, inputs, parameters and t only)")
+    for fn in expr.atoms(sp.core.function.AppliedUndef):
+        raise ValueError(f"{what}: {fn} is an undefined function; use plain symbols")
+    mapping = {}
+    for s in expr.free_symbols:
+        target = by_name.get(s.name)
+        if target is None:
+            raise ValueError(f"{what}: symbol {s.name!r} is neither a state, an input, a "
+                             "parameter nor the time t (give its value in params)")
+        mapping[s] = target
+    return expr.xreplace(mapping)
+
+
+def _output_spec(value, name: str):
+    """``(expression, unit, description)`` of one output given as expr or a tuple."""
+    if isinstance(value, (tuple, list)):
+        if not 1 <= len(value) <= 3:
+            raise ValueError(f"outputs[{name!r}]: expected expr, (expr, unit) or "
+                             f"(expr, unit, description), got {len(value)} items")
+        expr, *rest = value
+        unit = _one_line_text(rest[0], f"outputs[{name!r}]: unit") if rest else ""
+        text = _one_line_text(rest[1], f"outputs[{name!r}]: description") if len(rest) > 1 else ""
+        return expr, unit, text
+    return value, "", ""
+
+
+def from_equations(derivatives, *, params=None, inputs=(), outputs=None, name="equations",
+                   description=None, state_units=None, input_units=None, x0=None, u0=None,
+                   state_descriptions=None, input_descriptions=None,
+                   simplify=True) -> FirstOrderModel:
+    """A dynalab model of the first-order system ``dx/dt = f(t, x, u)``.
+
+    Parameters
+    ----------
+    derivatives : mapping
+        Each state (a sympy symbol or its name) to its derivative ``dx/dt``, a sympy
+        expression in the states, inputs, parameters and the time symbol ``t``; the
+        order of the mapping is the state order. Symbols are matched by name.
+    params : mapping, optional
+        Each parameter symbol (or name) to its value: a number, ``(value, unit)``,
+        ``(value, unit, description)`` or a `dynalab.models.Parameter`. A symbol
+        declared ``positive=True`` (``nonnegative=True``) gets that domain.
+    inputs : sequence of sympy.Symbol or str, optional
+        The inputs, in input order.
+    outputs : mapping, optional
+        Output name to its expression (states, inputs, parameters, ``t``), or to
+        ``(expression, unit)`` or ``(expression, unit, description)``; computed after
+        a run by `FirstOrderModel.outputs`.
+    name : str, optional
+        Registry-style name (letters, digits, ``_``, ``-``).
+    description : str, optional
+        One line for ``dynalab list``/``show`` and plot titles.
+    state_units, input_units : sequence of str, optional
+        Units of the states and inputs (default empty).
+    x0, u0 : sequence of float, optional
+        Default initial state and constant input.
+    state_descriptions, input_descriptions : sequence of str, optional
+        One line per state / input for ``dynalab show``.
+    simplify : bool, optional
+        Bring the expressions into a fast form before generating code (default True;
+        see `dynalab.symbolic.codegen.reduce_expression`).
+
+    Returns
+    -------
+    FirstOrderModel
+        An instance of a new model class (``with_params``, keyword overrides
+        ``type(model)(R=5.0)`` as for the built-in models). When no derivative uses
+        ``t`` it has a kernel: `dynalab.simulate` inlines it, `dynalab.sweep`
+        vectorises it.
+
+    Raises
+    ------
+    ValueError
+        A symbol that is no state, input, parameter or ``t``; a name used twice or
+        reserved; a bad value.
+    TypeError
+        A derivative given as text (a model written as text is a TOML model file:
+        `dynalab.symbolic.load_model`), or a key that is no symbol.
+    """
+    if not isinstance(derivatives, Mapping):
+        raise TypeError("derivatives: expected a mapping {state: dx/dt expression}")
+    if not derivatives:
+        raise ValueError("derivatives: give at least one state")
+    if len(derivatives) > MAX_NAMES:
+        raise ValueError(f"derivatives: {len(derivatives)} states, at most {MAX_NAMES}")
+    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_\-]*", name):
+        raise ValueError(f"model name must be letters, digits, '_' or '-', got {name!r}")
+    params = {} if params is None else params
+    if not isinstance(params, Mapping):
+        raise TypeError("params must be a mapping of parameter symbols to values")
+    if len(params) > MAX_NAMES:
+        raise ValueError(f"params: {len(params)} parameters, at most {MAX_NAMES}")
+    inputs = tuple([inputs] if isinstance(inputs, (str, sp.Basic)) else inputs)
+    if len(inputs) > MAX_NAMES:
+        raise ValueError(f"inputs: {len(inputs)} inputs, at most {MAX_NAMES}")
+    outputs = {} if outputs is None else outputs
+    if not isinstance(outputs, Mapping):
+        raise TypeError("outputs: expected a mapping {name: expression}")
+
+    xnames = [_symbol_name(k, "state") for k in derivatives]
+    unames = [_symbol_name(k, "input") for k in inputs]
+    pnames = [_symbol_name(k, "parameter") for k in params]
+    onames = [_symbol_name(k, "output") for k in outputs]
+    seen: set = set()
+    for what, group in (("state", xnames), ("input", unames), ("parameter", pnames),
+                        ("output", onames)):
+        for s in group:
+            _check_first_order_name(s, what)
+            if s in seen:
+                raise ValueError(f"the name {s!r} is used twice (states, inputs, parameters "
+                                 "and outputs need different names)")
+            seen.add(s)
+
+    # plain symbols for the generated code; the parameters assumption-free, as codegen wants
+    xs = tuple(sp.Symbol(s, real=True) for s in xnames)
+    us = tuple(sp.Symbol(s, real=True) for s in unames)
+    ps = tuple(sp.Symbol(s) for s in pnames)
+    t = sp.Symbol("t", real=True)
+    by_name = {s.name: s for s in xs + us + ps}
+    by_name["t"] = t
+    f = tuple(_to_plain(_expression(v, f"derivatives[{k!r}]"), by_name, f"d{k}/dt")
+              for k, v in zip(xnames, derivatives.values()))
+    out_specs = [_output_spec(v, k) for k, v in zip(onames, outputs.values())]
+    y = tuple(_to_plain(_expression(e, f"outputs[{k!r}]"), by_name, f"output {k}")
+              for k, (e, _, _) in zip(onames, out_specs))
+    parameters = tuple(_parameter(pn, value, _domain(key) if isinstance(key, sp.Basic) else "real")
+                       for pn, key, value in zip(pnames, params, params.values()))
+
+    red = lambda e: codegen.reduce_expression(e, ps, simplify)  # noqa: E731
+    spec = codegen.FirstOrderSpec(params=ps, x=xs, u=us, t=t, f=tuple(red(e) for e in f),
+                                  outputs=tuple(red(e) for e in y))
+    source, make, kernel = codegen.generate_first_order(spec, title=name)
+
+    sunits = _units(state_units, len(xnames), "state_units")
+    iunits = _units(input_units, len(unames), "input_units")
+    sdesc = _units(state_descriptions, len(xnames), "state_descriptions")
+    idesc = _units(input_descriptions, len(unames), "input_descriptions")
+    system = FirstOrderSystem(xs, us, ps, t, f, y)
+    description = description or f"first-order system ({', '.join(xnames)})"
+    _one_line_text(description, "description")
+    if not description.strip():
+        raise ValueError("description must be one non-empty line")
+    ns = {
+        "__doc__": f"First-order model made by dynalab.symbolic: {description}.",
+        "__module__": __name__,
+        "name": name,
+        "description": description,
+        "equations": _equations_text(xnames, sunits, sdesc, f, onames, out_specs, y),
+        "state_names": tuple(xnames),
+        "state_units": sunits,
+        "state_descriptions": sdesc,
+        "input_names": tuple(unames),
+        "input_units": iunits,
+        "input_descriptions": idesc,
+        "output_names": tuple(onames),
+        "output_units": tuple(u for _, u, _ in out_specs),
+        "output_descriptions": tuple(d for _, _, d in out_specs),
+        "parameters": parameters,
+        "source": source,
+        "system": system,
+        "_make": staticmethod(make),
+        "_kernel": None if kernel is None else staticmethod(kernel[0]),
+        "_kernel_constants": None if kernel is None else staticmethod(
+            _kernel_constants_from(kernel[1], tuple(pnames))),
+        "_x0": _defaults(x0, len(xnames), "x0"),
+        "_u0": _defaults(u0, len(unames), "u0"),
+    }
+    cls = type(_class_name(name), (FirstOrderModel,), ns)
+    return cls()
+
+
+def _equations_text(xnames, units, descriptions, f, onames, out_specs, y) -> str:
+    """The ``equations`` text of ``dynalab show``: one paragraph per state, then the outputs."""
+    parts = ["First-order system dx/dt = f(t, x, u), one equation per state:"]
+    for s, unit, text, e in zip(xnames, units, descriptions, f):
+        about = s + (f" [{unit}]" if unit else "") + (f": {text}" if text else "")
+        parts.append(f"d{s}/dt = {_sstr(e)}" + (f"   ({about})" if about != s else ""))
+    if onames:
+        items = []
+        for k, (_, unit, text), e in zip(onames, out_specs, y):
+            items.append(f"{k} = {_sstr(e)}" + (f" [{unit}]" if unit else "")
+                         + (f" ({text})" if text else ""))
+        parts.append("Outputs, computed after the run (model.outputs(res)): "
+                     + "; ".join(items) + ".")
+    return "\n\n".join(parts)
