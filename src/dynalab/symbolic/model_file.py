@@ -499,13 +499,13 @@ def parse_model_text(text: str, path: str = "<model file>", **params: float) -> 
     if first_order:
         mixed = [k for k in _LAGRANGIAN_KEYS if k in data]
         if mixed:
-            raise src.error(None, mixed[0], "a model file with [states] gives dx/dt of each "
+            raise _top_error(src, data, mixed[0], "a model file with [states] gives dx/dt of each "
                             "state; kinetic, potential, dissipation, [coordinates] and [forces] "
                             "belong to a Lagrangian model file: write one form or the other")
     else:
         stray = [k for k in _FIRST_ORDER_KEYS if k in data]
         if stray:
-            raise src.error(None, stray[0], "[outputs] belong to a first-order model file, one "
+            raise _top_error(src, data, stray[0], "[outputs] belong to a first-order model file, one "
                             "with a [states] table of derivatives")
 
     stem = os.path.splitext(os.path.basename(path))[0]
@@ -645,6 +645,12 @@ def parse_model_text(text: str, path: str = "<model file>", **params: float) -> 
         except ValueError as exc:
             raise ModelFileError(f"{path}: {exc}") from None
     return model
+
+
+def _top_error(src: _Source, data: dict, key: str, message: str) -> ModelFileError:
+    """An error at a top-level key, or at its ``[table]`` header line when it is a table."""
+    return src.error(key, None, message) if isinstance(data.get(key), dict) \
+        else src.error(None, key, message)
 
 
 def _check_misplaced(src: _Source, data: dict, first_order: bool) -> None:
