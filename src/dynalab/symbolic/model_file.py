@@ -1,6 +1,6 @@
-"""Model files: a mechanical system described as data (TOML), no Python needed.
+"""Model files: a mechanical or first-order system described as data (TOML), no Python needed.
 
-A model file names the generalized coordinates, the parameters (values and
+A model file has one of two forms. The Lagrangian form names the generalized coordinates, the parameters (values and
 units), the inputs, and gives the kinetic energy, the potential energy, the
 Rayleigh dissipation and the generalized forces as expressions::
 
@@ -32,6 +32,35 @@ wants. A coordinate, input or parameter may also be given in short form:
 ``th = "rad"`` (its unit), ``m = 1.0`` (a parameter value). The lists
 ``coordinates = ["x", "y"]`` and ``inputs = ["F"]`` are accepted as well.
 
+The first-order form (circuits, tanks, reactors, epidemics) has a ``[states]``
+table instead, each state with its derivative ``d<state>/dt``, and optional
+``[outputs]``, named expressions computed after a run (`FirstOrderModel.outputs`);
+it is built by `dynalab.symbolic.from_equations`::
+
+    name = "rlc"
+    description = "series RLC circuit driven by a voltage"
+    x0 = [0.0, 0.0]                  # optional: i, q
+
+    [states]
+    i = { unit = "A", derivative = "(v - R*i - q/C)/L", description = "loop current" }
+    q = { unit = "C", derivative = "i", description = "capacitor charge" }
+
+    [inputs]
+    v = { unit = "V", default = 1.0, description = "source voltage" }
+
+    [parameters]
+    R = { value = 10.0, unit = "ohm" }
+    L = { value = 0.5, unit = "H" }
+    C = { value = 0.01, unit = "F" }
+
+    [outputs]                        # optional; short form: vC = "q/C"
+    vC = { unit = "V", expression = "q/C", description = "capacitor voltage" }
+
+Derivatives and outputs may use the states, inputs, parameters and the time
+``t``. A file with ``[states]`` and ``kinetic``/``potential``/``[coordinates]``
+is refused (one form or the other). A top-level key written after a table
+(TOML reads it as a key of that table) is reported as such.
+
 The file is data: each expression is parsed by `ast` and checked against a
 whitelist (numbers, ``+ - * / ^ **``, parentheses, the declared names,
 ``pi``, ``e`` and the functions in `FUNCTIONS`); the sympy expression is then
@@ -62,7 +91,7 @@ import sympy as sp
 from sympy.physics.mechanics import dynamicsymbols
 
 from ..models.base import Parameter
-from .first_order import _check_first_order_name, from_equations
+from .first_order import FirstOrderModel, _check_first_order_name, from_equations
 from .lagrangian import LagrangianModel, _check_name, from_lagrangian
 
 try:  # Python 3.11+
@@ -72,6 +101,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 
 __all__ = ["load_model", "parse_model_text", "parse_expression", "ModelFileError", "FUNCTIONS",
            "CONSTANTS", "MAX_EXPRESSION", "MAX_FILE_BYTES", "MAX_DECLARED", "MAX_COORDINATES",
+           "MAX_STATES",
            "MAX_NODES", "MAX_EXPONENT"]
 
 #: Functions an expression may call, with their sympy counterparts.
@@ -459,7 +489,8 @@ def _string(src, table, key, value, what):
     return value
 
 
-def parse_model_text(text: str, path: str = "<model file>", **params: float) -> LagrangianModel:
+def parse_model_text(text: str, path: str = "<model file>", **params: float
+                     ) -> LagrangianModel | FirstOrderModel:
     """Build a model from the text of a model file.
 
     Parameters
@@ -473,7 +504,8 @@ def parse_model_text(text: str, path: str = "<model file>", **params: float) -> 
 
     Returns
     -------
-    LagrangianModel
+    LagrangianModel or FirstOrderModel
+        The second for a file with a ``[states]`` table.
 
     Raises
     ------
@@ -782,7 +814,7 @@ def read_model_text(path) -> str:
                              f"0x{data[exc.start]:02x}); save the model file as UTF-8") from None
 
 
-def load_model(path, **params: float) -> LagrangianModel:
+def load_model(path, **params: float) -> LagrangianModel | FirstOrderModel:
     """Read a model file and return its model.
 
     The derivation is done once per file content (later calls with the same
@@ -797,7 +829,8 @@ def load_model(path, **params: float) -> LagrangianModel:
 
     Returns
     -------
-    LagrangianModel
+    LagrangianModel or FirstOrderModel
+        The second for a file with a ``[states]`` table.
 
     Raises
     ------
