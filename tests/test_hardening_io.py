@@ -121,6 +121,22 @@ def test_full_disk_keeps_the_old_file(tmp_path, capsys, monkeypatch, fmt):
     assert _only(tmp_path) == [target.name]  # no temporary left behind
 
 
+def test_full_disk_in_export_m_keeps_the_old_files(tmp_path, capsys, monkeypatch):
+    code, _, err = run(capsys, "export-m", "pendulum", "--out", tmp_path)
+    assert code == 0, err
+    before = {name: (tmp_path / name).read_bytes() for name in _only(tmp_path)}
+    assert sorted(before) == ["pendulum_rhs.m", "pendulum_run.m"]
+    real_open = open
+
+    def fake_open(path, mode="r", *args, **kwargs):
+        handle = real_open(path, mode, *args, **kwargs)
+        return _FullDisk(handle, 50) if str(path).endswith(".tmp") else handle
+    monkeypatch.setattr(dynalab._files, "open", fake_open, raising=False)
+    code, _, err = run(capsys, "export-m", "pendulum", "--u", "0.5", "--out", tmp_path)
+    assert_one_line_error(code, err, "cannot write", "pendulum_rhs.m", "No space left")
+    assert {name: (tmp_path / name).read_bytes() for name in _only(tmp_path)} == before
+
+
 def test_full_disk_in_compare_keeps_the_json(tmp_path, capsys, monkeypatch):
     simulate("pendulum", (0, 2)).to_csv(tmp_path / "ref.csv")
     out_dir = tmp_path / "out"

@@ -1137,9 +1137,11 @@ def export_m(model: Model, out_dir: str | os.PathLike, tspan: Sequence[float] = 
     os.makedirs(out_dir, exist_ok=True)
     rhs_path = os.path.join(os.fspath(out_dir), f"{name}_rhs.m")
     run_path = os.path.join(os.fspath(out_dir), f"{name}_run.m")
-    with open(rhs_path, "w", encoding="utf-8", newline="\n") as fh:
+    from ._files import atomic_open  # (a failed write leaves the old file whole)
+
+    with atomic_open(rhs_path, "w", encoding="utf-8", newline="\n") as fh:
         fh.write(rhs_text)
-    with open(run_path, "w", encoding="utf-8", newline="\n") as fh:
+    with atomic_open(run_path, "w", encoding="utf-8", newline="\n") as fh:
         fh.write(run_text)
     return ExportedFiles(rhs=rhs_path, run=run_path,
                          csv=os.path.join(os.fspath(out_dir), f"{name}_octave.csv"), name=name)
