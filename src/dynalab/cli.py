@@ -41,6 +41,9 @@ MAX_OUT_DEPTH = 256
 MAX_REFINE = 1000
 #: Exit code after Ctrl-C (128 + SIGINT), as shells report it.
 EXIT_INTERRUPTED = 130
+#: Exit code when stdout is closed early (``dynalab show scara | head -2``): 128 + SIGPIPE,
+#: what a shell reports for ``cat`` in the same place.
+EXIT_BROKEN_PIPE = 141
 
 FORMAT_HELP = (f"any of {','.join(FORMATS)}, comma-separated (default csv,png). Data files "
                "are written first; if a figure cannot be drawn (values too large to plot) "
@@ -206,6 +209,131 @@ def _write_outputs(result, out_dir, stem, formats):
     return lines, None
 
 
+def _g(value) -> str:
+    """A number as a teacher writes it: ``1e-3`` and ``1e-6``, not ``0.001`` or ``1e-06``."""
+    value = float(value)
+    text = f"{value:.6g}" if value == 0 or abs(value) >= 0.01 else f"{value:.5e}"
+    if "e" in text:
+        mantissa, exponent = text.split("e")
+        text = f"{float(mantissa):g}e{int(exponent)}"
+    return text
+
+
+def _numbers_text(values) -> str:
+    return ", ".join(_g(v) for v in np.ravel(np.asarray(values, dtype=float)))
+
+
+def _sine_text(amplitude, frequency, phase, offset) -> str:
+    omega = 2.0 * math.pi * frequency
+    if abs(phase - math.pi / 2) < 1e-12:
+        core = f"{_g(amplitude)}*cos({_g(omega)}*t)"
+    elif phase == 0:
+        core = f"{_g(amplitude)}*sin({_g(omega)}*t)"
+    else:
+        core = f"{_g(amplitude)}*sin({_g(omega)}*t {'+' if phase > 0 else '-'} {_g(abs(phase))})"
+    return core if offset == 0 else f"{_g(offset)} + {core}"
+
+
+def describe_input(u, n_inputs: int) -> list[str] | str:
+    """A short text of an input: one text per channel, or one text for all.
+
+    Constants give their numbers, the signals of :mod:`dynalab.signals` their
+    formula (``14.715*cos(2.08806*t)``, ``0.01 for 0 <= t < 0.1 s, else 0``),
+    other functions their name. Used by ``show`` (the model's default) and by
+    every run's scenario line, so nobody runs a driven model without knowing.
+
+    Parameters
+    ----------
+    u : array_like, Signal or callable
+        What ``model.default_u`` returns, or what ``simulate`` was given.
+    n_inputs : int
+
+    Returns
+    -------
+    list of str or str
+        A list of ``n_inputs`` texts where each channel has its own, else one text.
+    """
+    from . import signals
+
+    def each(*arrays):
+        arrays = [np.broadcast_to(np.ravel(np.asarray(a, dtype=float)), (n_inputs,))
+                  for a in arrays]
+        return [tuple(float(a[i]) for a in arrays) for i in range(n_inputs)]
+
+    if isinstance(u, signals.Constant):
+        u = u.value
+    if isinstance(u, signals.Step):
+        return [(f"{_g(a)} from t = {_g(t0)} s, 0 before" if o == 0 else
+                 f"{_g(o)}, {_g(o + a)} from t = {_g(t0)} s")
+                for a, o, t0 in each(u.amplitude, u.offset, u.t0)]
+    if isinstance(u, signals.Pulse):
+        every = "" if u.period is None else f", repeated every {_g(u.period)} s"
+        return [f"{_g(o + a)} for {_g(u.t0)} <= t < {_g(u.t0 + u.width)} s, else {_g(o)}{every}"
+                for a, o in each(u.amplitude, u.offset)]
+    if isinstance(u, signals.Ramp):
+        return [(f"{_g(o)} + " if o else "") + f"{_g(k)}*"
+                + ("t" if u.t0 == 0 else f"max(t - {_g(u.t0)}, 0)")
+                for k, o in each(u.slope, u.offset)]
+    if isinstance(u, signals.Sine):
+        return [_sine_text(*v) for v in each(u.amplitude, u.frequency, u.phase, u.offset)]
+    if isinstance(u, signals.Chirp):
+        return [(f"{_g(o)} + " if o else "") + f"{_g(a)}*sin(...) sweeping {_g(u.f0)} to "
+                f"{_g(u.f1)} Hz over {_g(u.t1)} s ({u.method})"
+                for a, o in each(u.amplitude, u.offset)]
+    if isinstance(u, signals.Sampled):
+        return (f"sampled at {u.times.size} times from {_g(u.times[0])} to "
+                f"{_g(u.times[-1])} s ({'held' if u.hold else 'interpolated'} between samples)")
+    if callable(u):
+        name = getattr(u, "__name__", "") or type(u).__name__
+        return "a Python function" if name == "<lambda>" else f"the Python function {name}"
+    try:
+        values = np.ravel(np.asarray(u, dtype=float))
+    except (TypeError, ValueError):
+        return repr(u)
+    if values.size == 1 and n_inputs > 1:
+        values = np.full(n_inputs, values[0])
+    return [_g(v) for v in values] if values.size == n_inputs else _numbers_text(values)
+
+
+def _input_with_units(model, u) -> str:
+    """``tau = 14.715*cos(2.08806*t) [N m]``, per input; ``no input`` for none."""
+    if not model.n_inputs:
+        return "no input"
+    text = describe_input(u, model.n_inputs)
+    if isinstance(text, str):
+        return text
+    return ", ".join(f"{name} = {item}{f' [{unit}]' if unit else ''}"
+                     for name, unit, item in zip(model.input_names, model.input_units, text))
+
+
+def _scenario_line(model, u_text, solver, options, h, tspan, x0) -> str:
+    """The run in one line: model, input, solver and tolerances used, span, x0.
+
+    `u_text` is what the user typed (``--u``), or None for the model's default.
+    """
+    if not model.n_inputs:
+        inp = "no input"
+    elif u_text is None:
+        inp = f"u = model default: {_input_with_units(model, model.default_u)}"
+    else:
+        inp = f"u = {u_text.strip()}"
+    if solver in FIXED_STEP:
+        how = f"{solver}, fixed step h = {_g(h)} s"
+    else:
+        from .export_m import effective_tolerances
+
+        used = effective_tolerances(options)
+        parts = [f"RelTol {_g(used['RelTol'])}", f"AbsTol {_numbers_text(used['AbsTol'])}"]
+        parts += [f"{k} {_numbers_text(v)}" for k, v in dict(options.items()).items()
+                  if k not in ("RelTol", "AbsTol")] if options is not None else []
+        how = f"{solver}, {', '.join(parts)}"
+    span = ("t = 0 .. 10 s" if tspan is None else
+            f"t = {_g(tspan[0])} .. {_g(tspan[-1])} s" if len(tspan) == 2 else
+            f"t = {_g(tspan[0])} .. {_g(tspan[-1])} s ({len(tspan)} output times)")
+    start = "" if x0 is None else f", x0 = {_numbers_text(x0)}"
+    return f"{model.name}: {inp}; {how}; {span}{start}"
+
+
 def _summary(result, elapsed, wrote_lines):
     names = result.model.state_names
     units = result.model.state_units
@@ -238,17 +366,68 @@ def cmd_list(args) -> int:
     return 0
 
 
+def _file_descriptions(path: str) -> dict:
+    """``{"coordinates": {name: text}, "inputs": {name: text}}`` of a model file.
+
+    The loader checks these texts but its models do not keep them, so ``show``
+    reads them from the file (already parsed once by the loader: it is valid TOML).
+    """
+    if not path.lower().endswith(".toml") or not os.path.isfile(path):
+        return {}
+    try:
+        import tomllib
+    except ImportError:  # Python 3.10
+        import tomli as tomllib  # type: ignore[no-redef]
+    from .symbolic.model_file import read_model_text
+
+    try:
+        data = tomllib.loads(read_model_text(path))
+    except (OSError, ValueError):
+        return {}
+    found = {}
+    for table in ("coordinates", "inputs"):
+        entries = data.get(table)
+        if isinstance(entries, dict):
+            found[table] = {k: v["description"].strip() for k, v in entries.items()
+                            if isinstance(v, dict) and isinstance(v.get("description"), str)}
+    return found
+
+
+def _descriptions(model, path: str, kind: str, names) -> list[str]:
+    """One description per name ('' where there is none).
+
+    A model attribute ``<kind>_descriptions`` (``state``, ``coordinate``,
+    ``input``) is used when it has one text per name; else a model file's own
+    texts. Velocities get their coordinate's text only through an attribute.
+    """
+    texts = getattr(model, f"{kind}_descriptions", None)
+    if isinstance(texts, (tuple, list)) and len(texts) == len(names):
+        return [str(x) for x in texts]
+    if kind == "state":
+        coordinates = getattr(model, "coordinates", ())
+        by_coordinate = dict(zip(coordinates, _descriptions(model, path, "coordinate",
+                                                            coordinates)))
+        return [by_coordinate.get(name, "") for name in names]
+    table = _file_descriptions(path).get("inputs" if kind == "input" else "coordinates", {})
+    return [table.get(name, "") for name in names]
+
+
 def cmd_show(args) -> int:
     model = _model_from_args(args.model, None)
     print(f"{model.name}: {model.description}")
     print("\nstates:")
-    for name, unit, x0 in zip(model.state_names, model.state_units, model.default_x0):
-        print(f"  {name:<8} [{unit}]  initial {x0:g}")
+    texts = _descriptions(model, args.model, "state", model.state_names)
+    width = max((len(u) for u in model.state_units + model.input_units), default=0) + 2
+    starts = [f"initial {x0:g}" for x0 in model.default_x0]
+    swidth = max(len(x) for x in starts)
+    for name, unit, start, text in zip(model.state_names, model.state_units, starts, texts):
+        print(f"  {name:<8} {f'[{unit}]':<{width}}  {start:<{swidth}}  {text}".rstrip())
     if model.n_inputs:
         print("inputs:")
-        for name, unit in zip(model.input_names, model.input_units):
-            print(f"  {name:<8} [{unit}]")
-        print(f"  default: {model.default_u!r}")
+        texts = _descriptions(model, args.model, "input", model.input_names)
+        for name, unit, text in zip(model.input_names, model.input_units, texts):
+            print(f"  {name:<8} {f'[{unit}]':<{width}}  {text}".rstrip())
+        print(f"  default: {_input_with_units(model, model.default_u)}")
     print("parameters:")
     for p in model.parameters:
         unit = f" [{p.unit}]" if p.unit else ""
@@ -350,7 +529,9 @@ def cmd_run(args) -> int:
         raise CliError(_one_line(exc)) from None
     elapsed = time.perf_counter() - start
     wrote_lines, figure_error = _write_outputs(result, args.out, model.name, formats)
-    _finish_outputs(_summary(result, elapsed, wrote_lines), wrote_lines, figure_error)
+    scenario = _scenario_line(model, args.u, args.solver, options, args.h, tspan, x0)
+    _finish_outputs(scenario + "\n" + _summary(result, elapsed, wrote_lines), wrote_lines,
+                    figure_error)
     return 0 if result.success else 1
 
 
@@ -365,7 +546,10 @@ def cmd_paper(args) -> int:
         result = simulate(model, tspan, u=u, check=True)
         elapsed = time.perf_counter() - start
         wrote_lines, figure_error = _write_outputs(result, args.out, name, ("csv", "png"))
-        _finish_outputs(_summary(result, elapsed, wrote_lines), wrote_lines, figure_error)
+        scenario = _scenario_line(model, None if u is None else _numbers_text(u), "ode45",
+                                  None, None, tspan, None)
+        _finish_outputs(scenario + "\n" + _summary(result, elapsed, wrote_lines), wrote_lines,
+                        figure_error)
     return 0
 
 
@@ -581,13 +765,40 @@ def _error(message: str) -> int:
     return 2
 
 
+def _closed_stdout() -> int:
+    """The reader of stdout went away (``| head``): end quietly, as ``cat`` does.
+
+    stdout is pointed at the null device so that Python's flush at exit does not
+    fail a second time with "Exception ignored ... BrokenPipeError".
+    """
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):
+        pass  # stdout without a file descriptor (a test's capture): nothing to flush
+    return EXIT_BROKEN_PIPE
+
+
 def main(argv=None) -> int:
-    """Run the ``dynalab`` command; return its exit code (0, 1, 2 or 130).
+    """Run the ``dynalab`` command; return its exit code (0, 1, 2, 130 or 141).
 
     Everything a user can trigger ends in one line on stderr: user errors and
-    library errors (exit 2), Ctrl-C (exit 130). Only an unexpected bug gets the
-    line ``internal error: ... (please report)``, still without a traceback.
+    library errors (exit 2), Ctrl-C (exit 130). A closed stdout (``| head``)
+    ends quietly with exit code 141, as ``cat`` does. Only an unexpected bug
+    gets the line ``internal error: ... (please report)``, still without a
+    traceback.
     """
+    try:
+        code = _main(argv)
+        # buffered output meets a closed pipe here, not in Python's flush at exit
+        sys.stdout.flush()
+    except BrokenPipeError:
+        return _closed_stdout()
+    return code
+
+
+def _main(argv) -> int:
     from ._files import FileWriteError
 
     try:
@@ -606,6 +817,8 @@ def main(argv=None) -> int:
         return EXIT_INTERRUPTED
     except FileWriteError as exc:
         return _error(_one_line(exc))
+    except BrokenPipeError:
+        raise  # stdout closed: main ends quietly
     except OSError as exc:
         text = f"{exc.strerror or _one_line(exc)}: {exc.filename or ''}".rstrip(": ")
         return _error(text)

@@ -1,0 +1,170 @@
+"""Issue 12: what trips a newcomer up in the first hour (pipes, scenario lines, show, help)."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import dynalab
+from dynalab import signals
+from dynalab.cli import describe_input, main
+
+MODEL_FILE = os.path.join(os.path.dirname(__file__), os.pardir, "examples", "models",
+                          "damped_pendulum.toml")
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _env():
+    env = dict(os.environ)
+    src = os.path.join(os.path.dirname(__file__), os.pardir, "src")
+    env["PYTHONPATH"] = os.path.abspath(src) + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+# -- 1. a closed stdout ends quietly -----------------------------------------------------
+
+
+def test_closed_pipe_ends_quietly():
+    """No reader on stdout at all: every write fails with EPIPE, deterministically."""
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # closed before dynalab starts: as `| head` that has already left
+    try:
+        proc = subprocess.run([sys.executable, "-m", "dynalab", "show", "scara"],
+                              stdout=write_end, stderr=subprocess.PIPE, text=True,
+                              env=_env(), timeout=60)
+    finally:
+        os.close(write_end)
+    assert proc.returncode in (0, 141)
+    assert proc.stderr == ""
+
+
+@pytest.mark.parametrize("command", ["show scara", "list", "show furuta"])
+def test_head_of_a_real_pipe(command, tmp_path):
+    """`dynalab show scara | head -1`: the first line, no message, exit 0 or 141."""
+    err = tmp_path / "err.txt"
+    script = (f"'{sys.executable}' -m dynalab {command} 2>'{err}'; echo \"rc=$?\" >&2")
+    proc = subprocess.run(["sh", "-c", f"( {script} ) 2>'{tmp_path / 'rc.txt'}' | head -1"],
+                          capture_output=True, text=True, env=_env(), timeout=60)
+    assert proc.returncode == 0
+    assert len(proc.stdout.splitlines()) == 1
+    assert err.read_text() == ""
+    rc = int((tmp_path / "rc.txt").read_text().strip().split("=")[1])
+    assert rc in (0, 141)
+
+
+# -- 2. every run says its scenario ------------------------------------------------------
+
+
+def _scenario(out):
+    return out.splitlines()[0]
+
+
+def test_run_says_the_default_drive(capsys, tmp_path):
+    code, out, _ = run(capsys, "run", "pendulum", "--x0", "1,0", "--format", "csv",
+                       "--out", str(tmp_path))
+    assert code == 0
+    line = _scenario(out)
+    # the pendulum's default drive: 1.5 m g l cos((2/3) sqrt(g/l) t), m = l = 1, g = 9.81
+    amplitude, omega = 1.5 * 9.81, 2.0 / 3.0 * math.sqrt(9.81)
+    assert f"u = model default: tau = {amplitude:g}*cos({omega:g}*t) [N m]" in line
+    assert "ode45, RelTol 1e-3, AbsTol 1e-6" in line
+    assert "t = 0 .. 10 s" in line and "x0 = 1, 0" in line
+    assert line.startswith("pendulum: ")
+    # the CSV's input column is that drive
+    rows = np.loadtxt(tmp_path / "pendulum.csv", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(rows[:, 3], amplitude * np.cos(omega * rows[:, 0]),
+                               rtol=0, atol=1e-12)
+
+
+def test_run_says_what_was_typed(capsys, tmp_path):
+    out_dir = str(tmp_path)
+    _, out, _ = run(capsys, "run", "pendulum", "--x0", "1,0", "--u", "0", "--reltol", "1e-6",
+                    "--abstol", "1e-9", "--format", "csv", "--out", out_dir)
+    assert _scenario(out) == ("pendulum: u = 0; ode45, RelTol 1e-6, AbsTol 1e-9; "
+                              "t = 0 .. 10 s, x0 = 1, 0")
+    _, out, _ = run(capsys, "run", "scara", "--u", "3,2,0,30", "--refine", "1", "--t", "0,2",
+                    "--format", "csv", "--out", out_dir)
+    assert _scenario(out) == ("scara: u = 3,2,0,30; ode45, RelTol 1e-3, AbsTol 1e-6, "
+                              "Refine 1; t = 0 .. 2 s")
+    _, out, _ = run(capsys, "run", "furuta", "--u", "0.02*sin(2*pi*t)", "--solver", "rk4",
+                    "--h", "0.01", "--t", "0,1", "--format", "csv", "--out", out_dir)
+    assert _scenario(out) == ("furuta: u = 0.02*sin(2*pi*t); rk4, fixed step h = 0.01 s; "
+                              "t = 0 .. 1 s")
+    _, out, _ = run(capsys, "run", "lorenz", "--t", "0,0.5,1", "--solver", "ode23",
+                    "--format", "csv", "--out", out_dir)
+    assert _scenario(out) == ("lorenz: no input; ode23, RelTol 1e-3, AbsTol 1e-6; "
+                              "t = 0 .. 1 s (3 output times)")
+
+
+def test_paper_says_the_furuta_pulse(capsys, tmp_path):
+    code, out, _ = run(capsys, "paper", "--out", str(tmp_path))
+    assert code == 0
+    lines = out.splitlines()
+    assert "scara: u = 3, 2, 0, 30; ode45, RelTol 1e-3, AbsTol 1e-6; t = 0 .. 10 s" in lines
+    assert ("furuta: u = model default: tau = 0.01 for 0 <= t < 0.1 s, else 0 [N m]; ode45, "
+            "RelTol 1e-3, AbsTol 1e-6; t = 0 .. 10 s") in lines
+
+
+def test_describe_input_of_each_signal():
+    assert describe_input(np.array([3.0, 2.0, 0.0, 30.0]), 4) == ["3", "2", "0", "30"]
+    assert describe_input(2.5, 1) == ["2.5"]
+    assert describe_input(signals.step(1.0, 2.0), 1) == ["2 from t = 1 s, 0 before"]
+    assert describe_input(signals.step(1.0, [1, 2], offset=0.5), 2) == [
+        "0.5, 1.5 from t = 1 s", "0.5, 2.5 from t = 1 s"]
+    assert describe_input(signals.pulse(0.0, 0.1, 0.01), 1) == [
+        "0.01 for 0 <= t < 0.1 s, else 0"]
+    assert describe_input(signals.pulse(1.0, 0.5, 2.0, period=3.0), 1) == [
+        "2 for 1 <= t < 1.5 s, else 0, repeated every 3 s"]
+    assert describe_input(signals.ramp(0.0, 2.0), 1) == ["2*t"]
+    assert describe_input(signals.ramp(1.0, 2.0, offset=1.0), 1) == ["1 + 2*max(t - 1, 0)"]
+    # sine(A, f): A sin(2 pi f t); frequency 1/(2 pi) Hz is 1 rad/s
+    assert describe_input(signals.sine(3.0, 1 / (2 * math.pi)), 1) == ["3*sin(1*t)"]
+    assert describe_input(signals.sine(0.5, 1.2 / (2 * math.pi), phase=math.pi / 2), 1) == [
+        "0.5*cos(1.2*t)"]
+    assert describe_input(signals.sine(1.0, 1.0, phase=0.25, offset=2.0), 1) == [
+        f"2 + 1*sin({2 * math.pi:g}*t + 0.25)"]
+    assert "4 times" in describe_input(signals.sampled([0, 1, 2, 3], [1, 2, 3, 4]), 1)
+
+    def my_law(t, x):
+        return [0.0]
+    assert describe_input(my_law, 1) == "the Python function my_law"
+
+
+# -- 3. show: descriptions, and the default input in numbers -----------------------------
+
+
+def test_show_prints_descriptions_of_a_model_file(capsys):
+    code, out, _ = run(capsys, "show", MODEL_FILE)
+    assert code == 0
+    lines = out.splitlines()
+    th = next(ln for ln in lines if ln.split()[:1] == ["th"])
+    tau = next(ln for ln in lines if ln.split()[:1] == ["tau"])
+    assert th.endswith("angle from the downward vertical")
+    assert tau.endswith("torque at the pivot")
+    assert "  default: tau = 0 [N m]" in lines
+    dth = next(ln for ln in lines if ln.split()[:1] == ["dth"])
+    assert dth.split() == ["dth", "[rad/s]", "initial", "0"]  # no description: nothing
+
+
+@pytest.mark.parametrize("name", [n for n, _ in dynalab.models.list_models()])
+def test_show_default_input_is_plain(capsys, name):
+    code, out, _ = run(capsys, "show", name)
+    assert code == 0
+    assert "array(" not in out and "Sine(" not in out and "Pulse(" not in out
+
+
+def test_show_scara_default_in_numbers_with_units(capsys):
+    _, out, _ = run(capsys, "show", "scara")
+    assert ("  default: tau1 = 3 [N m], tau2 = 2 [N m], tau3 = 0 [N m], tau4 = 30 [N]"
+            in out.splitlines())
+    _, out, _ = run(capsys, "show", "double_pendulum")
+    assert "  default: tau1 = 0 [N m], tau2 = 0 [N m]" in out.splitlines()
