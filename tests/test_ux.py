@@ -168,3 +168,54 @@ def test_show_scara_default_in_numbers_with_units(capsys):
             in out.splitlines())
     _, out, _ = run(capsys, "show", "double_pendulum")
     assert "  default: tau1 = 0 [N m], tau2 = 0 [N m]" in out.splitlines()
+
+
+# -- 5. messages: singular and plural, the right column ----------------------------------
+
+
+def test_needs_one_value_singular(capsys, tmp_path):
+    code, _, err = run(capsys, "run", "pendulum", "--u", "1,2", "--out", str(tmp_path))
+    assert code == 2
+    assert "--u needs 1 value (tau), got 2" in err
+    code, _, err = run(capsys, "run", "pendulum", "--x0", "1", "--out", str(tmp_path))
+    assert "--x0 needs 2 values (th, dth), got 1" in err
+    code, _, err = run(capsys, "export-m", "pendulum", "--u", "1,2", "--out", str(tmp_path))
+    assert code == 2 and "--u needs 1 value (tau), got 2" in err
+    with pytest.raises(ValueError, match=r"x0 must have 3 values"):
+        dynalab.simulate("dc_motor", (0, 1), x0=[1.0])
+
+
+def test_compare_file_messages_singular(tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,th,dth\n0,1,0\n1\n")
+    code, _, err = run(capsys, "compare", "pendulum", "--with", str(bad), "--out",
+                       str(tmp_path / "cmp"))
+    assert code == 2 and "line 3: 1 value, expected 3" in err
+
+
+@pytest.mark.parametrize("text, message", [
+    # the ')' is missing at the end: Python's parser points at the '('
+    ("sin(t", "invalid syntax at the end of 'sin(t': the '(' at column 4 is never closed: "
+              "add ')'"),
+    ("2*(t+1", "at the end of '2*(t+1': the '(' at column 3 is never closed"),
+    ("sin(2*(t", "at the end of 'sin(2*(t': the '(' at column 7 is never closed"),
+    ("((t)", "the '(' at column 1 is never closed"),
+    ("sin(t^2", "the '(' at column 4 is never closed"),  # '^' -> '**' keeps columns
+    ("[t", "the '[' at column 1 is never closed: add ']'"),
+    ("sin(t))", "invalid syntax at column 7 in 'sin(t))': this ')' closes nothing"),
+    ("t^2 + )", "invalid syntax at column 7 in"),
+    ("sin(t]", "invalid syntax at column 6 in 'sin(t]': ']' does not match the '(' at "
+               "column 4"),
+    ("sin(t) +", "invalid syntax at the end of 'sin(t) +'"),
+    ("t^", "invalid syntax at the end of 't^'"),
+    ("3 4", "invalid syntax at column 3 in '3 4'"),
+    ("1+*2", "invalid syntax at column 3 in '1+*2'"),
+    ("t .^ * 2", "invalid syntax at column 6 in 't .^ * 2'"),  # the dot is dropped
+])
+def test_syntax_error_columns(text, message):
+    from dynalab.expressions import compile_input
+
+    with pytest.raises(ValueError) as info:
+        compile_input(text, ("tau",), ("th", "dth"))
+    assert message in str(info.value)
+    assert str(info.value).startswith("input expression: invalid syntax at ")

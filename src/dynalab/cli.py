@@ -66,6 +66,11 @@ class _Parser(argparse.ArgumentParser):
                        if " " in self.prog else f"{message} (see: dynalab --help)")
 
 
+def _count(n: int, noun: str) -> str:
+    """``1 value``, ``4 values``: messages built from a number get the noun right."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
 def _numbers(text: str, what: str) -> list[float]:
     items = [item.strip() for item in text.replace(";", ",").split(",") if item.strip()]
     try:
@@ -451,7 +456,7 @@ def _time_and_state(args, model):
             raise CliError(f"--t: expected at least two times t0,tf, got {args.t!r}")
     x0 = None if args.x0 is None else _numbers(args.x0, "--x0")
     if x0 is not None and len(x0) != model.n_states:
-        raise CliError(f"--x0 needs {model.n_states} values "
+        raise CliError(f"--x0 needs {_count(model.n_states, 'value')} "
                        f"({', '.join(model.state_names)}), got {len(x0)}")
     return tspan, x0
 
@@ -510,7 +515,8 @@ def cmd_run(args) -> int:
     tspan, x0 = _time_and_state(args, model)
     u = _input_from_args(model, args.u)
     if isinstance(u, np.ndarray) and u.size != model.n_inputs:
-        raise CliError(f"--u needs {model.n_inputs} values ({', '.join(model.input_names)}), "
+        raise CliError(f"--u needs {_count(model.n_inputs, 'value')} "
+                       f"({', '.join(model.input_names)}), "
                        f"got {u.size}")
     options = _options_from_args(args)
     start = time.perf_counter()
@@ -617,7 +623,7 @@ def _scenario_from_args(args):
         except CliError:
             u = args.u  # an input expression, checked by the export or the simulation
         if isinstance(u, np.ndarray) and u.size != model.n_inputs:
-            raise CliError(f"--u needs {model.n_inputs} values "
+            raise CliError(f"--u needs {_count(model.n_inputs, 'value')} "
                            f"({', '.join(model.input_names)}), got {u.size}")
     return model, tspan, x0, u, _options_from_args(args)
 

@@ -41,6 +41,11 @@ __all__ = ["Comparison", "CompareError", "compare_with_octave", "compare_with_fi
 OCTAVE_FLAGS = ("--no-gui", "--norc", "--quiet")
 
 
+def _count(n: int, noun: str) -> str:
+    """``1 value``, ``9 values``."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
 class CompareError(ValueError):
     """Octave is missing or failed, or a results file is malformed or does not match."""
 
@@ -59,7 +64,7 @@ def _finite_rows(rows: list[list[str]], first_line: int, path: str) -> np.ndarra
     for i, row in enumerate(rows):
         line = first_line + i
         if len(row) != width:
-            raise CompareError(f"{path}, line {line}: {len(row)} values, expected {width}")
+            raise CompareError(f"{path}, line {line}: {_count(len(row), 'value')}, expected {width}")
         for j, item in enumerate(row):
             try:
                 data[i, j] = float(item)
@@ -114,7 +119,8 @@ def _read_csv(path: str, model: Model) -> tuple[np.ndarray, np.ndarray]:
         raise CompareError(f"{path}: no data rows")
     data = _finite_rows(rows[1:], 2, path)
     if data.shape[1] != len(header):
-        raise CompareError(f"{path}: {data.shape[1]} values per row, {len(header)} header names")
+        raise CompareError(f"{path}: {_count(data.shape[1], 'value')} per row, "
+                           f"{_count(len(header), 'header name')}")
     return data[:, 0], data[:, [1 + k for k in index]]
 
 
@@ -161,7 +167,7 @@ def _read_mat(path: str, model: Model) -> tuple[np.ndarray, np.ndarray]:
         for s in model.state_names:
             v = numeric(s)
             if v.size != n:
-                raise CompareError(f"{path}: {s} has {v.size} values, t has {n}")
+                raise CompareError(f"{path}: {s} has {_count(v.size, 'value')}, t has {n}")
             columns.append(v.reshape(-1))
         x = np.column_stack(columns)
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(x))):

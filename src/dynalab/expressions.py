@@ -253,15 +253,50 @@ def _parse(text):
     try:
         return ast.parse(source.strip(), mode="eval")
     except SyntaxError as exc:
+        bracket = _bracket_problem(source, columns)
+        if bracket is not None:
+            where, why = bracket
+            _fail(f"invalid syntax at {where} {text.strip()!r}: {why}")
         lead = len(source) - len(source.lstrip())
-        offset = (exc.offset or 1) - 1 + lead if (exc.lineno or 1) == 1 else None
-        if offset is None or offset >= len(columns):
-            where = "the end"
-        else:
-            where = f"column {columns[max(offset, 0)] + 1}"
-        _fail(f"invalid syntax at {where} in {text.strip()!r}")
+        # Python's offset is 1-based; 0 or None (or past the text) means "ran out of text"
+        offset = (exc.offset - 1 + lead if exc.offset and (exc.lineno or 1) == 1
+                  else len(source))
+        if offset >= len(source.rstrip()):
+            _fail(f"invalid syntax at the end of {text.strip()!r}: it stops before the "
+                  "expression is complete")
+        _fail(f"invalid syntax at column {columns[offset] + 1} in {text.strip()!r}")
     except (ValueError, RecursionError, MemoryError):
         _fail(f"cannot read {text.strip()[:40]!r}")
+
+
+_CLOSING = {")": "(", "]": "[", "}": "{"}
+
+
+def _bracket_problem(source, columns):
+    """What is wrong with the brackets of `source`, or None.
+
+    Returns ``(where, why)``, e.g. ``("the end of", "the '(' at column 4 is never
+    closed: add ')'")``, columns 1-based in the typed text. Python's own message
+    points at the opening bracket of ``sin(t`` as if the error were there; the
+    missing ``)`` belongs at the end.
+    """
+    stack = []
+    for i, ch in enumerate(source):
+        if ch in "([{":
+            stack.append((ch, i))
+        elif ch in _CLOSING:
+            if not stack:
+                return f"column {columns[i] + 1} in", f"this {ch!r} closes nothing"
+            opening, j = stack.pop()
+            if opening != _CLOSING[ch]:
+                return (f"column {columns[i] + 1} in",
+                        f"{ch!r} does not match the {opening!r} at column {columns[j] + 1}")
+    if stack:
+        opening, j = stack[-1]
+        closing = {v: k for k, v in _CLOSING.items()}[opening]
+        return ("the end of",
+                f"the {opening!r} at column {columns[j] + 1} is never closed: add {closing!r}")
+    return None
 
 
 class _Builder:
