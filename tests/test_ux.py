@@ -219,3 +219,77 @@ def test_syntax_error_columns(text, message):
         compile_input(text, ("tau",), ("th", "dth"))
     assert message in str(info.value)
     assert str(info.value).startswith("input expression: invalid syntax at ")
+
+
+# -- 4. simulate and sweep take the option keywords --------------------------------------
+
+
+KEYWORDS = dict(reltol=1e-7, abstol=1e-9, refine=2, max_step=0.3, initial_step=1e-3,
+                max_steps=50000, max_rows=100000)
+ODESET = dict(RelTol=1e-7, AbsTol=1e-9, Refine=2, MaxStep=0.3, InitialStep=1e-3,
+              MaxSteps=50000, MaxRows=100000)
+
+
+def test_simulate_keywords_are_odeset():
+    by_keywords = dynalab.simulate("scara", (0, 3), **KEYWORDS)
+    by_options = dynalab.simulate("scara", (0, 3), options=dynalab.odeset(**ODESET))
+    assert by_keywords.stats.nsteps == by_options.stats.nsteps
+    np.testing.assert_array_equal(by_keywords.t, by_options.t)
+    np.testing.assert_array_equal(by_keywords.x, by_options.x)
+    # each keyword on its own means its option (a step limit is really applied)
+    assert np.max(np.diff(dynalab.simulate("scara", (0, 3), max_step=0.05).t)) <= 0.05 + 1e-15
+    one = dynalab.simulate("scara", (0, 3), refine=1)
+    assert len(one.t) == one.stats.nsteps + 1
+
+
+def test_simulate_keyword_closed_form():
+    """Tight keywords reach the closed-form step response of the mass-spring-damper."""
+    res = dynalab.simulate("mass_spring_damper", (0, 3), reltol=1e-10, abstol=1e-12)
+    wd, a = math.sqrt(20.0 - 0.25), 0.5
+    t = res.t
+    exact = (1 - np.exp(-a * t) * (np.cos(wd * t) + a / wd * np.sin(wd * t))) / 20.0
+    assert np.max(np.abs(res["x"] - exact)) < 1e-10
+
+
+def test_keywords_and_options_refused_together():
+    with pytest.raises(ValueError, match=r"either as keywords \(reltol=\) or as "
+                                         r"options=odeset\(\.\.\.\), not both"):
+        dynalab.simulate("pendulum", (0, 1), reltol=1e-6, options=dynalab.odeset(AbsTol=1e-9))
+    with pytest.raises(ValueError, match="not both"):
+        dynalab.sweep("pendulum", (0, 1), x0=[[1, 0], [2, 0]], refine=1,
+                      options=dynalab.odeset(AbsTol=1e-9))
+
+
+def test_keywords_refused_with_fixed_step():
+    with pytest.raises(ValueError, match="reltol= is not used by the fixed-step solver 'rk4'"):
+        dynalab.simulate("pendulum", (0, 1), solver="rk4", h=0.01, reltol=1e-6)
+    with pytest.raises(ValueError, match="refine=, max_step= are not used by the fixed-step"):
+        dynalab.simulate("pendulum", (0, 1), solver="euler", h=0.01, refine=1, max_step=0.1)
+    with pytest.raises(ValueError, match="RelTol must be a positive"):
+        dynalab.simulate("pendulum", (0, 1), reltol=-1.0)
+
+
+def test_sweep_keywords_are_odeset():
+    x0 = np.column_stack([np.linspace(0.5, 2.0, 6), np.zeros(6)])
+    by_keywords = dynalab.sweep("pendulum", (0, 2), x0=x0, u=0.0, reltol=1e-6, refine=1)
+    by_options = dynalab.sweep("pendulum", (0, 2), x0=x0, u=0.0,
+                               options=dynalab.odeset(RelTol=1e-6, Refine=1))
+    for i in range(6):
+        np.testing.assert_array_equal(by_keywords[i].x, by_options[i].x)
+    alone = dynalab.simulate("pendulum", (0, 2), x0=x0[3], u=0.0, reltol=1e-6, refine=1)
+    assert by_keywords[3].stats.nsteps == alone.stats.nsteps
+
+
+@pytest.mark.parametrize("module", ["dynalab.simulate", "dynalab.batch"])
+def test_examples_in_docstrings_run(module):
+    import doctest
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(module),
+                             optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted >= 5 and result.failed == 0
+
+
+def test_help_of_simulate_has_an_example():
+    assert "Examples" in dynalab.simulate.__doc__ and "reltol=" in dynalab.simulate.__doc__
+    assert "Examples" in dynalab.sweep.__doc__ and "reltol=" in dynalab.sweep.__doc__

@@ -25,7 +25,7 @@ import numpy as np
 from ._validation import check_options, check_tspan
 from .models import Model, get_model
 from .result import OdeResult, OdeStats
-from .simulate import SimulationResult, simulate
+from .simulate import SimulationResult, options_from_keywords, simulate
 from .solvers import fast
 from .solvers.adaptive import (FACMAX, FACMIN, MAX_CONSECUTIVE_REJECTIONS, SAFETY_ERR,
                                stop_message, work_limits,
@@ -177,7 +177,9 @@ def _variant_model(model, P, i):
 
 
 def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None,
-          options=None, solver="ode45", progress=None) -> SweepResult:
+          options=None, solver="ode45", progress=None, *, reltol=None, abstol=None,
+          refine=None, max_step=None, initial_step=None, max_steps=None,
+          max_rows=None) -> SweepResult:
     """Simulate many variants of ``model`` at once.
 
     Parameters
@@ -198,6 +200,9 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
     progress : bool, optional
         Show progress on stderr (default: when stderr is a terminal and there
         are at least 100 variants).
+    reltol, abstol, refine, max_step, initial_step, max_steps, max_rows : optional
+        Shortcuts for ``options=odeset(RelTol=..., ...)``, as in :func:`simulate`
+        (keyword only; refused together with `options`).
 
     Returns
     -------
@@ -214,11 +219,23 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
     >>> batch = dynalab.sweep(Scara(), (0, 10), u=torques)
     >>> len(batch), batch[0].stats.nsteps > 0
     (50, True)
+
+    Each variant takes the steps of its own `simulate` run (here the fifth torque,
+    with a tighter tolerance given as a keyword):
+
+    >>> tight = dynalab.sweep(Scara(), (0, 1), u=torques[:5], reltol=1e-6)
+    >>> alone = dynalab.simulate(Scara(), (0, 1), u=torques[4], reltol=1e-6)
+    >>> tight[4].stats.nsteps == alone.stats.nsteps, bool(abs(tight[4].x - alone.x).max() < 1e-12)
+    (True, True)
     """
     if isinstance(model, str):
         model = get_model(model)
     if not isinstance(model, Model):
         raise TypeError(f"model must be a dynalab model or a model name, got {type(model).__name__}")
+    options = options_from_keywords(options, solver, reltol=reltol, abstol=abstol,
+                                    refine=refine, max_step=max_step,
+                                    initial_step=initial_step, max_steps=max_steps,
+                                    max_rows=max_rows)
     tspan_arr = check_tspan(tspan)
     opts = check_options(options)
     size, X0, U, signal, P = _prepare(model, x0, u, params)

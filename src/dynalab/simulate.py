@@ -26,7 +26,8 @@ from .models import Model, get_model
 from .result import OdeResult
 from .signals import as_input
 
-__all__ = ["simulate", "SimulationResult", "SOLVERS", "FigureError", "save_figure"]
+__all__ = ["simulate", "SimulationResult", "SOLVERS", "FigureError", "save_figure",
+           "KEYWORD_OPTIONS", "options_from_keywords"]
 
 #: Solvers by name. The fixed-step ones need the step ``h``.
 SOLVERS: dict[str, Callable] = {
@@ -285,8 +286,54 @@ def _option_names(options):
     return [k for k, _ in options.items()]
 
 
+#: The option keywords of `simulate` and `sweep` and their odeset names.
+KEYWORD_OPTIONS = {"reltol": "RelTol", "abstol": "AbsTol", "refine": "Refine",
+                   "max_step": "MaxStep", "initial_step": "InitialStep",
+                   "max_steps": "MaxSteps", "max_rows": "MaxRows"}
+
+
+def options_from_keywords(options, solver, **keywords):
+    """``options=odeset(...)`` built from the keywords ``reltol=``, ``refine=``, ...
+
+    Parameters
+    ----------
+    options : OdeOptions or None
+        What the caller passed as ``options``.
+    solver : str or callable
+        The solver, to refuse keywords a fixed-step solver would not read.
+    **keywords
+        The names of `KEYWORD_OPTIONS`; None means not given.
+
+    Returns
+    -------
+    OdeOptions or None
+        `options` when no keyword is given, else ``odeset`` of the keywords.
+
+    Raises
+    ------
+    ValueError
+        Keywords together with `options` (which one would win is a guess), a
+        keyword for a fixed-step solver, or a bad value (odeset's message).
+    """
+    given = {k: v for k, v in keywords.items() if v is not None}
+    if not given:
+        return options
+    names = ", ".join(f"{k}=" for k in given)
+    if options is not None:
+        raise ValueError(f"give the solver options either as keywords ({names}) or as "
+                         "options=odeset(...), not both")
+    name = solver.lower() if isinstance(solver, str) else None
+    if name in FIXED_STEP:
+        raise ValueError(f"{names} {'is' if len(given) == 1 else 'are'} not used by the "
+                         f"fixed-step solver {name!r}; it takes only the step size h")
+    from .options import odeset
+
+    return odeset(**{KEYWORD_OPTIONS[k]: v for k, v in given.items()})
+
+
 def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None,
-             check=False, check_band=None, check_tighten=None):
+             check=False, check_band=None, check_tighten=None, *, reltol=None, abstol=None,
+             refine=None, max_step=None, initial_step=None, max_steps=None, max_rows=None):
     """Simulate ``model`` over ``tspan`` with input ``u``.
 
     Parameters
@@ -317,16 +364,55 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
         reference is ode45 at RelTol 1e-9, AbsTol 1e-12.
     check_band, check_tighten : float, optional
         Thresholds of the check (defaults 0.01 and 1000).
+    reltol, abstol, refine, max_step, initial_step, max_steps, max_rows : optional
+        Shortcuts for ``options=odeset(RelTol=..., AbsTol=..., Refine=...,
+        MaxStep=..., InitialStep=..., MaxSteps=..., MaxRows=...)`` (keyword only;
+        defaults as in odeset: RelTol 1e-3, AbsTol 1e-6). Refused together with
+        `options` and for the fixed-step solvers.
 
     Returns
     -------
     SimulationResult
         With ``res.check`` set when ``check=True`` (else None).
+
+    Raises
+    ------
+    ValueError
+        A bad argument (the message names it); options a solver does not read.
+
+    Examples
+    --------
+    The step response of the mass-spring-damper (1 N on m = 1 kg, c = 1 N s/m,
+    k = 20 N/m) against its closed form:
+
+    >>> import math
+    >>> from dynalab import simulate
+    >>> res = simulate("mass_spring_damper", (0, 2), reltol=1e-8, abstol=1e-10)
+    >>> res.state_names, res.input_names
+    (('x', 'dx'), ('F',))
+    >>> wd, a = math.sqrt(20 - 0.5**2), 0.5      # damped frequency, decay rate c/(2 m)
+    >>> exact = (1 - math.exp(-2 * a) * (math.cos(2 * wd) + a / wd * math.sin(2 * wd))) / 20
+    >>> abs(float(res["x"][-1]) - exact) < 1e-8
+    True
+
+    The same with Octave's option names, and a free pendulum (no drive: ``u=0``):
+
+    >>> from dynalab import odeset
+    >>> same = simulate("mass_spring_damper", (0, 2), options=odeset(RelTol=1e-8, AbsTol=1e-10))
+    >>> bool((same.x == res.x).all())
+    True
+    >>> free = simulate("pendulum", (0, 5), x0=[1, 0], u=0, refine=1)
+    >>> free.stats.nsteps == len(free.t) - 1   # Refine 1: one row per step
+    True
     """
     if isinstance(model, str):
         model = get_model(model)
     if not isinstance(model, Model):
         raise TypeError(f"model must be a dynalab model or a model name, got {type(model).__name__}")
+    options = options_from_keywords(options, solver, reltol=reltol, abstol=abstol,
+                                    refine=refine, max_step=max_step,
+                                    initial_step=initial_step, max_steps=max_steps,
+                                    max_rows=max_rows)
     name, solve = _resolve_solver(solver)
     _check_solver_arguments(name, solve, options, h)
     x0 = model.default_x0 if x0 is None else x0
