@@ -293,3 +293,64 @@ def test_examples_in_docstrings_run(module):
 def test_help_of_simulate_has_an_example():
     assert "Examples" in dynalab.simulate.__doc__ and "reltol=" in dynalab.simulate.__doc__
     assert "Examples" in dynalab.sweep.__doc__ and "reltol=" in dynalab.sweep.__doc__
+
+
+# -- 6. an input that reaches no equation is refused -------------------------------------
+
+
+def _pendulum_lagrangian():
+    sp = pytest.importorskip("sympy")
+    from sympy.physics.mechanics import dynamicsymbols
+
+    th = dynamicsymbols("th")
+    m, l, g = sp.symbols("m l g", positive=True)
+    dth = th.diff(dynamicsymbols._t)
+    L = m * l**2 * dth**2 / 2 - m * g * l * (1 - sp.cos(th))
+    return sp, th, L, {m: 1.0, l: 1.0, g: 9.81}
+
+
+def test_from_lagrangian_refuses_an_unused_input():
+    from dynalab.symbolic import from_lagrangian
+
+    sp, th, L, params = _pendulum_lagrangian()
+    tau, F = sp.Symbol("tau"), sp.Symbol("F")
+    with pytest.raises(ValueError, match=r"input tau reaches no equation: give forces=\[\.\.\.\]"):
+        from_lagrangian(L, [th], params=params, inputs=[tau])
+    with pytest.raises(ValueError, match="input tau reaches no equation"):
+        from_lagrangian(L, [th], params=params, inputs=[tau], forces=[0])
+    with pytest.raises(ValueError, match="input F reaches no equation"):
+        from_lagrangian(L, [th], params=params, inputs=[tau, F], forces=[tau])
+    # with the force, the input acts: th'' = tau - g sin(th) at th = 0 is tau
+    model = from_lagrangian(L, [th], params=params, inputs=[tau], forces=[tau])
+    assert float(model.rhs(0.0, np.array([0.0, 0.0]), np.array([2.5]))[1]) == pytest.approx(2.5)
+    # no inputs and no forces: a free system is fine
+    assert from_lagrangian(L, [th], params=params).n_inputs == 0
+
+
+MODEL_WITHOUT_FORCE = """\
+name = "lost_torque"
+kinetic = "m*dth^2/2"
+potential = "m*g*(1 - cos(th))"
+
+[coordinates]
+th = { unit = "rad" }
+
+[inputs]
+tau = { unit = "N m", description = "torque at the pivot" }
+
+[parameters]
+m = 1.0
+g = 9.81
+"""
+
+
+def test_model_file_with_an_unused_input_refused(tmp_path, capsys):
+    pytest.importorskip("sympy")
+    path = tmp_path / "lost.toml"
+    path.write_text(MODEL_WITHOUT_FORCE)
+    with pytest.raises(ValueError, match="input tau reaches no equation.*\\[forces\\]"):
+        dynalab.models.get_model(str(path))
+    code, out, err = run(capsys, "run", str(path), "--out", str(tmp_path / "out"))
+    assert code == 2 and out == ""
+    assert len(err.splitlines()) == 1 and "input tau reaches no equation" in err
+    assert not (tmp_path / "out").exists()

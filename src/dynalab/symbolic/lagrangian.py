@@ -529,6 +529,13 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
                 if other != s:
                     raise ValueError(f"two different symbols are named {s.name!r} "
                                      "(different assumptions?)")
+    # An input in no force would be accepted and silently do nothing (a torque
+    # that never moves the pendulum); model files come through here too.
+    for ui, uname in zip(inputs, unames):
+        if not any(f.has(ui) for f in forces):
+            raise ValueError(f"input {uname} reaches no equation: give forces=[...] with "
+                             f"{uname} in the generalized force of a coordinate (in a model "
+                             f"file: a [forces] entry that uses {uname})")
     pplain = {}
     for pname in pvalues:
         sym = by_name.get(pname)
