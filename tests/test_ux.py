@@ -354,3 +354,60 @@ def test_model_file_with_an_unused_input_refused(tmp_path, capsys):
     assert code == 2 and out == ""
     assert len(err.splitlines()) == 1 and "input tau reaches no equation" in err
     assert not (tmp_path / "out").exists()
+
+
+# -- 7. compare: the per-state relative difference ---------------------------------------
+
+
+def test_compare_per_state_against_hand_computation(tmp_path, capsys):
+    """A reference made of dynalab's own rows plus known offsets: the per-state figures are
+    those offsets over each state's range in the reference, and the global one is the
+    largest offset over the largest |state|."""
+    res = dynalab.simulate("mass_spring_damper", (0, 2), refine=1)
+    t, x = res.t, res.x.copy()
+    ref = x.copy()
+    spike = 1e-3                      # on x, one row
+    ref[7, 0] += spike
+    shift = 2e-4                      # on dx, every row
+    ref[:, 1] += shift
+    path = tmp_path / "ref.csv"
+    with open(path, "w") as fh:
+        fh.write("t,x,dx\n")
+        for row in np.column_stack([t, ref]):
+            fh.write(",".join(f"{v:.17g}" for v in row) + "\n")
+    range_x = ref[:, 0].max() - ref[:, 0].min()
+    range_dx = ref[:, 1].max() - ref[:, 1].min()
+    largest = max(np.abs(ref).max(), np.abs(x).max())
+
+    code, out, _ = run(capsys, "compare", "mass_spring_damper", "--with", str(path),
+                       "--refine", "1", "--out", str(tmp_path / "cmp"))
+    assert code == 0
+    data = json.loads((tmp_path / "cmp" / "compare.json").read_text())
+    # dynalab's dense output at its own rows is those rows to round-off (1e-16 of 1e-3)
+    assert data["per_state_rel_diff"]["x"] == pytest.approx(spike / range_x, rel=1e-9)
+    assert data["per_state_rel_diff"]["dx"] == pytest.approx(shift / range_dx, rel=1e-9)
+    assert data["state_range"]["x"] == pytest.approx(range_x, rel=1e-15)
+    assert data["max_per_state_rel_diff"] == pytest.approx(
+        max(spike / range_x, shift / range_dx), rel=1e-9)
+    assert data["max_rel_diff"] == pytest.approx(spike / largest, rel=1e-9)
+    # the printed table has the same numbers
+    row_x = next(ln.split() for ln in out.splitlines() if ln.split()[:1] == ["x"])
+    assert float(row_x[3]) == pytest.approx(range_x, rel=1e-4)
+    assert float(row_x[4]) == pytest.approx(spike / range_x, rel=1e-2)
+    worst = "x" if spike / range_x > shift / range_dx else "dx"
+    assert (f"per state: largest difference {max(spike / range_x, shift / range_dx):.2e} "
+            f"of that state's range ({worst};") in out
+
+
+def test_compare_state_that_does_not_move(tmp_path):
+    """A state constant in the reference is measured against its |value| (no 0/0)."""
+    from dynalab.compare import compare_result
+
+    res = dynalab.simulate("mass_spring_damper", (0, 1), x0=[0.05, 0.0], u=1.0, refine=1)
+    # x0 = F/k is the equilibrium: x stays 0.05, dx stays 0
+    ref = res.x.copy()
+    ref[:, 0] += 1e-6
+    cmp = compare_result(res, res.t, ref, "synthetic")
+    per_state = cmp.per_state_rel_diff
+    assert per_state["x"] == pytest.approx(1e-6 / (0.05 + 1e-6), rel=1e-6)
+    assert per_state["dx"] == pytest.approx(0.0, abs=1e-15)

@@ -301,6 +301,36 @@ class Comparison:
         return {name: float(v) for name, v in zip(self.model.state_names, worst)}
 
     @property
+    def state_range(self) -> dict[str, float]:
+        """Range ``max - min`` of each state in the reference run, by state name."""
+        if not len(self.t):
+            return {name: 0.0 for name in self.model.state_names}
+        span = np.max(self.reference, axis=0) - np.min(self.reference, axis=0)
+        return {name: float(v) for name, v in zip(self.model.state_names, span)}
+
+    @property
+    def per_state_rel_diff(self) -> dict[str, float]:
+        """Each state's largest ``|difference|`` over that state's own range in the reference.
+
+        The honest per-state figure: a small state (an angle that hardly moves)
+        is not measured against the largest state of the run. A state that does
+        not move in the reference (range 0) is measured against its largest
+        ``|value|``, and reports its absolute difference when that is 0 too.
+        """
+        scale = self.max_abs_state
+        out = {}
+        for name, diff in self.max_abs_diff.items():
+            span = self.state_range[name]
+            ref = span if span > 0 else scale[name]
+            out[name] = float(diff / ref) if ref > 0 else float(diff)
+        return out
+
+    @property
+    def max_per_state_rel_diff(self) -> float:
+        """The largest of `per_state_rel_diff` (0 for a model without states)."""
+        return max(self.per_state_rel_diff.values(), default=0.0)
+
+    @property
     def max_rel_diff(self) -> float:
         """The largest absolute difference over the largest ``|state|`` (one number)."""
         diff = max(self.max_abs_diff.values())
@@ -325,6 +355,10 @@ class Comparison:
             "max_rel_diff": self.max_rel_diff,
             "max_rel_diff_per_state": {k: (v / scale[k] if scale[k] > 0 else v)
                                        for k, v in self.max_abs_diff.items()},
+            # each state's max |difference| over that state's range in the reference run
+            "state_range": self.state_range,
+            "per_state_rel_diff": self.per_state_rel_diff,
+            "max_per_state_rel_diff": self.max_per_state_rel_diff,
             "t_of_max_diff": float(self.t[row]) if len(self.t) else None,
             "solver": self.result.solver,
             "dynalab_rows": int(len(self.result.t)),
@@ -349,14 +383,19 @@ class Comparison:
         width = max(len(n) for n in self.model.state_names + ("state",))
         uwidth = max(len(u) for u in self.model.state_units + ("unit",))
         lines.append(f"  {'state':<{width}}  {'unit':<{uwidth}}  {'max |difference|':>16}  "
-                     f"{'max |state|':>12}  {'relative':>9}")
-        scale = self.max_abs_state
+                     f"{'range':>12}  {'of range':>9}  {'max |state|':>12}  {'relative':>9}")
+        scale, span, per_state = self.max_abs_state, self.state_range, self.per_state_rel_diff
         for name, unit in zip(self.model.state_names, self.model.state_units):
             d, s = self.max_abs_diff[name], scale[name]
             rel = f"{d / s:9.2e}" if s > 0 else f"{'-':>9}"
-            lines.append(f"  {name:<{width}}  {unit:<{uwidth}}  {d:16.3e}  {s:12.5g}  {rel}")
+            lines.append(f"  {name:<{width}}  {unit:<{uwidth}}  {d:16.3e}  {span[name]:12.5g}  "
+                         f"{per_state[name]:9.2e}  {s:12.5g}  {rel}")
+        if per_state:
+            worst = max(per_state, key=per_state.get)
+            lines.append(f"  per state: largest difference {per_state[worst]:.2e} of that "
+                         f"state's range ({worst}; range in the reference run)")
         lines.append(f"  max_rel_diff = {self.max_rel_diff:.3e} "
-                     "(largest difference / largest |state|)")
+                     "(largest difference / largest |state|, over all states)")
         return "\n".join(lines)
 
     def plot(self, path: str | os.PathLike | None = None, dpi: int = 120):
