@@ -411,3 +411,53 @@ def test_compare_state_that_does_not_move(tmp_path):
     per_state = cmp.per_state_rel_diff
     assert per_state["x"] == pytest.approx(1e-6 / (0.05 + 1e-6), rel=1e-6)
     assert per_state["dx"] == pytest.approx(0.0, abs=1e-15)
+
+
+# -- 5. help texts and the README --------------------------------------------------------
+
+
+README = os.path.join(os.path.dirname(__file__), os.pardir, "README.md")
+
+
+@pytest.mark.parametrize("command", ["run", "show", "export-m", "compare"])
+def test_help_says_a_model_file_works(capsys, command):
+    code, out, _ = run(capsys, command, "--help")
+    assert code == 0
+    assert ".toml" in out and "dynalab list" in out
+
+
+def test_run_help_shows_defaults(capsys):
+    _, out, _ = run(capsys, "run", "--help")
+    text = " ".join(out.split())
+    assert "(default csv,png)" in text and "need --h" in text and "141" in text
+    _, out, _ = run(capsys, "--help")
+    assert "Van der Pol" in " ".join(out.split())
+
+
+def test_readme_names_the_solvers_and_the_free_pendulum():
+    with open(README, encoding="utf-8") as fh:
+        text = fh.read()
+    for word in ("dynalab demo", "ode15s", "ode23s", "euler", "heun", "rk4", "--h 0.01",
+                 "per_state_rel_diff"):
+        assert word in text
+    free = text.index("dynalab run pendulum --x0 1,0 --u 0")
+    driven = text.index("dynalab run pendulum --x0 1,0    ")
+    assert free < driven and "DRIVEN" in text[driven:driven + 120]
+    assert "3e-15 of each state's range" not in text  # the old, friendlier claim
+
+
+@pytest.mark.requires_octave
+def test_readme_scara_figure_is_measured(tmp_path, capsys):
+    """The README's per-state figure for the paper's SCARA run is what compare measures."""
+    import re
+
+    code, _, _ = run(capsys, "compare", "scara", "--octave", "--out", str(tmp_path))
+    assert code == 0
+    data = json.loads((tmp_path / "compare.json").read_text())
+    with open(README, encoding="utf-8") as fh:
+        row = next(ln for ln in fh if ln.startswith("| `scara`"))
+    stated = float(re.search(r"\| ([0-9.]+e-\d+) \((\w+)\)", row).group(1))
+    worst = max(data["per_state_rel_diff"], key=data["per_state_rel_diff"].get)
+    assert f"({worst})" in row
+    # round-off figures: the same to a few per cent on the same Octave and libm
+    assert data["max_per_state_rel_diff"] == pytest.approx(stated, rel=0.25)

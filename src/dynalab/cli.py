@@ -45,6 +45,8 @@ EXIT_INTERRUPTED = 130
 #: what a shell reports for ``cat`` in the same place.
 EXIT_BROKEN_PIPE = 141
 
+MODEL_HELP = ("a model name (see: dynalab list), e.g. scara, or the path of a model file "
+              "ending in .toml, e.g. examples/models/damped_pendulum.toml")
 FORMAT_HELP = (f"any of {','.join(FORMATS)}, comma-separated (default csv,png). Data files "
                "are written first; if a figure cannot be drawn (values too large to plot) "
                "the data files are kept and dynalab stops with one error line, exit code 2")
@@ -583,7 +585,7 @@ def cmd_demo(args) -> int:
 
 def _add_scenario_flags(p, t_default="0,10"):
     """The scenario flags of ``run`` (model, span, state, input, parameters, solver options)."""
-    p.add_argument("model")
+    p.add_argument("model", help=MODEL_HELP)
     p.add_argument("--t", default=t_default,
                    help="time span t0,tf or output times (s), default "
                         + (t_default or "the file's first and last time"))
@@ -592,7 +594,8 @@ def _add_scenario_flags(p, t_default="0,10"):
                                "states, e.g. '0.02*sin(2*pi*t)'")
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="change a parameter (repeatable), e.g. --set m1=10")
-    p.add_argument("--solver", default="ode45", choices=("ode45", "ode23"))
+    p.add_argument("--solver", default="ode45", choices=("ode45", "ode23"),
+                   help="ode45 (default) or ode23, run the same way in Octave")
     _add_option_flags(p)
     p.add_argument("--out", default="out", help="output folder, default ./out")
 
@@ -687,15 +690,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_list)
 
     p = sub.add_parser("show", help="states, inputs, parameters and equations of a model")
-    p.add_argument("model")
+    p.add_argument("model", help=MODEL_HELP)
     p.set_defaults(func=cmd_show)
 
     p = sub.add_parser("run", help="simulate a model and write CSV/MAT/figures",
                        description="Simulate a model and write CSV/MAT/figures. Exit code 0: "
                                    "done; 1: the run stopped early (warning printed); 2: an "
                                    "error (one line on stderr; files already written are "
-                                   "kept, none is left half-written); 130: interrupted.")
-    p.add_argument("model")
+                                   "kept, none is left half-written); 130: interrupted; "
+                                   "141: stdout was closed (| head).")
+    p.add_argument("model", help=MODEL_HELP)
     p.add_argument("--t", default="0,10", help="time span t0,tf or output times (s), default 0,10")
     p.add_argument("--x0", help="initial state, comma-separated, in state order")
     p.add_argument("--u", help="input: numbers '3,2,0,30' or expressions of t and the "
@@ -703,7 +707,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="change a parameter (repeatable), e.g. --set m1=10")
     p.add_argument("--solver", default="ode45",
-                   choices=("ode45", "ode23", "ode15s", "ode23s", "euler", "heun", "rk4"))
+                   choices=("ode45", "ode23", "ode15s", "ode23s", "euler", "heun", "rk4"),
+                   help="ode45 (default), ode23: Octave's adaptive solvers; ode15s, ode23s: "
+                        "for stiff models; euler, heun, rk4: fixed step, need --h")
     p.add_argument("--h", type=_finite_float(0.0, strict=True),
                    help="step size for euler/heun/rk4 (s); refused for the other solvers")
     _add_option_flags(p)
@@ -717,7 +723,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out", help="output folder, default ./out")
     p.set_defaults(func=cmd_paper)
 
-    p = sub.add_parser("demo", help="solve a small problem with ode45 and ode23")
+    p = sub.add_parser("demo", help="solve the Van der Pol oscillator with ode45 and ode23 "
+                                    "at two tolerances (steps, failed steps, f-evals)")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("export-m", help="write the model and scenario as Octave/MATLAB .m files")
