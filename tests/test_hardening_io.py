@@ -381,5 +381,8 @@ def test_ctrl_c_is_one_line_and_exit_130(tmp_path):
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err
-    assert err.decode().strip() == "dynalab: interrupted"
+    # (progress lines of the long run may come first: the last line says it)
+    lines = err.decode().strip().splitlines()
+    assert lines[-1] == "dynalab: interrupted" and "Traceback" not in err.decode(), lines
+    assert all(line.startswith("ode45: t = ") for line in lines[:-1]), lines
     assert _only(tmp_path) == []

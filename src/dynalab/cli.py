@@ -528,10 +528,15 @@ def cmd_run(args) -> int:
     options = _options_from_args(args)
     figures = _plot_figures(args, model, formats)
     start = time.perf_counter()
+    from .solvers.monitor import reporting
+
+    # The scenario first: a long run (progress lines, a stiffness warning) says what it is.
+    print(_scenario_line(model, args.u, args.solver, options, args.h, tspan, x0), flush=True)
     try:
-        result = simulate(model, tspan, x0=x0, u=u, solver=args.solver,
-                          options=None if args.solver in FIXED_STEP else options,
-                          h=args.h, check=args.check)
+        with reporting():  # a progress line on stderr once a run takes over 2 s
+            result = simulate(model, tspan, x0=x0, u=u, solver=args.solver,
+                              options=None if args.solver in FIXED_STEP else options,
+                              h=args.h, check=args.check)
     except (ArithmeticError, ValueError) as exc:
         if (isinstance(exc, ArithmeticError) or str(exc).startswith("math ")
                 or "cannot be evaluated: no finite value" in str(exc)):
@@ -543,9 +548,7 @@ def cmd_run(args) -> int:
         raise CliError(_one_line(exc)) from None
     elapsed = time.perf_counter() - start
     wrote_lines, figure_error = _write_outputs(result, args.out, model.name, formats, figures)
-    scenario = _scenario_line(model, args.u, args.solver, options, args.h, tspan, x0)
-    _finish_outputs(scenario + "\n" + _summary(result, elapsed, wrote_lines), wrote_lines,
-                    figure_error)
+    _finish_outputs(_summary(result, elapsed, wrote_lines), wrote_lines, figure_error)
     return 0 if result.success else 1
 
 

@@ -225,6 +225,11 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra):
 
         if output_fcn is not None:
             output_fcn(np.array([t0, tf]), x0[None, :].copy(), "init")
+        from .monitor import RunMonitor, boundary_of
+
+        monitor = RunMonitor(method.name, t0, tf, max_attempts,
+                             lambda t, x: rhs(t, np.array(x)).tolist(), boundary_of(method))
+        checkpoint = monitor.first_check()
 
         while direction * t_old < direction * tf:
             # Kahan-compensated time update, on every attempt.
@@ -313,9 +318,11 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra):
                 if rejected_in_row >= MAX_CONSECUTIVE_REJECTIONS:
                     stop_reason = "rejections"
                     break
-            if attempts >= max_attempts and direction * t_old < direction * tf:
-                stop_reason = "maxsteps"
-                break
+            if attempts >= checkpoint:  # the step cap and the monitor, as in fast.py
+                if attempts >= max_attempts and direction * t_old < direction * tf:
+                    stop_reason = "maxsteps"
+                    break
+                checkpoint = monitor(t_old, accepted, attempts, dt, x_old.tolist())
 
             # New step size, after accepted and rejected attempts alike.
             err += _EPS
@@ -326,6 +333,7 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra):
                 break
             dt = direction * min(abs(dt), abs(tf - t_old))
 
+    monitor.close()
     stats = OdeStats(nsteps=accepted, nfailed=attempts - accepted, nfevals=(stages - 1) * attempts + 1)
     t_end = t_old if terminal_event is None else terminal_event[0]
     interpolant = None

@@ -31,6 +31,7 @@ from . import adaptive
 from .adaptive import (AdaptiveMethod, SolverWarning, _assemble_output, _tolerances,
                        is_failed_evaluation, stop_message, work_limits)
 from .dense import PiecewiseInterpolant, dp5_quartic
+from .monitor import RunMonitor, boundary_of
 from .tableaus import DP5_MIDPOINT_WEIGHTS
 
 __all__ = ["use_fast_path", "integrate_scalar", "integrator_source"]
@@ -126,7 +127,7 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
     # max_attempts, max_accepted: the work limits (adaptive.work_limits), counted per call.
     emit("def integrate(f, t0, tf, x, k0, dt, direction, rtol, atol, maxstep, spacing, times,"
          " __c=None, __u=None, ufun=None, comp=0.0, rejected=0, next_out=1,"
-         " max_attempts=1000000, max_accepted=1000000):")
+         " max_attempts=1000000, max_accepted=1000000, monitor=None, checkpoint=0):")
 
     def call(t_expr, inputs, outputs):
         if inliner is None:
@@ -236,8 +237,12 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
     emit("            rejected += 1")
     emit(f"            if rejected >= {adaptive.MAX_CONSECUTIVE_REJECTIONS}:")
     emit("                stop = 'rejections'; break")
-    emit("        if attempts >= max_attempts and direction * t_old < direction * tf:")
-    emit("            stop = 'maxsteps'; break")
+    # One test per attempt serves both the step cap and the monitor (solvers/monitor.py).
+    emit("        if attempts >= checkpoint:")
+    emit("            if attempts >= max_attempts and direction * t_old < direction * tf:")
+    emit("                stop = 'maxsteps'; break")
+    emit("            checkpoint = max_attempts if monitor is None else "
+         "monitor(t_old, accepted, attempts, dt, (" + ", ".join(f"x{m}" for m in comps) + ",))")
     emit("        err += 2.220446049250313e-16")
     emit("        factor = fac * (1.0 / err) ** exponent")
     emit(f"        if not factor > {_r(facmin)}: factor = {_r(facmin)}")
@@ -442,16 +447,20 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
         if integrate is None:
             integrate = _compiled(method, n, normcontrol, explicit_times)
         times = tspan.tolist() if explicit_times else [t0]
+        monitor = RunMonitor(method.name, t0, tf, max_attempts, f, boundary_of(method))
         try:
             steps, attempts, accepted, stop, t_old, k_last = integrate(
                 f, t0, tf, x0_list, f0, dt, direction, rtol, atol_list, maxstep, _spacing, times,
-                max_attempts=max_attempts, max_accepted=max_accepted, **extra)
+                max_attempts=max_attempts, max_accepted=max_accepted, monitor=monitor,
+                checkpoint=monitor.first_check(), **extra)
         except ValueError as exc:
             if "values to unpack" not in str(exc):
                 raise
             # (the loop unpacks f's list into n names: a length that changed is said here)
             raise ValueError(f"f(t, y) must return {n} values at every call, as at t0; "
                              f"later it did not ({exc})") from None
+        finally:
+            monitor.close()
 
     stages = method.pair.stages
     if steps:
