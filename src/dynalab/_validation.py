@@ -6,6 +6,8 @@ import numbers
 
 import numpy as np
 
+from ._text import count
+
 __all__ = ["check_fun", "check_tspan", "check_y0", "check_step", "wrap_rhs", "check_options",
            "is_failed_evaluation", "nan_on_failure"]
 
@@ -152,7 +154,7 @@ def wrap_rhs(fun, t0, y0, extra, mass=None, name="f"):
     except (TypeError, ValueError):
         raise ValueError(f"{name}(t, y) must return a vector of {n} numbers, got {first!r}") from None
     if first.size != n:
-        raise ValueError(f"{name}(t, y) must return {n} values (one per component of y0), "
+        raise ValueError(f"{name}(t, y) must return {count(n, 'value')} (one per component of y0), "
                          f"got {first.size}")
     if not np.all(np.isfinite(first)):
         raise ValueError(f"{name}(t0, y0) returned non-finite values {first.reshape(-1)!r}")
@@ -161,7 +163,7 @@ def wrap_rhs(fun, t0, y0, extra, mass=None, name="f"):
     # Checked at every call (a shape test costs little next to f): an f whose output
     # changes length later in the run is named, not a broadcasting error.
     def wrong_length(value, t):
-        return ValueError(f"{name}(t, y) must return {n} values at every call; at "
+        return ValueError(f"{name}(t, y) must return {count(n, 'value')} at every call; at "
                           f"t = {t:.6g} it returned {np.size(value)}")
 
     shape = (n,)

@@ -18,6 +18,8 @@ import warnings
 
 import numpy as np
 
+from ._text import count
+
 __all__ = ["main", "PAPER_RUNS"]
 
 #: The paper's two runs (section III): model, time span (s), input. The Furuta
@@ -66,11 +68,6 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, not the usage block
         raise CliError(f"{message} (see: dynalab {self.prog.split()[-1]} --help)"
                        if " " in self.prog else f"{message} (see: dynalab --help)")
-
-
-def _count(n: int, noun: str) -> str:
-    """``1 value``, ``4 values``: messages built from a number get the noun right."""
-    return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
 def _numbers(text: str, what: str) -> list[float]:
@@ -463,7 +460,7 @@ def _time_and_state(args, model):
             raise CliError(f"--t: expected at least two times t0,tf, got {args.t!r}")
     x0 = None if args.x0 is None else _numbers(args.x0, "--x0")
     if x0 is not None and len(x0) != model.n_states:
-        raise CliError(f"--x0 needs {_count(model.n_states, 'value')} "
+        raise CliError(f"--x0 needs {count(model.n_states, 'value')} "
                        f"({', '.join(model.state_names)}), got {len(x0)}")
     return tspan, x0
 
@@ -522,7 +519,7 @@ def cmd_run(args) -> int:
     tspan, x0 = _time_and_state(args, model)
     u = _input_from_args(model, args.u)
     if isinstance(u, np.ndarray) and u.size != model.n_inputs:
-        raise CliError(f"--u needs {_count(model.n_inputs, 'value')} "
+        raise CliError(f"--u needs {count(model.n_inputs, 'value')} "
                        f"({', '.join(model.input_names)}), "
                        f"got {u.size}")
     options = _options_from_args(args)
@@ -671,7 +668,7 @@ def _scenario_from_args(args):
         except CliError:
             u = args.u  # an input expression, checked by the export or the simulation
         if isinstance(u, np.ndarray) and u.size != model.n_inputs:
-            raise CliError(f"--u needs {_count(model.n_inputs, 'value')} "
+            raise CliError(f"--u needs {count(model.n_inputs, 'value')} "
                            f"({', '.join(model.input_names)}), got {u.size}")
     return model, tspan, x0, u, _options_from_args(args)
 

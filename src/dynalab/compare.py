@@ -30,6 +30,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ._text import count
+
 from ._files import atomic_open
 from .export_m import effective_tolerances, export_m
 from .models import Model
@@ -39,11 +41,6 @@ __all__ = ["Comparison", "CompareError", "compare_with_octave", "compare_with_fi
 
 #: Flags of every octave-cli run: no GUI, no user start-up files, no banner.
 OCTAVE_FLAGS = ("--no-gui", "--norc", "--quiet")
-
-
-def _count(n: int, noun: str) -> str:
-    """``1 value``, ``9 values``."""
-    return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
 class CompareError(ValueError):
@@ -64,7 +61,7 @@ def _finite_rows(rows: list[list[str]], first_line: int, path: str) -> np.ndarra
     for i, row in enumerate(rows):
         line = first_line + i
         if len(row) != width:
-            raise CompareError(f"{path}, line {line}: {_count(len(row), 'value')}, expected {width}")
+            raise CompareError(f"{path}, line {line}: {count(len(row), 'value')}, expected {width}")
         for j, item in enumerate(row):
             try:
                 data[i, j] = float(item)
@@ -119,8 +116,8 @@ def _read_csv(path: str, model: Model) -> tuple[np.ndarray, np.ndarray]:
         raise CompareError(f"{path}: no data rows")
     data = _finite_rows(rows[1:], 2, path)
     if data.shape[1] != len(header):
-        raise CompareError(f"{path}: {_count(data.shape[1], 'value')} per row, "
-                           f"{_count(len(header), 'header name')}")
+        raise CompareError(f"{path}: {count(data.shape[1], 'value')} per row, "
+                           f"{count(len(header), 'header name')}")
     return data[:, 0], data[:, [1 + k for k in index]]
 
 
@@ -167,7 +164,7 @@ def _read_mat(path: str, model: Model) -> tuple[np.ndarray, np.ndarray]:
         for s in model.state_names:
             v = numeric(s)
             if v.size != n:
-                raise CompareError(f"{path}: {s} has {_count(v.size, 'value')}, t has {n}")
+                raise CompareError(f"{path}: {s} has {count(v.size, 'value')}, t has {n}")
             columns.append(v.reshape(-1))
         x = np.column_stack(columns)
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(x))):

@@ -63,6 +63,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from . import signals as _signals
+from ._text import count
 from .models import (CartPole, DCMotor, DoublePendulum, DrivenPendulum, Duffing, FurutaPendulum,
                      Lorenz, MassSpringDamper, Model, Scara, VanDerPol)
 
@@ -403,7 +404,7 @@ def octave_input(model: Model, u: Any = None) -> tuple[list[str], str]:
     except (TypeError, ValueError):
         raise ExportError(f"cannot export the input {u!r}") from None
     if value.size != n:
-        raise ExportError(f"u needs {n} values ({', '.join(model.input_names)}), got {value.size}")
+        raise ExportError(f"u needs {count(n, 'value')} ({', '.join(model.input_names)}), got {value.size}")
     if not np.all(np.isfinite(value)):
         raise ExportError(f"u must be finite, got {u!r}")
     return [f"u = {_vector(value)};"], "constant"
@@ -947,7 +948,7 @@ def _odeset_call(options, n_states: int) -> tuple[str, dict[str, Any]]:
             text = "[" + " ".join(str(int(i) + 1) for i in value) + "]"  # 1-based in Octave
         elif key == "AbsTol" and np.ndim(value) > 0:
             if np.size(value) != n_states:
-                raise ExportError(f"AbsTol has {np.size(value)} values, the model has {n_states} states")
+                raise ExportError(f"AbsTol has {count(np.size(value), 'value')}, the model has {count(n_states, 'state')}")
             text = _vector(value)
         else:
             text = octave_number(value)
@@ -1124,7 +1125,7 @@ def export_m(model: Model, out_dir: str | os.PathLike, tspan: Sequence[float] = 
         raise ExportError(f"tspan must be at least two finite times, got {tspan.tolist()}")
     x0 = np.asarray(model.default_x0 if x0 is None else x0, dtype=float).reshape(-1)
     if x0.size != model.n_states or not np.all(np.isfinite(x0)):
-        raise ExportError(f"x0 needs {model.n_states} finite values "
+        raise ExportError(f"x0 needs {count(model.n_states, 'finite value')} "
                           f"({', '.join(model.state_names)}), got {x0.size}")
     u_lines, u_what = octave_input(model, u)
     odeset_text, _ = _odeset_call(options, model.n_states)

@@ -39,6 +39,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ._text import count
+
 __all__ = [
     "Signal",
     "constant",
@@ -572,10 +574,10 @@ def _constant_vector(u: Any, n_inputs: int, name: str) -> np.ndarray:
             f"`{name}` must be None, a constant vector, {name}(t) or {name}(t, x), got {type(u).__name__}."
         ) from None
     if arr.ndim > 1:
-        raise ValueError(f"`{name}` must be a 1-D vector of {n_inputs} values, got shape {arr.shape}.")
+        raise ValueError(f"`{name}` must be a 1-D vector of {count(n_inputs, 'value')}, got shape {arr.shape}.")
     arr = arr.reshape(-1)
     if arr.size != n_inputs:
-        raise ValueError(f"`{name}` must have {n_inputs} values (one per input), got {arr.size}.")
+        raise ValueError(f"`{name}` must have {count(n_inputs, 'value')} (one per input), got {arr.size}.")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"`{name}` must be finite, got {u!r}.")
     return arr
@@ -638,14 +640,14 @@ def as_input(u: Any, n_inputs: int, *, name: str = "u") -> Input:
         arity = _arity(u, name)
         size = getattr(u, "size", None) if isinstance(u, Signal) else None
         if size is not None and size != n_inputs:
-            raise ValueError(f"`{name}` gives {size} values but the model has {n_inputs} inputs.")
+            raise ValueError(f"`{name}` gives {count(size, 'value')} but the model has {count(n_inputs, 'input')}.")
 
         def checked(out: Any, t: float) -> np.ndarray:
             arr = np.asarray(out, dtype=float)
             if arr.shape != (n_inputs,):
                 if arr.size == n_inputs and arr.ndim <= 1:
                     return arr.reshape(n_inputs)
-                raise ValueError(f"`{name}` must return {n_inputs} values, got shape {arr.shape} at t = {t!r}.")
+                raise ValueError(f"`{name}` must return {count(n_inputs, 'value')}, got shape {arr.shape} at t = {t!r}.")
             return arr
 
         if arity == 1:

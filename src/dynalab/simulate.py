@@ -16,6 +16,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ._text import count
+
 from . import solvers as _solvers
 from .solvers import fast
 from .solvers.ode23 import ODE23
@@ -424,7 +426,7 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
     x0 = model.default_x0 if x0 is None else x0
     x0 = check_y0(x0)
     if x0.size != model.n_states:
-        raise ValueError(f"x0 must have {model.n_states} value{'' if model.n_states == 1 else 's'} "
+        raise ValueError(f"x0 must have {count(model.n_states, 'value')} "
                          f"({', '.join(model.state_names)}), got {x0.size}")
     u_fun = as_input(model.default_u if u is None else u, model.n_inputs)
     result = _run(model, tspan, x0, u_fun, name, solve, options, h)

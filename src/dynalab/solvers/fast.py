@@ -25,6 +25,7 @@ import warnings
 
 import numpy as np
 
+from .._text import count
 from .._validation import check_options, check_tspan, check_y0
 from ..result import OdeResult, OdeStats
 from . import adaptive
@@ -422,7 +423,7 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
                 raise
             raise ValueError(f"f(t0, y0) cannot be evaluated: no finite value ({exc})") from None
         if len(f0) != n:
-            raise ValueError(f"f(t, y) must return {n} values (one per component of y0), "
+            raise ValueError(f"f(t, y) must return {count(n, 'value')} (one per component of y0), "
                              f"got {len(f0)}")
         if not all(v - v == 0.0 for v in f0):
             raise ValueError(f"f(t0, y0) returned non-finite values {f0!r}")
@@ -457,7 +458,7 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
             if "values to unpack" not in str(exc):
                 raise
             # (the loop unpacks f's list into n names: a length that changed is said here)
-            raise ValueError(f"f(t, y) must return {n} values at every call, as at t0; "
+            raise ValueError(f"f(t, y) must return {count(n, 'value')} at every call, as at t0; "
                              f"later it did not ({exc})") from None
         finally:
             monitor.close()

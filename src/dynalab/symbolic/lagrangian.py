@@ -22,6 +22,7 @@ import numpy as np
 import sympy as sp
 from sympy.physics.mechanics import LagrangesMethod, dynamicsymbols
 
+from .._text import count as _count
 from ..models.base import MechanicalModel, Parameter, _check_state, _rate_unit
 from . import codegen
 
@@ -329,7 +330,7 @@ def _units(values, count: int, what: str) -> tuple:
         return ("",) * count
     values = (values,) if isinstance(values, str) else tuple(values)
     if len(values) != count:
-        raise ValueError(f"{what}: expected {count} units, got {len(values)}")
+        raise ValueError(f"{what}: expected {_count(count, 'unit')}, got {len(values)}")
     return tuple(_one_line_text(v, f"{what}[{k}]") for k, v in enumerate(values))
 
 
@@ -641,7 +642,7 @@ def _defaults(values, count, what) -> tuple:
         return ()
     values = tuple(float(v) for v in np.ravel(np.asarray(values, dtype=float)))
     if len(values) != count:
-        raise ValueError(f"{what}: expected {count} values, got {len(values)}")
+        raise ValueError(f"{what}: expected {_count(count, 'value')}, got {len(values)}")
     if not all(np.isfinite(values)):
         raise ValueError(f"{what}: values must be finite")
     return values
