@@ -461,3 +461,51 @@ def test_readme_scara_figure_is_measured(tmp_path, capsys):
     assert f"({worst})" in row
     # round-off figures: the same to a few per cent on the same Octave and libm
     assert data["max_per_state_rel_diff"] == pytest.approx(stated, rel=0.25)
+
+
+# -- negative numbers after every numeric flag (issue 12) ------------------------------------
+
+@pytest.mark.parametrize("argv, first_row", [
+    (["run", "furuta", "--x0", "-0.1,0,0,0", "--u", "0", "--t", "0,0.5"], [0.0, -0.1, 0, 0, 0]),
+    (["run", "pendulum", "--u", "-5*th", "--x0", "1,0", "--t", "0,0.5"], [0.0, 1.0, 0.0]),
+    (["run", "pendulum", "--t", "-5,-1", "--u", "0", "--x0", "0.5,0"], [-5.0, 0.5, 0.0]),
+    (["run", "pendulum", "--t", "-1", "--u", "0"], None),  # one time only: refused
+])
+def test_negative_values_are_values(tmp_path, argv, first_row):
+    import contextlib
+    import io
+
+    from dynalab.cli import main
+
+    err = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+        code = main(argv + ["--format", "csv", "--out", str(tmp_path)])
+    assert "expected one argument" not in err.getvalue()
+    if first_row is None:
+        assert code == 2 and "--t" in err.getvalue()
+        return
+    assert code == 0, err.getvalue()
+    name = argv[1]
+    data = np.loadtxt(tmp_path / f"{name}.csv", delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(data[0, :len(first_row)], first_row)
+
+
+@pytest.mark.parametrize("flag", ["--reltol", "--abstol", "--refine", "--maxstep", "--initialstep",
+                                  "--maxsteps", "--maxrows", "--h"])
+def test_negative_option_values_are_refused_by_name(tmp_path, flag):
+    import contextlib
+    import io
+
+    from dynalab.cli import main
+
+    err = io.StringIO()
+    solver = ["--solver", "rk4"] if flag == "--h" else []
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+        code = main(["run", "pendulum", flag, "-2", *solver, "--out", str(tmp_path)])
+    lines = err.getvalue().strip().splitlines()
+    assert code == 2 and len(lines) == 1, lines
+    assert "expected one argument" not in lines[0]
+    option = {"--reltol": "RelTol", "--abstol": "AbsTol", "--refine": "Refine",
+              "--maxstep": "MaxStep", "--initialstep": "InitialStep", "--maxsteps": "MaxSteps",
+              "--maxrows": "MaxRows", "--h": "--h"}[flag]
+    assert flag in lines[0] or option in lines[0], lines[0]
