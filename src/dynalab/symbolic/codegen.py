@@ -603,21 +603,26 @@ def generate(spec: Spec, title: str = "model") -> tuple[str, Callable, tuple | N
     return source, namespace["make"], kernel
 
 
-def _safe_names(spec: Spec) -> Spec:
-    """`spec` with every symbol the code cannot print under its own name renamed.
+def _rename_unsafe(groups: dict, t, what: str):
+    """The renaming of every symbol the code cannot print under its own name.
 
     A name is kept when it is an ASCII identifier, no keyword and no name the generated
     code uses (`GENERATED_NAMES`: a parameter ``f`` would be hidden by the scalar rhs
-    ``f``); others become ``_n0, _n1, ...``. The expressions may then hold only these
-    symbols, time and sympy's own functions.
-    """
-    import dataclasses
+    ``f``); others become ``_n0, _n1, ...``; time is always ``t``. ``groups`` maps a spec
+    field to its symbols; ``what`` names them for the message on duplicates.
 
-    groups = {"params": spec.params, "q": spec.q, "dq": spec.dq, "u": spec.u}
+    Returns
+    -------
+    rename : dict
+        Symbol -> symbol, for `xreplace`.
+    changes : dict
+        The renamed groups (and ``"t"``), for `dataclasses.replace`.
+    known : set
+        The symbols an expression may hold.
+    """
     symbols = [s for g in groups.values() for s in g]
-    if len(set(symbols)) != len(symbols) or spec.t in symbols:
-        raise ValueError("the coordinates, velocities, inputs, parameters and time must be "
-                         "different symbols")
+    if len(set(symbols)) != len(symbols) or t in symbols:
+        raise ValueError(f"the {what} and time must be different symbols")
     rename, k = {}, 0
     for s in symbols:
         if not isinstance(s, sp.Symbol):
@@ -625,26 +630,40 @@ def _safe_names(spec: Spec) -> Spec:
         if not _code_name(s.name):
             rename[s] = sp.Symbol(f"_n{k}")
             k += 1
-    if spec.t.name != "t":
-        rename[spec.t] = sp.Symbol("t")
-    known = set(symbols) | {spec.t}
+    if t.name != "t":
+        rename[t] = sp.Symbol("t")
     changes: dict = {key: tuple(rename.get(s, s) for s in g) for key, g in groups.items()}
-    changes["t"] = rename.get(spec.t, spec.t)
+    changes["t"] = rename.get(t, t)
+    return rename, changes, set(symbols) | {t}
+
+
+def _checked_expression(key: str, value, known: set, rename: dict):
+    """``value`` as a sympy expression of ``known`` symbols only, renamed for printing."""
+    value = sp.sympify(value, strict=True)
+    stray = value.free_symbols - known
+    if stray:
+        raise ValueError(f"{key}: symbols that are neither states, inputs, parameters nor "
+                         f"time: {', '.join(sorted(map(str, stray)))}")
+    undefined = value.atoms(sp.core.function.AppliedUndef)
+    if undefined:
+        raise ValueError(f"{key}: undefined functions cannot be generated: "
+                         f"{', '.join(sorted(map(str, undefined)))}")
+    return value.xreplace(rename) if rename else value
+
+
+def _safe_names(spec: Spec) -> Spec:
+    """`spec` with every symbol the code cannot print under its own name renamed
+    (`_rename_unsafe`); stray symbols and undefined functions are refused."""
+    import dataclasses
+
+    rename, changes, known = _rename_unsafe(
+        {"params": spec.params, "q": spec.q, "dq": spec.dq, "u": spec.u}, spec.t,
+        "coordinates, velocities, inputs, parameters")
     for key in ("M", "F", "energy", "potential", "gravity", "friction", "input_forces",
                 "coriolis"):
         value = getattr(spec, key)
-        if value is None:
-            continue
-        value = sp.sympify(value, strict=True)
-        stray = value.free_symbols - known
-        if stray:
-            raise ValueError(f"{key}: symbols that are neither states, inputs, parameters nor "
-                             f"time: {', '.join(sorted(map(str, stray)))}")
-        undefined = value.atoms(sp.core.function.AppliedUndef)
-        if undefined:
-            raise ValueError(f"{key}: undefined functions cannot be generated: "
-                             f"{', '.join(sorted(map(str, undefined)))}")
-        changes[key] = value.xreplace(rename) if rename else value
+        if value is not None:
+            changes[key] = _checked_expression(key, value, known, rename)
     return dataclasses.replace(spec, **changes)
 
 
@@ -787,36 +806,11 @@ def _safe_first_order(spec: FirstOrderSpec) -> FirstOrderSpec:
     (the rules of `_safe_names`); stray symbols and undefined functions are refused."""
     import dataclasses
 
-    groups = {"params": spec.params, "x": spec.x, "u": spec.u}
-    symbols = [s for g in groups.values() for s in g]
-    if len(set(symbols)) != len(symbols) or spec.t in symbols:
-        raise ValueError("the states, inputs, parameters and time must be different symbols")
-    rename, k = {}, 0
-    for s in symbols:
-        if not isinstance(s, sp.Symbol):
-            raise TypeError(f"expected sympy symbols in the spec, got {s!r}")
-        if not _code_name(s.name):
-            rename[s] = sp.Symbol(f"_n{k}")
-            k += 1
-    if spec.t.name != "t":
-        rename[spec.t] = sp.Symbol("t")
-    known = set(symbols) | {spec.t}
-    changes: dict = {key: tuple(rename.get(s, s) for s in g) for key, g in groups.items()}
-    changes["t"] = rename.get(spec.t, spec.t)
+    rename, changes, known = _rename_unsafe(
+        {"params": spec.params, "x": spec.x, "u": spec.u}, spec.t, "states, inputs, parameters")
     for key in ("f", "outputs"):
-        values = []
-        for value in getattr(spec, key):
-            value = sp.sympify(value, strict=True)
-            stray = value.free_symbols - known
-            if stray:
-                raise ValueError(f"{key}: symbols that are neither states, inputs, parameters "
-                                 f"nor time: {', '.join(sorted(map(str, stray)))}")
-            undefined = value.atoms(sp.core.function.AppliedUndef)
-            if undefined:
-                raise ValueError(f"{key}: undefined functions cannot be generated: "
-                                 f"{', '.join(sorted(map(str, undefined)))}")
-            values.append(value.xreplace(rename) if rename else value)
-        changes[key] = tuple(values)
+        changes[key] = tuple(_checked_expression(key, value, known, rename)
+                             for value in getattr(spec, key))
     return dataclasses.replace(spec, **changes)
 
 

@@ -37,8 +37,9 @@ import sympy as sp
 
 from ..models.base import Model
 from . import codegen
-from .lagrangian import (MAX_NAMES, _class_name, _defaults, _domain, _expression,
-                         _kernel_constants_from, _one_line_text, _parameter, _sstr, _units)
+from .lagrangian import (MAX_NAMES, GeneratedModel, _class_name, _defaults, _domain,
+                         _expression, _kernel_constants_from, _one_line_text, _parameter, _sstr,
+                         _units)
 
 __all__ = ["from_equations", "FirstOrderModel", "FirstOrderSystem"]
 
@@ -80,7 +81,7 @@ class FirstOrderSystem:
         return "\\begin{aligned}\n" + " \\\\\n".join(rows) + "\n\\end{aligned}"
 
 
-class FirstOrderModel(Model):
+class FirstOrderModel(GeneratedModel, Model):
     """Base class of the models made by `from_equations` (one subclass per model).
 
     Attributes
@@ -103,26 +104,6 @@ class FirstOrderModel(Model):
     output_descriptions: tuple = ()
     state_descriptions: tuple = ()
     input_descriptions: tuple = ()
-    _make: Any = None
-    _x0: tuple = ()
-    _u0: tuple = ()
-
-    def _setup(self) -> None:
-        funcs = type(self)._make(*[self.params[p.name] for p in self.parameters])
-        for key, fn in funcs.items():
-            object.__setattr__(self, "_gen_" + key, fn)
-        # an instance attribute shadows the method: simulate calls the generated function
-        object.__setattr__(self, "rhs", funcs["rhs"])
-
-    @property
-    def default_x0(self) -> np.ndarray:
-        """Initial state given to `from_equations` (zeros by default)."""
-        return np.array(self._x0, dtype=float) if self._x0 else np.zeros(self.n_states)
-
-    @property
-    def default_u(self) -> np.ndarray:
-        """Constant input given to `from_equations` (zeros by default)."""
-        return np.array(self._u0, dtype=float) if self._u0 else np.zeros(self.n_inputs)
 
     @property
     def n_outputs(self) -> int:

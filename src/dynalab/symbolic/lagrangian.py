@@ -102,7 +102,39 @@ class _EquationsText(str):
         return self.derivation.equations()
 
 
-class LagrangianModel(MechanicalModel):
+class GeneratedModel:
+    """What the models made from generated code share (`from_lagrangian`, `from_equations`).
+
+    The class holds the compiled factory ``_make`` and the defaults given when the model
+    was made; each instance gets the functions for its parameter values. The names in
+    ``_direct`` become instance attributes that shadow the methods, so that `simulate`
+    calls the generated function without a Python layer in between.
+    """
+
+    _make: Any = None
+    _x0: tuple = ()
+    _u0: tuple = ()
+    _direct: tuple = ("rhs",)
+
+    def _setup(self) -> None:
+        funcs = type(self)._make(*[self.params[p.name] for p in self.parameters])
+        for key, fn in funcs.items():
+            object.__setattr__(self, "_gen_" + key, fn)
+        for name in self._direct:
+            object.__setattr__(self, name, funcs[name])
+
+    @property
+    def default_x0(self) -> np.ndarray:
+        """Initial state given when the model was made (zeros by default)."""
+        return np.array(self._x0, dtype=float) if self._x0 else np.zeros(self.n_states)
+
+    @property
+    def default_u(self) -> np.ndarray:
+        """Constant input given when the model was made (zeros by default)."""
+        return np.array(self._u0, dtype=float) if self._u0 else np.zeros(self.n_inputs)
+
+
+class LagrangianModel(GeneratedModel, MechanicalModel):
     """Base class of the models made by `from_lagrangian` (one subclass per model).
 
     Attributes
@@ -123,27 +155,7 @@ class LagrangianModel(MechanicalModel):
     _abstract = True
     source: str = ""
     derivation: Derivation
-    _make: Any = None
-    _x0: tuple = ()
-    _u0: tuple = ()
-
-    def _setup(self) -> None:
-        funcs = type(self)._make(*[self.params[p.name] for p in self.parameters])
-        # Instance attributes shadow the methods: simulate calls the generated function directly.
-        for key, fn in funcs.items():
-            object.__setattr__(self, "_gen_" + key, fn)
-        object.__setattr__(self, "rhs", funcs["rhs"])
-        object.__setattr__(self, "mass_matrix", funcs["mass_matrix"])
-
-    @property
-    def default_x0(self) -> np.ndarray:
-        """Initial state given to `from_lagrangian` (zeros by default)."""
-        return np.array(self._x0, dtype=float) if self._x0 else np.zeros(self.n_states)
-
-    @property
-    def default_u(self) -> np.ndarray:
-        """Constant input given to `from_lagrangian` (zeros by default)."""
-        return np.array(self._u0, dtype=float) if self._u0 else np.zeros(self.n_inputs)
+    _direct = ("rhs", "mass_matrix")
 
     def rhs(self, t, x, u):  # replaced per instance by the generated function
         """State derivative ``[dq, ddq]`` with ``M(q) ddq = F(q, dq, u)``; see `Model.rhs`."""
