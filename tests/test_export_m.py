@@ -243,7 +243,7 @@ def test_unknown_model_class_is_refused(tmp_path):
 @pytest.mark.parametrize("kwargs, message", [
     ({"solver": "rk4"}, "cannot be exported"),
     ({"options": dynalab.odeset(Events=lambda t, y: (y[0], 1, 0))}, "Events"),
-    ({"u": [1.0, 2.0]}, "needs 1 values"),
+    ({"u": [1.0, 2.0]}, "needs 1 value "),
     ({"u": "sin(t), cos(t)"}, "needs 1 value"),
     ({"u": "__import__('os')"}, "input expression"),
     ({"x0": [1.0, 2.0]}, "x0 needs 4"),
