@@ -208,6 +208,7 @@ def test_blow_up_with_math_exp_stops_with_a_partial_solution(both_loops):
         sol = dynalab.ode45(lambda t, y: [math.exp(y[0])], (0, 2), [0.0])
     assert not sol.success
     assert 0.99 < sol.t[-1] < 1.01 and sol.y[-1, 0] > 10
+    assert "try ode15s" in sol.message  # (a collapse may also be stiffness: say what helps)
     mid = sol.t < 0.9
     np.testing.assert_allclose(sol.y[mid, 0], -np.log(1 - sol.t[mid]), rtol=1e-2, atol=1e-3)
 

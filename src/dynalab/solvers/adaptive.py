@@ -85,9 +85,10 @@ def stop_message(why: str, t: float, tf: float, opts) -> str:
     max_rows = MAX_ROWS_DEFAULT if opts.MaxRows is None else opts.MaxRows
     if why == "rejections":
         reason = (f"{MAX_CONSECUTIVE_REJECTIONS} consecutive step rejections at t = {t:.17g}: "
-                  "the problem may be stiff or singular")
+                  "the problem may be stiff (try ode15s) or singular")
     elif why == "small":
-        reason = f"step size became too small at t = {t:.17g} (a singularity or blow-up?)"
+        reason = (f"step size became too small at t = {t:.17g} (a singularity or blow-up? "
+                  "if the problem is stiff, try ode15s)")
     elif why == "maxsteps":
         reason = (f"{max_attempts} step attempts (MaxSteps) reached at t = {t:.6g}: raise "
                   "MaxSteps, or check the model (if it is stiff, try ode15s)")
