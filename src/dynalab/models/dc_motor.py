@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import Model, Parameter, _check_state
+from .geometry import Geometry, finish, state_rows
 
 __all__ = ["DCMotor"]
 
@@ -78,6 +79,35 @@ class DCMotor(Model):
             return np.array([self.energy(row) for row in x])
         _check_state(self, x)
         return 0.5 * self._J * x[1] ** 2 + 0.5 * self._L * x[2] ** 2
+
+    #: Drawing constant (m): radius of the disk (the model has no size).
+    DRAW_RADIUS = 0.05
+
+    def geometry(self, x) -> Geometry:
+        """A disk on the shaft, seen along the axis, turned by ``th``; a radius marks the angle.
+
+        Parameters
+        ----------
+        x : array_like, shape (3,) or (n, 3)
+            State(s) ``th, w, i`` (rad, rad/s, A).
+
+        Returns
+        -------
+        Geometry
+            Points ``centre``, ``mark`` (the rim at angle ``th`` from ``+x``) and the rim.
+        """
+        rows, single = state_rows(self, x)
+        th = rows[:, 0]
+        r = self.DRAW_RADIUS
+        points = {"centre": np.zeros((len(th), 2)),
+                  "mark": r * np.stack([np.cos(th), np.sin(th)], axis=1)}
+        names = [f"rim{i}" for i in range(37)]
+        for k, name in enumerate(names):  # the rim turns with the disk
+            a = th + 2.0 * np.pi * k / 36
+            points[name] = r * np.stack([np.cos(a), np.sin(a)], axis=1)
+        lim = (-1.3 * r, 1.3 * r)
+        return finish(single, points, links=(("centre", "mark"), *zip(names[:-1], names[1:])),
+                      joints=("centre", "mark"), limits=(lim, lim))
 
 
     @staticmethod

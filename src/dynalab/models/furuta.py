@@ -9,6 +9,7 @@ import numpy as np
 
 from .. import signals
 from .base import MechanicalModel, Parameter
+from .geometry import Geometry, finish, state_rows
 
 __all__ = ["FurutaPendulum"]
 
@@ -164,6 +165,55 @@ class FurutaPendulum(MechanicalModel):
     def potential_energy(self, q: np.ndarray) -> float:
         """Potential energy ``m1 g l1 (cos th1 - 1)`` (J), zero upright (paper eq. 6)."""
         return self._mgl * (math.cos(q[1]) - 1.0)
+
+    #: Drawing constant (m): length of the motor axis drawn below the arm.
+    DRAW_AXIS = 0.15
+
+    def geometry(self, x) -> Geometry:
+        """The arm and the pendulum in 3-D for state(s) `x` (m).
+
+        The arm turns in the horizontal plane ``z = 0`` about the vertical motor
+        axis: pivot at ``L0 r`` with ``r = (cos th0, sin th0, 0)``. The pendulum
+        swings in the plane perpendicular to the arm, spanned by
+        ``t = (-sin th0, cos th0, 0)`` and the vertical ``e_z``: its tip at
+        ``L0 r + L1 (sin th1 t + cos th1 e_z)`` (``th1 = 0`` upright). This is
+        the orientation of the model's kinetic energy (its centre of mass
+        ``l1`` along the same rod has the velocity that gives ``T``). The circle
+        the pivot travels is drawn; the tip (bob) is traced.
+
+        Parameters
+        ----------
+        x : array_like, shape (4,) or (n, 4)
+            State(s) ``th0, th1, dth0, dth1`` (rad, rad/s).
+
+        Returns
+        -------
+        Geometry
+        """
+        rows, single = state_rows(self, x)
+        p = self.params
+        th0, th1 = rows[:, 0], rows[:, 1]
+        zero = np.zeros_like(th0)
+        r = np.stack([np.cos(th0), np.sin(th0), zero], axis=1)
+        t = np.stack([-np.sin(th0), np.cos(th0), zero], axis=1)
+        ez = np.array([0.0, 0.0, 1.0])
+        pivot = p["L0"] * r
+        points = {
+            "foot": np.tile([0.0, 0.0, -self.DRAW_AXIS], (len(th0), 1)),
+            "axis": np.zeros((len(th0), 3)),
+            "pivot": pivot,
+            "bob": pivot + p["L1"] * (np.sin(th1)[:, None] * t + np.cos(th1)[:, None] * ez),
+        }
+        links = [("foot", "axis"), ("axis", "pivot"), ("pivot", "bob")]
+        # the arm circle: fixed, repeated per row so every point has the same shape
+        angles = np.linspace(0.0, 2.0 * math.pi, 37)
+        names = [f"circle{i}" for i in range(angles.size)]
+        for name, a in zip(names, angles):
+            points[name] = np.tile([p["L0"] * math.cos(a), p["L0"] * math.sin(a), 0.0],
+                                   (len(th0), 1))
+        links += list(zip(names[:-1], names[1:]))
+        return finish(single, points, links=tuple(links), joints=("axis", "pivot", "bob"),
+                      trace="bob", dim=3, view=(25.0, -60.0))
 
     @staticmethod
     def _kernel_constants(p, full=False):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import Model, Parameter
+from .geometry import Geometry, finish, state_rows
 
 __all__ = ["Lorenz"]
 
@@ -63,6 +64,23 @@ class Lorenz(Model):
         """Lorenz vector field; see `Model.rhs` (`u` is ignored)."""
         a, b, c = x[0], x[1], x[2]
         return np.array([self._sigma * (b - a), a * (self._rho - c) - b, a * b - self._beta * c])
+
+    def geometry(self, x) -> Geometry:
+        """The state as a point in 3-D state space; the traced trajectory grows behind it.
+
+        Parameters
+        ----------
+        x : array_like, shape (3,) or (n, 3)
+            State(s) ``x, y, z`` (dimensionless).
+
+        Returns
+        -------
+        Geometry
+            One point ``state``; axes ``x, y, z`` (the state space, not metres).
+        """
+        rows, single = state_rows(self, x)
+        return finish(single, {"state": rows.copy()}, joints=("state",), trace="state", dim=3,
+                      view=(20.0, -60.0), labels=("x", "y", "z"))
 
 
     @staticmethod

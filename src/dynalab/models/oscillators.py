@@ -8,6 +8,7 @@ import numpy as np
 
 from .. import signals
 from .base import MechanicalModel, Model, Parameter, _check_state
+from .geometry import Geometry, finish, state_rows
 
 __all__ = ["MassSpringDamper", "Duffing", "VanDerPol"]
 
@@ -76,6 +77,44 @@ class MassSpringDamper(MechanicalModel):
     def potential_energy(self, q: np.ndarray) -> float:
         """Spring energy ``k x^2 / 2`` (J)."""
         return 0.5 * self._k * float(q[0]) ** 2
+
+    #: Drawing constants (m): spring length at ``x = 0``, block width and height.
+    DRAW_REST, DRAW_BLOCK = 0.25, (0.1, 0.08)
+
+    def geometry(self, x) -> Geometry:
+        """Wall, spring zig-zag and block on the floor for state(s) `x` (m).
+
+        The wall is at ``0``, the block's left face at ``DRAW_REST + x`` (the
+        displacement is drawn at true scale); the spring joins them at
+        mid-height of the block.
+
+        Parameters
+        ----------
+        x : array_like, shape (2,) or (n, 2)
+            State(s) ``x, dx`` (m, m/s).
+
+        Returns
+        -------
+        Geometry
+        """
+        from .geometry import zigzag
+
+        rows, single = state_rows(self, x)
+        pos = rows[:, 0]
+        n = len(pos)
+        w, h = self.DRAW_BLOCK
+        left = self.DRAW_REST + pos
+        zero = np.zeros(n)
+        points = {"wall0": np.tile([0.0, 0.0], (n, 1)), "wall1": np.tile([0.0, 1.5 * h], (n, 1)),
+                  "floor": np.tile([float(np.max(left)) + 2 * w, 0.0], (n, 1))}
+        for name, dx, dy in (("b0", 0.0, 0.0), ("b1", w, 0.0), ("b2", w, h), ("b3", 0.0, h)):
+            points[name] = np.stack([left + dx, zero + dy], axis=1)
+        spring, spring_links = zigzag(np.tile([0.0, h / 2], (n, 1)),
+                                      np.stack([left, zero + h / 2], axis=1), 8, 0.6 * h, "s")
+        points.update(spring)
+        links = (("wall0", "wall1"), ("wall0", "floor"), ("b0", "b1"), ("b1", "b2"),
+                 ("b2", "b3"), ("b3", "b0"), *spring_links)
+        return finish(single, points, links=links)
 
 
     @staticmethod
@@ -160,6 +199,26 @@ class Duffing(Model):
         pos, vel = x
         return 0.5 * vel**2 + 0.5 * self._alpha * pos**2 + 0.25 * self._beta * pos**4
 
+    def geometry(self, x) -> Geometry:
+        """The state as a moving point on the phase plane, its path traced.
+
+        Parameters
+        ----------
+        x : array_like, shape (2,) or (n, 2)
+            State(s) ``x, dx`` (m, m/s).
+
+        Returns
+        -------
+        Geometry
+            One point ``state`` at ``(x, dx)``; the axes are the states with units.
+        """
+        from ..plotting import axis_label
+
+        rows, single = state_rows(self, x)
+        return finish(single, {"state": rows[:, :2].copy()}, joints=("state",), trace="state",
+                      labels=tuple(axis_label(n, u) for n, u in zip(self.state_names,
+                                                                     self.state_units)))
+
 
     @staticmethod
     def _kernel_constants(p):
@@ -219,6 +278,26 @@ class VanDerPol(Model):
         """``[y, mu (1 - x^2) y - x]``; see `Model.rhs` (`u` is ignored)."""
         pos, vel = x[0], x[1]
         return np.array([vel, self._mu * (1.0 - pos * pos) * vel - pos])
+
+    def geometry(self, x) -> Geometry:
+        """The state as a moving point on the phase plane, its path traced.
+
+        Parameters
+        ----------
+        x : array_like, shape (2,) or (n, 2)
+            State(s) ``x, y`` (1, 1).
+
+        Returns
+        -------
+        Geometry
+            One point ``state`` at ``(x, y)``; the axes are the states with units.
+        """
+        from ..plotting import axis_label
+
+        rows, single = state_rows(self, x)
+        return finish(single, {"state": rows[:, :2].copy()}, joints=("state",), trace="state",
+                      labels=tuple(axis_label(n, u) for n, u in zip(self.state_names,
+                                                                     self.state_units)))
 
 
     @staticmethod

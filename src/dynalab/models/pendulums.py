@@ -8,6 +8,7 @@ import numpy as np
 
 from .. import signals
 from .base import MechanicalModel, Parameter
+from .geometry import Geometry, finish, state_rows
 
 __all__ = ["DrivenPendulum", "DoublePendulum", "CartPole"]
 
@@ -88,6 +89,30 @@ class DrivenPendulum(MechanicalModel):
     def potential_energy(self, q: np.ndarray) -> float:
         """``m g l (1 - cos th)`` (J), zero hanging down."""
         return self._mgl * (1.0 - math.cos(q[0]))
+
+    def geometry(self, x) -> Geometry:
+        """The rod and the bob in the vertical plane for state(s) `x` (m).
+
+        Pivot at the origin, bob at ``l (sin th, -cos th)`` (``th = 0`` hanging
+        straight down); the bob is traced.
+
+        Parameters
+        ----------
+        x : array_like, shape (2,) or (n, 2)
+            State(s) ``th, dth`` (rad, rad/s).
+
+        Returns
+        -------
+        Geometry
+        """
+        rows, single = state_rows(self, x)
+        length = self.params["l"]
+        th = rows[:, 0]
+        points = {"pivot": np.zeros((len(th), 2)),
+                  "bob": length * np.stack([np.sin(th), -np.cos(th)], axis=1)}
+        lim = (-1.2 * length, 1.2 * length)
+        return finish(single, points, links=(("pivot", "bob"),), joints=("pivot", "bob"),
+                      trace="bob", limits=(lim, lim))
 
 
     @staticmethod
@@ -194,6 +219,33 @@ class DoublePendulum(MechanicalModel):
     def potential_energy(self, q: np.ndarray) -> float:
         """``-(m1+m2) g l1 cos th1 - m2 g l2 cos th2`` (J), zero with the pivot height as reference."""
         return -self._g1 * math.cos(q[0]) - self._g2 * math.cos(q[1])
+
+    def geometry(self, x) -> Geometry:
+        """Both rods and masses in the vertical plane for state(s) `x` (m).
+
+        Pivot at the origin, elbow at ``l1 (sin th1, -cos th1)``, tip at
+        ``elbow + l2 (sin th2, -cos th2)`` (absolute angles from the downward
+        vertical); the tip is traced.
+
+        Parameters
+        ----------
+        x : array_like, shape (4,) or (n, 4)
+            State(s) ``th1, th2, dth1, dth2`` (rad, rad/s).
+
+        Returns
+        -------
+        Geometry
+        """
+        rows, single = state_rows(self, x)
+        p = self.params
+        th1, th2 = rows[:, 0], rows[:, 1]
+        elbow = p["l1"] * np.stack([np.sin(th1), -np.cos(th1)], axis=1)
+        points = {"pivot": np.zeros((len(th1), 2)), "elbow": elbow,
+                  "tip": elbow + p["l2"] * np.stack([np.sin(th2), -np.cos(th2)], axis=1)}
+        reach = 1.1 * (p["l1"] + p["l2"])
+        return finish(single, points, links=(("pivot", "elbow"), ("elbow", "tip")),
+                      joints=("pivot", "elbow", "tip"), trace="tip",
+                      limits=((-reach, reach), (-reach, reach)))
 
 
     @staticmethod
@@ -309,6 +361,43 @@ class CartPole(MechanicalModel):
     def potential_energy(self, q: np.ndarray) -> float:
         """``mp g l cos th`` (J), zero at the pivot height."""
         return self._mgl * math.cos(q[1])
+
+    #: Drawing constants (m): width and height of the cart (the model has no size).
+    DRAW_CART = (0.4, 0.2)
+
+    def geometry(self, x) -> Geometry:
+        """The cart, its rail and the pole for state(s) `x` (m).
+
+        The pivot is the centre of the cart's top at ``(x, 0)``; the pole (a rod
+        of length ``2 l``, centre of mass at ``l``) ends at
+        ``(x + 2 l sin th, 2 l cos th)`` (``th`` from upright, positive toward
+        ``+x``). The rail spans the cart's travel; the pole's tip is traced.
+
+        Parameters
+        ----------
+        x : array_like, shape (4,) or (n, 4)
+            State(s) ``x, th, dx, dth`` (m, rad, m/s, rad/s).
+
+        Returns
+        -------
+        Geometry
+        """
+        rows, single = state_rows(self, x)
+        pole = 2.0 * self.params["l"]
+        cx, th = rows[:, 0], rows[:, 1]
+        zero = np.zeros_like(cx)
+        w, h = self.DRAW_CART
+        points = {"pivot": np.stack([cx, zero], axis=1),
+                  "tip": np.stack([cx + pole * np.sin(th), pole * np.cos(th)], axis=1)}
+        for name, dx, dy in (("c0", -w / 2, 0.0), ("c1", w / 2, 0.0), ("c2", w / 2, -h),
+                             ("c3", -w / 2, -h)):
+            points[name] = np.stack([cx + dx, zero + dy], axis=1)
+        ends = (float(np.min(cx)) - w, float(np.max(cx)) + w)
+        points["rail0"] = np.tile([ends[0], -h], (len(cx), 1))
+        points["rail1"] = np.tile([ends[1], -h], (len(cx), 1))
+        links = (("c0", "c1"), ("c1", "c2"), ("c2", "c3"), ("c3", "c0"), ("rail0", "rail1"),
+                 ("pivot", "tip"))
+        return finish(single, points, links=links, joints=("pivot", "tip"), trace="tip")
 
 
     @staticmethod

@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from .base import MechanicalModel, Parameter, _solve_spd
+from .geometry import Geometry, finish, state_rows
 
 __all__ = ["Scara"]
 
@@ -173,6 +174,56 @@ class Scara(MechanicalModel):
     def potential_energy(self, q: np.ndarray) -> float:
         """Potential energy ``m4 g q4`` (J), zero at ``q4 = 0``."""
         return self._weight * float(q[3])
+
+    #: Drawing constants (m): height of the column carrying the arm, and how far the tool
+    #: tip hangs below the arm plane at ``q4 = 0``. The paper gives no heights.
+    DRAW_HEIGHT = 0.6
+    DRAW_TOOL = 0.3
+
+    def geometry(self, x) -> Geometry:
+        """The robot in 3-D for state(s) `x`: column, links 1-2, quill and tool tip (m).
+
+        Joint 1 at the top of a column of height `DRAW_HEIGHT`; the elbow at
+        ``l1 (cos q1, sin q1)`` and the quill at ``elbow + l2 (cos(q1+q2), sin(q1+q2))``
+        (forward kinematics with the model's ``l1``, ``l2``), all in the plane
+        ``z = DRAW_HEIGHT``. The tool tip is below the quill at
+        ``z = DRAW_HEIGHT - DRAW_TOOL + q4`` (``q4`` up); a short mark at the tip
+        shows the tool angle ``q1 + q2 + q3``. The tip is traced. ``z`` has its own
+        scale (``q4`` may travel metres while the arm spans ``l1 + l2``).
+
+        Parameters
+        ----------
+        x : array_like, shape (8,) or (n, 8)
+            State(s) ``q1..q4, dq1..dq4`` (rad, m, rad/s, m/s).
+
+        Returns
+        -------
+        Geometry
+        """
+        rows, single = state_rows(self, x)
+        p = self.params
+        q1, q2, q3, q4 = rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3]
+        h = np.full_like(q1, self.DRAW_HEIGHT)
+        zero = np.zeros_like(q1)
+        a12 = q1 + q2
+        ex, ey = p["l1"] * np.cos(q1), p["l1"] * np.sin(q1)
+        qx, qy = ex + p["l2"] * np.cos(a12), ey + p["l2"] * np.sin(a12)
+        tip_z = h - self.DRAW_TOOL + q4
+        mark = 0.2 * p["l2"]  # tool mark length: visible, shorter than the links
+        a123 = a12 + q3
+        points = {
+            "base": np.stack([zero, zero, zero], axis=1),
+            "joint1": np.stack([zero, zero, h], axis=1),
+            "elbow": np.stack([ex, ey, h], axis=1),
+            "quill": np.stack([qx, qy, h], axis=1),
+            "tip": np.stack([qx, qy, tip_z], axis=1),
+            "tool": np.stack([qx + mark * np.cos(a123), qy + mark * np.sin(a123), tip_z], axis=1),
+        }
+        return finish(single, points,
+                      links=(("base", "joint1"), ("joint1", "elbow"), ("elbow", "quill"),
+                             ("quill", "tip"), ("tip", "tool")),
+                      joints=("joint1", "elbow", "quill", "tip"), trace="tip", dim=3,
+                      view=(30.0, -60.0), equal=False)
 
     @staticmethod
     def _kernel_constants(p):
