@@ -189,6 +189,49 @@ class SimulationResult:
             save_figure(fig, path, self.x, dpi=kwargs.get("dpi") or 150)
         return fig
 
+    def animate(self, path: str | os.PathLike | None = None, fps: float = 30,
+                speed: float = 1.0, trail: float | None = None, view=None, **kwargs):
+        """Animate the run in real time; write it to `path` if given.
+
+        Frames are drawn at ``t0 + k * speed / fps`` (s), evaluated through the dense
+        output ``res(t)``, with the time shown. Built-in models draw themselves
+        (``model.geometry``); other models get their time plot with a moving cursor.
+
+        Parameters
+        ----------
+        path : str or path, optional
+            ``*.gif`` (Pillow), ``*.mp4`` (needs ffmpeg) or ``*.html`` (plays offline),
+            written atomically.
+        fps : float, optional
+            Frames per second (default 30).
+        speed : float, optional
+            Simulated seconds per second of film (default 1: real time).
+        trail : float or None, optional
+            Seconds of the traced point's path to show (None: all of it so far; 0: none).
+        view : (float, float) or "time", optional
+            Elevation and azimuth (degrees) of a 3-D drawing, or "time" for the
+            time plot with a cursor.
+        **kwargs
+            ``figsize`` (inches), ``dpi`` (default 100).
+
+        Returns
+        -------
+        dynalab.animation.Animation
+            Displays inline in Jupyter; ``.save(path)``, ``.save_frame(png, k)``.
+
+        Raises
+        ------
+        ValueError
+            A bad argument (the message names it).
+        FigureError
+            Unknown suffix, or mp4 without ffmpeg.
+        FileWriteError
+            The file cannot be written.
+        """
+        from .animation import animate
+
+        return animate(self, path, fps=fps, speed=speed, trail=trail, view=view, **kwargs)
+
 
 class FigureError(ValueError):
     """A figure cannot be drawn or saved; the message names the file."""
