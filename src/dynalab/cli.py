@@ -1,4 +1,4 @@
-"""The ``dynalab`` command line: ``list``, ``show``, ``run``, ``paper``, ``demo``,
+"""The ``dynalab`` command line: ``list``, ``show``, ``run``, ``animate``, ``paper``, ``demo``,
 ``export-m``, ``compare``.
 
 Every failure ends in one clear line on stderr and exit code 2, never a traceback
@@ -28,8 +28,10 @@ PAPER_RUNS = (
     ("scara", (0.0, 10.0), [3.0, 2.0, 0.0, 30.0]),
     ("furuta", (0.0, 10.0), None),
 )
-FORMATS = ("csv", "mat", "png", "svg", "pdf")
+FORMATS = ("csv", "mat", "png", "svg", "pdf", "gif", "html", "mp4")
 DATA_FORMATS = ("csv", "mat")
+#: Animation formats (`SimulationResult.animate`): one file each, after the figures.
+ANIMATION_FORMATS = ("gif", "html", "mp4")
 FIXED_STEP = ("euler", "heun", "rk4")
 STIFF = ("ode15s", "ode23s")
 #: The solver option flags and their odeset names.
@@ -200,13 +202,19 @@ def _write_outputs(result, out_dir, stem, formats, figures=(("", {}),)):
     ordered = [f for f in formats if f in DATA_FORMATS] + [f for f in formats
                                                            if f not in DATA_FORMATS]
     for fmt in ordered:
-        for suffix, plot_kwargs in (figures if fmt not in DATA_FORMATS else (("", {}),)):
+        single = fmt in DATA_FORMATS or fmt in ANIMATION_FORMATS
+        for suffix, plot_kwargs in ((("", {}),) if single else figures):
             path = os.path.join(out_dir, f"{stem}{suffix}.{fmt}")
             existed = os.path.exists(path)
             if fmt == "csv":
                 result.to_csv(path)
             elif fmt == "mat":
                 result.to_mat(path)
+            elif fmt in ANIMATION_FORMATS:
+                try:
+                    result.animate(path)
+                except FigureError as exc:
+                    return lines, str(exc)
             else:
                 try:
                     result.plot(path, **plot_kwargs)
@@ -513,6 +521,14 @@ def cmd_run(args) -> int:
     from .simulate import simulate
 
     formats = _formats(args.format)
+    if "mp4" in formats:  # before the run, not after it
+        from .animation import require_ffmpeg
+        from .simulate import FigureError
+
+        try:
+            require_ffmpeg()
+        except FigureError as exc:
+            raise CliError(str(exc)) from None
     _check_solver_flags(args)
     _out_folder(args.out)
     model = _model_from_args(args.model, args.set)
@@ -565,7 +581,8 @@ def _plot_figures(args, model, formats):
     """(file suffix, plot keywords) per figure of ``--plot``/``--wrap``, checked before the run."""
     from .plotting import parse_plot_spec
 
-    if (args.plot is not None or args.wrap) and all(f in DATA_FORMATS for f in formats):
+    if (args.plot is not None or args.wrap) and all(f in DATA_FORMATS + ANIMATION_FORMATS
+                                                    for f in formats):
         flag = "--plot" if args.plot is not None else "--wrap"
         raise CliError(f"{flag} is for figures: add png, svg or pdf to --format")
     try:
@@ -723,20 +740,14 @@ def cmd_compare(args) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="dynalab",
-                     description="dynalab: simulate nonlinear dynamical systems.")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-
-    p = sub.add_parser("list", help="list the models")
-    p.set_defaults(func=cmd_list)
-
-    p = sub.add_parser("show", help="states, inputs, parameters and equations of a model")
-    p.add_argument("model", help=MODEL_HELP)
-    p.set_defaults(func=cmd_show)
-
-    p = sub.add_parser("run", help="simulate a model and write CSV/MAT/figures",
-                       description="Simulate a model and write CSV/MAT/figures. Exit code 0: "
+def _add_run_parser(sub, command, default_format):
+    """``run`` and ``animate``: the same flags; ``animate`` writes a GIF by default."""
+    if command == "run":
+        help_text = "simulate a model and write CSV/MAT/figures"
+    else:
+        help_text = "simulate a model and write an animation (GIF; --format html or mp4)"
+    p = sub.add_parser(command, help=help_text,
+                       description=f"{help_text[0].upper()}{help_text[1:]}. Exit code 0: "
                                    "done; 1: the run stopped early (warning printed); 2: an "
                                    "error (one line on stderr; files already written are "
                                    "kept, none is left half-written); 130: interrupted; "
@@ -755,12 +766,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--h", type=_finite_float(0.0, strict=True),
                    help="step size for euler/heun/rk4 (s); refused for the other solvers")
     _add_option_flags(p)
-    p.add_argument("--format", default="csv,png", help=FORMAT_HELP)
+    p.add_argument("--format", default=default_format,
+                   help=FORMAT_HELP.replace("default csv,png", f"default {default_format}"))
     p.add_argument("--out", default="out", help="output folder, default ./out")
     p.add_argument("--check", action="store_true",
                    help="also solve 1000x tighter and say whether the curves are converged")
     _add_plot_flags(p)
     p.set_defaults(func=cmd_run)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="dynalab",
+                     description="dynalab: simulate nonlinear dynamical systems.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    p = sub.add_parser("list", help="list the models")
+    p.set_defaults(func=cmd_list)
+
+    p = sub.add_parser("show", help="states, inputs, parameters and equations of a model")
+    p.add_argument("model", help=MODEL_HELP)
+    p.set_defaults(func=cmd_show)
+
+    for command, default_format in (("run", "csv,png"), ("animate", "gif")):
+        _add_run_parser(sub, command, default_format)
 
     p = sub.add_parser("paper", help="reproduce the paper's two runs (CSV + figures)")
     p.add_argument("--out", default="out", help="output folder, default ./out")
