@@ -140,6 +140,7 @@ class Animation:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
+        self._figsize = figsize  # None: each kind of figure has its own default size
         self.figure = Figure(figsize=figsize or (6.4, 4.8), dpi=self.dpi)
         if self.geometry is None:
             self._build_time_plot()
@@ -228,7 +229,7 @@ class Animation:
     def _build_time_plot(self):
         from .plotting import plot_simulation
 
-        fig = plot_simulation(self.result, figsize=self.figure.get_size_inches(), dpi=self.dpi)
+        fig = plot_simulation(self.result, figsize=self._figsize, dpi=self.dpi)
         self.figure = fig
         t0 = self.times[0]
         self._cursors = [ax.axvline(t0, color=CURSOR_COLOR, lw=1.2) for ax in fig.axes]
@@ -309,7 +310,8 @@ class Animation:
 
         # matplotlib drops frames beyond 20 MB by default: keep them all
         with matplotlib.rc_context({"animation.embed_limit": 2048.0}):
-            return self._matplotlib_animation().to_jshtml(fps=self.fps, default_mode="once")
+            text = self._matplotlib_animation().to_jshtml(fps=self.fps, default_mode="once")
+        return _offline_player(text)
 
     def _repr_html_(self) -> str:  # Jupyter shows the player inline
         return self.to_jshtml()
@@ -370,6 +372,24 @@ class Animation:
             # frame to its list instead; setup() and finish() (the GIF itself) are its own
             for rgba in self.frames_rgba():
                 writer._frames.append(Image.fromarray(rgba, "RGBA"))
+
+
+#: Text glyphs for the player's buttons: matplotlib's player takes its icons from a web
+#: font on a CDN, so offline (a lab without internet) the buttons would be blank.
+_BUTTON_GLYPHS = {"fast-backward": "\u23ee", "step-backward": "\u23f4\u2759",
+                  "play": "\u25b6", "pause": "\u23f8", "step-forward": "\u2759\u23f5",
+                  "fast-forward": "\u23ed", "minus": "\u2212", "plus": "+"}
+
+
+def _offline_player(text: str) -> str:
+    """matplotlib's jshtml without its one online resource (the icon font's stylesheet)."""
+    import re
+
+    css = "".join(f'.fa-{name}:before{{content:"{glyph}";font-style:normal}}'
+                  for name, glyph in _BUTTON_GLYPHS.items())
+    style = f"<style>{css}.fa-flip-horizontal{{transform:scaleX(-1)}}</style>"
+    out, n = re.subn(r"<link[^>]*font-awesome[^>]*>", style, text, flags=re.S)
+    return out if n else style + text
 
 
 def _html_text(text: str) -> str:
