@@ -174,7 +174,9 @@ class Animation:
             fine[-1] = min(fine[-1], self.result.t[-1])
             self._trace = self.result.model.geometry(
                 _states_at(self.result, fine)).points[geo.trace]
-        title = getattr(self.result.model, "description", self.result.model.name)
+        # (as the figures' titles: the model and the solver, not the description, which
+        # may name the paper's case while this is the user's own run)
+        title = f"{self.result.model.name}: {self.result.solver}"
         if geo.dim == 3:
             ax = self.figure.add_subplot(projection="3d")
             self._links_line, = ax.plot([], [], [], "-", color=BODY_COLOR, lw=2.5)
