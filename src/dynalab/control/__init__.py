@@ -1,0 +1,1 @@
+"""Control design for dynalab models (issue 13)."""

@@ -1,0 +1,94 @@
+"""Argument checks shared by the control modules (one-line errors naming the argument)."""
+
+from __future__ import annotations
+
+import numbers
+from typing import Any, Sequence
+
+import numpy as np
+
+
+def matrix(value: Any, name: str, *, rows: int | None = None, cols: int | None = None,
+           allow_empty: bool = False) -> np.ndarray:
+    """`value` as a finite 2-D float array; scalars are 1 x 1, 1-D arrays one row.
+
+    Raises a one-line `ValueError` naming `name` and the expected shape otherwise.
+    """
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise TypeError(f"`{name}` must be a real matrix, got {type(value).__name__}.") from None
+    if arr.ndim == 0:
+        arr = arr.reshape(1, 1)
+    elif arr.ndim == 1:
+        arr = arr.reshape(1, -1)
+    elif arr.ndim > 2:
+        raise ValueError(f"`{name}` must be a matrix (2-D), got shape {arr.shape}.")
+    want = (rows if rows is not None else arr.shape[0], cols if cols is not None else arr.shape[1])
+    if arr.shape != want:
+        if arr.size == 0 and 0 in want and allow_empty:
+            return np.zeros(want)
+        raise ValueError(f"`{name}` must have shape {want[0]} x {want[1]}, got "
+                         f"{arr.shape[0]} x {arr.shape[1]}.")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"`{name}` must be finite (no inf or nan).")
+    return arr
+
+
+def square(value: Any, name: str, n: int | None = None) -> np.ndarray:
+    arr = matrix(value, name)
+    if arr.shape[0] != arr.shape[1]:
+        raise ValueError(f"`{name}` must be square, got {arr.shape[0]} x {arr.shape[1]}.")
+    if n is not None and arr.shape[0] != n:
+        raise ValueError(f"`{name}` must have shape {n} x {n}, got {arr.shape[0]} x {arr.shape[1]}.")
+    return arr
+
+
+def symmetric(value: Any, name: str, n: int) -> np.ndarray:
+    arr = square(value, name, n)
+    scale = max(1.0, float(np.max(np.abs(arr))))
+    if not np.allclose(arr, arr.T, rtol=0.0, atol=1e-10 * scale):
+        raise ValueError(f"`{name}` must be symmetric.")
+    return 0.5 * (arr + arr.T)  # exactly symmetric for the Riccati solvers
+
+
+def vector(value: Any, name: str, n: int) -> np.ndarray:
+    """A finite 1-D float vector of length `n` (a scalar broadcasts)."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise TypeError(f"`{name}` must be a number or a vector of {n} numbers, got "
+                        f"{type(value).__name__}.") from None
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    arr = arr.reshape(-1) if arr.ndim == 2 and 1 in arr.shape else arr
+    if arr.ndim != 1 or arr.size != n:
+        raise ValueError(f"`{name}` must have {n} values, got shape {np.shape(value)}.")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"`{name}` must be finite (no inf or nan).")
+    return arr
+
+
+def indices(value: Any, names: Sequence[str], name: str, what: str) -> tuple[int, ...]:
+    """0-based indices from indices or names (``what``: "state", "input")."""
+    if value is None:
+        return ()
+    if isinstance(value, (str, numbers.Integral)) and not isinstance(value, bool):
+        value = [value]
+    out = []
+    for item in value:
+        if isinstance(item, str):
+            if item not in names:
+                valid = ", ".join(names) if names else "(none)"
+                raise ValueError(f"`{name}`: {item!r} is not a {what} name; valid: {valid}.")
+            out.append(list(names).index(item))
+        elif isinstance(item, numbers.Integral) and not isinstance(item, bool):
+            k = int(item)
+            if not 0 <= k < len(names):
+                raise ValueError(f"`{name}`: {what} index {k} out of range 0..{len(names) - 1}.")
+            out.append(k)
+        else:
+            raise TypeError(f"`{name}` must hold {what} names or 0-based indices, got {item!r}.")
+    if len(set(out)) != len(out):
+        raise ValueError(f"`{name}` names a {what} twice.")
+    return tuple(sorted(out))
