@@ -26,6 +26,10 @@ def __getattr__(name):
         module = importlib.import_module(".batch", __name__)
         globals().update(sweep=module.sweep, SweepResult=module.SweepResult)
         return globals()[name]
+    if name == "control":  # scipy and friends load only when control design is used
+        import importlib
+
+        return importlib.import_module(".control", __name__)
     raise AttributeError(f"module 'dynalab' has no attribute {name!r}")
 
 __all__ = ["odeset", "odeget", "OdeOptions", "OdeResult", "OdeStats", "SolverWarning",
