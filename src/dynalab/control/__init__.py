@@ -13,7 +13,9 @@ Typical use (MATLAB's conventions: ``u = -K (x - x_ref) + u_ref``)::
     res = simulate(model, (0, 5), [0, 0.2, 0, 0], u=ctrl)
 
 Modules: `linear` (`LinearSystem`, `linearize`), `equilibrium`, `design`
-(`lqr`, `dlqr`, `place`), `controllers` (`StateFeedback`, `Saturation`).
+(`lqr`, `dlqr`, `place`), `controllers` (`StateFeedback`, `Saturation`), `kinematics`
+(SCARA `forward_kinematics`, `inverse_kinematics`), `tracking` (`PD`, `ComputedTorque`,
+`tracking_report`; references from `dynalab.trajectories`).
 """
 
 from .controllers import Saturation, StateFeedback, wrap_angle
@@ -23,3 +25,10 @@ from .linear import LinearSystem, linearize
 
 __all__ = ["LinearSystem", "linearize", "OperatingPoint", "equilibrium", "lqr", "dlqr", "place",
            "StateFeedback", "Saturation", "wrap_angle"]
+
+# Issue 13 (SCARA tracking): kinematics, PD with gravity compensation, computed torque.
+from .kinematics import forward_kinematics, inverse_kinematics, tip_height
+from .tracking import PD, ComputedTorque, TrackingReport, tracking_report
+
+__all__ += ["forward_kinematics", "inverse_kinematics", "tip_height", "PD", "ComputedTorque",
+            "TrackingReport", "tracking_report"]

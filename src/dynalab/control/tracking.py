@@ -1,0 +1,274 @@
+"""Trajectory-tracking controllers for mechanical models: PD (+ gravity), computed torque.
+
+Both are callables ``u(t, x)`` for `dynalab.simulate`; the reference is a
+`dynalab.trajectories.Trajectory` in joint space. With ``e = q_ref - q`` and
+``de = dq_ref - dq``:
+
+* `PD`: ``tau = Kp e + Kd de + g(q)`` (gravity compensation, optional) [1]_;
+* `ComputedTorque`: ``tau = M(q) (ddq_ref + Kd de + Kp e) + C(q, dq) dq + g(q)
+  + friction(dq)`` [1]_ [2]_: with an exact model the error obeys
+  ``dde + Kd de + Kp e = 0``.
+
+``tau`` (generalized forces) becomes the model's input through its input map
+``input_forces`` (the identity for the SCARA, whose inputs are the joint
+torques and the vertical force): the map is read once as a matrix from the
+model's public method, and a model whose inputs cannot produce every
+generalized force (underactuated, e.g. the Furuta pendulum) is refused.
+
+References
+----------
+.. [1] M. W. Spong, S. Hutchinson, M. Vidyasagar, *Robot Modeling and
+   Control*, 2nd ed., Wiley, 2020, sec. 9.3 (PD with gravity compensation),
+   sec. 9.4 (inverse dynamics / computed torque).
+.. [2] J. J. Craig, *Introduction to Robotics: Mechanics and Control*, 4th ed.,
+   Pearson, 2018, ch. 10 (model-based control partitioning).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["PD", "ComputedTorque", "TrackingReport", "tracking_report"]
+
+
+def _gain(value: Any, name: str, n: int, who: str) -> np.ndarray:
+    """A gain as an n x n matrix: a scalar or n values give a diagonal."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise TypeError(f"{who}: `{name}` must be a number, {n} numbers or an {n} x {n} matrix, "
+                        f"got {type(value).__name__}.") from None
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.ndim == 1 and arr.size == n:
+        arr = np.diag(arr)
+    if arr.shape != (n, n):
+        raise ValueError(f"{who}: `{name}` must be a number, {n} values or {n} x {n}, "
+                         f"got shape {np.shape(value)}.")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{who}: `{name}` must be finite (no inf or nan).")
+    return arr
+
+
+def _mechanical(model: Any, who: str):
+    from ..models.base import MechanicalModel
+
+    if not isinstance(model, MechanicalModel):
+        raise TypeError(f"{who}: `model` must be a mechanical model (M, C, g: e.g. "
+                        f"dynalab.models.Scara), got {type(model).__name__}.")
+    return model
+
+
+def _input_map(model: Any, who: str):
+    """``(B, tau0)`` with ``input_forces(u) = B u + tau0``, and a solver ``tau -> u``.
+
+    Read from `input_forces` on the unit vectors (the map is affine for every
+    built-in model); a map that cannot reach every generalized force is refused.
+    """
+    n, m = model.n_dof, model.n_inputs
+    tau0 = np.asarray(model.input_forces(np.zeros(m)), dtype=float)
+    B = np.column_stack([np.asarray(model.input_forces(e), dtype=float) - tau0
+                         for e in np.eye(m)]) if m else np.zeros((n, 0))
+    if np.linalg.matrix_rank(B) < n:
+        raise ValueError(f"{who}: {model.name} is underactuated ({m} inputs cannot produce "
+                         f"all {n} generalized forces): tracking needs full actuation.")
+    if m == n and np.array_equal(B, np.eye(n)) and not np.any(tau0):
+        return lambda tau: tau                       # the inputs are the generalized forces
+    pinv = np.linalg.pinv(B)
+    return lambda tau: pinv @ (tau - tau0)
+
+
+class _Tracker:
+    who = "tracker"
+
+    def _setup(self, model, Kp, Kd, trajectory, n):
+        from ..trajectories import Trajectory
+
+        if not isinstance(trajectory, Trajectory):
+            raise TypeError(f"{self.who}: `trajectory` must be a dynalab.trajectories.Trajectory, "
+                            f"got {type(trajectory).__name__}.")
+        if trajectory.n != n:
+            raise ValueError(f"{self.who}: `trajectory` has {trajectory.n} coordinates, the model "
+                             f"has {n} joints.")
+        self.Kp = _gain(Kp, "Kp", n, self.who)
+        self.Kd = _gain(Kd, "Kd", n, self.who)
+        self.trajectory = trajectory
+        self.model = model
+        self._n = n
+
+    def _split(self, x):
+        x = np.asarray(x, dtype=float)
+        n = self._n
+        if x.shape != (2 * n,):
+            raise ValueError(f"{self.who}: x must have {2 * n} values ([q, dq]), got shape {x.shape}.")
+        return x[:n], x[n:]
+
+    def errors(self, t, x):
+        """``(e, de) = (q_ref - q, dq_ref - dq)`` at time `t`, state `x`."""
+        q, dq = self._split(x)
+        return self.trajectory.position(t) - q, self.trajectory.velocity(t) - dq
+
+
+class PD(_Tracker):
+    """PD tracking ``tau = Kp e + Kd de (+ g(q))``, the simplest joint controller.
+
+    Parameters
+    ----------
+    Kp, Kd : float, array_like (n,) or (n, n)
+        Proportional (N m/rad, N/m) and derivative (N m s/rad, N s/m) gains;
+        scalars and vectors are diagonal.
+    trajectory : dynalab.trajectories.Trajectory
+        Joint-space reference.
+    model : MechanicalModel, optional
+        Needed for the gravity compensation and the input map; without it the
+        inputs are taken to be the generalized forces.
+    gravity_compensation : bool, optional
+        Add ``g(q)`` (default True; needs `model`).
+    """
+
+    who = "PD"
+
+    def __init__(self, Kp: Any, Kd: Any, trajectory: Any, model: Any = None,
+                 gravity_compensation: bool = True):
+        if model is not None:
+            model = _mechanical(model, self.who)
+            self._to_u = _input_map(model, self.who)
+            n = model.n_dof
+        elif gravity_compensation:
+            raise ValueError("PD: gravity_compensation=True needs `model` (or pass "
+                             "gravity_compensation=False).")
+        else:
+            self._to_u = lambda tau: tau
+            n = getattr(trajectory, "n", 0)
+        self.gravity_compensation = bool(gravity_compensation)
+        self._setup(model, Kp, Kd, trajectory, n)
+
+    def __call__(self, t, x):
+        """The input ``u(t, x)``, shape ``(n_inputs,)``."""
+        e, de = self.errors(t, x)
+        tau = self.Kp @ e + self.Kd @ de
+        if self.gravity_compensation:
+            tau = tau + self.model.gravity(np.asarray(x, dtype=float)[: self._n])
+        return np.array(self._to_u(tau), dtype=float)
+
+    def __repr__(self) -> str:
+        return f"PD(gravity_compensation={self.gravity_compensation}, {self.trajectory!r})"
+
+
+class ComputedTorque(_Tracker):
+    """Computed torque (inverse dynamics) tracking with the model's ``M, C, g`` and friction.
+
+    ``tau = M(q) (ddq_ref + Kd de + Kp e) + C(q, dq) dq + g(q) + friction(dq)``:
+    the model's dynamics cancel and each joint error follows
+    ``dde + Kd de + Kp e = 0`` (natural frequency ``sqrt(Kp)``, damping
+    ``Kd / (2 sqrt(Kp))``). Pass a model with other parameters than the
+    simulated one to study model mismatch.
+
+    Parameters
+    ----------
+    model : MechanicalModel
+        The controller's model of the robot (fully actuated).
+    Kp, Kd : float, array_like (n,) or (n, n)
+        Gains of the error dynamics (1/s^2, 1/s); e.g. ``Kp = 400, Kd = 40``
+        (``wn = 20 rad/s``, critically damped).
+    trajectory : dynalab.trajectories.Trajectory
+        Joint-space reference with its velocity and acceleration.
+    """
+
+    who = "ComputedTorque"
+
+    def __init__(self, model: Any, Kp: Any, Kd: Any, trajectory: Any):
+        model = _mechanical(model, self.who)
+        self._to_u = _input_map(model, self.who)
+        self._setup(model, Kp, Kd, trajectory, model.n_dof)
+
+    def __call__(self, t, x):
+        """The input ``u(t, x)``, shape ``(n_inputs,)``."""
+        q, dq = self._split(x)
+        ref = self.trajectory
+        e, de = ref.position(t) - q, ref.velocity(t) - dq
+        m = self.model
+        v = ref.acceleration(t) + self.Kd @ de + self.Kp @ e
+        tau = m.mass_matrix(q) @ v + m.coriolis(q, dq) @ dq + m.gravity(q) + m.friction(dq)
+        return np.array(self._to_u(tau), dtype=float)
+
+    def __repr__(self) -> str:
+        return f"ComputedTorque({self.model.name}, {self.trajectory!r})"
+
+
+@dataclass
+class TrackingReport:
+    """Reference, tracking error and control effort of a tracking run.
+
+    Attributes
+    ----------
+    t : ndarray (k,)
+        Output times (s).
+    reference : ndarray (k, n)
+        ``q_ref(t)``.
+    error : ndarray (k, n)
+        ``q_ref - q`` (joint units).
+    max_error : ndarray (n,)
+        Max ``|error|`` per joint.
+    effort : ndarray (k, m)
+        The inputs at the output times.
+    effort_rms, effort_max : ndarray (m,)
+        RMS over time (trapezoidal rule on the output times, which ode45 spaces
+        unevenly) and max ``|u|`` per input.
+    joint_names, joint_units, input_names, input_units : tuple of str
+    """
+
+    t: np.ndarray
+    reference: np.ndarray
+    error: np.ndarray
+    max_error: np.ndarray
+    effort: np.ndarray
+    effort_rms: np.ndarray
+    effort_max: np.ndarray
+    joint_names: tuple
+    joint_units: tuple
+    input_names: tuple
+    input_units: tuple
+
+    def __str__(self) -> str:
+        lines = ["max |error|: " + ", ".join(f"{n} {e:.3g} {u}" for n, e, u in
+                                              zip(self.joint_names, self.max_error, self.joint_units))]
+        lines.append("effort RMS / max: " + ", ".join(
+            f"{n} {r:.3g} / {mx:.3g} {u}" for n, r, mx, u in
+            zip(self.input_names, self.effort_rms, self.effort_max, self.input_units)))
+        return "\n".join(lines)
+
+
+def tracking_report(res: Any, trajectory: Any) -> TrackingReport:
+    """Tracking error and control effort of a `dynalab.simulate` result against `trajectory`.
+
+    Parameters
+    ----------
+    res : SimulationResult
+        A run of a mechanical model (``res.x`` holds ``[q, dq]``, ``res.u`` the inputs).
+    trajectory : dynalab.trajectories.Trajectory
+        The joint-space reference of the run.
+    """
+    model = _mechanical(getattr(res, "model", None), "tracking_report")
+    n = model.n_dof
+    if getattr(trajectory, "n", None) != n:
+        raise ValueError(f"tracking_report: `trajectory` must have {n} coordinates (the joints of "
+                         f"{model.name}).")
+    t = np.asarray(res.t, dtype=float)
+    ref = trajectory.position(t).reshape(len(t), n)
+    err = ref - np.asarray(res.x)[:, :n]
+    u = np.asarray(res.u, dtype=float).reshape(len(t), -1)
+    span = t[-1] - t[0]
+    if span > 0:
+        # trapezoidal rule by hand: np.trapezoid needs NumPy 2 (dynalab supports 1.24)
+        u2 = u * u
+        rms = np.sqrt(np.sum(0.5 * (u2[1:] + u2[:-1]) * np.diff(t)[:, None], axis=0) / span)
+    else:
+        rms = np.sqrt(np.mean(u * u, axis=0))
+    return TrackingReport(t, ref, err, np.max(np.abs(err), axis=0), u, rms,
+                          np.max(np.abs(u), axis=0), tuple(model.coordinates),
+                          tuple(model.coordinate_units), tuple(model.input_names),
+                          tuple(model.input_units))
