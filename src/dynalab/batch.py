@@ -400,16 +400,51 @@ def _combine(x, K, coefs, count, out=None):
     """``x + (K0*(dt*w0) + K1*(dt*w1) + ...)`` over the first ``count`` stages.
 
     ``coefs``: ``dt * w_j`` per stage and variant, shape (count, k). The same products,
-    summed in the same order (stage after stage), as the scalar loop: einsum's sum of
-    products runs over the stage index sequentially. A zero weight adds exactly 0 (the
-    scalar loop leaves the term out).
+    summed in the same order (stage after stage), as the scalar loop, each product and
+    each sum rounded on its own. einsum's sum of products runs over the stage index
+    sequentially, but on some builds it fuses each multiply-add (NumPy on aarch64: one
+    rounding for ``acc + a*b``, issue 20); there each product is made by ``multiply`` and
+    added by ``add`` instead (`_einsum_rounds_each_product`). A zero weight adds exactly
+    0 (the scalar loop leaves the term out).
     """
     if count == 1:  # (einsum's setup costs more than this product)
         acc = np.multiply(K[0], coefs[0], out=out)
-    else:
+    elif _einsum_rounds_each_product():
         acc = np.einsum("jk,jnk->nk", coefs, K[:count], out=out)
+    else:
+        products = np.multiply(K[:count], coefs[:, None, :])
+        acc = np.add(products[0], products[1], out=out)
+        for j in range(2, count):
+            acc += products[j]
     acc += x  # x + acc: addition commutes exactly in IEEE arithmetic
     return acc
+
+
+_EINSUM_SEPARATE: list = []
+
+
+def _einsum_rounds_each_product() -> bool:
+    """Whether ``einsum("jk,jnk->nk", ...)`` rounds each product before adding it, as
+    Python floats do (checked once, with operands laid out as the loop's, on the widths
+    that take its vector loop and its scalar remainder).
+
+    ``-1*1 + a*b`` with a = 1 + 2^-52, b = 1 - 2^-52: rounded, a*b = 1 - 2^-104 is 1 and
+    the sum 0; a fused multiply-add keeps the exact product and gives -2^-104.
+    """
+    if not _EINSUM_SEPARATE:
+        a, b = 1.0 + 2.0 ** -52, 1.0 - 2.0 ** -52
+        separate = True
+        for k in (1, 2, 3, 5, 8, 17, 64, 1001):
+            for n in (1, 3):
+                W = np.empty((4, n, k))
+                W[1], W[2], W[3] = -1.0, b, 2.0
+                coefs = np.array([np.full(k, 1.0), np.full(k, a), np.full(k, 0.0)])
+                out = np.empty((n, k))
+                for count in (2, 3):
+                    got = np.einsum("jk,jnk->nk", coefs[:count], W[1:1 + count], out=out)
+                    separate = separate and not np.any(got)  # (0.0 = -0.0: signs don't matter here)
+        _EINSUM_SEPARATE.append(separate)
+    return _EINSUM_SEPARATE[0]
 
 
 def _norm_vv(v, rtol, atol, normcontrol):

@@ -1,0 +1,117 @@
+#!/bin/bash
+# .ci/arm64_stage.sh -- DRAFT CI stage (issue 20), not yet called from .ci/run:
+# the whole suite on the Raspberry Pi stand-in (Debian 12 arm64 under qemu-user,
+# cortex-a72 = the Pi 4's CPU, PyPI's aarch64 wheels), see /work/shared/arm64/README.md.
+#
+#   bash .ci/arm64_stage.sh
+#
+# Stages (each one's wall time is printed, and a table of them at the end):
+#   stand-in   build the root, or reuse it when it is complete and has the apt packages
+#              asked for (the root lives outside the clone: $ARM64_ROOT)
+#   copy-in    copy this clone to /src/dynalab-ci inside (no .git, venvs, caches)
+#   install    pip install '.[test]' into the root's venv (/opt/venv, PyPI wheels)
+#   suite      python -m pytest -q over the whole suite inside, summary line printed
+#   suite-debian  (ARM64_WITH_DEBIAN_PY=1) the apt-only set-up: Debian's python3-numpy,
+#              -scipy, -matplotlib, -sympy, -pytest, a --system-site-packages venv made
+#              by `sh dl test` (the README's way on Raspberry Pi OS)
+#
+# Knobs: ARM64_SETUP (the set-up script; default /work/shared/arm64/setup_arm64.sh),
+#   ARM64_ROOT (default $HOME/.cache/arm64root), ARM64_WITH_OCTAVE=1 (GNU Octave inside:
+#   the parity tests run, DYNALAB_REQUIRE_OCTAVE=1), ARM64_WITH_DEBIAN_PY=1 (above),
+#   ARM64_PYTEST_ARGS (extra pytest arguments, e.g. "-x" or a test file).
+# Measured on the 2-core CI machine (shared, emulation ~10-30x): see the report of issue 20.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+clone=$PWD
+SETUP=${ARM64_SETUP:-/work/shared/arm64/setup_arm64.sh}
+export ARM64_ROOT=${ARM64_ROOT:-$HOME/.cache/arm64root}
+with_octave=${ARM64_WITH_OCTAVE:-0}
+with_debian=${ARM64_WITH_DEBIAN_PY:-0}
+read -r -a pytest_args <<<"${ARM64_PYTEST_ARGS:-}"
+logs=$(mktemp -d)
+
+apt=()
+[ "$with_octave" = 1 ] && apt+=(octave)
+[ "$with_debian" = 1 ] && apt+=(python3-numpy python3-scipy python3-matplotlib python3-sympy python3-pytest)
+
+times=()
+failed=()
+report() {
+    echo "== arm64 stage times (wall) =="
+    local line
+    for line in "${times[@]}"; do echo "  $line"; done
+    [ ${#failed[@]} -eq 0 ] || echo "  FAILED: ${failed[*]}"
+}
+trap report EXIT
+
+# stage NAME CMD...: run CMD, print and keep its wall time; a failing stage is recorded
+# and the next stages still run (the exit code at the end says whether any failed).
+stage() {
+    local name=$1 t0=$EPOCHREALTIME rc=0 dt; shift
+    echo "== arm64 stage $name =="
+    "$@" || rc=$?
+    dt=$(awk -v a="$t0" -v b="$EPOCHREALTIME" 'BEGIN{printf "%.0f", b-a}')
+    times+=("$(printf '%-13s %6ss  rc=%s' "$name" "$dt" "$rc")")
+    echo "== arm64 stage $name: ${dt}s (rc=$rc) =="
+    [ "$rc" -eq 0 ] || failed+=("$name")
+    return 0
+}
+
+inside() { ARM64_CWD=/src/dynalab-ci bash "$SETUP" run "$@"; }
+
+root_complete() {
+    [ -f "$ARM64_ROOT/var/lib/arm64-setup/apt.done" ] && [ -x "$ARM64_ROOT/opt/venv/bin/python" ] \
+        && grep -q "SMOKE OK" "$ARM64_ROOT.logs/smoke.log" 2>/dev/null || return 1
+    # shellcheck disable=SC2068
+    [ ${#apt[@]} -eq 0 ] || bash "$SETUP" run dpkg -s ${apt[@]} >/dev/null 2>&1
+}
+
+build_or_reuse() {
+    if root_complete; then
+        echo "reusing the stand-in at $ARM64_ROOT"
+        return 0
+    fi
+    # The set-up script skips finished steps; with ARM64_APT_PKGS it (re)runs the apt steps.
+    ARM64_APT_PKGS="${apt[*]}" bash "$SETUP"
+}
+
+copy_in() {
+    local p
+    p=$(bash "$SETUP" copy-in "$clone" dynalab-ci)
+    [ "$p" = /src/dynalab-ci ] || { echo "copy-in went to $p" >&2; return 1; }
+}
+
+# run_pytest LOG CMD...: run a pytest command inside, print its summary line; exit code 5
+# ("no tests collected") counts as a failure, as in .ci/run.
+run_pytest() {
+    local log=$1 rc=0; shift
+    inside "$@" >"$log" 2>&1 || rc=$?
+    tail -n 30 "$log"
+    echo "summary: $(grep -E '(passed|failed|error|no tests ran)' "$log" | tail -n 1)"
+    [ "$rc" -ne 5 ] || { echo "no tests collected" >&2; return 5; }
+    return "$rc"
+}
+
+suite() {
+    local env=(env MPLBACKEND=Agg DYNALAB_CACHE_DIR=/tmp/dynalab-ci-cache)
+    [ "$with_octave" = 1 ] && env+=(DYNALAB_REQUIRE_OCTAVE=1)
+    inside rm -rf /tmp/dynalab-ci-cache
+    run_pytest "$logs/suite.log" "${env[@]}" python -m pytest -q -p no:cacheprovider "${pytest_args[@]}"
+}
+
+suite_debian() {
+    local env=(env MPLBACKEND=Agg DYNALAB_CACHE_DIR=/tmp/dynalab-ci-cache-deb PYTHON=/usr/bin/python3
+               DYNALAB_VENV=/opt/dynalab-ci-debvenv DYNALAB_VENV_FLAGS=--system-site-packages)
+    [ "$with_octave" = 1 ] && env+=(DYNALAB_REQUIRE_OCTAVE=1)
+    inside rm -rf /opt/dynalab-ci-debvenv /tmp/dynalab-ci-cache-deb
+    run_pytest "$logs/suite-debian.log" "${env[@]}" sh dl test -q -p no:cacheprovider "${pytest_args[@]}"
+}
+
+stage stand-in build_or_reuse
+if [ ${#failed[@]} -eq 0 ]; then
+    stage copy-in copy_in
+    stage install inside python -m pip install -q '.[test]'
+    stage suite suite
+    [ "$with_debian" = 1 ] && stage suite-debian suite_debian
+fi
+[ ${#failed[@]} -eq 0 ]

@@ -1,0 +1,136 @@
+"""A vectorised sweep equals each variant's own single run bit for bit, on every platform.
+
+Issue 20: on aarch64 the stage sums of the vectorised loop (einsum) fused each
+multiply-add, which the single runs (Python floats) round twice; the tests of the sweep
+did not see it, as they ran at most 24 variants (all of them in the scalar tail of
+``batch.py``) or compared to a tolerance. Here each model kind runs more variants than
+``SCALAR_TAIL``, and also with the tail switched off (the whole run vectorised).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import dynalab
+from dynalab import batch
+from dynalab.models import Scara
+from dynalab.symbolic import load_model
+from test_symbolic import derived_double_pendulum, derived_scara
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "models"
+B = 40  # more than batch.SCALAR_TAIL: the vectorised loop takes steps
+
+
+def _torques(base, spread):
+    return np.asarray(base) + np.outer(np.linspace(-1, 1, B), spread)
+
+
+def _cases():
+    """name -> (model factory, tspan, sweep keyword arguments, single-run arguments of i)."""
+    u_scara = _torques([3.0, 2.0, 0.0, 30.0], [1.0, 0.5, 0.2, 5.0])
+    masses = np.linspace(0.3, 2.0, B)
+    forces = np.linspace(-2.0, 2.0, B)[:, None]
+    x0_pend = np.column_stack([np.linspace(0.2, 3.0, B), np.zeros(B)])
+    return {
+        "builtin-scara": (Scara, (0, 10), {"u": u_scara},
+                          lambda m, i: dict(model=m, u=u_scara[i])),
+        "lagrangian-scara": (derived_scara, (0, 10), {"u": u_scara},
+                             lambda m, i: dict(model=m, u=u_scara[i])),
+        "lagrangian-double-pendulum": (
+            derived_double_pendulum, (0, 5), {"x0": [1.0, -0.5, 0.0, 0.0], "params": {"m2": masses}},
+            lambda m, i: dict(model=m.with_params(m2=masses[i]), x0=[1.0, -0.5, 0.0, 0.0])),
+        "toml-spring-pendulum": (
+            lambda: load_model(EXAMPLES / "spring_pendulum.toml"), (0, 5), {"u": forces},
+            lambda m, i: dict(model=m, u=forces[i])),
+        "toml-damped-pendulum": (
+            lambda: load_model(EXAMPLES / "damped_pendulum.toml"), (0, 10), {"x0": x0_pend},
+            lambda m, i: dict(model=m, x0=x0_pend[i])),
+    }
+
+
+CASES = _cases()
+
+
+@pytest.mark.parametrize("tail", [batch.SCALAR_TAIL, 0], ids=["with-scalar-tail", "all-vectorised"])
+@pytest.mark.parametrize("name", CASES)
+def test_sweep_equals_single_runs_bit_for_bit(name, tail, monkeypatch):
+    _check_sweep(name, tail, monkeypatch)
+
+
+def test_sweep_with_multiply_add_stage_sums_equals_single_runs(monkeypatch):
+    """The stage sums aarch64 takes (multiply, then add), checked on every platform."""
+    monkeypatch.setattr(batch, "_EINSUM_SEPARATE", [False])
+    _check_sweep("lagrangian-scara", 0, monkeypatch)
+
+
+def _check_sweep(name, tail, monkeypatch):
+    factory, tspan, kwargs, single_args = CASES[name]
+    model = factory()
+    assert model.has_kernel
+    monkeypatch.setattr(batch, "SCALAR_TAIL", tail)
+    result = dynalab.sweep(model, tspan, **kwargs)
+    assert result.vectorised and len(result) == B
+    for i in (0, 7, 17, 26, 39):
+        args = single_args(model, i)
+        single = dynalab.simulate(args.pop("model"), tspan, **args)
+        run = result[i]
+        assert run.stats == single.stats, (name, i)
+        np.testing.assert_array_equal(run.t, single.t, err_msg=f"{name} variant {i}")
+        np.testing.assert_array_equal(run.x, single.x, err_msg=f"{name} variant {i}")
+
+
+def _scalar_sum(x, products):
+    acc = products[0]
+    for p in products[1:]:
+        acc = acc + p
+    return x + acc
+
+
+def test_einsum_probe_matches_this_platform():
+    """The probe says what einsum does here (x86-64 builds: separate roundings; NumPy's
+    aarch64 wheels: fused), and the sweep sums its stages the other way where it fuses."""
+    a, b = 1.0 + 2.0 ** -52, 1.0 - 2.0 ** -52
+    fused = np.einsum("jk,jnk->nk", np.array([[1.0] * 9, [a] * 9]),
+                      np.array([[[-1.0] * 9], [[b] * 9]]))
+    assert batch._einsum_rounds_each_product() == (not np.any(fused))
+
+
+@pytest.fixture(params=["as-probed", "multiply-add"])
+def stage_sums(request, monkeypatch):
+    """The stage sums as this platform's probe chooses them, and the other way forced
+    (einsum where it fuses: the multiply-and-add path is what aarch64 runs)."""
+    if request.param == "multiply-add":
+        monkeypatch.setattr(batch, "_EINSUM_SEPARATE", [False])
+    return request.param
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 7, 8, 33, 1000])
+def test_stage_sum_rounds_each_product(k, stage_sums):
+    """``batch._combine`` rounds each product, then each sum, as Python floats do.
+
+    -1*1 + a*b with a = 1 + 2^-52, b = 1 - 2^-52: a*b = 1 - 2^-104 rounds to 1, so the
+    sum is 0; a fused multiply-add keeps the product exact and gives -2^-104.
+    """
+    a, b = 1.0 + 2.0 ** -52, 1.0 - 2.0 ** -52
+    n = 3
+    coefs = np.array([np.full(k, 1.0), np.full(k, a), np.full(k, 0.5)])
+    K = np.array([np.full((n, k), -1.0), np.full((n, k), b), np.full((n, k), 0.0)])
+    for count in (2, 3):
+        got = batch._combine(np.zeros((n, k)), K, coefs[:count], count)
+        expected = _scalar_sum(0.0, [-1.0 * 1.0, b * a, 0.0 * 0.5][:count])
+        assert expected == 0.0 and math.copysign(1.0, expected) == 1.0
+        np.testing.assert_array_equal(got, np.full((n, k), expected))
+    # random operands, every count of stages the loop uses
+    rng = np.random.default_rng(k)
+    for count in range(1, 8):
+        coefs = rng.uniform(-1, 1, (count, k)) * 0.05
+        K = rng.uniform(-30, 30, (count, n, k))
+        x = rng.uniform(-3, 3, (n, k))
+        got = batch._combine(x, K, coefs, count)
+        want = [[_scalar_sum(x[m, j], [K[i, m, j] * coefs[i, j] for i in range(count)])
+                 for j in range(k)] for m in range(n)]
+        np.testing.assert_array_equal(got, want)
