@@ -67,6 +67,26 @@ def test_sweep_with_multiply_add_stage_sums_equals_single_runs(monkeypatch):
     _check_sweep("lagrangian-scara", 0, monkeypatch)
 
 
+@pytest.mark.parametrize("solver, tspan, opts", [
+    ("ode45", (0, 10), {"NormControl": "on"}),
+    ("ode23", (0, 10), {}),
+    ("ode45", np.linspace(0, 10, 21), {"RelTol": 1e-7, "AbsTol": 1e-9}),
+], ids=["normcontrol", "ode23", "explicit-times-tolerances"])
+def test_sweep_options_equal_single_runs_bit_for_bit(solver, tspan, opts, monkeypatch):
+    """NormControl (its sums of squares), ode23's tableau, output times: all vectorised."""
+    monkeypatch.setattr(batch, "SCALAR_TAIL", 0)
+    model = derived_scara()
+    u = _torques([3.0, 2.0, 0.0, 30.0], [1.0, 0.5, 0.2, 5.0])
+    options = dynalab.odeset(**opts)
+    result = dynalab.sweep(model, tspan, u=u, solver=solver, options=options)
+    assert result.vectorised
+    for i in (0, 17, 39):
+        single = dynalab.simulate(model, tspan, u=u[i], solver=solver, options=options)
+        assert result[i].stats == single.stats
+        np.testing.assert_array_equal(result[i].t, single.t)
+        np.testing.assert_array_equal(result[i].x, single.x)
+
+
 def _check_sweep(name, tail, monkeypatch):
     factory, tspan, kwargs, single_args = CASES[name]
     model = factory()
