@@ -19,7 +19,20 @@
 #   ARM64_ROOT (default $HOME/.cache/arm64root), ARM64_WITH_OCTAVE=1 (GNU Octave inside:
 #   the parity tests run, DYNALAB_REQUIRE_OCTAVE=1), ARM64_WITH_DEBIAN_PY=1 (above),
 #   ARM64_PYTEST_ARGS (extra pytest arguments, e.g. "-x" or a test file).
-# Measured on the 2-core CI machine (shared, emulation ~10-30x): see the report of issue 20.
+#
+# Measured 2026-12-16 on the shared 2-core machine (load 2-6, so upper bounds; issue 20):
+#   stand-in from scratch, PyPI venv only ............ 815 s (pip 218, apt 251, debootstrap 144)
+#   stand-in from scratch, + octave and Debian's python3-* (ARM64_WITH_OCTAVE=1
+#     ARM64_WITH_DEBIAN_PY=1) ......................... 2186 s (apt-get install alone 1164 s)
+#   stand-in reused ................................... 0 s (a dpkg -s check when apt packages are asked for)
+#   copy-in 0 s; install 34-43 s
+#   suite, PyPI wheels, no Octave: 748 passed, 172 skipped, 733 s wall
+#   suite, Debian's python3-* (numpy 1.24.2) + Octave 7.3, all 923 tests: 984 s wall
+#     (1 failure, not the sweep's: test_export_m.py::...[vanderpol], Octave vs dynalab
+#     3.2e-12 > its bound 1e-12 on aarch64; open, see the report of issue 20)
+#   suite-debian venv creation + install through `sh dl`: ~100 s
+# Keep the root between CI runs (cache $ARM64_ROOT): a cold build with Octave takes ~40 % of
+# a 90-minute budget by itself.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 clone=$PWD
