@@ -1,5 +1,5 @@
 #!/bin/bash
-# .ci/arm64_stage.sh -- DRAFT CI stage (issue 20), not yet called from .ci/run:
+# .ci/arm64_stage.sh -- CI stage (issue 20), called from .ci/run:
 # the whole suite on the Raspberry Pi stand-in (Debian 12 arm64 under qemu-user,
 # cortex-a72 = the Pi 4's CPU, PyPI's aarch64 wheels), see /work/shared/arm64/README.md.
 #
@@ -36,7 +36,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 clone=$PWD
-SETUP=${ARM64_SETUP:-/work/shared/arm64/setup_arm64.sh}
+SETUP=${ARM64_SETUP:-$clone/../shared/arm64/setup_arm64.sh}
 export ARM64_ROOT=${ARM64_ROOT:-$HOME/.cache/arm64root}
 with_octave=${ARM64_WITH_OCTAVE:-0}
 with_debian=${ARM64_WITH_DEBIAN_PY:-0}
@@ -44,7 +44,7 @@ read -r -a pytest_args <<<"${ARM64_PYTEST_ARGS:-}"
 logs=$(mktemp -d)
 
 apt=()
-[ "$with_octave" = 1 ] && apt+=(octave)
+[ "$with_octave" = 1 ] && apt+=(octave octave-control)
 [ "$with_debian" = 1 ] && apt+=(python3-numpy python3-scipy python3-matplotlib python3-sympy python3-pytest)
 
 times=()
@@ -106,7 +106,8 @@ run_pytest() {
 }
 
 suite() {
-    local env=(env MPLBACKEND=Agg DYNALAB_CACHE_DIR=/tmp/dynalab-ci-cache)
+    local env=(env MPLBACKEND=Agg DYNALAB_CACHE_DIR=/tmp/dynalab-ci-cache
+               DYNALAB_TEST_TIME_FACTOR="${ARM64_TIME_FACTOR:-30}")
     [ "$with_octave" = 1 ] && env+=(DYNALAB_REQUIRE_OCTAVE=1)
     inside rm -rf /tmp/dynalab-ci-cache
     run_pytest "$logs/suite.log" "${env[@]}" python -m pytest -q -p no:cacheprovider "${pytest_args[@]}"
@@ -114,6 +115,7 @@ suite() {
 
 suite_debian() {
     local env=(env MPLBACKEND=Agg DYNALAB_CACHE_DIR=/tmp/dynalab-ci-cache-deb PYTHON=/usr/bin/python3
+               DYNALAB_TEST_TIME_FACTOR="${ARM64_TIME_FACTOR:-30}"
                DYNALAB_VENV=/opt/dynalab-ci-debvenv DYNALAB_VENV_FLAGS=--system-site-packages)
     [ "$with_octave" = 1 ] && env+=(DYNALAB_REQUIRE_OCTAVE=1)
     inside rm -rf /opt/dynalab-ci-debvenv /tmp/dynalab-ci-cache-deb
@@ -125,6 +127,15 @@ if [ ${#failed[@]} -eq 0 ]; then
     stage copy-in copy_in
     stage install inside python -m pip install -q '.[test]'
     stage suite suite
-    [ "$with_debian" = 1 ] && stage suite-debian suite_debian
+    # The apt-only set-up last, and only while the CI's time allows (ARM64_DEBIAN_BEFORE:
+    # a time in epoch seconds; a cold build of the stand-in leaves no room for it).
+    if [ "$with_debian" = 1 ]; then
+        if [ -n "${ARM64_DEBIAN_BEFORE:-}" ] && [ "$(date +%s)" -ge "$ARM64_DEBIAN_BEFORE" ]; then
+            echo "== arm64 stage suite-debian: skipped, not enough CI time left =="
+            times+=("suite-debian  skipped (time)")
+        else
+            stage suite-debian suite_debian
+        fi
+    fi
 fi
 [ ${#failed[@]} -eq 0 ]

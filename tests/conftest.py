@@ -18,6 +18,17 @@ sys.path.insert(0, os.path.dirname(__file__))
 import octave  # noqa: E402  (tests/octave.py, the Octave harness)
 
 
+#: Wall-clock bounds in tests are multiplied by this (``DYNALAB_TEST_TIME_FACTOR``): the arm64
+#: stand-in runs under emulation, 10-30x slower than this machine, and the bounds there
+#: prove "no hang", not speed.
+TIME_FACTOR = float(os.environ.get("DYNALAB_TEST_TIME_FACTOR", "1") or 1)
+
+
+def seconds(bound: float) -> float:
+    """A wall-clock bound of a test, scaled for slow (emulated) machines."""
+    return bound * TIME_FACTOR
+
+
 def octave_required_by_env() -> bool:
     return os.environ.get("DYNALAB_REQUIRE_OCTAVE", "").strip() not in ("", "0")
 

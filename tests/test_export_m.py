@@ -15,6 +15,7 @@ top, the driven double pendulum and Lorenz amplify it by several decades over 10
 from __future__ import annotations
 
 import os
+import platform
 import re
 import subprocess
 
@@ -41,7 +42,10 @@ CASES = {
     "cartpole": (CartPole(), {}, 1e-11),  # the pole falls
     "mass_spring_damper": (MassSpringDamper(), {}, 1e-13),
     "duffing": (Duffing(), {}, 1e-12),
-    "vanderpol": (VanDerPol(), {}, 1e-12),
+    # (on aarch64 Octave's own binary likely fuses a*b + c into one rounding (GCC's default
+    # -ffp-contract=fast there), while dynalab's floats round twice: measured 3.2e-12 inside
+    # the arm64 stand-in, so 1e-11 there; 1e-12 on x86-64, where neither fuses)
+    "vanderpol": (VanDerPol(), {}, 1e-11 if platform.machine() in ("aarch64", "arm64") else 1e-12),
     "lorenz": (Lorenz(), {}, 1e-10),  # chaotic
     "dc_motor": (DCMotor(), {}, 1e-13),
     # variants: options, parameters, every signal, expressions, ode23

@@ -18,6 +18,7 @@ import os
 import time
 
 import pytest
+from conftest import seconds
 
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, event, given, settings  # noqa: E402
@@ -27,7 +28,7 @@ from dynalab.cli import main  # noqa: E402
 
 MODELS = ("scara", "furuta", "pendulum", "double_pendulum", "cartpole", "mass_spring_damper",
           "duffing", "vanderpol", "lorenz", "dc_motor")
-SECONDS_PER_EXAMPLE = 10.0
+SECONDS_PER_EXAMPLE = seconds(10.0)
 
 # Numbers as users type them, and the ones that break naive code.
 number_text = st.one_of(

@@ -19,6 +19,7 @@ import os
 import time
 
 import pytest
+from conftest import seconds
 
 hypothesis = pytest.importorskip("hypothesis")
 pytest.importorskip("sympy")
@@ -27,7 +28,7 @@ from hypothesis import strategies as st  # noqa: E402
 
 from dynalab.cli import main  # noqa: E402
 
-SECONDS_PER_EXAMPLE = 15.0
+SECONDS_PER_EXAMPLE = seconds(15.0)
 SENTINEL = "PWNED_BY_MODEL_FILE"
 
 # Expressions: good ones, near misses, and ones that must never be code.

@@ -21,6 +21,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import seconds
 
 import dynalab
 import dynalab._files
@@ -292,7 +293,7 @@ def test_compare_refuses_a_file_with_an_absurd_span(tmp_path, capsys):
     start = time.perf_counter()
     code, _, err = run(capsys, "compare", "pendulum", "--with", tmp_path / "big.csv",
                        "--out", tmp_path / "out")
-    assert time.perf_counter() - start < 5
+    assert time.perf_counter() - start < seconds(5)
     assert_one_line_error(code, err, "big.csv", "from 10 to 1e+09 s", "--t")
 
 
@@ -379,7 +380,7 @@ def test_ctrl_c_is_one_line_and_exit_130(tmp_path):
     time.sleep(3.0)  # well past the imports: inside the solver
     assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=30)
+    out, err = proc.communicate(timeout=seconds(30))
     assert proc.returncode == 130, err
     # (progress lines of the long run may come first: the last line says it)
     lines = err.decode().strip().splitlines()

@@ -25,13 +25,14 @@ from dynalab.models import get_model
 from dynalab.solvers import adaptive, fast
 from dynalab.solvers.adaptive import SolverWarning
 
+from conftest import TIME_FACTOR, seconds
 from octave import OdeCase, run_cases
 
 
 def _fresh_process(code: str, cache: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, DYNALAB_CACHE_DIR=cache)
     return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                          text=True, timeout=120)
+                          text=True, timeout=seconds(120))
 
 
 SCARA_RUN = ("import dynalab, sys; r = dynalab.simulate('scara', (0, 10), u=[3, 2, 0, 30]); "
@@ -232,14 +233,14 @@ def test_tiny_maxstep_is_refused_at_once(solver):
     start = time.perf_counter()
     with pytest.raises(ValueError, match=r"MaxStep = 1e-12 s needs at least 1e\+13 steps.*MaxSteps"):
         solver(lambda t, y: [-y[0]], (0, 10), [1.0], odeset(MaxStep=1e-12))
-    assert time.perf_counter() - start < 5
+    assert time.perf_counter() - start < seconds(5)
 
 
 def test_huge_refine_is_refused_at_once():
     start = time.perf_counter()
     with pytest.raises(ValueError, match=r"Refine = 100000000 .*MaxRows = 5000000"):
         simulate("pendulum", (0, 10), options=odeset(Refine=100_000_000))
-    assert time.perf_counter() - start < 5
+    assert time.perf_counter() - start < seconds(5)
 
 
 def test_max_steps_stops_a_long_run_with_its_message(both_loops):
@@ -253,6 +254,8 @@ def test_max_steps_stops_a_long_run_with_its_message(both_loops):
     np.testing.assert_allclose(sol.y[:, 0], np.cos(sol.t), atol=1e-5)
 
 
+@pytest.mark.skipif(TIME_FACTOR > 1, reason="a wall-clock bound of this machine: a million "
+                    "steps under emulation take minutes (the cap itself: the MaxSteps tests)")
 def test_default_max_steps_stops_within_seconds(monkeypatch):
     """--t 0,1e9 on a small model: stopped by the default 1e6 attempts, not a hang."""
     start = time.perf_counter()

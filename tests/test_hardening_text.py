@@ -23,6 +23,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import seconds
 
 from dynalab.cli import main
 from dynalab.compare import _simulation_input, compare_result, read_results
@@ -288,7 +289,7 @@ def test_large_powers_are_not_expanded():
     start = time.perf_counter()
     model = from_lagrangian(m * q.diff(T) ** 2 / 2 - (q + 1) ** 3000 / 3000, [q],
                             params={m: 1.0})
-    assert time.perf_counter() - start < 10
+    assert time.perf_counter() - start < seconds(10)
     np.testing.assert_allclose(model.rhs(0.0, [0.0, 0.0], [])[1], -1.0, rtol=1e-12)
 
 
@@ -308,7 +309,7 @@ def _timed_error(path):
     start = time.perf_counter()
     with pytest.raises(ModelFileError) as info:
         load_model(path)
-    assert time.perf_counter() - start < 10
+    assert time.perf_counter() - start < seconds(10)
     message = str(info.value)
     assert "\n" not in message and "\r" not in message
     return message
