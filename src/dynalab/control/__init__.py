@@ -23,3 +23,10 @@ from .linear import LinearSystem, linearize
 
 __all__ = ["LinearSystem", "linearize", "OperatingPoint", "equilibrium", "lqr", "dlqr", "place",
            "StateFeedback", "Saturation", "wrap_angle"]
+
+# -- issue 13, second part: swing-up, hand-over, sampled control, PD/PID -------
+from .closed_loop import PD, PID, ClosedLoopResult, Region, Sampled, Switched, simulate_closed_loop
+from .swing_up import EnergySwingUp
+
+__all__ += ["EnergySwingUp", "Region", "Switched", "Sampled", "PD", "PID", "ClosedLoopResult",
+            "simulate_closed_loop"]
