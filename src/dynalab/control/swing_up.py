@@ -77,8 +77,8 @@ class EnergySwingUp:
     --------
     >>> from dynalab.models import FurutaPendulum
     >>> ctrl = EnergySwingUp(FurutaPendulum(), umax=0.5)
-    >>> float(ctrl.energy([0.0, 0.0, 0.0, 0.0])), ctrl.acceleration([0.0, 3.0, 0.0, 0.0])
-    (0.0, 0.0)
+    >>> float(ctrl.energy([0.0, 0.0, 0.0, 0.0])), ctrl.acceleration([0.0, 3.0, 0.0, 0.0]) == 0
+    (0.0, True)
     """
 
     def __init__(self, model: Any, umax: float, k: float = 100.0, amax: float = 30.0, E0: float = 0.0):
