@@ -32,3 +32,11 @@ from .tracking import PD, ComputedTorque, TrackingReport, tracking_report
 
 __all__ += ["forward_kinematics", "inverse_kinematics", "tip_height", "PD", "ComputedTorque",
             "TrackingReport", "tracking_report"]
+
+# -- issue 13, second part: swing-up, hand-over, sampled control, PD/PID -------
+from .closed_loop import (PID, ClosedLoopResult, Region, Sampled, StatePD, Switched,
+                          simulate_closed_loop)
+from .swing_up import EnergySwingUp
+
+__all__ += ["EnergySwingUp", "Region", "Switched", "Sampled", "StatePD", "PID", "ClosedLoopResult",
+            "simulate_closed_loop"]
