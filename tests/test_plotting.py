@@ -8,6 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
+
+def _handles(legend):
+    """A legend's handles (``legendHandles`` before matplotlib 3.7, Debian 12's 3.6)."""
+    return getattr(legend, "legend_handles", None) or legend.legendHandles
 from matplotlib.colors import to_rgba
 
 from dynalab import simulate
@@ -125,7 +130,7 @@ def test_the_run_has_one_colour_in_every_panel_and_in_the_legend():
     legends = fig.legends + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
     assert len(legends) == 1
     entries = {text.get_text(): handle for text, handle in
-               zip(legends[0].get_texts(), legends[0].legend_handles)}
+               zip(legends[0].get_texts(), _handles(legends[0]))}
     assert to_rgba(entries["ode45"].get_color()) in colours
     assert to_rgba(entries["reference (1000x tighter)"].get_color()) in references
     # the phase portrait too

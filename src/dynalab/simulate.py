@@ -277,8 +277,9 @@ def save_figure(fig, path, data=None, dpi=150) -> str:
             fig.savefig(handle, format=fmt, dpi=dpi)
     except OSError:
         raise
-    except (ValueError, ArithmeticError, RuntimeError, MemoryError) as exc:
+    except (ValueError, ArithmeticError, RuntimeError, MemoryError, IndexError) as exc:
         # matplotlib fails deep inside its tick locators when an axis range overflows
+        # (an IndexError of an empty tick array in matplotlib 3.6, Debian 12's)
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         hint = ""
         if data is not None:

@@ -45,6 +45,9 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+# (numpy.exceptions exists from NumPy 1.25; Debian 12 has 1.24, where it is numpy's own)
+_ComplexWarning = getattr(getattr(np, "exceptions", np), "ComplexWarning")
+
 from . import _checks
 
 __all__ = ["LinearSystem", "linearize", "METHODS"]
@@ -417,7 +420,7 @@ def _complex_step(model, n: int, m: int, t: float, n_out: int, z0: np.ndarray) -
     try:
         with warnings.catch_warnings():
             # a complex value stored into a float array loses its imaginary part: refuse it
-            warnings.simplefilter("error", np.exceptions.ComplexWarning)
+            warnings.simplefilter("error", _ComplexWarning)
             for j in range(z0.size):
                 z = z0.astype(complex)
                 z[j] += 1j * _H_COMPLEX
@@ -425,7 +428,7 @@ def _complex_step(model, n: int, m: int, t: float, n_out: int, z0: np.ndarray) -
                 if not np.iscomplexobj(out) or out.shape != (n,):
                     return None
                 cols.append(out.imag / _H_COMPLEX)
-    except (TypeError, ValueError, AttributeError, ArithmeticError, np.exceptions.ComplexWarning):
+    except (TypeError, ValueError, AttributeError, ArithmeticError, _ComplexWarning):
         return None
     return np.column_stack(cols) if cols else np.zeros((n, 0))
 

@@ -374,8 +374,13 @@ def _check_model_class(cls: type) -> None:
         raise TypeError(f"model class {cls.__name__}: " + "; ".join(problems) + ".")
 
 
-def _not_spd() -> np.linalg.LinAlgError:
-    return np.linalg.LinAlgError("the mass matrix is not positive definite; check the parameters.")
+class MassMatrixError(np.linalg.LinAlgError, ValueError):
+    """The mass matrix is not positive definite (a ValueError too: a user's parameters,
+    as NumPy >= 2 makes every LinAlgError; Debian 12's NumPy 1.24 does not)."""
+
+
+def _not_spd() -> MassMatrixError:
+    return MassMatrixError("the mass matrix is not positive definite; check the parameters.")
 
 
 def _solve_spd(M: np.ndarray, b: np.ndarray) -> np.ndarray:
