@@ -14,7 +14,7 @@ import os
 import tempfile
 from typing import IO, Iterator
 
-__all__ = ["FileWriteError", "atomic_open"]
+__all__ = ["FileWriteError", "atomic_open", "atomic_path"]
 
 
 class FileWriteError(OSError):
@@ -68,19 +68,32 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", **kwargs) -> Iterator[
     """
     if mode not in ("w", "wb"):
         raise ValueError(f"mode must be 'w' or 'wb', got {mode!r}")
+    with atomic_path(path) as tmp:
+        with open(tmp, mode, **kwargs) as handle:
+            yield handle
+            handle.flush()
+            os.fsync(handle.fileno())
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[str]:
+    """A temporary file name beside `path`, moved over `path` when the block ends normally.
+
+    For writers that take a file name (matplotlib's animation writers pick the format by
+    its `suffix`); `atomic_open` is this with the file opened. When the block raises
+    anything (including KeyboardInterrupt) the temporary is removed and `path` is
+    untouched; an OSError becomes a `FileWriteError` naming `path`.
+    """
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp",
+        fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=suffix,
                                    dir=folder)
     except OSError as exc:
         raise _write_error(path, exc) from None
     os.close(fd)
     try:
-        with open(tmp, mode, **kwargs) as handle:
-            yield handle
-            handle.flush()
-            os.fsync(handle.fileno())
+        yield tmp
         os.chmod(tmp, _default_mode())
         os.replace(tmp, path)
     except BaseException as exc:

@@ -15,14 +15,12 @@ matplotlib is imported here, never by ``import dynalab``.
 
 from __future__ import annotations
 
-import contextlib
 import math
 import os
-import tempfile
 
 import numpy as np
 
-from ._files import FileWriteError, _default_mode, _remove_quietly, _write_error, atomic_open
+from ._files import atomic_open, atomic_path
 
 __all__ = ["Animation", "animate", "frame_times", "require_ffmpeg", "ANIMATION_FORMATS",
            "MP4_MESSAGE"]
@@ -355,11 +353,11 @@ class Animation:
             require_ffmpeg()
             from matplotlib.animation import FFMpegWriter
 
-            with _atomic_path(path, ".mp4") as tmp:
+            with atomic_path(path, ".mp4") as tmp:
                 self._matplotlib_animation().save(tmp, writer=FFMpegWriter(fps=self.fps),
                                                   dpi=self.dpi)
             return path
-        with _atomic_path(path, ".gif") as tmp:
+        with atomic_path(path, ".gif") as tmp:
             self._save_gif(tmp)
         return path
 
@@ -398,28 +396,6 @@ def _html_text(text: str) -> str:
     import html
 
     return html.escape(str(text))
-
-
-@contextlib.contextmanager
-def _atomic_path(path: str, suffix: str):
-    """A temporary file name beside `path` (with `suffix`, writers pick the format by it);
-    moved over `path` when the block ends normally, removed otherwise."""
-    folder = os.path.dirname(os.path.abspath(path))
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=suffix,
-                                   dir=folder)
-    except OSError as exc:
-        raise _write_error(path, exc) from None
-    os.close(fd)
-    try:
-        yield tmp
-        os.chmod(tmp, _default_mode())
-        os.replace(tmp, path)
-    except BaseException as exc:
-        _remove_quietly(tmp)
-        if isinstance(exc, OSError) and not isinstance(exc, FileWriteError):
-            raise _write_error(path, exc) from None
-        raise
 
 
 def animate(result, path=None, fps=30, speed=1.0, trail=None, view=None, figsize=None,
