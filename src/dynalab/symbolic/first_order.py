@@ -36,7 +36,7 @@ import numpy as np
 import sympy as sp
 
 from ..models.base import Model
-from . import codegen
+from . import codegen, drawing
 from .lagrangian import (MAX_NAMES, GeneratedModel, _class_name, _defaults, _domain,
                          _expression, _kernel_constants_from, _one_line_text, _parameter, _sstr,
                          _units)
@@ -209,7 +209,7 @@ def _check_first_order_name(name: str, what: str) -> None:
         raise ValueError(f"{what} name {name!r} is not a valid identifier")
     if name.startswith("_"):
         raise ValueError(f"{what} name {name!r} must not start with '_'")
-    if name in codegen.FUNCTION_NAMES or hasattr(FirstOrderModel, name):
+    if name in codegen.FUNCTION_NAMES or hasattr(FirstOrderModel, name) or name == "geometry":
         raise ValueError(f"{what} name {name!r} is reserved; choose another name")
 
 
@@ -246,7 +246,7 @@ def _output_spec(value, name: str):
 def from_equations(derivatives, *, params=None, inputs=(), outputs=None, name="equations",
                    description=None, state_units=None, input_units=None, x0=None, u0=None,
                    state_descriptions=None, input_descriptions=None,
-                   simplify=True) -> FirstOrderModel:
+                   simplify=True, draw=None) -> FirstOrderModel:
     """A dynalab model of the first-order system ``dx/dt = f(t, x, u)``.
 
     Parameters
@@ -278,6 +278,12 @@ def from_equations(derivatives, *, params=None, inputs=(), outputs=None, name="e
     simplify : bool, optional
         Bring the expressions into a fast form before generating code (default True;
         see `dynalab.symbolic.codegen.reduce_expression`).
+    draw : mapping, optional
+        What the system looks like, for animations: ``{"points": {name: [x, y] or
+        [x, y, z]}, "links": [[a, b, ...]], "joints": [...], "trace": name, "view": "2d"
+        or (elevation, azimuth)}``, each coordinate a sympy expression of the states and
+        parameters, or the same as text (checked as a model file's); see
+        `dynalab.symbolic.drawing`. The model then has ``geometry(x)``.
 
     Returns
     -------
@@ -345,6 +351,14 @@ def from_equations(derivatives, *, params=None, inputs=(), outputs=None, name="e
     parameters = tuple(_parameter(pn, value, _domain(key) if isinstance(key, sp.Basic) else "real")
                        for pn, key, value in zip(pnames, params, params.values()))
 
+    drawn = None
+    if draw is not None:
+        what = (f"states {', '.join(xnames)}; parameters {', '.join(pnames) or '(none)'}")
+        scope = {s.name: s for s in xs + ps}
+        dspec = drawing.read_draw(draw, drawing.expression_parser(scope, what))
+        dspec = drawing.plain_drawing(dspec, {}, scope, what)
+        drawn = drawing.compile_drawing(dspec, xs, ps, name)
+
     red = lambda e: codegen.reduce_expression(e, ps, simplify)  # noqa: E731
     spec = codegen.FirstOrderSpec(params=ps, x=xs, u=us, t=t, f=tuple(red(e) for e in f),
                                   outputs=tuple(red(e) for e in y))
@@ -383,7 +397,10 @@ def from_equations(derivatives, *, params=None, inputs=(), outputs=None, name="e
             _kernel_constants_from(kernel[1], tuple(pnames))),
         "_x0": _defaults(x0, len(xnames), "x0"),
         "_u0": _defaults(u0, len(unames), "u0"),
+        "_drawing": drawn,
     }
+    if drawn is not None:
+        ns["geometry"] = drawing.geometry
     cls = type(_class_name(name), (FirstOrderModel,), ns)
     return cls()
 

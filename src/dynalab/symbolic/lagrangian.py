@@ -24,7 +24,7 @@ from sympy.physics.mechanics import LagrangesMethod, dynamicsymbols
 
 from .._text import count as _count
 from ..models.base import MechanicalModel, Parameter, _check_state, _rate_unit
-from . import codegen
+from . import codegen, drawing
 
 __all__ = ["from_lagrangian", "LagrangianModel", "Derivation"]
 
@@ -115,13 +115,20 @@ class GeneratedModel:
     _x0: tuple = ()
     _u0: tuple = ()
     _direct: tuple = ("rhs",)
+    #: The compiled `draw=` points (`dynalab.symbolic.drawing.Drawing`), or None; a class
+    #: with one also has the method ``geometry(x)`` (a class without has none: animations
+    #: then draw the time plot).
+    _drawing: Any = None
 
     def _setup(self) -> None:
-        funcs = type(self)._make(*[self.params[p.name] for p in self.parameters])
+        values = [self.params[p.name] for p in self.parameters]
+        funcs = type(self)._make(*values)
         for key, fn in funcs.items():
             object.__setattr__(self, "_gen_" + key, fn)
         for name in self._direct:
             object.__setattr__(self, name, funcs[name])
+        if self._drawing is not None:
+            object.__setattr__(self, "_gen_points", self._drawing.make(*values))
 
     @property
     def default_x0(self) -> np.ndarray:
@@ -265,7 +272,7 @@ def _check_name(name: str, what: str) -> None:
         raise ValueError(f"{what} name {name!r} is not a valid identifier")
     if name.startswith("_"):
         raise ValueError(f"{what} name {name!r} must not start with '_'")
-    if name in _RESERVED or hasattr(LagrangianModel, name):
+    if name in _RESERVED or hasattr(LagrangianModel, name) or name == "geometry":
         raise ValueError(f"{what} name {name!r} is reserved; choose another name")
 
 
@@ -361,7 +368,7 @@ def _sstr(expr) -> str:
 
 def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name="lagrangian",
                     description=None, coordinate_units=None, input_units=None, x0=None, u0=None,
-                    simplify=True) -> LagrangianModel:
+                    simplify=True, draw=None) -> LagrangianModel:
     """Derive the equations of motion of a Lagrangian and return a dynalab model.
 
     Parameters
@@ -402,6 +409,13 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
     simplify : bool, optional
         Bring the expressions into a fast form before generating code
         (default True; see `dynalab.symbolic.codegen.reduce_expression`).
+    draw : mapping, optional
+        What the model looks like, for animations: ``{"points": {name: [x, y]
+        or [x, y, z]}, "links": [[a, b, ...]], "joints": [...], "trace": name,
+        "view": "2d" or (elevation, azimuth)}``, each coordinate (m) a sympy
+        expression of the coordinates, velocities and parameters, or the same
+        as text (checked as a model file's); see `dynalab.symbolic.drawing`.
+        The model then has ``geometry(x)``.
 
     Returns
     -------
@@ -561,6 +575,7 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
     # the generated code uses plain, assumption-free parameter symbols of the same names
     gen_p = tuple(sp.Symbol(p) for p in pvalues)
     to_plain.update({s: g for s, g in zip(psym_tuple, gen_p)})
+    drawn = None if draw is None else _drawing(draw, q, qp, dqp, pplain, gen_p, to_plain, name)
 
     # derivation
     lm = LagrangesMethod(L, list(q))
@@ -640,13 +655,29 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
             _kernel_constants_from(kernel[1], tuple(p.name for p in parameters))),
         "_x0": _defaults(x0, 2 * n, "x0"),
         "_u0": _defaults(u0, len(unames), "u0"),
+        "_drawing": drawn,
     }
+    if drawn is not None:
+        ns["geometry"] = drawing.geometry
     _one_line_text(ns["description"], "description")
     if not ns["description"].strip():
         raise ValueError("description must be one non-empty line")
     cls = type(_class_name(name), (LagrangianModel,), ns)
     cls.state_units = cunits + tuple(_rate_unit(u) if u else "" for u in cunits)
     return cls()
+
+
+def _drawing(draw, q, qp, dqp, pplain, gen_p, to_plain, name):
+    """The compiled `draw=` of a Lagrangian model (see `dynalab.symbolic.drawing`)."""
+    qnames = [s.name for s in qp]
+    scope = {**{s: qi for s, qi in zip(qnames, q)},
+             **{"d" + s: qi.diff(_T) for s, qi in zip(qnames, q)}, **pplain}
+    what = (f"coordinates {', '.join(qnames)}; velocities {', '.join(s.name for s in dqp)}; "
+            f"parameters {', '.join(pplain) or '(none)'}")
+    spec = drawing.read_draw(draw, drawing.expression_parser(scope, what))
+    allowed = {s.name: s for s in (*qp, *dqp, *gen_p)}
+    spec = drawing.plain_drawing(spec, to_plain, allowed, what)
+    return drawing.compile_drawing(spec, (*qp, *dqp), gen_p, name)
 
 
 def _defaults(values, count, what) -> tuple:

@@ -91,6 +91,7 @@ import sympy as sp
 from sympy.physics.mechanics import dynamicsymbols
 
 from ..models.base import Parameter
+from . import drawing
 from .first_order import FirstOrderModel, _check_first_order_name, from_equations
 from .lagrangian import LagrangianModel, _check_name, from_lagrangian
 
@@ -139,7 +140,7 @@ _CONTROL_CATEGORIES = frozenset({"Cc", "Cf", "Zl", "Zp", "Cs"})
 _FOREIGN = frozenset("#;\\$?`")
 
 _TOP_KEYS = ("name", "description", "coordinates", "states", "parameters", "inputs", "outputs",
-             "kinetic", "potential", "dissipation", "forces", "x0")
+             "kinetic", "potential", "dissipation", "forces", "x0", "draw")
 #: Keys of a Lagrangian model file only (with [coordinates]).
 _LAGRANGIAN_KEYS = ("coordinates", "kinetic", "potential", "dissipation", "forces")
 #: Keys of a first-order model file only (with [states]).
@@ -664,11 +665,14 @@ def parse_model_text(text: str, path: str = "<model file>", **params: float
             raise src.error(None, "x0", f"expected {2 * len(q)} numbers ({', '.join(states)})")
         x0 = [_number(src, None, "x0", v, "x0") for v in x0]
 
+    draw = _read_draw(src, data, energy_names, base_allow)
     try:
         model = from_lagrangian(
             T - V, q, params=pvalues, inputs=u_syms, forces=forces, dissipation=R, name=name,
             description=description, coordinate_units=units, input_units=u_units, x0=x0,
-            u0=u_default or None)
+            u0=u_default or None, draw=draw)
+    except drawing.DrawError as exc:
+        raise _draw_error(src, exc) from None
     except ValueError as exc:
         raise src.error(None, "kinetic", str(exc)) from None
     if params:
@@ -702,6 +706,34 @@ def _check_misplaced(src: _Source, data: dict, first_order: bool) -> None:
                 raise src.error(table, key, f"{key!r} is a top-level key: move it above {where}"
                                 f" (TOML reads a key written after a [table] line as part of "
                                 f"that table)")
+
+
+def _read_draw(src: _Source, data: dict, scope: dict, allow: str):
+    """The ``[draw]`` table checked and parsed (`dynalab.symbolic.drawing.read_draw`), or None.
+
+    Its coordinates may use `scope` (the states, or coordinates and velocities, and the
+    parameters: no inputs, no time), through `parse_expression` like every expression.
+    """
+    if "draw" not in data:
+        return None
+    if not isinstance(data["draw"], dict):
+        raise src.error(None, "draw", 'expected a table [draw] with points = { name = '
+                        '["x", "y"], ... }')
+    try:
+        return drawing.read_draw(data["draw"], drawing.expression_parser(scope, allow))
+    except drawing.DrawError as exc:
+        raise _draw_error(src, exc) from None
+
+
+def _draw_error(src: _Source, exc) -> ModelFileError:
+    """A `DrawError` as one line naming the file, the line and ``draw.<key>``."""
+    parts = exc.key.split(".")
+    line = None
+    if parts[0] == "points" and len(parts) > 1 and _find_line(src.text, "draw.points", None):
+        line = _find_line(src.text, "draw.points", parts[1])  # a [draw.points] table
+    line = line or _find_line(src.text, "draw", parts[0]) or _find_line(src.text, "draw", None)
+    where = f"{src.path}, line {line}" if line else src.path
+    return ModelFileError(_one_line(f"{where}: draw.{exc.key}: {exc.detail}"))
 
 
 def _state_entries(src: _Source, data: dict):
@@ -768,11 +800,18 @@ def _first_order_model(src, data, params, name, description, state_entries, name
         x0 = [_number(src, None, "x0", v, "x0") for v in x0]
     input_texts = [_string(src, "inputs", k, spec.get("description", ""), "description")
                    for k, spec in inputs]
+    draw_scope = {k: names[k] for k in snames}
+    draw_scope.update({p.name: sym for sym, p in pvalues.items()})
+    draw = _read_draw(src, data, draw_scope, f"states: {', '.join(snames)}; parameters: "
+                      f"{', '.join(p.name for p in pvalues.values()) or '(none)'}")
     try:
         model = from_equations(
             derivatives, params=pvalues, inputs=u_syms, outputs=out, name=name,
             description=description, state_units=units, input_units=u_units, x0=x0,
-            u0=u_default or None, state_descriptions=texts, input_descriptions=input_texts)
+            u0=u_default or None, state_descriptions=texts, input_descriptions=input_texts,
+            draw=draw)
+    except drawing.DrawError as exc:
+        raise _draw_error(src, exc) from None
     except ValueError as exc:
         raise src.error("states", None, str(exc)) from None
     if params:
