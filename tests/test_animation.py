@@ -238,7 +238,8 @@ def test_unknown_suffix_names_the_file(tmp_path):
 def test_toml_model_is_animated_as_its_time_plot(tmp_path):
     from pathlib import Path
 
-    toml = Path(__file__).resolve().parents[1] / "examples" / "models" / "damped_pendulum.toml"
+    # (a file without [draw]: the mechanical examples draw themselves, test_model_draw.py)
+    toml = Path(__file__).resolve().parents[1] / "examples" / "models" / "rlc_circuit.toml"
     res = simulate(get_model(str(toml)), (0, 1))
     anim = res.animate(tmp_path / "d.gif", fps=10)
     assert anim.geometry is None
