@@ -201,6 +201,10 @@ def test_python_api_takes_sympy_expressions_or_the_same_text():
     osc = from_equations({q: v, v: -k * q}, params={k: 4.0},
                          draw={"points": {"o": [0, 0], "p": [q, "v/2"]}, "links": [["o", "p"]]})
     np.testing.assert_allclose(osc.geometry([1.0, 3.0]).points["p"], [1.0, 1.5])
+    column = from_equations({q: v, v: -k * q}, params={k: 4.0},
+                            draw={"points": {"p": sp.Matrix([k * q, v])}})  # a sympy column
+    np.testing.assert_allclose(column.geometry([[1.0, 3.0], [2.0, 5.0]]).points["p"],
+                               [[4.0, 3.0], [8.0, 5.0]])
     # no draw: no geometry, so animations draw the time plot
     assert not hasattr(from_lagrangian(L, [th], params=params), "geometry")
 
@@ -211,7 +215,8 @@ def test_python_api_takes_sympy_expressions_or_the_same_text():
     ({"points": {"bob": [dynamicsymbols._t, 0]}}, r"^draw: points\.bob\.x: 't' cannot be drawn"),
     ({"points": {"bob": [sp.floor(dynamicsymbols("th")), 0]}}, r"floor.* cannot be drawn"),
     ({"points": {"bob": [sp.Function("f")(dynamicsymbols("th")), 0]}}, r"is not a state"),
-    ({"points": {"bob": ["0", "0"]}, "links": [["bob", "elbow"]]}, r"^draw: links: no point 'elbow'"),
+    ({"points": {"bob": ["0", "0"]}, "links": [["bob", "elbow"]]},
+     r"^draw: links: no point 'elbow'"),
     ({"points": {"a": [0, 0], "b": [0, 0, 0]}}, r"^draw: points\.b: has 3 coordinates"),
     ({"points": {"a": [0, 0]}, "view": (30, 40)}, r'^draw: view: expected "2d"'),
     ({"points": {"a": [0, 0]}, "colour": "red"}, r"^draw: colour: unknown key"),
@@ -342,7 +347,8 @@ def test_draw_subtables_and_cli_errors(tmp_path, capsys):
     with pytest.raises(ModelFileError, match=r"draw\.points\.bob\.x: unknown name 'tau'"):
         load_model(_write(tmp_path, forced))
     # a first-order file names its states
-    with pytest.raises(ModelFileError, match=r"unknown name 'q' \(states: phi; parameters: w, r, h\)"):
+    with pytest.raises(ModelFileError,
+                       match=r"unknown name 'q' \(states: phi; parameters: w, r, h\)"):
         load_model(_write(tmp_path, TURNING.replace('"r*cos(phi)"', '"q"')))
     # [draw] must be a table
     with pytest.raises(ModelFileError, match=r"draw: expected a table \[draw\]"):
@@ -378,3 +384,50 @@ def test_reserved_parameter_name_geometry(tmp_path):
     text = PENDULUM.replace("g = 9.81", "g = 9.81\ngeometry = 1.0")
     with pytest.raises(ModelFileError, match="'geometry' is reserved"):
         load_model(_write(tmp_path, text))
+
+
+def test_any_draw_table_is_answered_in_one_line(tmp_path_factory):
+    """[draw] tables put together from good and bad pieces: a drawing or one line."""
+    pytest.importorskip("hypothesis")
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    expr = st.sampled_from(['"l*sin(th)"', '"-l*cos(th)"', '"0"', "0", "1.5", '"dth/10"',
+                            '"sqrt(th^2 + 1)"', '"log(th)"', '"tau"', '"t"', "true", '"th^999"',
+                            f"\"__import__('os').system('touch {SENTINEL}')\"", "[]", '""'])
+    name = st.sampled_from(["pivot", "bob", "tip", "a b", "1x", "elbow"])
+    point = st.tuples(name, st.lists(expr, min_size=1, max_size=4))
+    view = st.sampled_from(['"2d"', '"3d"', "[30, -60]", "[1, 2, 3]", '["a", "b"]', "30"])
+
+    @settings(max_examples=40, deadline=None, derandomize=True, database=None,
+              suppress_health_check=[HealthCheck.too_slow])
+    @given(points=st.lists(point, max_size=4), links=st.lists(st.lists(name, max_size=3),
+                                                             max_size=3),
+           trace=st.one_of(st.none(), name), view=st.one_of(st.none(), view))
+    def check(points, links, trace, view):
+        body = ["[draw]", "points = { " + ", ".join(
+            f'"{n}" = [{", ".join(c)}]' for n, c in dict(points).items()) + " }"]
+        body.append("links = [" + ", ".join("[" + ", ".join(f'"{n}"' for n in chain) + "]"
+                                            for chain in links) + "]")
+        if trace is not None:
+            body.append(f'trace = "{trace}"')
+        if view is not None:
+            body.append(f"view = {view}")
+        folder = tmp_path_factory.mktemp("draw")
+        path = folder / "m.toml"
+        path.write_text(PENDULUM + "\n".join(body) + "\n", encoding="utf-8")
+        cwd = os.getcwd()
+        os.chdir(folder)
+        try:
+            model = load_model(path)
+        except ModelFileError as exc:
+            assert "\n" not in str(exc) and str(exc).startswith(str(path))
+            assert "draw" in str(exc)
+        else:
+            geo = model.geometry(_states(3, (3.0, 5.0)))
+            assert all(v.shape == (3, geo.dim) for v in geo.points.values())
+        finally:
+            os.chdir(cwd)
+        assert not (folder / SENTINEL).exists()
+
+    check()

@@ -116,6 +116,9 @@ def _read_points(points, parse: Callable) -> tuple[tuple, tuple, int]:
         if not isinstance(name, str) or not _POINT_NAME.fullmatch(name):
             raise DrawError("points", f"point names are letters, digits and '_', starting with "
                             f"a letter (at most 64), got {name!r}")
+        if isinstance(value, (np.ndarray, sp.MatrixBase)) and (
+                len(np.shape(value)) == 1 or 1 in np.shape(value)):
+            value = list(np.ravel(np.array(value, dtype=object)))  # a column of sympy
         if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)) \
                 or len(value) not in (2, 3):
             raise DrawError(key, "expected 2 coordinates [x, y] or 3 [x, y, z] (expressions "

@@ -57,7 +57,18 @@ it is built by `dynalab.symbolic.from_equations`::
     vC = { unit = "V", expression = "q/C", description = "capacitor voltage" }
 
 Derivatives and outputs may use the states, inputs, parameters and the time
-``t``. A file with ``[states]`` and ``kinetic``/``potential``/``[coordinates]``
+``t``.
+
+Either form may end with a ``[draw]`` table, what the model looks like for
+animations (see `dynalab.symbolic.drawing`)::
+
+    [draw]
+    points = { pivot = ["0", "0"], bob = ["l*sin(th)", "-l*cos(th)"] }
+    links = [["pivot", "bob"]]
+    trace = "bob"
+
+Its points are expressions of the states (coordinates and velocities) and the
+parameters; the model then has ``geometry(x)``. A file with ``[states]`` and ``kinetic``/``potential``/``[coordinates]``
 is refused (one form or the other). A top-level key written after a table
 (TOML reads it as a key of that table) is reported as such.
 
