@@ -398,10 +398,15 @@ def test_any_draw_table_is_answered_in_one_line(tmp_path_factory):
     name = st.sampled_from(["pivot", "bob", "tip", "a b", "1x", "elbow"])
     point = st.tuples(name, st.lists(expr, min_size=1, max_size=4))
     view = st.sampled_from(['"2d"', '"3d"', "[30, -60]", "[1, 2, 3]", '["a", "b"]', "30"])
+    good = st.tuples(st.sampled_from(["pivot", "bob", "tip"]),
+                     st.lists(st.sampled_from(['"l*sin(th)"', '"0"', "1.5"]), min_size=2,
+                              max_size=2))
+    drawn = []
 
     @settings(max_examples=40, deadline=None, derandomize=True, database=None,
               suppress_health_check=[HealthCheck.too_slow])
-    @given(points=st.lists(point, max_size=4), links=st.lists(st.lists(name, max_size=3),
+    @given(points=st.one_of(st.lists(point, max_size=4), st.lists(good, min_size=1,
+                                                                    max_size=3)), links=st.lists(st.lists(name, max_size=3),
                                                              max_size=3),
            trace=st.one_of(st.none(), name), view=st.one_of(st.none(), view))
     def check(points, links, trace, view):
@@ -425,9 +430,11 @@ def test_any_draw_table_is_answered_in_one_line(tmp_path_factory):
             assert "draw" in str(exc)
         else:
             geo = model.geometry(_states(3, (3.0, 5.0)))
+            drawn.append(geo.dim)
             assert all(v.shape == (3, geo.dim) for v in geo.points.values())
         finally:
             os.chdir(cwd)
         assert not (folder / SENTINEL).exists()
 
     check()
+    assert drawn  # some tables were good: both branches were taken
