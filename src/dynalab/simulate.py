@@ -396,9 +396,13 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
         ``(t0, tf)`` or explicit output times, in seconds.
     x0 : array_like, optional
         Initial state (``model.default_x0`` if omitted).
-    u : None, number, array_like, callable u(t) or u(t, x), optional
+    u : None, number, array_like, callable u(t) or u(t, x), or controller, optional
         Input: a constant vector, a signal of time, or a feedback law
         (``model.default_u`` if omitted; see :func:`dynalab.signals.as_input`).
+        A controller with states (``dynalab.control.PID``) is integrated with
+        the plant: the result has the plant's states, then the controller's
+        (``int_e_th``); `x0` may give the plant's only. A ``Switched`` or
+        ``Sampled`` controller runs ``simulate_closed_loop`` (ode45, `options`).
     solver : str or callable, optional
         ``"ode45"`` (default), ``"ode23"``, ``"ode15s"``, ``"ode23s"``, or a
         fixed-step ``"euler"``, ``"heun"``, ``"rk4"`` (these need ``h``).
@@ -467,6 +471,11 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
                                     max_rows=max_rows)
     name, solve = _resolve_solver(solver)
     _check_solver_arguments(name, solve, options, h)
+    if getattr(u, "_dynalab_loop", None):  # PID, Switched, Sampled of dynalab.control
+        from .control.augmented import simulate_controlled
+
+        return simulate_controlled(model, tspan, x0, u, solver=solver, options=options, h=h, check=check,
+                                   check_band=check_band, check_tighten=check_tighten)
     x0 = model.default_x0 if x0 is None else x0
     x0 = check_y0(x0)
     if x0.size != model.n_states:

@@ -13,7 +13,9 @@ Typical use (MATLAB's conventions: ``u = -K (x - x_ref) + u_ref``)::
     res = simulate(model, (0, 5), [0, 0.2, 0, 0], u=ctrl)
 
 Modules: `linear` (`LinearSystem`, `linearize`), `equilibrium`, `design`
-(`lqr`, `dlqr`, `place`), `controllers` (`StateFeedback`, `Saturation`), `kinematics`
+(`lqr`, `dlqr`, `place`), `controllers` (`StateFeedback`, `Saturation`,
+`DynamicController`), `pid` (`PID`: continuous or sampled), `augmented`
+(`ControlledModel`: plant and controller states integrated together), `kinematics`
 (SCARA `forward_kinematics`, `inverse_kinematics`), `tracking` (`PD`, `ComputedTorque`,
 `tracking_report`; references from `dynalab.trajectories`).
 """
@@ -34,9 +36,15 @@ __all__ += ["forward_kinematics", "inverse_kinematics", "tip_height", "PD", "Com
             "TrackingReport", "tracking_report"]
 
 # -- issue 13, second part: swing-up, hand-over, sampled control, PD/PID -------
-from .closed_loop import (PID, ClosedLoopResult, Region, Sampled, StatePD, Switched,
-                          simulate_closed_loop)
+from .closed_loop import ClosedLoopResult, Region, Sampled, StatePD, Switched, simulate_closed_loop
 from .swing_up import EnergySwingUp
 
-__all__ += ["EnergySwingUp", "Region", "Switched", "Sampled", "StatePD", "PID", "ClosedLoopResult",
+__all__ += ["EnergySwingUp", "Region", "Switched", "Sampled", "StatePD", "ClosedLoopResult",
             "simulate_closed_loop"]
+
+# -- issue 13: controllers with states (continuous PID), integrated with the plant --
+from .augmented import ControlledModel
+from .controllers import DynamicController, is_dynamic
+from .pid import PID
+
+__all__ += ["PID", "DynamicController", "is_dynamic", "ControlledModel"]

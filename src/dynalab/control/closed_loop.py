@@ -1,5 +1,6 @@
-"""Closed loops with hand-over between controllers, sampled (zero-order hold) control, PD/PID
-on named states (`StatePD`, `PID`; the trajectory-tracking PD of a robot is `tracking.PD`).
+"""Closed loops with hand-over between controllers, sampled (zero-order hold) control, PD
+on named states (`StatePD`; the PID is `pid.PID`, the trajectory-tracking PD of a robot is
+`tracking.PD`).
 
 `simulate_closed_loop` runs a model under a controller as a sequence of solver
 calls, so that nothing the solver might reject changes the loop's mode:
@@ -10,8 +11,11 @@ calls, so that nothing the solver might reject changes the loop's mode:
   the next segment restarts there in the new mode. A mode flag set inside the
   right-hand side would be corrupted by rejected steps and would switch
   between output points.
-* `Sampled` (and `PID`): one `dynalab.ode45` call per sample interval with the
-  input held constant over it, as a microcontroller driving a motor does.
+* `Sampled` (and ``PID(..., Ts=...)``): one `dynalab.ode45` call per sample
+  interval with the input held constant over it, as a microcontroller driving
+  a motor does.
+* a controller with states (a continuous `PID`): one `dynalab.simulate` run of
+  the augmented model ``[x; xi]`` (`augmented.ControlledModel`).
 
 The result is one `ClosedLoopResult` over the whole span (rows, inputs and
 dense output of the segments, in order). At each switch or sample time the
@@ -35,10 +39,9 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from . import _checks
-from .controllers import wrap_angle
+from .controllers import is_dynamic, wrap_angle
 
-__all__ = ["Region", "Switched", "Sampled", "StatePD", "PID", "ClosedLoopResult",
-           "simulate_closed_loop"]
+__all__ = ["Region", "Switched", "Sampled", "StatePD", "ClosedLoopResult", "simulate_closed_loop"]
 
 
 def _number(value: Any, name: str, *, positive: bool = False) -> float:
@@ -137,13 +140,19 @@ class Switched:
 
     Notes
     -----
-    Run it with `simulate_closed_loop`; ``simulate(u=switched)`` is refused
-    (``Switched`` is not a plain ``u(t, x)``: its mode lives between solver calls).
+    Run it with `simulate_closed_loop` (``dynalab.simulate(u=switched)`` does):
+    ``Switched`` is not a plain ``u(t, x)``, its mode lives between solver calls.
+    The modes are plain ``u(t, x)`` controllers (no `Sampled`, no controller states).
     """
+
+    _dynalab_loop = "switched"  # dynalab.simulate(u=switched) runs simulate_closed_loop
 
     def __init__(self, first: Callable, second: Callable, when: Callable, back: Callable | None = None,
                  names: Sequence[str] = ("first", "second")):
         for arg, name in ((first, "first"), (second, "second"), (when, "when")):
+            if getattr(arg, "_dynalab_loop", None):
+                raise TypeError(f"`{name}` must be a plain u(t, x), not {arg!r} (a switched, sampled "
+                                "or stateful controller: the modes share the plant's state only).")
             if not callable(arg):
                 raise TypeError(f"`{name}` must be callable, got {type(arg).__name__}.")
         if back is not None and not callable(back):
@@ -153,6 +162,12 @@ class Switched:
             raise ValueError(f"`names` must be two strings, got {names!r}.")
         self.controllers = (first, second)
         self.when, self.back, self.names = when, back, names
+
+    def __call__(self, t, x):
+        # plain u(t, x) callers (Saturation, a user's loop) get one clear line; dynalab.simulate
+        # and dynalab.sweep (one variant at a time) route it to simulate_closed_loop first
+        raise TypeError(f"{self!r} is a switched controller: run it with dynalab.simulate or "
+                        "simulate_closed_loop, not as a plain u(t, x).")
 
     def __repr__(self) -> str:
         return f"Switched({self.names[0]} -> {self.names[1]}, when={self.when!r}, back={self.back!r})"
@@ -177,11 +192,14 @@ class Sampled:
     initial step) at every sample, as a hand-written loop would.
     """
 
+    _dynalab_loop = "sampled"  # dynalab.simulate(u=sampled) runs simulate_closed_loop
+
     def __init__(self, controller: Callable, Ts: float):
+        if getattr(controller, "_dynalab_loop", None):
+            raise TypeError("`controller` must be a plain u(t, x), not a Switched, Sampled or stateful "
+                            "controller (for a sampled PID give PID its Ts).")
         if not callable(controller):
             raise TypeError(f"`controller` must be callable as u(t, x), got {type(controller).__name__}.")
-        if isinstance(controller, (Switched, Sampled)):
-            raise TypeError("`controller` must be a plain u(t, x), not a Switched or Sampled controller.")
         self.controller = controller
         self.Ts = _number(Ts, "Ts", positive=True)
 
@@ -189,6 +207,12 @@ class Sampled:
         reset = getattr(self.controller, "reset", None)
         if callable(reset):
             reset()
+
+    def __call__(self, t, x):
+        # plain u(t, x) callers (Saturation, a user's loop) get one clear line; dynalab.simulate
+        # and dynalab.sweep (one variant at a time) route it to simulate_closed_loop first
+        raise TypeError(f"{self!r} is a sampled controller: run it with dynalab.simulate or "
+                        "simulate_closed_loop, not as a plain u(t, x).")
 
     def __repr__(self) -> str:
         return f"Sampled({self.controller!r}, Ts={self.Ts:g})"
@@ -241,57 +265,6 @@ class StatePD:
     def __call__(self, t, x):
         """The input, shape ``(1,)``."""
         return np.array([self.kp * self.error(x) - self.kd * float(x[self.rate]) + self.u0])
-
-
-class PID(Sampled):
-    """Sampled PID: ``u_k = kp e_k + ki I_k - kd x[rate]_k + u0``, ``I_{k+1} = I_k + Ts e_k``.
-
-    The integral is a controller state updated once per sample (forward Euler,
-    as on a microcontroller), not integrated with the plant: a continuous
-    integral would need an augmented model. Only `simulate_closed_loop` runs it.
-
-    Parameters
-    ----------
-    kp, ki, kd : float
-        Gains (e.g. N m/rad, N m/(rad s), N m s/rad).
-    state, rate, setpoint, u0, state_names, wrap
-        As in `StatePD`.
-    Ts : float
-        Sample period (s), > 0.
-    umin, umax : float, optional
-        Output limits; the integral is frozen while the output is limited
-        (conditional integration, against wind-up). Default unlimited.
-    """
-
-    def __init__(self, kp: float, ki: float, kd: float, state: Any, rate: Any, setpoint: float = 0.0,
-                 u0: float = 0.0, *, Ts: float, state_names: Any = None, wrap: bool = False,
-                 umin: float = -math.inf, umax: float = math.inf):
-        self.pd = StatePD(kp, kd, state, rate, setpoint, u0, state_names=state_names, wrap=wrap)
-        self.ki = _number(ki, "ki")
-        if isinstance(umin, bool) or not isinstance(umin, numbers.Real) or math.isnan(umin):
-            raise ValueError(f"`umin` must be a number, got {umin!r}.")
-        if isinstance(umax, bool) or not isinstance(umax, numbers.Real) or math.isnan(umax):
-            raise ValueError(f"`umax` must be a number, got {umax!r}.")
-        if umin > umax:
-            raise ValueError("`umin` must not exceed `umax`.")
-        self.umin, self.umax = float(umin), float(umax)
-        self.integral = 0.0
-        super().__init__(self._law, Ts)
-
-    def reset(self) -> None:
-        """Zero the integral (called at the start of each run)."""
-        self.integral = 0.0
-
-    def _law(self, t, x):
-        e = self.pd.error(x)
-        v = self.pd(t, x)[0] + self.ki * self.integral
-        u = min(max(v, self.umin), self.umax)
-        if u == v:  # limited: freeze the integral (anti-wind-up)
-            self.integral += self.Ts * e
-        return np.array([u])
-
-    def __repr__(self) -> str:
-        return f"PID(kp={self.pd.kp}, ki={self.ki}, kd={self.pd.kd}, Ts={self.Ts:g})"
 
 
 # -- the result ----------------------------------------------------------------
@@ -386,8 +359,10 @@ def simulate_closed_loop(model, tspan, x0=None, controller=None, *, options=None
         ``(t0, tf)`` in seconds, ``tf > t0``.
     x0 : array_like, optional
         Initial state (``model.default_x0`` if omitted).
-    controller : Switched, Sampled (PID) or callable u(t, x)
-        A plain callable runs as ``simulate(model, tspan, x0, u=controller)``.
+    controller : Switched, Sampled, PID or callable u(t, x)
+        A plain callable runs as ``simulate(model, tspan, x0, u=controller)``;
+        a controller with states (continuous `PID`) as one run of the
+        augmented model (`x0` the plant's, or with the controller's states).
     options : OdeOptions, optional
         From `dynalab.odeset` (not Events, which is the switching condition),
         for every segment.
@@ -424,6 +399,11 @@ def simulate_closed_loop(model, tspan, x0=None, controller=None, *, options=None
         raise ValueError(f"`tspan` must be (t0, tf), got {tspan!r}.") from None
     if not (math.isfinite(t0) and math.isfinite(tf) and tf > t0):
         raise ValueError(f"`tspan` must be finite with tf > t0, got {tspan!r}.")
+    if is_dynamic(controller):  # integrate [x; xi]: the loop is one augmented model
+        from .augmented import ControlledModel
+
+        model = ControlledModel(model, controller)
+        x0, controller = model.x0(x0), model.default_u
     x0 = check_y0(model.default_x0 if x0 is None else x0)
     if x0.size != model.n_states:
         raise ValueError(f"`x0` must have {model.n_states} values ({', '.join(model.state_names)}), got {x0.size}.")

@@ -1,15 +1,18 @@
-"""Controllers that `dynalab.simulate` takes as its input ``u=``: callables ``u(t, x)``.
+"""Controllers that `dynalab.simulate` takes as its input ``u=``: callables ``u(t, x)``,
+and the protocol of controllers with states of their own (`DynamicController`).
 
 `dynalab.signals.as_input` tells ``u(t)`` from ``u(t, x)`` by the number of
-required positional parameters, so each controller's ``__call__`` is a plain
-``(self, t, x)`` method and returns a new 1-D float array, one value per
-model input.
+required positional parameters, so each static controller's ``__call__`` is a
+plain ``(self, t, x)`` method and returns a new 1-D float array, one value per
+model input. A `DynamicController` (e.g. the continuous `PID`) is not such a
+callable: its output depends on its own states ``xi``, integrated with the
+plant's (`dynalab.control.augmented.ControlledModel`).
 
 References
 ----------
 .. [1] K. J. Åström, R. M. Murray, *Feedback Systems*, 2nd ed., Princeton
    University Press, 2021, sec. 7.2 (state feedback about an equilibrium),
-   sec. 11.5 (actuator saturation).
+   ch. 8 (output feedback: controllers with states), sec. 11.5 (actuator saturation).
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import numpy as np
 
 from . import _checks
 
-__all__ = ["StateFeedback", "Saturation", "wrap_angle"]
+__all__ = ["StateFeedback", "Saturation", "DynamicController", "is_dynamic", "wrap_angle"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -30,6 +33,54 @@ def wrap_angle(angle):
     """Angle(s) (rad) wrapped to ``(-pi, pi]``: ``pi`` stays ``pi``, ``-pi`` becomes ``pi``."""
     a = np.asarray(angle, dtype=float)
     return a - _TWO_PI * np.ceil((a - math.pi) / _TWO_PI)
+
+
+class DynamicController:
+    """Base of the controllers with states: ``dxi/dt = derivative(t, x, xi)``, ``u = output(t, x, xi)``.
+
+    `dynalab.simulate` (and `simulate_closed_loop`) integrate such a controller
+    with the plant, on the augmented state ``[x; xi]``: the result has the
+    plant's states first, then the controller's (named
+    `controller_state_names`), and the input history ``u``. A subclass sets:
+
+    Attributes
+    ----------
+    controller_state_names : tuple of str
+        Names of the controller's states (non-empty), e.g. ``("int_e_th",)``.
+    controller_state_units : tuple of str
+        Their units (same length), e.g. ``("rad s",)``.
+    initial_state : ndarray, shape (k,)
+        ``xi`` at the start of a run when ``x0`` gives only the plant's states.
+
+    and implements `derivative` and `output`. It is not a ``u(t, x)``
+    callable: its output needs ``xi``.
+    """
+
+    _dynalab_loop = "dynamic"  # how dynalab.simulate routes it (see simulate.py)
+    controller_state_names: tuple = ()
+    controller_state_units: tuple = ()
+
+    @property
+    def initial_state(self) -> np.ndarray:
+        return np.zeros(len(self.controller_state_names))
+
+    def derivative(self, t: float, x: np.ndarray, xi: np.ndarray) -> np.ndarray:
+        """``dxi/dt`` (controller-state units per s), shape ``(k,)``."""
+        raise NotImplementedError(f"{type(self).__name__} does not define derivative().")
+
+    def output(self, t: float, x: np.ndarray, xi: np.ndarray) -> np.ndarray:
+        """The plant input ``u``, shape ``(m,)``."""
+        raise NotImplementedError(f"{type(self).__name__} does not define output().")
+
+    def __call__(self, t, x):
+        # a plain u(t, x) caller (dynalab.sweep, Switched, a user's loop) gets one clear line
+        raise TypeError(f"{self!r} has states of its own ({', '.join(self.controller_state_names)}): "
+                        "run it with dynalab.simulate or simulate_closed_loop, not as a plain u(t, x).")
+
+
+def is_dynamic(controller: Any) -> bool:
+    """True for a controller with states (a `DynamicController`, or a `Saturation` of one)."""
+    return getattr(controller, "_dynalab_loop", None) == "dynamic"
 
 
 class StateFeedback:
@@ -107,20 +158,26 @@ class Saturation:
 
     Parameters
     ----------
-    controller : callable u(t, x) or u(t)
-        E.g. a `StateFeedback`.
+    controller : callable u(t, x) or u(t), or DynamicController
+        E.g. a `StateFeedback`. A controller with states (a continuous `PID`)
+        keeps them: the saturation is then a `DynamicController` clipping its
+        `output` (without anti-windup: for that give the PID its own
+        ``umin``/``umax``).
     umin, umax : float or array_like, shape (m,)
         Lower and upper limits, in the input units (scalars apply to every
         input). ``-inf`` / ``inf`` leave a side open.
     """
 
     def __init__(self, controller: Any, umin: Any, umax: Any):
-        if not callable(controller):
-            raise TypeError(f"`controller` must be callable as u(t, x) or u(t), got {type(controller).__name__}.")
-        from ..signals import _arity
-
         self.controller = controller
-        self._arity = _arity(controller, "controller")
+        if is_dynamic(controller):
+            self._arity = None
+        elif not callable(controller):
+            raise TypeError(f"`controller` must be callable as u(t, x) or u(t), got {type(controller).__name__}.")
+        else:
+            from ..signals import _arity
+
+            self._arity = _arity(controller, "controller")
         lo = np.atleast_1d(np.asarray(umin, dtype=float))
         hi = np.atleast_1d(np.asarray(umax, dtype=float))
         if lo.ndim != 1 or hi.ndim != 1:
@@ -135,9 +192,39 @@ class Saturation:
             raise ValueError("`umin` must not exceed `umax`.")
         self.umin, self.umax = lo.copy(), hi.copy()
 
+    # -- a DynamicController when `controller` is one --------------------------------
+    @property
+    def _dynalab_loop(self):
+        return "dynamic" if self._arity is None else None
+
+    @property
+    def controller_state_names(self) -> tuple:
+        return tuple(getattr(self.controller, "controller_state_names", ()))
+
+    @property
+    def controller_state_units(self) -> tuple:
+        return tuple(getattr(self.controller, "controller_state_units", ()))
+
+    @property
+    def initial_state(self) -> np.ndarray:
+        return self.controller.initial_state
+
+    def derivative(self, t, x, xi):
+        """The wrapped controller's ``dxi/dt`` (unchanged by the limits)."""
+        return self.controller.derivative(t, x, xi)
+
+    def output(self, t, x, xi):
+        """The wrapped controller's output clipped to ``[umin, umax]``."""
+        return self._clip(self.controller.output(t, x, xi))
+
     def __call__(self, t, x):
         """The controller's output clipped to ``[umin, umax]``."""
-        u = self.controller(t, x) if self._arity == 2 else self.controller(t)
+        if self._arity is None:
+            raise TypeError(f"{self.controller!r} has states of its own: run it with dynalab.simulate "
+                            "(or simulate_closed_loop), not as a plain u(t, x).")
+        return self._clip(self.controller(t, x) if self._arity == 2 else self.controller(t))
+
+    def _clip(self, u):
         u = np.atleast_1d(np.asarray(u, dtype=float))
         if self.umin.size != 1 and u.shape != self.umin.shape:
             raise ValueError(f"Saturation: the controller gives {u.size} values but the limits "
