@@ -55,7 +55,7 @@ def test_furuta_swing_up_and_hand_over():
     np.testing.assert_allclose(res(ts), first.ye[-1], rtol=0, atol=1e-12)
     assert res(np.array([1.0, 12.0])).shape == (2, 4)
     print(f"swing-up run: {cpu:.3f} s CPU, switch at {ts:.4f} s")
-    assert cpu < seconds(5.0)
+    assert cpu < seconds(1.0)  # issue 13 target: the Furuta swing-up in under 1 s of CPU
 
 
 def test_hysteresis_switches_back():
