@@ -211,3 +211,19 @@ def test_bad_input_is_one_line(call, exc, match):
     with pytest.raises(exc, match=match) as info:
         call()
     assert "\n" not in str(info.value)
+
+
+def test_check_plot_and_docstring_examples(tmp_path):
+    import doctest
+    import importlib
+
+    res = dynalab.simulate(DCMotor(), (0, 3), u=_pid(), check=True)
+    assert res.check is not None and res.check.converged
+    fig = res.plot(tmp_path / "pid.png")
+    labels = [ax.get_ylabel() for ax in fig.axes]
+    assert any("int_e_th" in s and "rad s" in s for s in labels)
+    assert res.energy()[-1] == pytest.approx(DCMotor().energy(res.x[-1, :3]), rel=1e-15)
+    for module in ("dynalab.control.pid", "dynalab.control.closed_loop", "dynalab.control.controllers",
+                   "dynalab.control.swing_up"):
+        result = doctest.testmod(importlib.import_module(module), optionflags=doctest.NORMALIZE_WHITESPACE)
+        assert result.attempted >= 1 and result.failed == 0, module

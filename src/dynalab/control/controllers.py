@@ -98,8 +98,8 @@ class StateFeedback:
         States that are angles (rad): their error ``x - x_ref`` is wrapped to
         ``(-pi, pi]``, so a pendulum at ``th = 2 pi`` counts as upright. Names
         need `state_names`.
-    state_names : sequence of str, optional
-        Names of the states, to give `wrap` by name (e.g. ``model.state_names``).
+    state_names : sequence of str or Model, optional
+        Names of the states, to give `wrap` by name (``model.state_names``, or the model).
 
     Examples
     --------
@@ -117,6 +117,7 @@ class StateFeedback:
         self.K = K
         self.x_ref = np.zeros(n) if x_ref is None else _checks.vector(x_ref, "x_ref", n)
         self.u_ref = np.zeros(m) if u_ref is None else _checks.vector(u_ref, "u_ref", m)
+        state_names = getattr(state_names, "state_names", state_names)  # a model gives its names
         names = tuple(state_names) if state_names is not None else None
         if names is not None and len(names) != n:
             raise ValueError(f"`state_names` must have {n} names (columns of K), got {len(names)}.")
