@@ -180,8 +180,9 @@ class Sampled:
     ----------
     controller : callable u(t, x)
         Evaluated once per sample, at ``t_k = t0 + k Ts``, on the state there
-        (a stateful controller, e.g. `PID`, may update itself at each call;
-        its ``reset()`` is called at the start of each run when it has one).
+        (a controller with a memory of its own may update it at each call,
+        as ``PID(..., Ts=...)`` does; its ``reset()`` is called at the start of
+        each run when it has one). Not a controller with continuous states.
     Ts : float
         Sample period (s), > 0.
 
