@@ -131,9 +131,8 @@ def _wrote(path: str, existed: bool) -> str:
     return f"  wrote {path}{' (replaced)' if existed else ''}"
 
 
-def _model_from_args(name: str, settings):
-    from .models import get_model
-
+def parse_settings(settings) -> dict:
+    """``--set NAME=VALUE`` (repeatable) as a dict of parameter values."""
     params = {}
     for item in settings or []:
         key, sep, value = item.partition("=")
@@ -143,6 +142,13 @@ def _model_from_args(name: str, settings):
             params[key.strip()] = float(value)
         except ValueError:
             raise CliError(f"--set {key.strip()}: expected a number, got {value!r}") from None
+    return params
+
+
+def _model_from_args(name: str, settings):
+    from .models import get_model
+
+    params = parse_settings(settings)
     try:
         return get_model(name, **params)
     except (TypeError, ValueError) as exc:
@@ -430,6 +436,12 @@ def _descriptions(model, path: str, kind: str, names) -> list[str]:
 
 
 def cmd_show(args) -> int:
+    if args.linear:
+        from .cli_control import show_linear
+
+        return show_linear(args)
+    if args.x0 is not None:
+        raise CliError("--x0 is for --linear (the point to linearize about); add --linear")
     model = _model_from_args(args.model, None)
     print(f"{model.name}: {model.description}")
     print("\nstates:")
@@ -518,6 +530,7 @@ def _finish_outputs(summary_first, wrote_lines, figure_error) -> int:
 
 
 def cmd_run(args) -> int:
+    from .cli_control import check_control_flags, run_control
     from .simulate import simulate
 
     formats = _formats(args.format)
@@ -529,6 +542,11 @@ def cmd_run(args) -> int:
             require_ffmpeg()
         except FigureError as exc:
             raise CliError(str(exc)) from None
+    if args.control is not None:
+        return run_control(args, formats)
+    check_control_flags(args)
+    if args.t is None:
+        args.t = "0,10"
     _check_solver_flags(args)
     _out_folder(args.out)
     model = _model_from_args(args.model, args.set)
@@ -611,7 +629,8 @@ def cmd_paper(args) -> int:
         elapsed = time.perf_counter() - start
         # the paper's own title (the model's description names the paper's case)
         title = f"{model.description} ({result.solver}, {result.stats.nsteps} steps)"
-        wrote_lines, figure_error = _write_outputs(result, args.out, name, ("csv", "png"),
+        formats = ("csv", "png", "gif") if args.animate else ("csv", "png")
+        wrote_lines, figure_error = _write_outputs(result, args.out, name, formats,
                                                    (("", {"title": title}),))
         scenario = _scenario_line(model, None if u is None else _numbers_text(u), "ode45",
                                   None, None, tspan, None)
@@ -753,8 +772,10 @@ def _add_run_parser(sub, command, default_format):
                                    "kept, none is left half-written); 130: interrupted; "
                                    "141: stdout was closed (| head).")
     p.add_argument("model", help=MODEL_HELP)
-    p.add_argument("--t", default="0,10", help="time span t0,tf or output times (s), default 0,10")
-    p.add_argument("--x0", help="initial state, comma-separated, in state order")
+    p.add_argument("--t", help="time span t0,tf or output times (s), default 0,10 (with "
+                               "--control: the scenario's span)")
+    p.add_argument("--x0", help="initial state, comma-separated, in state order (default: the "
+                                "model's, or the scenario's with --control)")
     p.add_argument("--u", help="input: numbers '3,2,0,30' or expressions of t and the "
                                "states, e.g. '0.02*sin(2*pi*t)'")
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
@@ -772,6 +793,9 @@ def _add_run_parser(sub, command, default_format):
     p.add_argument("--check", action="store_true",
                    help="also solve 1000x tighter and say whether the curves are converged")
     _add_plot_flags(p)
+    from .cli_control import add_control_flags
+
+    add_control_flags(p)
     p.set_defaults(func=cmd_run)
 
 
@@ -785,6 +809,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("show", help="states, inputs, parameters and equations of a model")
     p.add_argument("model", help=MODEL_HELP)
+    p.add_argument("--linear", action="store_true",
+                   help="print the linearization about --x0 instead: A, B (named rows and "
+                        "columns), the poles, the LQR gain with its Q, R and the closed-loop "
+                        "poles")
+    p.add_argument("--x0", help="with --linear: the equilibrium, comma-separated in state "
+                                "order (default all zeros; e.g. the Furuta pendulum upright)")
     p.set_defaults(func=cmd_show)
 
     for command, default_format in (("run", "csv,png"), ("animate", "gif")):
@@ -792,6 +822,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("paper", help="reproduce the paper's two runs (CSV + figures)")
     p.add_argument("--out", default="out", help="output folder, default ./out")
+    p.add_argument("--animate", action="store_true",
+                   help="also write the two animations, scara.gif and furuta.gif, beside the "
+                        "figures (default: figures only)")
     p.set_defaults(func=cmd_paper)
 
     p = sub.add_parser("demo", help="solve the Van der Pol oscillator with ode45 and ode23 "
@@ -819,7 +852,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 #: Flags whose value may start with "-" (a negative number or expression: --x0 -0.1,0).
 _VALUE_FLAGS = ("--t", "--x0", "--u", "--set", "--h", "--reltol", "--abstol", "--refine",
-                "--maxstep", "--initialstep", "--maxsteps", "--maxrows", "--tol", "--timeout")
+                "--maxstep", "--initialstep", "--maxsteps", "--maxrows", "--tol", "--timeout",
+                "--umax", "--Ts")
 
 
 def _glue_negative_values(argv):

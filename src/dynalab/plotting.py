@@ -36,6 +36,10 @@ PROJECTOR_STYLE = {
 RUN_COLOR = "C0"
 REFERENCE_COLOR = "k"
 NOT_CONVERGED_COLOR = "C3"
+#: Closed-loop additions: the reference (dashed), the input limits, switch marks.
+TARGET_COLOR = "C1"
+LIMIT_COLOR = "C3"
+MARK_COLOR = "0.35"
 #: Units that mean "dimensionless": printed as nothing, not as "1".
 DIMENSIONLESS = ("", "1", "-")
 #: Time-plot view and phase-portrait view names of :func:`parse_plot_spec`.
@@ -336,7 +340,8 @@ def _phase_pairs(model, phase) -> list[tuple[int, int]]:
 
 
 def plot_simulation(result, states=None, title=None, figsize=None, dpi=None, *,
-                    wrap=False, phase=None, inputs=None, input_label=None):
+                    wrap=False, phase=None, inputs=None, input_label=None, references=None,
+                    input_limits=None, marks=None):
     """Plot a :class:`~dynalab.simulate.SimulationResult`.
 
     Time plots (default): mechanical models get the paper's layout, one row
@@ -378,6 +383,18 @@ def plot_simulation(result, states=None, title=None, figsize=None, dpi=None, *,
         The input as the user gave it (e.g. the command line's ``--u`` text),
         shown in the default title when the input is not constant (a
         constant input is read from ``result.u``).
+    references : callable or array_like, optional
+        Time plots: what each state aims at, drawn dashed in its panel. A
+        callable ``r(t) -> (n_states,)`` (a trajectory's ``[q, dq]``: label
+        "reference") or a constant state (a target, e.g. upright: label
+        "target"); NaN entries are not drawn.
+    input_limits : (umin, umax), optional
+        Time plots: the actuator limits (scalars or one value per input, in the
+        input units), drawn as horizontal lines labelled "limit" in the input
+        panels; infinite limits are not drawn.
+    marks : sequence of (float, str), optional
+        Time plots: ``(t, label)`` drawn as a vertical line in every panel, the
+        label on the first panel's line (e.g. ``(4.37, "hand-over t = 4.37 s")``).
 
     Returns
     -------
@@ -386,20 +403,83 @@ def plot_simulation(result, states=None, title=None, figsize=None, dpi=None, *,
     Raises
     ------
     ValueError
-        An unknown state or input name, or a malformed `phase`.
+        An unknown state or input name, a malformed `phase`, `references`,
+        `input_limits` or `marks`, or these with `phase`.
     """
     import matplotlib as mpl
 
     # overflow warnings of matplotlib's axis arithmetic (values near 1e308) would be
     # lines of noise: saving such a figure fails with one clear error (save_figure)
     with mpl.rc_context(PROJECTOR_STYLE), np.errstate(over="ignore", invalid="ignore"):
+        extras = _Extras(result, references, input_limits, marks)
         if phase is not None:
+            if extras.given:
+                raise ValueError("references, input_limits and marks are for time plots, "
+                                 "not with phase")
             return _phase_figure(result, _phase_pairs(result.model, phase), title, figsize,
                                  dpi, wrap, input_label)
-        return _time_figure(result, states, title, figsize, dpi, wrap, inputs, input_label)
+        return _time_figure(result, states, title, figsize, dpi, wrap, inputs, input_label,
+                            extras)
 
 
-def _time_figure(result, states, title, figsize, dpi, wrap, inputs, input_label):
+class _Extras:
+    """The closed-loop additions of a time plot, checked before anything is drawn."""
+
+    def __init__(self, result, references, input_limits, marks):
+        model = result.model
+        n, m, t = model.n_states, model.n_inputs, np.asarray(result.t, dtype=float)
+        self.given = any(v is not None for v in (references, input_limits, marks))
+        self.angles = [is_angle_unit(u) for u in model.state_units]
+        self.final = np.asarray(result.x, dtype=float)[-1] if len(t) else np.zeros(n)
+        self.ref, self.ref_label = None, "reference"
+        if callable(references):
+            from .control.scenarios import reference_rows
+
+            self.ref = reference_rows(references, t, n)
+        elif references is not None:
+            target = np.asarray(references, dtype=float)
+            if target.shape != (n,):
+                raise ValueError(f"references: expected a callable r(t) or {n} values (a "
+                                 f"target state), got shape {target.shape}")
+            self.ref, self.ref_label = np.broadcast_to(target, (len(t), n)), "target"
+        self.limits = None
+        if input_limits is not None:
+            try:
+                lo, hi = (np.broadcast_to(np.asarray(v, dtype=float), (m,)) for v in input_limits)
+            except (TypeError, ValueError):
+                raise ValueError(f"input_limits: expected (umin, umax), scalars or {m} values "
+                                 f"each, got {input_limits!r}") from None
+            self.limits = (lo, hi)
+        self.marks = []
+        for item in marks or ():
+            try:
+                tm, label = float(item[0]), str(item[1])
+            except (TypeError, ValueError, IndexError):
+                raise ValueError(f"marks: expected (t, label) pairs, got {item!r}") from None
+            self.marks.append((tm, label))
+
+    def draw(self, ax, kind, k, first, angle, t):
+        """Reference, limits and marks of one panel (state or input `k`)."""
+        if kind == "x" and self.ref is not None and np.any(np.isfinite(self.ref[:, k])):
+            ref = self.ref[:, k]
+            if self.ref_label == "target" and self.angles[k] and not angle:
+                # a target angle is a class mod 2 pi: draw the copy the run ends near
+                turns = np.round((self.final[k] - ref[0]) / (2 * np.pi))
+                ref = ref + 2 * np.pi * (turns if np.isfinite(turns) else 0.0)
+            tr, yr = _broken([ref], [angle], time=t)
+            ax.plot(tr, yr, color=TARGET_COLOR, linestyle="--", linewidth=1.4,
+                    label=self.ref_label)
+        if kind == "u" and self.limits is not None:
+            bounds = sorted({float(b[k]) for b in self.limits if np.isfinite(b[k])})
+            for j, bound in enumerate(bounds):
+                ax.axhline(bound, color=LIMIT_COLOR, linestyle=":", linewidth=1.4,
+                           label="limit" if j == 0 else "_nolegend_")
+        for tm, label in self.marks:
+            ax.axvline(tm, color=MARK_COLOR, linestyle="-.", linewidth=1.2,
+                       label=label if first else "_nolegend_")
+
+
+def _time_figure(result, states, title, figsize, dpi, wrap, inputs, input_label, extras=None):
     from matplotlib.figure import Figure
 
     model = result.model
@@ -465,6 +545,8 @@ def _time_figure(result, states, title, figsize, dpi, wrap, inputs, input_label)
             if check.diverges_at is not None:
                 ax.axvspan(check.diverges_at, result.t[-1], color=NOT_CONVERGED_COLOR,
                            alpha=0.12, label="not converged")
+        if extras is not None and extras.given:
+            extras.draw(ax, kind, k, ax is first, angle, result.t)
         if angle:
             _angle_axis(ax, "y")
         ax.set_ylabel(axis_label(name, unit))
@@ -477,16 +559,21 @@ def _time_figure(result, states, title, figsize, dpi, wrap, inputs, input_label)
             ax.set_xlabel("t [s]")
         else:
             ax.xaxis.set_tick_params(labelbottom=False)
-    if reference is not None:
+    if reference is not None or (extras is not None and extras.given):
+        handles, labels = [], []
+        for ax, _, _, _ in cells:  # every label once (limits live in the input panels only)
+            for handle, label in zip(*ax.get_legend_handles_labels()):
+                if label not in labels:
+                    handles.append(handle)
+                    labels.append(label)
         used = {(row, c) for _, row, col, span in cells for c in range(col, col + span)}
         free = [(r, c) for r in range(rows) for c in range(cols) if (r, c) not in used]
         if free:  # an empty cell of the grid holds the legend, off the curves
             box = grid[free[-1]].get_position(fig)
-            handles, labels = fig.axes[0].get_legend_handles_labels()
             fig.legend(handles, labels, loc="center", bbox_to_anchor=box.bounds,
                        bbox_transform=fig.transFigure, framealpha=0.8)
         else:
-            fig.axes[0].legend(loc="best", framealpha=0.8)
+            fig.axes[0].legend(handles, labels, loc="best", framealpha=0.8)
     fig.suptitle(heading)
     return fig
 

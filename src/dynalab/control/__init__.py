@@ -40,3 +40,8 @@ from .swing_up import EnergySwingUp
 
 __all__ += ["EnergySwingUp", "Region", "Switched", "Sampled", "StatePD", "PID", "ClosedLoopResult",
             "simulate_closed_loop"]
+
+# -- issue 13, the ready scenarios (CLI, exports, animations) ------------------
+from .scenarios import Scenario, scenario, settle_time
+
+__all__ += ["Scenario", "scenario", "settle_time"]

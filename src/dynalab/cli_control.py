@@ -1,0 +1,288 @@
+"""The closed-loop parts of the ``dynalab`` command (issue 13).
+
+* ``dynalab run furuta --control lqr|swing-up [--umax U] [--Ts T]`` and
+  ``dynalab run scara --control computed-torque|pd --track pick-place``: a ready
+  scenario (`dynalab.control.scenario`), its CSV (states, inputs, reference and
+  tracking-error columns), its figure (references dashed, input limits, hand-over
+  marks) and animations, and a short summary (hand-over, settle time, tracking errors);
+* ``dynalab show MODEL --linear [--x0 ...]``: A and B with named rows and columns,
+  the poles, the LQR gain with its Q and R, the closed-loop poles.
+
+`dynalab.cli` owns the parser and the shared helpers; this module is called from
+it (and imports it lazily: ``cli`` imports this module at load time).
+"""
+
+from __future__ import annotations
+
+import inspect
+import os
+import textwrap
+import time
+
+import numpy as np
+
+__all__ = ["add_control_flags", "run_control", "show_linear", "CONTROL_FLAGS", "EQUILIBRIUM_TOL"]
+
+#: The flags that only mean something with --control.
+CONTROL_FLAGS = ("track", "umax", "Ts")
+#: ``show --linear``: the point must satisfy ``max |dx/dt| <= EQUILIBRIUM_TOL`` (state units per s).
+EQUILIBRIUM_TOL = 1e-8
+
+
+def _cli():
+    from . import cli
+
+    return cli
+
+
+def add_control_flags(p) -> None:
+    """``--control``, ``--track``, ``--umax``, ``--Ts`` of ``run`` and ``animate``."""
+    from .control.scenarios import SCENARIOS, SWING_UP_UMAX, TRACKS
+
+    positive = _cli()._finite_float(0.0, strict=True)
+    listing = "; ".join(f"{m}: {', '.join(c)}" for m, c in SCENARIOS.items())
+    p.add_argument("--control", metavar="NAME",
+                   help=f"run a ready closed-loop scenario instead of an input --u ({listing}); "
+                        "default: none (open loop)")
+    p.add_argument("--track", metavar="NAME",
+                   help=f"reference of a SCARA tracking control: {', '.join(TRACKS)} "
+                        f"(default {TRACKS[0]}, three via points in 4 s)")
+    p.add_argument("--umax", type=positive,
+                   help=f"input limit |u| <= UMAX (N m; N for the SCARA's q4), default "
+                        f"{SWING_UP_UMAX:g} for swing-up, unlimited otherwise")
+    p.add_argument("--Ts", type=positive,
+                   help="sample period (s) of a zero-order-hold loop (not with swing-up), "
+                        "default continuous")
+
+
+def check_control_flags(args) -> None:
+    """Refuse --track/--umax/--Ts without --control, and the flags --control makes meaningless."""
+    cli = _cli()
+    if args.control is None:
+        for name in CONTROL_FLAGS:
+            if getattr(args, name, None) is not None:
+                raise cli.CliError(f"--{name} needs --control (e.g. --control lqr)")
+        return
+    refused = (("u", "--u", "the controller computes the input"),
+               ("h", "--h", "closed loops run on ode45"))
+    for name, flag, why in refused:
+        if getattr(args, name, None) is not None:
+            raise cli.CliError(f"{flag} cannot be used with --control ({why}); remove it")
+    if args.solver != "ode45":
+        raise cli.CliError(f"--solver {args.solver} cannot be used with --control (closed loops "
+                           "run on ode45, segment by segment); remove it")
+    if getattr(args, "check", False):
+        raise cli.CliError("--check cannot be used with --control (a closed loop is not rerun "
+                           "tighter); remove it, or tighten with --reltol")
+
+
+def _build(args):
+    """The scenario of the command line, every flag checked."""
+    from .control.scenarios import SCENARIOS, scenario
+
+    cli = _cli()
+    if args.model not in SCENARIOS:
+        raise cli.CliError(f"--control: no ready scenario for {args.model!r}; scenarios exist "
+                           f"for {', '.join(SCENARIOS)} (see: dynalab run --help)")
+    model = cli._model_from_args(args.model, args.set)
+    tspan, x0 = cli._time_and_state(args, model)
+    if tspan is not None and len(tspan) != 2:
+        raise cli.CliError(f"--t: with --control give t0,tf (two times), got {args.t!r}")
+    try:
+        return scenario(args.model, args.control, track=args.track, umax=args.umax, Ts=args.Ts,
+                        x0=x0, params=cli.parse_settings(args.set), tspan=tspan)
+    except (TypeError, ValueError) as exc:
+        raise cli.CliError(cli._one_line(exc)) from None
+
+
+def _plot_extras(scn, res) -> dict:
+    """The keywords of ``plot_simulation`` that draw the scenario."""
+    marks = [(t, f"hand-over t = {t:.3f} s") for t, _, _ in getattr(res, "switches", ())]
+    refs = scn.reference if scn.reference is not None else scn.target
+    title = "\n".join(textwrap.wrap(f"{scn.description}; {res.solver}, {res.stats.nsteps} steps",
+                                    width=100))
+    return {"references": refs, "input_limits": scn.input_limits, "marks": marks, "title": title}
+
+
+def animation_keywords(res, scn) -> dict:
+    """``reference``/``target`` for ``res.animate`` when it accepts them (issue 13's animations)."""
+    from . import animation
+
+    accepted = set(inspect.signature(animation.animate).parameters)
+    accepted |= set(inspect.signature(res.animate).parameters)
+    kw = {}
+    if "reference" in accepted and scn.reference is not None:
+        kw["reference"] = scn.reference
+    if "target" in accepted and scn.target is not None:
+        kw["target"] = scn.target
+    return kw
+
+
+def _write_csv(path, names, data) -> None:
+    import csv
+
+    from ._files import atomic_open
+
+    with atomic_open(path, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(names)
+        for row in data:
+            writer.writerow([f"{v:.17g}" for v in row])
+
+
+def _write_outputs(scn, res, out_dir, stem, formats, figures):
+    """Data files, figures, animations; ``(wrote lines, figure error or None)``."""
+    from .simulate import FigureError
+
+    cli = _cli()
+    os.makedirs(out_dir, exist_ok=True)
+    lines = []
+    ordered = ([f for f in formats if f in cli.DATA_FORMATS]
+               + [f for f in formats if f not in cli.DATA_FORMATS])
+    for fmt in ordered:
+        single = fmt in cli.DATA_FORMATS or fmt in cli.ANIMATION_FORMATS
+        for suffix, kwargs in ((("", {}),) if single else figures):
+            path = os.path.join(out_dir, f"{stem}{suffix}.{fmt}")
+            existed = os.path.exists(path)
+            try:
+                if fmt == "csv":
+                    _write_csv(path, *scn.columns(res))
+                elif fmt == "mat":
+                    res.to_mat(path)
+                elif fmt in cli.ANIMATION_FORMATS:
+                    res.animate(path, **animation_keywords(res, scn))
+                else:
+                    extras = {} if "phase" in kwargs else _plot_extras(scn, res)
+                    res.plot(path, **{**kwargs, **extras})
+            except FigureError as exc:
+                return lines, str(exc)
+            lines.append(cli._wrote(path, existed))
+    return lines, None
+
+
+def run_control(args, formats) -> int:
+    """``dynalab run MODEL --control NAME ...``: run the scenario, write and summarise it."""
+    from .solvers.monitor import reporting
+
+    cli = _cli()
+    check_control_flags(args)
+    cli._check_solver_flags(args)
+    cli._out_folder(args.out)
+    scn = _build(args)
+    options = cli._options_from_args(args)
+    figures = cli._plot_figures(args, scn.model, formats)
+    print(cli._scenario_line(scn.model, f"{scn.control} controller", "ode45", options, None,
+                             scn.tspan, scn.x0), flush=True)
+    print(f"  {scn.description}", flush=True)
+    start = time.perf_counter()
+    try:
+        with reporting():
+            res = scn.run(options)
+    except (ArithmeticError, ValueError, TypeError) as exc:
+        raise cli.CliError(cli._one_line(exc)) from None
+    elapsed = time.perf_counter() - start
+    stem = f"{scn.model.name}_{scn.control.replace('-', '_')}"
+    wrote, figure_error = _write_outputs(scn, res, args.out, stem, formats, figures)
+    text = "\n".join([cli._summary(res, elapsed, []), *scn.summary(res), *wrote])
+    cli._finish_outputs(text, wrote, figure_error)
+    return 0 if res.success else 1
+
+
+# -- show --linear ---------------------------------------------------------------------
+
+
+def _matrix_text(M, rows, cols, indent="  ") -> list[str]:
+    cells = [[f"{v:.10g}" for v in row] for row in np.asarray(M, dtype=float)]
+    width = max([len(c) for c in cols] + [len(c) for row in cells for c in row] + [1])
+    head = max(len(r) for r in rows)
+    lines = [indent + " " * head + "".join(f"  {c:>{width}}" for c in cols)]
+    for name, row in zip(rows, cells):
+        lines.append(indent + f"{name:<{head}}" + "".join(f"  {c:>{width}}" for c in row))
+    return lines
+
+
+def _values_text(values) -> str:
+    out = []
+    for z in np.asarray(values).ravel():
+        z = complex(z)
+        if z.imag == 0:
+            out.append(f"{z.real:.8g}")
+        else:
+            out.append(f"{z.real:.8g}{'+' if z.imag > 0 else '-'}{abs(z.imag):.8g}j")
+    return ", ".join(out)
+
+
+def _weight_text(W) -> str:
+    W = np.asarray(W, dtype=float)
+    if W.shape == (1, 1):
+        return f"{W[0, 0]:g}"
+    if np.array_equal(W, np.diag(np.diag(W))):
+        return f"diag({', '.join(f'{v:g}' for v in np.diag(W))})"
+    return "[" + "; ".join(" ".join(f"{v:g}" for v in row) for row in W) + "]"
+
+
+def _operating_point(model, x0):
+    """``(u0, note)``: the input that makes `x0` an equilibrium (zero if it already is one)."""
+    from .control import equilibrium
+
+    cli = _cli()
+    u0 = np.zeros(model.n_inputs)
+    r = float(np.max(np.abs(np.asarray(model.rhs(0.0, x0, u0), dtype=float))))
+    if r <= EQUILIBRIUM_TOL:
+        return u0, f"an equilibrium: max |dx/dt| = {r:.3g} with u = 0"
+    point_text = cli._numbers_text(x0)
+    if model.n_inputs:
+        try:  # a trim point: the same state, held by a constant input
+            point = equilibrium(model, x0, free_inputs=True, free_states=[], tol=EQUILIBRIUM_TOL)
+        except ValueError:
+            point = None
+        if point is not None:
+            return point.u, f"a trim point: held by u = {cli._numbers_text(point.u)}"
+    raise cli.CliError(f"--x0 {point_text} is not an equilibrium of {model.name}: max |dx/dt| = "
+                       f"{r:.3g} > {EQUILIBRIUM_TOL:g} with u = 0"
+                       + (", and no constant input holds it" if model.n_inputs else "")
+                       + "; give one with --x0")
+
+
+def show_linear(args) -> int:
+    """``dynalab show MODEL --linear [--x0 ...]``: the linearization and an LQR design."""
+    from .control import linearize, lqr
+    from .control.scenarios import lqr_weights
+
+    cli = _cli()
+    model = cli._model_from_args(args.model, None)
+    x0 = (np.zeros(model.n_states) if args.x0 is None
+          else np.array(cli._numbers(args.x0, "--x0")))
+    if x0.size != model.n_states:
+        raise cli.CliError(f"--x0 needs {cli.count(model.n_states, 'value')} "
+                           f"({', '.join(model.state_names)}), got {x0.size}")
+    u0, note = _operating_point(model, x0)
+    try:
+        sys = linearize(model, x0, u0)
+    except (ValueError, ArithmeticError) as exc:
+        raise cli.CliError(f"--linear: {cli._one_line(exc)}") from None
+    names = list(model.state_names)
+    print(f"{model.name}: linearized about x0 = {cli._numbers_text(x0)} ({note}); "
+          f"dx/dt = A dx + B du, deviations from x0, u0 ({sys.method})")
+    print("\nA (row: d/dt of the state, column: per unit of the state):")
+    print("\n".join(_matrix_text(sys.A, names, names)))
+    if model.n_inputs:
+        print("B (column: per unit of the input):")
+        print("\n".join(_matrix_text(sys.B, names, list(model.input_names))))
+    print(f"poles, eig(A): {_values_text(np.sort_complex(np.linalg.eigvals(sys.A)))}")
+    if not model.n_inputs:
+        print("LQR: the model has no input")
+        return 0
+    Q, R = lqr_weights(model)
+    if not sys.is_stabilizable():
+        print("LQR: (A, B) is not stabilizable (an unstable pole no input reaches)")
+        return 0
+    try:
+        K, _, _ = lqr(sys, Q, R)
+    except ValueError as exc:
+        print(f"LQR: {cli._one_line(exc)}")
+        return 0
+    print(f"LQR, u = u0 - K (x - x0), Q = {_weight_text(Q)}, R = {_weight_text(R)}:")
+    print("\n".join(_matrix_text(K, list(model.input_names), names)))
+    print(f"closed-loop poles, eig(A - B K): {_values_text(np.sort_complex(np.linalg.eigvals(sys.A - sys.B @ K)))}")
+    return 0
