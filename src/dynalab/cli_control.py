@@ -152,7 +152,9 @@ def _write_outputs(scn, res, out_dir, stem, formats, figures):
                 elif fmt in cli.ANIMATION_FORMATS:
                     res.animate(path, **animation_keywords(res, scn))
                 else:
-                    extras = {} if "phase" in kwargs else _plot_extras(scn, res)
+                    extras = _plot_extras(scn, res)
+                    if "phase" in kwargs:  # the title only: the rest is drawn against time
+                        extras = {"title": extras["title"]}
                     res.plot(path, **{**kwargs, **extras})
             except FigureError as exc:
                 return lines, str(exc)
