@@ -48,3 +48,8 @@ from .controllers import DynamicController, is_dynamic
 from .pid import PID
 
 __all__ += ["PID", "DynamicController", "is_dynamic", "ControlledModel"]
+
+# -- issue 13, the ready scenarios (CLI, exports, animations) ------------------
+from .scenarios import Scenario, scenario, settle_time
+
+__all__ += ["Scenario", "scenario", "settle_time"]
