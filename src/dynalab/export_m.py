@@ -435,8 +435,8 @@ def _mechanical(n: int, body: list[str], tau: str = "u", comment: str = "") -> l
     return head + body + tail
 
 
-def _scara(model: Scara) -> list[str]:
-    return _mechanical(4, [
+def _scara_terms(model: Scara) -> list[str]:
+    return [
         "% Mass matrix M(q) (paper eq. 2, symmetric)",
         "M11 = I1 + I2 + I3 + I4 + m1*lc1^2 + m2*l1^2 + m2*(lc2^2 + 2*l1*lc2*cos(q(2))) ...",
         "      + (m3 + m4)*(l1^2 + l2^2 + 2*l1*l2*cos(q(2)));",
@@ -458,13 +458,18 @@ def _scara(model: Scara) -> list[str]:
         "% Gravity acts on the vertical joint q4 only; viscous friction B dq",
         "G = [0; 0; 0; m4*g];",
         "Fr = [B1; B2; B3; B4].*dq;",
-    ], tau="u", comment=": the joint torques and force themselves")
+    ]
 
 
-def _furuta(model: FurutaPendulum) -> list[str]:
+def _scara(model: Scara) -> list[str]:
+    return _mechanical(4, _scara_terms(model), tau="u",
+                       comment=": the joint torques and force themselves")
+
+
+def _furuta_terms(model: FurutaPendulum) -> list[str]:
     k = ("m1*l1^2 + I1;  % full=True: with the pendulum inertia about its other axes"
          if model.full else "m1*l1^2;  % the paper's model (full=False)")
-    return _mechanical(2, [
+    return [
         "s = sin(q(2));",
         "c = cos(q(2));",
         f"k = {k}",
@@ -480,7 +485,12 @@ def _furuta(model: FurutaPendulum) -> list[str]:
         "% Gravity (th1 = 0 upright) and viscous friction",
         "G = [0; -m1*g*l1*s];",
         "Fr = [b0*dq(1); b1*dq(2)];",
-    ], tau="[u(1); 0]", comment=": the motor torque acts on the arm")
+    ]
+
+
+def _furuta(model: FurutaPendulum) -> list[str]:
+    return _mechanical(2, _furuta_terms(model), tau="[u(1); 0]",
+                       comment=": the motor torque acts on the arm")
 
 
 def _pendulum(model: DrivenPendulum) -> list[str]:
@@ -494,8 +504,8 @@ def _pendulum(model: DrivenPendulum) -> list[str]:
     ]
 
 
-def _double_pendulum(model: DoublePendulum) -> list[str]:
-    return _mechanical(2, [
+def _double_pendulum_terms(model: DoublePendulum) -> list[str]:
+    return [
         "d = q(1) - q(2);",
         "",
         "% Mass matrix M(q)",
@@ -509,12 +519,16 @@ def _double_pendulum(model: DoublePendulum) -> list[str]:
         "G = [(m1 + m2)*g*l1*sin(q(1)); m2*g*l2*sin(q(2))];",
         "w = b2*(dq(2) - dq(1));",
         "Fr = [b1*dq(1) - w; w];",
-    ], tau="[u(1) - u(2); u(2)]",
-        comment=": tau2 acts on rod 2, its reaction on rod 1")
+    ]
 
 
-def _cartpole(model: CartPole) -> list[str]:
-    return _mechanical(2, [
+def _double_pendulum(model: DoublePendulum) -> list[str]:
+    return _mechanical(2, _double_pendulum_terms(model), tau="[u(1) - u(2); u(2)]",
+                       comment=": tau2 acts on rod 2, its reaction on rod 1")
+
+
+def _cartpole_terms(model: CartPole) -> list[str]:
+    return [
         "% Mass matrix M(q)",
         "M = [mc + mp,           mp*l*cos(q(2));",
         "     mp*l*cos(q(2)),    J + mp*l^2];",
@@ -526,7 +540,12 @@ def _cartpole(model: CartPole) -> list[str]:
         "% Gravity (th = 0 upright) and viscous friction",
         "G = [0; -mp*g*l*sin(q(2))];",
         "Fr = [bc*dq(1); bp*dq(2)];",
-    ], tau="[u(1); 0]", comment=": the force acts on the cart")
+    ]
+
+
+def _cartpole(model: CartPole) -> list[str]:
+    return _mechanical(2, _cartpole_terms(model), tau="[u(1); 0]",
+                       comment=": the force acts on the cart")
 
 
 def _mass_spring_damper(model: MassSpringDamper) -> list[str]:
@@ -573,6 +592,14 @@ def _dc_motor(model: DCMotor) -> list[str]:
         "dx = [w; (K*ia - b*w - tl) / J; (V - R*ia - K*w) / L];",
     ]
 
+
+#: The mechanical models' terms M, C, G, Fr as Octave statements of ``q``, ``dq`` and the
+#: parameters (the bodies `_mechanical` wraps), by model class: the controllers of
+#: `dynalab.export_control` that need the model (gravity compensation, computed torque).
+MECHANICAL_TERMS: dict[type, Callable[[Any], list[str]]] = {
+    Scara: _scara_terms, FurutaPendulum: _furuta_terms, DoublePendulum: _double_pendulum_terms,
+    CartPole: _cartpole_terms,
+}
 
 #: Octave code generators of the built-in models, by model class.
 GENERATORS: dict[type, Callable[[Any], list[str]]] = {
@@ -884,13 +911,17 @@ def _label(name: str, unit: str) -> str:
     return f"{name} [{unit}]" if unit else name
 
 
-def _rhs_file(model: Model, name: str, u_lines: list[str], u_what: str) -> str:
+def _rhs_file(model: Model, name: str, u_lines: list[str], u_what: str,
+              u_argument: bool = False) -> str:
+    """The text of ``<name>_rhs.m``; with `u_argument` the input is its third argument
+    (``dx = <name>_rhs(t, x, u)``, for a controller computed elsewhere) and `u_lines` unused."""
     fn = f"{name}_rhs"
     text = octave_comment_text
+    args = "t, x, u" if u_argument else "t, x"
     states = ", ".join(_label(n, u) for n, u in zip(model.state_names, model.state_units))
     lines = [
-        f"function dx = {fn}(t, x)",
-        f"%{fn.upper()}  State derivative of the {text(model.name)} model: dx = {fn}(t, x).",
+        f"function dx = {fn}({args})",
+        f"%{fn.upper()}  State derivative of the {text(model.name)} model: dx = {fn}({args}).",
         f"%   {text(model.description)}.",
     ]
     lines += _comment_block(f"State x = [{states}].")
@@ -921,7 +952,7 @@ def _rhs_file(model: Model, name: str, u_lines: list[str], u_what: str) -> str:
         unit = f" [{p.unit}]" if p.unit and p.unit != "1" else ""
         renamed = f" (parameter {p.name})" if var[p.name] != p.name else ""
         lines.append(f"{stmt:<{width}}  % {text(p.description + unit + renamed)}")
-    if u_lines:
+    if u_lines and not u_argument:
         lines += ["", f"% Input: {text(u_what)}"] + u_lines
     lines += ["", "% Equations"]
     lines += equations
@@ -969,10 +1000,19 @@ def _plot_layout(model: Model) -> tuple[int, int, list[int]]:
 
 
 def _run_file(model: Model, name: str, tspan: np.ndarray, x0: np.ndarray, odeset: str,
-              solver: str, u_what: str) -> str:
-    n = model.n_states
+              solver: str, u_what: str, solve: Sequence[str] | None = None,
+              extra_columns: Sequence[str] = (), extra: str = "") -> str:
+    """The text of ``<name>_run.m``.
+
+    `solve` replaces the solver call (statements that set the column ``t`` and the
+    matrix ``x``); `extra_columns` name further CSV columns after the states, held in
+    the matrix variable `extra` (one row per time).
+    """
+    n = model.n_states + len(extra_columns)
     states = ", ".join(_label(s, u) for s, u in zip(model.state_names, model.state_units))
-    header = ",".join(("t",) + tuple(model.state_names))
+    header = ",".join(("t",) + tuple(model.state_names) + tuple(extra_columns))
+    if solve is None:
+        solve = [f"[t, x] = {solver}(@(t, x) {name}_rhs(t, x), tspan, x0, opts);"]
     rows, cols, order = _plot_layout(model)
     names = "{" + ", ".join(_quote(s) for s in model.state_names) + "}"
     units = "{" + ", ".join(_quote(u) for u in model.state_units) + "}"
@@ -1002,7 +1042,7 @@ def _run_file(model: Model, name: str, tspan: np.ndarray, x0: np.ndarray, odeset
         f"opts = {odeset};",
         "",
         "% Solve: t is a column of times, x has one column per state",
-        f"[t, x] = {solver}(@(t, x) {name}_rhs(t, x), tspan, x0, opts);",
+        *solve,
         "",
         "% Write t and the states next to this script",
         "here = fileparts(mfilename('fullpath'));",
@@ -1015,7 +1055,7 @@ def _run_file(model: Model, name: str, tspan: np.ndarray, x0: np.ndarray, odeset
         f"  error('{name}_run: cannot write %s', csvfile);",
         "end",
         f"fprintf(fid, '%s\\n', {_quote(header)});",
-        f"fprintf(fid, [repmat('%.17g,', 1, {n}), '%.17g\\n'], [t, x].');",
+        f"fprintf(fid, [repmat('%.17g,', 1, {n}), '%.17g\\n'], [t, x{', ' + extra if extra else ''}].');",
         "fclose(fid);",
         f"fprintf('{name}_run: %d rows written to %s\\n', numel(t), csvfile);",
         "",
@@ -1062,6 +1102,40 @@ def _run_file(model: Model, name: str, tspan: np.ndarray, x0: np.ndarray, odeset
     return "\n".join(lines) + "\n"
 
 
+def check_exportable(model: Model, name: str | None) -> str:
+    """`ExportError` unless `model` has an Octave form; the checked file stem (`name` or the default)."""
+    if not isinstance(model, Model):
+        raise ExportError(f"expected a dynalab model, got {type(model).__name__}")
+    lagrangian = _is_lagrangian(model) or _is_first_order(model)
+    if type(model) not in GENERATORS and not lagrangian:
+        raise ExportError(
+            f"cannot export the model {model.name or type(model).__name__!r} "
+            f"(class {type(model).__name__}): dynalab has no Octave form of its equations; "
+            f"the built-in models and those of dynalab.symbolic (from_lagrangian, from_equations, "
+            f"TOML model files) export: {', '.join(cls.name for cls in GENERATORS)}")
+    if name is None:
+        name = model.name.replace("-", "_") if lagrangian else model.name
+    if not (isinstance(name, str) and _NAME.fullmatch(name) and len(name) <= 50
+            and name not in _OCTAVE_KEYWORDS):
+        raise ExportError(f"name {_one_line(name)!r} is not a valid Octave identifier (ASCII "
+                          "letters, digits and '_', starting with a letter, at most 50)")
+    for state in model.state_names:  # the CSV header and the plot labels
+        octave_name(state, "state name")
+    return name
+
+
+def check_scenario(model: Model, tspan: Any, x0: Any) -> tuple[np.ndarray, np.ndarray]:
+    """`tspan` and `x0` (default ``model.default_x0``) as float arrays, or `ExportError`."""
+    tspan = np.asarray((0.0, 10.0) if tspan is None else tspan, dtype=float).reshape(-1)
+    if tspan.size < 2 or not np.all(np.isfinite(tspan)):
+        raise ExportError(f"tspan must be at least two finite times, got {tspan.tolist()}")
+    x0 = np.asarray(model.default_x0 if x0 is None else x0, dtype=float).reshape(-1)
+    if x0.size != model.n_states or not np.all(np.isfinite(x0)):
+        raise ExportError(f"x0 needs {count(model.n_states, 'finite value')} "
+                          f"({', '.join(model.state_names)}), got {x0.size}")
+    return tspan, x0
+
+
 def export_m(model: Model, out_dir: str | os.PathLike, tspan: Sequence[float] = (0.0, 10.0),
              x0: Sequence[float] | None = None, u: Any = None, options=None,
              solver: str = "ode45", name: str | None = None) -> ExportedFiles:
@@ -1100,33 +1174,11 @@ def export_m(model: Model, out_dir: str | os.PathLike, tspan: Sequence[float] = 
         The model, input, solver or an option cannot be exported, or a scenario
         value is malformed.
     """
-    if not isinstance(model, Model):
-        raise ExportError(f"expected a dynalab model, got {type(model).__name__}")
-    lagrangian = _is_lagrangian(model) or _is_first_order(model)
-    if type(model) not in GENERATORS and not lagrangian:
-        raise ExportError(
-            f"cannot export the model {model.name or type(model).__name__!r} "
-            f"(class {type(model).__name__}): dynalab has no Octave form of its equations; "
-            f"the built-in models and those of dynalab.symbolic (from_lagrangian, from_equations, "
-            f"TOML model files) export: {', '.join(cls.name for cls in GENERATORS)}")
+    name = check_exportable(model, name)
     if solver not in EXPORT_SOLVERS:
         raise ExportError(f"solver {solver!r} cannot be exported: use {' or '.join(EXPORT_SOLVERS)}, "
                           "which Octave and MATLAB have with the same steps")
-    if name is None:
-        name = model.name.replace("-", "_") if lagrangian else model.name
-    if not (isinstance(name, str) and _NAME.fullmatch(name) and len(name) <= 50
-            and name not in _OCTAVE_KEYWORDS):
-        raise ExportError(f"name {_one_line(name)!r} is not a valid Octave identifier (ASCII "
-                          "letters, digits and '_', starting with a letter, at most 50)")
-    for state in model.state_names:  # the CSV header and the plot labels
-        octave_name(state, "state name")
-    tspan = np.asarray((0.0, 10.0) if tspan is None else tspan, dtype=float).reshape(-1)
-    if tspan.size < 2 or not np.all(np.isfinite(tspan)):
-        raise ExportError(f"tspan must be at least two finite times, got {tspan.tolist()}")
-    x0 = np.asarray(model.default_x0 if x0 is None else x0, dtype=float).reshape(-1)
-    if x0.size != model.n_states or not np.all(np.isfinite(x0)):
-        raise ExportError(f"x0 needs {count(model.n_states, 'finite value')} "
-                          f"({', '.join(model.state_names)}), got {x0.size}")
+    tspan, x0 = check_scenario(model, tspan, x0)
     u_lines, u_what = octave_input(model, u)
     odeset_text, _ = _odeset_call(options, model.n_states)
 

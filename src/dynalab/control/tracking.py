@@ -62,11 +62,14 @@ def _mechanical(model: Any, who: str):
     return model
 
 
-def _input_map(model: Any, who: str):
-    """``(B, tau0)`` with ``input_forces(u) = B u + tau0``, and a solver ``tau -> u``.
+def input_map_inverse(model: Any, who: str):
+    """How tracking turns generalized forces into inputs: ``u = P (tau - tau0)``.
 
-    Read from `input_forces` on the unit vectors (the map is affine for every
-    built-in model); a map that cannot reach every generalized force is refused.
+    ``input_forces(u) = B u + tau0`` is read from `input_forces` on the unit
+    vectors (the map is affine for every built-in model); ``P = pinv(B)``. A map
+    that cannot reach every generalized force is refused. Returns ``None`` when
+    the inputs are the generalized forces themselves (``u = tau``), else
+    ``(P, tau0)`` (`dynalab.export_control` writes the same numbers in Octave).
     """
     n, m = model.n_dof, model.n_inputs
     tau0 = np.asarray(model.input_forces(np.zeros(m)), dtype=float)
@@ -76,8 +79,16 @@ def _input_map(model: Any, who: str):
         raise ValueError(f"{who}: {model.name} is underactuated ({m} inputs cannot produce "
                          f"all {n} generalized forces): tracking needs full actuation.")
     if m == n and np.array_equal(B, np.eye(n)) and not np.any(tau0):
-        return lambda tau: tau                       # the inputs are the generalized forces
-    pinv = np.linalg.pinv(B)
+        return None                                  # the inputs are the generalized forces
+    return np.linalg.pinv(B), tau0
+
+
+def _input_map(model: Any, who: str):
+    """The solver ``tau -> u`` of `input_map_inverse`."""
+    inverse = input_map_inverse(model, who)
+    if inverse is None:
+        return lambda tau: tau
+    pinv, tau0 = inverse
     return lambda tau: pinv @ (tau - tau0)
 
 
