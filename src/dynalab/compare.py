@@ -36,7 +36,8 @@ from ._files import atomic_open
 from .export_m import effective_tolerances, export_m
 from .models import Model
 
-__all__ = ["Comparison", "CompareError", "compare_with_octave", "compare_with_file",
+__all__ = ["Comparison", "CompareError", "compare_with_octave", "compare_closed_loop",
+           "compare_with_file",
            "compare_result", "read_results", "run_octave_script", "octave_executable"]
 
 #: Flags of every octave-cli run: no GUI, no user start-up files, no banner.
@@ -278,6 +279,8 @@ class Comparison:
     replaced: set = field(default_factory=set)
     #: Why ``compare.png`` could not be drawn (None when it was); ``compare.json`` is kept.
     figure_error: str | None = None
+    #: A sampled closed loop (`compare_closed_loop`): the reference's samples ``(t_k, x_k, u_k)``.
+    reference_samples: tuple | None = None
 
     @property
     def diff(self) -> np.ndarray:
@@ -393,6 +396,11 @@ class Comparison:
                          f"state's range ({worst}; range in the reference run)")
         lines.append(f"  max_rel_diff = {self.max_rel_diff:.3e} "
                      "(largest difference / largest |state|, over all states)")
+        samples = self.info.get("samples")
+        if samples:
+            lines.append(f"  samples: {samples['n']}, max |t_k difference| "
+                         f"{samples['max_abs_diff_t']:.3e} s, x_k {samples['max_rel_diff_x']:.3e}, "
+                         f"u_k {samples['max_rel_diff_u']:.3e} (of the largest |value|)")
         return "\n".join(lines)
 
     def plot(self, path: str | os.PathLike | None = None, dpi: int = 120):
@@ -583,6 +591,115 @@ def compare_with_octave(model: Model, out_dir: str | os.PathLike, tspan=(0.0, 10
             "tspan": [float(v) for v in np.asarray(tspan, dtype=float).reshape(-1)],
             "files": files}
     cmp = compare_result(result, t_ref, x_ref, name, alignment, info)
+    cmp.replaced.update(replaced)
+    return _finish(cmp, out_dir)
+
+
+def _read_samples(path: str, model: Model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(t_k, x_k, u_k)`` from the ``<name>_samples.csv`` of a sampled closed loop."""
+    with open(path, newline="", encoding="utf-8") as fh:
+        rows = [row for row in csv.reader(fh) if row]
+    expected = ["t", *model.state_names, *model.input_names]
+    if not rows or [c.strip() for c in rows[0]] != expected:
+        raise CompareError(f"{path}: expected the header {','.join(expected)}")
+    data = _finite_rows(rows[1:], 2, path) if len(rows) > 1 else np.empty((0, len(expected)))
+    n = model.n_states
+    return data[:, 0], data[:, 1:1 + n], data[:, 1 + n:]
+
+
+def _relative(a: np.ndarray, b: np.ndarray) -> float:
+    """max |a - b| over max(|a|, |b|) (the absolute difference when both are 0)."""
+    diff = float(np.max(np.abs(a - b), initial=0.0))
+    scale = max(float(np.max(np.abs(a), initial=0.0)), float(np.max(np.abs(b), initial=0.0)))
+    return diff / scale if scale > 0 else diff
+
+
+def compare_closed_loop(model: Model, controller, tspan, x0, out_dir: str | os.PathLike, *,
+                        options=None, name: str | None = None,
+                        timeout: float = 300.0) -> Comparison:
+    """Export a closed-loop run, run it in GNU Octave, compare with dynalab's run of it.
+
+    dynalab's side is `dynalab.control.simulate_closed_loop` with the same
+    controller; the exported script (`dynalab.export_control.export_closed_loop`)
+    closes the loop inside ``ode45`` for a static law, or calls ``ode45`` once per
+    sample for a `Sampled` one, whose samples ``(t_k, x_k, u_k)`` are compared one
+    by one too (``info["samples"]``, ``reference_samples``).
+
+    Parameters
+    ----------
+    model, controller, tspan, x0
+        The closed loop, as for `export_closed_loop`.
+    out_dir : str or path
+        Gets the three ``.m`` files, Octave's CSV files, ``compare.json``, ``compare.png``.
+    options : OdeOptions, optional
+    name : str, optional
+        Stem of the exported files.
+    timeout : float, optional
+        Seconds Octave may take. Default 300.
+
+    Returns
+    -------
+    Comparison
+
+    Raises
+    ------
+    ExportError
+        The controller, model or scenario cannot be exported (one line, naming it).
+    CompareError
+        Octave is missing or failed, or its output cannot be read.
+    """
+    from .control import Sampled, simulate_closed_loop
+    from .export_control import closed_loop_files, export_closed_loop
+
+    out_dir = os.fspath(out_dir)
+    os.makedirs(out_dir, exist_ok=True)
+    work = tempfile.mkdtemp(prefix=".dynalab-octave-", dir=out_dir)  # as compare_with_octave
+    sampled = isinstance(controller, Sampled)
+    try:
+        written = export_closed_loop(model, controller, tspan, x0, work, options=options, name=name)
+        stem = os.path.basename(written[-1])[:-len("_run.m")]
+        staged = closed_loop_files(work, stem)
+        _, version = run_octave_script(work, f"{stem}_run", timeout=timeout)
+        keys = ("rhs", "ctrl", "run", "csv") + (("samples",) if sampled else ())
+        for key in keys[3:]:
+            if not os.path.isfile(staged[key]):
+                raise CompareError(f"Octave ran but did not write {os.path.basename(staged[key])}")
+        # (a sampled run's times step back by an ulp at a sample: Octave ends each
+        # ode45 call at its Kahan-summed time, the next starts at t0 + k Ts)
+        t_ref, x_ref = _read_csv(staged["csv"], model)
+        samples = _read_samples(staged["samples"], model) if sampled else None
+        try:
+            result = simulate_closed_loop(model, tspan, x0, controller, options=options)
+        except ArithmeticError as exc:
+            raise CompareError(f"dynalab's run overflowed ({exc})") from None
+        except (TypeError, ValueError) as exc:
+            raise CompareError(str(exc)) from None
+        files, replaced = {}, set()
+        for key in keys:
+            target = os.path.join(out_dir, os.path.basename(staged[key]))
+            if os.path.exists(target):
+                replaced.add(target)
+            os.replace(staged[key], target)
+            files[key] = target
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    reference = f"GNU Octave {version}".strip()
+    alignment = (f"dynalab's dense output (ode45 interpolant, per solver call) evaluated at "
+                 f"Octave's {len(t_ref)} output times; dynalab returned {len(result.t)} rows")
+    info = {"octave_version": version, "octave_solver": "ode45",
+            "controller": repr(controller), "tolerances": effective_tolerances(options),
+            "tspan": [float(v) for v in np.asarray(tspan, dtype=float).reshape(-1)],
+            "files": files}
+    if sampled:
+        tk, xk, uk = result.samples
+        if len(tk) != len(samples[0]):
+            raise CompareError(f"Octave took {len(samples[0])} samples, dynalab {len(tk)}")
+        info["samples"] = {"n": int(len(tk)), "Ts": controller.Ts,
+                           "max_abs_diff_t": float(np.max(np.abs(tk - samples[0]))),
+                           "max_rel_diff_x": _relative(xk, samples[1]),
+                           "max_rel_diff_u": _relative(uk, samples[2])}
+    cmp = compare_result(result, t_ref, x_ref, reference, alignment, info)
+    cmp.reference_samples = samples
     cmp.replaced.update(replaced)
     return _finish(cmp, out_dir)
 

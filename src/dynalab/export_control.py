@@ -60,7 +60,8 @@ def _matrix(a: Any) -> str:
     a = np.asarray(a, dtype=float)
     if a.ndim <= 1:
         return "[" + "; ".join(octave_number(v) for v in a.reshape(-1)) + "]"
-    return "[" + "; ".join(" ".join(octave_number(v) for v in row) for row in a) + "]"
+    rows = [", ".join(octave_number(v) for v in row) for row in a]
+    return "[" + ("\n  ".join(rows) if len(rows) > 3 else "; ".join(rows)) + "]"  # one row a line
 
 
 def _refuse(ctrl: Any, why: str = "") -> ExportError:
