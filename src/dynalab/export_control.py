@@ -182,10 +182,11 @@ class _Law:
             raise ExportError(f"{who}: no Octave form of M, C, g for the model "
                               f"{octave_comment_text(model.name)!r} (class {type(model).__name__}); "
                               f"supported: {', '.join(cls.name for cls in MECHANICAL_TERMS)}")
+        names = [octave_name(p.name, "parameter name") for p in model.parameters]
         lines = [f"% The controller's model: {octave_comment_text(repr(model))}"]
-        for p in model.parameters:
+        for p, var in zip(model.parameters, names):
             unit = f" [{p.unit}]" if p.unit and p.unit != "1" else ""
-            lines.append(f"{octave_name(p.name, 'parameter name')} = "
+            lines.append(f"{var} = "
                          f"{octave_number(model.params[p.name])};  "
                          f"% {octave_comment_text(p.description + unit)}")
         return lines + writer(model)
