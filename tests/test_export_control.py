@@ -90,9 +90,10 @@ def _hostile_furuta(text):
 CASES = {
     "furuta_lqr": (FURUTA, LQR, (0.0, 5.0), X0, 1e-12),
     "furuta_sat": (FURUTA, Saturation(LQR, -0.5, 0.5), (0.0, 5.0), X0, 1e-12),
-    "furuta_sampled": (FURUTA, Sampled(LQR, 0.01), (0.0, 5.0), X0, 1e-12),
-    "furuta_sampled_sat": (FURUTA, Sampled(Saturation(LQR, -0.5, 0.5), 0.01), (0.0, 2.005), X0,
-                           1e-12),
+    # (Octave 7.3 spends ~30 ms in each ode45 call: 150 samples take ~5 s)
+    "furuta_sampled": (FURUTA, Sampled(LQR, 0.01), (0.0, 1.5), X0, 1e-12),
+    "furuta_sampled_sat": (FURUTA, Sampled(Saturation(LQR, -0.5, 0.5), 0.01), (0.0, 0.505), X0,
+                           1e-12),  # the last interval is 5 ms
     "pendulum_pd": (DrivenPendulum(b=0.1), StatePD(20.0, 5.0, "th", "dth", setpoint=3.0, u0=0.5,
                                                    state_names=("th", "dth"), wrap=True),
                     (0.0, 4.0), [0.0, 0.0], 1e-12),
@@ -151,14 +152,14 @@ def test_sampled_lqr_equals_the_loop_of_ode45_calls_sample_by_sample(exported):
     res = simulate_closed_loop(model, tspan, x0, ctrl)
     tk, xk, uk = res.samples
     oct_ = np.loadtxt(exported / "furuta_sampled_samples.csv", delimiter=",", skiprows=1)
-    assert oct_.shape == (500, 6) and len(tk) == 500 == sample_count(0.0, 5.0, 0.01)
+    assert oct_.shape == (150, 6) and len(tk) == 150 == sample_count(0.0, 1.5, 0.01)
     np.testing.assert_array_equal(oct_[:, 0], tk)            # both t0 + k*Ts
-    np.testing.assert_array_equal(tk, np.arange(500) * 0.01)
+    np.testing.assert_array_equal(tk, np.arange(150) * 0.01)
     assert np.max(np.abs(oct_[:, 1:5] - xk)) < 1e-12 * np.max(np.abs(xk))
     assert np.max(np.abs(oct_[:, 5:] - uk)) < 1e-12 * np.max(np.abs(uk))
     # the held input is the law at the sample: u_k = -K x_k, from Octave's own samples
     np.testing.assert_allclose(oct_[:, 5], -(oct_[:, 1:5] @ LQR.K[0]), rtol=0, atol=1e-14)
-    # and the loop is closed: the pendulum is caught (|th1| small at the end, 5 s later)
+    # and the loop is closed: the pendulum is caught (0.2 rad -> |th1| < 0.01 rad in 1.5 s)
     assert abs(oct_[-1, 2]) < 1e-2
 
 
@@ -166,6 +167,8 @@ def test_saturated_loops_respect_the_limits_in_octave(exported):
     for name in ("furuta_sat", "furuta_sampled_sat"):
         _, _, u = _octave(exported, name, FURUTA)
         assert np.max(np.abs(u)) == 0.5  # the unsaturated LQR asks for 1.4 N m at th1 = 0.2
+    assert len(np.loadtxt(exported / "furuta_sampled_sat_samples.csv", delimiter=",",
+                          skiprows=1)) == 51
 
 
 def test_octave_inputs_are_the_law_on_octave_states(exported):
