@@ -12,7 +12,8 @@ of the matrix products (``K*e``, ``M*v``: BLAS vs NumPy order) and of the model'
 * Furuta LQR (with or without saturation), StatePD: the closed loop is stable and the
   step sequence is the same, so the difference stays at round-off: measured 4e-15 (LQR);
   bound 1e-12.
-* SCARA PD tracking: measured 9e-14 of each state's range; bound 1e-11.
+* SCARA PD tracking: measured 9e-14 of each state's range; bound 1e-11. Double pendulum
+  (an input map that is not the identity) PD and computed torque: 1e-14, 4e-15; bound 1e-12.
 * SCARA computed torque: the law cancels the dynamics (``tau ~ M v + g``, then the model
   solves ``M ddq = tau - g``), so ode45's error estimate is a small difference of large
   stage values and its rounding moves the step sizes slightly (the step count stays 122,
@@ -40,7 +41,7 @@ from dynalab.control import (PD, PID, ComputedTorque, EnergySwingUp, Region, Sam
                              StateFeedback, StatePD, Switched, simulate_closed_loop)
 from dynalab.export_control import export_closed_loop, sample_count
 from dynalab.export_m import ExportError
-from dynalab.models import DrivenPendulum, FurutaPendulum, Lorenz, Parameter, Scara
+from dynalab.models import DoublePendulum, DrivenPendulum, FurutaPendulum, Lorenz, Scara
 
 SENTINEL = "PWNED"
 TOUCH = f"system('touch {SENTINEL}')"
@@ -63,6 +64,8 @@ LQR = _lqr(FURUTA)
 ROBOT = Scara()
 PICK = trajectories.pick_place(ROBOT)
 SPAN_PICK = (0.0, PICK.tf + 0.5)
+DOUBLE = DoublePendulum(b1=0.1, b2=0.05)  # tau2 acts on both rods: the input map is not I
+SWING = trajectories.quintic([0.0, 0.0], [1.0, -0.5], 2.0)
 
 
 def _hostile_scara(text):
@@ -100,6 +103,10 @@ CASES = {
     "scara_ct": (ROBOT, ComputedTorque(ROBOT, 400, 40, PICK), SPAN_PICK, PICK.state(0.0), 1e-9),
     "scara_pd": (ROBOT, PD([400, 200, 50, 2000], [40, 20, 5, 200], PICK, ROBOT), SPAN_PICK,
                  PICK.state(0.0), 1e-11),
+    # measured 4e-15 and 1e-14
+    "double_ct": (DOUBLE, ComputedTorque(DOUBLE, 100, 20, SWING), (0.0, 2.5), SWING.state(0.0),
+                  1e-12),
+    "double_pd": (DOUBLE, PD(100, 20, SWING, DOUBLE), (0.0, 2.5), SWING.state(0.0), 1e-12),
 }
 # the same laws with hostile text in every free-text field that reaches the files
 HOSTILE_CASES = {
@@ -173,7 +180,7 @@ def test_saturated_loops_respect_the_limits_in_octave(exported):
 
 def test_octave_inputs_are_the_law_on_octave_states(exported):
     """The u column Octave writes is dynalab's law evaluated on Octave's own states."""
-    for name in ("furuta_lqr", "pendulum_pd", "scara_ct", "scara_pd"):
+    for name in ("furuta_lqr", "pendulum_pd", "scara_ct", "scara_pd", "double_ct"):
         model, ctrl, *_ = CASES[name]
         t, x, u = _octave(exported, name, model)
         mine = np.array([ctrl(tt, xx) for tt, xx in zip(t, x)])
