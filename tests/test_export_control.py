@@ -89,6 +89,31 @@ def _hostile_furuta(text):
     return model
 
 
+def _derived_arm(text):
+    """A pendulum arm from its Lagrangian (the derived-model path of the rhs export),
+    `text` as its description; None without sympy."""
+    try:
+        import sympy as sp
+        from sympy.physics.mechanics import dynamicsymbols
+
+        from dynalab.symbolic import from_lagrangian
+    except ImportError:
+        return None
+    T = dynamicsymbols._t
+    th = dynamicsymbols("th")
+    m, l, g = sp.symbols("m l g", positive=True)
+    tau = sp.Symbol("tau")
+    model = from_lagrangian(m * l**2 * th.diff(T)**2 / 2 + m * g * l * sp.cos(th), [th],
+                            params={m: (1.0, "kg"), l: (0.5, "m"), g: (9.81, "m/s^2")},
+                            inputs=[tau], forces=[tau], name="arm", x0=[0.0, 0.0])
+    type(model).description = text
+    return model
+
+
+ARM = _derived_arm(HOSTILE[1] + HOSTILE[2])
+ARM_PD = None if ARM is None else Sampled(StatePD(20.0, 4.0, "th", "dth", setpoint=1.0,
+                                                  state_names=ARM), 0.02)
+
 # name: (model, controller, tspan, x0, bound on the per-state difference / state range)
 CASES = {
     "furuta_lqr": (FURUTA, LQR, (0.0, 5.0), X0, 1e-12),
@@ -116,6 +141,8 @@ HOSTILE_CASES = {
     for k, text in enumerate(HOSTILE)}
 HOSTILE_CASES.update({
     f"hostile_lqr{k}": (_hostile_furuta(text), LQR, (0.0, 1.0), X0) for k, text in enumerate(HOSTILE)})
+if ARM is not None:
+    HOSTILE_CASES["hostile_arm"] = (ARM, ARM_PD, (0.0, 2.0), None)
 
 
 @pytest.fixture(scope="module")
@@ -196,6 +223,18 @@ def test_computed_torque_tracks_in_octave(exported):
     # PD without the model's inertia lags: 0.14 rad measured, far above computed torque
     t, x, _ = _octave(exported, "scara_pd", ROBOT)
     assert np.max(np.abs(x[:, :4] - PICK.position(t))) > 0.05
+
+
+def test_derived_model_in_closed_loop(exported):
+    """A model from a Lagrangian (sympy-printed rhs, u as an argument) under a sampled StatePD."""
+    if ARM is None:
+        pytest.skip("needs sympy")
+    t, x, _ = _octave(exported, "hostile_arm", ARM)
+    res = simulate_closed_loop(ARM, (0.0, 2.0), None, ARM_PD)
+    assert compare_result(res, t, x, "octave").max_per_state_rel_diff < 1e-12  # measured 1.2e-16
+    # physics: the PD holds the arm where kp (1 - th) = m g l sin(th) (9.81 * 0.5 / 20 per rad)
+    th = x[-1, 0]
+    assert 20.0 * (1.0 - th) == pytest.approx(9.81 * 0.5 * np.sin(th), rel=1e-3)
 
 
 def test_hostile_text_never_runs_in_octave(exported):
