@@ -23,25 +23,30 @@ of the matrix products (``K*e``, ``M*v``: BLAS vs NumPy order) and of the model'
   same x_k with the same held u_k, so t_k are equal to the bit (both t0 + k Ts) and x_k,
   u_k differ by the per-interval round-off only, not amplified (the loop is stable):
   measured 1.6e-15 relative to the largest |value|; bound 1e-12 (the issue's target).
+* Energy swing-up: ``sign(dth cos th)`` and the two clips make the law non-smooth; the
+  cart-pole stays at round-off (1.1e-13 over 5 s; bound 1e-11). The Furuta pendulum's arm
+  reaction makes the pumping sensitive: 4.0e-7 after 2 s (bound 1e-5); after 5 s the runs
+  take different steps (176 vs 181) and differ by 4% of a state's range, so it runs 2 s.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import re
 import subprocess
 
 import numpy as np
 import pytest
 
-from dynalab import control, odeset, trajectories
+from dynalab import control, odeset, signals, trajectories
 from dynalab.compare import _read_csv, compare_closed_loop, compare_result
 from dynalab.control import (PD, PID, ComputedTorque, EnergySwingUp, Region, Sampled, Saturation,
                              StateFeedback, StatePD, Switched, simulate_closed_loop)
 from dynalab.export_control import export_closed_loop, sample_count
 from dynalab.export_m import ExportError
-from dynalab.models import DoublePendulum, DrivenPendulum, FurutaPendulum, Lorenz, Scara
+from dynalab.models import CartPole, DoublePendulum, DrivenPendulum, FurutaPendulum, Lorenz, Scara
 
 SENTINEL = "PWNED"
 TOUCH = f"system('touch {SENTINEL}')"
@@ -64,6 +69,8 @@ LQR = _lqr(FURUTA)
 ROBOT = Scara()
 PICK = trajectories.pick_place(ROBOT)
 SPAN_PICK = (0.0, PICK.tf + 0.5)
+DOWN = [0.0, math.pi - 0.1, 0.0, 0.0]  # 0.1 rad from hanging
+FURUTA_B = FurutaPendulum(b0=1e-3, b1=1e-4)
 DOUBLE = DoublePendulum(b1=0.1, b2=0.05)  # tau2 acts on both rods: the input map is not I
 SWING = trajectories.quintic([0.0, 0.0], [1.0, -0.5], 2.0)
 
@@ -132,6 +139,9 @@ CASES = {
     "double_ct": (DOUBLE, ComputedTorque(DOUBLE, 100, 20, SWING), (0.0, 2.5), SWING.state(0.0),
                   1e-12),
     "double_pd": (DOUBLE, PD(100, 20, SWING, DOUBLE), (0.0, 2.5), SWING.state(0.0), 1e-12),
+    # energy swing-up from hanging: sign(dth cos th) and two clips make the law non-smooth
+    "cartpole_swing": (CartPole(), EnergySwingUp(CartPole(), 20.0), (0.0, 5.0), DOWN, 1e-11),
+    "furuta_swing": (FURUTA_B, EnergySwingUp(FURUTA_B, 0.5), (0.0, 2.0), DOWN, 1e-5),
 }
 # the same laws with hostile text in every free-text field that reaches the files
 HOSTILE_CASES = {
@@ -292,16 +302,17 @@ def _swing_up():
 
 @pytest.mark.parametrize("make, named", [
     (lambda: Switched(_swing_up(), LQR, Region(FURUTA, {"th1": 0.3}, wrap=["th1"])), "Switched"),
-    (_swing_up, "EnergySwingUp"),
+    (lambda: signals.sine(0.1, 1.0), "Sine"),
     (lambda: PID(1.0, 0.5, 0.1, "th1", "dth1", Ts=0.01, state_names=FURUTA), "PID"),
     (lambda: (lambda t, x: [0.0]), "function"),
     (lambda: Sampled(lambda t, x: [0.0], 0.01), "function"),
-    (lambda: Saturation(_swing_up(), -1, 1), "EnergySwingUp"),
+    (lambda: Saturation(lambda t, x: [0.0], -1, 1), "function"),
 ])
 def test_unsupported_controllers_refused_in_one_line(tmp_path, make, named):
     with pytest.raises(ExportError) as info:
         export_closed_loop(FURUTA, make(), (0, 1), X0, tmp_path)
-    _one_line(info, named, "supported are StateFeedback, Saturation, StatePD, PD, ComputedTorque")
+    _one_line(info, named, "supported are StateFeedback, Saturation, StatePD, PD, ComputedTorque, "
+              "EnergySwingUp")
     assert not list(tmp_path.iterdir())  # nothing written
 
 
@@ -317,6 +328,8 @@ def test_bad_closed_loops_refused_in_one_line(tmp_path):
         (lambda: export_closed_loop(FURUTA, LQR, (0, 1), X0, tmp_path,
                                     options=odeset(Events=lambda t, x: (x[0], True, 0))),
          ("Events",)),
+        (lambda: export_closed_loop(FURUTA, EnergySwingUp(CartPole(), 1.0), (0, 1), X0, tmp_path),
+         ("EnergySwingUp", "CartPole")),
         # computed torque needs the model's M, C, g in Octave: the pendulum has none here
         (lambda: export_closed_loop(pend, ComputedTorque(pend, 100, 20, trajectories.quintic(
             0.0, 1.0, 1.0)), (0, 1), [0, 0], tmp_path), ("ComputedTorque", "no Octave form", "scara")),
@@ -345,3 +358,16 @@ def test_sample_count_matches_simulate_closed_loop():
     for tf, Ts in ((1.0, 0.01), (0.3, 0.1), (1.005, 0.01), (0.05, 0.1)):
         res = simulate_closed_loop("pendulum", (0, tf), [0.1, 0], Sampled(pd, Ts))
         assert len(res.samples[0]) == sample_count(0.0, tf, Ts)
+
+
+def test_swing_up_pumps_the_energy_in_octave(exported):
+    """Physics, Octave side alone: the pendulum's energy J dth^2/2 + m g l (cos th - 1) (zero
+    upright at rest) goes from -2 m g l (hanging) to the target 0."""
+    model = CASES["cartpole_swing"][0]
+    p = model.params
+    J, mgl = p["J"] + p["mp"] * p["l"] ** 2, p["mp"] * p["g"] * p["l"]
+    t, x, u = _octave(exported, "cartpole_swing", model)
+    energy = 0.5 * J * x[:, 3] ** 2 + mgl * (np.cos(x[:, 1]) - 1.0)
+    assert energy[0] == pytest.approx(mgl * (np.cos(math.pi - 0.1) - 1.0))
+    assert abs(energy[-1]) < 1e-3 * abs(energy[0])
+    assert np.max(np.abs(u)) <= 20.0

@@ -16,7 +16,7 @@
 Supported laws (`SUPPORTED`): `StateFeedback` (wrapped angle errors),
 `Saturation` of a supported law, `StatePD`, the tracking `PD` (gravity
 compensation) and `ComputedTorque` of a model in `MECHANICAL_TERMS` following a
-`dynalab.trajectories.Trajectory`, and `Sampled` of a static one. Anything else
+`dynalab.trajectories.Trajectory`, `EnergySwingUp`, and `Sampled` of a static one. Anything else
 is refused with one line naming it. No text becomes code: numbers pass
 `octave_number`, names `octave_name`, free text `octave_comment_text`.
 
@@ -51,7 +51,7 @@ from .export_m import (MECHANICAL_TERMS, ExportError, _check_generated, _odeset_
 __all__ = ["export_closed_loop", "closed_loop_files", "sample_count", "SUPPORTED"]
 
 #: The controllers `export_closed_loop` writes in Octave.
-SUPPORTED = ("StateFeedback", "Saturation", "StatePD", "PD", "ComputedTorque",
+SUPPORTED = ("StateFeedback", "Saturation", "StatePD", "PD", "ComputedTorque", "EnergySwingUp",
              "Sampled (of one of these)")
 
 
@@ -89,10 +89,12 @@ class _Law:
 
     def add(self, ctrl: Any) -> tuple[str, int]:
         """Write `ctrl` as a local function; return its name and its number of outputs."""
-        from .control import ComputedTorque, PD, Saturation, StateFeedback, StatePD
+        from .control import (PD, ComputedTorque, EnergySwingUp, Saturation, StateFeedback,
+                              StatePD)
 
         writers = {StateFeedback: self._state_feedback, Saturation: self._saturation,
-                   StatePD: self._state_pd, PD: self._pd, ComputedTorque: self._computed_torque}
+                   StatePD: self._state_pd, PD: self._pd, ComputedTorque: self._computed_torque,
+                   EnergySwingUp: self._swing_up}
         writer = writers.get(type(ctrl))
         if writer is None:
             raise _refuse(ctrl)
@@ -236,6 +238,31 @@ class _Law:
                  "tau = M*v + C*dq + G + Fr;"]
         return lines + self._to_inputs(c.model, "ComputedTorque"), c.model.n_inputs
 
+    def _swing_up(self, c) -> tuple[list[str], int]:
+        if type(c.model) is not type(self.model):
+            raise ExportError(f"EnergySwingUp: made for a {type(c.model).__name__}, the model is "
+                              f"a {type(self.model).__name__}")
+        n = number = octave_number  # noqa: F841
+        return [
+            "% Energy swing-up (Astrom and Furuta 2000): the pivot acceleration",
+            "% a = sat_amax(k (E - E0) sign(dth cos th)), turned into the input by the",
+            "% model's equations (unactuated row for ddth, actuated row for u), clipped to umax",
+            f"J = {n(c._J)};  % pendulum inertia about the pivot (kg m^2)",
+            f"mgl = {n(c._mgl)};  % m g l (N m)",
+            "th = x(2);",
+            "dth = x(4);",
+            "energy = 0.5*J*dth*dth + mgl*(cos(th) - 1);",
+            f"a = min(max({number(c.k)}*(energy - {number(c.E0)})*sign(dth*cos(th)), "
+            f"-{number(c.amax)}), {number(c.amax)});",
+            "q = x(1:2);",
+            "dq = x(3:4);",
+            *self._model_terms(c.model, "EnergySwingUp"),
+            "h = C*dq + G + Fr;",
+            "ddth = -(M(2, 1)*a + h(2))/M(2, 2);",
+            "u = M(1, 1)*a + M(1, 2)*ddth + h(1);",
+            f"u = min(max(u, -{number(c.umax)}), {number(c.umax)});",
+        ], 1
+
     helpers = False
 
     def helper_functions(self) -> list[str]:
@@ -341,7 +368,7 @@ def export_closed_loop(model, controller, tspan, x0, folder: str | os.PathLike, 
     ----------
     model : Model
         A model `dynalab.export_m.export_m` exports (built-in, derived).
-    controller : StateFeedback, Saturation, StatePD, PD, ComputedTorque or Sampled
+    controller : StateFeedback, Saturation, StatePD, PD, ComputedTorque, EnergySwingUp or Sampled
         The law, as `dynalab.control.simulate_closed_loop` takes it (`SUPPORTED`).
     tspan : (float, float)
         ``(t0, tf)`` in seconds, ``tf > t0``.
