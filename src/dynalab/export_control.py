@@ -242,7 +242,7 @@ class _Law:
         if type(c.model) is not type(self.model):
             raise ExportError(f"EnergySwingUp: made for a {type(c.model).__name__}, the model is "
                               f"a {type(self.model).__name__}")
-        n = number = octave_number  # noqa: F841
+        n = octave_number
         return [
             "% Energy swing-up (Astrom and Furuta 2000): the pivot acceleration",
             "% a = sat_amax(k (E - E0) sign(dth cos th)), turned into the input by the",
@@ -252,15 +252,15 @@ class _Law:
             "th = x(2);",
             "dth = x(4);",
             "energy = 0.5*J*dth*dth + mgl*(cos(th) - 1);",
-            f"a = min(max({number(c.k)}*(energy - {number(c.E0)})*sign(dth*cos(th)), "
-            f"-{number(c.amax)}), {number(c.amax)});",
+            f"a = min(max({n(c.k)}*(energy - {n(c.E0)})*sign(dth*cos(th)), "
+            f"-{n(c.amax)}), {n(c.amax)});",
             "q = x(1:2);",
             "dq = x(3:4);",
             *self._model_terms(c.model, "EnergySwingUp"),
             "h = C*dq + G + Fr;",
             "ddth = -(M(2, 1)*a + h(2))/M(2, 2);",
             "u = M(1, 1)*a + M(1, 2)*ddth + h(1);",
-            f"u = min(max(u, -{number(c.umax)}), {number(c.umax)});",
+            f"u = min(max(u, -{n(c.umax)}), {n(c.umax)});",
         ], 1
 
     helpers = False
