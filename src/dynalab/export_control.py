@@ -27,6 +27,7 @@ differ by the rounding of matrix products and of the model's equations only.
 
 Examples
 --------
+>>> import numpy as np
 >>> from dynalab import control
 >>> from dynalab.models import FurutaPendulum
 >>> model = FurutaPendulum()
