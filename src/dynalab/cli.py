@@ -661,12 +661,13 @@ def cmd_demo(args) -> int:
 # -- export-m and compare (issue 4) ---------------------------------------------
 
 
-def _add_scenario_flags(p, t_default="0,10"):
+def _add_scenario_flags(p, t_default="0,10", t_help=None):
     """The scenario flags of ``run`` (model, span, state, input, parameters, solver options)."""
     p.add_argument("model", help=MODEL_HELP)
     p.add_argument("--t", default=t_default,
                    help="time span t0,tf or output times (s), default "
-                        + (t_default or "the file's first and last time"))
+                        + (t_help or t_default or "the file's first and last time (with "
+                           "--octave: 0,10; with --control: the scenario's span)"))
     p.add_argument("--x0", help="initial state, comma-separated, in state order")
     p.add_argument("--u", help="input: numbers '3,2,0,30' or expressions of t and the "
                                "states, e.g. '0.02*sin(2*pi*t)'")
@@ -710,8 +711,14 @@ def _scenario_from_args(args):
 
 
 def cmd_export_m(args) -> int:
+    from .cli_control import check_control_flags, export_control
     from .export_m import ExportError, export_m
 
+    if args.control is not None:
+        return export_control(args)
+    check_control_flags(args)
+    if args.t is None:
+        args.t = "0,10"
     _out_folder(args.out)
     model, tspan, x0, u, options = _scenario_from_args(args)
     stem = os.path.join(args.out, model.name)
@@ -730,9 +737,13 @@ def cmd_export_m(args) -> int:
 
 
 def cmd_compare(args) -> int:
+    from .cli_control import check_control_flags, compare_control
     from .compare import CompareError, compare_with_file, compare_with_octave
     from .export_m import ExportError
 
+    if args.control is not None:
+        return _report_comparison(args, compare_control(args))
+    check_control_flags(args)
     _out_folder(args.out)
     model, tspan, x0, u, options = _scenario_from_args(args)
     try:
@@ -745,6 +756,11 @@ def cmd_compare(args) -> int:
                                     options=options, solver=args.solver)
     except (CompareError, ExportError) as exc:
         raise CliError(_one_line(exc)) from None
+    return _report_comparison(args, cmp)
+
+
+def _report_comparison(args, cmp) -> int:
+    """Print a comparison's table and files; exit 1 when ``--tol`` is exceeded."""
     print(cmp.table())
     if not cmp.result.success:
         print(f"  warning: {cmp.result.message}")
@@ -831,12 +847,17 @@ def build_parser() -> argparse.ArgumentParser:
                                     "at two tolerances (steps, failed steps, f-evals)")
     p.set_defaults(func=cmd_demo)
 
+    from .cli_control import add_control_flags
+
     p = sub.add_parser("export-m", help="write the model and scenario as Octave/MATLAB .m files")
-    _add_scenario_flags(p)
+    _add_scenario_flags(p, t_default=None,
+                        t_help="0,10 (with --control: the scenario's span)")
+    add_control_flags(p)
     p.set_defaults(func=cmd_export_m)
 
     p = sub.add_parser("compare", help="compare dynalab with GNU Octave or with a results file")
     _add_scenario_flags(p, t_default=None)
+    add_control_flags(p)
     source = p.add_mutually_exclusive_group(required=True)
     source.add_argument("--octave", action="store_true",
                         help="export the scenario, run it in octave-cli and compare")

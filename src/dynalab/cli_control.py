@@ -288,3 +288,56 @@ def show_linear(args) -> int:
     print("\n".join(_matrix_text(K, list(model.input_names), names)))
     print(f"closed-loop poles, eig(A - B K): {_values_text(np.sort_complex(np.linalg.eigvals(sys.A - sys.B @ K)))}")
     return 0
+
+
+# -- export-m / compare --octave with --control -------------------------------------
+
+
+def _scenario_for_octave(args):
+    """The scenario of ``export-m``/``compare`` with ``--control``, its flags checked."""
+    cli = _cli()
+    check_control_flags(args)
+    cli._check_solver_flags(args)
+    cli._out_folder(args.out)
+    return _build(args), cli._options_from_args(args)
+
+
+def export_control(args) -> int:
+    """``dynalab export-m MODEL --control NAME ...``: the closed loop as Octave/MATLAB files."""
+    from .export_control import closed_loop_files, export_closed_loop
+    from .export_m import ExportError
+
+    cli = _cli()
+    scn, options = _scenario_for_octave(args)
+    name = f"{scn.model.name}_{scn.control.replace('-', '_')}"
+    existed = {p for p in closed_loop_files(args.out, name).values() if os.path.exists(p)}
+    try:
+        files = export_closed_loop(scn.model, scn.controller, scn.tspan, scn.x0, args.out,
+                                   options=options, name=name)
+    except ExportError as exc:
+        raise cli.CliError(cli._one_line(exc)) from None
+    print(f"{scn.model.name}: {scn.control} closed loop exported for GNU Octave and MATLAB")
+    print(f"  {scn.description}")
+    for path in files:
+        print(cli._wrote(path, path in existed))
+    run = next(p for p in files if p.endswith("_run.m"))
+    print(f"  run it: cd {args.out} && octave-cli {os.path.basename(run)}")
+    return 0
+
+
+def compare_control(args):
+    """``dynalab compare MODEL --octave --control NAME``: the closed loop in Octave vs dynalab."""
+    from .compare import CompareError, compare_closed_loop
+    from .export_m import ExportError
+
+    cli = _cli()
+    if not args.octave:
+        raise cli.CliError("--control compares with GNU Octave: use --octave instead of --with")
+    scn, options = _scenario_for_octave(args)
+    name = f"{scn.model.name}_{scn.control.replace('-', '_')}"
+    try:
+        return compare_closed_loop(scn.model, scn.controller, scn.tspan, scn.x0, args.out,
+                                   options=options, name=name,
+                                   timeout=300.0 if args.timeout is None else args.timeout)
+    except (CompareError, ExportError) as exc:
+        raise cli.CliError(cli._one_line(exc)) from None

@@ -97,6 +97,11 @@ class _Law:
                    StatePD: self._state_pd, PD: self._pd, ComputedTorque: self._computed_torque,
                    EnergySwingUp: self._swing_up}
         writer = writers.get(type(ctrl))
+        if writer is None and type(ctrl).__name__ == "Switched":
+            # Measured: Octave 7.3's ode45 ends a terminal-event run at the last step before
+            # the event, not at the located event, so the hand-over would not fall where
+            # dynalab (and MATLAB) put it.
+            raise _refuse(ctrl, " (a hand-over: Octave 7.3 does not stop at the located event)")
         if writer is None:
             raise _refuse(ctrl)
         name = f"law{len(self.functions) + 1}"
