@@ -76,6 +76,24 @@ class Geometry:
             if end not in self.points:
                 raise ValueError(f"Geometry: no point {end!r} to mark or trace")
 
+    def projected(self, axes: tuple) -> "Geometry":
+        """This 3-D drawing seen flat along one axis: the 2-D `Geometry` of coordinates `axes`.
+
+        ``(0, 1)`` is the view from above (x, y), ``(0, 2)`` the view from the side
+        looking along +y (x, z). Heights keep their own scale when `equal` is False.
+        """
+        if self.dim != 3:
+            raise ValueError(f"Geometry.projected: the drawing is {self.dim}-D, not 3-D")
+        axes = tuple(int(a) for a in axes)
+        if len(axes) != 2 or len(set(axes)) != 2 or not set(axes) <= {0, 1, 2}:
+            raise ValueError(f"Geometry.projected: axes must be two of 0, 1, 2, got {axes!r}")
+        keep = list(axes)
+        return Geometry(points={k: np.asarray(v)[..., keep] for k, v in self.points.items()},
+                        links=self.links, joints=self.joints, trace=self.trace, dim=2,
+                        limits=None if self.limits is None else tuple(self.limits[a] for a in axes),
+                        labels=tuple(self.labels[a] for a in axes),
+                        equal=self.equal or 2 not in axes)
+
     def segments(self) -> np.ndarray:
         """All links as one polyline broken by NaN rows, shape ``(..., 3 * n_links, dim)``.
 
