@@ -174,6 +174,88 @@ def test_html_plays_offline(tmp_path):
     assert "<script" in anim._repr_html_()
 
 
+def test_html_frames_are_the_blitted_frames_losslessly(tmp_path):
+    import base64
+    import io
+    import json
+    import re
+
+    res = simulate("double_pendulum", (0, 1))
+    anim = res.animate(fps=5, figsize=(4, 3), dpi=80)
+    page = anim.to_jshtml()
+    frames = json.loads(re.search(r"var frames = (\[.*?\]);", page).group(1))
+    times = json.loads(re.search(r"var times = (\[.*?\]);", page).group(1))
+    assert times == anim.times.tolist() and len(frames) == anim.n_frames == 6
+    blitted = list(anim.frames_rgba())
+    for k in (0, 3, 5):
+        data = base64.b64decode(frames[k].split(",", 1)[1])
+        png = np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
+        assert png.shape == (240, 320, 3)
+        np.testing.assert_array_equal(png, blitted[k][..., :3])  # PNG: no quality lost
+    # a blitted frame is the figure drawn whole (savefig) at that time
+    whole = tmp_path / "whole.png"
+    anim.save_frame(whole, 3)
+    full = np.asarray(Image.open(whole).convert("RGB")).astype(int)
+    differ = np.any(np.abs(full - blitted[3][..., :3].astype(int)) > 40, axis=2)
+    assert differ.mean() < 0.002
+
+
+def _ffmpeg_or_skip():
+    from dynalab.animation_writers import ffmpeg_path
+
+    if ffmpeg_path() and shutil.which("ffprobe"):
+        return
+    if os.environ.get("DYNALAB_REQUIRE_FFMPEG", "").strip() not in ("", "0"):
+        pytest.fail("ffmpeg/ffprobe not found but DYNALAB_REQUIRE_FFMPEG=1", pytrace=False)
+    pytest.skip("ffmpeg is not installed")
+
+
+def _ffprobe(path):
+    import json
+    import subprocess
+
+    out = subprocess.run(["ffprobe", "-v", "error", "-count_frames", "-select_streams", "v:0",
+                          "-show_entries", "stream=nb_read_frames,width,height,codec_name,"
+                          "avg_frame_rate:format=duration", "-of", "json", str(path)],
+                         capture_output=True, text=True, check=True, timeout=120).stdout
+    info = json.loads(out)
+    return info["streams"][0], float(info["format"]["duration"])
+
+
+@pytest.mark.parametrize("fps, size", [(15, (4.0, 3.0)), (24, (3.05, 2.05))])
+def test_mp4_frames_size_and_duration(tmp_path, fps, size):
+    _ffmpeg_or_skip()
+    res = simulate("pendulum", (0, 2))
+    path = tmp_path / "p.mp4"
+    anim = res.animate(path, fps=fps, figsize=size, dpi=100)
+    stream, duration = _ffprobe(path)
+    assert int(stream["nb_read_frames"]) == anim.n_frames == 2 * fps + 1
+    # H.264 in yuv420p needs even sizes: an odd one is padded by one pixel
+    width, height = (int(round(v * 100)) for v in size)
+    assert (stream["width"], stream["height"]) == (width + width % 2, height + height % 2)
+    assert stream["codec_name"] == "h264" and stream["avg_frame_rate"] == f"{fps}/1"
+    assert duration == pytest.approx(anim.n_frames / fps, abs=0.5 / fps)
+    assert [p.name for p in tmp_path.iterdir()] == ["p.mp4"]  # no temporary left
+
+
+def test_mp4_failure_keeps_the_old_file(tmp_path, monkeypatch):
+    _ffmpeg_or_skip()
+    import matplotlib
+
+    path = tmp_path / "p.mp4"
+    path.write_bytes(b"old")
+    fake = tmp_path / "ffmpeg"  # an "ffmpeg" that fails at once
+    fake.write_text("#!/bin/sh\necho 'Unknown encoder' >&2\nexit 1\n")
+    fake.chmod(0o755)
+    monkeypatch.setitem(matplotlib.rcParams, "animation.ffmpeg_path", str(fake))
+    res = simulate("pendulum", (0, 1))
+    with pytest.raises(FigureError, match=r"cannot write the animation .*p\.mp4: ffmpeg failed: "
+                                          r"Unknown encoder$"):
+        res.animate(path, fps=10)
+    assert path.read_bytes() == b"old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ffmpeg", "p.mp4"]
+
+
 def test_model_without_geometry_gets_a_time_cursor(tmp_path):
     res = simulate("pendulum", (0, 1))
     anim = res.animate(view="time", fps=10)

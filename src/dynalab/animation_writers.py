@@ -19,9 +19,12 @@ import base64
 import html
 import io
 import json
+import os
 import shutil
 import subprocess
 import uuid
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -29,6 +32,8 @@ __all__ = ["write_gif", "write_mp4", "html_player", "ffmpeg_path", "PNG_LEVEL"]
 
 #: zlib level of the HTML frames (1: fastest; the frames are flat colours and lines).
 PNG_LEVEL = 1
+#: Threads encoding the HTML frames while the next ones are drawn (zlib releases the GIL).
+ENCODERS = 2
 
 
 def ffmpeg_path() -> str | None:
@@ -104,6 +109,19 @@ def _png_uri(rgba: np.ndarray) -> str:
     return "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode("ascii")
 
 
+def _encode_all(frames) -> list:
+    """PNG data URIs of `frames`, encoded in `ENCODERS` threads, a few frames in flight."""
+    workers = max(1, min(ENCODERS, os.cpu_count() or 1))
+    uris, pending = [], deque()
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        for rgba in frames:
+            pending.append(pool.submit(_png_uri, rgba))
+            if len(pending) > 2 * workers:  # bounded memory: ~1 MB per frame in flight
+                uris.append(pending.popleft().result())
+        uris.extend(future.result() for future in pending)
+    return uris
+
+
 #: The player: a picture, buttons (text glyphs: no icon font), a slider and the time.
 _PLAYER = """<div class="dynalab-player" id="{uid}" style="display:inline-block;font-family:sans-serif">
 <img id="{uid}-img" alt="{title}" style="max-width:100%;display:block">
@@ -171,7 +189,7 @@ def html_player(frames, times, fps: float, title: str = "") -> str:
     title : str
         The picture's alternative text (escaped here).
     """
-    uris = [_png_uri(rgba) for rgba in frames]
+    uris = _encode_all(frames)
     if not uris:
         raise ValueError("html_player: no frames")
     times = [float(t) for t in times]

@@ -208,11 +208,15 @@ class SimulationResult:
             Simulated seconds per second of film (default 1: real time).
         trail : float or None, optional
             Seconds of the traced point's path to show (None: all of it so far; 0: none).
-        view : (float, float) or "time", optional
-            Elevation and azimuth (degrees) of a 3-D drawing, or "time" for the
-            time plot with a cursor.
+        view : (float, float), "top", "side" or "time", optional
+            Elevation and azimuth (degrees) of a 3-D drawing, a 3-D drawing seen flat
+            from above or from the side, or "time" for the time plot with a cursor.
         **kwargs
-            ``figsize`` (inches), ``dpi`` (default 100).
+            ``figsize`` (inches), ``dpi`` (default 100); for controlled runs
+            ``reference`` (callable ``t -> state``, or the positions: its dashed path
+            and ghost), ``target`` (one state: a ghost), ``plots`` (True, False or
+            names: time plots beside the mechanism; default when there is a reference,
+            target or hand-over). Hand-overs (``res.switches``) are marked.
 
         Returns
         -------
