@@ -222,16 +222,16 @@ def _ffprobe(path):
     return info["streams"][0], float(info["format"]["duration"])
 
 
-@pytest.mark.parametrize("fps, size", [(15, (4.0, 3.0)), (24, (3.05, 2.05))])
-def test_mp4_frames_size_and_duration(tmp_path, fps, size):
+@pytest.mark.parametrize("fps, size, dpi", [(15, (4.0, 3.0), 100), (24, (3.125, 2.125), 40)])
+def test_mp4_frames_size_and_duration(tmp_path, fps, size, dpi):
     _ffmpeg_or_skip()
     res = simulate("pendulum", (0, 2))
     path = tmp_path / "p.mp4"
-    anim = res.animate(path, fps=fps, figsize=size, dpi=100)
+    anim = res.animate(path, fps=fps, figsize=size, dpi=dpi)
     stream, duration = _ffprobe(path)
     assert int(stream["nb_read_frames"]) == anim.n_frames == 2 * fps + 1
-    # H.264 in yuv420p needs even sizes: an odd one is padded by one pixel
-    width, height = (int(round(v * 100)) for v in size)
+    # H.264 in yuv420p needs even sizes: an odd one (125 x 85) is padded by one pixel
+    width, height = (int(v * dpi) for v in size)  # sizes exact in binary
     assert (stream["width"], stream["height"]) == (width + width % 2, height + height % 2)
     assert stream["codec_name"] == "h264" and stream["avg_frame_rate"] == f"{fps}/1"
     assert duration == pytest.approx(anim.n_frames / fps, abs=0.5 / fps)
