@@ -326,3 +326,73 @@ def test_toml_model_is_animated_as_its_time_plot(tmp_path):
     assert anim.geometry is None
     with Image.open(tmp_path / "d.gif") as im:
         assert im.n_frames == 11
+
+
+#: A minimal DOM for the player's script under node: elements by id and selector, click
+#: events, and timers run by hand; prints what the page shows after each action.
+_NODE_HARNESS = r"""
+const els = {};
+function el(id) {
+  return els[id] || (els[id] = {id: id, src: "", value: 0, checked: false, innerHTML: "",
+    textContent: "", listeners: {},
+    getAttribute: function (a) { return this.attrs ? this.attrs[a] : null; },
+    addEventListener: function (type, fn) { this.listeners[type] = fn; },
+    querySelector: function (sel) { return el(sel); }});
+}
+const timers = [];
+global.setInterval = function (fn, ms) { timers.push({fn: fn, ms: ms}); return timers.length; };
+global.clearInterval = function (id) { timers[id - 1] = null; };
+global.document = {getElementById: el};
+const UID = process.argv[2];
+function click(go) {
+  el(UID).listeners.click({target: {getAttribute: function () { return go; }}});
+}
+function state(what) {
+  const img = el(UID + "-img"), label = el(UID + "-time");
+  console.log(JSON.stringify([what, img.src, label.textContent,
+                              String(el("input[type=range]").value)]));
+}
+require(process.argv[3]);
+state("start");
+click("next"); click("next"); state("next2");
+click("back"); state("back");
+click("last"); state("last");
+click("first"); state("first");
+click("play");
+const live = timers.filter(Boolean);
+console.log(JSON.stringify(["interval", live.length, live.length ? live[0].ms : null]));
+for (let i = 0; i < 100 && timers.some(Boolean); i++) { timers.filter(Boolean)[0].fn(); }
+state("played");
+console.log(JSON.stringify(["stopped", !timers.some(Boolean)]));
+"""
+
+
+def test_html_player_script_steps_and_plays(tmp_path):
+    import json
+    import re
+    import subprocess
+
+    node = shutil.which("node") or shutil.which("nodejs")
+    if node is None:
+        pytest.skip("node is not installed (the player's script is checked with it)")
+    res = simulate("pendulum", (0, 1))
+    anim = res.animate(fps=4, figsize=(2, 1.5), dpi=40)
+    page = anim.to_jshtml()
+    uid = re.search(r'id="(dlp-[0-9a-f]+)"', page).group(1)
+    frames = json.loads(re.search(r"var frames = (\[.*?\]);", page).group(1))
+    script = re.search(r"<script>(.*?)</script>", page, re.S).group(1)
+    (tmp_path / "player.js").write_text(script, encoding="utf-8")
+    (tmp_path / "harness.js").write_text(_NODE_HARNESS, encoding="utf-8")
+    out = subprocess.run([node, str(tmp_path / "harness.js"), uid, str(tmp_path / "player.js")],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    seen = {row[0]: row[1:] for row in map(json.loads, out.stdout.splitlines())}
+    n = anim.n_frames  # 5 frames: t = 0, 0.25, ..., 1
+    assert seen["start"] == [frames[0], "t = 0.00 s", "0"]
+    assert seen["next2"] == [frames[2], "t = 0.50 s", "2"]
+    assert seen["back"] == [frames[1], "t = 0.25 s", "1"]
+    assert seen["last"] == [frames[n - 1], "t = 1.00 s", str(n - 1)]
+    assert seen["first"][0] == frames[0]
+    assert seen["interval"] == [1, 250]  # 1000 / fps ms
+    assert seen["played"] == [frames[n - 1], "t = 1.00 s", str(n - 1)]
+    assert seen["stopped"] == [True]  # played once to the end, then stopped
