@@ -89,8 +89,7 @@ def test_reference_given_as_positions_only_or_per_scalar_time(pick_place):
 
 
 def test_scara_from_above_and_from_the_side(pick_place):
-    robot, ref, res = pick_place
-    q = res.x[:, :4]
+    robot, _, res = pick_place
     top = res.animate(view="top", fps=5, plots=False)
     side = res.animate(view="side", fps=5, plots=False)
     q = top.states[:, :4]

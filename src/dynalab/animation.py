@@ -98,7 +98,13 @@ def _states_at(result, times):
 
 
 def require_ffmpeg() -> str:
-    """The ffmpeg executable (matplotlib's ``animation.ffmpeg_path``); FigureError(`MP4_MESSAGE`) if missing."""
+    """The ffmpeg executable (matplotlib's ``animation.ffmpeg_path``).
+
+    Raises
+    ------
+    FigureError
+        `MP4_MESSAGE`, when ffmpeg is not installed.
+    """
     from .animation_writers import ffmpeg_path
     from .simulate import FigureError
 
