@@ -174,6 +174,88 @@ def test_html_plays_offline(tmp_path):
     assert "<script" in anim._repr_html_()
 
 
+def test_html_frames_are_the_blitted_frames_losslessly(tmp_path):
+    import base64
+    import io
+    import json
+    import re
+
+    res = simulate("double_pendulum", (0, 1))
+    anim = res.animate(fps=5, figsize=(4, 3), dpi=80)
+    page = anim.to_jshtml()
+    frames = json.loads(re.search(r"var frames = (\[.*?\]);", page).group(1))
+    times = json.loads(re.search(r"var times = (\[.*?\]);", page).group(1))
+    assert times == anim.times.tolist() and len(frames) == anim.n_frames == 6
+    blitted = list(anim.frames_rgba())
+    for k in (0, 3, 5):
+        data = base64.b64decode(frames[k].split(",", 1)[1])
+        png = np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
+        assert png.shape == (240, 320, 3)
+        np.testing.assert_array_equal(png, blitted[k][..., :3])  # PNG: no quality lost
+    # a blitted frame is the figure drawn whole (savefig) at that time
+    whole = tmp_path / "whole.png"
+    anim.save_frame(whole, 3)
+    full = np.asarray(Image.open(whole).convert("RGB")).astype(int)
+    differ = np.any(np.abs(full - blitted[3][..., :3].astype(int)) > 40, axis=2)
+    assert differ.mean() < 0.002
+
+
+def _ffmpeg_or_skip():
+    from dynalab.animation_writers import ffmpeg_path
+
+    if ffmpeg_path() and shutil.which("ffprobe"):
+        return
+    if os.environ.get("DYNALAB_REQUIRE_FFMPEG", "").strip() not in ("", "0"):
+        pytest.fail("ffmpeg/ffprobe not found but DYNALAB_REQUIRE_FFMPEG=1", pytrace=False)
+    pytest.skip("ffmpeg is not installed")
+
+
+def _ffprobe(path):
+    import json
+    import subprocess
+
+    out = subprocess.run(["ffprobe", "-v", "error", "-count_frames", "-select_streams", "v:0",
+                          "-show_entries", "stream=nb_read_frames,width,height,codec_name,"
+                          "avg_frame_rate:format=duration", "-of", "json", str(path)],
+                         capture_output=True, text=True, check=True, timeout=120).stdout
+    info = json.loads(out)
+    return info["streams"][0], float(info["format"]["duration"])
+
+
+@pytest.mark.parametrize("fps, size, dpi", [(15, (4.0, 3.0), 100), (24, (3.125, 2.125), 40)])
+def test_mp4_frames_size_and_duration(tmp_path, fps, size, dpi):
+    _ffmpeg_or_skip()
+    res = simulate("pendulum", (0, 2))
+    path = tmp_path / "p.mp4"
+    anim = res.animate(path, fps=fps, figsize=size, dpi=dpi)
+    stream, duration = _ffprobe(path)
+    assert int(stream["nb_read_frames"]) == anim.n_frames == 2 * fps + 1
+    # H.264 in yuv420p needs even sizes: an odd one (125 x 85) is padded by one pixel
+    width, height = (int(v * dpi) for v in size)  # sizes exact in binary
+    assert (stream["width"], stream["height"]) == (width + width % 2, height + height % 2)
+    assert stream["codec_name"] == "h264" and stream["avg_frame_rate"] == f"{fps}/1"
+    assert duration == pytest.approx(anim.n_frames / fps, abs=0.5 / fps)
+    assert [p.name for p in tmp_path.iterdir()] == ["p.mp4"]  # no temporary left
+
+
+def test_mp4_failure_keeps_the_old_file(tmp_path, monkeypatch):
+    _ffmpeg_or_skip()
+    import matplotlib
+
+    path = tmp_path / "p.mp4"
+    path.write_bytes(b"old")
+    fake = tmp_path / "ffmpeg"  # an "ffmpeg" that fails at once
+    fake.write_text("#!/bin/sh\necho 'Unknown encoder' >&2\nexit 1\n")
+    fake.chmod(0o755)
+    monkeypatch.setitem(matplotlib.rcParams, "animation.ffmpeg_path", str(fake))
+    res = simulate("pendulum", (0, 1))
+    with pytest.raises(FigureError, match=r"cannot write the animation .*p\.mp4: ffmpeg failed: "
+                                          r"Unknown encoder$"):
+        res.animate(path, fps=10)
+    assert path.read_bytes() == b"old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ffmpeg", "p.mp4"]
+
+
 def test_model_without_geometry_gets_a_time_cursor(tmp_path):
     res = simulate("pendulum", (0, 1))
     anim = res.animate(view="time", fps=10)
@@ -245,3 +327,73 @@ def test_toml_model_is_animated_as_its_time_plot(tmp_path):
     assert anim.geometry is None
     with Image.open(tmp_path / "d.gif") as im:
         assert im.n_frames == 11
+
+
+#: A minimal DOM for the player's script under node: elements by id and selector, click
+#: events, and timers run by hand; prints what the page shows after each action.
+_NODE_HARNESS = r"""
+const els = {};
+function el(id) {
+  return els[id] || (els[id] = {id: id, src: "", value: 0, checked: false, innerHTML: "",
+    textContent: "", listeners: {},
+    getAttribute: function (a) { return this.attrs ? this.attrs[a] : null; },
+    addEventListener: function (type, fn) { this.listeners[type] = fn; },
+    querySelector: function (sel) { return el(sel); }});
+}
+const timers = [];
+global.setInterval = function (fn, ms) { timers.push({fn: fn, ms: ms}); return timers.length; };
+global.clearInterval = function (id) { timers[id - 1] = null; };
+global.document = {getElementById: el};
+const UID = process.argv[2];
+function click(go) {
+  el(UID).listeners.click({target: {getAttribute: function () { return go; }}});
+}
+function state(what) {
+  const img = el(UID + "-img"), label = el(UID + "-time");
+  console.log(JSON.stringify([what, img.src, label.textContent,
+                              String(el("input[type=range]").value)]));
+}
+require(process.argv[3]);
+state("start");
+click("next"); click("next"); state("next2");
+click("back"); state("back");
+click("last"); state("last");
+click("first"); state("first");
+click("play");
+const live = timers.filter(Boolean);
+console.log(JSON.stringify(["interval", live.length, live.length ? live[0].ms : null]));
+for (let i = 0; i < 100 && timers.some(Boolean); i++) { timers.filter(Boolean)[0].fn(); }
+state("played");
+console.log(JSON.stringify(["stopped", !timers.some(Boolean)]));
+"""
+
+
+def test_html_player_script_steps_and_plays(tmp_path):
+    import json
+    import re
+    import subprocess
+
+    node = shutil.which("node") or shutil.which("nodejs")
+    if node is None:
+        pytest.skip("node is not installed (the player's script is checked with it)")
+    res = simulate("pendulum", (0, 1))
+    anim = res.animate(fps=4, figsize=(2, 1.5), dpi=40)
+    page = anim.to_jshtml()
+    uid = re.search(r'id="(dlp-[0-9a-f]+)"', page).group(1)
+    frames = json.loads(re.search(r"var frames = (\[.*?\]);", page).group(1))
+    script = re.search(r"<script>(.*?)</script>", page, re.S).group(1)
+    (tmp_path / "player.js").write_text(script, encoding="utf-8")
+    (tmp_path / "harness.js").write_text(_NODE_HARNESS, encoding="utf-8")
+    out = subprocess.run([node, str(tmp_path / "harness.js"), uid, str(tmp_path / "player.js")],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    seen = {row[0]: row[1:] for row in map(json.loads, out.stdout.splitlines())}
+    n = anim.n_frames  # 5 frames: t = 0, 0.25, ..., 1
+    assert seen["start"] == [frames[0], "t = 0.00 s", "0"]
+    assert seen["next2"] == [frames[2], "t = 0.50 s", "2"]
+    assert seen["back"] == [frames[1], "t = 0.25 s", "1"]
+    assert seen["last"] == [frames[n - 1], "t = 1.00 s", str(n - 1)]
+    assert seen["first"][0] == frames[0]
+    assert seen["interval"] == [1, 250]  # 1000 / fps ms
+    assert seen["played"] == [frames[n - 1], "t = 1.00 s", str(n - 1)]
+    assert seen["stopped"] == [True]  # played once to the end, then stopped
