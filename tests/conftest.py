@@ -67,11 +67,9 @@ def requires_octave():
     return octave
 
 
-@pytest.fixture(params=["scalar loop", "numpy loop"])
-def both_loops(request, monkeypatch):
-    """Run a test through the generated scalar loop and through the NumPy loop of
-    dynalab.solvers.adaptive (``PREFER_SCALAR_LOOP``): both must give Octave's numbers."""
-    from dynalab.solvers import adaptive
-
-    monkeypatch.setattr(adaptive, "PREFER_SCALAR_LOOP", request.param == "scalar loop")
+@pytest.fixture(params=["auto", "numpy"], ids=["scalar loop", "numpy loop"])
+def both_loops(request):
+    """The ``loop`` argument of ode45/ode23 that runs a test through the generated scalar
+    loop ("auto": where the options allow it) and through the NumPy loop ("numpy"): both
+    must give Octave's numbers."""
     return request.param

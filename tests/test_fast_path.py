@@ -48,14 +48,11 @@ def test_fast_path_matches_octave(solver, case, octave_results):
 @pytest.mark.parametrize("solver", METHODS)
 @pytest.mark.parametrize("opts", [{}, {"RelTol": 1e-7, "AbsTol": 1e-9}, {"NormControl": "on"},
                                   {"Refine": 7}, {"MaxStep": 0.3, "InitialStep": 0.05}])
-def test_fast_path_equals_numpy_path_on_the_paper_models(solver, opts, monkeypatch):
-    from dynalab.solvers import adaptive
-
-    monkeypatch.setattr(adaptive, "PREFER_SCALAR_LOOP", False)  # ode45 below: the NumPy loop
+def test_fast_path_equals_numpy_path_on_the_paper_models(solver, opts):
     for model, u, x0 in ((Scara(), np.array([3.0, 2, 0, 30]), np.zeros(8)),
                          (FurutaPendulum(b0=0.01), np.array([0.0]), np.array([0, 0.1, 0, 0]))):
         numpy_sol = getattr(dynalab, solver)(lambda t, x: model.rhs(t, x, u), [0, 4], x0,
-                                             dynalab.odeset(**opts))
+                                             dynalab.odeset(**opts), loop="numpy")
         fast_sol = fast.integrate_scalar(METHODS[solver], model.scalar_rhs(as_input(u, len(u))),
                                          [0, 4], x0, dynalab.odeset(**opts))
         assert fast_sol.stats == numpy_sol.stats
@@ -123,21 +120,18 @@ def test_inlined_kernel_gives_the_numbers_of_calling_it(solver, opts, case, monk
         options = dynalab.odeset(**opts)
         inlined = fast.integrate_scalar(METHODS[solver], None, [0, 3], x0, options, kernel=spec)
         assert any(key[4] is kernel for key in fast._CACHE)  # the body was pasted in
-        called = fast.integrate_scalar(METHODS[solver], fast._kernel_function(spec), [0, 3], x0,
+        called = fast.integrate_scalar(METHODS[solver], fast.kernel_function(spec), [0, 3], x0,
                                        options)
         assert inlined.stats == called.stats
         np.testing.assert_array_equal(inlined.t, called.t)
         np.testing.assert_array_equal(inlined.y, called.y)
 
 
-def test_blow_up_in_the_fast_path(monkeypatch):
-    from dynalab.solvers import adaptive
-
-    monkeypatch.setattr(adaptive, "PREFER_SCALAR_LOOP", False)
+def test_blow_up_in_the_fast_path():
     with pytest.warns(dynalab.SolverWarning, match="step size became too small"):
         sol = fast.integrate_scalar(ODE45, lambda t, y: [y[0] * y[0]], [0, 2], [1.0])
     with pytest.warns(dynalab.SolverWarning):
-        ref = dynalab.ode45(lambda t, y: y ** 2, [0, 2], [1.0])
+        ref = dynalab.ode45(lambda t, y: y ** 2, [0, 2], [1.0], loop="numpy")
     assert not sol.success and sol.stats == ref.stats
     assert sol.t[-1] == pytest.approx(ref.t[-1], rel=1e-12)
 

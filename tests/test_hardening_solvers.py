@@ -22,8 +22,8 @@ import pytest
 import dynalab
 from dynalab import odeset, simulate, sweep
 from dynalab.models import get_model
-from dynalab.solvers import adaptive, fast
-from dynalab.solvers.adaptive import SolverWarning
+from dynalab.solvers import fast, step_control
+from dynalab.solvers.step_control import SolverWarning
 
 from conftest import TIME_FACTOR, seconds
 from octave import OdeCase, run_cases
@@ -103,14 +103,13 @@ def test_changed_step_law_constant_never_reuses_an_old_loop(tmp_path, monkeypatc
     entries = set(glob.glob(str(tmp_path / "loop-*")))
     assert entries
 
-    monkeypatch.setattr(adaptive, "FACMAX", 1.3)
+    monkeypatch.setattr(step_control, "FACMAX", 1.3)
     monkeypatch.setattr(fast, "_CACHE", {})  # (a new process: only the disk is left)
     changed = simulate(model, (0, 10), u=[3, 2, 0, 30])
     assert set(glob.glob(str(tmp_path / "loop-*"))) > entries  # a new entry was made
     # The NumPy loop reads FACMAX as it runs: the reference for the changed constant.
-    monkeypatch.setattr(adaptive, "PREFER_SCALAR_LOOP", False)
     reference = dynalab.ode45(lambda t, x: model.rhs(t, x, np.array([3.0, 2, 0, 30])),
-                              (0, 10), model.default_x0)
+                              (0, 10), model.default_x0, loop="numpy")
     assert (changed.stats.nsteps, changed.stats.nfailed) == (reference.stats.nsteps,
                                                              reference.stats.nfailed)
     assert (changed.stats.nsteps, changed.stats.nfailed) != (default.stats.nsteps,
@@ -167,8 +166,8 @@ def test_overflow_in_trial_steps_gives_octaves_steps(both_loops):
                              stats=True)], raise_on_error=True)["octic"]
     opts = odeset(RelTol=1e-6, AbsTol=1e-9, Refine=1)
     with np.errstate(over="ignore", invalid="ignore"):
-        numpy_run = dynalab.ode45(_octic_numpy, (0, 2), [5.0, 0.0], opts)
-    float_run = dynalab.ode45(_octic, (0, 2), [5.0, 0.0], opts)
+        numpy_run = dynalab.ode45(_octic_numpy, (0, 2), [5.0, 0.0], opts, loop=both_loops)
+    float_run = dynalab.ode45(_octic, (0, 2), [5.0, 0.0], opts, loop=both_loops)
     for sol in (float_run, numpy_run):
         assert sol.success
         assert (sol.stats.nsteps, sol.stats.nfailed, sol.stats.nfevals) == \
@@ -206,7 +205,7 @@ def test_derived_model_with_overflowing_potential_matches_octave():
 def test_blow_up_with_math_exp_stops_with_a_partial_solution(both_loops):
     """y' = exp(y), y(0) = 0: y = -log(1 - t) blows up at t = 1 (closed form)."""
     with pytest.warns(SolverWarning, match="too small"):
-        sol = dynalab.ode45(lambda t, y: [math.exp(y[0])], (0, 2), [0.0])
+        sol = dynalab.ode45(lambda t, y: [math.exp(y[0])], (0, 2), [0.0], loop=both_loops)
     assert not sol.success
     assert 0.99 < sol.t[-1] < 1.01 and sol.y[-1, 0] > 10
     assert "try ode15s" in sol.message  # (a collapse may also be stiffness: say what helps)
@@ -247,7 +246,8 @@ def test_max_steps_stops_a_long_run_with_its_message(both_loops):
     """A run that needs far more steps than allowed stops at MaxSteps, partial result kept."""
     with pytest.warns(SolverWarning, match=r"2000 step attempts \(MaxSteps\)"):
         sol = dynalab.ode45(lambda t, y: [y[1], -y[0]], (0, 1e9), [1.0, 0.0],
-                            odeset(MaxSteps=2000, Refine=1, RelTol=1e-8, AbsTol=1e-10))
+                            odeset(MaxSteps=2000, Refine=1, RelTol=1e-8, AbsTol=1e-10),
+                            loop=both_loops)
     assert not sol.success
     assert sol.stats.nsteps + sol.stats.nfailed == 2000
     # what was computed is right: the harmonic oscillator's cos t
@@ -269,7 +269,7 @@ def test_default_max_steps_stops_within_seconds(monkeypatch):
 def test_max_rows_stops_before_memory_runs_out(both_loops):
     with pytest.warns(SolverWarning, match=r"MaxRows = 10001"):
         sol = dynalab.ode45(lambda t, y: [y[1], -y[0]], (0, 1000), [1.0, 0.0],
-                            odeset(Refine=1000, MaxRows=10001))
+                            odeset(Refine=1000, MaxRows=10001), loop=both_loops)
     assert not sol.success
     assert len(sol.t) == 10001
     np.testing.assert_allclose(sol.y[:, 0], np.cos(sol.t), atol=1e-2)
@@ -310,7 +310,7 @@ def test_rhs_whose_length_changes_is_named(both_loops):
         return [-y[0], -y[1]] if t < 0.5 else [-y[0]]
 
     with pytest.raises(ValueError, match=r"must return 2 values at every call"):
-        dynalab.ode45(f, (0, 1), [1.0, 1.0])
+        dynalab.ode45(f, (0, 1), [1.0, 1.0], loop=both_loops)
 
 
 def test_singular_mass_function_is_named():

@@ -19,7 +19,7 @@ import pytest
 import dynalab
 from dynalab.cli import main
 from dynalab.solvers import monitor
-from dynalab.solvers.adaptive import SolverWarning
+from dynalab.solvers.step_control import SolverWarning
 
 
 def _vdp(mu):
@@ -36,7 +36,7 @@ def _robertson(t, y):
                                          (_robertson, (0, 40), [1.0, 0.0, 0.0])])
 def test_stiff_problem_is_named_with_ode15s(both_loops, solver, f, span, y0):
     with pytest.warns(SolverWarning, match=r"looks stiff at t = .*edge of the method.s stability.*try ode15s") as record:
-        sol = solver(f, span, y0)
+        sol = solver(f, span, y0, loop=both_loops)
     assert sol.success  # a warning, not a stop
     assert sum("looks stiff" in str(w.message) for w in record) == 1  # once per run
 
@@ -49,7 +49,7 @@ def test_stiff_problem_is_named_with_ode15s(both_loops, solver, f, span, y0):
 def test_long_non_stiff_runs_are_not_called_stiff(both_loops, f, span, y0, opts):
     with warnings.catch_warnings():
         warnings.simplefilter("error", SolverWarning)
-        sol = dynalab.ode45(f, span, y0, dynalab.odeset(**opts))
+        sol = dynalab.ode45(f, span, y0, dynalab.odeset(**opts), loop=both_loops)
     assert sol.stats.nsteps > 10 * monitor.CHECK_EVERY  # the monitor did look, often
 
 
@@ -65,7 +65,7 @@ def test_progress_lines_after_the_delay(both_loops, monkeypatch):
     stream = io.StringIO()
     with monitor.reporting(stream), warnings.catch_warnings():
         warnings.simplefilter("ignore", SolverWarning)
-        sol = dynalab.ode45(_vdp(100.0), (0, 300), [2.0, 0.0])
+        sol = dynalab.ode45(_vdp(100.0), (0, 300), [2.0, 0.0], loop=both_loops)
     lines = stream.getvalue().splitlines()
     assert len(lines) >= sol.stats.nsteps // monitor.CHECK_EVERY // 2
     pattern = re.compile(r"ode45: t = (\S+) of 300 s, (\d+) steps \((\d+) failed\), "

@@ -17,9 +17,8 @@ import dynalab
 from octave import OdeCase, run_cases
 from parity_common import PROBLEMS, ParityCase, describe_mismatch, standard_cases
 
-#: Every comparison runs through both of dynalab's loops (conftest.both_loops).
-pytestmark = pytest.mark.usefixtures("both_loops")
-
+#: Every comparison runs through both of dynalab's loops (conftest.both_loops, the
+#: ``loop`` argument).
 SOLVER = "ode23"
 CASES = standard_cases()
 #: Default options (no Refine given): the rows of Octave 7.3, one per step.
@@ -52,15 +51,15 @@ def octave_results(requires_octave):
     return run_cases(_octave_cases(), raise_on_error=True)
 
 
-def _solve(case: ParityCase, opts):
+def _solve(case: ParityCase, opts, loop):
     f = PROBLEMS[case.problem][1]
-    return getattr(dynalab, SOLVER)(f, case.tspan, case.y0, dynalab.odeset(**opts))
+    return getattr(dynalab, SOLVER)(f, case.tspan, case.y0, dynalab.odeset(**opts), loop=loop)
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
-def test_rows_values_and_stats_match_octave(case, octave_results):
+def test_rows_values_and_stats_match_octave(case, octave_results, both_loops):
     ref = octave_results[case.name]
-    sol = _solve(case, case.solver_options())
+    sol = _solve(case, case.solver_options(), both_loops)
     t, y = sol
     problems = describe_mismatch(case.name, t, y, sol.stats, ref, case.rtol_t, case.rtol_y)
     assert not problems, "\n".join(problems)
@@ -69,22 +68,22 @@ def test_rows_values_and_stats_match_octave(case, octave_results):
 
 
 @pytest.mark.parametrize("case", DEFAULT_CASES, ids=[c.name for c in DEFAULT_CASES])
-def test_default_options_give_octave_73_rows(case, octave_results):
+def test_default_options_give_octave_73_rows(case, octave_results, both_loops):
     ref = octave_results[case.name]
-    sol = _solve(case, dict(case.options))
+    sol = _solve(case, dict(case.options), both_loops)
     t, y = sol
     problems = describe_mismatch(case.name, t, y, sol.stats, ref, case.rtol_t, case.rtol_y)
     assert not problems, "\n".join(problems)
 
 
 @pytest.mark.parametrize("case", REFINE_CASES, ids=[c.name for c in REFINE_CASES])
-def test_refine_4_rows(case, octave_results):
+def test_refine_4_rows(case, octave_results, both_loops):
     steps = octave_results[case.name + ":steps"]
     refined = octave_results[case.name + ":refined"]
     # Sanity of the reference: Octave's explicit-time run took the same steps.
     assert (refined.nsteps, refined.nfailed, refined.nfevals) == (
         steps.nsteps, steps.nfailed, steps.nfevals)
-    sol = _solve(case, dict(case.options, Refine=4))
+    sol = _solve(case, dict(case.options, Refine=4), both_loops)
     t, y = sol
     assert len(t) == 4 * steps.nsteps + 1, (len(t), steps.nsteps)
     # Every 4th row is one of Octave 7.3's rows (the step ends) ...

@@ -15,9 +15,8 @@ import dynalab
 from octave import OdeCase, run_cases
 from parity_common import PROBLEMS, ParityCase, describe_mismatch, standard_cases
 
-#: Every comparison runs through both of dynalab's loops (conftest.both_loops).
-pytestmark = pytest.mark.usefixtures("both_loops")
-
+#: Every comparison runs through both of dynalab's loops (conftest.both_loops, the
+#: ``loop`` argument).
 SOLVER = "ode45"
 CASES = standard_cases()
 #: Default Refine (4): every 4th row is a step end, the rows between are interpolated.
@@ -43,16 +42,16 @@ def octave_results(requires_octave):
     return run_cases(_octave_cases(), raise_on_error=True)
 
 
-def _solve(case: ParityCase, **extra):
+def _solve(case: ParityCase, loop):
     f = PROBLEMS[case.problem][1]
-    opts = dict(case.solver_options(), **extra)
-    return getattr(dynalab, SOLVER)(f, case.tspan, case.y0, dynalab.odeset(**opts))
+    return getattr(dynalab, SOLVER)(f, case.tspan, case.y0,
+                                    dynalab.odeset(**case.solver_options()), loop=loop)
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
-def test_rows_values_and_stats_match_octave(case, octave_results):
+def test_rows_values_and_stats_match_octave(case, octave_results, both_loops):
     ref = octave_results[case.name]
-    sol = _solve(case)
+    sol = _solve(case, both_loops)
     t, y = sol
     problems = describe_mismatch(case.name, t, y, sol.stats, ref, case.rtol_t, case.rtol_y)
     assert not problems, "\n".join(problems)
@@ -61,14 +60,15 @@ def test_rows_values_and_stats_match_octave(case, octave_results):
 
 
 @pytest.mark.parametrize("case", REFINE_CASES, ids=[c.name for c in REFINE_CASES])
-def test_default_refine_rows(case, octave_results):
+def test_default_refine_rows(case, octave_results, both_loops):
     steps = octave_results[case.name + ":steps"]
     refined = octave_results[case.name + ":refined"]
     # Sanity of the reference: Octave's explicit-time run took the same steps.
     assert (refined.nsteps, refined.nfailed, refined.nfevals) == (
         steps.nsteps, steps.nfailed, steps.nfevals)
     f = PROBLEMS[case.problem][1]
-    sol = getattr(dynalab, SOLVER)(f, case.tspan, case.y0, dynalab.odeset(**case.options))
+    sol = getattr(dynalab, SOLVER)(f, case.tspan, case.y0, dynalab.odeset(**case.options),
+                                   loop=both_loops)
     t, y = sol
     assert len(t) == 4 * steps.nsteps + 1, (len(t), steps.nsteps)
     # Every 4th row is one of Octave 7.3's Refine = 1 rows (the step ends) ...

@@ -134,15 +134,16 @@ def test_every_builtin_model_sweeps_vectorised(name):
 
 def test_step_law_power_is_libms():
     """The sweep's pow (NumPy's where it agrees with libm) equals Python's float pow."""
-    from dynalab.batch import _pow, _step_factor
+    from dynalab.solvers.step_control import pow_libm, step_factor_columns
 
     values = np.random.default_rng(5).uniform(1e-3, 1e3, 5000)
     for exponent in (1 / 5, 1 / 4, 1 / 3):
-        np.testing.assert_array_equal(_pow(values, exponent),
+        np.testing.assert_array_equal(pow_libm(values, exponent),
                                       [v ** exponent for v in values.tolist()])
     err = np.concatenate([values, [0.0, np.inf, np.nan]])
     fac = 0.9 ** 0.2
     expected = [min(max(f, 0.8), 1.5) if f == f else 0.8
                 for f in (fac * (1.0 / (e + 2.220446049250313e-16)) ** 0.2 if e == e else np.nan
                           for e in err.tolist())]
-    np.testing.assert_array_equal(_step_factor(err + 2.220446049250313e-16, 0.2, fac), expected)
+    np.testing.assert_array_equal(step_factor_columns(err + 2.220446049250313e-16, 0.2, fac),
+                                  expected)

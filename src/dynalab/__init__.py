@@ -11,7 +11,7 @@ GNU Octave's numbers::
 from .options import OdeOptions, odeget, odeset
 from .result import OdeResult, OdeStats
 from .solvers import euler, heun, ode15s, ode23, ode23s, ode45, rk4
-from .solvers.adaptive import SolverWarning
+from .solvers.step_control import SolverWarning
 from . import models, signals
 from .simulate import SimulationResult, simulate
 

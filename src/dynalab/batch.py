@@ -17,28 +17,27 @@ import math
 import sys
 import time
 import warnings
-from itertools import repeat
 from typing import Any, Mapping
 
 import numpy as np
 
 from ._validation import check_options, check_tspan
 from .models import Model, get_model
-from .result import OdeResult, OdeStats
+from .result import OdeResult
 from .simulate import SimulationResult, options_from_keywords, simulate
 from .solvers import fast
-from .solvers.adaptive import (FACMAX, FACMIN, MAX_CONSECUTIVE_REJECTIONS, SAFETY_ERR,
-                               stop_message, work_limits,
-                               SolverWarning, _assemble_output, _tolerances)
 from .solvers.array_kernel import ArrayKernel, NotCompilable
 from .solvers.dense import PiecewiseInterpolant
+from .solvers.step_control import (EPS, MAX_CONSECUTIVE_REJECTIONS, STOP_CODES, SolverWarning,
+                                   default_max_step, initial_step_columns, step_factor_columns,
+                                   step_law, step_stats, stop_message, tolerances, work_limits)
+from .solvers.store import assemble_output, stored_stages
 from .solvers.ode23 import ODE23
 from .solvers.ode45 import ODE45
 
 __all__ = ["sweep", "SweepResult"]
 
 _METHODS = {"ode45": ODE45, "ode23": ODE23}
-_EPS = np.finfo(float).eps
 
 
 class SweepResult:
@@ -371,49 +370,6 @@ def _array_kernel(kernel, n, lib):
     return _ARRAY_KERNELS[key]
 
 
-_POWER_IS_LIBM: dict = {}
-
-
-def _power_is_libm(exponent) -> bool:
-    """Whether NumPy's power gives libm's pow for this exponent (checked on a sample once:
-    some builds vectorise it with their own algorithm, e.g. on x86 with AVX-512)."""
-    if exponent not in _POWER_IS_LIBM:
-        sample = np.geomspace(1e-4, 1e4, 4001)
-        reference = [v ** exponent for v in sample.tolist()]
-        _POWER_IS_LIBM[exponent] = np.array_equal(np.power(sample, exponent), reference)
-    return _POWER_IS_LIBM[exponent]
-
-
-def _pow(values, exponent):
-    """``values ** exponent`` with the C library's pow, as Python floats compute it.
-
-    The step sizes of a sweep must be those of the single runs, which use Python floats:
-    NumPy's power is used where it agrees with libm, else pow element by element.
-    """
-    if _power_is_libm(exponent):
-        return np.power(values, exponent)
-    return np.fromiter(map(pow, values.tolist(), repeat(exponent, len(values))), float,
-                       len(values))
-
-
-def _step_factor(err, exponent, fac):
-    """The step law's factor ``fac * (1/err)**exponent`` clipped to [FACMIN, FACMAX].
-
-    The power is libm's (`_pow`) where the factor is not clipped; elsewhere NumPy's (at
-    most an ulp or two off, far from the bounds) decides the clipping alone.
-    """
-    inverse = 1.0 / err
-    if inverse.size <= 256 or _power_is_libm(exponent):  # (sorting out would cost more)
-        factor = fac * _pow(inverse, exponent)
-    else:
-        factor = fac * np.power(inverse, exponent)
-        near = np.flatnonzero((factor > FACMIN * (1 - 1e-9)) & (factor < FACMAX * (1 + 1e-9)))
-        if near.size:
-            factor[near] = fac * _pow(inverse[near], exponent)
-    factor = np.where(factor > FACMIN, factor, FACMIN)  # (NaN gives FACMIN, as 'not >')
-    return np.minimum(factor, FACMAX)
-
-
 def _combine(x, K, coefs, count, out=None):
     """``x + (K0*(dt*w0) + K1*(dt*w1) + ...)`` over the first ``count`` stages.
 
@@ -465,15 +421,6 @@ def _einsum_rounds_each_product() -> bool:
     return _EINSUM_SEPARATE[0]
 
 
-def _norm_vv(v, rtol, atol, normcontrol):
-    """Octave's N(v, v) for each variant (columns of v, shape (n, k))."""
-    if normcontrol:
-        nv = np.sqrt(np.sum(v * v, axis=0))
-        return nv / np.maximum(np.max(atol), rtol * nv)
-    av = np.abs(v)
-    return np.max(av / np.maximum(atol[:, None], rtol * av), axis=0)
-
-
 #: When this few variants are left, each one finishes in the scalar loop of
 #: :mod:`dynalab.solvers.fast` (the arithmetic of the vectorised loop, operation for
 #: operation: the same steps and values), cheaper than NumPy iterations on so few.
@@ -485,9 +432,9 @@ def _scalar_loop(method, n, normcontrol, explicit, kernel):
     from .solvers.inline import NotInlinable
 
     try:
-        return fast._compiled(method, n, normcontrol, explicit, kernel, False), True
+        return fast.compiled_loop(method, n, normcontrol, explicit, kernel, False), True
     except NotInlinable:
-        return fast._compiled(method, n, normcontrol, explicit), False
+        return fast.compiled_loop(method, n, normcontrol, explicit), False
 
 
 class _StepStore:
@@ -557,10 +504,10 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
     n, size = model.n_states, len(X0)
     t0, tf = float(tspan[0]), float(tspan[-1])
     direction = 1.0 if tf > t0 else -1.0
-    rtol, atol = _tolerances(opts, n)
+    rtol, atol = tolerances(opts, n, stacklevel=3)
     atol = np.broadcast_to(np.asarray(atol, dtype=float), (n,)).copy()
     normcontrol = bool(opts.NormControl)
-    maxstep = 0.1 * abs(tf - t0) if opts.MaxStep is None else opts.MaxStep
+    maxstep = default_max_step(t0, tf) if opts.MaxStep is None else opts.MaxStep
     refine = method.refine_default if opts.Refine is None else opts.Refine
     explicit = tspan.size > 2
     max_attempts, max_accepted = work_limits(opts, t0, tf, maxstep, refine, explicit)
@@ -574,8 +521,7 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
     weights = np.concatenate(lines)
     ends = np.cumsum([len(w) for w in lines])
     rows = [slice(end - len(w), end) for end, w in zip(ends, lines)]
-    exponent = 1 / (pair.order + 1)
-    fac = SAFETY_ERR ** exponent
+    exponent, fac = step_law(pair.order)
     kernel = type(model)._kernel
 
     params = dict(model.params)
@@ -612,16 +558,8 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
             raise ValueError(f"the right-hand side is not finite at t0 for variant "
                              f"{int(np.argmax(bad))}")
         if opts.InitialStep is None:
-            d0 = _norm_vv(x, rtol, atol, normcontrol)
-            d1 = _norm_vv(k0, rtol, atol, normcontrol)
-            h0 = np.where((d0 < 1e-5) | (d1 < 1e-5), 1e-6, 0.01 * (d0 / d1))
-            f1 = f(x + h0 * k0, C, Uc)
-            df = f1 - k0
-            d2 = (1 / h0) * _norm_vv(df, rtol, atol, normcontrol)
-            dmax = np.maximum(d1, d2)
-            h1 = np.where(dmax <= 1e-15, np.maximum(1e-6, h0 * 1e-3),
-                          _pow(0.01 / dmax, exponent))
-            h = np.minimum(100 * h0, h1)
+            h = initial_step_columns(lambda xx: f(xx, C, Uc), x, k0, pair.order, rtol, atol,
+                                     normcontrol)
         else:
             h = np.full(size, float(opts.InitialStep))
         dt = direction * np.minimum(np.abs(h), maxstep)
@@ -641,8 +579,8 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
         final_accepted = np.zeros(size, dtype=np.int64)
         final_t = np.full(size, t0)
         k_final = np.zeros((size, n))        # each variant's first stage after its last step
-        kept = fast.stored_stages(method)
-        stop = np.zeros(size, dtype=np.int8)  # an index into _STOP_CODES
+        kept = stored_stages(method)
+        stop = np.zeros(size, dtype=np.int8)  # an index into STOP_CODES
         # Stages the interpolant needs, but the last (it is the next step's first): 0..depth-1.
         depth = max(kept) + 1
         # Room for 64 steps per variant at first (untouched memory costs nothing).
@@ -671,7 +609,7 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
                     final_accepted[var] = accepted[pos] + more_accepted
                     final_t[var] = t_end
                     k_final[var] = k_last
-                    stop[var] = _STOP_CODES.index(why)
+                    stop[var] = STOP_CODES.index(why)
                     done_count += 1
                 bar.update(done_count)
                 tail = None
@@ -757,7 +695,7 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
             over = (attempts >= max_attempts) | (accepted >= max_accepted)
             limit = np.where(ok & (accepted >= max_accepted), 4, 3)
 
-            factor = _step_factor(err + _EPS, exponent, fac)
+            factor = step_factor_columns(err + EPS, exponent, fac)
             dt = dt * factor
             adt = np.minimum(np.abs(dt), maxstep)
             dt = direction * adt
@@ -793,10 +731,6 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
     return _collect(model, method, tspan, X0, U, P, store, kept, k_final, final_attempts,
                     final_accepted,
                     final_t, stop, refine, direction, explicit, opts)
-
-
-#: Why a variant stopped (``stop`` holds the index): the scalar loop's codes.
-_STOP_CODES = (None, "small", "rejections", "maxsteps", "maxrows")
 
 
 def _finish_in_scalar_loop(tail, kernel, idx, t_old, dt, comp, rejected, x, k0, C, Uc, tf,
@@ -856,12 +790,10 @@ def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, acc
         has_steps = bounds[1:] > bounds[:-1]
         last_rows = np.where(has_steps, order[np.maximum(bounds[1:] - 1, 0)], -1)
     def all_stats():
-        return [OdeStats(nsteps=a, nfailed=t - a, nfevals=(stages - 1) * t + 1)
-                for a, t in zip(accepted.tolist(), attempts.tolist())]
+        return [step_stats(stages, a, t) for a, t in zip(accepted.tolist(), attempts.tolist())]
 
     def stats_of(i):
-        a, t = int(accepted[i]), int(attempts[i])
-        return OdeStats(nsteps=a, nfailed=t - a, nfevals=(stages - 1) * t + 1)
+        return step_stats(stages, int(accepted[i]), int(attempts[i]))
     success = stop == 0
     if not success.all():
         warnings.warn(f"sweep: {int(np.sum(~success))} of {size} variants stopped before the "
@@ -886,13 +818,13 @@ def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, acc
             t_news = np.append(t_olds[1:], final_t[i])  # exactly: t_old = t_new in the loop
             interpolant = PiecewiseInterpolant(t_olds, hs, x_olds, x_news, ks, method.kernel,
                                                final_t[i])
-        t_out, y_out = _assemble_output(method.kernel, t0, X0[i], t_olds, hs, x_olds, x_news,
+        t_out, y_out = assemble_output(method.kernel, t0, X0[i], t_olds, hs, x_olds, x_news,
                                         ks, interpolant, refine, tspan if explicit else None,
                                         direction, None, t_news)
         if stop[i] == 0:
             message = "integration reached tf"
         else:
-            message = stop_message(_STOP_CODES[stop[i]], final_t[i], tf, opts)
+            message = stop_message(STOP_CODES[stop[i]], final_t[i], tf, opts)
         solution = OdeResult(t=t_out, y=y_out, stats=stats_of(i), success=bool(success[i]),
                              message=message, solver=method.name, interpolant=interpolant)
         variant = _variant_model(model, P, i)

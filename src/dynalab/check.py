@@ -15,6 +15,8 @@ from typing import Optional
 
 import numpy as np
 
+from .solvers.step_control import ABSTOL_DEFAULT, RELTOL_DEFAULT
+
 __all__ = ["ConvergenceCheck", "compare_runs", "reference_options", "cannot_check"]
 
 #: Defaults of the check: tighten both tolerances by this factor ...
@@ -104,8 +106,8 @@ def reference_options(options, tighten=TIGHTEN):
     """
     from .options import odeset
 
-    rtol = options.RelTol if options is not None and options.RelTol is not None else 1e-3
-    atol = options.AbsTol if options is not None and options.AbsTol is not None else 1e-6
+    rtol = options.RelTol if options is not None and options.RelTol is not None else RELTOL_DEFAULT
+    atol = options.AbsTol if options is not None and options.AbsTol is not None else ABSTOL_DEFAULT
     factor = min(float(tighten), rtol / RTOL_FLOOR)
     if factor < MIN_TIGHTEN:
         return None, factor
@@ -115,7 +117,7 @@ def reference_options(options, tighten=TIGHTEN):
 
 def cannot_check(result, options, band=BAND, tighten=TIGHTEN) -> ConvergenceCheck:
     """The verdict for a run whose tolerances leave no room for a tighter reference."""
-    rtol = options.RelTol if options is not None and options.RelTol is not None else 1e-3
+    rtol = options.RelTol if options is not None and options.RelTol is not None else RELTOL_DEFAULT
     reason = (f"RelTol = {rtol:g}; a reference {tighten:g}x tighter would be below "
               f"100*eps = {RTOL_FLOOR:.2g}")
     return ConvergenceCheck(converged=False, diverges_at=None, first_state=None,

@@ -66,6 +66,7 @@ from . import signals as _signals
 from ._text import count
 from .models import (CartPole, DCMotor, DoublePendulum, DrivenPendulum, Duffing, FurutaPendulum,
                      Lorenz, MassSpringDamper, Model, Scara, VanDerPol)
+from .solvers.step_control import ABSTOL_DEFAULT, RELTOL_DEFAULT
 
 __all__ = ["export_m", "ExportError", "ExportedFiles", "GENERATORS", "EXPORT_SOLVERS",
            "octave_input", "octave_number", "octave_name", "octave_comment_text", "octave_string"]
@@ -78,7 +79,7 @@ _EXPORT_OPTIONS = ("RelTol", "AbsTol", "NormControl", "InitialStep", "MaxStep", 
                    "NonNegative")
 
 #: Default tolerances of dynalab, GNU Octave and MATLAB alike.
-DEFAULT_TOLERANCES = {"RelTol": 1e-3, "AbsTol": 1e-6}
+DEFAULT_TOLERANCES = {"RelTol": RELTOL_DEFAULT, "AbsTol": ABSTOL_DEFAULT}
 
 
 class ExportError(ValueError):

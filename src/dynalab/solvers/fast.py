@@ -26,16 +26,19 @@ import warnings
 import numpy as np
 
 from .._text import count
-from .._validation import check_options, check_tspan, check_y0
-from ..result import OdeResult, OdeStats
-from . import adaptive
-from .adaptive import (AdaptiveMethod, SolverWarning, _assemble_output, _tolerances,
-                       is_failed_evaluation, stop_message, work_limits)
-from .dense import PiecewiseInterpolant, dp5_quartic
+from .._validation import check_options, check_tspan, check_y0, is_failed_evaluation
+from ..result import OdeResult
+from . import step_control
+from .dense import PiecewiseInterpolant
 from .monitor import RunMonitor, boundary_of
+from .step_control import (AdaptiveMethod, SolverWarning, default_max_step,
+                           initial_step_scalar, step_law, step_stats, stop_message, tolerances,
+                           work_limits)
+from .store import assemble_output, stored_stages, unpack_steps
 from .tableaus import DP5_MIDPOINT_WEIGHTS
 
-__all__ = ["use_fast_path", "integrate_scalar", "integrator_source"]
+__all__ = ["use_fast_path", "integrate_scalar", "integrator_source", "compiled_loop",
+           "kernel_function", "MAX_FAST_STATES"]
 
 #: Above this many equations the NumPy path is as fast (and the generated code long).
 MAX_FAST_STATES = 24
@@ -60,50 +63,6 @@ def use_fast_path(options, n: int) -> bool:
     return all(values[name] is None for name in ("Events", "OutputFcn", "Mass", "NonNegative"))
 
 
-_STORED: dict = {}
-
-
-def stored_stages(method: AdaptiveMethod) -> tuple:
-    """Stages kept per accepted step: those the interpolant uses, but the last (FSAL)."""
-    if method.name not in _STORED:
-        _STORED[method.name] = _stored_stages(method)
-    return _STORED[method.name]
-
-
-def _stored_stages(method: AdaptiveMethod) -> tuple:
-    from .dense import hermite_cubic
-
-    s = method.pair.stages
-    if method.kernel is dp5_quartic:
-        return tuple(j for j in range(s - 1) if j == 0 or DP5_MIDPOINT_WEIGHTS[j] != 0)
-    if method.kernel is hermite_cubic:
-        return (0,)
-    return tuple(range(s - 1))
-
-
-def _unpack_steps(method, steps, t0, x0, k_last, n):
-    """Arrays t_old, h, x_old, x_new, K (m, stages, n) from the loop's flat rows."""
-    stages = method.pair.stages
-    kept = stored_stages(method)
-    table = np.frombuffer(b"".join(steps), dtype=float).reshape(-1, 1 + n + len(kept) * n)
-    m = len(table)
-    t_new = table[:, 0]
-    x_news = table[:, 1:1 + n]
-    t_olds = np.empty(m)
-    t_olds[0] = t0
-    t_olds[1:] = t_new[:-1]
-    x_olds = np.empty((m, n))
-    x_olds[0] = x0
-    x_olds[1:] = x_news[:-1]
-    K = np.zeros((m, stages, n))
-    blocks = table[:, 1 + n:].reshape(m, len(kept), n)
-    for slot, j in enumerate(kept):
-        K[:, j] = blocks[:, slot]
-    K[:-1, -1] = K[1:, 0]           # first same as last
-    K[-1, -1] = k_last
-    return t_olds, t_new - t_olds, x_olds, x_news, K, t_new
-
-
 def _r(value: float) -> str:
     return repr(float(value))
 
@@ -125,7 +84,7 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
     emit = out.append
 
     # comp, rejected, next_out: to resume a run (dynalab.sweep hands over its last variants).
-    # max_attempts, max_accepted: the work limits (adaptive.work_limits), counted per call.
+    # max_attempts, max_accepted: the work limits (step_control.work_limits), counted per call.
     emit("def integrate(f, t0, tf, x, k0, dt, direction, rtol, atol, maxstep, spacing, times,"
          " __c=None, __u=None, ufun=None, comp=0.0, rejected=0, next_out=1,"
          " max_attempts=1000000, max_accepted=1000000, monitor=None, checkpoint=0):")
@@ -150,11 +109,10 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
     # 5x cheaper than array.extend of a tuple, which converts the floats one by one.
     width = 1 + n + len(stored_stages(method)) * n
     emit(f"    steps = []; append = steps.append; pack = Struct('{width}d').pack")
-    # (the step law's constants are read from adaptive at generation time: the cache key
-    # holds their values, so a changed constant makes a new loop)
-    facmin, facmax = adaptive.FACMIN, adaptive.FACMAX
-    emit(f"    exponent = {_r(1 / (pair.order + 1))}; "
-         f"fac = {_r(adaptive.SAFETY_ERR ** (1 / (pair.order + 1)))}")
+    # (the step law's constants are read from step_control at generation time: the cache
+    # key holds their values, so a changed constant makes a new loop)
+    exponent, fac = step_law(pair.order)
+    emit(f"    exponent = {_r(exponent)}; fac = {_r(fac)}")
     if inliner is not None:
         for line in inliner.setup_lines(time_varying_u):
             emit("    " + line)
@@ -215,7 +173,7 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
     emit("            accepted += 1; rejected = 0")
     # One flat row per accepted step: t_new, x_new (n), and the stages the interpolant
     # needs except the last (it is the next step's first: FSAL). t_old and x_old are the
-    # previous row's; see _unpack_steps.
+    # previous row's; see store.unpack_steps.
     flat = ["t_new"] + [f"n{m}" for m in comps] \
         + [f"k{j}_{m}" for j in stored_stages(method) for m in comps]
     emit(f"            append(pack({', '.join(flat)}))")
@@ -236,7 +194,7 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
     emit("                stop = 'maxrows'; break")
     emit("        else:")
     emit("            rejected += 1")
-    emit(f"            if rejected >= {adaptive.MAX_CONSECUTIVE_REJECTIONS}:")
+    emit(f"            if rejected >= {step_control.MAX_CONSECUTIVE_REJECTIONS}:")
     emit("                stop = 'rejections'; break")
     # One test per attempt serves both the step cap and the monitor (solvers/monitor.py).
     emit("        if attempts >= checkpoint:")
@@ -244,10 +202,7 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
     emit("                stop = 'maxsteps'; break")
     emit("            checkpoint = max_attempts if monitor is None else "
          "monitor(t_old, accepted, attempts, dt, (" + ", ".join(f"x{m}" for m in comps) + ",))")
-    emit("        err += 2.220446049250313e-16")
-    emit("        factor = fac * (1.0 / err) ** exponent")
-    emit(f"        if not factor > {_r(facmin)}: factor = {_r(facmin)}")
-    emit(f"        if factor > {_r(facmax)}: factor = {_r(facmax)}")
+    out.extend(step_control.step_factor_source("        "))
     emit("        dt = dt * factor")
     emit("        adt = abs(dt)")
     emit("        if adt > maxstep: adt = maxstep")
@@ -261,43 +216,7 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
     return "\n".join(out) + "\n"
 
 
-def _norm_vv_scalar(v, rtol, atol, normcontrol):
-    """Octave's N(v, v) on a list of floats (the arithmetic of adaptive._norm_scaled)."""
-    if normcontrol:
-        nv = math.sqrt(sum(vi * vi for vi in v))
-        return nv / max(max(atol), rtol * nv)
-    worst = 0.0
-    for vi, ai in zip(v, atol):
-        av = abs(vi)
-        sc = rtol * av
-        q = av / (sc if sc > ai else ai)
-        if q > worst or q != q:
-            worst = q
-    return worst
-
-
-def _initial_step_scalar(f, t0, x0, f0, order, rtol, atol, normcontrol):
-    """adaptive.initial_step for lists of floats (Octave's automatic first step)."""
-    d0 = _norm_vv_scalar(x0, rtol, atol, normcontrol)
-    d1 = _norm_vv_scalar(f0, rtol, atol, normcontrol)
-    h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * (d0 / d1)
-    try:
-        f1 = f(t0 + h0, [x + h0 * fx for x, fx in zip(x0, f0)])
-        df = [a - b for a, b in zip(f1, f0)]
-        d2 = (1 / h0) * _norm_vv_scalar(df, rtol, atol, normcontrol)
-    except Exception as exc:  # an overflow in the probe: inf, as IEEE arithmetic gives
-        if not is_failed_evaluation(exc):
-            raise
-        d2 = math.inf
-    dmax = d1 if d1 > d2 else d2
-    if dmax <= 1e-15:
-        h1 = max(1e-6, h0 * 1e-3)
-    else:
-        h1 = (0.01 / dmax) ** (1 / (order + 1))
-    return min(100 * h0, h1)
-
-
-def _kernel_function(spec):
+def kernel_function(spec):
     """``f(t, x) -> list`` from a kernel spec ``(kernel, c, u, ufun)`` (see integrate_scalar)."""
     kernel, c, u, ufun = spec
     if ufun is None:
@@ -310,11 +229,11 @@ _CACHE: dict = {}
 
 def _step_law() -> tuple:
     """The step-law constants the generated loop bakes in (read where they are defined)."""
-    return (adaptive.FACMIN, adaptive.FACMAX, adaptive.SAFETY_ERR,
-            adaptive.MAX_CONSECUTIVE_REJECTIONS)
+    return (step_control.FACMIN, step_control.FACMAX, step_control.SAFETY_ERR,
+            step_control.MAX_CONSECUTIVE_REJECTIONS, step_control.EPS)
 
 
-def _compiled(method: AdaptiveMethod, n: int, normcontrol: bool, explicit: bool,
+def compiled_loop(method: AdaptiveMethod, n: int, normcontrol: bool, explicit: bool,
               kernel=None, time_varying_u: bool = False):
     """The compiled loop, generated once per (method, n, NormControl, explicit times, kernel).
 
@@ -360,9 +279,9 @@ def _generation_inputs(method, n, normcontrol, explicit, kernel, time_varying_u)
 
     from .. import __version__
 
-    if not _GENERATOR_SOURCES:  # the generator's own text (this module and the inliner)
+    if not _GENERATOR_SOURCES:  # the generator's own text (this module, the inliner, the law)
         here = os.path.dirname(__file__)
-        for module in ("fast.py", "inline.py"):
+        for module in ("fast.py", "inline.py", "step_control.py"):
             try:
                 with open(os.path.join(here, module), "rb") as handle:
                     _GENERATOR_SOURCES.append(handle.read())
@@ -401,11 +320,11 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
         raise ValueError("these options need the NumPy path (integrate_adaptive)")
     t0, tf = float(tspan[0]), float(tspan[-1])
     direction = 1.0 if tf > t0 else -1.0
-    rtol, atol = _tolerances(opts, n)
+    rtol, atol = tolerances(opts, n, stacklevel=3)
     atol_list = atol.tolist() if isinstance(atol, np.ndarray) else [float(atol)] * n
     values = opts._values  # plain dict reads: this runs once per solve, but solves are short
     normcontrol = bool(values["NormControl"])
-    maxstep = 0.1 * abs(tf - t0) if values["MaxStep"] is None else values["MaxStep"]
+    maxstep = default_max_step(t0, tf) if values["MaxStep"] is None else values["MaxStep"]
     refine = method.refine_default if values["Refine"] is None else values["Refine"]
     explicit_times = tspan.size > 2
     max_attempts, max_accepted = work_limits(opts, t0, tf, maxstep, refine, explicit_times)
@@ -413,70 +332,69 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
     if f is None:
         if kernel is None:
             raise TypeError("integrate_scalar needs f or a kernel")
-        f = _kernel_function(kernel)
+        f = kernel_function(kernel)
     x0_list = x0.tolist()
-    if True:  # (plain floats from here: no NumPy error state to manage)
-        try:
-            f0 = [float(v) for v in f(t0, x0_list)]
-        except Exception as exc:
-            if not is_failed_evaluation(exc):
-                raise
-            raise ValueError(f"f(t0, y0) cannot be evaluated: no finite value ({exc})") from None
-        if len(f0) != n:
-            raise ValueError(f"f(t, y) must return {count(n, 'value')} (one per component of y0), "
-                             f"got {len(f0)}")
-        if not all(v - v == 0.0 for v in f0):
-            raise ValueError(f"f(t0, y0) returned non-finite values {f0!r}")
-        if values["InitialStep"] is None:
-            h = _initial_step_scalar(f, t0, x0_list, f0, method.pair.order, rtol, atol_list,
-                                     normcontrol)
-        else:
-            h = values["InitialStep"]
-        dt = direction * min(abs(h), maxstep)
-        extra = {}
-        integrate = None
-        if kernel is not None:
-            kernel_fn, c_values, u_values, ufun = kernel
-            from .inline import NotInlinable
+    # (plain floats from here: no NumPy error state to manage)
+    try:
+        f0 = [float(v) for v in f(t0, x0_list)]
+    except Exception as exc:
+        if not is_failed_evaluation(exc):
+            raise
+        raise ValueError(f"f(t0, y0) cannot be evaluated: no finite value ({exc})") from None
+    if len(f0) != n:
+        raise ValueError(f"f(t, y) must return {count(n, 'value')} (one per component of y0), "
+                         f"got {len(f0)}")
+    if not all(v - v == 0.0 for v in f0):
+        raise ValueError(f"f(t0, y0) returned non-finite values {f0!r}")
+    if values["InitialStep"] is None:
+        h = initial_step_scalar(f, t0, x0_list, f0, method.pair.order, rtol, atol_list,
+                                normcontrol, is_failed_evaluation)
+    else:
+        h = values["InitialStep"]
+    dt = direction * min(abs(h), maxstep)
+    extra = {}
+    integrate = None
+    if kernel is not None:
+        kernel_fn, c_values, u_values, ufun = kernel
+        from .inline import NotInlinable
 
-            try:
-                integrate = _compiled(method, n, normcontrol, explicit_times, kernel_fn,
-                                      u_values is None)
-                extra = {"__c": tuple(c_values), "__u": u_values, "ufun": ufun}
-            except NotInlinable:
-                integrate = None
-        if integrate is None:
-            integrate = _compiled(method, n, normcontrol, explicit_times)
-        times = tspan.tolist() if explicit_times else [t0]
-        monitor = RunMonitor(method.name, t0, tf, max_attempts, f, boundary_of(method))
         try:
-            steps, attempts, accepted, stop, t_old, k_last = integrate(
-                f, t0, tf, x0_list, f0, dt, direction, rtol, atol_list, maxstep, _spacing, times,
-                max_attempts=max_attempts, max_accepted=max_accepted, monitor=monitor,
-                checkpoint=monitor.first_check(), **extra)
-        except ValueError as exc:
-            if "values to unpack" not in str(exc):
-                raise
-            # (the loop unpacks f's list into n names: a length that changed is said here)
-            raise ValueError(f"f(t, y) must return {count(n, 'value')} at every call, as at t0; "
-                             f"later it did not ({exc})") from None
-        finally:
-            monitor.close()
+            integrate = compiled_loop(method, n, normcontrol, explicit_times, kernel_fn,
+                                      u_values is None)
+            extra = {"__c": tuple(c_values), "__u": u_values, "ufun": ufun}
+        except NotInlinable:
+            integrate = None
+    if integrate is None:
+        integrate = compiled_loop(method, n, normcontrol, explicit_times)
+    times = tspan.tolist() if explicit_times else [t0]
+    monitor = RunMonitor(method.name, t0, tf, max_attempts, f, boundary_of(method))
+    try:
+        steps, attempts, accepted, stop, t_old, k_last = integrate(
+            f, t0, tf, x0_list, f0, dt, direction, rtol, atol_list, maxstep, _spacing, times,
+            max_attempts=max_attempts, max_accepted=max_accepted, monitor=monitor,
+            checkpoint=monitor.first_check(), **extra)
+    except ValueError as exc:
+        if "values to unpack" not in str(exc):
+            raise
+        # (the loop unpacks f's list into n names: a length that changed is said here)
+        raise ValueError(f"f(t, y) must return {count(n, 'value')} at every call, as at t0; "
+                         f"later it did not ({exc})") from None
+    finally:
+        monitor.close()
 
     stages = method.pair.stages
     if steps:
-        t_olds, hs, x_olds, x_news, stage_arr, t_news = _unpack_steps(method, steps, t0, x0,
+        t_olds, hs, x_olds, x_news, stage_arr, t_news = unpack_steps(method, steps, t0, x0,
                                                                       k_last, n)
         interpolant = PiecewiseInterpolant(t_olds, hs, x_olds, x_news, stage_arr,
                                            method.kernel, t_old)
     else:
         t_olds = hs = x_olds = x_news = stage_arr = t_news = []
         interpolant = None
-    t_out, y_out = _assemble_output(method.kernel, t0, x0, t_olds, hs, x_olds, x_news,
+    t_out, y_out = assemble_output(method.kernel, t0, x0, t_olds, hs, x_olds, x_news,
                                     stage_arr, interpolant, refine,
                                     tspan if explicit_times else None, direction, None, t_news)
-    stats = OdeStats(nsteps=accepted, nfailed=attempts - accepted,
-                     nfevals=(stages - 1) * attempts + 1)
+    stats = step_stats(stages, accepted, attempts)
     success = stop is None
     if stop is None:
         message = "integration reached tf"

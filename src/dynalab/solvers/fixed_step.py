@@ -78,7 +78,7 @@ def integrate_fixed(tableau: FixedTableau, name, f, tspan, y0, h, extra):
     if not success:
         import warnings
 
-        from .adaptive import SolverWarning
+        from .step_control import SolverWarning
         warnings.warn(f"{name}: {message}", SolverWarning, stacklevel=3)
     return OdeResult(t=t_out, y=y_out, stats=stats, success=success, message=message,
                      solver=name, interpolant=interpolant)

@@ -117,7 +117,7 @@ class RunMonitor:
         self.held += 1
         if self.held >= STIFF_LOOKS:
             self.warned = True
-            from .adaptive import SolverWarning
+            from .step_control import SolverWarning
 
             warnings.warn(
                 f"{self.solver}: the problem looks stiff at t = {t:.6g} s: the steps (about "

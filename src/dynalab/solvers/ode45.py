@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from .adaptive import AdaptiveMethod, integrate_adaptive
+from .adaptive import integrate_adaptive
 from .dense import dp5_quartic
+from .step_control import AdaptiveMethod
 from .tableaus import DORMAND_PRINCE_54
 
 __all__ = ["ode45"]
@@ -11,7 +12,7 @@ __all__ = ["ode45"]
 ODE45 = AdaptiveMethod("ode45", DORMAND_PRINCE_54, dp5_quartic, refine_default=4)
 
 
-def ode45(f, tspan, y0, options=None, *extra):
+def ode45(f, tspan, y0, options=None, *extra, loop="auto"):
     """Solve a non-stiff ODE ``y' = f(t, y)`` as GNU Octave's and MATLAB's ``ode45``.
 
     Dormand–Prince 5(4) pair [1]_ with local extrapolation (the 5th-order
@@ -38,6 +39,12 @@ def ode45(f, tspan, y0, options=None, *extra):
         Shampine [2]_, as MATLAB and Octave >= 8 do).
     *extra
         Extra arguments passed to ``f`` (and to Events) after ``t, y``.
+    loop : {"auto", "numpy", "scalar"}, optional
+        Which loop takes the steps (keyword only): "scalar", the generated scalar
+        loop (at most 24 states, no Events, OutputFcn, Mass or NonNegative; several
+        times less overhead per step), "numpy", the NumPy loop (every option), or
+        "auto" (default), the scalar loop where it fits. Both take Octave's steps
+        and give the same numbers to round-off.
 
     Returns
     -------
@@ -65,4 +72,4 @@ def ode45(f, tspan, y0, options=None, *extra):
     >>> round(float(y[-1, 0]), 4)
     0.3679
     """
-    return integrate_adaptive(ODE45, f, tspan, y0, options, extra)
+    return integrate_adaptive(ODE45, f, tspan, y0, options, extra, loop)

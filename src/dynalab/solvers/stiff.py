@@ -16,7 +16,7 @@ import numpy as np
 from .._validation import check_options, check_tspan, check_y0, nan_on_failure, wrap_rhs
 from ..options import MAX_STEPS_DEFAULT
 from ..result import OdeResult, OdeStats
-from .adaptive import work_limits
+from .step_control import ABSTOL_DEFAULT, RELTOL_DEFAULT, default_max_step, work_limits
 
 __all__ = ["ode15s", "ode23s"]
 
@@ -68,13 +68,14 @@ def _solve_stiff(method, name, f, tspan, y0, options, extra):
     n = x0.size
     rhs = _budgeted(nan_on_failure(wrap_rhs(f, tspan[0], x0, extra, opts.Mass), n),
                     MAX_STEPS_DEFAULT if opts.MaxSteps is None else opts.MaxSteps, name)
-    rtol = 1e-3 if opts.RelTol is None else opts.RelTol
-    atol = 1e-6 if opts.AbsTol is None else opts.AbsTol
+    rtol = RELTOL_DEFAULT if opts.RelTol is None else opts.RelTol
+    atol = ABSTOL_DEFAULT if opts.AbsTol is None else opts.AbsTol
     if isinstance(atol, np.ndarray) and atol.size != n:
         raise ValueError(f"AbsTol must be a scalar or have {n} entries (one per component), "
                          f"got {atol.size}")
     kwargs = dict(method=method, rtol=rtol, atol=atol, dense_output=True)
-    kwargs["max_step"] = 0.1 * abs(tspan[-1] - tspan[0]) if opts.MaxStep is None else opts.MaxStep
+    kwargs["max_step"] = (default_max_step(tspan[0], tspan[-1]) if opts.MaxStep is None
+                          else opts.MaxStep)
     work_limits(opts, tspan[0], tspan[-1], kwargs["max_step"], 1, True)  # a tiny MaxStep: refused
     if opts.InitialStep is not None:
         kwargs["first_step"] = opts.InitialStep
@@ -109,7 +110,7 @@ def _solve_stiff(method, name, f, tspan, y0, options, extra):
     if not success:
         import warnings
 
-        from .adaptive import SolverWarning
+        from .step_control import SolverWarning
         warnings.warn(f"{name}: {sol.message}", SolverWarning, stacklevel=3)
     return result
 
