@@ -12,7 +12,7 @@ element that differs, with both results in hex:
    (solvers/array_kernel.py) and the plain kernel on arrays, vs the kernel on floats
    with ``math``;
 2. ``lib`` functions (NumPy's sin, cos, ...) vs ``math`` on the states of a run;
-3. the stage sums (einsum, and ``batch._combine`` as it is now) vs the scalar loop's
+3. the stage sums (einsum, and ``libm_arrays.combine`` as it is now) vs the scalar loop's
    ``x + (k0*A0 + k1*A1 + ...)``, on random and on real operands.
 """
 
@@ -31,7 +31,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests"))
 
 import dynalab  # noqa: E402
-from dynalab import batch  # noqa: E402
+from dynalab.solvers import libm_arrays  # noqa: E402
 from dynalab.solvers.array_kernel import ArrayKernel  # noqa: E402
 from dynalab.solvers.ode45 import ODE45  # noqa: E402
 
@@ -59,7 +59,7 @@ def kernel_statements(model, X, U, C):
     func = ast.parse(textwrap.dedent(kernel.__dynalab_source__)).body[0]
     xn, un, cn, libn = [a.arg for a in func.args.args]
     body = [s for s in func.body if not (isinstance(s, ast.Expr))]
-    lib = batch._array_lib()
+    lib = libm_arrays.array_lib()
     k = X.shape[1]
     arr_ns = {xn: X, un: [u for u in U], cn: [c for c in C], libn: lib}
     col_ns = [{xn: X[:, j].tolist(), un: [u[j] for u in U], cn: [c[j] for c in C], libn: math}
@@ -112,7 +112,7 @@ def main():
     C = [np.full(k, float(v)) for v in model.kernel_constants()]
     scalar = np.array([kernel(X[:, j].tolist(), [u[j] for u in U], [c[j] for c in C], math)
                        for j in range(k)]).T
-    lib = batch._array_lib()
+    lib = libm_arrays.array_lib()
     plain = np.array(kernel(X, U, C, lib), dtype=float)
     compiled = ArrayKernel(kernel, n, lib).bind(k)(X, U, C, np.empty((n, k)))
     first_difference("plain kernel on arrays vs floats", plain, scalar)
@@ -120,12 +120,12 @@ def main():
     kernel_statements(model, X, U, C)
 
     # -- 2. lib functions on the states of a run -----------------------------------------
-    print("\n2. NumPy's functions vs math, on the sample of batch._LibmArrays and on run states")
+    print("\n2. NumPy's functions vs math, on the sample of libm_arrays.LibmArrays and on run states")
     run = dynalab.simulate(model, (0, 10), u=[3.0, 2.0, 0.0, 30.0])
     states = np.unique(run.x.ravel())
     for name in ("sin", "cos"):
         fn, ufunc = getattr(math, name), getattr(np, name)
-        sample = batch._LibmArrays._sample(name)[0]
+        sample = libm_arrays.LibmArrays._sample(name)[0]
         for label, v in (("sample", sample), ("run states", states),
                          ("uniform(-4, 4)", rng.uniform(-4, 4, 100000))):
             j = first_difference(f"np.{name} on {label} ({v.size})", ufunc(v),
@@ -136,7 +136,7 @@ def main():
               else "math element by element")
 
     # -- 3. the stage sums -------------------------------------------------------------
-    print("\n3. stage sums: einsum (before issue 20) and batch._combine vs the scalar loop's order")
+    print("\n3. stage sums: einsum (before issue 20) and libm_arrays.combine vs the scalar loop's order")
     pair = ODE45.pair
     s = pair.stages
     for count in range(2, s + 1):
@@ -148,7 +148,7 @@ def main():
         coefs = np.multiply.outer(w, dt)
         raw_sums = np.einsum("jk,jnk->nk", coefs, K)  # contiguous, as the loop's operands
         einsum = raw_sums + x  # the stage sum before issue 20
-        got = batch._combine(x, K, coefs, count)
+        got = libm_arrays.combine(x, K, coefs, count)
         want = np.empty((n, kk))
         for m in range(n):
             for j in range(kk):
@@ -158,8 +158,8 @@ def main():
                         term = K[i, m, j] * (dt[j] * w[i])
                         acc = term if acc is None else acc + term
                 want[m, j] = x[m, j] + acc
-        first_difference(f"batch._combine over {count} stages (as shipped: "
-                         f"{'einsum' if batch._einsum_rounds_each_product() else 'multiply, add'})",
+        first_difference(f"libm_arrays.combine over {count} stages (as shipped: "
+                         f"{'einsum' if libm_arrays.einsum_rounds_each_product() else 'multiply, add'})",
                          got, want)
         jj = first_difference(f"einsum over {count} stages", einsum, want)
         if jj is not None:

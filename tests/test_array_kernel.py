@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dynalab.batch import _array_lib
+from dynalab.solvers.libm_arrays import array_lib
 from dynalab.models import FurutaPendulum, Scara
 from dynalab.solvers.array_kernel import ArrayKernel, NotCompilable
 from test_derived_kernels import MODELS
@@ -49,7 +49,7 @@ CASES += [(type(factory()).__dict__["_kernel"].__func__, factory().n_states,
 @pytest.mark.parametrize("uniform", [False, True], ids=["per-variant", "uniform-constants"])
 def test_compiled_kernel_gives_the_plain_kernels_numbers(case, uniform):
     kernel, n, constants, n_inputs = case
-    lib = _array_lib()
+    lib = array_lib()
     rng = np.random.default_rng(11)
     k = 257
     x = rng.normal(size=(n, k))
@@ -74,7 +74,7 @@ def test_compiled_kernel_gives_the_plain_kernels_numbers(case, uniform):
 
 
 def test_buffers_are_reused():
-    compiled = ArrayKernel(Scara._kernel, 8, _array_lib())
+    compiled = ArrayKernel(Scara._kernel, 8, array_lib())
     assert compiled.source.count("_f_") > 30       # some 40 operations...
     assert "T11" not in compiled.source            # ...in about ten buffers
 
@@ -82,4 +82,4 @@ def test_buffers_are_reused():
 @pytest.mark.parametrize("kernel", [_kernel_writing_x, _power_kernel])
 def test_what_is_not_translated_is_refused(kernel):
     with pytest.raises(NotCompilable):
-        ArrayKernel(kernel, 2, _array_lib())
+        ArrayKernel(kernel, 2, array_lib())

@@ -17,6 +17,7 @@ import pytest
 
 import dynalab
 from dynalab import batch
+from dynalab.solvers import libm_arrays
 from dynalab.models import Scara
 from dynalab.symbolic import load_model
 from test_symbolic import derived_double_pendulum, derived_scara
@@ -63,7 +64,7 @@ def test_sweep_equals_single_runs_bit_for_bit(name, tail, monkeypatch):
 
 def test_sweep_with_multiply_add_stage_sums_equals_single_runs(monkeypatch):
     """The stage sums aarch64 takes (multiply, then add), checked on every platform."""
-    monkeypatch.setattr(batch, "_EINSUM_SEPARATE", [False])
+    monkeypatch.setattr(libm_arrays, "_EINSUM_SEPARATE", [False])
     _check_sweep("lagrangian-scara", 0, monkeypatch)
 
 
@@ -116,7 +117,7 @@ def test_einsum_probe_matches_this_platform():
     a, b = 1.0 + 2.0 ** -52, 1.0 - 2.0 ** -52
     fused = np.einsum("jk,jnk->nk", np.array([[1.0] * 9, [a] * 9]),
                       np.array([[[-1.0] * 9], [[b] * 9]]))
-    assert batch._einsum_rounds_each_product() == (not np.any(fused))
+    assert libm_arrays.einsum_rounds_each_product() == (not np.any(fused))
 
 
 @pytest.fixture(params=["as-probed", "multiply-add"])
@@ -124,13 +125,13 @@ def stage_sums(request, monkeypatch):
     """The stage sums as this platform's probe chooses them, and the other way forced
     (einsum where it fuses: the multiply-and-add path is what aarch64 runs)."""
     if request.param == "multiply-add":
-        monkeypatch.setattr(batch, "_EINSUM_SEPARATE", [False])
+        monkeypatch.setattr(libm_arrays, "_EINSUM_SEPARATE", [False])
     return request.param
 
 
 @pytest.mark.parametrize("k", [1, 2, 3, 7, 8, 33, 1000])
 def test_stage_sum_rounds_each_product(k, stage_sums):
-    """``batch._combine`` rounds each product, then each sum, as Python floats do.
+    """``libm_arrays.combine`` rounds each product, then each sum, as Python floats do.
 
     -1*1 + a*b with a = 1 + 2^-52, b = 1 - 2^-52: a*b = 1 - 2^-104 rounds to 1, so the
     sum is 0; a fused multiply-add keeps the product exact and gives -2^-104.
@@ -140,7 +141,7 @@ def test_stage_sum_rounds_each_product(k, stage_sums):
     coefs = np.array([np.full(k, 1.0), np.full(k, a), np.full(k, 0.5)])
     K = np.array([np.full((n, k), -1.0), np.full((n, k), b), np.full((n, k), 0.0)])
     for count in (2, 3):
-        got = batch._combine(np.zeros((n, k)), K, coefs[:count], count)
+        got = libm_arrays.combine(np.zeros((n, k)), K, coefs[:count], count)
         expected = _scalar_sum(0.0, [-1.0 * 1.0, b * a, 0.0 * 0.5][:count])
         assert expected == 0.0 and math.copysign(1.0, expected) == 1.0
         np.testing.assert_array_equal(got, np.full((n, k), expected))
@@ -150,7 +151,7 @@ def test_stage_sum_rounds_each_product(k, stage_sums):
         coefs = rng.uniform(-1, 1, (count, k)) * 0.05
         K = rng.uniform(-30, 30, (count, n, k))
         x = rng.uniform(-3, 3, (n, k))
-        got = batch._combine(x, K, coefs, count)
+        got = libm_arrays.combine(x, K, coefs, count)
         want = [[_scalar_sum(x[m, j], [K[i, m, j] * coefs[i, j] for i in range(count)])
                  for j in range(k)] for m in range(n)]
         np.testing.assert_array_equal(got, want)

@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 import warnings
 from typing import Any, Mapping
 
 import numpy as np
 
+from ._progress import Progress
 from ._validation import check_options, check_tspan
 from .models import Model, get_model
 from .result import OdeResult
@@ -28,10 +28,11 @@ from .simulate import SimulationResult, options_from_keywords, simulate
 from .solvers import fast
 from .solvers.array_kernel import ArrayKernel, NotCompilable
 from .solvers.dense import PiecewiseInterpolant
+from .solvers.libm_arrays import array_lib, combine
 from .solvers.step_control import (EPS, MAX_CONSECUTIVE_REJECTIONS, STOP_CODES, SolverWarning,
                                    default_max_step, initial_step_columns, step_factor_columns,
                                    step_law, step_stats, stop_message, tolerances, work_limits)
-from .solvers.store import assemble_output, stored_stages
+from .solvers.store import StepColumns, assemble_output, stored_stages
 from .solvers.ode23 import ODE23
 from .solvers.ode45 import ODE45
 
@@ -250,7 +251,7 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
 
 def _one_by_one(model, tspan, X0, U, signal, P, opts, solver, progress):
     results = []
-    bar = _Progress(len(X0), progress)
+    bar = Progress(len(X0), progress)
     for i in range(len(X0)):
         u_i = signal if U is None else U[i]
         results.append(simulate(_variant_model(model, P, i), tspan, x0=X0[i], u=u_i,
@@ -260,99 +261,6 @@ def _one_by_one(model, tspan, X0, U, signal, P, opts, solver, progress):
     return SweepResult(model, len(X0), X0, U, P, lambda i: results[i],
                        [r.stats for r in results], np.array([r.success for r in results]),
                        vectorised=False)
-
-
-class _Progress:
-    """A one-line progress report on stderr, at most every 0.2 s."""
-
-    def __init__(self, total, enabled):
-        self.total, self.enabled, self.last = total, enabled, 0.0
-
-    def update(self, done):
-        if not self.enabled:
-            return
-        now = time.monotonic()
-        if now - self.last > 0.2 or done == self.total:
-            self.last = now
-            sys.stderr.write(f"\rsweep: {done}/{self.total} variants done")
-            sys.stderr.flush()
-
-    def close(self):
-        if self.enabled:
-            sys.stderr.write("\n")
-
-
-class _LibmArrays:
-    """``lib`` for the kernels on arrays, with the C library's transcendental functions.
-
-    Some NumPy builds (e.g. NumPy 1.24 on Debian 12) vectorise sin, cos, exp, ... with
-    their own algorithms, which differ from ``math`` in the last bit; the kernel then
-    gives slightly different numbers for a variant than its single run does, and a
-    sensitive run (a pendulum falling over) amplifies that. Each function is checked
-    against ``math`` on a sample of its domain when first used; where NumPy disagrees,
-    it is computed element by element with ``math``.
-    """
-
-    #: math names whose NumPy function is named otherwise
-    NUMPY_NAMES = {"asin": "arcsin", "acos": "arccos", "atan": "arctan", "atan2": "arctan2",
-                   "asinh": "arcsinh", "acosh": "arccosh", "atanh": "arctanh", "pow": "power"}
-
-    def __init__(self):
-        for name in ("abs", "minimum", "maximum", "where", "pi", "e"):
-            setattr(self, name, getattr(np, name))
-
-    @staticmethod
-    def _sample(name):
-        wide = np.linspace(-7.0, 7.0, 997)
-        if name in ("log", "log10", "log2", "sqrt"):
-            return (np.abs(wide) + 0.01,)
-        if name in ("asin", "acos", "atanh"):
-            return (np.linspace(-0.999, 0.999, 997),)
-        if name == "acosh":
-            return (np.abs(wide) + 1.0,)
-        if name == "log1p":
-            return (np.linspace(-0.99, 7.0, 997),)
-        if name in ("atan2", "hypot", "copysign"):
-            return wide, 0.3 - 0.7 * wide[::-1]
-        if name == "pow":
-            return np.abs(wide) + 0.01, np.round(wide[::-1] / 2.0)  # (integer exponents too)
-        return (wide,)
-
-    def __getattr__(self, name):
-        fn = getattr(math, name, None)
-        if name.startswith("_") or not callable(fn):
-            return getattr(np, name)
-        vectorised = getattr(np, self.NUMPY_NAMES.get(name, name))
-        sample = self._sample(name)
-        reference = np.array([fn(*args) for args in zip(*[a.tolist() for a in sample])])
-        if np.array_equal(vectorised(*sample), reference):
-            def chosen(*arrays, fn=fn, vectorised=vectorised):
-                if all(type(a) is float for a in arrays):  # a constant: as its single run
-                    return fn(*arrays)
-                return vectorised(*arrays)
-            chosen.ufunc = vectorised  # (solvers.array_kernel calls it with an out buffer)
-        else:
-            def safe(*args, fn=fn):
-                try:
-                    return fn(*args)
-                except (ValueError, OverflowError):  # where NumPy gives nan or inf
-                    return math.nan
-            def chosen(*arrays, fn=safe):
-                arrays = np.broadcast_arrays(*[np.asarray(a, dtype=float) for a in arrays])
-                values = [fn(*args) for args in zip(*[a.ravel().tolist() for a in arrays])]
-                return np.array(values, dtype=float).reshape(arrays[0].shape)
-        setattr(self, name, chosen)  # once: later lookups find the attribute
-        return chosen
-
-
-_LIB = None
-
-
-def _array_lib():
-    global _LIB
-    if _LIB is None:
-        _LIB = _LibmArrays()
-    return _LIB
 
 
 _ARRAY_KERNELS: dict = {}
@@ -370,57 +278,6 @@ def _array_kernel(kernel, n, lib):
     return _ARRAY_KERNELS[key]
 
 
-def _combine(x, K, coefs, count, out=None):
-    """``x + (K0*(dt*w0) + K1*(dt*w1) + ...)`` over the first ``count`` stages.
-
-    ``coefs``: ``dt * w_j`` per stage and variant, shape (count, k). The same products,
-    summed in the same order (stage after stage), as the scalar loop, each product and
-    each sum rounded on its own. einsum's sum of products runs over the stage index
-    sequentially, but on some builds it fuses each multiply-add (NumPy on aarch64: one
-    rounding for ``acc + a*b``, issue 20); there each product is made by ``multiply`` and
-    added by ``add`` instead (`_einsum_rounds_each_product`). A zero weight adds exactly
-    0 (the scalar loop leaves the term out).
-    """
-    if count == 1:  # (einsum's setup costs more than this product)
-        acc = np.multiply(K[0], coefs[0], out=out)
-    elif _einsum_rounds_each_product():
-        acc = np.einsum("jk,jnk->nk", coefs, K[:count], out=out)
-    else:
-        products = np.multiply(K[:count], coefs[:, None, :])
-        acc = np.add(products[0], products[1], out=out)
-        for j in range(2, count):
-            acc += products[j]
-    acc += x  # x + acc: addition commutes exactly in IEEE arithmetic
-    return acc
-
-
-_EINSUM_SEPARATE: list = []
-
-
-def _einsum_rounds_each_product() -> bool:
-    """Whether ``einsum("jk,jnk->nk", ...)`` rounds each product before adding it, as
-    Python floats do (checked once, with operands laid out as the loop's, on the widths
-    that take its vector loop and its scalar remainder).
-
-    ``-1*1 + a*b`` with a = 1 + 2^-52, b = 1 - 2^-52: rounded, a*b = 1 - 2^-104 is 1 and
-    the sum 0; a fused multiply-add keeps the exact product and gives -2^-104.
-    """
-    if not _EINSUM_SEPARATE:
-        a, b = 1.0 + 2.0 ** -52, 1.0 - 2.0 ** -52
-        separate = True
-        for k in (1, 2, 3, 5, 8, 17, 64, 1001):
-            for n in (1, 3):
-                W = np.empty((4, n, k))
-                W[1], W[2], W[3] = -1.0, b, 2.0
-                coefs = np.array([np.full(k, 1.0), np.full(k, a), np.full(k, 0.0)])
-                out = np.empty((n, k))
-                for count in (2, 3):
-                    got = np.einsum("jk,jnk->nk", coefs[:count], W[1:1 + count], out=out)
-                    separate = separate and not np.any(got)  # (0.0 = -0.0: signs don't matter here)
-        _EINSUM_SEPARATE.append(separate)
-    return _EINSUM_SEPARATE[0]
-
-
 #: When this few variants are left, each one finishes in the scalar loop of
 #: :mod:`dynalab.solvers.fast` (the arithmetic of the vectorised loop, operation for
 #: operation: the same steps and values), cheaper than NumPy iterations on so few.
@@ -435,69 +292,6 @@ def _scalar_loop(method, n, normcontrol, explicit, kernel):
         return fast.compiled_loop(method, n, normcontrol, explicit, kernel, False), True
     except NotInlinable:
         return fast.compiled_loop(method, n, normcontrol, explicit), False
-
-
-class _StepStore:
-    """The accepted steps of all variants, one column per step, in the order they come.
-
-    Rows: ``t_old``, ``h``, ``x_new`` (n rows), then the stages ``0 .. depth - 1``
-    (n rows each); ``variant`` says whose step a column is. Columns are written in
-    place (no list of pieces to concatenate at the end); the arrays grow by doubling.
-    """
-
-    def __init__(self, n, depth, capacity):
-        self.n, self.depth = n, depth
-        self.data = np.empty((2 + n * (1 + depth), max(capacity, 16)))
-        self.variant = np.empty(self.data.shape[1], dtype=np.intp)
-        self.used = 0
-
-    def add(self, variants, t_old, h, block):
-        """Append one attempt of every active variant: ``variants`` holds each one's
-        index, or -1 where the attempt was rejected (such a column belongs to nobody:
-        copying all columns at once is cheaper than picking the accepted ones).
-
-        ``block``: shape (1 + depth, n, k), ``x_new`` then the stages, k active variants.
-        """
-        count = len(variants)
-        self._reserve(count)
-        cols = slice(self.used, self.used + count)
-        self.variant[cols] = variants
-        self.data[0, cols] = t_old
-        self.data[1, cols] = h
-        self.data[2:, cols] = block.reshape(-1, count)
-        self.used += count
-
-    def add_rows(self, variant, t_start, rows, kept):
-        """Append the steps of one variant from the scalar loop's packed rows
-        (``t_new, x_new, stages kept``: see :func:`dynalab.solvers.fast.integrator_source`)."""
-        n = self.n
-        table = np.frombuffer(b"".join(rows), dtype=float).reshape(len(rows), -1)
-        count = len(table)
-        self._reserve(count)
-        cols = slice(self.used, self.used + count)
-        self.variant[cols] = variant
-        t_new = table[:, 0]
-        t_old = self.data[0, cols]
-        t_old[0] = t_start
-        t_old[1:] = t_new[:-1]      # a step starts where the previous one ended
-        np.subtract(t_new, t_old, out=self.data[1, cols])
-        self.data[2:2 + n, cols] = table[:, 1:1 + n].T
-        for slot, j in enumerate(kept):
-            self.data[2 + n * (1 + j):2 + n * (2 + j), cols] = \
-                table[:, 1 + n * (1 + slot):1 + n * (2 + slot)].T
-        self.used += count
-
-    def _reserve(self, count):
-        if self.used + count > self.data.shape[1]:
-            grown = np.empty((self.data.shape[0], 2 * (self.used + count)))
-            grown[:, :self.used] = self.data[:, :self.used]
-            self.data = grown
-            self.variant = np.concatenate((self.variant[:self.used],
-                                           np.empty(grown.shape[1] - self.used, np.intp)))
-
-    def columns(self):
-        """``(variant, data)`` of the steps stored so far."""
-        return self.variant[:self.used], self.data[:, :self.used]
 
 
 def _vectorised(model, method, tspan, X0, U, P, opts, progress):
@@ -532,7 +326,7 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
          for v in model.kernel_constants(params)]
     Uc = [U[:, j].copy() for j in range(model.n_inputs)] if U is not None else []
 
-    lib = _array_lib()
+    lib = array_lib()
 
     compiled, bound = _array_kernel(kernel, n, lib), {}
 
@@ -584,8 +378,8 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
         # Stages the interpolant needs, but the last (it is the next step's first): 0..depth-1.
         depth = max(kept) + 1
         # Room for 64 steps per variant at first (untouched memory costs nothing).
-        store = _StepStore(n, depth, size * 64)
-        bar = _Progress(size, progress)
+        store = StepColumns(n, depth, size * 64)
+        bar = Progress(size, progress)
         done_count = 0
         times = tspan if explicit else None
 
@@ -635,10 +429,10 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
             coefs, stage_x, x_est = scratch[k]
             np.multiply.outer(weights, dt, out=coefs)  # every dt * a_ij, dt * b_j, dt * b*_j
             for i in range(1, s - 1):
-                f(_combine(x, K, coefs[rows[i - 1]], i, out=stage_x), C, Uc, K[i])
-            x_new = _combine(x, K, coefs[rows[s - 2]], s - 1, out=W[0])
+                f(combine(x, K, coefs[rows[i - 1]], i, out=stage_x), C, Uc, K[i])
+            x_new = combine(x, K, coefs[rows[s - 2]], s - 1, out=W[0])
             f(x_new, C, Uc, K[s - 1])
-            _combine(x, K, coefs[rows[s - 1]], s, out=x_est)
+            combine(x, K, coefs[rows[s - 1]], s, out=x_est)
             attempts += 1
             if normcontrol:
                 d = x_new - x_est

@@ -13,7 +13,7 @@ import numpy as np
 from .dense import dp5_quartic, hermite_cubic
 from .tableaus import DP5_MIDPOINT_WEIGHTS
 
-__all__ = ["stored_stages", "unpack_steps", "step_interpolator", "step_rows",
+__all__ = ["stored_stages", "unpack_steps", "StepColumns", "step_interpolator", "step_rows",
            "assemble_output", "refine_fractions"]
 
 
@@ -58,6 +58,69 @@ def unpack_steps(method, steps, t0, x0, k_last, n):
     K[:-1, -1] = K[1:, 0]           # first same as last
     K[-1, -1] = k_last
     return t_olds, t_new - t_olds, x_olds, x_news, K, t_new
+
+
+class StepColumns:
+    """The accepted steps of all variants, one column per step, in the order they come.
+
+    Rows: ``t_old``, ``h``, ``x_new`` (n rows), then the stages ``0 .. depth - 1``
+    (n rows each); ``variant`` says whose step a column is. Columns are written in
+    place (no list of pieces to concatenate at the end); the arrays grow by doubling.
+    """
+
+    def __init__(self, n, depth, capacity):
+        self.n, self.depth = n, depth
+        self.data = np.empty((2 + n * (1 + depth), max(capacity, 16)))
+        self.variant = np.empty(self.data.shape[1], dtype=np.intp)
+        self.used = 0
+
+    def add(self, variants, t_old, h, block):
+        """Append one attempt of every active variant: ``variants`` holds each one's
+        index, or -1 where the attempt was rejected (such a column belongs to nobody:
+        copying all columns at once is cheaper than picking the accepted ones).
+
+        ``block``: shape (1 + depth, n, k), ``x_new`` then the stages, k active variants.
+        """
+        count = len(variants)
+        self._reserve(count)
+        cols = slice(self.used, self.used + count)
+        self.variant[cols] = variants
+        self.data[0, cols] = t_old
+        self.data[1, cols] = h
+        self.data[2:, cols] = block.reshape(-1, count)
+        self.used += count
+
+    def add_rows(self, variant, t_start, rows, kept):
+        """Append the steps of one variant from the scalar loop's packed rows
+        (``t_new, x_new, stages kept``: see :func:`dynalab.solvers.fast.integrator_source`)."""
+        n = self.n
+        table = np.frombuffer(b"".join(rows), dtype=float).reshape(len(rows), -1)
+        count = len(table)
+        self._reserve(count)
+        cols = slice(self.used, self.used + count)
+        self.variant[cols] = variant
+        t_new = table[:, 0]
+        t_old = self.data[0, cols]
+        t_old[0] = t_start
+        t_old[1:] = t_new[:-1]      # a step starts where the previous one ended
+        np.subtract(t_new, t_old, out=self.data[1, cols])
+        self.data[2:2 + n, cols] = table[:, 1:1 + n].T
+        for slot, j in enumerate(kept):
+            self.data[2 + n * (1 + j):2 + n * (2 + j), cols] = \
+                table[:, 1 + n * (1 + slot):1 + n * (2 + slot)].T
+        self.used += count
+
+    def _reserve(self, count):
+        if self.used + count > self.data.shape[1]:
+            grown = np.empty((self.data.shape[0], 2 * (self.used + count)))
+            grown[:, :self.used] = self.data[:, :self.used]
+            self.data = grown
+            self.variant = np.concatenate((self.variant[:self.used],
+                                           np.empty(grown.shape[1] - self.used, np.intp)))
+
+    def columns(self):
+        """``(variant, data)`` of the steps stored so far."""
+        return self.variant[:self.used], self.data[:, :self.used]
 
 
 def step_interpolator(kernel, t_old, h, x_old, x_new, K):
