@@ -177,3 +177,17 @@ def test_solver_core_has_no_import_circle_nor_shared_private_names():
 
     cycles = [c for c in (cycle_from(m, m, {m}) for m in graph) if c]
     assert not cycles, cycles
+
+
+def test_run_settings_fill_in_octaves_defaults():
+    from dynalab.solvers.ode23 import ODE23
+    from dynalab.solvers.ode45 import ODE45
+
+    got = sc.run_settings(ODE45, odeset(), np.array([0.0, 2.0]), 3)
+    # MaxStep |tf - t0|/10; Refine 4; MaxSteps 1e6; MaxRows 5e6 -> (5e6 - 1) // 4 steps
+    assert got == (0.0, 2.0, 1.0, 1e-3, 1e-6, False, 0.2, 4, False, 1_000_000, 1_249_999)
+    back = sc.run_settings(ODE23, odeset(NormControl="on", MaxStep=0.5), np.linspace(3, 0, 7), 2)
+    assert (back.direction, back.normcontrol, back.maxstep, back.refine, back.explicit,
+            back.max_accepted) == (-1.0, True, 0.5, 1, True, 1_000_000)
+    with pytest.raises(ValueError, match="AbsTol must be a scalar or have 3 entries"):
+        sc.run_settings(ODE45, odeset(AbsTol=[1e-6, 1e-6]), np.array([0.0, 1.0]), 3)

@@ -17,13 +17,13 @@ import pytest
 
 import dynalab
 from dynalab import batch
-from dynalab.solvers import libm_arrays
+from dynalab.solvers import libm_arrays, vectorised
 from dynalab.models import Scara
 from dynalab.symbolic import load_model
 from test_symbolic import derived_double_pendulum, derived_scara
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "models"
-B = 40  # more than batch.SCALAR_TAIL: the vectorised loop takes steps
+B = 40  # more than vectorised.SCALAR_TAIL: the vectorised loop takes steps
 
 
 def _torques(base, spread):
@@ -56,7 +56,7 @@ def _cases():
 CASES = _cases()
 
 
-@pytest.mark.parametrize("tail", [batch.SCALAR_TAIL, 0], ids=["with-scalar-tail", "all-vectorised"])
+@pytest.mark.parametrize("tail", [vectorised.SCALAR_TAIL, 0], ids=["with-scalar-tail", "all-vectorised"])
 @pytest.mark.parametrize("name", CASES)
 def test_sweep_equals_single_runs_bit_for_bit(name, tail, monkeypatch):
     _check_sweep(name, tail, monkeypatch)
@@ -75,7 +75,7 @@ def test_sweep_with_multiply_add_stage_sums_equals_single_runs(monkeypatch):
 ], ids=["normcontrol", "ode23", "explicit-times-tolerances"])
 def test_sweep_options_equal_single_runs_bit_for_bit(solver, tspan, opts, monkeypatch):
     """NormControl (its sums of squares), ode23's tableau, output times: all vectorised."""
-    monkeypatch.setattr(batch, "SCALAR_TAIL", 0)
+    monkeypatch.setattr(vectorised, "SCALAR_TAIL", 0)
     model = derived_scara()
     u = _torques([3.0, 2.0, 0.0, 30.0], [1.0, 0.5, 0.2, 5.0])
     options = dynalab.odeset(**opts)
@@ -92,7 +92,7 @@ def _check_sweep(name, tail, monkeypatch):
     factory, tspan, kwargs, single_args = CASES[name]
     model = factory()
     assert model.has_kernel
-    monkeypatch.setattr(batch, "SCALAR_TAIL", tail)
+    monkeypatch.setattr(vectorised, "SCALAR_TAIL", tail)
     result = dynalab.sweep(model, tspan, **kwargs)
     assert result.vectorised and len(result) == B
     for i in (0, 7, 17, 26, 39):

@@ -3,8 +3,8 @@
 Any of ``x0``, ``u`` or a parameter given with a leading batch axis makes that
 many variants (``u`` of shape ``(1000, 4)``, ``params={"m1": masses}``). For
 models with a scalar kernel (``model.has_kernel``) all variants are integrated
-together: the adaptive loop of :mod:`dynalab.solvers.fast` runs on NumPy arrays,
-one entry per variant, and every variant keeps its own step size, its own
+together by :mod:`dynalab.solvers.vectorised` (the adaptive loop on NumPy arrays,
+one column per variant), and every variant keeps its own step size, its own
 accept/reject decisions and its own statistics. Each variant therefore takes
 the steps its own single run takes (``simulate`` on that variant), with values
 equal to round-off. Other models, and options the vectorised loop does not
@@ -13,7 +13,6 @@ handle (Events, OutputFcn, Mass, NonNegative), run the variants one by one.
 
 from __future__ import annotations
 
-import math
 import sys
 import warnings
 from typing import Any, Mapping
@@ -28,11 +27,10 @@ from .simulate import SimulationResult, options_from_keywords, simulate
 from .solvers import fast
 from .solvers.array_kernel import ArrayKernel, NotCompilable
 from .solvers.dense import PiecewiseInterpolant
-from .solvers.libm_arrays import array_lib, combine
-from .solvers.step_control import (EPS, MAX_CONSECUTIVE_REJECTIONS, STOP_CODES, SolverWarning,
-                                   default_max_step, initial_step_columns, step_factor_columns,
-                                   step_law, step_stats, stop_message, tolerances, work_limits)
-from .solvers.store import StepColumns, assemble_output, stored_stages
+from .solvers.libm_arrays import array_lib
+from .solvers.step_control import STOP_CODES, SolverWarning, step_stats, stop_message
+from .solvers.store import assemble_output
+from .solvers.vectorised import integrate_columns
 from .solvers.ode23 import ODE23
 from .solvers.ode45 import ODE45
 
@@ -278,46 +276,9 @@ def _array_kernel(kernel, n, lib):
     return _ARRAY_KERNELS[key]
 
 
-#: When this few variants are left, each one finishes in the scalar loop of
-#: :mod:`dynalab.solvers.fast` (the arithmetic of the vectorised loop, operation for
-#: operation: the same steps and values), cheaper than NumPy iterations on so few.
-SCALAR_TAIL = 24
-
-
-def _scalar_loop(method, n, normcontrol, explicit, kernel):
-    """The scalar loop for the tail: ``(integrate, inlined)``."""
-    from .solvers.inline import NotInlinable
-
-    try:
-        return fast.compiled_loop(method, n, normcontrol, explicit, kernel, False), True
-    except NotInlinable:
-        return fast.compiled_loop(method, n, normcontrol, explicit), False
-
-
 def _vectorised(model, method, tspan, X0, U, P, opts, progress):
     n, size = model.n_states, len(X0)
-    t0, tf = float(tspan[0]), float(tspan[-1])
-    direction = 1.0 if tf > t0 else -1.0
-    rtol, atol = tolerances(opts, n, stacklevel=3)
-    atol = np.broadcast_to(np.asarray(atol, dtype=float), (n,)).copy()
-    normcontrol = bool(opts.NormControl)
-    maxstep = default_max_step(t0, tf) if opts.MaxStep is None else opts.MaxStep
-    refine = method.refine_default if opts.Refine is None else opts.Refine
-    explicit = tspan.size > 2
-    max_attempts, max_accepted = work_limits(opts, t0, tf, maxstep, refine, explicit)
-    pair = method.pair
-    s = pair.stages
-    # (no stage times: a kernel sees time only through u, constant in a vectorised sweep)
-    a, b, bh = pair.a, pair.b, pair.b_hat
-    # The weights of the stages 1 .. s-2, the solution and the error estimate, one after
-    # the other (a_i0 .. a_i,i-1, then b_0 .. b_s-2, then b*_0 .. b*_s-1); rows[r] slices them.
-    lines = [a[i, :i] for i in range(1, s - 1)] + [b[:s - 1], bh[:s]]
-    weights = np.concatenate(lines)
-    ends = np.cumsum([len(w) for w in lines])
-    rows = [slice(end - len(w), end) for end, w in zip(ends, lines)]
-    exponent, fac = step_law(pair.order)
     kernel = type(model)._kernel
-
     params = dict(model.params)
     params.update(P)
     # One array per constant and input, even where all variants share the value: NumPy
@@ -325,9 +286,7 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
     C = [np.broadcast_to(np.asarray(v, dtype=float), (size,)).copy()
          for v in model.kernel_constants(params)]
     Uc = [U[:, j].copy() for j in range(model.n_inputs)] if U is not None else []
-
     lib = array_lib()
-
     compiled, bound = _array_kernel(kernel, n, lib), {}
 
     def f(x, cc, uu, result=None):
@@ -344,234 +303,20 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
             result[m] = value
         return result
 
-    with np.errstate(all="ignore"):
-        x = X0.T.copy()                      # (n, k): one column per variant
-        k0 = f(x, C, Uc)
-        bad = ~np.all(np.isfinite(k0), axis=0)
-        if bad.any():
-            raise ValueError(f"the right-hand side is not finite at t0 for variant "
-                             f"{int(np.argmax(bad))}")
-        if opts.InitialStep is None:
-            h = initial_step_columns(lambda xx: f(xx, C, Uc), x, k0, pair.order, rtol, atol,
-                                     normcontrol)
-        else:
-            h = np.full(size, float(opts.InitialStep))
-        dt = direction * np.minimum(np.abs(h), maxstep)
-
-        # AbsTol as a full (n, size) array: a broadcast column would send NumPy's ufunc
-        # down its buffered path. Its columns are all alike, so the first k serve k variants.
-        atol_full = np.repeat(atol[:, None], size, axis=1)
-        idx = np.arange(size)
-        t_old = np.full(size, t0)
-        t_last = t_old.copy()
-        comp = np.zeros(size)
-        ax = np.abs(x)
-        attempts = np.zeros(size, dtype=np.int64)
-        accepted = np.zeros(size, dtype=np.int64)
-        rejected = np.zeros(size, dtype=np.int64)
-        final_attempts = np.zeros(size, dtype=np.int64)
-        final_accepted = np.zeros(size, dtype=np.int64)
-        final_t = np.full(size, t0)
-        k_final = np.zeros((size, n))        # each variant's first stage after its last step
-        kept = stored_stages(method)
-        stop = np.zeros(size, dtype=np.int8)  # an index into STOP_CODES
-        # Stages the interpolant needs, but the last (it is the next step's first): 0..depth-1.
-        depth = max(kept) + 1
-        # Room for 64 steps per variant at first (untouched memory costs nothing).
-        store = StepColumns(n, depth, size * 64)
-        bar = Progress(size, progress)
-        done_count = 0
-        times = tspan if explicit else None
-
-        tail = _scalar_loop(method, n, normcontrol, explicit, kernel) if SCALAR_TAIL else None
-        scratch: dict = {}
-        while idx.size:
-            if tail is not None and idx.size <= SCALAR_TAIL:
-                left = []
-                for pos, outcome in enumerate(_finish_in_scalar_loop(
-                        tail, kernel, idx, t_old, dt, comp, rejected, x, k0, C, Uc, tf,
-                        direction, rtol, atol, maxstep, tspan if explicit else None,
-                        max_attempts - attempts, max_accepted - accepted)):
-                    if outcome is None:  # the scalar loop met 1/0 or an overflow: stay here
-                        left.append(pos)
-                        continue
-                    rows, more_attempts, more_accepted, why, t_end, k_last = outcome
-                    var = idx[pos]
-                    if rows:
-                        store.add_rows(var, t_old[pos], rows, kept)
-                    final_attempts[var] = attempts[pos] + more_attempts
-                    final_accepted[var] = accepted[pos] + more_accepted
-                    final_t[var] = t_end
-                    k_final[var] = k_last
-                    stop[var] = STOP_CODES.index(why)
-                    done_count += 1
-                bar.update(done_count)
-                tail = None
-                if not left:
-                    break
-                keep = np.array(left, dtype=np.intp)
-                idx, t_old, t_last, comp, dt = idx[keep], t_old[keep], t_last[keep], comp[keep], dt[keep]
-                attempts, accepted, rejected = attempts[keep], accepted[keep], rejected[keep]
-                x, ax, k0 = x[:, keep], ax[:, keep], k0[:, keep]
-                C = [cc[keep] for cc in C]
-                Uc = [uu[keep] for uu in Uc]
-            y_ = dt - comp
-            t_new = t_old + y_
-            comp = (t_new - t_old) - y_
-            # x_new and the stages side by side, so that a step is stored by one copy.
-            W = np.empty((1 + s,) + x.shape)
-            K = W[1:]
-            K[0] = k0
-            k = idx.size
-            if k not in scratch:  # work arrays for k variants, reused while k stays
-                scratch.clear()
-                scratch[k] = (np.empty((len(weights), k)), np.empty((n, k)), np.empty((n, k)))
-            coefs, stage_x, x_est = scratch[k]
-            np.multiply.outer(weights, dt, out=coefs)  # every dt * a_ij, dt * b_j, dt * b*_j
-            for i in range(1, s - 1):
-                f(combine(x, K, coefs[rows[i - 1]], i, out=stage_x), C, Uc, K[i])
-            x_new = combine(x, K, coefs[rows[s - 2]], s - 1, out=W[0])
-            f(x_new, C, Uc, K[s - 1])
-            combine(x, K, coefs[rows[s - 1]], s, out=x_est)
-            attempts += 1
-            if normcontrol:
-                d = x_new - x_est
-                dn = np.sqrt(np.sum(d * d, axis=0))
-                nn = np.sqrt(np.sum(x_new * x_new, axis=0))
-                no = np.sqrt(np.sum(x * x, axis=0))
-                err = dn / np.maximum(rtol * np.maximum(nn, no), np.max(atol))
-                an = None
-            else:
-                an = np.abs(x_new)
-                sc = np.maximum(an, ax)
-                sc *= rtol
-                np.maximum(sc, atol_full[:, :idx.size], out=sc)
-                d = np.subtract(x_new, x_est, out=x_est)
-                np.abs(d, out=d)
-                d /= sc
-                # NaN propagates through the max: a non-finite solution is never accepted.
-                err = d.max(axis=0)
-            if normcontrol:
-                err = np.where(np.all(np.isfinite(x_new), axis=0), err, np.nan)
-            ok = err <= 1.0
-            if ok.any():
-                all_ok = ok.all()
-                store.add(idx if all_ok else np.where(ok, idx, -1), t_old, t_new - t_old,
-                          W[:1 + depth])
-                if explicit:
-                    reached = np.searchsorted(direction * times, direction * t_new, side="right")
-                    t_last = np.where(ok, times[np.maximum(reached, 1) - 1], t_last)
-                if all_ok:  # the new arrays become the state (W is fresh each attempt)
-                    t_old = t_new
-                    if not explicit:
-                        t_last = t_new
-                    x, k0 = x_new, K[-1]
-                    if an is not None:
-                        ax = an
-                    accepted += 1
-                else:
-                    t_old = np.where(ok, t_new, t_old)
-                    if not explicit:
-                        t_last = np.where(ok, t_new, t_last)
-                    # The new arrays become the state, with the few rejected columns put
-                    # back (cheaper than a masked copy of every column); W was stored above.
-                    back = np.flatnonzero(~ok)
-                    x_new[:, back] = x[:, back]
-                    K[-1][:, back] = k0[:, back]
-                    x, k0 = x_new, K[-1]
-                    if an is not None:
-                        an[:, back] = ax[:, back]
-                        ax = an
-                    accepted += ok
-            rejected = np.where(ok, 0, rejected + 1)
-            too_many = rejected >= MAX_CONSECUTIVE_REJECTIONS
-            # the work limits, as the scalar loop tests them (rows first: on an accepted step)
-            over = (attempts >= max_attempts) | (accepted >= max_accepted)
-            limit = np.where(ok & (accepted >= max_accepted), 4, 3)
-
-            factor = step_factor_columns(err + EPS, exponent, fac)
-            dt = dt * factor
-            adt = np.minimum(np.abs(dt), maxstep)
-            dt = direction * adt
-            small = ~(adt > np.spacing(np.abs(t_last)))
-            rest = np.abs(tf - t_old)
-            dt = np.where(adt > rest, direction * rest, dt)
-
-            going = direction * t_old < direction * tf
-            finished = ~going | too_many | small | over
-            if finished.any():
-                gone = np.flatnonzero(finished)
-                g = idx[gone]
-                final_attempts[g] = attempts[gone]
-                final_accepted[g] = accepted[gone]
-                final_t[g] = t_old[gone]
-                k_final[g] = k0[:, gone].T
-                # In the scalar loop's order: tf reached, rejections, limits, collapse.
-                reason = np.where(small[gone], 1, 0)
-                reason = np.where(over[gone], limit[gone], reason)
-                reason = np.where(too_many[gone], 2, reason)
-                reason = np.where(~going[gone], 0, reason)
-                stop[g] = reason
-                keep = np.flatnonzero(~finished)
-                idx, t_old, t_last, comp, dt = idx[keep], t_old[keep], t_last[keep], comp[keep], dt[keep]
-                attempts, accepted, rejected = attempts[keep], accepted[keep], rejected[keep]
-                x, ax, k0 = x[:, keep], ax[:, keep], k0[:, keep]
-                C = [cc[keep] for cc in C]
-                Uc = [uu[keep] for uu in Uc]
-                done_count += gone.size
-                bar.update(done_count)
-        bar.close()
-
-    return _collect(model, method, tspan, X0, U, P, store, kept, k_final, final_attempts,
-                    final_accepted,
-                    final_t, stop, refine, direction, explicit, opts)
+    bar = Progress(size, progress)
+    run = integrate_columns(method, kernel, f, X0, C, Uc, tspan, opts, bar)
+    bar.close()
+    return _collect(model, method, tspan, X0, U, P, run, opts)
 
 
-def _finish_in_scalar_loop(tail, kernel, idx, t_old, dt, comp, rejected, x, k0, C, Uc, tf,
-                           direction, rtol, atol, maxstep, times, attempts_left,
-                           accepted_left):
-    """Run each active variant to its end in the scalar loop, from where it stands.
-
-    Yields, per variant, what the loop returns (or None if it raised on 1/0 or an
-    overflow, where NumPy gives inf or nan: that variant stays in the vectorised loop).
-    """
-    integrate, inlined = tail
-    atol_list = atol.tolist()
-    consts = [cc.tolist() for cc in C]
-    inputs = [uu.tolist() for uu in Uc]
-    states, firsts = x.T.tolist(), k0.T.tolist()
-    if times is not None:
-        times_list = times.tolist()
-        # the next output time, as the loop counts it (t_last = times[next_out - 1])
-        next_outs = np.maximum(np.searchsorted(direction * times, direction * t_old,
-                                               side="right"), 1).tolist()
-    for pos, (t_j, dt_j, comp_j, rejected_j, attempts_j, accepted_j) in enumerate(zip(
-            t_old.tolist(), dt.tolist(), comp.tolist(), rejected.tolist(),
-            attempts_left.tolist(), accepted_left.tolist())):
-        c_j = tuple(col[pos] for col in consts)
-        u_j = tuple(col[pos] for col in inputs)
-        if times is None:
-            times_j, next_out = [t_j], 1
-        else:
-            times_j, next_out = times_list, next_outs[pos]
-        if inlined:
-            f, extra = None, {"__c": c_j, "__u": u_j}
-        else:
-            f, extra = (lambda t, xx, c=c_j, u=u_j: kernel(xx, u, c, math)), {}
-        try:
-            yield integrate(f, t_j, tf, states[pos], firsts[pos], dt_j, direction, rtol,
-                            atol_list, maxstep, math.ulp, times_j, comp=comp_j,
-                            rejected=rejected_j, next_out=next_out, max_attempts=attempts_j,
-                            max_accepted=accepted_j, **extra)
-        except (OverflowError, ZeroDivisionError):  # (the loop rejects such steps itself)
-            yield None
-
-
-def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, accepted, final_t,
-             stop, refine, direction, explicit, opts):
+def _collect(model, method, tspan, X0, U, P, run, opts):
+    """The SweepResult of a vectorised run: each variant's rows gathered on demand."""
     size, n = X0.shape
+    kept, k_final, final_t, stop = run.kept, run.k_final, run.final_t, run.stop
+    attempts, accepted = run.attempts, run.accepted
+    refine, direction, explicit = run.refine, run.direction, run.explicit
     stages = method.pair.stages
-    var, data = store.columns()
+    var, data = run.store.columns()
     # per variant, in time order (rejected, -1, first); 16-bit keys sort by radix
     order = np.argsort(var.astype(np.int16) if size < 2 ** 15 else var, kind="stable")
     bounds = np.searchsorted(var[order], np.arange(size + 1))

@@ -26,8 +26,8 @@ from .dense import PiecewiseInterpolant
 from .events import EventTracker
 from .monitor import RunMonitor, boundary_of
 from .step_control import (EPS, MAX_CONSECUTIVE_REJECTIONS, AdaptiveMethod, SolverWarning,
-                           default_max_step, initial_step, step_factor, step_law, step_stats,
-                           stop_message, tolerances, work_limits)
+                           initial_step, run_settings, step_factor, step_law, step_stats,
+                           stop_message)
 from .store import assemble_output, step_interpolator, step_rows
 
 __all__ = ["AdaptiveMethod", "integrate_adaptive", "SolverWarning", "LOOPS"]
@@ -52,13 +52,8 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra,
     tspan = check_tspan(tspan)
     x0 = check_y0(y0)
     n = x0.size
-    t0, tf = float(tspan[0]), float(tspan[-1])
-    direction = 1.0 if tf > t0 else -1.0
-    rtol, atol = tolerances(opts, n, stacklevel=3)
-    normcontrol = bool(opts.NormControl)
-    maxstep = default_max_step(t0, tf) if opts.MaxStep is None else opts.MaxStep
-    refine = method.refine_default if opts.Refine is None else opts.Refine
-    explicit_times = tspan.size > 2
+    (t0, tf, direction, rtol, atol, normcontrol, maxstep, refine, explicit_times,
+     max_attempts, max_accepted) = run_settings(method, opts, tspan, n, stacklevel=3)
     nonneg = None
     if opts.NonNegative is not None:
         bad = [i for i in opts.NonNegative if i >= n]
@@ -69,7 +64,6 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra,
                           stacklevel=3)
         else:
             nonneg = np.array(opts.NonNegative, dtype=int)
-    max_attempts, max_accepted = work_limits(opts, t0, tf, maxstep, refine, explicit_times)
     rhs = wrap_rhs(fun, t0, x0, extra, opts.Mass)
 
     scalar = fast.use_fast_path(opts, n)

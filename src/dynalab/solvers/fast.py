@@ -31,9 +31,8 @@ from ..result import OdeResult
 from . import step_control
 from .dense import PiecewiseInterpolant
 from .monitor import RunMonitor, boundary_of
-from .step_control import (AdaptiveMethod, SolverWarning, default_max_step,
-                           initial_step_scalar, step_law, step_stats, stop_message, tolerances,
-                           work_limits)
+from .step_control import (AdaptiveMethod, SolverWarning, initial_step_scalar, run_settings,
+                           step_law, step_stats, stop_message)
 from .store import assemble_output, stored_stages, unpack_steps
 from .tableaus import DP5_MIDPOINT_WEIGHTS
 
@@ -59,8 +58,8 @@ def use_fast_path(options, n: int) -> bool:
         return False
     if options is None:
         return True
-    values = options._values
-    return all(values[name] is None for name in ("Events", "OutputFcn", "Mass", "NonNegative"))
+    values = dict(options.items())  # (the options set)
+    return not any(name in values for name in ("Events", "OutputFcn", "Mass", "NonNegative"))
 
 
 def _r(value: float) -> str:
@@ -318,16 +317,10 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
     n = x0.size
     if not use_fast_path(opts, n):
         raise ValueError("these options need the NumPy path (integrate_adaptive)")
-    t0, tf = float(tspan[0]), float(tspan[-1])
-    direction = 1.0 if tf > t0 else -1.0
-    rtol, atol = tolerances(opts, n, stacklevel=3)
+    (t0, tf, direction, rtol, atol, normcontrol, maxstep, refine, explicit_times,
+     max_attempts, max_accepted) = run_settings(method, opts, tspan, n, stacklevel=3)
     atol_list = atol.tolist() if isinstance(atol, np.ndarray) else [float(atol)] * n
-    values = opts._values  # plain dict reads: this runs once per solve, but solves are short
-    normcontrol = bool(values["NormControl"])
-    maxstep = default_max_step(t0, tf) if values["MaxStep"] is None else values["MaxStep"]
-    refine = method.refine_default if values["Refine"] is None else values["Refine"]
-    explicit_times = tspan.size > 2
-    max_attempts, max_accepted = work_limits(opts, t0, tf, maxstep, refine, explicit_times)
+    values = dict(opts.items())  # (plain dict reads: solves are short)
 
     if f is None:
         if kernel is None:
@@ -346,7 +339,7 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
                          f"got {len(f0)}")
     if not all(v - v == 0.0 for v in f0):
         raise ValueError(f"f(t0, y0) returned non-finite values {f0!r}")
-    if values["InitialStep"] is None:
+    if values.get("InitialStep") is None:
         h = initial_step_scalar(f, t0, x0_list, f0, method.pair.order, rtol, atol_list,
                                 normcontrol, is_failed_evaluation)
     else:
@@ -401,7 +394,7 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
     else:
         message = stop_message(stop, t_old, tf, opts)
         warnings.warn(f"{method.name}: {message}", SolverWarning, stacklevel=3)
-    if values["Stats"]:
+    if values.get("Stats"):
         print(stats.report())
     return OdeResult(t=t_out, y=y_out, stats=stats, success=success, message=message,
                      solver=method.name, interpolant=interpolant)

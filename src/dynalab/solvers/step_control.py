@@ -22,7 +22,7 @@ import math
 import warnings
 from dataclasses import dataclass
 from itertools import repeat
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -32,7 +32,7 @@ from .tableaus import EmbeddedPair
 
 __all__ = ["AdaptiveMethod", "SolverWarning", "RELTOL_DEFAULT", "ABSTOL_DEFAULT", "EPS",
            "FACMIN", "FACMAX", "SAFETY_ERR", "MAX_CONSECUTIVE_REJECTIONS", "STOP_CODES",
-           "default_max_step", "tolerances", "step_law", "step_factor", "step_factor_columns",
+           "default_max_step", "tolerances", "RunSettings", "run_settings", "step_law", "step_factor", "step_factor_columns",
            "step_factor_source", "pow_libm", "nfevals", "step_stats", "norm_scaled",
            "norm_vv_scalar", "norm_vv_columns", "probe_step", "first_step", "initial_step",
            "initial_step_scalar", "initial_step_columns", "work_limits", "stop_message"]
@@ -88,6 +88,39 @@ def tolerances(opts, n: int, stacklevel: int = 2):
         warnings.warn(f"RelTol = {rtol:g} is below 100*eps; results may be dominated by "
                       "round-off", SolverWarning, stacklevel=stacklevel + 1)
     return rtol, atol
+
+
+class RunSettings(NamedTuple):
+    """The options of one run as every loop uses them (defaults filled in, checked)."""
+
+    t0: float
+    tf: float
+    direction: float       #: +1 forward, -1 backward in time
+    rtol: float
+    atol: object           #: float, or ndarray (n,)
+    normcontrol: bool
+    maxstep: float         #: s
+    refine: int
+    explicit: bool         #: output at the times of tspan (more than two)
+    max_attempts: int      #: MaxSteps
+    max_accepted: int      #: accepted steps that fit MaxRows (see work_limits)
+
+
+def run_settings(method, opts, tspan, n: int, stacklevel: int = 2) -> RunSettings:
+    """The :class:`RunSettings` of ``method`` on ``n`` states over ``tspan`` (checked: a
+    run that cannot fit its work limits is refused here, see :func:`work_limits`)."""
+    values = dict(opts.items())  # (one call: attribute reads of OdeOptions cost more)
+    t0, tf = float(tspan[0]), float(tspan[-1])
+    rtol, atol = tolerances(opts, n, stacklevel + 1)
+    maxstep = values.get("MaxStep")
+    maxstep = default_max_step(t0, tf) if maxstep is None else maxstep
+    refine = values.get("Refine")
+    refine = method.refine_default if refine is None else refine
+    explicit = tspan.size > 2
+    max_attempts, max_accepted = work_limits(opts, t0, tf, maxstep, refine, explicit)
+    return RunSettings(t0, tf, 1.0 if tf > t0 else -1.0, rtol, atol,
+                       bool(values.get("NormControl")), maxstep, refine, explicit,
+                       max_attempts, max_accepted)
 
 
 # -- the step law -----------------------------------------------------------------------
