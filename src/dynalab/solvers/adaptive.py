@@ -245,7 +245,7 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra,
         message = stop_message(stop_reason, t_old, tf, opts)
         warnings.warn(f"{method.name}: {message}", SolverWarning, stacklevel=3)
     else:
-        message = "integration reached tf"
+        message = stop_message(None, t_old, tf, opts)
     if output_fcn is not None:
         output_fcn(np.empty(0), np.empty((0, n)), "done")
 

@@ -389,10 +389,8 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
                                     tspan if explicit_times else None, direction, None, t_news)
     stats = step_stats(stages, accepted, attempts)
     success = stop is None
-    if stop is None:
-        message = "integration reached tf"
-    else:
-        message = stop_message(stop, t_old, tf, opts)
+    message = stop_message(stop, t_old, tf, opts)
+    if stop is not None:
         warnings.warn(f"{method.name}: {message}", SolverWarning, stacklevel=3)
     if values.get("Stats"):
         print(stats.report())

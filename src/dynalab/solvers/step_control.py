@@ -347,9 +347,11 @@ def work_limits(opts, t0: float, tf: float, maxstep: float, refine: int, explici
     return max_steps, (max_rows - 1) // refine
 
 
-def stop_message(why: str, t: float, tf: float, opts) -> str:
-    """The message of a run that stopped early, for every loop (``why``: a code of
-    :data:`STOP_CODES`; ``opts`` gives the limits named by ``"maxsteps"``, ``"maxrows"``)."""
+def stop_message(why, t: float, tf: float, opts) -> str:
+    """The message of a run, for every loop: ``why`` is a code of :data:`STOP_CODES` (None:
+    tf reached); ``opts`` gives the limits named by ``"maxsteps"``, ``"maxrows"``."""
+    if why is None:
+        return "integration reached tf"
     max_attempts = MAX_STEPS_DEFAULT if opts.MaxSteps is None else opts.MaxSteps
     max_rows = MAX_ROWS_DEFAULT if opts.MaxRows is None else opts.MaxRows
     if why == "rejections":
