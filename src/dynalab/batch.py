@@ -358,8 +358,8 @@ def _collect(model, method, tspan, X0, U, P, run, opts):
             interpolant = PiecewiseInterpolant(t_olds, hs, x_olds, x_news, ks, method.kernel,
                                                final_t[i])
         t_out, y_out = assemble_output(method.kernel, t0, X0[i], t_olds, hs, x_olds, x_news,
-                                        ks, interpolant, refine, tspan if explicit else None,
-                                        direction, None, t_news)
+                                       ks, interpolant, refine, tspan if explicit else None,
+                                       direction, None, t_news)
         message = stop_message(STOP_CODES[stop[i]], final_t[i], tf, opts)
         solution = OdeResult(t=t_out, y=y_out, stats=stats_of(i), success=bool(success[i]),
                              message=message, solver=method.name, interpolant=interpolant)

@@ -4,8 +4,9 @@ It reproduces the step sequence of GNU Octave 7.3's ``ode45``/``ode23`` (see
 ``docs/octave-ode45.md`` in the shared notes and ``docs/octave-ode23.md``):
 the automatic initial step, the max-norm error test, the step-size law with
 its constants, the Kahan-compensated time update and Octave's way of counting
-function evaluations. The code is written from the published methods and from
-that documented behaviour, not from Octave's sources.
+function evaluations (all of them from :mod:`.step_control`, shared with the
+generated scalar loop of :mod:`.fast` and the sweep). The code is written from the
+published methods and from that documented behaviour, not from Octave's sources.
 
 Output follows MATLAB and Octave >= 8: with a two-element ``tspan`` each step
 adds ``Refine`` rows at ``linspace(t_old, t_new, Refine + 1)[1:]``; with more
@@ -228,9 +229,9 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra,
             np.array(t_olds), np.array(hs), np.array(x_olds), np.array(x_news),
             np.array(stage_list), method.kernel, t_end)
     t_out, y_out = assemble_output(method.kernel, t0, x0, t_olds, hs, x_olds, x_news,
-                                    stage_list, interpolant, refine,
-                                    tspan if explicit_times else None, direction,
-                                    terminal_event, t_news)
+                                   stage_list, interpolant, refine,
+                                   tspan if explicit_times else None, direction,
+                                   terminal_event, t_news)
     if nonneg is not None:
         # Interpolated rows too: a component declared non-negative never shows below 0.
         y_out[:, nonneg] = np.abs(y_out[:, nonneg])

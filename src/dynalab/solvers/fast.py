@@ -378,15 +378,15 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
     stages = method.pair.stages
     if steps:
         t_olds, hs, x_olds, x_news, stage_arr, t_news = unpack_steps(method, steps, t0, x0,
-                                                                      k_last, n)
+                                                                     k_last, n)
         interpolant = PiecewiseInterpolant(t_olds, hs, x_olds, x_news, stage_arr,
                                            method.kernel, t_old)
     else:
         t_olds = hs = x_olds = x_news = stage_arr = t_news = []
         interpolant = None
     t_out, y_out = assemble_output(method.kernel, t0, x0, t_olds, hs, x_olds, x_news,
-                                    stage_arr, interpolant, refine,
-                                    tspan if explicit_times else None, direction, None, t_news)
+                                   stage_arr, interpolant, refine,
+                                   tspan if explicit_times else None, direction, None, t_news)
     stats = step_stats(stages, accepted, attempts)
     success = stop is None
     message = stop_message(stop, t_old, tf, opts)

@@ -32,8 +32,8 @@ from .tableaus import EmbeddedPair
 
 __all__ = ["AdaptiveMethod", "SolverWarning", "RELTOL_DEFAULT", "ABSTOL_DEFAULT", "EPS",
            "FACMIN", "FACMAX", "SAFETY_ERR", "MAX_CONSECUTIVE_REJECTIONS", "STOP_CODES",
-           "default_max_step", "tolerances", "RunSettings", "run_settings", "step_law", "step_factor", "step_factor_columns",
-           "step_factor_source", "pow_libm", "nfevals", "step_stats", "norm_scaled",
+           "default_max_step", "tolerances", "RunSettings", "run_settings", "step_law",
+           "step_factor", "step_factor_columns", "step_factor_source", "pow_libm", "nfevals", "step_stats", "norm_scaled",
            "norm_vv_scalar", "norm_vv_columns", "probe_step", "first_step", "initial_step",
            "initial_step_scalar", "initial_step_columns", "work_limits", "stop_message"]
 
