@@ -3,8 +3,8 @@
 Any of ``x0``, ``u`` or a parameter given with a leading batch axis makes that
 many variants (``u`` of shape ``(1000, 4)``, ``params={"m1": masses}``). For
 models with a scalar kernel (``model.has_kernel``) all variants are integrated
-together: the adaptive loop of :mod:`dynalab.solvers.fast` runs on NumPy arrays,
-one entry per variant, and every variant keeps its own step size, its own
+together by :mod:`dynalab.solvers.vectorised` (the adaptive loop on NumPy arrays,
+one column per variant), and every variant keeps its own step size, its own
 accept/reject decisions and its own statistics. Each variant therefore takes
 the steps its own single run takes (``simulate`` on that variant), with values
 equal to round-off. Other models, and options the vectorised loop does not
@@ -13,32 +13,30 @@ handle (Events, OutputFcn, Mass, NonNegative), run the variants one by one.
 
 from __future__ import annotations
 
-import math
 import sys
-import time
 import warnings
-from itertools import repeat
 from typing import Any, Mapping
 
 import numpy as np
 
+from ._progress import Progress
 from ._validation import check_options, check_tspan
 from .models import Model, get_model
-from .result import OdeResult, OdeStats
+from .result import OdeResult
 from .simulate import SimulationResult, options_from_keywords, simulate
 from .solvers import fast
-from .solvers.adaptive import (FACMAX, FACMIN, MAX_CONSECUTIVE_REJECTIONS, SAFETY_ERR,
-                               stop_message, work_limits,
-                               SolverWarning, _assemble_output, _tolerances)
 from .solvers.array_kernel import ArrayKernel, NotCompilable
 from .solvers.dense import PiecewiseInterpolant
+from .solvers.libm_arrays import array_lib
+from .solvers.step_control import STOP_CODES, SolverWarning, step_stats, stop_message
+from .solvers.store import assemble_output
+from .solvers.vectorised import integrate_columns
 from .solvers.ode23 import ODE23
 from .solvers.ode45 import ODE45
 
 __all__ = ["sweep", "SweepResult"]
 
 _METHODS = {"ode45": ODE45, "ode23": ODE23}
-_EPS = np.finfo(float).eps
 
 
 class SweepResult:
@@ -251,7 +249,7 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
 
 def _one_by_one(model, tspan, X0, U, signal, P, opts, solver, progress):
     results = []
-    bar = _Progress(len(X0), progress)
+    bar = Progress(len(X0), progress)
     for i in range(len(X0)):
         u_i = signal if U is None else U[i]
         results.append(simulate(_variant_model(model, P, i), tspan, x0=X0[i], u=u_i,
@@ -261,99 +259,6 @@ def _one_by_one(model, tspan, X0, U, signal, P, opts, solver, progress):
     return SweepResult(model, len(X0), X0, U, P, lambda i: results[i],
                        [r.stats for r in results], np.array([r.success for r in results]),
                        vectorised=False)
-
-
-class _Progress:
-    """A one-line progress report on stderr, at most every 0.2 s."""
-
-    def __init__(self, total, enabled):
-        self.total, self.enabled, self.last = total, enabled, 0.0
-
-    def update(self, done):
-        if not self.enabled:
-            return
-        now = time.monotonic()
-        if now - self.last > 0.2 or done == self.total:
-            self.last = now
-            sys.stderr.write(f"\rsweep: {done}/{self.total} variants done")
-            sys.stderr.flush()
-
-    def close(self):
-        if self.enabled:
-            sys.stderr.write("\n")
-
-
-class _LibmArrays:
-    """``lib`` for the kernels on arrays, with the C library's transcendental functions.
-
-    Some NumPy builds (e.g. NumPy 1.24 on Debian 12) vectorise sin, cos, exp, ... with
-    their own algorithms, which differ from ``math`` in the last bit; the kernel then
-    gives slightly different numbers for a variant than its single run does, and a
-    sensitive run (a pendulum falling over) amplifies that. Each function is checked
-    against ``math`` on a sample of its domain when first used; where NumPy disagrees,
-    it is computed element by element with ``math``.
-    """
-
-    #: math names whose NumPy function is named otherwise
-    NUMPY_NAMES = {"asin": "arcsin", "acos": "arccos", "atan": "arctan", "atan2": "arctan2",
-                   "asinh": "arcsinh", "acosh": "arccosh", "atanh": "arctanh", "pow": "power"}
-
-    def __init__(self):
-        for name in ("abs", "minimum", "maximum", "where", "pi", "e"):
-            setattr(self, name, getattr(np, name))
-
-    @staticmethod
-    def _sample(name):
-        wide = np.linspace(-7.0, 7.0, 997)
-        if name in ("log", "log10", "log2", "sqrt"):
-            return (np.abs(wide) + 0.01,)
-        if name in ("asin", "acos", "atanh"):
-            return (np.linspace(-0.999, 0.999, 997),)
-        if name == "acosh":
-            return (np.abs(wide) + 1.0,)
-        if name == "log1p":
-            return (np.linspace(-0.99, 7.0, 997),)
-        if name in ("atan2", "hypot", "copysign"):
-            return wide, 0.3 - 0.7 * wide[::-1]
-        if name == "pow":
-            return np.abs(wide) + 0.01, np.round(wide[::-1] / 2.0)  # (integer exponents too)
-        return (wide,)
-
-    def __getattr__(self, name):
-        fn = getattr(math, name, None)
-        if name.startswith("_") or not callable(fn):
-            return getattr(np, name)
-        vectorised = getattr(np, self.NUMPY_NAMES.get(name, name))
-        sample = self._sample(name)
-        reference = np.array([fn(*args) for args in zip(*[a.tolist() for a in sample])])
-        if np.array_equal(vectorised(*sample), reference):
-            def chosen(*arrays, fn=fn, vectorised=vectorised):
-                if all(type(a) is float for a in arrays):  # a constant: as its single run
-                    return fn(*arrays)
-                return vectorised(*arrays)
-            chosen.ufunc = vectorised  # (solvers.array_kernel calls it with an out buffer)
-        else:
-            def safe(*args, fn=fn):
-                try:
-                    return fn(*args)
-                except (ValueError, OverflowError):  # where NumPy gives nan or inf
-                    return math.nan
-            def chosen(*arrays, fn=safe):
-                arrays = np.broadcast_arrays(*[np.asarray(a, dtype=float) for a in arrays])
-                values = [fn(*args) for args in zip(*[a.ravel().tolist() for a in arrays])]
-                return np.array(values, dtype=float).reshape(arrays[0].shape)
-        setattr(self, name, chosen)  # once: later lookups find the attribute
-        return chosen
-
-
-_LIB = None
-
-
-def _array_lib():
-    global _LIB
-    if _LIB is None:
-        _LIB = _LibmArrays()
-    return _LIB
 
 
 _ARRAY_KERNELS: dict = {}
@@ -371,213 +276,9 @@ def _array_kernel(kernel, n, lib):
     return _ARRAY_KERNELS[key]
 
 
-_POWER_IS_LIBM: dict = {}
-
-
-def _power_is_libm(exponent) -> bool:
-    """Whether NumPy's power gives libm's pow for this exponent (checked on a sample once:
-    some builds vectorise it with their own algorithm, e.g. on x86 with AVX-512)."""
-    if exponent not in _POWER_IS_LIBM:
-        sample = np.geomspace(1e-4, 1e4, 4001)
-        reference = [v ** exponent for v in sample.tolist()]
-        _POWER_IS_LIBM[exponent] = np.array_equal(np.power(sample, exponent), reference)
-    return _POWER_IS_LIBM[exponent]
-
-
-def _pow(values, exponent):
-    """``values ** exponent`` with the C library's pow, as Python floats compute it.
-
-    The step sizes of a sweep must be those of the single runs, which use Python floats:
-    NumPy's power is used where it agrees with libm, else pow element by element.
-    """
-    if _power_is_libm(exponent):
-        return np.power(values, exponent)
-    return np.fromiter(map(pow, values.tolist(), repeat(exponent, len(values))), float,
-                       len(values))
-
-
-def _step_factor(err, exponent, fac):
-    """The step law's factor ``fac * (1/err)**exponent`` clipped to [FACMIN, FACMAX].
-
-    The power is libm's (`_pow`) where the factor is not clipped; elsewhere NumPy's (at
-    most an ulp or two off, far from the bounds) decides the clipping alone.
-    """
-    inverse = 1.0 / err
-    if inverse.size <= 256 or _power_is_libm(exponent):  # (sorting out would cost more)
-        factor = fac * _pow(inverse, exponent)
-    else:
-        factor = fac * np.power(inverse, exponent)
-        near = np.flatnonzero((factor > FACMIN * (1 - 1e-9)) & (factor < FACMAX * (1 + 1e-9)))
-        if near.size:
-            factor[near] = fac * _pow(inverse[near], exponent)
-    factor = np.where(factor > FACMIN, factor, FACMIN)  # (NaN gives FACMIN, as 'not >')
-    return np.minimum(factor, FACMAX)
-
-
-def _combine(x, K, coefs, count, out=None):
-    """``x + (K0*(dt*w0) + K1*(dt*w1) + ...)`` over the first ``count`` stages.
-
-    ``coefs``: ``dt * w_j`` per stage and variant, shape (count, k). The same products,
-    summed in the same order (stage after stage), as the scalar loop, each product and
-    each sum rounded on its own. einsum's sum of products runs over the stage index
-    sequentially, but on some builds it fuses each multiply-add (NumPy on aarch64: one
-    rounding for ``acc + a*b``, issue 20); there each product is made by ``multiply`` and
-    added by ``add`` instead (`_einsum_rounds_each_product`). A zero weight adds exactly
-    0 (the scalar loop leaves the term out).
-    """
-    if count == 1:  # (einsum's setup costs more than this product)
-        acc = np.multiply(K[0], coefs[0], out=out)
-    elif _einsum_rounds_each_product():
-        acc = np.einsum("jk,jnk->nk", coefs, K[:count], out=out)
-    else:
-        products = np.multiply(K[:count], coefs[:, None, :])
-        acc = np.add(products[0], products[1], out=out)
-        for j in range(2, count):
-            acc += products[j]
-    acc += x  # x + acc: addition commutes exactly in IEEE arithmetic
-    return acc
-
-
-_EINSUM_SEPARATE: list = []
-
-
-def _einsum_rounds_each_product() -> bool:
-    """Whether ``einsum("jk,jnk->nk", ...)`` rounds each product before adding it, as
-    Python floats do (checked once, with operands laid out as the loop's, on the widths
-    that take its vector loop and its scalar remainder).
-
-    ``-1*1 + a*b`` with a = 1 + 2^-52, b = 1 - 2^-52: rounded, a*b = 1 - 2^-104 is 1 and
-    the sum 0; a fused multiply-add keeps the exact product and gives -2^-104.
-    """
-    if not _EINSUM_SEPARATE:
-        a, b = 1.0 + 2.0 ** -52, 1.0 - 2.0 ** -52
-        separate = True
-        for k in (1, 2, 3, 5, 8, 17, 64, 1001):
-            for n in (1, 3):
-                W = np.empty((4, n, k))
-                W[1], W[2], W[3] = -1.0, b, 2.0
-                coefs = np.array([np.full(k, 1.0), np.full(k, a), np.full(k, 0.0)])
-                out = np.empty((n, k))
-                for count in (2, 3):
-                    got = np.einsum("jk,jnk->nk", coefs[:count], W[1:1 + count], out=out)
-                    separate = separate and not np.any(got)  # (0.0 = -0.0: signs don't matter here)
-        _EINSUM_SEPARATE.append(separate)
-    return _EINSUM_SEPARATE[0]
-
-
-def _norm_vv(v, rtol, atol, normcontrol):
-    """Octave's N(v, v) for each variant (columns of v, shape (n, k))."""
-    if normcontrol:
-        nv = np.sqrt(np.sum(v * v, axis=0))
-        return nv / np.maximum(np.max(atol), rtol * nv)
-    av = np.abs(v)
-    return np.max(av / np.maximum(atol[:, None], rtol * av), axis=0)
-
-
-#: When this few variants are left, each one finishes in the scalar loop of
-#: :mod:`dynalab.solvers.fast` (the arithmetic of the vectorised loop, operation for
-#: operation: the same steps and values), cheaper than NumPy iterations on so few.
-SCALAR_TAIL = 24
-
-
-def _scalar_loop(method, n, normcontrol, explicit, kernel):
-    """The scalar loop for the tail: ``(integrate, inlined)``."""
-    from .solvers.inline import NotInlinable
-
-    try:
-        return fast._compiled(method, n, normcontrol, explicit, kernel, False), True
-    except NotInlinable:
-        return fast._compiled(method, n, normcontrol, explicit), False
-
-
-class _StepStore:
-    """The accepted steps of all variants, one column per step, in the order they come.
-
-    Rows: ``t_old``, ``h``, ``x_new`` (n rows), then the stages ``0 .. depth - 1``
-    (n rows each); ``variant`` says whose step a column is. Columns are written in
-    place (no list of pieces to concatenate at the end); the arrays grow by doubling.
-    """
-
-    def __init__(self, n, depth, capacity):
-        self.n, self.depth = n, depth
-        self.data = np.empty((2 + n * (1 + depth), max(capacity, 16)))
-        self.variant = np.empty(self.data.shape[1], dtype=np.intp)
-        self.used = 0
-
-    def add(self, variants, t_old, h, block):
-        """Append one attempt of every active variant: ``variants`` holds each one's
-        index, or -1 where the attempt was rejected (such a column belongs to nobody:
-        copying all columns at once is cheaper than picking the accepted ones).
-
-        ``block``: shape (1 + depth, n, k), ``x_new`` then the stages, k active variants.
-        """
-        count = len(variants)
-        self._reserve(count)
-        cols = slice(self.used, self.used + count)
-        self.variant[cols] = variants
-        self.data[0, cols] = t_old
-        self.data[1, cols] = h
-        self.data[2:, cols] = block.reshape(-1, count)
-        self.used += count
-
-    def add_rows(self, variant, t_start, rows, kept):
-        """Append the steps of one variant from the scalar loop's packed rows
-        (``t_new, x_new, stages kept``: see :func:`dynalab.solvers.fast.integrator_source`)."""
-        n = self.n
-        table = np.frombuffer(b"".join(rows), dtype=float).reshape(len(rows), -1)
-        count = len(table)
-        self._reserve(count)
-        cols = slice(self.used, self.used + count)
-        self.variant[cols] = variant
-        t_new = table[:, 0]
-        t_old = self.data[0, cols]
-        t_old[0] = t_start
-        t_old[1:] = t_new[:-1]      # a step starts where the previous one ended
-        np.subtract(t_new, t_old, out=self.data[1, cols])
-        self.data[2:2 + n, cols] = table[:, 1:1 + n].T
-        for slot, j in enumerate(kept):
-            self.data[2 + n * (1 + j):2 + n * (2 + j), cols] = \
-                table[:, 1 + n * (1 + slot):1 + n * (2 + slot)].T
-        self.used += count
-
-    def _reserve(self, count):
-        if self.used + count > self.data.shape[1]:
-            grown = np.empty((self.data.shape[0], 2 * (self.used + count)))
-            grown[:, :self.used] = self.data[:, :self.used]
-            self.data = grown
-            self.variant = np.concatenate((self.variant[:self.used],
-                                           np.empty(grown.shape[1] - self.used, np.intp)))
-
-    def columns(self):
-        """``(variant, data)`` of the steps stored so far."""
-        return self.variant[:self.used], self.data[:, :self.used]
-
-
 def _vectorised(model, method, tspan, X0, U, P, opts, progress):
     n, size = model.n_states, len(X0)
-    t0, tf = float(tspan[0]), float(tspan[-1])
-    direction = 1.0 if tf > t0 else -1.0
-    rtol, atol = _tolerances(opts, n)
-    atol = np.broadcast_to(np.asarray(atol, dtype=float), (n,)).copy()
-    normcontrol = bool(opts.NormControl)
-    maxstep = 0.1 * abs(tf - t0) if opts.MaxStep is None else opts.MaxStep
-    refine = method.refine_default if opts.Refine is None else opts.Refine
-    explicit = tspan.size > 2
-    max_attempts, max_accepted = work_limits(opts, t0, tf, maxstep, refine, explicit)
-    pair = method.pair
-    s = pair.stages
-    # (no stage times: a kernel sees time only through u, constant in a vectorised sweep)
-    a, b, bh = pair.a, pair.b, pair.b_hat
-    # The weights of the stages 1 .. s-2, the solution and the error estimate, one after
-    # the other (a_i0 .. a_i,i-1, then b_0 .. b_s-2, then b*_0 .. b*_s-1); rows[r] slices them.
-    lines = [a[i, :i] for i in range(1, s - 1)] + [b[:s - 1], bh[:s]]
-    weights = np.concatenate(lines)
-    ends = np.cumsum([len(w) for w in lines])
-    rows = [slice(end - len(w), end) for end, w in zip(ends, lines)]
-    exponent = 1 / (pair.order + 1)
-    fac = SAFETY_ERR ** exponent
     kernel = type(model)._kernel
-
     params = dict(model.params)
     params.update(P)
     # One array per constant and input, even where all variants share the value: NumPy
@@ -585,9 +286,7 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
     C = [np.broadcast_to(np.asarray(v, dtype=float), (size,)).copy()
          for v in model.kernel_constants(params)]
     Uc = [U[:, j].copy() for j in range(model.n_inputs)] if U is not None else []
-
-    lib = _array_lib()
-
+    lib = array_lib()
     compiled, bound = _array_kernel(kernel, n, lib), {}
 
     def f(x, cc, uu, result=None):
@@ -604,246 +303,20 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
             result[m] = value
         return result
 
-    with np.errstate(all="ignore"):
-        x = X0.T.copy()                      # (n, k): one column per variant
-        k0 = f(x, C, Uc)
-        bad = ~np.all(np.isfinite(k0), axis=0)
-        if bad.any():
-            raise ValueError(f"the right-hand side is not finite at t0 for variant "
-                             f"{int(np.argmax(bad))}")
-        if opts.InitialStep is None:
-            d0 = _norm_vv(x, rtol, atol, normcontrol)
-            d1 = _norm_vv(k0, rtol, atol, normcontrol)
-            h0 = np.where((d0 < 1e-5) | (d1 < 1e-5), 1e-6, 0.01 * (d0 / d1))
-            f1 = f(x + h0 * k0, C, Uc)
-            df = f1 - k0
-            d2 = (1 / h0) * _norm_vv(df, rtol, atol, normcontrol)
-            dmax = np.maximum(d1, d2)
-            h1 = np.where(dmax <= 1e-15, np.maximum(1e-6, h0 * 1e-3),
-                          _pow(0.01 / dmax, exponent))
-            h = np.minimum(100 * h0, h1)
-        else:
-            h = np.full(size, float(opts.InitialStep))
-        dt = direction * np.minimum(np.abs(h), maxstep)
-
-        # AbsTol as a full (n, size) array: a broadcast column would send NumPy's ufunc
-        # down its buffered path. Its columns are all alike, so the first k serve k variants.
-        atol_full = np.repeat(atol[:, None], size, axis=1)
-        idx = np.arange(size)
-        t_old = np.full(size, t0)
-        t_last = t_old.copy()
-        comp = np.zeros(size)
-        ax = np.abs(x)
-        attempts = np.zeros(size, dtype=np.int64)
-        accepted = np.zeros(size, dtype=np.int64)
-        rejected = np.zeros(size, dtype=np.int64)
-        final_attempts = np.zeros(size, dtype=np.int64)
-        final_accepted = np.zeros(size, dtype=np.int64)
-        final_t = np.full(size, t0)
-        k_final = np.zeros((size, n))        # each variant's first stage after its last step
-        kept = fast.stored_stages(method)
-        stop = np.zeros(size, dtype=np.int8)  # an index into _STOP_CODES
-        # Stages the interpolant needs, but the last (it is the next step's first): 0..depth-1.
-        depth = max(kept) + 1
-        # Room for 64 steps per variant at first (untouched memory costs nothing).
-        store = _StepStore(n, depth, size * 64)
-        bar = _Progress(size, progress)
-        done_count = 0
-        times = tspan if explicit else None
-
-        tail = _scalar_loop(method, n, normcontrol, explicit, kernel) if SCALAR_TAIL else None
-        scratch: dict = {}
-        while idx.size:
-            if tail is not None and idx.size <= SCALAR_TAIL:
-                left = []
-                for pos, outcome in enumerate(_finish_in_scalar_loop(
-                        tail, kernel, idx, t_old, dt, comp, rejected, x, k0, C, Uc, tf,
-                        direction, rtol, atol, maxstep, tspan if explicit else None,
-                        max_attempts - attempts, max_accepted - accepted)):
-                    if outcome is None:  # the scalar loop met 1/0 or an overflow: stay here
-                        left.append(pos)
-                        continue
-                    rows, more_attempts, more_accepted, why, t_end, k_last = outcome
-                    var = idx[pos]
-                    if rows:
-                        store.add_rows(var, t_old[pos], rows, kept)
-                    final_attempts[var] = attempts[pos] + more_attempts
-                    final_accepted[var] = accepted[pos] + more_accepted
-                    final_t[var] = t_end
-                    k_final[var] = k_last
-                    stop[var] = _STOP_CODES.index(why)
-                    done_count += 1
-                bar.update(done_count)
-                tail = None
-                if not left:
-                    break
-                keep = np.array(left, dtype=np.intp)
-                idx, t_old, t_last, comp, dt = idx[keep], t_old[keep], t_last[keep], comp[keep], dt[keep]
-                attempts, accepted, rejected = attempts[keep], accepted[keep], rejected[keep]
-                x, ax, k0 = x[:, keep], ax[:, keep], k0[:, keep]
-                C = [cc[keep] for cc in C]
-                Uc = [uu[keep] for uu in Uc]
-            y_ = dt - comp
-            t_new = t_old + y_
-            comp = (t_new - t_old) - y_
-            # x_new and the stages side by side, so that a step is stored by one copy.
-            W = np.empty((1 + s,) + x.shape)
-            K = W[1:]
-            K[0] = k0
-            k = idx.size
-            if k not in scratch:  # work arrays for k variants, reused while k stays
-                scratch.clear()
-                scratch[k] = (np.empty((len(weights), k)), np.empty((n, k)), np.empty((n, k)))
-            coefs, stage_x, x_est = scratch[k]
-            np.multiply.outer(weights, dt, out=coefs)  # every dt * a_ij, dt * b_j, dt * b*_j
-            for i in range(1, s - 1):
-                f(_combine(x, K, coefs[rows[i - 1]], i, out=stage_x), C, Uc, K[i])
-            x_new = _combine(x, K, coefs[rows[s - 2]], s - 1, out=W[0])
-            f(x_new, C, Uc, K[s - 1])
-            _combine(x, K, coefs[rows[s - 1]], s, out=x_est)
-            attempts += 1
-            if normcontrol:
-                d = x_new - x_est
-                dn = np.sqrt(np.sum(d * d, axis=0))
-                nn = np.sqrt(np.sum(x_new * x_new, axis=0))
-                no = np.sqrt(np.sum(x * x, axis=0))
-                err = dn / np.maximum(rtol * np.maximum(nn, no), np.max(atol))
-                an = None
-            else:
-                an = np.abs(x_new)
-                sc = np.maximum(an, ax)
-                sc *= rtol
-                np.maximum(sc, atol_full[:, :idx.size], out=sc)
-                d = np.subtract(x_new, x_est, out=x_est)
-                np.abs(d, out=d)
-                d /= sc
-                # NaN propagates through the max: a non-finite solution is never accepted.
-                err = d.max(axis=0)
-            if normcontrol:
-                err = np.where(np.all(np.isfinite(x_new), axis=0), err, np.nan)
-            ok = err <= 1.0
-            if ok.any():
-                all_ok = ok.all()
-                store.add(idx if all_ok else np.where(ok, idx, -1), t_old, t_new - t_old,
-                          W[:1 + depth])
-                if explicit:
-                    reached = np.searchsorted(direction * times, direction * t_new, side="right")
-                    t_last = np.where(ok, times[np.maximum(reached, 1) - 1], t_last)
-                if all_ok:  # the new arrays become the state (W is fresh each attempt)
-                    t_old = t_new
-                    if not explicit:
-                        t_last = t_new
-                    x, k0 = x_new, K[-1]
-                    if an is not None:
-                        ax = an
-                    accepted += 1
-                else:
-                    t_old = np.where(ok, t_new, t_old)
-                    if not explicit:
-                        t_last = np.where(ok, t_new, t_last)
-                    # The new arrays become the state, with the few rejected columns put
-                    # back (cheaper than a masked copy of every column); W was stored above.
-                    back = np.flatnonzero(~ok)
-                    x_new[:, back] = x[:, back]
-                    K[-1][:, back] = k0[:, back]
-                    x, k0 = x_new, K[-1]
-                    if an is not None:
-                        an[:, back] = ax[:, back]
-                        ax = an
-                    accepted += ok
-            rejected = np.where(ok, 0, rejected + 1)
-            too_many = rejected >= MAX_CONSECUTIVE_REJECTIONS
-            # the work limits, as the scalar loop tests them (rows first: on an accepted step)
-            over = (attempts >= max_attempts) | (accepted >= max_accepted)
-            limit = np.where(ok & (accepted >= max_accepted), 4, 3)
-
-            factor = _step_factor(err + _EPS, exponent, fac)
-            dt = dt * factor
-            adt = np.minimum(np.abs(dt), maxstep)
-            dt = direction * adt
-            small = ~(adt > np.spacing(np.abs(t_last)))
-            rest = np.abs(tf - t_old)
-            dt = np.where(adt > rest, direction * rest, dt)
-
-            going = direction * t_old < direction * tf
-            finished = ~going | too_many | small | over
-            if finished.any():
-                gone = np.flatnonzero(finished)
-                g = idx[gone]
-                final_attempts[g] = attempts[gone]
-                final_accepted[g] = accepted[gone]
-                final_t[g] = t_old[gone]
-                k_final[g] = k0[:, gone].T
-                # In the scalar loop's order: tf reached, rejections, limits, collapse.
-                reason = np.where(small[gone], 1, 0)
-                reason = np.where(over[gone], limit[gone], reason)
-                reason = np.where(too_many[gone], 2, reason)
-                reason = np.where(~going[gone], 0, reason)
-                stop[g] = reason
-                keep = np.flatnonzero(~finished)
-                idx, t_old, t_last, comp, dt = idx[keep], t_old[keep], t_last[keep], comp[keep], dt[keep]
-                attempts, accepted, rejected = attempts[keep], accepted[keep], rejected[keep]
-                x, ax, k0 = x[:, keep], ax[:, keep], k0[:, keep]
-                C = [cc[keep] for cc in C]
-                Uc = [uu[keep] for uu in Uc]
-                done_count += gone.size
-                bar.update(done_count)
-        bar.close()
-
-    return _collect(model, method, tspan, X0, U, P, store, kept, k_final, final_attempts,
-                    final_accepted,
-                    final_t, stop, refine, direction, explicit, opts)
+    bar = Progress(size, progress)
+    run = integrate_columns(method, kernel, f, X0, C, Uc, tspan, opts, bar)
+    bar.close()
+    return _collect(model, method, tspan, X0, U, P, run, opts)
 
 
-#: Why a variant stopped (``stop`` holds the index): the scalar loop's codes.
-_STOP_CODES = (None, "small", "rejections", "maxsteps", "maxrows")
-
-
-def _finish_in_scalar_loop(tail, kernel, idx, t_old, dt, comp, rejected, x, k0, C, Uc, tf,
-                           direction, rtol, atol, maxstep, times, attempts_left,
-                           accepted_left):
-    """Run each active variant to its end in the scalar loop, from where it stands.
-
-    Yields, per variant, what the loop returns (or None if it raised on 1/0 or an
-    overflow, where NumPy gives inf or nan: that variant stays in the vectorised loop).
-    """
-    integrate, inlined = tail
-    atol_list = atol.tolist()
-    consts = [cc.tolist() for cc in C]
-    inputs = [uu.tolist() for uu in Uc]
-    states, firsts = x.T.tolist(), k0.T.tolist()
-    if times is not None:
-        times_list = times.tolist()
-        # the next output time, as the loop counts it (t_last = times[next_out - 1])
-        next_outs = np.maximum(np.searchsorted(direction * times, direction * t_old,
-                                               side="right"), 1).tolist()
-    for pos, (t_j, dt_j, comp_j, rejected_j, attempts_j, accepted_j) in enumerate(zip(
-            t_old.tolist(), dt.tolist(), comp.tolist(), rejected.tolist(),
-            attempts_left.tolist(), accepted_left.tolist())):
-        c_j = tuple(col[pos] for col in consts)
-        u_j = tuple(col[pos] for col in inputs)
-        if times is None:
-            times_j, next_out = [t_j], 1
-        else:
-            times_j, next_out = times_list, next_outs[pos]
-        if inlined:
-            f, extra = None, {"__c": c_j, "__u": u_j}
-        else:
-            f, extra = (lambda t, xx, c=c_j, u=u_j: kernel(xx, u, c, math)), {}
-        try:
-            yield integrate(f, t_j, tf, states[pos], firsts[pos], dt_j, direction, rtol,
-                            atol_list, maxstep, math.ulp, times_j, comp=comp_j,
-                            rejected=rejected_j, next_out=next_out, max_attempts=attempts_j,
-                            max_accepted=accepted_j, **extra)
-        except (OverflowError, ZeroDivisionError):  # (the loop rejects such steps itself)
-            yield None
-
-
-def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, accepted, final_t,
-             stop, refine, direction, explicit, opts):
+def _collect(model, method, tspan, X0, U, P, run, opts):
+    """The SweepResult of a vectorised run: each variant's rows gathered on demand."""
     size, n = X0.shape
+    kept, k_final, final_t, stop = run.kept, run.k_final, run.final_t, run.stop
+    attempts, accepted = run.attempts, run.accepted
+    refine, direction, explicit = run.refine, run.direction, run.explicit
     stages = method.pair.stages
-    var, data = store.columns()
+    var, data = run.store.columns()
     # per variant, in time order (rejected, -1, first); 16-bit keys sort by radix
     order = np.argsort(var.astype(np.int16) if size < 2 ** 15 else var, kind="stable")
     bounds = np.searchsorted(var[order], np.arange(size + 1))
@@ -856,12 +329,10 @@ def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, acc
         has_steps = bounds[1:] > bounds[:-1]
         last_rows = np.where(has_steps, order[np.maximum(bounds[1:] - 1, 0)], -1)
     def all_stats():
-        return [OdeStats(nsteps=a, nfailed=t - a, nfevals=(stages - 1) * t + 1)
-                for a, t in zip(accepted.tolist(), attempts.tolist())]
+        return [step_stats(stages, a, t) for a, t in zip(accepted.tolist(), attempts.tolist())]
 
     def stats_of(i):
-        a, t = int(accepted[i]), int(attempts[i])
-        return OdeStats(nsteps=a, nfailed=t - a, nfevals=(stages - 1) * t + 1)
+        return step_stats(stages, int(accepted[i]), int(attempts[i]))
     success = stop == 0
     if not success.all():
         warnings.warn(f"sweep: {int(np.sum(~success))} of {size} variants stopped before the "
@@ -886,13 +357,10 @@ def _collect(model, method, tspan, X0, U, P, store, kept, k_final, attempts, acc
             t_news = np.append(t_olds[1:], final_t[i])  # exactly: t_old = t_new in the loop
             interpolant = PiecewiseInterpolant(t_olds, hs, x_olds, x_news, ks, method.kernel,
                                                final_t[i])
-        t_out, y_out = _assemble_output(method.kernel, t0, X0[i], t_olds, hs, x_olds, x_news,
-                                        ks, interpolant, refine, tspan if explicit else None,
-                                        direction, None, t_news)
-        if stop[i] == 0:
-            message = "integration reached tf"
-        else:
-            message = stop_message(_STOP_CODES[stop[i]], final_t[i], tf, opts)
+        t_out, y_out = assemble_output(method.kernel, t0, X0[i], t_olds, hs, x_olds, x_news,
+                                       ks, interpolant, refine, tspan if explicit else None,
+                                       direction, None, t_news)
+        message = stop_message(STOP_CODES[stop[i]], final_t[i], tf, opts)
         solution = OdeResult(t=t_out, y=y_out, stats=stats_of(i), success=bool(success[i]),
                              message=message, solver=method.name, interpolant=interpolant)
         variant = _variant_model(model, P, i)
