@@ -159,11 +159,12 @@ class Request:
 
 
 def _number(value, name, positive=False) -> float:
+    """A finite JSON number; the error names the top-level field (``params`` of ``params.m1``)."""
+    top = name.split(".")[0]
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ApiError(f"{name}: expected a finite number, got {json.dumps(value)[:40]}",
-                       name.split("[")[0])
+        raise ApiError(f"{name}: expected a finite number, got {json.dumps(value)[:40]}", top)
     if positive and not value > 0:
-        raise ApiError(f"{name}: expected a number > 0, got {value!r}", name.split(".")[0])
+        raise ApiError(f"{name}: expected a number > 0, got {value!r}", top)
     return float(value)
 
 
