@@ -450,3 +450,81 @@ def test_runaway_is_cut_while_others_are_answered_on_loopback():
     finally:
         server.should_exit = True
         thread.join(seconds(30))
+
+
+# -- dynalab serve -----------------------------------------------------------------------
+
+
+def _serve(*args):
+    import os
+    import sys
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    return subprocess.Popen([sys.executable, "-m", "dynalab", "serve", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+
+
+def test_serve_starts_quickly_and_answers():
+    httpx = pytest.importorskip("httpx")
+    port = _free_port()
+    start = time.monotonic()
+    proc = _serve("--port", str(port))
+    try:
+        line = proc.stdout.readline()
+        printed = time.monotonic() - start
+        assert line.startswith(f"dynalab lab: http://127.0.0.1:{port}/")
+        deadline = time.monotonic() + seconds(30)
+        while True:
+            try:
+                r = httpx.get(f"http://127.0.0.1:{port}/api/models", timeout=2.0)
+                break
+            except httpx.HTTPError:
+                assert time.monotonic() < deadline
+                time.sleep(0.02)
+        answered = time.monotonic() - start
+        assert r.status_code == 200 and r.json()["models"][0]["name"] == "scara"
+        assert printed < seconds(2) and answered < seconds(4)
+    finally:
+        proc.terminate()
+        proc.wait(seconds(30))
+
+
+@pytest.mark.parametrize("args, text", [
+    (("--port", "0"), "--port: expected a port from 1 to 65535, got 0"),
+    (("--port", "70000"), "--port: expected a port from 1 to 65535"),
+    (("--models", "/nonexistent/folder"), "--models: '/nonexistent/folder' is not a folder"),
+])
+def test_serve_bad_flags_are_one_line(args, text, capsys):
+    from dynalab.cli import main
+
+    assert main(["serve", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and text in err
+
+
+def test_serve_port_in_use_is_one_line(capsys):
+    from dynalab.cli import main
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        assert main(["serve", "--port", str(port)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot listen there" in err
+
+
+def test_serve_warns_for_a_non_loopback_host(monkeypatch, capsys):
+    uvicorn = pytest.importorskip("uvicorn")
+    from dynalab.cli import main
+
+    calls = []
+    monkeypatch.setattr(uvicorn, "run", lambda app, **kw: calls.append(kw))
+    assert main(["serve", "--host", "0.0.0.0", "--port", str(_free_port())]) == 0
+    out = capsys.readouterr()
+    assert calls and calls[0]["host"] == "0.0.0.0"
+    assert "warning: --host 0.0.0.0 lets other computers" in out.err
+    assert out.out.startswith("dynalab lab: http://0.0.0.0:")
+    calls.clear()
+    assert main(["serve", "--port", str(_free_port())]) == 0
+    assert "warning" not in capsys.readouterr().err
