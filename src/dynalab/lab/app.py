@@ -71,6 +71,12 @@ async def _in_pool(request, function, job):
         raise ApiError(str(exc), None, 503) from None
     except WorkerError as exc:
         raise ApiError(str(exc), None, 500) from None
+    except ApiError:
+        raise
+    except Exception as exc:  # a bug: still one line for the page, as the CLI does
+        text = " ".join(str(exc).split())
+        raise ApiError(f"internal error: {type(exc).__name__}: {text} (please report)", None,
+                       500) from None
 
 
 def _handled(endpoint):
