@@ -21,6 +21,7 @@ import socket
 import subprocess
 import threading
 import time
+import warnings
 import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -31,7 +32,9 @@ import pytest
 pytest.importorskip("starlette")
 pytest.importorskip("httpx")
 
-from starlette.testclient import TestClient  # noqa: E402
+with warnings.catch_warnings():  # starlette 1.x: "use httpx2" (httpx is what Debian has)
+    warnings.simplefilter("ignore")
+    from starlette.testclient import TestClient  # noqa: E402
 
 from conftest import seconds  # noqa: E402
 from dynalab import odeset, simulate  # noqa: E402
@@ -405,7 +408,7 @@ def test_runaway_is_cut_while_others_are_answered_on_loopback():
     """A real uvicorn on 127.0.0.1: one runaway (MaxStep 1e-9) and 10 ordinary requests."""
     httpx = pytest.importorskip("httpx")
     uvicorn = pytest.importorskip("uvicorn")
-    wall = 4.0
+    wall = seconds(4.0)  # the 10 ordinary runs fit in it (emulated machines: scaled)
     # step/row caps high enough that only the wall time can stop the runaway
     app = create_app(budget=Budget(wall_s=wall, max_steps=10**9, max_rows=10**10, workers=2))
     port = _free_port()
