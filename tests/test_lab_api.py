@@ -263,7 +263,8 @@ def test_control_without_scenario_is_refused(client):
     assert "no ready scenario for 'pendulum'" in r.json()["error"]
 
 
-@pytest.mark.parametrize("raw", [b"{bad", b"[1, 2]", b'{"model": NaN}', b"\xff\xfe"])
+@pytest.mark.parametrize("raw", [b"{bad", b"[1, 2]", b'{"model": NaN}', b"\xff\xfe",
+                                 b'{"x0": ' + b"[" * 60000])
 def test_malformed_json_is_400(client, raw):
     r = client.post("/api/simulate", content=raw, headers={"content-type": "application/json"})
     assert r.status_code == 400
@@ -343,6 +344,15 @@ def test_csv_download_of_a_control_run_has_the_scenario_columns(client):
     names, data = scn.columns(scn.run(_options()))
     assert rows[0] == names
     np.testing.assert_array_equal(np.array(rows[1:], dtype=float), data)
+
+
+def test_m_zip_of_a_control_run_has_the_closed_loop_files(client):
+    r = _post(client, "/api/export/m", {"model": "furuta", "control": {"name": "lqr"}})
+    assert r.status_code == 200
+    assert r.headers["content-disposition"] == 'attachment; filename="furuta_lqr_octave.zip"'
+    with zipfile.ZipFile(io.BytesIO(r.content)) as archive:
+        assert sorted(archive.namelist()) == ["furuta_lqr_ctrl.m", "furuta_lqr_rhs.m",
+                                              "furuta_lqr_run.m"]
 
 
 @pytest.mark.requires_octave
