@@ -131,6 +131,7 @@
     $("t0").value = String(span[0]);
     $("tf").value = String(span[span.length - 1]);
     state.result = null;
+    state.body = null;
     $("curves").replaceChildren();
     for (const id of ["summary", "anim-box", "player", "downloads"]) $(id).hidden = true;
     $("results-empty").hidden = false;
@@ -166,7 +167,11 @@
     const c = (state.model.controls || []).find((k) => k.name === $("control").value);
     $("control-options").hidden = !c;
     $("control-description").textContent = c ? c.description || "" : "";
+    // Closed loops run on ode45 and are not rerun tighter (the API refuses both).
     $("input-set").hidden = Boolean(c);
+    $("solver").disabled = Boolean(c);
+    $("check").disabled = Boolean(c);
+    if (c) { $("solver").value = "ode45"; $("check").checked = false; }
     if (!c) return;
     $("control-umax").value = c.umax === null || c.umax === undefined ? "" : String(c.umax);
     const tracks = c.tracks || [];
@@ -238,6 +243,8 @@
       state.lastElapsed = res.stats && res.stats.elapsed_s !== null ? res.stats.elapsed_s : Infinity;
       state.body = body;
       showResult(res);
+      // One column (a phone): the results are below the form, so bring them up.
+      if (!live && window.matchMedia("(max-width: 899px)").matches) $("results-title").scrollIntoView();
     } catch (e) {
       if (seq === state.seq) showError(e);
     } finally {
@@ -478,10 +485,11 @@
   }
 
   // ---- downloads -----------------------------------------------------------------------
+  // The file of the run on screen (the last scenario that ran), not of half-edited fields.
   async function download(fmtName) {
     clearErrors();
-    let body;
-    try { body = scenario(); } catch (e) { showError(e); return; }
+    const body = state.body;
+    if (!body) return;
     try {
       const resp = await api("/api/export/" + fmtName, body);
       const blob = await resp.blob();
