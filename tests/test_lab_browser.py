@@ -134,7 +134,8 @@ def _run(page):
 def _simulate():
     import dynalab
 
-    return dynalab.simulate("furuta", [0.0, TF], X0, [0.0], "ode45",
+    # The page's defaults: the model's own input (the paper's torque pulse), ode45, 1e-3/1e-6.
+    return dynalab.simulate("furuta", [0.0, TF], X0, None, "ode45",
                             dynalab.odeset(RelTol=1e-3, AbsTol=1e-6))
 
 

@@ -143,7 +143,7 @@
     $("input-modes").hidden = none;
     $("u-constant").replaceChildren(...m.inputs.map((i) => valueField(i.name, i.unit, i.u0, "data-input", "u")));
     $("u-expr").value = m.inputs.map((i) => String(i.u0)).join(", ");
-    setInputMode("constant");
+    setInputMode("default");
   }
 
   function setInputMode(mode) {
@@ -151,6 +151,7 @@
     const none = !state.model || state.model.inputs.length === 0;
     $("u-constant").hidden = none || mode !== "constant";
     $("u-expression").hidden = none || mode !== "expression";
+    $("u-default").hidden = none || mode !== "default";
   }
 
   function buildControls(m) {
@@ -201,8 +202,9 @@
         Ts: optionalNumber($("control-Ts").value, "control"), track: $("control-track").value || null };
     } else if (m.inputs.length) {
       const mode = document.querySelector("input[name=umode]:checked").value;
-      body.u = mode === "expression" ? $("u-expr").value
-        : [...document.querySelectorAll("#u-constant input[data-input]")].map((b) => parseNumber(b.value, "u"));
+      if (mode === "expression") body.u = $("u-expr").value;
+      else if (mode === "constant")
+        body.u = [...document.querySelectorAll("#u-constant input[data-input]")].map((b) => parseNumber(b.value, "u"));
     }
     return body;
   }
