@@ -131,11 +131,11 @@ def _run(page):
                            "!document.querySelector('#run').disabled")
 
 
-def _simulate():
+def _simulate(u=None):
     import dynalab
 
     # The page's defaults: the model's own input (the paper's torque pulse), ode45, 1e-3/1e-6.
-    return dynalab.simulate("furuta", [0.0, TF], X0, None, "ode45",
+    return dynalab.simulate("furuta", [0.0, TF], X0, u, "ode45",
                             dynalab.odeset(RelTol=1e-3, AbsTol=1e-6))
 
 
@@ -205,8 +205,12 @@ def test_spanish_switch_changes_labels(page):
     assert page.text_content("#results-title") == "Results"
 
 
-def test_csv_download_equals_simulate(page, tmp_path):
+@pytest.mark.parametrize("u", [None, [0.05]], ids=["model-input", "constant"])
+def test_csv_download_equals_simulate(page, tmp_path, u):
     _furuta(page)
+    if u is not None:
+        page.check("input[name=umode][value=constant]")
+        page.fill("#u-constant input[data-input=tau]", repr(u[0]))
     _run(page)
     with page.expect_download() as info:
         page.click("[data-export=csv]")
@@ -214,12 +218,42 @@ def test_csv_download_equals_simulate(page, tmp_path):
     info.value.save_as(str(path))
     with open(path, newline="") as handle:
         rows = list(csv.reader(handle))
-    res = _simulate()
+    res = _simulate(u)
     names, data = res.columns()
     assert rows[0] == names == ["t", "th0", "th1", "dth0", "dth1", "tau"]
     got = np.array(rows[1:], dtype=float)
     assert got.shape == data.shape
     np.testing.assert_allclose(got, data, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("fmt, magic, suffix", [("mat", b"MATLAB 5.0 MAT-file", ".mat"),
+                                               ("png", b"\x89PNG\r\n\x1a\n", ".png"),
+                                               ("m", b"PK\x03\x04", ".zip")])
+def test_other_downloads_are_their_formats(page, tmp_path, fmt, magic, suffix):
+    _furuta(page)
+    _run(page)
+    with page.expect_download() as info:
+        page.click(f"[data-export={fmt}]")
+    download = info.value
+    assert download.suggested_filename.startswith("furuta") and download.suggested_filename.endswith(suffix)
+    path = tmp_path / download.suggested_filename
+    download.save_as(str(path))
+    assert path.read_bytes().startswith(magic)
+
+
+def test_lqr_controller_choice_balances_the_pendulum(page):
+    _furuta(page, x0=[0.0, 0.2, 0.0, 0.0], tf=TF)
+    assert page.is_visible("#control-set")
+    page.select_option("#control", "lqr")
+    assert page.is_hidden("#input-set") and page.is_disabled("#solver")
+    with page.expect_request(lambda r: r.url.endswith("/api/simulate")) as info:
+        _run(page)
+    body = info.value.post_data_json
+    assert body["control"]["name"] == "lqr" and body["u"] is None and body["solver"] == "ode45"
+    x = np.array(page.evaluate("() => window.dynalabLab.state.result.x"))
+    # Physics: from 0.2 rad the LQR brings the pendulum up (th1 = 0) and the arm to rest.
+    assert abs(x[-1, 1]) < 1e-2 and abs(x[-1, 3]) < 1e-2
+    assert np.max(np.abs(x[:, 1])) <= 0.2 + 0.05
 
 
 def test_bad_expression_message_beside_the_input(page):
