@@ -327,3 +327,22 @@ def test_layout_fits_the_screen(browser, base_url, tmp_path, width, height, name
         assert page.errors == []
     finally:
         page.context.close()
+
+
+def test_every_model_runs_and_draws(page):
+    """Each model of GET /api/models: its form, a run with its defaults, one plot per state."""
+    import dynalab
+
+    names = page.evaluate("() => [...document.querySelectorAll('#model option')].map(o => o.value)")
+    assert {"scara", "furuta", "lorenz"} <= set(names)
+    for name in names:
+        page.select_option("#model", name)
+        page.wait_for_function(f"() => window.dynalabLab.state.model.name === {name!r}")
+        model = dynalab.models.get_model(name)
+        assert page.eval_on_selector_all("#x0 input", "e => e.length") == model.n_states
+        page.evaluate("() => { window.dynalabLab.state.result = null; }")
+        _run(page)
+        n_plots = model.n_states + (1 if model.n_inputs else 0)
+        assert page.evaluate("() => window.dynalabLab.state.plots.length") == n_plots, name
+        drawn = page.evaluate("() => window.dynalabLab.state.mech !== null")
+        assert drawn == callable(getattr(model, "geometry", None)), name
