@@ -346,3 +346,23 @@ def test_every_model_runs_and_draws(page):
         assert page.evaluate("() => window.dynalabLab.state.plots.length") == n_plots, name
         drawn = page.evaluate("() => window.dynalabLab.state.mech !== null")
         assert drawn == callable(getattr(model, "geometry", None)), name
+
+
+def test_mechanism_projection_is_the_matplotlib_view(page):
+    """3-D points on the canvas: orthographic, elevation/azimuth as matplotlib's view_init.
+
+    Hand derivation: the camera looks from (cos e cos a, cos e sin a, sin e); the screen's
+    right is (-sin a, cos a, 0), its up is the camera's elevation turned into z.
+    """
+    project = lambda view, p: page.evaluate(
+        "([view, p]) => window.dynalabMechanism.projector({dim: 3, view: view})(p)", [view, p])
+    p = [0.3, -0.7, 1.1]
+    assert project([0, -90], p) == pytest.approx([p[0], p[2]], abs=1e-15)   # front: x right, z up
+    assert project([90, -90], p) == pytest.approx([p[0], p[1]], abs=1e-15)  # top: x right, y up
+    assert project([0, 0], p) == pytest.approx([p[1], p[2]], abs=1e-15)     # from +x: y right
+    for elev, azim in [(30, -60), (25, 40), (-10, 170)]:
+        e, a = np.radians(elev), np.radians(azim)
+        sight = [np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)]
+        assert project([elev, azim], sight) == pytest.approx([0, 0], abs=1e-12)  # a point
+        right, up = np.array([-np.sin(a), np.cos(a), 0.0]), np.cross(sight, [-np.sin(a), np.cos(a), 0.0])
+        assert project([elev, azim], list(p)) == pytest.approx([right @ p, up @ p], abs=1e-12)
