@@ -190,6 +190,20 @@ def test_animation_plays_pauses_and_scrubs(page):
     assert page.evaluate("() => window.dynalabLab.state.frame") == 300
 
 
+def test_convergence_verdict_is_the_check_of_simulate(page):
+    import dynalab
+
+    _furuta(page)
+    page.check("#check")
+    _run(page)
+    res = dynalab.simulate("furuta", [0.0, TF], X0, None, "ode45",
+                           dynalab.odeset(RelTol=1e-3, AbsTol=1e-6), check=True)
+    verdict = page.text_content("#verdict")
+    assert verdict == res.check.verdict()
+    expected = "ok" if res.check.converged else "bad" if res.check.checked else "na"
+    assert page.get_attribute("#verdict", "class") == "verdict " + expected
+
+
 def test_spanish_switch_changes_labels(page):
     _furuta(page)
     _run(page)

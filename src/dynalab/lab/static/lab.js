@@ -297,7 +297,7 @@
     v.className = "verdict";
     if (res.check) {
       v.textContent = res.check.text || res.check.verdict;
-      v.classList.add(res.check.verdict === "converged" ? "ok" : "bad");
+      v.classList.add({ "converged": "ok", "not converged": "bad" }[res.check.verdict] || "na");
     } else {
       v.textContent = t("check.none");
     }
