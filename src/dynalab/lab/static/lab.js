@@ -63,7 +63,7 @@
   function paramField(p) {
     const wrap = el("label", { class: "param", title: p.description || "" });
     wrap.append(el("span", {}, labelled(p.name, p.unit)));
-    const box = el("input", { type: "text", inputmode: "decimal", value: String(p.value),
+    const box = el("input", { type: "text", value: String(p.value),
       "data-param": p.name, "data-field": "params." + p.name });
     const hi = p.value === 0 ? 1 : 2 * Math.abs(p.value);
     const lo = p.value < 0 ? -hi : 0;
@@ -79,7 +79,7 @@
   function valueField(name, unit, value, attr, field) {
     const wrap = el("label", {});
     wrap.append(el("span", {}, labelled(name, unit)));
-    const attrs = { type: "text", inputmode: "decimal", value: String(value), "data-field": field };
+    const attrs = { type: "text", value: String(value), "data-field": field };
     attrs[attr] = name;
     wrap.append(el("input", attrs));
     return wrap;
@@ -158,7 +158,7 @@
     const controls = m.controls || [];
     $("control-set").hidden = controls.length === 0;
     const sel = $("control");
-    sel.replaceChildren(el("option", { value: "" }, t("setup.control.none")),
+    sel.replaceChildren(el("option", { value: "", "data-i18n": "setup.control.none" }, t("setup.control.none")),
       ...controls.map((c) => el("option", { value: c.name }, c.name)));
     sel.value = "";
     controlChanged();
