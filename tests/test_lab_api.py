@@ -21,6 +21,7 @@ import socket
 import subprocess
 import threading
 import time
+import warnings
 import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -31,7 +32,9 @@ import pytest
 pytest.importorskip("starlette")
 pytest.importorskip("httpx")
 
-from starlette.testclient import TestClient  # noqa: E402
+with warnings.catch_warnings():  # starlette 1.x: "use httpx2" (httpx is what Debian has)
+    warnings.simplefilter("ignore")
+    from starlette.testclient import TestClient  # noqa: E402
 
 from conftest import seconds  # noqa: E402
 from dynalab import odeset, simulate  # noqa: E402
@@ -260,7 +263,8 @@ def test_control_without_scenario_is_refused(client):
     assert "no ready scenario for 'pendulum'" in r.json()["error"]
 
 
-@pytest.mark.parametrize("raw", [b"{bad", b"[1, 2]", b'{"model": NaN}', b"\xff\xfe"])
+@pytest.mark.parametrize("raw", [b"{bad", b"[1, 2]", b'{"model": NaN}', b"\xff\xfe",
+                                 b'{"x0": ' + b"[" * 60000])
 def test_malformed_json_is_400(client, raw):
     r = client.post("/api/simulate", content=raw, headers={"content-type": "application/json"})
     assert r.status_code == 400
@@ -342,6 +346,15 @@ def test_csv_download_of_a_control_run_has_the_scenario_columns(client):
     np.testing.assert_array_equal(np.array(rows[1:], dtype=float), data)
 
 
+def test_m_zip_of_a_control_run_has_the_closed_loop_files(client):
+    r = _post(client, "/api/export/m", {"model": "furuta", "control": {"name": "lqr"}})
+    assert r.status_code == 200
+    assert r.headers["content-disposition"] == 'attachment; filename="furuta_lqr_octave.zip"'
+    with zipfile.ZipFile(io.BytesIO(r.content)) as archive:
+        assert sorted(archive.namelist()) == ["furuta_lqr_ctrl.m", "furuta_lqr_rhs.m",
+                                              "furuta_lqr_run.m"]
+
+
 @pytest.mark.requires_octave
 def test_m_zip_runs_in_octave_and_matches(client, tmp_path, requires_octave):
     from dynalab.compare import compare_result, read_results
@@ -405,7 +418,7 @@ def test_runaway_is_cut_while_others_are_answered_on_loopback():
     """A real uvicorn on 127.0.0.1: one runaway (MaxStep 1e-9) and 10 ordinary requests."""
     httpx = pytest.importorskip("httpx")
     uvicorn = pytest.importorskip("uvicorn")
-    wall = 4.0
+    wall = seconds(4.0)  # the 10 ordinary runs fit in it (emulated machines: scaled)
     # step/row caps high enough that only the wall time can stop the runaway
     app = create_app(budget=Budget(wall_s=wall, max_steps=10**9, max_rows=10**10, workers=2))
     port = _free_port()
