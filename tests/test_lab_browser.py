@@ -310,6 +310,16 @@ def test_parameter_slider_resimulates_live(page):
     _furuta(page)
     _run(page)
     before = page.evaluate("() => window.dynalabLab.state.result.x[399][1]")
+    # A slow last run (as the machine may give under load) turns live runs off: a note, no request.
+    sent = len(page.requests)
+    page.evaluate("() => { window.dynalabLab.state.lastElapsed = 1.0; }")
+    page.eval_on_selector("#params input[type=range]",
+                          "s => { s.value = s.min; s.dispatchEvent(new Event('input')); }")
+    page.wait_for_selector("#live-note:not([hidden])")
+    assert len(page.requests) == sent
+    # A fast one (under the 50 ms limit) re-simulates at once; the gate is set here, not timed,
+    # so the test does not depend on how fast this machine is.
+    page.evaluate("() => { window.dynalabLab.state.lastElapsed = 0.001; }")
     with page.expect_response(lambda r: r.url.endswith("/api/simulate")) as info:
         page.eval_on_selector("#params input[type=range]",
                               "s => { s.value = s.max; s.dispatchEvent(new Event('input')); }")
