@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import numbers
 from typing import Any, Sequence
 
@@ -92,3 +93,14 @@ def indices(value: Any, names: Sequence[str], name: str, what: str) -> tuple[int
     if len(set(out)) != len(out):
         raise ValueError(f"`{name}` names a {what} twice.")
     return tuple(sorted(out))
+
+
+def span(tspan: Any) -> tuple[float, float]:
+    """``(t0, tf)`` as floats, finite, with ``tf > t0`` (s)."""
+    try:
+        t0, tf = (float(v) for v in tspan)
+    except (TypeError, ValueError):
+        raise ValueError(f"`tspan` must be (t0, tf) in s, got {tspan!r}.") from None
+    if not (math.isfinite(t0) and math.isfinite(tf) and tf > t0):
+        raise ValueError(f"`tspan` must be finite with tf > t0, got {tspan!r}.")
+    return t0, tf

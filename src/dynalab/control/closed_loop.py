@@ -394,12 +394,7 @@ def simulate_closed_loop(model, tspan, x0=None, controller=None, *, options=None
         model = get_model(model)
     if not isinstance(model, Model):
         raise TypeError(f"`model` must be a dynalab model or a model name, got {type(model).__name__}.")
-    try:
-        t0, tf = (float(v) for v in tspan)
-    except (TypeError, ValueError):
-        raise ValueError(f"`tspan` must be (t0, tf), got {tspan!r}.") from None
-    if not (math.isfinite(t0) and math.isfinite(tf) and tf > t0):
-        raise ValueError(f"`tspan` must be finite with tf > t0, got {tspan!r}.")
+    t0, tf = _checks.span(tspan)
     if is_dynamic(controller):  # integrate [x; xi]: the loop is one augmented model
         from .augmented import ControlledModel
 

@@ -244,15 +244,9 @@ def _positive(value, name):
 
 
 def _span(tspan, default):
-    if tspan is None:
-        return default
-    try:
-        t0, tf = (float(v) for v in tspan)
-    except (TypeError, ValueError):
-        raise ValueError(f"`tspan` must be (t0, tf) in s, got {tspan!r}.") from None
-    if not (math.isfinite(t0) and math.isfinite(tf) and tf > t0):
-        raise ValueError(f"`tspan` must be finite with tf > t0, got {tspan!r}.")
-    return (t0, tf)
+    from ._checks import span
+
+    return default if tspan is None else span(tspan)
 
 
 def _state(x0, default, model):
