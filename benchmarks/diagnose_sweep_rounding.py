@@ -55,7 +55,7 @@ def first_difference(name, got, want):
 def kernel_statements(model, X, U, C):
     """Execute the kernel body statement by statement on arrays (lib = the sweep's lib)
     and column by column on floats (lib = math); report the first name that differs."""
-    kernel = type(model)._kernel
+    kernel = type(model).kernel
     func = ast.parse(textwrap.dedent(kernel.__dynalab_source__)).body[0]
     xn, un, cn, libn = [a.arg for a in func.args.args]
     body = [s for s in func.body if not (isinstance(s, ast.Expr))]
@@ -100,7 +100,7 @@ def main():
     from test_symbolic import derived_scara
 
     model = derived_scara()
-    kernel = type(model)._kernel
+    kernel = type(model).kernel
     n = model.n_states
     rng = np.random.default_rng(20)
 

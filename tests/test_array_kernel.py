@@ -34,12 +34,12 @@ def _power_kernel(x, u, c, lib):
     return [x[0] ** 2, x[1]]
 
 
-CASES = [(Scara._kernel, 8, Scara().kernel_constants(), 4),
-         (FurutaPendulum._kernel, 4, FurutaPendulum(b0=0.1).kernel_constants(), 1),
-         (FurutaPendulum._kernel, 4, FurutaPendulum(full=True, b1=0.2).kernel_constants(), 1),
+CASES = [(Scara.kernel, 8, Scara().kernel_constants(), 4),
+         (FurutaPendulum.kernel, 4, FurutaPendulum(b0=0.1).kernel_constants(), 1),
+         (FurutaPendulum.kernel, 4, FurutaPendulum(full=True, b1=0.2).kernel_constants(), 1),
          (_edge_kernel, 6, (0.7,), 1),
          (_aliases_kernel, 5, (0.7, 0.3), 1)]
-CASES += [(type(factory()).__dict__["_kernel"].__func__, factory().n_states,
+CASES += [(type(factory()).__dict__["kernel"].__func__, factory().n_states,
            factory().kernel_constants(), factory().n_inputs)
           for factory, _ in MODELS.values()]
 
@@ -74,7 +74,7 @@ def test_compiled_kernel_gives_the_plain_kernels_numbers(case, uniform):
 
 
 def test_buffers_are_reused():
-    compiled = ArrayKernel(Scara._kernel, 8, array_lib())
+    compiled = ArrayKernel(Scara.kernel, 8, array_lib())
     assert compiled.source.count("_f_") > 30       # some 40 operations...
     assert "T11" not in compiled.source            # ...in about ten buffers
 

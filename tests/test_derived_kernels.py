@@ -1,6 +1,6 @@
 """Kernels of the models derived from a Lagrangian: fast path and vectorised sweeps.
 
-A derived model gets the kernel form of the built-in models (``_kernel(x, u, c, lib)``,
+A derived model gets the kernel form of the built-in models (``kernel(x, u, c, lib)``,
 generated from the same lines as its ``rhs``), so that ``simulate`` pastes it into the
 scalar loop and ``sweep`` runs all variants together. References: the model's own
 generated ``rhs`` (the same arithmetic, so equal bit for bit), the solver loop that
@@ -49,7 +49,7 @@ def test_kernel_gives_the_numbers_of_rhs(name):
         x = rng.uniform(-2, 2, model.n_states)
         x[0] = abs(x[0]) + 0.5  # the spring pendulum's length
         u = rng.uniform(-1, 1, model.n_inputs)
-        got = type(model)._kernel(x.tolist(), u.tolist(), c, math)
+        got = type(model).kernel(x.tolist(), u.tolist(), c, math)
         np.testing.assert_array_equal(got, model.rhs(0.0, x, u))
 
 
@@ -59,7 +59,7 @@ def test_simulate_pastes_the_kernel_into_the_loop(name, monkeypatch):
     model = factory()
     monkeypatch.setattr(fast, "_CACHE", {})
     res = dynalab.simulate(model, (0, 3), u=u)
-    assert any(key[4] is type(model)._kernel for key in fast._CACHE)
+    assert any(key[4] is type(model).kernel for key in fast._CACHE)
     # the loop that calls the generated scalar rhs: the same numbers
     u_in = as_input(model.default_u if u is None else u, model.n_inputs)
     called = fast.integrate_scalar(ODE45, model.scalar_rhs(u_in), (0, 3), model.default_x0)

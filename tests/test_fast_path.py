@@ -100,10 +100,10 @@ def _kernel_writing_x(x, u, c, lib):
     return [x[1], -x[0] + u[0]]
 
 
-INLINED = [(Scara._kernel, Scara().kernel_constants(), (3.0, 2.0, 0.0, 30.0), np.zeros(8)),
-           (FurutaPendulum._kernel, FurutaPendulum(b0=0.01).kernel_constants(), (0.2,),
+INLINED = [(Scara.kernel, Scara().kernel_constants(), (3.0, 2.0, 0.0, 30.0), np.zeros(8)),
+           (FurutaPendulum.kernel, FurutaPendulum(b0=0.01).kernel_constants(), (0.2,),
             np.array([0, 0.1, 0, 0])),
-           (FurutaPendulum._kernel, FurutaPendulum(full=True, b1=0.3).kernel_constants(), (0.2,),
+           (FurutaPendulum.kernel, FurutaPendulum(full=True, b1=0.3).kernel_constants(), (0.2,),
             np.array([0, 0.1, 0, 0])),
            (_edge_kernel, (0.7,), (0.3,), np.array([0.1, 1.0, -0.5, 0.2, 0.0, 1.0])),
            (_kernel_writing_x, (2.0,), (0.5,), np.array([1.0, 0.0]))]

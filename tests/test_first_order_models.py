@@ -153,11 +153,11 @@ def test_kernel_is_inlined_and_gives_the_numbers_of_rhs(path, monkeypatch):
     for _ in range(30):
         x = rng.uniform(0.1, 20, model.n_states)
         u = rng.uniform(0, 2, model.n_inputs)
-        got = type(model)._kernel(x.tolist(), u.tolist(), c, math)
+        got = type(model).kernel(x.tolist(), u.tolist(), c, math)
         np.testing.assert_array_equal(got, model.rhs(0.0, x, u))
     monkeypatch.setattr(fast, "_CACHE", {})
     res = dynalab.simulate(model, (0, 5))
-    assert any(key[4] is type(model)._kernel for key in fast._CACHE)  # pasted into the loop
+    assert any(key[4] is type(model).kernel for key in fast._CACHE)  # pasted into the loop
     called = fast.integrate_scalar(ODE45, model.scalar_rhs(as_input(model.default_u,
                                                                      model.n_inputs)),
                                    (0, 5), model.default_x0)

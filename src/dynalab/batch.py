@@ -278,7 +278,7 @@ def _array_kernel(kernel, n, lib):
 
 def _vectorised(model, method, tspan, X0, U, P, opts, progress):
     n, size = model.n_states, len(X0)
-    kernel = type(model)._kernel
+    kernel = type(model).kernel
     params = dict(model.params)
     params.update(P)
     # One array per constant and input, even where all variants share the value: NumPy

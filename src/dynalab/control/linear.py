@@ -404,7 +404,7 @@ def _complex_lib() -> SimpleNamespace:
 
 def _complex_step(model, n: int, m: int, t: float, n_out: int, z0: np.ndarray) -> np.ndarray | None:
     """Complex-step Jacobian of ``[f; y]``, or None when the model refuses complex numbers."""
-    kernel = type(model)._kernel if getattr(model, "has_kernel", False) else None
+    kernel = type(model).kernel if getattr(model, "has_kernel", False) else None
     if kernel is not None and n_out == 0:
         lib = _complex_lib()
         c = tuple(model.kernel_constants())

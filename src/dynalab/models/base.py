@@ -260,19 +260,19 @@ class Model:
 
     # -- scalar kernel (fast path and sweeps) ---------------------------------------
     #
-    # A model may define ``_kernel(x, u, c, lib)`` (static): the derivative written with
+    # A model may define ``kernel(x, u, c, lib)`` (static): the derivative written with
     # plain arithmetic and ``lib.cos``/``lib.sin``/``lib.sqrt``, so that the same code runs
     # on floats (``lib = math``, the fast scalar solver) and on one NumPy array per
     # component (``lib = numpy``, many variants at once in `dynalab.sweep`), and
     # ``_kernel_constants(params, **options)`` (static) computing its constants ``c`` from
     # parameter values that may be floats or arrays.
 
-    _kernel = None
+    kernel = None
 
     @property
     def has_kernel(self) -> bool:
         """True when the model has a scalar kernel (fast solver path, vectorised sweeps)."""
-        return type(self)._kernel is not None
+        return type(self).kernel is not None
 
     def _kernel_options(self) -> dict:
         """Keyword options of `_kernel_constants` besides the parameters (e.g. ``full``)."""
@@ -298,8 +298,8 @@ class Model:
             return None
         c = tuple(float(v) for v in self.kernel_constants())
         if u.kind == "constant":
-            return type(self)._kernel, c, tuple(float(v) for v in u(0.0, None)), None
-        return type(self)._kernel, c, None, lambda t, x: u(t, x).tolist()
+            return type(self).kernel, c, tuple(float(v) for v in u(0.0, None)), None
+        return type(self).kernel, c, None, lambda t, x: u(t, x).tolist()
 
     def scalar_rhs(self, u):
         """``rhs`` in scalar form for the fast solver path: ``f(t, x) -> list``.
@@ -319,7 +319,7 @@ class Model:
             return None
         import math
 
-        kernel = type(self)._kernel
+        kernel = type(self).kernel
         c = tuple(float(v) for v in self.kernel_constants())
         if u.kind == "constant":
             u_const = tuple(float(v) for v in u(0.0, None))

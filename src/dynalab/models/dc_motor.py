@@ -112,11 +112,11 @@ class DCMotor(Model):
 
     @staticmethod
     def _kernel_constants(p):
-        """Constants of :meth:`_kernel` (floats, or arrays for a sweep)."""
+        """Constants of :meth:`kernel` (floats, or arrays for a sweep)."""
         return p["J"], p["b"], p["K"], p["R"], p["L"]
 
     @staticmethod
-    def _kernel(x, u, c, lib):
+    def kernel(x, u, c, lib):
         """The state derivative in scalar form (see `Model`); equal to :meth:`rhs`."""
         inertia, b, k, r, inductance = c
         w, i = x[1], x[2]

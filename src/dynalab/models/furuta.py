@@ -217,7 +217,7 @@ class FurutaPendulum(MechanicalModel):
 
     @staticmethod
     def _kernel_constants(p, full=False):
-        """Constants of :meth:`_kernel` from the parameters (floats, or arrays for a sweep)."""
+        """Constants of :meth:`kernel` from the parameters (floats, or arrays for a sweep)."""
         k = p["m1"] * p["l1"] ** 2 + (p["I1"] if full else 0.0)
         return (p["I0"] + p["m1"] * p["L0"] ** 2, k, p["m1"] * p["L0"] * p["l1"],
                 p["I1"] + p["m1"] * p["l1"] ** 2, p["m1"] * p["g"] * p["l1"], p["b0"], p["b1"])
@@ -226,7 +226,7 @@ class FurutaPendulum(MechanicalModel):
         return {"full": self.full}
 
     @staticmethod
-    def _kernel(x, u, c, lib):
+    def kernel(x, u, c, lib):
         """The state derivative in scalar form (floats, or one array per component).
 
         The 2 x 2 mass matrix is solved in closed form (Cramer's rule). Equal to

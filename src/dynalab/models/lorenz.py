@@ -85,11 +85,11 @@ class Lorenz(Model):
 
     @staticmethod
     def _kernel_constants(p):
-        """Constants of :meth:`_kernel` (floats, or arrays for a sweep)."""
+        """Constants of :meth:`kernel` (floats, or arrays for a sweep)."""
         return p["sigma"], p["rho"], p["beta"]
 
     @staticmethod
-    def _kernel(x, u, c, lib):
+    def kernel(x, u, c, lib):
         """The state derivative in scalar form (see `Model`); equal to :meth:`rhs`."""
         sigma, rho, beta = c
         a, b, z = x[0], x[1], x[2]

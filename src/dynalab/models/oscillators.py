@@ -119,11 +119,11 @@ class MassSpringDamper(MechanicalModel):
 
     @staticmethod
     def _kernel_constants(p):
-        """Constants of :meth:`_kernel` (floats, or arrays for a sweep)."""
+        """Constants of :meth:`kernel` (floats, or arrays for a sweep)."""
         return p["m"], p["c"], p["k"]
 
     @staticmethod
-    def _kernel(x, u, c, lib):
+    def kernel(x, u, c, lib):
         """The state derivative in scalar form (see `Model`); equal to :meth:`rhs`."""
         m, damping, k = c
         pos, vel = x[0], x[1]
@@ -222,11 +222,11 @@ class Duffing(Model):
 
     @staticmethod
     def _kernel_constants(p):
-        """Constants of :meth:`_kernel` (floats, or arrays for a sweep)."""
+        """Constants of :meth:`kernel` (floats, or arrays for a sweep)."""
         return p["delta"], p["alpha"], p["beta"]
 
     @staticmethod
-    def _kernel(x, u, c, lib):
+    def kernel(x, u, c, lib):
         """The state derivative in scalar form (see `Model`); equal to :meth:`rhs`."""
         delta, alpha, beta = c
         pos, vel = x[0], x[1]
@@ -302,11 +302,11 @@ class VanDerPol(Model):
 
     @staticmethod
     def _kernel_constants(p):
-        """Constants of :meth:`_kernel` (floats, or arrays for a sweep)."""
+        """Constants of :meth:`kernel` (floats, or arrays for a sweep)."""
         return (p["mu"],)
 
     @staticmethod
-    def _kernel(x, u, c, lib):
+    def kernel(x, u, c, lib):
         """The state derivative in scalar form (see `Model`); equal to :meth:`rhs`."""
         mu, = c
         pos, vel = x[0], x[1]

@@ -117,11 +117,11 @@ class DrivenPendulum(MechanicalModel):
 
     @staticmethod
     def _kernel_constants(p):
-        """Constants of :meth:`_kernel` (floats, or arrays for a sweep)."""
+        """Constants of :meth:`kernel` (floats, or arrays for a sweep)."""
         return p["m"] * p["l"] ** 2, p["m"] * p["g"] * p["l"], p["b"]
 
     @staticmethod
-    def _kernel(x, u, c, lib):
+    def kernel(x, u, c, lib):
         """The state derivative in scalar form (see `Model`); equal to :meth:`rhs`."""
         ml2, mgl, b = c
         th, dth = x[0], x[1]
@@ -250,13 +250,13 @@ class DoublePendulum(MechanicalModel):
 
     @staticmethod
     def _kernel_constants(p):
-        """Constants of :meth:`_kernel` (floats, or arrays for a sweep)."""
+        """Constants of :meth:`kernel` (floats, or arrays for a sweep)."""
         return ((p["m1"] + p["m2"]) * p["l1"] ** 2, p["m2"] * p["l2"] ** 2,
                 p["m2"] * p["l1"] * p["l2"], (p["m1"] + p["m2"]) * p["g"] * p["l1"],
                 p["m2"] * p["g"] * p["l2"], p["b1"], p["b2"])
 
     @staticmethod
-    def _kernel(x, u, c, lib):
+    def kernel(x, u, c, lib):
         """The state derivative in scalar form (see `Model`): ``tau - C dq - g - friction``
         as :meth:`rhs` forms it, the 2 x 2 mass matrix solved by Cramer's rule (equal to
         :meth:`rhs` to round-off)."""
@@ -402,12 +402,12 @@ class CartPole(MechanicalModel):
 
     @staticmethod
     def _kernel_constants(p):
-        """Constants of :meth:`_kernel` (floats, or arrays for a sweep)."""
+        """Constants of :meth:`kernel` (floats, or arrays for a sweep)."""
         return (p["mc"] + p["mp"], p["mp"] * p["l"], p["J"] + p["mp"] * p["l"] ** 2,
                 p["mp"] * p["g"] * p["l"], p["bc"], p["bp"])
 
     @staticmethod
-    def _kernel(x, u, c, lib):
+    def kernel(x, u, c, lib):
         """The state derivative in scalar form (see `Model`), the 2 x 2 mass matrix solved
         by Cramer's rule (equal to :meth:`rhs` to round-off)."""
         mt, ml, e, mgl, bc, bp = c

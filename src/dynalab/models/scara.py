@@ -227,7 +227,7 @@ class Scara(MechanicalModel):
 
     @staticmethod
     def _kernel_constants(p):
-        """Constants of :meth:`_kernel` from the parameters (floats, or arrays for a sweep)."""
+        """Constants of :meth:`kernel` from the parameters (floats, or arrays for a sweep)."""
         m34 = p["m3"] + p["m4"]
         i34 = p["I3"] + p["I4"]
         b = p["l1"] * (p["m2"] * p["lc2"] + m34 * p["l2"])
@@ -239,7 +239,7 @@ class Scara(MechanicalModel):
                 p["B1"], p["B2"], p["B3"], p["B4"])
 
     @staticmethod
-    def _kernel(x, u, c, lib):
+    def kernel(x, u, c, lib):
         """The state derivative in scalar form (floats, or one array per component).
 
         The 3 x 3 revolute block of ``M`` is solved in closed form from its

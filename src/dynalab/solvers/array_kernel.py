@@ -1,6 +1,6 @@
 """A model's kernel compiled for arrays: every operation writes into a buffer of its own.
 
-`dynalab.sweep` evaluates ``_kernel(x, u, c, lib)`` on one array per component (one
+`dynalab.sweep` evaluates ``kernel(x, u, c, lib)`` on one array per component (one
 entry per variant). Written as plain expressions, each of its operations allocates a
 new array; on arrays of a thousand entries that allocation costs as much as the
 arithmetic. Here the kernel's body is turned, once, into NumPy ufunc calls with an

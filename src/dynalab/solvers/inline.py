@@ -1,6 +1,6 @@
 """Inline a model's scalar kernel into the generated solver loop.
 
-A model's ``_kernel(x, u, c, lib)`` (see ``dynalab.models.base``) is plain
+A model's ``kernel(x, u, c, lib)`` (see ``dynalab.models.base``) is plain
 arithmetic on the components ``x[0], x[1], ...``. Calling it six times per
 step costs more than its arithmetic; here its body is copied into the loop of
 :mod:`dynalab.solvers.fast`, once per stage, with ``x[k]`` replaced by the

@@ -85,7 +85,7 @@ def integrate_columns(method, kernel, f, X0, C, Uc, tspan, opts, bar) -> Columns
     ----------
     method : AdaptiveMethod
     kernel : callable
-        The model's ``_kernel(x, u, c, lib)`` (for the scalar tail).
+        The model's ``kernel(x, u, c, lib)`` (for the scalar tail).
     f : callable
         ``f(x, C, Uc, out=None) -> (n, k)``: the kernel on columns (libm's rounding).
     X0 : ndarray, shape (size, n)

@@ -712,7 +712,7 @@ def _kernel_source(spec, qn, dqn, un, rhs_lines, consts, prelude, results):
     """Source of ``kernel_constants(params...)`` and ``kernel(_x, _u, _c, _lib)``, or None.
 
     The kernel is the body of ``rhs`` (the same lines, so the same numbers) in the form of
-    the built-in models' ``_kernel`` (see `dynalab.models.base`): it runs on floats with
+    the built-in models' ``kernel`` (see `dynalab.models.base`): it runs on floats with
     ``_lib = math`` (the fast solver path pastes it into its loop) and on one array per
     component with NumPy (`dynalab.sweep`). Its constants (parameter-only terms, the
     constant part of the factorization) come from ``kernel_constants``. Not made when

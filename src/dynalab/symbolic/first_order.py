@@ -392,7 +392,7 @@ def from_equations(derivatives, *, params=None, inputs=(), outputs=None, name="e
         "source": source,
         "system": system,
         "_make": staticmethod(make),
-        "_kernel": None if kernel is None else staticmethod(kernel[0]),
+        "kernel": None if kernel is None else staticmethod(kernel[0]),
         "_kernel_constants": None if kernel is None else staticmethod(
             _kernel_constants_from(kernel[1], tuple(pnames))),
         "_x0": _defaults(x0, len(xnames), "x0"),

@@ -650,7 +650,7 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
         "source": source,
         "derivation": derivation,
         "_make": staticmethod(make),
-        "_kernel": None if kernel is None else staticmethod(kernel[0]),
+        "kernel": None if kernel is None else staticmethod(kernel[0]),
         "_kernel_constants": None if kernel is None else staticmethod(
             _kernel_constants_from(kernel[1], tuple(p.name for p in parameters))),
         "_x0": _defaults(x0, 2 * n, "x0"),
