@@ -376,7 +376,10 @@ def test_ctrl_c_is_one_line_and_exit_130(tmp_path):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen([sys.executable, "-m", "dynalab", "run", "pendulum", "--t", "0,1e6",
                              "--format", "csv", "--out", str(tmp_path)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
+                            # as from a terminal: a shell's background job (``cmd &``, CI)
+                            # passes SIGINT on ignored, and Python then installs no handler
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(3.0)  # well past the imports: inside the solver
     assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGINT)

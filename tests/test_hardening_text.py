@@ -220,7 +220,7 @@ def test_from_lagrangian_refuses_control_characters_in_text(text):
         assert "\n" not in str(info.value)
 
 
-@pytest.mark.parametrize("name", ["f", "kernel", "dtype", "lambda_",
+@pytest.mark.parametrize("name", ["f", "dtype", "lambda_",
                                   "match", "make_"])
 def test_parameter_named_like_generated_code_works(name):
     """A parameter named ``f`` (the generated scalar rhs) used to give a traceback."""
@@ -236,7 +236,8 @@ def test_parameter_named_like_generated_code_works(name):
     np.testing.assert_array_equal(res.x, ref.x)
 
 
-@pytest.mark.parametrize("name", ["rhs", "scalar_rhs", "make", "t", "sin", "_x", "lambda"])
+@pytest.mark.parametrize("name", ["rhs", "scalar_rhs", "kernel", "kernel_constants", "make",
+                                  "t", "sin", "_x", "lambda"])
 def test_parameter_named_like_generated_code_refused_cleanly(name):
     q = dynamicsymbols("q")
     m, p = sp.Symbol("m", positive=True), sp.Symbol(name)
