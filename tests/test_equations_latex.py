@@ -9,6 +9,7 @@ every coordinate's second derivative, every state's first derivative).
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -33,9 +34,25 @@ def _all_models():
     yield from ((path.name, load_model(path)) for path in FILES)
 
 
+GREEK = {"alpha", "beta", "gamma", "delta", "theta", "mu", "nu", "rho", "sigma", "tau"}
+
+
 def _latex_name(name: str) -> str:
-    return {"th": r"\theta", "th0": r"\theta_{0}", "th1": r"\theta_{1}", "th2": r"\theta_{2}"}.get(
-        name, sp.latex(sp.Symbol(name)))
+    """How a name should print, by the rule written out: ``th`` angles as theta, Greek names
+    and single letters as sympy prints them, multi-letter words as one italic word."""
+    if re.fullmatch(r"th\d*", name):
+        name = "theta" + name[2:]
+    word = re.fullmatch(r"([A-Za-z]+)(\d*)", name)
+    if word and len(word.group(1)) > 1 and word.group(1) not in GREEK:
+        return rf"\mathit{{{word.group(1)}}}" + (f"_{{{word.group(2)}}}" if word.group(2) else "")
+    return sp.latex(sp.Symbol(name))
+
+
+def test_names_print_as_symbols():
+    cartpole = equations_latex(get_model("cartpole"))
+    assert cartpole[0].startswith(r"\left(\mathit{mc} + \mathit{mp}\right) \ddot{x} + ")
+    assert r"\mathit{lc}_{2}" in equations_latex(get_model("scara"))[0]
+    assert equations_latex(get_model("dc_motor"))[0] == r"\dot{\theta} = w"
 
 
 def test_textbook_equations_by_hand():
@@ -54,14 +71,15 @@ def test_one_equation_per_coordinate_or_state_with_its_derivative(label, model):
     for row, name in zip(rows, names):
         assert row.count("=") == 1, row
         base = _latex_name(name)
-        if mechanical:  # every coordinate's acceleration appears in its own equation or a coupled one
-            assert any(rf"\ddot{{{base.split('_')[0]}}}" in r for r in rows)
+        if mechanical:  # every coordinate's acceleration appears (sympy: \ddot{\theta}_{1})
+            head, _, sub = base.partition("_")
+            assert any(rf"\ddot{{{head}}}{'_' + sub if sub else ''}" in r for r in rows), rows
         else:
             assert row.startswith(rf"\dot{{{base}}} = "), row
     for p in model.parameters:
         used = any(p.name in str(s) for s in _free_names(model))
         if used:
-            assert any(sp.latex(sp.Symbol(p.name)) in r for r in rows), (p.name, rows)
+            assert any(_latex_name(p.name) in r for r in rows), (p.name, rows)
 
 
 def _free_names(model):
@@ -115,7 +133,7 @@ def test_every_string_renders_in_the_vendored_katex():
         "const katex = require(process.argv[1]);"
         "const rows = JSON.parse(require('fs').readFileSync(0, 'utf8'));"
         "const bad = [];"
-        "for (const r of rows) { try { katex.renderToString(r, {throwOnError: true, displayMode: true}); }"
+        "for (const r of rows) { try { katex.renderToString(r, {throwOnError: true, displayMode: false}); }"
         " catch (e) { bad.push(r + ': ' + e.message); } }"
         "console.log(JSON.stringify({n: rows.length, bad}));"
     )
