@@ -114,6 +114,20 @@ def test_model_description_has_units_parameters_and_controls(client):
     assert info["equations"].strip()
 
 
+def test_model_description_has_the_equations_as_latex(client):
+    """Derived from the model's sympy source: the textbook pendulum equation, written by hand;
+    a model file's equations of motion with dots; a first-order file with one line per state."""
+    pendulum = client.get("/api/models/pendulum").json()
+    assert pendulum["equations_latex"] == [
+        r"l^{2} m \ddot{\theta} + b \dot{\theta} + g l m \sin{\left(\theta \right)} = \tau"]
+    furuta = client.get("/api/models/furuta").json()["equations_latex"]
+    assert len(furuta) == 2 and all(r"\ddot{\theta}_{0}" in row for row in furuta)
+    damped = client.get("/api/models/damped_pendulum").json()["equations_latex"]
+    assert len(damped) == 1 and r"\ddot{\theta}" in damped[0] and r"\dot{\theta}" in damped[0]
+    lorenz = client.get("/api/models/lorenz").json()["equations_latex"]
+    assert [row.split(" = ")[0] for row in lorenz] == [r"\dot{x}", r"\dot{y}", r"\dot{z}"]
+
+
 def test_unknown_model_and_path_are_404(client):
     r = client.get("/api/models/nope")
     assert r.status_code == 404

@@ -34,6 +34,7 @@ CHROMIUM = os.environ.get("DYNALAB_CHROMIUM", "/usr/bin/chromium")
 LAUNCH_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 IMAGES = Path(__file__).resolve().parent.parent / "docs" / "images"
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "models"
 X0 = [0.0, 0.2, 0.0, 0.0]  # Furuta: th0, th1 (the pendulum's initial angle), dth0, dth1
 TF = 5.0
 
@@ -47,8 +48,20 @@ def _missing(why: str):
 # -- the server and the browser ------------------------------------------------------------
 
 
+#: Model files the test server offers (``--models DIR``): a Lagrangian one and a first-order one.
+FILE_MODELS = ("spring_pendulum", "predator_prey")
+
+
 @pytest.fixture(scope="module")
-def base_url():
+def models_dir(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("lab_models")
+    for name in FILE_MODELS:
+        shutil.copy(EXAMPLES / f"{name}.toml", folder)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def base_url(models_dir):
     url = os.environ.get("DYNALAB_LAB_URL", "").strip()
     if url:
         yield url.rstrip("/") + "/"
@@ -63,7 +76,7 @@ def base_url():
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     sock.bind(("127.0.0.1", 0))  # a free port, chosen by the kernel
     port = sock.getsockname()[1]
-    server = uvicorn.Server(uvicorn.Config(create_app(), log_level="warning"))
+    server = uvicorn.Server(uvicorn.Config(create_app(models_dir), log_level="warning"))
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
     thread.start()
     deadline = time.monotonic() + seconds(30)
@@ -91,9 +104,11 @@ def browser():
         chromium.close()
 
 
-def _open(browser, base_url, width=1280, height=720, locale="en-US"):
+def _open(browser, base_url, width=1280, height=720, locale="en-US", block=None):
     context = browser.new_context(viewport={"width": width, "height": height}, locale=locale,
                                   accept_downloads=True)
+    if block is not None:  # a URL pattern whose requests fail (a file the page cannot load)
+        context.route(block, lambda route: route.abort())
     page = context.new_page()
     page.set_default_timeout(seconds(30) * 1000)
     page.errors = []
@@ -359,7 +374,7 @@ def test_every_model_runs_and_draws(page):
 
     names = page.evaluate("() => [...document.querySelectorAll('#model option')].map(o => o.value)")
     assert {"scara", "furuta", "lorenz"} <= set(names)
-    for name in names:
+    for name in [n for n in names if n not in FILE_MODELS]:
         page.select_option("#model", name)
         page.wait_for_function(f"() => window.dynalabLab.state.model.name === {name!r}")
         model = dynalab.models.get_model(name)
@@ -390,3 +405,51 @@ def test_mechanism_projection_is_the_matplotlib_view(page):
         assert project([elev, azim], sight) == pytest.approx([0, 0], abs=1e-12)  # a point
         right, up = np.array([-np.sin(a), np.cos(a), 0.0]), np.cross(sight, [-np.sin(a), np.cos(a), 0.0])
         assert project([elev, azim], list(p)) == pytest.approx([right @ p, up @ p], abs=1e-12)
+
+
+def _equations_shown(page, name):
+    """Choose `name`; the rendered rows' TeX sources (KaTeX's MathML annotation) and state."""
+    page.select_option("#model", name)
+    page.wait_for_function(f"() => window.dynalabLab.state.model.name === {name!r}")
+    return page.evaluate("""() => ({
+        tex: [...document.querySelectorAll('#equations-math .equation annotation')]
+               .map(a => a.textContent),
+        katex: document.querySelectorAll('#equations-math .katex').length,
+        errors: document.querySelectorAll('.katex-error').length,
+        mathHidden: document.querySelector('#equations-math').hidden,
+        textOpen: document.querySelector('#equations-text').open,
+        text: document.querySelector('#equations').textContent,
+        rendered: window.dynalabLab.state.equationsRendered,
+        latex: window.dynalabLab.state.model.equations_latex })""")
+
+
+@pytest.mark.parametrize("name", ["furuta", *FILE_MODELS])
+def test_equations_are_rendered_math(page, base_url, name):
+    """The equations the API derives from the model's sympy source, rendered by the vendored
+    KaTeX (one display block per row, its TeX source the row sent); fonts from the server."""
+    if name in FILE_MODELS and os.environ.get("DYNALAB_LAB_URL", "").strip():
+        pytest.skip("a server given by DYNALAB_LAB_URL may not offer the example files")
+    shown = _equations_shown(page, name)
+    assert shown["latex"] and shown["tex"] == shown["latex"]
+    assert shown["katex"] == len(shown["latex"]) and shown["errors"] == 0
+    assert shown["rendered"] and not shown["mathHidden"] and not shown["textOpen"]
+    assert shown["text"].strip()  # the plain text (and its notes) stays under its toggle
+    page.evaluate("() => document.fonts.ready")
+    families = page.evaluate("() => [...document.fonts].filter(f => f.status === 'loaded')"
+                             ".map(f => f.family)")
+    assert any("KaTeX_Main" in f for f in families), families
+    assert all(url.startswith(base_url) or url.startswith("data:") for url in page.requests), \
+        [u for u in page.requests if not u.startswith(base_url)]
+
+
+def test_equations_fall_back_to_text_without_the_renderer(browser, base_url):
+    """With KaTeX's script unavailable the page shows the plain text, open, and no math."""
+    page = _open(browser, base_url, block="**/vendor/katex/katex.min.js")
+    try:
+        shown = _equations_shown(page, "furuta")
+        assert shown["latex"] and shown["katex"] == 0 and shown["tex"] == []
+        assert not shown["rendered"] and shown["mathHidden"] and shown["textOpen"]
+        assert "ddth0" in shown["text"]
+        assert page.errors == []
+    finally:
+        page.context.close()

@@ -98,6 +98,7 @@ class Catalog:
     entries: dict = field(default_factory=dict)
     skipped: list = field(default_factory=list)  # (file, why) of files not offered
     _models: dict = field(default_factory=dict, repr=False)
+    _latex: dict = field(default_factory=dict, repr=False)
 
     @classmethod
     def build(cls, models_dir: str | os.PathLike | None = None) -> "Catalog":
@@ -138,6 +139,21 @@ class Catalog:
         if name not in self._models:
             self._models[name] = self.entries[name].make()
         return self._models[name]
+
+    def equations_latex(self, name: str) -> list | None:
+        """The model's equations as LaTeX (`dynalab.symbolic.equations_latex`), made once.
+
+        None without sympy (the page then shows the plain text): the equations depend on
+        the model's options, not on its parameter values, so once per catalog entry is enough.
+        """
+        if name not in self._latex:
+            try:
+                from ..symbolic import equations_latex
+            except ImportError:
+                self._latex[name] = None
+            else:
+                self._latex[name] = equations_latex(self.model(name))
+        return self._latex[name]
 
 
 @dataclass(frozen=True)
@@ -377,7 +393,7 @@ def describe(catalog: Catalog, name: str) -> dict:
                         "description": p.description} for p in model.parameters],
         "equations": "\n\n".join(" ".join(par.split())
                                   for par in model.equations.strip().split("\n\n")),
-        "equations_latex": None,
+        "equations_latex": catalog.equations_latex(entry.name),
         "controls": _controls(entry),
         "defaults": {"tspan": list(DEFAULT_TSPAN), "solver": "ode45", "RelTol": 1e-3,
                      "AbsTol": 1e-6},

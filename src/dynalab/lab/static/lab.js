@@ -9,7 +9,7 @@
   const DEBOUNCE_MS = 120;
   const state = {
     lang: "en", model: null, result: null, plots: [], frame: 0,
-    playing: false, lastTick: 0, simTime: 0, lastElapsed: 0, seq: 0,
+    playing: false, lastTick: 0, simTime: 0, lastElapsed: 0, seq: 0, equationsRendered: false,
   };
 
   // ---- texts ------------------------------------------------------------
@@ -119,6 +119,8 @@
     state.model = m;
     $("model-description").textContent = m.description || m.title || "";
     $("equations").textContent = m.equations || "";
+    state.equationsRendered = window.dynalabEquations.show($("equations-math"), $("equations-text"),
+                                                           m.equations_latex);
     $("params").replaceChildren(...m.parameters.map(paramField));
     $("x0").replaceChildren(...m.states.map((s) => valueField(s.name, s.unit, s.x0, "data-state", "x0")));
     buildInput(m);
