@@ -422,6 +422,47 @@ def test_pool_full_and_queue_full_is_busy():
         pool.close()
 
 
+def test_full_pool_is_503_over_http():
+    """One worker, no queue: while a run holds the worker, the next request is answered 503
+    at once with a one-line JSON error; the held run then ends at its wall time (422), and the
+    pool serves again."""
+    wall = seconds(3.0)
+    app = create_app(budget=Budget(wall_s=wall, max_steps=10**9, max_rows=10**10, workers=1,
+                                   queue=0))
+    ordinary = {"model": "pendulum", "tspan": [0, 1], "points": 5}
+    runaway = {"model": "scara", "tspan": [0, 1], "options": {"MaxStep": 1e-9}}
+    with TestClient(app) as client, ThreadPoolExecutor(1) as ex:
+        assert client.post("/api/simulate", json=ordinary).status_code == 200  # worker ready
+        held = ex.submit(client.post, "/api/simulate", json=runaway)
+        time.sleep(min(0.5, wall / 4))  # the runaway has the worker
+        start = time.monotonic()
+        busy = client.post("/api/simulate", json=ordinary)
+        assert time.monotonic() - start < wall / 2  # refused, not queued
+        assert busy.status_code == 503
+        assert busy.headers["content-type"].startswith("application/json")
+        body = busy.json()
+        assert body["field"] is None and "busy" in body["error"] and "\n" not in body["error"]
+        cut = held.result(timeout=seconds(60))
+        assert cut.status_code == 422 and cut.json()["budget"] == "time"
+        assert client.post("/api/simulate", json=ordinary).status_code == 200
+
+
+def test_lab_modules_import_no_private_name():
+    """The guide's rule for the lab's modules: nothing named ``_x`` comes from another module."""
+    import ast
+
+    found = []
+    for path in sorted((ROOT / "src" / "dynalab" / "lab").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.module != "__future__":
+                found += [f"{path.name}: {a.name}" for a in node.names
+                          if a.name.startswith("_") and not a.name.startswith("__")]
+    # jobs.py's import from cli_control is being made public on another branch (this file's
+    # owner does not touch that line); empty this set once it lands.
+    pending = {"jobs.py: _plot_extras", "jobs.py: _write_csv"}
+    assert set(found) <= pending, found
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -24,7 +24,7 @@ from multiprocessing.connection import Connection
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
-__all__ = ["Budget", "BudgetExceeded", "ServerBusy", "WorkerPool", "WorkerError"]
+__all__ = ["Budget", "BudgetExceeded", "ServerBusy", "WorkerPool", "WorkerError", "serve_worker"]
 
 #: Seconds a fresh worker may take to import numpy and dynalab (a Raspberry Pi is slow).
 START_TIMEOUT = 120.0
@@ -79,8 +79,16 @@ class WorkerError(Exception):
     """A worker process ended without an answer (killed by the system, out of memory)."""
 
 
-def _worker_main(conn) -> None:
-    """A worker's loop: ``(function, argument)`` in, ``("ok", value)`` or ``("raise", exc)`` out."""
+def serve_worker(conn) -> None:
+    """A worker's loop: ``(function, argument)`` in, ``("ok", value)`` or ``("raise", exc)`` out.
+
+    Run by ``python -m dynalab.lab.worker FD`` on its end of the pool's socketpair.
+
+    Parameters
+    ----------
+    conn : multiprocessing.connection.Connection
+        The worker's end; ``None`` or end of file stops the loop.
+    """
     import dynalab.lab.jobs  # noqa: F401  (the imports of every job, before "ready")
     import dynalab.simulate  # noqa: F401
 

@@ -5,7 +5,7 @@ import signal
 import sys
 from multiprocessing.connection import Connection
 
-from .budget import _worker_main
+from .budget import serve_worker
 
 if __name__ == "__main__":
     # Ctrl-C on `dynalab serve` reaches the whole process group: the server stops its
@@ -13,4 +13,4 @@ if __name__ == "__main__":
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # stdout belongs to the server's log: nothing of ours goes there
     os.dup2(2, 1)
-    _worker_main(Connection(int(sys.argv[1])))
+    serve_worker(Connection(int(sys.argv[1])))
