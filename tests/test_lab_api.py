@@ -109,6 +109,9 @@ def test_model_description_has_units_parameters_and_controls(client):
     assert {p["name"]: p["value"] for p in info["parameters"]} == model.params
     assert [c["name"] for c in info["controls"]] == ["lqr", "swing-up"]
     assert next(c for c in info["controls"] if c["name"] == "swing-up")["umax"] == 0.5
+    # each closed loop's own span, as `dynalab run --control` uses it without --t
+    assert {c["name"]: c["tspan"] for c in info["controls"]} == {
+        name: list(scenario("furuta", name).tspan) for name in ("lqr", "swing-up")}
     assert info["defaults"] == {"tspan": [0, 10], "solver": "ode45", "RelTol": 1e-3,
                                 "AbsTol": 1e-6}
     assert info["equations"].strip()

@@ -285,6 +285,31 @@ def test_lqr_controller_choice_balances_the_pendulum(page):
     assert np.max(np.abs(x[:, 1])) <= 0.2 + 0.05
 
 
+def test_controller_runs_on_its_scenario_span_until_the_user_types_one(page):
+    """Choosing a closed loop shows its scenario's span (`dynalab.control.scenario`) and leaves
+    tspan out of the request; a span the user types is sent and kept across controllers."""
+    from dynalab.control import scenario
+
+    page.select_option("#model", "furuta")
+    page.wait_for_function("() => window.dynalabLab.state.model.name === 'furuta'")
+    page.select_option("#control", "lqr")
+    lqr = scenario("furuta", "lqr").tspan
+    assert [float(page.input_value("#t0")), float(page.input_value("#tf"))] == list(lqr)
+    with page.expect_request(lambda r: r.url.endswith("/api/simulate")) as info:
+        _run(page)
+    assert info.value.post_data_json["tspan"] is None
+    t = page.evaluate("() => window.dynalabLab.state.result.t")
+    assert t[0] == lqr[0] and t[-1] == pytest.approx(lqr[1], abs=1e-12)
+    page.select_option("#control", "swing-up")  # not typed yet: the new scenario's span
+    assert float(page.input_value("#tf")) == scenario("furuta", "swing-up").tspan[1]
+    page.fill("#tf", "2.5")
+    page.select_option("#control", "lqr")  # a typed span stays
+    assert page.input_value("#tf") == "2.5"
+    with page.expect_request(lambda r: r.url.endswith("/api/simulate")) as info:
+        _run(page)
+    assert info.value.post_data_json["tspan"] == [0, 2.5]
+
+
 def test_bad_expression_message_beside_the_input(page):
     from dynalab.expressions import compile_input
 

@@ -355,9 +355,11 @@ def _controls(entry) -> list[dict]:
         return []
     out = []
     for name in SCENARIOS[entry.name]:
-        out.append({"name": name, "description": scenario(entry.name, name).description,
+        scn = scenario(entry.name, name)
+        out.append({"name": name, "description": scn.description,
                     "tracks": list(TRACKS) if entry.name == "scara" else [],
-                    "umax": SWING_UP_UMAX if name == "swing-up" else None})
+                    "umax": SWING_UP_UMAX if name == "swing-up" else None,
+                    "tspan": [float(v) for v in scn.tspan]})
     return out
 
 

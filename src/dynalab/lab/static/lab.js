@@ -10,6 +10,7 @@
   const state = {
     lang: "en", model: null, result: null, plots: [], frame: 0,
     playing: false, lastTick: 0, simTime: 0, lastElapsed: 0, seq: 0, equationsRendered: false,
+    spanEdited: false,
   };
 
   // ---- texts ------------------------------------------------------------
@@ -129,14 +130,18 @@
     $("solver").value = d.solver || "ode45";
     $("reltol").value = String(d.RelTol !== undefined ? d.RelTol : 1e-3);
     $("abstol").value = String(d.AbsTol !== undefined ? d.AbsTol : 1e-6);
-    const span = d.tspan || [0, 10];
-    $("t0").value = String(span[0]);
-    $("tf").value = String(span[span.length - 1]);
+    state.spanEdited = false;
+    showSpan(d.tspan || [0, 10]);
     state.result = null;
     state.body = null;
     $("curves").replaceChildren();
     for (const id of ["summary", "anim-box", "player", "downloads"]) $(id).hidden = true;
     $("results-empty").hidden = false;
+  }
+
+  function showSpan(span) {
+    $("t0").value = String(span[0]);
+    $("tf").value = String(span[span.length - 1]);
   }
 
   function buildInput(m) {
@@ -175,6 +180,9 @@
     $("solver").disabled = Boolean(c);
     $("check").disabled = Boolean(c);
     if (c) { $("solver").value = "ode45"; $("check").checked = false; }
+    // Until the user types a span, a closed loop runs on its scenario's own (the request
+    // leaves tspan out), and the fields show it.
+    if (!state.spanEdited) showSpan(c && c.tspan ? c.tspan : (state.model.defaults || {}).tspan || [0, 10]);
     if (!c) return;
     $("control-umax").value = c.umax === null || c.umax === undefined ? "" : String(c.umax);
     const tracks = c.tracks || [];
@@ -199,6 +207,7 @@
       check: $("check").checked, control: null, u: null, points: 400,
     };
     const control = $("control").value;
+    if (control && !state.spanEdited) body.tspan = null;  // the scenario's own span
     if (control) {
       body.control = { name: control, umax: optionalNumber($("control-umax").value, "control"),
         Ts: optionalNumber($("control-Ts").value, "control"), track: $("control-track").value || null };
@@ -450,6 +459,7 @@
     $("model").addEventListener("change", () => chooseModel($("model").value).catch(showError));
     $("run").addEventListener("click", () => run(false));
     $("control").addEventListener("change", controlChanged);
+    for (const id of ["t0", "tf"]) $(id).addEventListener("input", () => { state.spanEdited = true; });
     for (const r of document.querySelectorAll("input[name=umode]"))
       r.addEventListener("change", () => setInputMode(r.value));
     $("play").addEventListener("click", () => (state.playing ? stopPlaying() : startPlaying()));
