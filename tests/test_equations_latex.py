@@ -28,10 +28,16 @@ KATEX = ROOT / "src" / "dynalab" / "lab" / "static" / "vendor" / "katex" / "kate
 FILES = sorted((ROOT / "examples" / "models").glob("*.toml"))
 
 
-def _all_models():
-    yield from ((name, get_model(name)) for name in MODELS)
-    yield "furuta-full", FurutaPendulum(full=True)
-    yield from ((path.name, load_model(path)) for path in FILES)
+LABELS = [*MODELS, "furuta-full", *(path.name for path in FILES)]
+
+
+def _make(label):
+    """The model a label names: built-in, the full Furuta pendulum, or an example file."""
+    if label == "furuta-full":
+        return FurutaPendulum(full=True)
+    if label.endswith(".toml"):
+        return load_model(ROOT / "examples" / "models" / label)
+    return get_model(label)
 
 
 GREEK = {"alpha", "beta", "gamma", "delta", "theta", "mu", "nu", "rho", "sigma", "tau"}
@@ -62,8 +68,9 @@ def test_textbook_equations_by_hand():
     assert equations_latex(get_model("mass_spring_damper")) == [r"m \ddot{x} + c \dot{x} + k x = F"]
 
 
-@pytest.mark.parametrize(("label", "model"), list(_all_models()), ids=lambda v: v if isinstance(v, str) else "")
-def test_one_equation_per_coordinate_or_state_with_its_derivative(label, model):
+@pytest.mark.parametrize("label", LABELS)
+def test_one_equation_per_coordinate_or_state_with_its_derivative(label):
+    model = _make(label)
     rows = equations_latex(model)
     mechanical = hasattr(model, "coordinates") and model.coordinates
     names = model.coordinates if mechanical else model.state_names
@@ -128,7 +135,7 @@ def test_a_model_without_symbolic_source_gives_none():
 
 @pytest.mark.skipif(shutil.which("node") is None, reason="Node.js is not installed")
 def test_every_string_renders_in_the_vendored_katex():
-    rows = [r for _, model in _all_models() for r in equations_latex(model)]
+    rows = [r for label in LABELS for r in equations_latex(_make(label))]
     script = (
         "const katex = require(process.argv[1]);"
         "const rows = JSON.parse(require('fs').readFileSync(0, 'utf8'));"

@@ -149,11 +149,15 @@ def _scara(q, dq, u, p, model):
 
     (q1, q2, q3, q4), (d1, d2, d3, d4) = q, dq
     m34, i34 = p["m3"] + p["m4"], p["I3"] + p["I4"]
-    # link 2's centre of mass and the end of link 2 (carrying links 3 and 4): planar speeds^2
-    v2 = p["l1"] ** 2 * d1**2 + p["lc2"] ** 2 * (d1 + d2) ** 2 + 2 * p["l1"] * p["lc2"] * sp.cos(q2) * d1 * (d1 + d2)
-    v3 = p["l1"] ** 2 * d1**2 + p["l2"] ** 2 * (d1 + d2) ** 2 + 2 * p["l1"] * p["l2"] * sp.cos(q2) * d1 * (d1 + d2)
-    T = ((p["I1"] + p["m1"] * p["lc1"] ** 2) * d1**2 + p["m2"] * v2 + p["I2"] * (d1 + d2) ** 2
-         + m34 * v3 + i34 * (d1 + d2 + d3) ** 2 + p["m4"] * d4**2) / 2
+    def speed2(r):
+        """Squared planar speed of the point at distance r along link 2 from the elbow."""
+        return (p["l1"] ** 2 * d1**2 + r**2 * (d1 + d2) ** 2
+                + 2 * p["l1"] * r * sp.cos(q2) * d1 * (d1 + d2))
+
+    # link 2's centre of mass at lc2; links 3 and 4 ride at its end (l2), turning by q3
+    T = ((p["I1"] + p["m1"] * p["lc1"] ** 2) * d1**2
+         + p["m2"] * speed2(p["lc2"]) + p["I2"] * (d1 + d2) ** 2
+         + m34 * speed2(p["l2"]) + i34 * (d1 + d2 + d3) ** 2 + p["m4"] * d4**2) / 2
     V = p["m4"] * p["g"] * q4
     R = (p["B1"] * d1**2 + p["B2"] * d2**2 + p["B3"] * d3**2 + p["B4"] * d4**2) / 2
     P = sum(ui * di for ui, di in zip(u, dq))
