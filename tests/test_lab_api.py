@@ -109,9 +109,26 @@ def test_model_description_has_units_parameters_and_controls(client):
     assert {p["name"]: p["value"] for p in info["parameters"]} == model.params
     assert [c["name"] for c in info["controls"]] == ["lqr", "swing-up"]
     assert next(c for c in info["controls"] if c["name"] == "swing-up")["umax"] == 0.5
+    # each closed loop's own span, as `dynalab run --control` uses it without --t
+    assert {c["name"]: c["tspan"] for c in info["controls"]} == {
+        name: list(scenario("furuta", name).tspan) for name in ("lqr", "swing-up")}
     assert info["defaults"] == {"tspan": [0, 10], "solver": "ode45", "RelTol": 1e-3,
                                 "AbsTol": 1e-6}
     assert info["equations"].strip()
+
+
+def test_model_description_has_the_equations_as_latex(client):
+    """Derived from the model's sympy source: the textbook pendulum equation, written by hand;
+    a model file's equations of motion with dots; a first-order file with one line per state."""
+    pendulum = client.get("/api/models/pendulum").json()
+    assert pendulum["equations_latex"] == [
+        r"l^{2} m \ddot{\theta} + b \dot{\theta} + g l m \sin{\left(\theta \right)} = \tau"]
+    furuta = client.get("/api/models/furuta").json()["equations_latex"]
+    assert len(furuta) == 2 and all(r"\ddot{\theta}_{0}" in row for row in furuta)
+    damped = client.get("/api/models/damped_pendulum").json()["equations_latex"]
+    assert len(damped) == 1 and r"\ddot{\theta}" in damped[0] and r"\dot{\theta}" in damped[0]
+    lorenz = client.get("/api/models/lorenz").json()["equations_latex"]
+    assert [row.split(" = ")[0] for row in lorenz] == [r"\dot{x}", r"\dot{y}", r"\dot{z}"]
 
 
 def test_unknown_model_and_path_are_404(client):
@@ -406,6 +423,47 @@ def test_pool_full_and_queue_full_is_busy():
         asyncio.run(two())
     finally:
         pool.close()
+
+
+def test_full_pool_is_503_over_http():
+    """One worker, no queue: while a run holds the worker, the next request is answered 503
+    at once with a one-line JSON error; the held run then ends at its wall time (422), and the
+    pool serves again."""
+    wall = seconds(3.0)
+    app = create_app(budget=Budget(wall_s=wall, max_steps=10**9, max_rows=10**10, workers=1,
+                                   queue=0))
+    ordinary = {"model": "pendulum", "tspan": [0, 1], "points": 5}
+    runaway = {"model": "scara", "tspan": [0, 1], "options": {"MaxStep": 1e-9}}
+    with TestClient(app) as client, ThreadPoolExecutor(1) as ex:
+        assert client.post("/api/simulate", json=ordinary).status_code == 200  # worker ready
+        held = ex.submit(client.post, "/api/simulate", json=runaway)
+        time.sleep(min(0.5, wall / 4))  # the runaway has the worker
+        start = time.monotonic()
+        busy = client.post("/api/simulate", json=ordinary)
+        assert time.monotonic() - start < wall / 2  # refused, not queued
+        assert busy.status_code == 503
+        assert busy.headers["content-type"].startswith("application/json")
+        body = busy.json()
+        assert body["field"] is None and "busy" in body["error"] and "\n" not in body["error"]
+        cut = held.result(timeout=seconds(60))
+        assert cut.status_code == 422 and cut.json()["budget"] == "time"
+        assert client.post("/api/simulate", json=ordinary).status_code == 200
+
+
+def test_lab_modules_import_no_private_name():
+    """The guide's rule for the lab's modules: nothing named ``_x`` comes from another module."""
+    import ast
+
+    found = []
+    for path in sorted((ROOT / "src" / "dynalab" / "lab").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.module != "__future__":
+                found += [f"{path.name}: {a.name}" for a in node.names
+                          if a.name.startswith("_") and not a.name.startswith("__")]
+    # jobs.py's import from cli_control is being made public on another branch (this file's
+    # owner does not touch that line); empty this set once it lands.
+    pending = {"jobs.py: _plot_extras", "jobs.py: _write_csv"}
+    assert set(found) <= pending, found
 
 
 def _free_port() -> int:
