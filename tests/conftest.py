@@ -3,6 +3,12 @@
 ``requires_octave`` (a marker and a fixture): the test needs GNU Octave's ``octave-cli``.
 It is skipped when Octave is absent, unless the environment has
 ``DYNALAB_REQUIRE_OCTAVE=1`` (CI), where a missing Octave fails the test instead.
+
+``octave_references`` (session): Octave's reference runs, each solved once per test run.
+A test module lists the :class:`octave.OdeCase` runs it compares with in ``OCTAVE_CASES``;
+the cases of every collected module are registered before the first test, so the first
+module that asks (``octave_references.solve(cases)``) starts octave-cli once for all of
+them, and the pytest-xdist workers of one run share that batch through a file.
 """
 
 from __future__ import annotations
@@ -18,15 +24,8 @@ sys.path.insert(0, os.path.dirname(__file__))
 import octave  # noqa: E402  (tests/octave.py, the Octave harness)
 
 
-#: Wall-clock bounds in tests are multiplied by this (``DYNALAB_TEST_TIME_FACTOR``): the arm64
-#: stand-in runs under emulation, 10-30x slower than this machine, and the bounds there
-#: prove "no hang", not speed.
-TIME_FACTOR = float(os.environ.get("DYNALAB_TEST_TIME_FACTOR", "1") or 1)
-
-
-def seconds(bound: float) -> float:
-    """A wall-clock bound of a test, scaled for slow (emulated) machines."""
-    return bound * TIME_FACTOR
+# (test modules import these from helpers.py; kept here for the modules of other branches)
+from helpers import TIME_FACTOR, seconds  # noqa: E402,F401
 
 
 def octave_required_by_env() -> bool:
@@ -55,6 +54,16 @@ def pytest_configure(config):
     )
 
 
+def pytest_collection_modifyitems(session, config, items):
+    """Register the ``OCTAVE_CASES`` of the modules that have collected tests (one batch)."""
+    seen = set()
+    for item in items:
+        module = getattr(item, "module", None)
+        if module is not None and module.__name__ not in seen:
+            seen.add(module.__name__)
+            octave.REFERENCES.register(getattr(module, "OCTAVE_CASES", ()))
+
+
 def pytest_runtest_setup(item):
     if item.get_closest_marker("requires_octave") is not None:
         check_octave()
@@ -65,6 +74,16 @@ def requires_octave():
     """Fixture form of the marker; returns the ``tests/octave.py`` harness module."""
     check_octave()
     return octave
+
+
+@pytest.fixture(scope="session")
+def octave_references(requires_octave, tmp_path_factory):
+    """The session's :class:`octave.ReferenceRuns`; ``.solve(cases)`` -> ``{name: OdeOutput}``."""
+    base = tmp_path_factory.getbasetemp()
+    # pytest-xdist workers have base temp folders side by side in the run's folder
+    octave.REFERENCES.cache_dir = str(base.parent if os.environ.get("PYTEST_XDIST_WORKER")
+                                      else base)
+    return octave.REFERENCES
 
 
 @pytest.fixture(params=["auto", "numpy"], ids=["scalar loop", "numpy loop"])

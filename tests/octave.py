@@ -19,6 +19,9 @@ Result file format (one record per case, lines separated by ``\\n``)::
 
 from __future__ import annotations
 
+import dataclasses
+import fcntl
+import hashlib
 import math
 import os
 import shutil
@@ -304,16 +307,24 @@ def parse_results(text: str) -> dict[str, OdeOutput]:
     return out
 
 
+#: The result file's name, relative to the folder the script runs in.
+_RESULT_FILE = "results.txt"
+
+
+def _results_text(script: str, timeout: float) -> str:
+    """Run a script of :func:`build_script` (written for ``_RESULT_FILE``); its result text."""
+    with tempfile.TemporaryDirectory(prefix="dynalab-octave-") as tmp:
+        stdout = run_octave(script, timeout=timeout, workdir=tmp)
+        if "dynalab-octave-done" not in stdout:
+            raise OctaveError(f"the Octave script did not finish:\n{stdout}")
+        with open(os.path.join(tmp, _RESULT_FILE), encoding="utf-8") as fh:
+            return fh.read()
+
+
 def run_cases(cases: Sequence[OdeCase], timeout: float = 600.0,
               raise_on_error: bool = False) -> dict[str, OdeOutput]:
     """Solve all ``cases`` in one octave-cli run; return ``{name: OdeOutput}``."""
-    with tempfile.TemporaryDirectory(prefix="dynalab-octave-") as tmp:
-        outfile = os.path.join(tmp, "results.txt")
-        stdout = run_octave(build_script(cases, outfile), timeout=timeout, workdir=tmp)
-        if "dynalab-octave-done" not in stdout:
-            raise OctaveError(f"the Octave script did not finish:\n{stdout}")
-        with open(outfile, encoding="utf-8") as fh:
-            results = parse_results(fh.read())
+    results = parse_results(_results_text(build_script(cases, _RESULT_FILE), timeout))
     missing = [c.name for c in cases if c.name not in results]
     if missing:
         raise OctaveError(f"no Octave result for {missing}")
@@ -322,3 +333,86 @@ def run_cases(cases: Sequence[OdeCase], timeout: float = 600.0,
         if bad:
             raise OctaveError(f"Octave errors: {bad}")
     return results
+
+
+# --------------------------------------------------------------------------- session cache
+
+
+def case_key(case: OdeCase) -> str:
+    """What decides a case's output: its script block without its name (equal keys, equal runs)."""
+    return _case_block(dataclasses.replace(case, name=""), 0)
+
+
+class ReferenceRuns:
+    """The Octave reference runs of one test session, each solved once.
+
+    Test modules declare their cases (``OCTAVE_CASES``; ``conftest.py`` registers those of
+    the collected modules before any test runs). The first :meth:`solve` runs every case
+    registered and not yet solved in one octave-cli start-up; equal cases of different
+    modules (the same script block under another name) are solved once. With
+    ``cache_dir`` (the folder all pytest-xdist workers of a run share) the result text of
+    a batch is kept there under the batch's hash, written under a file lock: the worker
+    that comes second reads it instead of starting Octave again.
+    """
+
+    def __init__(self, cache_dir: str | None = None) -> None:
+        self.cache_dir = cache_dir
+        self._pending: dict[str, OdeCase] = {}  # key -> case, in registration order
+        self._solved: dict[str, OdeOutput] = {}  # key -> output
+        self.batches = 0  # octave-cli start-ups made by this process
+
+    def register(self, cases: Sequence[OdeCase]) -> None:
+        """Add ``cases`` to the next batch (those already solved or pending are skipped)."""
+        for case in cases:
+            key = case_key(case)
+            if key not in self._solved:
+                self._pending.setdefault(key, case)
+
+    def solve(self, cases: Sequence[OdeCase]) -> dict[str, OdeOutput]:
+        """``{case.name: OdeOutput}`` for ``cases``; OctaveError if one of them failed."""
+        names = [c.name for c in cases]
+        if len(set(names)) != len(names):
+            raise ValueError("case names must be unique")
+        self.register(cases)
+        if self._pending:
+            self._run_pending()
+        out = {}
+        for case in cases:
+            ref = self._solved[case_key(case)]
+            if ref.error:
+                raise OctaveError(f"Octave error in {case.name!r}: {ref.error}")
+            out[case.name] = dataclasses.replace(ref, name=case.name)
+        return out
+
+    def _run_pending(self, timeout: float = 600.0) -> None:
+        keys = list(self._pending)
+        batch = [dataclasses.replace(self._pending[k], name=f"case{i}") for i, k in enumerate(keys)]
+        script = build_script(batch, _RESULT_FILE)
+        results = parse_results(self._cached_text(script, timeout))
+        for key, case in zip(keys, batch):
+            if case.name not in results:
+                raise OctaveError(f"no Octave result for {self._pending[key].name!r}")
+            self._solved[key] = results[case.name]
+            del self._pending[key]
+
+    def _cached_text(self, script: str, timeout: float) -> str:
+        if self.cache_dir is None:
+            self.batches += 1
+            return _results_text(script, timeout)
+        digest = hashlib.sha256(script.encode("utf-8")).hexdigest()[:24]
+        path = os.path.join(self.cache_dir, f"octave-references-{digest}.txt")
+        with open(path + ".lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # the other workers wait for the first one
+            if os.path.exists(path):
+                with open(path, encoding="utf-8") as fh:
+                    return fh.read()
+            self.batches += 1
+            text = _results_text(script, timeout)
+            with open(path + ".part", "w", encoding="utf-8") as fh:
+                fh.write(text)
+            os.replace(path + ".part", path)
+            return text
+
+
+#: The session's reference runs (``conftest.py`` sets ``cache_dir``; fixture ``octave_references``).
+REFERENCES = ReferenceRuns()

@@ -14,8 +14,9 @@ import pytest
 from dynalab.solvers.libm_arrays import array_lib
 from dynalab.models import FurutaPendulum, Scara
 from dynalab.solvers.array_kernel import ArrayKernel, NotCompilable
-from test_derived_kernels import MODELS
-from test_fast_path import _edge_kernel, _kernel_writing_x
+from helpers import DERIVED_MODELS as MODELS
+from helpers import edge_kernel as _edge_kernel
+from helpers import kernel_writing_x as _kernel_writing_x
 
 
 def _aliases_kernel(x, u, c, lib):
@@ -79,7 +80,8 @@ def test_buffers_are_reused():
     assert "T11" not in compiled.source            # ...in about ten buffers
 
 
-@pytest.mark.parametrize("kernel", [_kernel_writing_x, _power_kernel])
+@pytest.mark.parametrize("kernel", [_kernel_writing_x, _power_kernel],
+                         ids=["_kernel_writing_x", "_power_kernel"])  # the ids of before
 def test_what_is_not_translated_is_refused(kernel):
     with pytest.raises(NotCompilable):
         ArrayKernel(kernel, 2, array_lib())

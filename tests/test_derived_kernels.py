@@ -21,21 +21,10 @@ from dynalab.signals import as_input
 from dynalab.solvers import fast
 from dynalab.solvers.ode45 import ODE45
 from dynalab.symbolic import from_lagrangian, load_model
-from test_symbolic import _d, derived_double_pendulum, derived_furuta, derived_scara
+from helpers import DERIVED_MODELS as MODELS
+from helpers import derived_double_pendulum, derived_furuta, derived_scara
+from helpers import time_derivative as _d
 
-EXAMPLES = __import__("pathlib").Path(__file__).resolve().parent.parent / "examples" / "models"
-
-
-def spring_pendulum():
-    return load_model(EXAMPLES / "spring_pendulum.toml")
-
-
-MODELS = {
-    "scara": (derived_scara, [3.0, 2.0, 0.0, 30.0]),
-    "furuta-full": (lambda: derived_furuta(True), [0.05]),
-    "double-pendulum": (derived_double_pendulum, None),
-    "spring-pendulum": (spring_pendulum, [0.5]),
-}
 
 
 @pytest.mark.parametrize("name", MODELS)

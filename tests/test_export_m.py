@@ -24,13 +24,15 @@ import pytest
 
 import dynalab
 from dynalab import signals
-from dynalab.compare import _simulation_input, compare_result, read_results
+from dynalab.compare import compare_result, read_results
 from dynalab.export_m import ExportError, export_m, octave_input, octave_number
 from dynalab.models import (CartPole, DCMotor, DoublePendulum, DrivenPendulum, Duffing,
                             FurutaPendulum, Lorenz, MassSpringDamper, Model, Parameter, Scara,
                             VanDerPol)
 from dynalab.models.registry import MODELS
 from dynalab.simulate import simulate
+from helpers import assert_plain_matlab, export_and_run
+from helpers import dynalab_run as _dynalab_run
 
 # name: (model, scenario keywords for export_m/simulate, bound on max_rel_diff)
 CASES = {
@@ -79,31 +81,9 @@ CASES = {
 }
 
 
-def export_and_run(cases, folder, octave):
-    """Export every case into ``folder`` and run them all with one octave-cli call."""
-    for name, (model, scenario, _) in cases.items():
-        export_m(model, folder, name=name, **scenario)
-    calls = "\n".join(
-        f"try\n  {name}_run;\ncatch err\n  fprintf('FAILED {name}: %s\\n', err.message);\nend"
-        for name in cases)
-    proc = subprocess.run([octave.OCTAVE, "--no-gui", "--norc", "--quiet", "--eval",
-                           "dynalab_no_plot = true;\n" + calls],
-                          cwd=folder, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
-    assert "FAILED" not in proc.stdout, proc.stdout
-    return folder
-
-
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory, requires_octave):
     return export_and_run(CASES, tmp_path_factory.mktemp("export_m"), requires_octave)
-
-
-def _dynalab_run(model, scenario):
-    scenario = dict(scenario)
-    tspan = scenario.pop("tspan", (0, 10))
-    u = _simulation_input(model, scenario.pop("u", None))
-    return simulate(model, tspan, u=u, **scenario)
 
 
 def test_every_builtin_model_is_covered():
@@ -136,29 +116,6 @@ def test_csv_header_and_precision(exported):
 
 
 # ----------------------------------------------------------------------------- the files
-
-
-def _code_lines(text):
-    """Lines without their comments and strings (MATLAB syntax checks)."""
-    out = []
-    for line in text.splitlines():
-        line = re.sub(r"'[^']*'", "''", line)
-        out.append(line.split("%", 1)[0])
-    return out
-
-
-OCTAVE_ONLY = (r"(?<![fs])printf\(|\bend(function|if|for|while|_try_catch)\b"
-               r"|\+\+|\+=|-=|\bunwind_protect\b")
-
-
-def assert_plain_matlab(path, also_forbidden=""):
-    """No Octave-only syntax (#, !, double quotes, printf, endfunction, ++, ...) in code."""
-    text = open(path, encoding="utf-8").read()
-    assert text.isascii()
-    pattern = OCTAVE_ONLY + (f"|{also_forbidden}" if also_forbidden else "")
-    for line in _code_lines(text):
-        assert "#" not in line and "!" not in line and '"' not in line, line
-        assert not re.search(pattern, line), line
 
 
 @pytest.mark.parametrize("name", list(CASES))

@@ -25,7 +25,8 @@ from dynalab.compare import compare_result, read_results  # noqa: E402
 from dynalab.export_m import ExportError, export_m, octave_number  # noqa: E402
 from dynalab.models import get_model  # noqa: E402
 from dynalab.symbolic import from_lagrangian, load_model  # noqa: E402
-from test_export_m import _dynalab_run, assert_plain_matlab, export_and_run  # noqa: E402
+from helpers import assert_plain_matlab, export_and_run  # noqa: E402
+from helpers import dynalab_run as _dynalab_run  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 EXAMPLES = os.path.join(os.path.dirname(HERE), "examples", "models")

@@ -13,7 +13,8 @@ from dynalab.simulate import simulate
 from dynalab.solvers import fast
 from dynalab.solvers.ode23 import ODE23
 from dynalab.solvers.ode45 import ODE45
-from octave import run_cases
+from helpers import edge_kernel as _edge_kernel
+from helpers import kernel_writing_x as _kernel_writing_x
 from parity_common import PROBLEMS, describe_mismatch, standard_cases
 
 CASES = standard_cases()
@@ -25,12 +26,21 @@ def scalar_form(f):
     return lambda t, x: np.asarray(f(t, np.array(x)), dtype=float).tolist()
 
 
-@pytest.fixture(scope="module")
-def octave_results(requires_octave):
+def _octave_cases():
     cases = [c.octave_case(solver) for solver in METHODS for c in CASES]
     for case, c in zip(cases, [c for _ in METHODS for c in CASES]):
         case.name = f"{case.solver}:{c.name}"
-    return run_cases(cases, raise_on_error=True)
+    return cases
+
+
+#: The Octave runs this module compares with: the parity modules' standard cases, solved
+#: once per test run for all of them (conftest.py).
+OCTAVE_CASES = _octave_cases()
+
+
+@pytest.fixture(scope="module")
+def octave_results(octave_references):
+    return octave_references.solve(OCTAVE_CASES)
 
 
 @pytest.mark.parametrize("solver", METHODS)
@@ -83,21 +93,6 @@ def test_scalar_rhs_equals_rhs(model):
     np.testing.assert_allclose(f(1.2, x.tolist()),
                                model.rhs(1.2, x, np.full(model.n_inputs, np.sin(1.2))),
                                rtol=1e-12, atol=1e-14)
-
-
-def _edge_kernel(x, u, c, lib):
-    """A kernel with the cases the inliner treats apart (see test below)."""
-    k, = c
-    a = x[2]               # an alias of a stage input
-    w = a * k
-    w = w + x[0]           # a local assigned twice
-    z = lib.sin(x[0])      # a local assigned once, returned
-    return [x[1], x[1], w, z, -k * x[3] + u[0], k]  # x[1] twice, x[4] unread, a constant
-
-
-def _kernel_writing_x(x, u, c, lib):
-    x[0] = x[0] * c[0]     # writes its input: inlined without renaming the inputs
-    return [x[1], -x[0] + u[0]]
 
 
 INLINED = [(Scara.kernel, Scara().kernel_constants(), (3.0, 2.0, 0.0, 30.0), np.zeros(8)),

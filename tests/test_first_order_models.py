@@ -28,7 +28,8 @@ from dynalab.signals import as_input  # noqa: E402
 from dynalab.solvers import fast  # noqa: E402
 from dynalab.solvers.ode45 import ODE45  # noqa: E402
 from dynalab.symbolic import FirstOrderModel, from_equations, parse_model_text  # noqa: E402
-from test_export_m import _dynalab_run, assert_plain_matlab, export_and_run  # noqa: E402
+from helpers import assert_plain_matlab, export_and_run  # noqa: E402
+from helpers import dynalab_run as _dynalab_run  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 EXAMPLES = os.path.join(os.path.dirname(HERE), "examples", "models")

@@ -18,7 +18,7 @@ import os
 import time
 
 import pytest
-from conftest import seconds
+from helpers import seconds
 
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, event, given, settings  # noqa: E402

@@ -19,7 +19,7 @@ import os
 import time
 
 import pytest
-from conftest import seconds
+from helpers import seconds
 
 hypothesis = pytest.importorskip("hypothesis")
 pytest.importorskip("sympy")

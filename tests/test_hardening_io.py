@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import seconds
+from helpers import seconds
 
 import dynalab
 import dynalab._files

@@ -25,8 +25,8 @@ from dynalab.models import get_model
 from dynalab.solvers import fast, step_control
 from dynalab.solvers.step_control import SolverWarning
 
-from conftest import TIME_FACTOR, seconds
-from octave import OdeCase, run_cases
+from helpers import TIME_FACTOR, seconds
+from octave import OdeCase
 
 
 def _fresh_process(code: str, cache: str) -> subprocess.CompletedProcess:
@@ -158,12 +158,16 @@ def _octic_numpy(t, y):  # the same in NumPy: inf where the floats raise
     return np.array([y[1], -8.0 * np.power(y[0], 7)])
 
 
+#: th'' = -8 th^7 in Octave (solved once per test run: conftest.octave_references)
+OCTIC = OdeCase(name="octic", f="@(t, y) [y(2); -8*y(1)^7]", tspan=[0, 2], y0=[5.0, 0.0],
+                options={"RelTol": 1e-6, "AbsTol": 1e-9}, stats=True)
+OCTAVE_CASES = [OCTIC]
+
+
 @pytest.mark.requires_octave
-def test_overflow_in_trial_steps_gives_octaves_steps(both_loops):
+def test_overflow_in_trial_steps_gives_octaves_steps(both_loops, octave_references):
     """th^8 from x0 = 5: early trial steps overflow; Octave rejects them and goes on."""
-    ref = run_cases([OdeCase(name="octic", f="@(t, y) [y(2); -8*y(1)^7]", tspan=[0, 2],
-                             y0=[5.0, 0.0], options={"RelTol": 1e-6, "AbsTol": 1e-9},
-                             stats=True)], raise_on_error=True)["octic"]
+    ref = octave_references.solve([OCTIC])["octic"]
     opts = odeset(RelTol=1e-6, AbsTol=1e-9, Refine=1)
     with np.errstate(over="ignore", invalid="ignore"):
         numpy_run = dynalab.ode45(_octic_numpy, (0, 2), [5.0, 0.0], opts, loop=both_loops)
@@ -180,7 +184,7 @@ def test_overflow_in_trial_steps_gives_octaves_steps(both_loops):
 
 
 @pytest.mark.requires_octave
-def test_derived_model_with_overflowing_potential_matches_octave():
+def test_derived_model_with_overflowing_potential_matches_octave(octave_references):
     """The same system from a Lagrangian (the generated kernel, inlined in the fast loop)."""
     sp = pytest.importorskip("sympy")
     from sympy.physics.mechanics import dynamicsymbols
@@ -190,9 +194,7 @@ def test_derived_model_with_overflowing_potential_matches_octave():
     th = dynamicsymbols("th")
     dth = th.diff(dynamicsymbols._t)
     model = from_lagrangian(dth**2 / 2 - th**8, [th], params={})
-    ref = run_cases([OdeCase(name="octic", f="@(t, y) [y(2); -8*y(1)^7]", tspan=[0, 2],
-                             y0=[5.0, 0.0], options={"RelTol": 1e-6, "AbsTol": 1e-9},
-                             stats=True)], raise_on_error=True)["octic"]
+    ref = octave_references.solve([OCTIC])["octic"]
     res = simulate(model, (0, 2), x0=[5.0, 0.0],
                    options=odeset(Refine=1, RelTol=1e-6, AbsTol=1e-9))
     assert res.success

@@ -23,10 +23,10 @@ import time
 
 import numpy as np
 import pytest
-from conftest import seconds
+from helpers import seconds, simulation_input
 
 from dynalab.cli import main
-from dynalab.compare import _simulation_input, compare_result, read_results
+from dynalab.compare import compare_result, read_results
 from dynalab.export_m import (ExportError, export_m, octave_comment_text, octave_name,
                               octave_string)
 from dynalab.models import DrivenPendulum, MassSpringDamper
@@ -132,7 +132,7 @@ def test_hostile_texts_never_run_in_octave(tmp_path):
     assert "FAILED" not in proc.stdout, proc.stdout
     assert not (tmp_path / SENTINEL).exists()
     plain = DrivenPendulum(b=0.5)
-    reference = simulate(plain, (0, 2), u=_simulation_input(plain, "0.5*sin(2*t)"))
+    reference = simulate(plain, (0, 2), u=simulation_input(plain, "0.5*sin(2*t)"))
     for name in names:
         t, x = read_results(tmp_path / f"{name}_octave.csv", DrivenPendulum())
         assert len(t) == reference.stats.nsteps + 1

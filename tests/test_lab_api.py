@@ -36,7 +36,7 @@ with warnings.catch_warnings():  # starlette 1.x: "use httpx2" (httpx is what De
     warnings.simplefilter("ignore")
     from starlette.testclient import TestClient  # noqa: E402
 
-from conftest import seconds  # noqa: E402
+from helpers import seconds  # noqa: E402
 from dynalab import odeset, simulate  # noqa: E402
 from dynalab.control import scenario, settle_time  # noqa: E402
 from dynalab.expressions import compile_input  # noqa: E402

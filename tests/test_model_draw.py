@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import seconds
+from helpers import seconds
 
 pytest.importorskip("sympy")
 pytest.importorskip("PIL")

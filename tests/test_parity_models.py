@@ -11,7 +11,7 @@ import pytest
 import dynalab
 from dynalab.models import Scara
 from dynalab.simulate import simulate
-from octave import OdeCase, run_cases
+from octave import OdeCase
 
 pytestmark = pytest.mark.requires_octave
 
@@ -51,11 +51,14 @@ CASES = {
 BOUNDS = {"scara_paper": (1e-12, 1e-9), "scara_tight": (1e-8, 1e-7)}
 
 
+#: The Octave runs of this module (solved once per test run with the others: conftest.py).
+OCTAVE_CASES = [OdeCase(name, scara_octave_rhs(Scara().params), [0, 10], [0.0] * 8, opts)
+                for name, opts in CASES.items()]
+
+
 @pytest.fixture(scope="module")
-def octave_scara():
-    f = scara_octave_rhs(Scara().params)
-    cases = [OdeCase(name, f, [0, 10], [0.0] * 8, opts) for name, opts in CASES.items()]
-    return run_cases(cases, raise_on_error=True)
+def octave_scara(octave_references):
+    return octave_references.solve(OCTAVE_CASES)
 
 
 @pytest.mark.parametrize("name", CASES)

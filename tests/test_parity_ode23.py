@@ -1,6 +1,7 @@
 """ode23 against GNU Octave 7.3's ode23, run at test time: rows, values and stats.
 
-All Octave runs of this module are made in one octave-cli call (module fixture).
+All Octave runs of this module (``OCTAVE_CASES``) are made once per test run, in the
+session's one octave-cli call (``conftest.octave_references``).
 Octave 7.3's ode23 defaults to Refine = 1 and never adds rows (docs/octave-ode23.md §2);
 the row-by-row cases pass Refine = 1 explicitly all the same. With Refine = 4 dynalab adds
 interpolated rows (as Octave >= 8 does); those are checked against Octave's cubic Hermite
@@ -14,7 +15,7 @@ import numpy as np
 import pytest
 
 import dynalab
-from octave import OdeCase, run_cases
+from octave import OdeCase
 from parity_common import PROBLEMS, ParityCase, describe_mismatch, standard_cases
 
 #: Every comparison runs through both of dynalab's loops (conftest.both_loops, the
@@ -46,9 +47,13 @@ def _octave_cases():
     return cases
 
 
+#: The Octave runs this module compares with (solved once per test run: conftest.py).
+OCTAVE_CASES = _octave_cases()
+
+
 @pytest.fixture(scope="module")
-def octave_results(requires_octave):
-    return run_cases(_octave_cases(), raise_on_error=True)
+def octave_results(octave_references):
+    return octave_references.solve(OCTAVE_CASES)
 
 
 def _solve(case: ParityCase, opts, loop):

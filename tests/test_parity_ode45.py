@@ -1,6 +1,7 @@
 """ode45 against GNU Octave 7.3's ode45, run at test time: rows, values and stats.
 
-All Octave runs of this module are made in one octave-cli call (module fixture).
+All Octave runs of this module (``OCTAVE_CASES``) are made once per test run, in the
+session's one octave-cli call (``conftest.octave_references``).
 dynalab's default Refine = 4 adds interpolated rows like Octave >= 8; Octave 7.3 never
 does, so the row-by-row cases use Refine = 1 (see docs/octave-ode45.md §8, §12).
 Events are not compared: dynalab locates them by root finding, Octave 7.3 linearly.
@@ -12,7 +13,7 @@ import numpy as np
 import pytest
 
 import dynalab
-from octave import OdeCase, run_cases
+from octave import OdeCase
 from parity_common import PROBLEMS, ParityCase, describe_mismatch, standard_cases
 
 #: Every comparison runs through both of dynalab's loops (conftest.both_loops, the
@@ -37,9 +38,13 @@ def _octave_cases():
     return cases
 
 
+#: The Octave runs this module compares with (solved once per test run: conftest.py).
+OCTAVE_CASES = _octave_cases()
+
+
 @pytest.fixture(scope="module")
-def octave_results(requires_octave):
-    return run_cases(_octave_cases(), raise_on_error=True)
+def octave_results(octave_references):
+    return octave_references.solve(OCTAVE_CASES)
 
 
 def _solve(case: ParityCase, loop):

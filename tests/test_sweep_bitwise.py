@@ -20,7 +20,7 @@ from dynalab import batch
 from dynalab.solvers import libm_arrays, vectorised
 from dynalab.models import Scara
 from dynalab.symbolic import load_model
-from test_symbolic import derived_double_pendulum, derived_scara
+from helpers import derived_double_pendulum, derived_scara
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "models"
 B = 40  # more than vectorised.SCALAR_TAIL: the vectorised loop takes steps

@@ -5,7 +5,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import seconds
+from helpers import seconds
 from scipy.optimize import brentq
 
 import dynalab

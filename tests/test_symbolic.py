@@ -25,73 +25,12 @@ import dynalab
 from dynalab.models import FurutaPendulum, Scara
 from dynalab.signals import as_input
 from dynalab.symbolic import LagrangianModel, from_lagrangian
+from helpers import derived_double_pendulum, derived_furuta, derived_scara
+from helpers import sum_of_squares as _sq
+from helpers import time_derivative as _d
 
 t = dynamicsymbols._t
 RTOL = 1e-12
-
-
-def _d(f):
-    return f.diff(t)
-
-
-def _symbols(model) -> dict:
-    """A symbol per parameter of a built-in model, with the domain of its Parameter."""
-    return {p.name: sp.Symbol(p.name, **({p.domain: True} if p.domain != "real" else {}))
-            for p in model.parameters}
-
-
-def _sq(v) -> sp.Expr:
-    return sum(c**2 for c in v)
-
-
-# -- the two models of the paper -------------------------------------------------------------
-
-
-@functools.lru_cache(maxsize=None)
-def derived_scara() -> LagrangianModel:
-    """SCARA from planar kinematics: link CoMs, the joint-3 axis carries m3 + m4, m4 slides up."""
-    q = dynamicsymbols("q1:5")
-    q1, q2, q3, q4 = q
-    dq = [_d(v) for v in q]
-    P = _symbols(Scara())
-    S = lambda k: P[k]  # noqa: E731
-    c1 = sp.Matrix([S("lc1") * sp.cos(q1), S("lc1") * sp.sin(q1)])
-    c2 = sp.Matrix([S("l1") * sp.cos(q1) + S("lc2") * sp.cos(q1 + q2),
-                    S("l1") * sp.sin(q1) + S("lc2") * sp.sin(q1 + q2)])
-    c3 = sp.Matrix([S("l1") * sp.cos(q1) + S("l2") * sp.cos(q1 + q2),
-                    S("l1") * sp.sin(q1) + S("l2") * sp.sin(q1 + q2)])
-    T = (S("m1") * _sq(_d(c1)) / 2 + S("I1") * dq[0] ** 2 / 2
-         + S("m2") * _sq(_d(c2)) / 2 + S("I2") * (dq[0] + dq[1]) ** 2 / 2
-         + (S("m3") + S("m4")) * _sq(_d(c3)) / 2 + (S("I3") + S("I4")) * (dq[0] + dq[1] + dq[2]) ** 2 / 2
-         + S("m4") * dq[3] ** 2 / 2)
-    V = S("m4") * S("g") * q4
-    R = sum(S(f"B{i + 1}") * dq[i] ** 2 for i in range(4)) / 2
-    tau = sp.symbols("tau1:5")
-    params = {P[k]: v for k, v in Scara().params.items()}
-    return from_lagrangian(T - V, q, params=params, inputs=tau, forces=list(tau), dissipation=R,
-                           name="scara_derived", coordinate_units=("rad", "rad", "rad", "m"),
-                           input_units=("N m", "N m", "N m", "N"))
-
-
-@functools.lru_cache(maxsize=None)
-def derived_furuta(full: bool) -> LagrangianModel:
-    """Furuta pendulum as a 3-D rigid body: R = Rz(th0) Rx(-th1), pendulum along body z."""
-    th0, th1 = q = dynamicsymbols("th0 th1")
-    P = _symbols(FurutaPendulum())
-    c0, s0 = sp.cos(th0), sp.sin(th0)
-    Rz = sp.Matrix([[c0, -s0, 0], [s0, c0, 0], [0, 0, 1]])
-    Rx = sp.Matrix([[1, 0, 0], [0, sp.cos(-th1), -sp.sin(-th1)], [0, sp.sin(-th1), sp.cos(-th1)]])
-    R = Rz * Rx
-    com = sp.Matrix([P["L0"] * c0, P["L0"] * s0, 0]) + P["l1"] * R[:, 2]
-    Wb = R.T * _d(R)  # body angular velocity, skew-symmetric form
-    w = sp.Matrix([Wb[2, 1], Wb[0, 2], Wb[1, 0]])
-    Ib = sp.diag(P["I1"], P["I1"] if full else 0, 0)  # slender pendulum
-    T = P["I0"] * _d(th0) ** 2 / 2 + P["m1"] * _sq(_d(com)) / 2 + (w.T * Ib * w)[0, 0] / 2
-    V = P["m1"] * P["g"] * (com[2] - P["l1"])  # zero upright, as the built-in model
-    R_ = (P["b0"] * _d(th0) ** 2 + P["b1"] * _d(th1) ** 2) / 2
-    tau = sp.Symbol("tau")
-    return from_lagrangian(T - V, q, params={P[k]: v for k, v in FurutaPendulum().params.items()},
-                           inputs=[tau], forces={th0: tau}, dissipation=R_, name="furuta_derived")
 
 
 def _random_params(model, rng):
@@ -146,18 +85,6 @@ def test_derived_scara_simulates_as_the_built_in_one():
 
 
 # -- closed forms ------------------------------------------------------------------------------
-
-
-@functools.lru_cache(maxsize=None)
-def derived_double_pendulum():
-    th1, th2 = q = dynamicsymbols("th1 th2")
-    m1, m2, l1, l2, g = sp.symbols("m1 m2 l1 l2 g", positive=True)
-    p1 = sp.Matrix([l1 * sp.sin(th1), -l1 * sp.cos(th1)])
-    p2 = p1 + sp.Matrix([l2 * sp.sin(th2), -l2 * sp.cos(th2)])
-    T = m1 * _sq(_d(p1)) / 2 + m2 * _sq(_d(p2)) / 2
-    V = g * (m1 * p1[1] + m2 * p2[1])
-    return from_lagrangian(T - V, q, params={m1: 1.3, m2: 0.7, l1: 1.1, l2: 0.8, g: 9.81},
-                           name="double_pendulum_derived")
 
 
 def test_double_pendulum_closed_form():
