@@ -5,7 +5,8 @@ from one another or from ``conftest.py``.
 * models derived from a Lagrangian, written here independently of dynalab's built-in
   models and built once per test run (:func:`derived_scara`, :func:`derived_furuta`,
   :func:`derived_double_pendulum`, :data:`DERIVED_MODELS`; sympy is imported only by them);
-* kernels the inliner treats apart (:func:`edge_kernel`, :func:`kernel_writing_x`);
+* kernels the inliner treats apart (:func:`edge_kernel`, :func:`kernel_writing_x`) and
+  the kernels of derived models, made at test time (:class:`DerivedKernelCase`);
 * Octave/MATLAB export: :func:`export_and_run`, :func:`assert_plain_matlab`,
   :func:`dynalab_run`.
 """
@@ -153,6 +154,20 @@ DERIVED_MODELS = {
 
 
 # --------------------------------------------------------------------- kernels
+
+
+class DerivedKernelCase:
+    """``(kernel, n_states, kernel constants, n_inputs)`` of a derived model, made when a
+    test unpacks it: collecting the tests derives no model (each pytest-xdist worker
+    collects every module, and the derivations take seconds)."""
+
+    def __init__(self, factory):
+        self.factory = factory
+
+    def __iter__(self):
+        model = self.factory()
+        return iter((type(model).__dict__["kernel"].__func__, model.n_states,
+                     model.kernel_constants(), model.n_inputs))
 
 
 def edge_kernel(x, u, c, lib):

@@ -15,6 +15,7 @@ from dynalab.solvers.libm_arrays import array_lib
 from dynalab.models import FurutaPendulum, Scara
 from dynalab.solvers.array_kernel import ArrayKernel, NotCompilable
 from helpers import DERIVED_MODELS as MODELS
+from helpers import DerivedKernelCase
 from helpers import edge_kernel as _edge_kernel
 from helpers import kernel_writing_x as _kernel_writing_x
 
@@ -40,9 +41,7 @@ CASES = [(Scara.kernel, 8, Scara().kernel_constants(), 4),
          (FurutaPendulum.kernel, 4, FurutaPendulum(full=True, b1=0.2).kernel_constants(), 1),
          (_edge_kernel, 6, (0.7,), 1),
          (_aliases_kernel, 5, (0.7, 0.3), 1)]
-CASES += [(type(factory()).__dict__["kernel"].__func__, factory().n_states,
-           factory().kernel_constants(), factory().n_inputs)
-          for factory, _ in MODELS.values()]
+CASES += [DerivedKernelCase(factory) for factory, _ in MODELS.values()]  # made at test time
 
 
 @pytest.mark.parametrize("case", CASES, ids=["scara", "furuta", "furuta-full", "edge", "aliases",
