@@ -45,9 +45,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .export_m import (MECHANICAL_TERMS, ExportError, _check_generated, _odeset_call, _rhs_file,
-                       _run_file, check_exportable, check_scenario, octave_comment_text,
-                       octave_name, octave_number)
+from .export_m import (MECHANICAL_TERMS, ExportError, check_exportable, check_generated,
+                       check_scenario, octave_comment_text, octave_name, octave_number,
+                       odeset_call, rhs_file, run_file)
 
 __all__ = ["export_closed_loop", "closed_loop_files", "sample_count", "SUPPORTED"]
 
@@ -415,19 +415,19 @@ def export_closed_loop(model, controller, tspan, x0, folder: str | os.PathLike, 
     if outputs != model.n_inputs:
         raise ExportError(f"the controller gives {outputs} inputs, {model.name} has "
                           f"{model.n_inputs} ({', '.join(model.input_names)})")
-    odeset_text, _ = _odeset_call(options, model.n_states)
+    odeset_text, _ = odeset_call(options, model.n_states)
     what = f"the output of the controller in {name}_ctrl.m"
     if isinstance(controller, Sampled):
         solve = _sampled_solve(model, name, tspan, controller.Ts)
         what += f", sampled every {controller.Ts:g} s and held"
     else:
         solve = _static_solve(model, name, "ode45")
-    texts = {"rhs": _rhs_file(model, name, [], what, u_argument=True), "ctrl": ctrl_text,
-             "run": _run_file(model, name, tspan, x0, odeset_text, "ode45", what, solve=solve,
-                              extra_columns=model.input_names, extra="uout")}
+    texts = {"rhs": rhs_file(model, name, [], what, u_argument=True), "ctrl": ctrl_text,
+             "run": run_file(model, name, tspan, x0, odeset_text, "ode45", what, solve=solve,
+                             extra_columns=model.input_names, extra="uout")}
     paths = closed_loop_files(folder, name)
     for key, text in texts.items():  # every text first: no half-written set of files
-        _check_generated(text, os.path.basename(paths[key]))
+        check_generated(text, os.path.basename(paths[key]))
     os.makedirs(folder, exist_ok=True)
     from ._files import atomic_open
 

@@ -272,6 +272,10 @@ def _parse(text):
 _CLOSING = {")": "(", "]": "[", "}": "{"}
 
 
+#: The checked parse of an expression's text (MATLAB spellings read), for the Octave export.
+parse_tree = _parse
+
+
 def _bracket_problem(source, columns):
     """What is wrong with the brackets of `source`, or None.
 
