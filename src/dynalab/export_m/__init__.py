@@ -67,7 +67,10 @@ from .symbolic_models import is_first_order, is_lagrangian
 from .writers import DEFAULT_TOLERANCES, effective_tolerances, odeset_call, rhs_file, run_file
 
 __all__ = ["export_m", "ExportError", "ExportedFiles", "GENERATORS", "EXPORT_SOLVERS",
-           "octave_input", "octave_number", "octave_name", "octave_comment_text", "octave_string"]
+           "octave_input", "octave_number", "octave_name", "octave_comment_text", "octave_string",
+           # what dynalab.export_control and the CLI use
+           "MECHANICAL_TERMS", "DEFAULT_TOLERANCES", "effective_tolerances", "check_exportable",
+           "check_scenario", "check_generated", "odeset_call", "rhs_file", "run_file"]
 
 #: Solvers with an Octave/MATLAB counterpart that takes the same steps.
 EXPORT_SOLVERS = ("ode45", "ode23")
