@@ -8,8 +8,8 @@
 * ``dynalab show MODEL --linear [--x0 ...]``: A and B with named rows and columns,
   the poles, the LQR gain with its Q and R, the closed-loop poles.
 
-`dynalab.cli` owns the parser and the shared helpers; this module is called from
-it (and imports it lazily: ``cli`` imports this module at load time).
+`dynalab.cli` owns the parser and calls this module; the shared helpers are
+`dynalab.cli_common`'s, the texts `dynalab.cli_text`'s, the files `dynalab.cli_outputs`'s.
 """
 
 from __future__ import annotations
@@ -21,7 +21,16 @@ import time
 
 import numpy as np
 
-__all__ = ["add_control_flags", "run_control", "show_linear", "CONTROL_FLAGS", "EQUILIBRIUM_TOL"]
+from ._text import count
+from .cli_common import (ANIMATION_FORMATS, DATA_FORMATS, CliError, check_out_folder,
+                         check_solver_flags, finite_float, model_from_args, one_line,
+                         options_from_args, parse_numbers, parse_settings, time_and_state,
+                         wrote_line)
+from .cli_outputs import finish_outputs, plot_figures
+from .cli_text import numbers_text, run_summary, scenario_line
+
+__all__ = ["add_control_flags", "run_control", "show_linear", "plot_extras", "write_csv",
+           "CONTROL_FLAGS", "EQUILIBRIUM_TOL"]
 
 #: The flags that only mean something with --control.
 CONTROL_FLAGS = ("track", "umax", "Ts")
@@ -29,17 +38,11 @@ CONTROL_FLAGS = ("track", "umax", "Ts")
 EQUILIBRIUM_TOL = 1e-8
 
 
-def _cli():
-    from . import cli
-
-    return cli
-
-
 def add_control_flags(p) -> None:
     """``--control``, ``--track``, ``--umax``, ``--Ts`` of ``run`` and ``animate``."""
     from .control.scenarios import SCENARIOS, SWING_UP_UMAX, TRACKS
 
-    positive = _cli()._finite_float(0.0, strict=True)
+    positive = finite_float(0.0, strict=True)
     listing = "; ".join(f"{m}: {', '.join(c)}" for m, c in SCENARIOS.items())
     p.add_argument("--control", metavar="NAME",
                    help=f"run a ready closed-loop scenario instead of an input --u ({listing}); "
@@ -57,22 +60,21 @@ def add_control_flags(p) -> None:
 
 def check_control_flags(args) -> None:
     """Refuse --track/--umax/--Ts without --control, and the flags --control makes meaningless."""
-    cli = _cli()
     if args.control is None:
         for name in CONTROL_FLAGS:
             if getattr(args, name, None) is not None:
-                raise cli.CliError(f"--{name} needs --control (e.g. --control lqr)")
+                raise CliError(f"--{name} needs --control (e.g. --control lqr)")
         return
     refused = (("u", "--u", "the controller computes the input"),
                ("h", "--h", "closed loops run on ode45"))
     for name, flag, why in refused:
         if getattr(args, name, None) is not None:
-            raise cli.CliError(f"{flag} cannot be used with --control ({why}); remove it")
+            raise CliError(f"{flag} cannot be used with --control ({why}); remove it")
     if args.solver != "ode45":
-        raise cli.CliError(f"--solver {args.solver} cannot be used with --control (closed loops "
+        raise CliError(f"--solver {args.solver} cannot be used with --control (closed loops "
                            "run on ode45, segment by segment); remove it")
     if getattr(args, "check", False):
-        raise cli.CliError("--check cannot be used with --control (a closed loop is not rerun "
+        raise CliError("--check cannot be used with --control (a closed loop is not rerun "
                            "tighter); remove it, or tighten with --reltol")
 
 
@@ -80,22 +82,21 @@ def _build(args):
     """The scenario of the command line, every flag checked."""
     from .control.scenarios import SCENARIOS, scenario
 
-    cli = _cli()
     if args.model not in SCENARIOS:
-        raise cli.CliError(f"--control: no ready scenario for {args.model!r}; scenarios exist "
+        raise CliError(f"--control: no ready scenario for {args.model!r}; scenarios exist "
                            f"for {', '.join(SCENARIOS)} (see: dynalab run --help)")
-    model = cli._model_from_args(args.model, args.set)
-    tspan, x0 = cli._time_and_state(args, model)
+    model = model_from_args(args.model, args.set)
+    tspan, x0 = time_and_state(args, model)
     if tspan is not None and len(tspan) != 2:
-        raise cli.CliError(f"--t: with --control give t0,tf (two times), got {args.t!r}")
+        raise CliError(f"--t: with --control give t0,tf (two times), got {args.t!r}")
     try:
         return scenario(args.model, args.control, track=args.track, umax=args.umax, Ts=args.Ts,
-                        x0=x0, params=cli.parse_settings(args.set), tspan=tspan)
+                        x0=x0, params=parse_settings(args.set), tspan=tspan)
     except (TypeError, ValueError) as exc:
-        raise cli.CliError(cli._one_line(exc)) from None
+        raise CliError(one_line(exc)) from None
 
 
-def _plot_extras(scn, res) -> dict:
+def plot_extras(scn, res) -> dict:
     """The keywords of ``plot_simulation`` that draw the scenario."""
     marks = [(t, f"hand-over t = {t:.3f} s") for t, _, _ in getattr(res, "switches", ())]
     refs = scn.reference if scn.reference is not None else scn.target
@@ -118,7 +119,7 @@ def animation_keywords(res, scn) -> dict:
     return kw
 
 
-def _write_csv(path, names, data) -> None:
+def write_csv(path, names, data) -> None:
     import csv
 
     from ._files import atomic_open
@@ -134,31 +135,30 @@ def _write_outputs(scn, res, out_dir, stem, formats, figures):
     """Data files, figures, animations; ``(wrote lines, figure error or None)``."""
     from .simulate import FigureError
 
-    cli = _cli()
     os.makedirs(out_dir, exist_ok=True)
     lines = []
-    ordered = ([f for f in formats if f in cli.DATA_FORMATS]
-               + [f for f in formats if f not in cli.DATA_FORMATS])
+    ordered = ([f for f in formats if f in DATA_FORMATS]
+               + [f for f in formats if f not in DATA_FORMATS])
     for fmt in ordered:
-        single = fmt in cli.DATA_FORMATS or fmt in cli.ANIMATION_FORMATS
+        single = fmt in DATA_FORMATS or fmt in ANIMATION_FORMATS
         for suffix, kwargs in ((("", {}),) if single else figures):
             path = os.path.join(out_dir, f"{stem}{suffix}.{fmt}")
             existed = os.path.exists(path)
             try:
                 if fmt == "csv":
-                    _write_csv(path, *scn.columns(res))
+                    write_csv(path, *scn.columns(res))
                 elif fmt == "mat":
                     res.to_mat(path)
-                elif fmt in cli.ANIMATION_FORMATS:
+                elif fmt in ANIMATION_FORMATS:
                     res.animate(path, **animation_keywords(res, scn))
                 else:
-                    extras = _plot_extras(scn, res)
+                    extras = plot_extras(scn, res)
                     if "phase" in kwargs:  # the title only: the rest is drawn against time
                         extras = {"title": extras["title"]}
                     res.plot(path, **{**kwargs, **extras})
             except FigureError as exc:
                 return lines, str(exc)
-            lines.append(cli._wrote(path, existed))
+            lines.append(wrote_line(path, existed))
     return lines, None
 
 
@@ -166,14 +166,13 @@ def run_control(args, formats) -> int:
     """``dynalab run MODEL --control NAME ...``: run the scenario, write and summarise it."""
     from .solvers.monitor import reporting
 
-    cli = _cli()
     check_control_flags(args)
-    cli._check_solver_flags(args)
-    cli._out_folder(args.out)
+    check_solver_flags(args)
+    check_out_folder(args.out)
     scn = _build(args)
-    options = cli._options_from_args(args)
-    figures = cli._plot_figures(args, scn.model, formats)
-    print(cli._scenario_line(scn.model, f"{scn.control} controller", "ode45", options, None,
+    options = options_from_args(args)
+    figures = plot_figures(args, scn.model, formats)
+    print(scenario_line(scn.model, f"{scn.control} controller", "ode45", options, None,
                              scn.tspan, scn.x0), flush=True)
     print(f"  {scn.description}", flush=True)
     start = time.perf_counter()
@@ -181,12 +180,12 @@ def run_control(args, formats) -> int:
         with reporting():
             res = scn.run(options)
     except (ArithmeticError, ValueError, TypeError) as exc:
-        raise cli.CliError(cli._one_line(exc)) from None
+        raise CliError(one_line(exc)) from None
     elapsed = time.perf_counter() - start
     stem = f"{scn.model.name}_{scn.control.replace('-', '_')}"
     wrote, figure_error = _write_outputs(scn, res, args.out, stem, formats, figures)
-    text = "\n".join([cli._summary(res, elapsed, []), *scn.summary(res), *wrote])
-    cli._finish_outputs(text, wrote, figure_error)
+    text = "\n".join([run_summary(res, elapsed, []), *scn.summary(res), *wrote])
+    finish_outputs(text, wrote, figure_error)
     return 0 if res.success else 1
 
 
@@ -227,20 +226,19 @@ def _operating_point(model, x0):
     """``(u0, note)``: the input that makes `x0` an equilibrium (zero if it already is one)."""
     from .control import equilibrium
 
-    cli = _cli()
     u0 = np.zeros(model.n_inputs)
     r = float(np.max(np.abs(np.asarray(model.rhs(0.0, x0, u0), dtype=float))))
     if r <= EQUILIBRIUM_TOL:
         return u0, f"an equilibrium: max |dx/dt| = {r:.3g} with u = 0"
-    point_text = cli._numbers_text(x0)
+    point_text = numbers_text(x0)
     if model.n_inputs:
         try:  # a trim point: the same state, held by a constant input
             point = equilibrium(model, x0, free_inputs=True, free_states=[], tol=EQUILIBRIUM_TOL)
         except ValueError:
             point = None
         if point is not None:
-            return point.u, f"a trim point: held by u = {cli._numbers_text(point.u)}"
-    raise cli.CliError(f"--x0 {point_text} is not an equilibrium of {model.name}: max |dx/dt| = "
+            return point.u, f"a trim point: held by u = {numbers_text(point.u)}"
+    raise CliError(f"--x0 {point_text} is not an equilibrium of {model.name}: max |dx/dt| = "
                        f"{r:.3g} > {EQUILIBRIUM_TOL:g} with u = 0"
                        + (", and no constant input holds it" if model.n_inputs else "")
                        + "; give one with --x0")
@@ -251,20 +249,19 @@ def show_linear(args) -> int:
     from .control import linearize, lqr
     from .control.scenarios import lqr_weights
 
-    cli = _cli()
-    model = cli._model_from_args(args.model, None)
+    model = model_from_args(args.model, None)
     x0 = (np.zeros(model.n_states) if args.x0 is None
-          else np.array(cli._numbers(args.x0, "--x0")))
+          else np.array(parse_numbers(args.x0, "--x0")))
     if x0.size != model.n_states:
-        raise cli.CliError(f"--x0 needs {cli.count(model.n_states, 'value')} "
+        raise CliError(f"--x0 needs {count(model.n_states, 'value')} "
                            f"({', '.join(model.state_names)}), got {x0.size}")
     u0, note = _operating_point(model, x0)
     try:
         sys = linearize(model, x0, u0)
     except (ValueError, ArithmeticError) as exc:
-        raise cli.CliError(f"--linear: {cli._one_line(exc)}") from None
+        raise CliError(f"--linear: {one_line(exc)}") from None
     names = list(model.state_names)
-    print(f"{model.name}: linearized about x0 = {cli._numbers_text(x0)} ({note}); "
+    print(f"{model.name}: linearized about x0 = {numbers_text(x0)} ({note}); "
           f"dx/dt = A dx + B du, deviations from x0, u0 ({sys.method})")
     print("\nA (row: d/dt of the state, column: per unit of the state):")
     print("\n".join(_matrix_text(sys.A, names, names)))
@@ -282,7 +279,7 @@ def show_linear(args) -> int:
     try:
         K, _, _ = lqr(sys, Q, R)
     except ValueError as exc:
-        print(f"LQR: {cli._one_line(exc)}")
+        print(f"LQR: {one_line(exc)}")
         return 0
     print(f"LQR, u = u0 - K (x - x0), Q = {_weight_text(Q)}, R = {_weight_text(R)}:")
     print("\n".join(_matrix_text(K, list(model.input_names), names)))
@@ -295,11 +292,10 @@ def show_linear(args) -> int:
 
 def _scenario_for_octave(args):
     """The scenario of ``export-m``/``compare`` with ``--control``, its flags checked."""
-    cli = _cli()
     check_control_flags(args)
-    cli._check_solver_flags(args)
-    cli._out_folder(args.out)
-    return _build(args), cli._options_from_args(args)
+    check_solver_flags(args)
+    check_out_folder(args.out)
+    return _build(args), options_from_args(args)
 
 
 def export_control(args) -> int:
@@ -307,7 +303,6 @@ def export_control(args) -> int:
     from .export_control import closed_loop_files, export_closed_loop
     from .export_m import ExportError
 
-    cli = _cli()
     scn, options = _scenario_for_octave(args)
     name = f"{scn.model.name}_{scn.control.replace('-', '_')}"
     existed = {p for p in closed_loop_files(args.out, name).values() if os.path.exists(p)}
@@ -315,11 +310,11 @@ def export_control(args) -> int:
         files = export_closed_loop(scn.model, scn.controller, scn.tspan, scn.x0, args.out,
                                    options=options, name=name)
     except ExportError as exc:
-        raise cli.CliError(cli._one_line(exc)) from None
+        raise CliError(one_line(exc)) from None
     print(f"{scn.model.name}: {scn.control} closed loop exported for GNU Octave and MATLAB")
     print(f"  {scn.description}")
     for path in files:
-        print(cli._wrote(path, path in existed))
+        print(wrote_line(path, path in existed))
     run = next(p for p in files if p.endswith("_run.m"))
     print(f"  run it: cd {args.out} && octave-cli {os.path.basename(run)}")
     return 0
@@ -330,9 +325,8 @@ def compare_control(args):
     from .compare import CompareError, compare_closed_loop
     from .export_m import ExportError
 
-    cli = _cli()
     if not args.octave:
-        raise cli.CliError("--control compares with GNU Octave: use --octave instead of --with")
+        raise CliError("--control compares with GNU Octave: use --octave instead of --with")
     scn, options = _scenario_for_octave(args)
     name = f"{scn.model.name}_{scn.control.replace('-', '_')}"
     try:
@@ -340,4 +334,4 @@ def compare_control(args):
                                    options=options, name=name,
                                    timeout=300.0 if args.timeout is None else args.timeout)
     except (CompareError, ExportError) as exc:
-        raise cli.CliError(cli._one_line(exc)) from None
+        raise CliError(one_line(exc)) from None

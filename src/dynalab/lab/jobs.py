@@ -200,7 +200,7 @@ def _zip(folder) -> bytes:
 
 def export_job(job: dict) -> tuple[str, str, bytes]:
     """``POST /api/export/{fmt}``: ``(file name, media type, bytes)``."""
-    from ..cli_control import _plot_extras, _write_csv
+    from ..cli_control import plot_extras as _plot_extras, write_csv as _write_csv
     from ..export_m import ExportError
 
     fmt = job["fmt"]

@@ -1,0 +1,224 @@
+"""What every ``dynalab`` command shares: the one-line user error (`CliError`), the
+checked parsing of numbers, folders, parameters, inputs and solver options, the
+format and solver-flag checks."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+
+import numpy as np
+
+from ._text import count
+
+FORMATS = ("csv", "mat", "png", "svg", "pdf", "gif", "html", "mp4")
+DATA_FORMATS = ("csv", "mat")
+#: Animation formats (`SimulationResult.animate`): one file each, after the figures.
+ANIMATION_FORMATS = ("gif", "html", "mp4")
+FIXED_STEP = ("euler", "heun", "rk4")
+STIFF = ("ode15s", "ode23s")
+
+
+#: The solver option flags and their odeset names.
+OPTION_FLAGS = (("--reltol", "reltol"), ("--abstol", "abstol"), ("--refine", "refine"),
+                ("--maxstep", "maxstep"), ("--initialstep", "initialstep"),
+                ("--maxsteps", "maxsteps"), ("--maxrows", "maxrows"))
+#: Deepest ``--out`` accepted (os.makedirs recurses once per missing level).
+MAX_OUT_DEPTH = 256
+#: Largest --refine accepted: more output points per step than this only fills the disk
+#: (1e5 made a 1 s pendulum run take over 20 s, writing the CSV).
+MAX_REFINE = 1000
+MODEL_HELP = ("a model name (see: dynalab list), e.g. scara, or the path of a model file "
+              "ending in .toml, e.g. examples/models/damped_pendulum.toml")
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit code 2."""
+
+
+def one_line(exc: BaseException) -> str:
+    """A message on one line (library messages may span several)."""
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
+
+
+def parse_numbers(text: str, what: str) -> list[float]:
+    items = [item.strip() for item in text.replace(";", ",").split(",") if item.strip()]
+    try:
+        values = [float(item) for item in items]
+    except ValueError:
+        raise CliError(f"{what}: expected numbers separated by commas, got {text!r}") from None
+    if not values or not all(np.isfinite(values)):
+        raise CliError(f"{what}: expected finite numbers separated by commas, got {text!r}")
+    return values
+
+
+def finite_float(minimum: float, strict: bool):
+    """An argparse type: a finite number > `minimum` (strict) or >= `minimum`."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        ok = math.isfinite(value) and (value > minimum if strict else value >= minimum)
+        if not ok:
+            bound = f"{'>' if strict else '>='} {minimum:g}"
+            raise argparse.ArgumentTypeError(f"expected a finite number {bound}, got {text!r}")
+        return value
+    parse.__name__ = "number"
+    return parse
+
+
+def check_out_folder(text: str) -> str:
+    """Check an ``--out`` folder before anything runs: a clear line, not an OS error later."""
+    if not text.strip() or "\0" in text:
+        raise CliError(f"--out: expected a folder name, got {text!r}")
+    full = os.path.abspath(text)
+    try:
+        path_max = os.pathconf(os.path.dirname(full) if os.path.isdir(os.path.dirname(full))
+                               else "/", "PC_PATH_MAX")
+        name_max = os.pathconf("/", "PC_NAME_MAX")
+    except (OSError, ValueError, AttributeError):
+        path_max, name_max = 4096, 255
+    depth = full.count(os.sep)
+    if depth > MAX_OUT_DEPTH:
+        raise CliError(f"--out: the folder is {depth} levels deep; use one at most "
+                       f"{MAX_OUT_DEPTH} levels deep")
+    longest = max(len(os.fsencode(part)) for part in full.split(os.sep))
+    if longest > name_max:
+        raise CliError(f"--out: a folder name is {longest} bytes long; the system allows "
+                       f"{name_max}")
+    # 64 bytes of room for the file names written inside (e.g. double_pendulum_octave.csv)
+    if len(os.fsencode(full)) + 64 > path_max:
+        raise CliError(f"--out: the folder path is {len(os.fsencode(full))} bytes long; "
+                       f"the system allows {path_max} with the file names (use a shorter path)")
+    if os.path.exists(full) and not os.path.isdir(full):
+        raise CliError(f"--out {text}: this is a file, not a folder")
+    return text
+
+
+def wrote_line(path: str, existed: bool) -> str:
+    return f"  wrote {path}{' (replaced)' if existed else ''}"
+
+
+def parse_settings(settings) -> dict:
+    """``--set NAME=VALUE`` (repeatable) as a dict of parameter values."""
+    params = {}
+    for item in settings or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise CliError(f"--set: expected NAME=VALUE, got {item!r}")
+        try:
+            params[key.strip()] = float(value)
+        except ValueError:
+            raise CliError(f"--set {key.strip()}: expected a number, got {value!r}") from None
+    return params
+
+
+def model_from_args(name: str, settings):
+    from .models import get_model
+
+    params = parse_settings(settings)
+    try:
+        return get_model(name, **params)
+    except (TypeError, ValueError) as exc:
+        raise CliError(str(exc)) from None
+
+
+def input_from_args(model, text):
+    if text is None:
+        return None
+    try:
+        return np.array(parse_numbers(text, "--u"))
+    except CliError:
+        pass
+    from .expressions import compile_input
+
+    try:
+        law = compile_input(text, model.input_names, model.state_names)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+
+    def feedback(t, x):  # two parameters: simulate passes the state
+        return law(t, x)
+    return feedback
+
+
+def options_from_args(args):
+    from . import odeset
+
+    if args.refine is not None and not 1 <= args.refine <= MAX_REFINE:
+        raise CliError(f"--refine: expected an integer from 1 to {MAX_REFINE} (output points "
+                       f"per step), got {args.refine}")
+    values = {"RelTol": args.reltol, "AbsTol": args.abstol, "Refine": args.refine,
+              "MaxStep": args.maxstep, "InitialStep": args.initialstep,
+              "MaxSteps": args.maxsteps, "MaxRows": args.maxrows}
+    try:
+        return odeset(**{k: v for k, v in values.items() if v is not None})
+    except (TypeError, ValueError) as exc:
+        raise CliError(str(exc)) from None
+
+
+def add_option_flags(p):
+    """The solver option flags (odeset's options), with their defaults in the help."""
+    p.add_argument("--reltol", type=float, help="relative tolerance RelTol (default 1e-3)")
+    p.add_argument("--abstol", type=float, help="absolute tolerance AbsTol (default 1e-6)")
+    p.add_argument("--refine", type=int,
+                   help="output rows per step, Refine (default 4 for ode45, 1 for ode23)")
+    p.add_argument("--maxstep", type=float, help="largest step MaxStep in s (default |tf-t0|/10)")
+    p.add_argument("--initialstep", type=float,
+                   help="first step InitialStep in s (default: chosen automatically)")
+    p.add_argument("--maxsteps", type=int,
+                   help="stop after this many step attempts, MaxSteps (default 1000000)")
+    p.add_argument("--maxrows", type=int,
+                   help="stop when the output reaches this many rows, MaxRows (default 5000000)")
+
+
+def time_and_state(args, model):
+    """``--t`` (None if not given) and ``--x0`` (None if not given), checked."""
+    tspan = None
+    if args.t is not None:
+        tspan = parse_numbers(args.t, "--t")
+        if len(tspan) < 2:
+            raise CliError(f"--t: expected at least two times t0,tf, got {args.t!r}")
+    x0 = None if args.x0 is None else parse_numbers(args.x0, "--x0")
+    if x0 is not None and len(x0) != model.n_states:
+        raise CliError(f"--x0 needs {count(model.n_states, 'value')} "
+                       f"({', '.join(model.state_names)}), got {len(x0)}")
+    return tspan, x0
+
+
+def parse_formats(text: str) -> list[str]:
+    formats = []
+    for item in text.split(","):
+        fmt = item.strip().lower()
+        if fmt and fmt not in formats:
+            formats.append(fmt)
+    if not formats:
+        raise CliError(f"--format: expected one or more of {', '.join(FORMATS)}, got {text!r}")
+    unknown = [f for f in formats if f not in FORMATS]
+    if unknown:
+        raise CliError(f"--format: unknown format {unknown[0]!r}; choose from {', '.join(FORMATS)}")
+    return formats
+
+
+def check_solver_flags(args) -> None:
+    """Refuse every flag the chosen solver would not use (nothing is silently ignored)."""
+    given = [flag for flag, name in OPTION_FLAGS if getattr(args, name, None) is not None]
+    h = getattr(args, "h", None)
+    if args.solver in FIXED_STEP:
+        if given:
+            raise CliError(f"{given[0]} is not used by the fixed-step solver {args.solver}, "
+                           "which takes only --h (the step size); remove it or choose "
+                           "--solver ode45")
+        if h is None:
+            raise CliError(f"--solver {args.solver} is fixed-step: give the step size h "
+                           "with --h (s), e.g. --h 0.01")
+        return
+    if h is not None:
+        raise CliError(f"--h is only for the fixed-step solvers ({', '.join(FIXED_STEP)}); "
+                       f"{args.solver} chooses its own steps (use --reltol, --abstol, --maxstep)")
+    if args.solver in STIFF and args.refine is not None:
+        raise CliError(f"--refine is not used by {args.solver} (scipy's solver returns its "
+                       "own steps); remove it or choose --solver ode45")
