@@ -41,7 +41,7 @@ import numpy as np
 import pytest
 
 from dynalab import control, odeset, signals, trajectories
-from dynalab.compare import _read_csv, compare_closed_loop, compare_result
+from dynalab.compare import compare_closed_loop, compare_result, read_csv as _read_csv
 from dynalab.control import (PD, PID, ComputedTorque, EnergySwingUp, Region, Sampled, Saturation,
                              StateFeedback, StatePD, Switched, simulate_closed_loop)
 from dynalab.export_control import export_closed_loop, sample_count
