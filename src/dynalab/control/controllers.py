@@ -176,7 +176,7 @@ class Saturation:
         elif not callable(controller):
             raise TypeError(f"`controller` must be callable as u(t, x) or u(t), got {type(controller).__name__}.")
         else:
-            from ..signals import _arity
+            from ..signals import call_arity as _arity
 
             self._arity = _arity(controller, "controller")
         lo = np.atleast_1d(np.asarray(umin, dtype=float))
