@@ -5,6 +5,12 @@ Every failure ends in one clear line on stderr and exit code 2, never a tracebac
 (Ctrl-C: one line and exit code 130). Exit code 1 means the run finished but with a
 warning (stopped early, or ``compare --tol`` exceeded). Every output file is written
 atomically: a failed write leaves the old file as it was.
+
+This module is the parser and `main`; the commands live beside it: `cli_show`
+(``list``, ``show``), `cli_run` (``run``, ``animate``, ``paper``, ``demo``),
+`cli_octave` (``export-m``, ``compare``), `cli_serve` (``serve``), `cli_control`
+(``--control``, ``show --linear``), on the shared `cli_common` (errors, argument
+checks), `cli_text` (what is printed) and `cli_outputs` (the files written).
 """
 
 from __future__ import annotations

@@ -14,6 +14,10 @@ own interpolant), so every row of the other side is compared.
 
 The result, a `Comparison`, writes ``compare.json`` and ``compare.png`` and
 prints a table.
+
+The package: `reading` (results files), `octave_run` (``octave-cli`` and the
+work folder), `comparison` (`Comparison`, `compare_result`), `closed_loop`
+(`compare_closed_loop`); this module compares a scenario with Octave or a file.
 """
 
 from __future__ import annotations

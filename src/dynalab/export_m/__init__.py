@@ -25,7 +25,7 @@ characters and line separators become spaces, no block-comment marker) and
 `octave_string` (the same, in quotes, ``'`` doubled). The finished files are
 checked once more for any line-breaking character before they are written.
 
-The Octave form of each built-in model is written by hand in this module
+The Octave form of each built-in model is written by hand in `builtin_models`
 (table `GENERATORS`, keyed by model class) from the model's documented
 equations, with the parameter values of the model instance. Inputs export
 when they are constant vectors, the signals of `dynalab.signals` or an
@@ -40,6 +40,11 @@ sympy's Octave printer (common subexpressions named ``w1, w2, ...``), the
 states and inputs are bound by name, and ``dx = [dq; M \\ F]``. A first-order
 model (`dynalab.symbolic.from_equations`, a model file with ``[states]``) exports
 its derivatives the same way, one statement ``dx(k) = ...`` per state.
+
+The package: `octave_text` (the printers above, `ExportError`), `inputs` (``u``
+as Octave statements), `builtin_models` and `symbolic_models` (the equations),
+`writers` (the two files and the ``odeset`` call); this module checks the
+arguments and writes the files.
 
 Examples
 --------

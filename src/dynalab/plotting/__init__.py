@@ -15,6 +15,10 @@ One run is one colour in every panel (``RUN_COLOR``), its convergence-check
 reference another (``REFERENCE_COLOR``), so the legend holds for every panel.
 matplotlib is imported inside the functions: :func:`unit_suffix` and
 :func:`parse_plot_spec` serve the command line, which must start without it.
+
+The package: `style` (style, colours, units, wrapped angles), `views` (which
+panels), `layout` (title, margins), `extras` (closed-loop additions), `figures`
+(the time plot and the phase portrait); this module is `plot_simulation`.
 """
 
 

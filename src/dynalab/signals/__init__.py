@@ -19,6 +19,8 @@ offsets broadcast against each other.
 law ``u(t, x)`` into one callable ``u(t, x)``; that is what a simulation
 passes to a model's ``rhs(t, x, u)``.
 
+The package: `shapes` (the signals), `input` (`as_input`); this module names them.
+
 Examples
 --------
 >>> from dynalab import signals
