@@ -126,7 +126,7 @@ def _signal_input(sig: _signals.Signal, n: int) -> tuple[list[str], str]:
         items = []
         for j in range(n):
             # dynalab evaluates amplitude*sin(omega*t + phase), omega = 2*pi*frequency
-            omega, phase = _channel(sig._omega, j), _channel(sig.phase, j)
+            omega, phase = _channel(sig.omega, j), _channel(sig.phase, j)
             arg = f"{octave_atom(omega)}*t" + (f" + {octave_atom(phase)}" if phase != 0 else "")
             items.append(plus_offset(_channel(sig.offset, j),
                                      f"{octave_atom(_channel(sig.amplitude, j))}*sin({arg})"))

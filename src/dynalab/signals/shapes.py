@@ -177,11 +177,11 @@ class Sine(Signal):
         self.amplitude, self.frequency, self.phase, self.offset = arrays
         if np.any(self.frequency < 0):
             raise ValueError(f"`frequency` must be zero or positive (Hz), got {frequency!r}.")
-        self._omega = 2.0 * np.pi * self.frequency
+        self.omega = 2.0 * np.pi * self.frequency  # rad/s, what the export writes too
         self.size = self.amplitude.size
 
     def __call__(self, t: float) -> np.ndarray:
-        return self.offset + self.amplitude * np.sin(self._omega * _time(t) + self.phase)
+        return self.offset + self.amplitude * np.sin(self.omega * _time(t) + self.phase)
 
     def _fields(self) -> dict[str, Any]:
         return {"amplitude": self.amplitude, "frequency": self.frequency, "phase": self.phase, "offset": self.offset}
