@@ -89,6 +89,7 @@ def _add_run_parser(sub, command, default_format):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``dynalab`` parser: one sub-parser per command, each with its ``func``."""
     parser = _Parser(prog="dynalab",
                      description="dynalab: simulate nonlinear dynamical systems.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)

@@ -44,6 +44,7 @@ def one_line(exc: BaseException) -> str:
 
 
 def parse_numbers(text: str, what: str) -> list[float]:
+    """``--t``/``--x0``/``--u`` text as finite numbers (commas or semicolons between them)."""
     items = [item.strip() for item in text.replace(";", ",").split(",") if item.strip()]
     try:
         values = [float(item) for item in items]
@@ -99,6 +100,7 @@ def check_out_folder(text: str) -> str:
 
 
 def wrote_line(path: str, existed: bool) -> str:
+    """``  wrote <path>``, with ``(replaced)`` when the file existed before."""
     return f"  wrote {path}{' (replaced)' if existed else ''}"
 
 
@@ -117,6 +119,7 @@ def parse_settings(settings) -> dict:
 
 
 def model_from_args(name: str, settings):
+    """The model named on the command line, with the ``--set`` parameter values."""
     from .models import get_model
 
     params = parse_settings(settings)
@@ -127,6 +130,7 @@ def model_from_args(name: str, settings):
 
 
 def input_from_args(model, text):
+    """``--u``: None, constant numbers, or an input expression as a feedback law ``u(t, x)``."""
     if text is None:
         return None
     try:
@@ -146,6 +150,7 @@ def input_from_args(model, text):
 
 
 def options_from_args(args):
+    """The solver option flags as `dynalab.odeset` options (``--refine`` bounded)."""
     from . import odeset
 
     if args.refine is not None and not 1 <= args.refine <= MAX_REFINE:
@@ -190,6 +195,7 @@ def time_and_state(args, model):
 
 
 def parse_formats(text: str) -> list[str]:
+    """``--format``: the formats in the order given, each once, every one known."""
     formats = []
     for item in text.split(","):
         fmt = item.strip().lower()

@@ -120,6 +120,7 @@ def animation_keywords(res, scn) -> dict:
 
 
 def write_csv(path, names, data) -> None:
+    """A scenario's CSV: the header `names`, then each row at full precision (``%.17g``)."""
     import csv
 
     from ._files import atomic_open

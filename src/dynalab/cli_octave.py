@@ -49,6 +49,7 @@ def scenario_from_args(args):
 
 
 def cmd_export_m(args) -> int:
+    """``dynalab export-m``: the scenario as ``<model>_rhs.m`` and ``<model>_run.m``."""
     from .cli_control import check_control_flags, export_control
     from .export_m import ExportError, export_m
 
@@ -75,6 +76,7 @@ def cmd_export_m(args) -> int:
 
 
 def cmd_compare(args) -> int:
+    """``dynalab compare``: dynalab against GNU Octave (``--octave``) or a file (``--with``)."""
     from .cli_control import check_control_flags, compare_control
     from .compare import CompareError, compare_with_file, compare_with_octave
     from .export_m import ExportError

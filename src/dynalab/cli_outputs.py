@@ -52,6 +52,7 @@ def write_outputs(result, out_dir, stem, formats, figures=(("", {}),)):
 
 
 def finish_outputs(summary_first, wrote_lines, figure_error) -> int:
+    """Print the summary; then a figure error as a `CliError` (the data files are kept)."""
     print(summary_first)
     if figure_error is not None:
         sys.stdout.flush()

@@ -24,6 +24,7 @@ PAPER_RUNS = (
 
 
 def cmd_run(args) -> int:
+    """``dynalab run`` and ``animate``: simulate, write the files, print the summary."""
     from .cli_control import check_control_flags, run_control
     from .simulate import simulate
 
@@ -78,6 +79,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_paper(args) -> int:
+    """``dynalab paper``: the paper's two runs (`PAPER_RUNS`), CSV and figures."""
     from .models import get_model
     from .simulate import simulate
 

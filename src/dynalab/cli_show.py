@@ -9,6 +9,7 @@ from .cli_text import input_with_units
 
 
 def cmd_list(args) -> int:
+    """``dynalab list``: every built-in model and its description."""
     from .models import list_models
 
     entries = list_models()
@@ -65,6 +66,7 @@ def _descriptions(model, path: str, kind: str, names) -> list[str]:
 
 
 def cmd_show(args) -> int:
+    """``dynalab show``: states, inputs, parameters and equations of a model."""
     if args.linear:
         from .cli_control import show_linear
 

@@ -22,6 +22,7 @@ def number_text(value) -> str:
 
 
 def numbers_text(values) -> str:
+    """Numbers as `number_text` writes them, comma-separated."""
     return ", ".join(number_text(v) for v in np.ravel(np.asarray(values, dtype=float)))
 
 
@@ -137,6 +138,7 @@ def scenario_line(model, u_text, solver, options, h, tspan, x0) -> str:
 
 
 def run_summary(result, elapsed, wrote_lines):
+    """The lines after a run: solver statistics, warning, final state, check, files."""
     from .plotting import unit_suffix
 
     names = result.model.state_names

@@ -51,6 +51,7 @@ def _match_columns(names: Sequence[str], model: Model, path: str) -> list[int]:
 
 
 def read_csv(path: str, model: Model) -> tuple[np.ndarray, np.ndarray]:
+    """Times and states of `model` from a CSV file, with a header or without (`read_results`)."""
     try:
         with open(path, newline="", encoding="utf-8-sig") as fh:
             rows = [row for row in csv.reader(fh) if any(cell.strip() for cell in row)]

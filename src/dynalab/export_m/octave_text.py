@@ -45,6 +45,7 @@ def octave_number(value: float) -> str:
 
 
 def octave_vector(values: Sequence[float], column: bool = True) -> str:
+    """A column (``[a; b]``) or row (``[a b]``) of `octave_number` literals."""
     sep = "; " if column else " "
     return "[" + sep.join(octave_number(v) for v in values) + "]"
 
@@ -145,4 +146,5 @@ def comment_block(text: str, width: int = 88, indent: str = "%   ") -> list[str]
 
 
 def unit_label(name: str, unit: str) -> str:
+    """``name [unit]``, or just the name without a unit."""
     return f"{name} [{unit}]" if unit else name

@@ -62,4 +62,5 @@ def margin_grid(fig, width, height, cols, rows, top):
 
 
 def top_margin(n_lines: int) -> float:
+    """The top margin (inches) for a title of `n_lines` lines."""
     return 0.55 + 0.3 * n_lines

@@ -67,6 +67,7 @@ def parse_plot_spec(text: str, state_names) -> list[tuple[str, list]]:
 
 
 def chosen_inputs(model, states, inputs) -> list[int]:
+    """The input panels of a time plot (indices): all, none or those named."""
     names = list(model.input_names)
     if inputs is None:
         inputs = states is None
@@ -83,6 +84,7 @@ def chosen_inputs(model, states, inputs) -> list[int]:
 
 
 def phase_pairs(model, phase) -> list[tuple[int, int]]:
+    """``phase`` as state index pairs ``(X, Y)``, every name checked."""
     names = list(model.state_names)
     if isinstance(phase, str) or (len(phase) == 2 and all(isinstance(p, str) for p in phase)):
         pairs = [phase]
