@@ -460,10 +460,7 @@ def test_lab_modules_import_no_private_name():
             if isinstance(node, ast.ImportFrom) and node.module != "__future__":
                 found += [f"{path.name}: {a.name}" for a in node.names
                           if a.name.startswith("_") and not a.name.startswith("__")]
-    # jobs.py's import from cli_control is being made public on another branch (this file's
-    # owner does not touch that line); empty this set once it lands.
-    pending = {"jobs.py: _plot_extras", "jobs.py: _write_csv"}
-    assert set(found) <= pending, found
+    assert found == []
 
 
 def _free_port() -> int:

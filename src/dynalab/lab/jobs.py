@@ -200,7 +200,7 @@ def _zip(folder) -> bytes:
 
 def export_job(job: dict) -> tuple[str, str, bytes]:
     """``POST /api/export/{fmt}``: ``(file name, media type, bytes)``."""
-    from ..cli_control import plot_extras as _plot_extras, write_csv as _write_csv
+    from ..cli_control import plot_extras, write_csv
     from ..export_m import ExportError
 
     fmt = job["fmt"]
@@ -220,10 +220,10 @@ def export_job(job: dict) -> tuple[str, str, bytes]:
             if scn is None:
                 res.to_csv(path)
             else:
-                _write_csv(path, *scn.columns(res))
+                write_csv(path, *scn.columns(res))
         elif fmt == "mat":
             res.to_mat(path)
         else:
-            res.plot(path, **({} if scn is None else _plot_extras(scn, res)))
+            res.plot(path, **({} if scn is None else plot_extras(scn, res)))
         with open(path, "rb") as handle:
             return stem + suffix, media, handle.read()
