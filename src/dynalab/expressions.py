@@ -40,6 +40,8 @@ import math
 
 import numpy as np
 
+from . import mathfunctions
+
 __all__ = ["Expression", "compile_expression", "compile_input", "FUNCTIONS",
            "CONSTANTS", "MAX_LENGTH"]
 
@@ -57,61 +59,11 @@ CONSTANTS = {"pi": math.pi, "e": math.e}
 
 
 # ---------------------------------------------------------------------------
-# Functions.  Each one exists twice: a fast version working on Python floats
-# (``math``), and a numpy version used only when the fast one raised (domain
-# error, overflow, division by zero), which gives numpy's inf/nan instead.
+# Functions (the "input" ones of `dynalab.mathfunctions`).  Each one exists
+# twice: a fast version working on Python floats, and a numpy version used only
+# when the fast one raised (domain error, overflow, division by zero), which
+# gives numpy's inf/nan instead.
 # ---------------------------------------------------------------------------
-
-def _helpers(F):
-    """Build the hand-written functions, returning floats of type ``F``."""
-    one, zero, minus_one = F(1.0), F(0.0), F(-1.0)
-
-    def sign(x):
-        if x > 0:
-            return one
-        if x < 0:
-            return minus_one
-        return x if x != x else zero
-
-    def heaviside(x):
-        if x >= 0:
-            return one
-        if x < 0:
-            return zero
-        return x  # nan
-
-    def mod(x, y):
-        # MATLAB: mod(x, y) = x - floor(x/y)*y, with mod(x, 0) = x.
-        # Python's floored % has the same definition and is exact.
-        if y == 0:
-            return x
-        return x % y
-
-    def fmin(*args):
-        # MATLAB: NaN are ignored unless every argument is NaN.
-        result = args[0]
-        for a in args[1:]:
-            if a < result or result != result:
-                result = a
-        return result
-
-    def fmax(*args):
-        result = args[0]
-        for a in args[1:]:
-            if a > result or result != result:
-                result = a
-        return result
-
-    def clip(x, lo, hi):
-        if x < lo:
-            return lo
-        if x > hi:
-            return hi
-        return x
-
-    return {"sign": sign, "heaviside": heaviside, "step": heaviside, "mod": mod,
-            "min": fmin, "max": fmax, "sat": clip, "clip": clip}
-
 
 def _fast_floor(x):
     return float(math.floor(x))
@@ -121,37 +73,14 @@ def _fast_ceil(x):
     return float(math.ceil(x))
 
 
-_FAST = {
-    "sin": math.sin, "cos": math.cos, "tan": math.tan,
-    "asin": math.asin, "acos": math.acos, "atan": math.atan, "atan2": math.atan2,
-    "sinh": math.sinh, "cosh": math.cosh, "tanh": math.tanh,
-    "exp": math.exp, "log": math.log, "log10": math.log10, "sqrt": math.sqrt,
-    "abs": math.fabs, "floor": _fast_floor, "ceil": _fast_ceil,
-    **_helpers(float),
-}
+# math.floor and math.ceil return ints; an expression's value is a float
+_FAST = {**mathfunctions.python_namespace("input"), "floor": _fast_floor, "ceil": _fast_ceil}
 
-_SLOW = {
-    "sin": np.sin, "cos": np.cos, "tan": np.tan,
-    "asin": np.arcsin, "acos": np.arccos, "atan": np.arctan, "atan2": np.arctan2,
-    "sinh": np.sinh, "cosh": np.cosh, "tanh": np.tanh,
-    "exp": np.exp, "log": np.log, "log10": np.log10, "sqrt": np.sqrt,
-    "abs": np.abs, "floor": np.floor, "ceil": np.ceil,
-    **_helpers(np.float64),
-}
+_SLOW = mathfunctions.numpy_namespace("input")
 
 #: Allowed functions and their number of arguments ``(min, max)``;
 #: ``max`` is None for any number.
-FUNCTIONS = {
-    "sin": (1, 1), "cos": (1, 1), "tan": (1, 1),
-    "asin": (1, 1), "acos": (1, 1), "atan": (1, 1), "atan2": (2, 2),
-    "sinh": (1, 1), "cosh": (1, 1), "tanh": (1, 1),
-    "exp": (1, 1), "log": (1, 1), "log10": (1, 1), "sqrt": (1, 1),
-    "abs": (1, 1), "sign": (1, 1), "floor": (1, 1), "ceil": (1, 1),
-    "min": (2, None), "max": (2, None), "mod": (2, 2),
-    "heaviside": (1, 1), "step": (1, 1), "sat": (3, 3), "clip": (3, 3),
-}
-
-assert set(FUNCTIONS) == set(_FAST) == set(_SLOW)
+FUNCTIONS = {name: mathfunctions.get(name).arity for name in mathfunctions.names("input")}
 
 _FAST_NS = {"__builtins__": {}, _INTERNAL + "pow": math.pow, _INTERNAL + "bool": float,
             **{_INTERNAL + "f_" + k: v for k, v in _FAST.items()}}

@@ -15,6 +15,8 @@ import math
 
 import numpy as np
 
+from .. import mathfunctions
+
 __all__ = ["LibmArrays", "array_lib", "combine", "einsum_rounds_each_product"]
 
 
@@ -29,10 +31,6 @@ class LibmArrays:
     it is computed element by element with ``math``.
     """
 
-    #: math names whose NumPy function is named otherwise
-    NUMPY_NAMES = {"asin": "arcsin", "acos": "arccos", "atan": "arctan", "atan2": "arctan2",
-                   "asinh": "arcsinh", "acosh": "arccosh", "atanh": "arctanh", "pow": "power"}
-
     def __init__(self):
         for name in ("abs", "minimum", "maximum", "where", "pi", "e"):
             setattr(self, name, getattr(np, name))
@@ -40,25 +38,34 @@ class LibmArrays:
     @staticmethod
     def _sample(name):
         wide = np.linspace(-7.0, 7.0, 997)
-        if name in ("log", "log10", "log2", "sqrt"):
+        record = mathfunctions.get(name)
+        domain = "real" if record is None else record.domain
+        if domain == "positive":
             return (np.abs(wide) + 0.01,)
-        if name in ("asin", "acos", "atanh"):
+        if domain == "open unit":
             return (np.linspace(-0.999, 0.999, 997),)
-        if name == "acosh":
+        if domain == "from one":
             return (np.abs(wide) + 1.0,)
-        if name == "log1p":
+        if domain == "above minus one":
             return (np.linspace(-0.99, 7.0, 997),)
-        if name in ("atan2", "hypot", "copysign"):
+        if domain == "pair":
             return wide, 0.3 - 0.7 * wide[::-1]
-        if name == "pow":
+        if domain == "power":
             return np.abs(wide) + 0.01, np.round(wide[::-1] / 2.0)  # (integer exponents too)
         return (wide,)
+
+    @staticmethod
+    def _numpy_function(name):
+        """NumPy's function for the math function `name` (the table's, else NumPy's own
+        of that name)."""
+        record = mathfunctions.get(name)
+        return getattr(np, name) if record is None else record.numpy
 
     def __getattr__(self, name):
         fn = getattr(math, name, None)
         if name.startswith("_") or not callable(fn):
             return getattr(np, name)
-        vectorised = getattr(np, self.NUMPY_NAMES.get(name, name))
+        vectorised = self._numpy_function(name)
         sample = self._sample(name)
         reference = np.array([fn(*args) for args in zip(*[a.tolist() for a in sample])])
         if np.array_equal(vectorised(*sample), reference):

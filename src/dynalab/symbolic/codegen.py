@@ -47,6 +47,7 @@ import numpy as np
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
+from .. import mathfunctions
 from ..models.base import _not_spd, _solve_spd
 
 __all__ = ["generate", "generate_first_order", "FirstOrderSpec", "reduce_expression",
@@ -67,10 +68,8 @@ def _heaviside(x, h0=0.5):
 
 #: The names the generated code may call (besides its own locals).
 NAMESPACE: dict[str, object] = {
-    **{name: getattr(math, name) for name in (
-        "sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh",
-        "asinh", "acosh", "atanh", "exp", "log", "sqrt", "floor", "ceil", "copysign",
-        "hypot", "log10", "log2", "expm1", "log1p")},
+    **mathfunctions.python_namespace("code"),
+    # what the printer writes for Abs, Max, Min, Heaviside and numbers
     "abs": abs, "min": min, "max": max, "float": float, "Heaviside": _heaviside,
     "_array": np.array, "_ndarray": np.ndarray, "_not_spd": _not_spd, "_solve_spd": _solve_spd,
     "_empty": np.empty,
@@ -672,10 +671,7 @@ def _depends_on_time(spec: Spec) -> bool:
 
 
 #: The functions a kernel may call (as ``_lib.<name>``: math on floats, NumPy on arrays).
-KERNEL_FUNCTIONS = frozenset({
-    "sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh", "asinh",
-    "acosh", "atanh", "exp", "log", "sqrt", "copysign", "hypot", "log10", "log2", "expm1",
-    "log1p"})
+KERNEL_FUNCTIONS = frozenset(mathfunctions.names("kernel"))
 
 
 class _KernelCalls(ast.NodeTransformer):

@@ -101,6 +101,7 @@ from typing import Any
 import sympy as sp
 from sympy.physics.mechanics import dynamicsymbols
 
+from .. import mathfunctions
 from ..models.base import Parameter
 from . import drawing
 from .first_order import FirstOrderModel, _check_first_order_name, from_equations
@@ -117,12 +118,7 @@ __all__ = ["load_model", "parse_model_text", "parse_expression", "ModelFileError
            "MAX_NODES", "MAX_EXPONENT"]
 
 #: Functions an expression may call, with their sympy counterparts.
-FUNCTIONS = {
-    "sin": sp.sin, "cos": sp.cos, "tan": sp.tan, "asin": sp.asin, "acos": sp.acos,
-    "atan": sp.atan, "atan2": sp.atan2, "sinh": sp.sinh, "cosh": sp.cosh, "tanh": sp.tanh,
-    "exp": sp.exp, "log": sp.log, "sqrt": sp.sqrt,
-}
-_ARITY = {"atan2": 2}
+FUNCTIONS = mathfunctions.sympy_namespace("model")
 #: Named constants (a declared name of the same spelling hides them).
 CONSTANTS = {"pi": sp.pi, "e": sp.E}
 #: Longest accepted expression, in characters.
@@ -281,7 +277,7 @@ def _check_tree(node, names: dict, allow: str, depth: int = 0):
             raise ValueError(f"unknown function '{func.id}' (functions: {', '.join(FUNCTIONS)})")
         if node.keywords or any(isinstance(a, ast.Starred) for a in node.args):
             raise ValueError(f"{func.id}() takes plain arguments only")
-        arity = _ARITY.get(func.id, 1)
+        arity = mathfunctions.get(func.id).arity[0]  # (model functions take a fixed number)
         if len(node.args) != arity:
             raise ValueError(f"{func.id}() takes {arity} argument{'s' if arity > 1 else ''}, "
                              f"got {len(node.args)}")
