@@ -266,7 +266,7 @@ def test_cholesky_solve_matches_numpy(n):
     A = rng.normal(size=(n, n))
     M = A @ A.T + n * np.eye(n)
     b = rng.normal(size=n)
-    np.testing.assert_allclose(dynalab.models.base._solve_spd(M, b), np.linalg.solve(M, b), rtol=1e-12)
+    np.testing.assert_allclose(dynalab.models.base.solve_spd(M, b), np.linalg.solve(M, b), rtol=1e-12)
 
 
 @pytest.mark.parametrize(

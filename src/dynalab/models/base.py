@@ -38,7 +38,8 @@ from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
-__all__ = ["Parameter", "Model", "MechanicalModel"]
+__all__ = ["Parameter", "Model", "MechanicalModel", "solve_spd",
+           "not_spd_error", "check_state", "rate_unit"]
 
 _DOMAINS = ("real", "positive", "nonnegative")
 
@@ -379,11 +380,12 @@ class MassMatrixError(np.linalg.LinAlgError, ValueError):
     as NumPy >= 2 makes every LinAlgError; Debian 12's NumPy 1.24 does not)."""
 
 
-def _not_spd() -> MassMatrixError:
+def not_spd_error() -> MassMatrixError:
+    """The error of a mass matrix that is not positive definite (raised by its caller)."""
     return MassMatrixError("the mass matrix is not positive definite; check the parameters.")
 
 
-def _solve_spd(M: np.ndarray, b: np.ndarray) -> np.ndarray:
+def solve_spd(M: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Solve ``M z = b`` for a small symmetric positive definite `M` by Cholesky.
 
     Sizes 1 to 3 are written out with Python floats (most models; scipy's
@@ -399,18 +401,18 @@ def _solve_spd(M: np.ndarray, b: np.ndarray) -> np.ndarray:
     if n == 1:
         m = float(M[0, 0])
         if not m > 0.0:
-            raise _not_spd()
+            raise not_spd_error()
         return b / m
     if n == 2:
         (a11, a12), (a21, a22) = M.tolist()
         b1, b2 = b.tolist()
         if not a11 > 0.0:
-            raise _not_spd()
+            raise not_spd_error()
         l11 = math.sqrt(a11)
         l21 = a21 / l11
         s22 = a22 - l21 * l21
         if not s22 > 0.0:
-            raise _not_spd()
+            raise not_spd_error()
         l22 = math.sqrt(s22)
         y1 = b1 / l11
         y2 = (b2 - l21 * y1) / l22
@@ -420,18 +422,18 @@ def _solve_spd(M: np.ndarray, b: np.ndarray) -> np.ndarray:
         (a11, _, _), (a21, a22, _), (a31, a32, a33) = M.tolist()
         b1, b2, b3 = b.tolist()
         if not a11 > 0.0:
-            raise _not_spd()
+            raise not_spd_error()
         l11 = math.sqrt(a11)
         l21 = a21 / l11
         l31 = a31 / l11
         s22 = a22 - l21 * l21
         if not s22 > 0.0:
-            raise _not_spd()
+            raise not_spd_error()
         l22 = math.sqrt(s22)
         l32 = (a32 - l31 * l21) / l22
         s33 = a33 - l31 * l31 - l32 * l32
         if not s33 > 0.0:
-            raise _not_spd()
+            raise not_spd_error()
         l33 = math.sqrt(s33)
         y1 = b1 / l11
         y2 = (b2 - l21 * y1) / l22
@@ -444,7 +446,7 @@ def _solve_spd(M: np.ndarray, b: np.ndarray) -> np.ndarray:
     try:
         factor = cho_factor(M, lower=True, check_finite=False)
     except LinAlgError:
-        raise _not_spd() from None
+        raise not_spd_error() from None
     return cho_solve(factor, b, check_finite=False)
 
 
@@ -479,7 +481,7 @@ class MechanicalModel(Model):
     def __init_subclass__(cls, **kwargs: Any) -> None:
         if "coordinates" in cls.__dict__:
             cls.state_names = tuple(cls.coordinates) + tuple("d" + c for c in cls.coordinates)
-            cls.state_units = tuple(cls.coordinate_units) + tuple(_rate_unit(u) for u in cls.coordinate_units)
+            cls.state_units = tuple(cls.coordinate_units) + tuple(rate_unit(u) for u in cls.coordinate_units)
         super().__init_subclass__(**kwargs)
 
     @property
@@ -536,7 +538,7 @@ class MechanicalModel(Model):
         n = self.n_dof
         if x.ndim == 2:
             return np.array([self.energy(row) for row in x])
-        _check_state(self, x)
+        check_state(self, x)
         q, dq = x[:n], x[n:]
         return self.kinetic_energy(q, dq) + self.potential_energy(q)
 
@@ -557,10 +559,11 @@ class MechanicalModel(Model):
         Subclasses may override it to exploit the structure of ``M`` (e.g. a
         block-diagonal mass matrix).
         """
-        return _solve_spd(self.mass_matrix(q), force)
+        return solve_spd(self.mass_matrix(q), force)
 
 
-def _check_state(model: Model, x: np.ndarray) -> None:
+def check_state(model: Model, x: np.ndarray) -> None:
+    """Refuse a state `x` whose shape is not ``(model.n_states,)``, naming the states."""
     if x.shape != (model.n_states,):
         raise ValueError(
             f"{type(model).__name__}: x must have shape ({model.n_states},) "
@@ -568,6 +571,6 @@ def _check_state(model: Model, x: np.ndarray) -> None:
         )
 
 
-def _rate_unit(unit: str) -> str:
+def rate_unit(unit: str) -> str:
     """Unit of the time derivative of a quantity in `unit` ("rad" -> "rad/s")."""
     return f"{unit}/s" if unit not in ("", "1") else "1/s"

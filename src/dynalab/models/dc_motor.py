@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Model, Parameter, _check_state
+from .base import Model, Parameter, check_state
 from .geometry import Geometry, finish, state_rows
 
 __all__ = ["DCMotor"]
@@ -77,7 +77,7 @@ class DCMotor(Model):
         x = np.asarray(x, dtype=float)
         if x.ndim == 2:
             return np.array([self.energy(row) for row in x])
-        _check_state(self, x)
+        check_state(self, x)
         return 0.5 * self._J * x[1] ** 2 + 0.5 * self._L * x[2] ** 2
 
     #: Drawing constant (m): radius of the disk (the model has no size).

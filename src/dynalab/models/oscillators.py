@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from .. import signals
-from .base import MechanicalModel, Model, Parameter, _check_state
+from .base import MechanicalModel, Model, Parameter, check_state
 from .geometry import Geometry, finish, state_rows
 
 __all__ = ["MassSpringDamper", "Duffing", "VanDerPol"]
@@ -195,7 +195,7 @@ class Duffing(Model):
         x = np.asarray(x, dtype=float)
         if x.ndim == 2:
             return np.array([self.energy(row) for row in x])
-        _check_state(self, x)
+        check_state(self, x)
         pos, vel = x
         return 0.5 * vel**2 + 0.5 * self._alpha * pos**2 + 0.25 * self._beta * pos**4
 

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .base import MechanicalModel, Parameter, _solve_spd
+from .base import MechanicalModel, Parameter, solve_spd
 from .geometry import Geometry, finish, state_rows
 
 __all__ = ["Scara"]
@@ -159,7 +159,7 @@ class Scara(MechanicalModel):
     def solve_mass(self, q: np.ndarray, force: np.ndarray) -> np.ndarray:
         """``M^-1 force``: ``M`` is block diagonal (revolute 3 x 3 block, then ``m4``)."""
         out = np.empty(4)
-        out[:3] = _solve_spd(self.mass_matrix(q)[:3, :3], force[:3])
+        out[:3] = solve_spd(self.mass_matrix(q)[:3, :3], force[:3])
         out[3] = force[3] / self._m4
         return out
 

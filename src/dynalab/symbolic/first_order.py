@@ -28,18 +28,17 @@ Examples
 
 from __future__ import annotations
 
-import keyword
 import re
-from typing import Any, Mapping
+from typing import Mapping
 
 import numpy as np
 import sympy as sp
 
 from ..models.base import Model
 from . import codegen, drawing
-from .lagrangian import (MAX_NAMES, GeneratedModel, _class_name, _defaults, _domain,
-                         _expression, _kernel_constants_from, _one_line_text, _parameter, _sstr,
-                         _units)
+from .arguments import (MAX_NAMES, check_name, class_name, defaults, domain, expression, one_line_text,
+                        parameter, sstr, units)
+from .generated_model import GeneratedModel, kernel_constants_from
 
 __all__ = ["from_equations", "FirstOrderModel", "FirstOrderSystem"]
 
@@ -202,17 +201,6 @@ def _symbol_name(key, what: str) -> str:
     raise TypeError(f"{what}: expected a sympy symbol or a name, got {key!r}")
 
 
-def _check_first_order_name(name: str, what: str) -> None:
-    """A plain identifier, not ``_``-prefixed, not a name of the generated code nor an
-    attribute of the model class (a parameter ``rhs`` would be hidden by the method)."""
-    if not name.isidentifier() or keyword.iskeyword(name):
-        raise ValueError(f"{what} name {name!r} is not a valid identifier")
-    if name.startswith("_"):
-        raise ValueError(f"{what} name {name!r} must not start with '_'")
-    if name in codegen.FUNCTION_NAMES or hasattr(FirstOrderModel, name) or name == "geometry":
-        raise ValueError(f"{what} name {name!r} is reserved; choose another name")
-
-
 def _to_plain(expr, by_name: dict, what: str):
     """`expr` in the plain symbols of `by_name`; anything unknown is refused by name."""
     for d in expr.atoms(sp.Derivative):
@@ -237,8 +225,8 @@ def _output_spec(value, name: str):
             raise ValueError(f"outputs[{name!r}]: expected expr, (expr, unit) or "
                              f"(expr, unit, description), got {len(value)} items")
         expr, *rest = value
-        unit = _one_line_text(rest[0], f"outputs[{name!r}]: unit") if rest else ""
-        text = _one_line_text(rest[1], f"outputs[{name!r}]: description") if len(rest) > 1 else ""
+        unit = one_line_text(rest[0], f"outputs[{name!r}]: unit") if rest else ""
+        text = one_line_text(rest[1], f"outputs[{name!r}]: description") if len(rest) > 1 else ""
         return expr, unit, text
     return value, "", ""
 
@@ -330,7 +318,7 @@ def from_equations(derivatives, *, params=None, inputs=(), outputs=None, name="e
     for what, group in (("state", xnames), ("input", unames), ("parameter", pnames),
                         ("output", onames)):
         for s in group:
-            _check_first_order_name(s, what)
+            check_name(s, what, FirstOrderModel)
             if s in seen:
                 raise ValueError(f"the name {s!r} is used twice (states, inputs, parameters "
                                  "and outputs need different names)")
@@ -343,12 +331,12 @@ def from_equations(derivatives, *, params=None, inputs=(), outputs=None, name="e
     t = sp.Symbol("t", real=True)
     by_name = {s.name: s for s in xs + us + ps}
     by_name["t"] = t
-    f = tuple(_to_plain(_expression(v, f"derivatives[{k!r}]"), by_name, f"d{k}/dt")
+    f = tuple(_to_plain(expression(v, f"derivatives[{k!r}]"), by_name, f"d{k}/dt")
               for k, v in zip(xnames, derivatives.values()))
     out_specs = [_output_spec(v, k) for k, v in zip(onames, outputs.values())]
-    y = tuple(_to_plain(_expression(e, f"outputs[{k!r}]"), by_name, f"output {k}")
+    y = tuple(_to_plain(expression(e, f"outputs[{k!r}]"), by_name, f"output {k}")
               for k, (e, _, _) in zip(onames, out_specs))
-    parameters = tuple(_parameter(pn, value, _domain(key) if isinstance(key, sp.Basic) else "real")
+    parameters = tuple(parameter(pn, value, domain(key) if isinstance(key, sp.Basic) else "real")
                        for pn, key, value in zip(pnames, params, params.values()))
 
     drawn = None
@@ -364,13 +352,13 @@ def from_equations(derivatives, *, params=None, inputs=(), outputs=None, name="e
                                   outputs=tuple(red(e) for e in y))
     source, make, kernel = codegen.generate_first_order(spec, title=name)
 
-    sunits = _units(state_units, len(xnames), "state_units")
-    iunits = _units(input_units, len(unames), "input_units")
-    sdesc = _units(state_descriptions, len(xnames), "state_descriptions")
-    idesc = _units(input_descriptions, len(unames), "input_descriptions")
+    sunits = units(state_units, len(xnames), "state_units")
+    iunits = units(input_units, len(unames), "input_units")
+    sdesc = units(state_descriptions, len(xnames), "state_descriptions")
+    idesc = units(input_descriptions, len(unames), "input_descriptions")
     system = FirstOrderSystem(xs, us, ps, t, f, y)
     description = description or f"first-order system ({', '.join(xnames)})"
-    _one_line_text(description, "description")
+    one_line_text(description, "description")
     if not description.strip():
         raise ValueError("description must be one non-empty line")
     ns = {
@@ -394,14 +382,14 @@ def from_equations(derivatives, *, params=None, inputs=(), outputs=None, name="e
         "_make": staticmethod(make),
         "kernel": None if kernel is None else staticmethod(kernel[0]),
         "_kernel_constants": None if kernel is None else staticmethod(
-            _kernel_constants_from(kernel[1], tuple(pnames))),
-        "_x0": _defaults(x0, len(xnames), "x0"),
-        "_u0": _defaults(u0, len(unames), "u0"),
+            kernel_constants_from(kernel[1], tuple(pnames))),
+        "_x0": defaults(x0, len(xnames), "x0"),
+        "_u0": defaults(u0, len(unames), "u0"),
         "_drawing": drawn,
     }
     if drawn is not None:
         ns["geometry"] = drawing.geometry
-    cls = type(_class_name(name), (FirstOrderModel,), ns)
+    cls = type(class_name(name), (FirstOrderModel,), ns)
     return cls()
 
 
@@ -410,11 +398,11 @@ def _equations_text(xnames, units, descriptions, f, onames, out_specs, y) -> str
     parts = ["First-order system dx/dt = f(t, x, u), one equation per state:"]
     for s, unit, text, e in zip(xnames, units, descriptions, f):
         about = s + (f" [{unit}]" if unit else "") + (f": {text}" if text else "")
-        parts.append(f"d{s}/dt = {_sstr(e)}" + (f"   ({about})" if about != s else ""))
+        parts.append(f"d{s}/dt = {sstr(e)}" + (f"   ({about})" if about != s else ""))
     if onames:
         items = []
         for k, (_, unit, text), e in zip(onames, out_specs, y):
-            items.append(f"{k} = {_sstr(e)}" + (f" [{unit}]" if unit else "")
+            items.append(f"{k} = {sstr(e)}" + (f" [{unit}]" if unit else "")
                          + (f" ({text})" if text else ""))
         parts.append("Outputs, computed after the run (model.outputs(res)): "
                      + "; ".join(items) + ".")

@@ -12,19 +12,16 @@ The numeric functions are generated Python source (see
 
 from __future__ import annotations
 
-import keyword
-import numbers
 import re
-import unicodedata
 from typing import Any, Mapping
 
 import numpy as np
 import sympy as sp
 from sympy.physics.mechanics import LagrangesMethod, dynamicsymbols
 
-from .._text import count as _count
-from ..models.base import MechanicalModel, Parameter, _check_state, _rate_unit
-from . import codegen, drawing
+from ..models.base import MechanicalModel, check_state, rate_unit
+from . import arguments, codegen, drawing
+from .generated_model import GeneratedModel, kernel_constants_from
 
 __all__ = ["from_lagrangian", "LagrangianModel", "Derivation"]
 
@@ -102,45 +99,6 @@ class _EquationsText(str):
         return self.derivation.equations()
 
 
-class GeneratedModel:
-    """What the models made from generated code share (`from_lagrangian`, `from_equations`).
-
-    The class holds the compiled factory ``_make`` and the defaults given when the model
-    was made; each instance gets the functions for its parameter values. The names in
-    ``_direct`` become instance attributes that shadow the methods, so that `simulate`
-    calls the generated function without a Python layer in between.
-    """
-
-    _make: Any = None
-    _x0: tuple = ()
-    _u0: tuple = ()
-    _direct: tuple = ("rhs",)
-    #: The compiled `draw=` points (`dynalab.symbolic.drawing.Drawing`), or None; a class
-    #: with one also has the method ``geometry(x)`` (a class without has none: animations
-    #: then draw the time plot).
-    _drawing: Any = None
-
-    def _setup(self) -> None:
-        values = [self.params[p.name] for p in self.parameters]
-        funcs = type(self)._make(*values)
-        for key, fn in funcs.items():
-            object.__setattr__(self, "_gen_" + key, fn)
-        for name in self._direct:
-            object.__setattr__(self, name, funcs[name])
-        if self._drawing is not None:
-            object.__setattr__(self, "_gen_points", self._drawing.make(*values))
-
-    @property
-    def default_x0(self) -> np.ndarray:
-        """Initial state given when the model was made (zeros by default)."""
-        return np.array(self._x0, dtype=float) if self._x0 else np.zeros(self.n_states)
-
-    @property
-    def default_u(self) -> np.ndarray:
-        """Constant input given when the model was made (zeros by default)."""
-        return np.array(self._u0, dtype=float) if self._u0 else np.zeros(self.n_inputs)
-
-
 class LagrangianModel(GeneratedModel, MechanicalModel):
     """Base class of the models made by `from_lagrangian` (one subclass per model).
 
@@ -192,10 +150,10 @@ class LagrangianModel(GeneratedModel, MechanicalModel):
         x = np.asarray(x, dtype=float)
         if x.ndim == 2:
             if x.shape[1] != self.n_states:
-                _check_state(self, np.zeros(x.shape[1]))
+                check_state(self, np.zeros(x.shape[1]))
             fn = self._gen_energy
             return np.array([fn(row) for row in x.tolist()])
-        _check_state(self, x)
+        check_state(self, x)
         return self._gen_energy(x)
 
     def potential_energy(self, q):
@@ -234,133 +192,7 @@ class LagrangianModel(GeneratedModel, MechanicalModel):
         return self.derivation.latex()
 
 
-def _kernel_constants_from(constants, names):
-    """``_kernel_constants(params)`` from the generated ``kernel_constants(*values)``.
-
-    Parameter values may be arrays (a sweep): the constants are then computed for each
-    variant with floats, as its own model computes them, so a variant's numbers are
-    exactly those of its single run.
-    """
-
-    def kernel_constants(params):
-        values = [params[name] for name in names]
-        if not any(np.ndim(v) for v in values):
-            return constants(*[float(v) for v in values])
-        arrays = np.broadcast_arrays(*[np.asarray(v, dtype=float) for v in values])
-        rows = [constants(*row) for row in zip(*[a.ravel().tolist() for a in arrays])]
-        return tuple(np.array(column).reshape(arrays[0].shape) for column in zip(*rows))
-
-    return kernel_constants
-
-
 # -- argument checks ------------------------------------------------------------------------
-
-
-def _name_of(sym) -> str:
-    if isinstance(sym, sp.Symbol):
-        return sym.name
-    if isinstance(sym, sp.core.function.AppliedUndef):
-        return sym.func.__name__
-    raise TypeError(f"expected a sympy symbol or dynamicsymbol, got {sym!r}")
-
-
-_RESERVED = codegen.FUNCTION_NAMES
-
-
-def _check_name(name: str, what: str) -> None:
-    if not name.isidentifier() or keyword.iskeyword(name):
-        raise ValueError(f"{what} name {name!r} is not a valid identifier")
-    if name.startswith("_"):
-        raise ValueError(f"{what} name {name!r} must not start with '_'")
-    if name in _RESERVED or hasattr(LagrangianModel, name) or name == "geometry":
-        raise ValueError(f"{what} name {name!r} is reserved; choose another name")
-
-
-#: Most coordinates, inputs and parameters of one model (each table).
-MAX_NAMES = 1000
-
-#: Unicode categories refused in text fields (they could end a comment in generated code).
-_CONTROL_CATEGORIES = frozenset({"Cc", "Cf", "Zl", "Zp", "Cs"})
-
-
-def _expression(value, what: str):
-    """`value` as a sympy expression; text is refused (sympify would evaluate it as Python)."""
-    if isinstance(value, str):
-        raise TypeError(f"{what}: expected a sympy expression, got a string; build it from "
-                        "sympy symbols (a model written as text is a TOML model file: "
-                        "dynalab.symbolic.load_model)")
-    try:
-        expr = sp.sympify(value, strict=True)
-    except (sp.SympifyError, TypeError, ValueError):
-        raise TypeError(f"{what}: expected a sympy expression or a number, got "
-                        f"{type(value).__name__}") from None
-    if not isinstance(expr, sp.Expr):
-        raise TypeError(f"{what}: expected a scalar sympy expression, got {type(expr).__name__}")
-    return expr
-
-
-def _one_line_text(value: Any, what: str) -> str:
-    """A text field (description, unit): a string of one line without control characters."""
-    if not isinstance(value, str):
-        raise TypeError(f"{what}: expected text (str), got {type(value).__name__}")
-    for i, ch in enumerate(value):
-        if unicodedata.category(ch) in _CONTROL_CATEGORIES:
-            raise ValueError(f"{what}: control character U+{ord(ch):04X} at position {i + 1}; "
-                             "text fields are one line without control characters")
-    return value
-
-
-def _parameter(sym_name: str, value: Any, domain: str) -> Parameter:
-    if isinstance(value, Parameter):
-        if value.name != sym_name:
-            raise ValueError(f"parameter {sym_name!r}: its Parameter is named {value.name!r}")
-        _one_line_text(value.unit, f"parameter {sym_name!r}: unit")
-        _one_line_text(value.description, f"parameter {sym_name!r}: description")
-        return value
-    unit, description = "", f"parameter {sym_name}"
-    if isinstance(value, (tuple, list)):
-        if not 1 <= len(value) <= 3:
-            raise ValueError(f"parameter {sym_name!r}: expected value, (value, unit) or "
-                             f"(value, unit, description), got {value!r}")
-        value, *rest = value
-        if rest:
-            unit = _one_line_text(rest[0], f"parameter {sym_name!r}: unit")
-        if len(rest) > 1:
-            description = _one_line_text(rest[1], f"parameter {sym_name!r}: description")
-    if isinstance(value, sp.Basic):
-        if not value.is_number:
-            raise ValueError(f"parameter {sym_name!r}: value must be a number, got {value}")
-        value = float(value)
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"parameter {sym_name!r}: value must be a real number, got {value!r}")
-    return Parameter(sym_name, float(value), unit, description, domain)
-
-
-def _domain(sym) -> str:
-    if getattr(sym, "is_positive", None):
-        return "positive"
-    if getattr(sym, "is_nonnegative", None):
-        return "nonnegative"
-    return "real"
-
-
-def _units(values, count: int, what: str) -> tuple:
-    if values is None:
-        return ("",) * count
-    values = (values,) if isinstance(values, str) else tuple(values)
-    if len(values) != count:
-        raise ValueError(f"{what}: expected {_count(count, 'unit')}, got {len(values)}")
-    return tuple(_one_line_text(v, f"{what}[{k}]") for k, v in enumerate(values))
-
-
-def _class_name(name: str) -> str:
-    parts = [p for p in re.split(r"[^0-9A-Za-z]+", name) if p]
-    text = "".join(p[:1].upper() + p[1:] for p in parts)
-    return text if text.isidentifier() else "DerivedModel"
-
-
-def _sstr(expr) -> str:
-    return sp.sstr(expr).replace("**", "^")
 
 
 # -- main entry point ------------------------------------------------------------------------
@@ -452,30 +284,30 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
     q = tuple(q)
     if not q:
         raise ValueError("q: give at least one generalized coordinate")
-    if len(q) > MAX_NAMES:
-        raise ValueError(f"q: {len(q)} coordinates, at most {MAX_NAMES}")
+    if len(q) > arguments.MAX_NAMES:
+        raise ValueError(f"q: {len(q)} coordinates, at most {arguments.MAX_NAMES}")
     for qi in q:
         if not isinstance(qi, sp.core.function.AppliedUndef) or qi.args != (_T,):
             raise ValueError(f"coordinate {qi!r} must be a dynamicsymbol, e.g. dynamicsymbols('q1')")
     n = len(q)
-    qnames = [_name_of(qi) for qi in q]
+    qnames = [arguments.name_of(qi) for qi in q]
     dqnames = ["d" + s for s in qnames]
     inputs = tuple([inputs] if isinstance(inputs, sp.Basic) else inputs)
-    if len(inputs) > MAX_NAMES:
-        raise ValueError(f"inputs: {len(inputs)} inputs, at most {MAX_NAMES}")
-    unames = [_name_of(ui) for ui in inputs]
+    if len(inputs) > arguments.MAX_NAMES:
+        raise ValueError(f"inputs: {len(inputs)} inputs, at most {arguments.MAX_NAMES}")
+    unames = [arguments.name_of(ui) for ui in inputs]
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_\-]*", name):
         raise ValueError(f"model name must be letters, digits, '_' or '-', got {name!r}")
 
     # parameters, by name
     if not isinstance(params, Mapping):
         raise TypeError("params must be a mapping of parameter symbols to values")
-    if len(params) > MAX_NAMES:
-        raise ValueError(f"params: {len(params)} parameters, at most {MAX_NAMES}")
+    if len(params) > arguments.MAX_NAMES:
+        raise ValueError(f"params: {len(params)} parameters, at most {arguments.MAX_NAMES}")
     psyms: dict[str, Any] = {}
     pvalues: dict[str, Any] = {}
     for key, value in params.items():
-        pname = key if isinstance(key, str) else _name_of(key)
+        pname = key if isinstance(key, str) else arguments.name_of(key)
         if pname in pvalues:
             raise ValueError(f"parameter {pname!r} is given twice")
         psyms[pname] = key
@@ -485,7 +317,7 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
     for what, group in (("coordinate", qnames), ("velocity", dqnames), ("input", unames),
                         ("parameter", list(pvalues))):
         for s in group:
-            _check_name(s, what)
+            arguments.check_name(s, what, LagrangianModel)
     seen: set = set()
     dup = sorted({s for s in names if s in seen or seen.add(s)})  # linear: a set, no count()
     if dup:
@@ -505,20 +337,20 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
         to_plain[ui] = a
     to_plain[_T] = tp
 
-    L = _expression(L, "L")
-    dissipation = _expression(dissipation, "dissipation")
+    L = arguments.expression(L, "L")
+    dissipation = arguments.expression(dissipation, "dissipation")
     if forces is None:
         forces = [sp.S.Zero] * n
     elif isinstance(forces, Mapping):
         unknown = [k for k in forces if k not in q and k not in qnames]
         if unknown:
             raise ValueError(f"forces: {unknown[0]!r} is not a coordinate ({', '.join(qnames)})")
-        forces = [_expression(forces.get(qi, forces.get(s, 0)), f"forces[{s!r}]")
+        forces = [arguments.expression(forces.get(qi, forces.get(s, 0)), f"forces[{s!r}]")
                   for qi, s in zip(q, qnames)]
     else:
         if isinstance(forces, (str, sp.Expr)):
             forces = [forces]
-        forces = [_expression(f, f"forces[{k}]") for k, f in enumerate(
+        forces = [arguments.expression(f, f"forces[{k}]") for k, f in enumerate(
             forces if isinstance(forces, (list, tuple)) else list(forces))]
         if len(forces) != n:
             raise ValueError(f"forces: expected {n} generalized forces ({', '.join(qnames)}), "
@@ -570,7 +402,7 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
         if sym is None:
             sym = key if isinstance(key, sp.Symbol) else sp.Symbol(pname)
         pplain[pname] = sym
-    parameters = tuple(_parameter(pname, pvalues[pname], _domain(pplain[pname])) for pname in pvalues)
+    parameters = tuple(arguments.parameter(pname, pvalues[pname], arguments.domain(pplain[pname])) for pname in pvalues)
     psym_tuple = tuple(pplain[p] for p in pvalues)
     # the generated code uses plain, assumption-free parameter symbols of the same names
     gen_p = tuple(sp.Symbol(p) for p in pvalues)
@@ -634,8 +466,8 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
     equations = _EquationsText(text)
     equations.derivation = derivation
 
-    cunits = _units(coordinate_units, n, "coordinate_units")
-    iunits = _units(input_units, len(unames), "input_units")
+    cunits = arguments.units(coordinate_units, n, "coordinate_units")
+    iunits = arguments.units(input_units, len(unames), "input_units")
     ns = {
         "__doc__": f"Model derived from a Lagrangian by dynalab.symbolic: {description or name}.",
         "__module__": __name__,
@@ -652,18 +484,18 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
         "_make": staticmethod(make),
         "kernel": None if kernel is None else staticmethod(kernel[0]),
         "_kernel_constants": None if kernel is None else staticmethod(
-            _kernel_constants_from(kernel[1], tuple(p.name for p in parameters))),
-        "_x0": _defaults(x0, 2 * n, "x0"),
-        "_u0": _defaults(u0, len(unames), "u0"),
+            kernel_constants_from(kernel[1], tuple(p.name for p in parameters))),
+        "_x0": arguments.defaults(x0, 2 * n, "x0"),
+        "_u0": arguments.defaults(u0, len(unames), "u0"),
         "_drawing": drawn,
     }
     if drawn is not None:
         ns["geometry"] = drawing.geometry
-    _one_line_text(ns["description"], "description")
+    arguments.one_line_text(ns["description"], "description")
     if not ns["description"].strip():
         raise ValueError("description must be one non-empty line")
-    cls = type(_class_name(name), (LagrangianModel,), ns)
-    cls.state_units = cunits + tuple(_rate_unit(u) if u else "" for u in cunits)
+    cls = type(arguments.class_name(name), (LagrangianModel,), ns)
+    cls.state_units = cunits + tuple(rate_unit(u) if u else "" for u in cunits)
     return cls()
 
 
@@ -680,27 +512,16 @@ def _drawing(draw, q, qp, dqp, pplain, gen_p, to_plain, name):
     return drawing.compile_drawing(spec, (*qp, *dqp), gen_p, name)
 
 
-def _defaults(values, count, what) -> tuple:
-    if values is None:
-        return ()
-    values = tuple(float(v) for v in np.ravel(np.asarray(values, dtype=float)))
-    if len(values) != count:
-        raise ValueError(f"{what}: expected {_count(count, 'value')}, got {len(values)}")
-    if not all(np.isfinite(values)):
-        raise ValueError(f"{what}: values must be finite")
-    return values
-
-
 def _equations_text(qnames, L, R, Q, M, F) -> str:
     n = len(qnames)
     parts = ["Derived with sympy's LagrangesMethod: M(q) ddq = F(q, dq, u), from the Lagrangian "
-             f"L = {_sstr(L)}"]
+             f"L = {arguments.sstr(L)}"]
     if R != 0:
-        parts.append(f"Rayleigh dissipation R = {_sstr(R)} (friction forces -dR/ddq).")
+        parts.append(f"Rayleigh dissipation R = {arguments.sstr(R)} (friction forces -dR/ddq).")
     if any(f != 0 for f in Q):
-        parts.append("Generalized forces: " + "; ".join(f"Q_{s} = {_sstr(f)}" for s, f in zip(qnames, Q)))
-    entries = [f"M{i + 1}{j + 1} = {_sstr(M[i, j])}" for i in range(n) for j in range(i, n) if M[i, j] != 0]
+        parts.append("Generalized forces: " + "; ".join(f"Q_{s} = {arguments.sstr(f)}" for s, f in zip(qnames, Q)))
+    entries = [f"M{i + 1}{j + 1} = {arguments.sstr(M[i, j])}" for i in range(n) for j in range(i, n) if M[i, j] != 0]
     parts.append("Mass matrix (symmetric, upper triangle): " + "; ".join(entries) + ".")
-    parts.append("Forcing: " + "; ".join(f"F{i + 1} = {_sstr(F[i])}" for i in range(n)) + ".")
+    parts.append("Forcing: " + "; ".join(f"F{i + 1} = {arguments.sstr(F[i])}" for i in range(n)) + ".")
     return "\n\n".join(parts)
 

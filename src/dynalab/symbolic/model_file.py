@@ -104,8 +104,9 @@ from sympy.physics.mechanics import dynamicsymbols
 from .. import mathfunctions
 from ..models.base import Parameter
 from . import drawing
-from .first_order import FirstOrderModel, _check_first_order_name, from_equations
-from .lagrangian import LagrangianModel, _check_name, from_lagrangian
+from .arguments import check_name
+from .first_order import FirstOrderModel, from_equations
+from .lagrangian import LagrangianModel, from_lagrangian
 
 try:  # Python 3.11+
     import tomllib as _toml
@@ -587,7 +588,7 @@ def parse_model_text(text: str, path: str = "<model file>", **params: float
         if key == "t":
             raise src.error(table, key, "'t' is the time; choose another name")
         try:
-            (_check_first_order_name if first_order else _check_name)(key, what.split()[-1])
+            check_name(key, what.split()[-1], FirstOrderModel if first_order else LagrangianModel)
         except ValueError as exc:
             raise src.error(table, key, str(exc)) from None
         declared[key] = what
