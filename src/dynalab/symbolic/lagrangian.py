@@ -12,15 +12,14 @@ The numeric functions are generated Python source (see
 
 from __future__ import annotations
 
-import re
-from typing import Any, Mapping
 
 import numpy as np
 import sympy as sp
-from sympy.physics.mechanics import LagrangesMethod, dynamicsymbols
+from sympy.physics.mechanics import dynamicsymbols
 
 from ..models.base import MechanicalModel, check_state, rate_unit
 from . import arguments, codegen, drawing
+from . import lagrange_equations as steps
 from .generated_model import GeneratedModel, kernel_constants_from
 
 __all__ = ["from_lagrangian", "LagrangianModel", "Derivation"]
@@ -50,7 +49,7 @@ class Derivation:
     """
 
     def __init__(self, lagrangian, coordinates, inputs, parameters, forces, dissipation,
-                 mass_matrix, forcing, to_dynamic):
+                 mass_matrix, forcing):
         self.lagrangian = lagrangian
         self.coordinates = coordinates
         self.inputs = inputs
@@ -59,7 +58,6 @@ class Derivation:
         self.dissipation = dissipation
         self.mass_matrix = mass_matrix
         self.forcing = forcing
-        self._to_dynamic = to_dynamic
 
     def equations(self) -> list:
         """``[Eq(sum_j M_ij q_j'', F_i), ...]``, one per coordinate."""
@@ -279,195 +277,47 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
     >>> model.equations()
     [Eq(l**2*m*Derivative(th(t), (t, 2)), -b*Derivative(th(t), t) - g*l*m*sin(th(t)) + tau)]
     """
-    if isinstance(q, sp.Basic):
-        q = [q]
-    q = tuple(q)
-    if not q:
-        raise ValueError("q: give at least one generalized coordinate")
-    if len(q) > arguments.MAX_NAMES:
-        raise ValueError(f"q: {len(q)} coordinates, at most {arguments.MAX_NAMES}")
-    for qi in q:
-        if not isinstance(qi, sp.core.function.AppliedUndef) or qi.args != (_T,):
-            raise ValueError(f"coordinate {qi!r} must be a dynamicsymbol, e.g. dynamicsymbols('q1')")
-    n = len(q)
+    q = steps.coordinates(q)
     qnames = [arguments.name_of(qi) for qi in q]
-    dqnames = ["d" + s for s in qnames]
-    inputs = tuple([inputs] if isinstance(inputs, sp.Basic) else inputs)
-    if len(inputs) > arguments.MAX_NAMES:
-        raise ValueError(f"inputs: {len(inputs)} inputs, at most {arguments.MAX_NAMES}")
-    unames = [arguments.name_of(ui) for ui in inputs]
-    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_\-]*", name):
-        raise ValueError(f"model name must be letters, digits, '_' or '-', got {name!r}")
-
-    # parameters, by name
-    if not isinstance(params, Mapping):
-        raise TypeError("params must be a mapping of parameter symbols to values")
-    if len(params) > arguments.MAX_NAMES:
-        raise ValueError(f"params: {len(params)} parameters, at most {arguments.MAX_NAMES}")
-    psyms: dict[str, Any] = {}
-    pvalues: dict[str, Any] = {}
-    for key, value in params.items():
-        pname = key if isinstance(key, str) else arguments.name_of(key)
-        if pname in pvalues:
-            raise ValueError(f"parameter {pname!r} is given twice")
-        psyms[pname] = key
-        pvalues[pname] = value
-
-    names = qnames + dqnames + unames + list(pvalues)
-    for what, group in (("coordinate", qnames), ("velocity", dqnames), ("input", unames),
-                        ("parameter", list(pvalues))):
-        for s in group:
-            arguments.check_name(s, what, LagrangianModel)
-    seen: set = set()
-    dup = sorted({s for s in names if s in seen or seen.add(s)})  # linear: a set, no count()
-    if dup:
-        raise ValueError(f"names used twice (coordinates, velocities d<name>, inputs, parameters): "
-                         f"{', '.join(dup)}")
-
-    # plain symbols for the generated code
-    qp = tuple(sp.Symbol(s, real=True) for s in qnames)
-    dqp = tuple(sp.Symbol(s, real=True) for s in dqnames)
-    up = tuple(sp.Symbol(s, real=True) for s in unames)
-    tp = sp.Symbol("t", real=True)
-    to_plain: dict = {}
-    for qi, a, b in zip(q, qp, dqp):
-        to_plain[qi.diff(_T)] = b
-        to_plain[qi] = a
-    for ui, a in zip(inputs, up):
-        to_plain[ui] = a
-    to_plain[_T] = tp
-
+    inputs = steps.input_symbols(inputs)
+    syms = steps.Symbols(q, inputs, qnames, ["d" + s for s in qnames],
+                         [arguments.name_of(ui) for ui in inputs])
+    steps.check_model_name(name)
+    psyms, pvalues = steps.parameters_by_name(params)
+    steps.check_names(syms, list(pvalues), LagrangianModel)
+    steps.plain_symbols(syms)
     L = arguments.expression(L, "L")
     dissipation = arguments.expression(dissipation, "dissipation")
-    if forces is None:
-        forces = [sp.S.Zero] * n
-    elif isinstance(forces, Mapping):
-        unknown = [k for k in forces if k not in q and k not in qnames]
-        if unknown:
-            raise ValueError(f"forces: {unknown[0]!r} is not a coordinate ({', '.join(qnames)})")
-        forces = [arguments.expression(forces.get(qi, forces.get(s, 0)), f"forces[{s!r}]")
-                  for qi, s in zip(q, qnames)]
-    else:
-        if isinstance(forces, (str, sp.Expr)):
-            forces = [forces]
-        forces = [arguments.expression(f, f"forces[{k}]") for k, f in enumerate(
-            forces if isinstance(forces, (list, tuple)) else list(forces))]
-        if len(forces) != n:
-            raise ValueError(f"forces: expected {n} generalized forces ({', '.join(qnames)}), "
-                             f"got {len(forces)}")
-
-    # map the parameter symbols found in the expressions by name
-    by_name: dict[str, sp.Symbol] = {}
-    allowed_plain = {"L": set(), "dissipation": set(), "forces": {"t"}}
-    for label, exprs in (("L", [L]), ("dissipation", [dissipation]), ("forces", forces)):
-        for e in exprs:
-            for d in e.atoms(sp.Derivative):
-                if d not in to_plain:
-                    raise ValueError(f"{label}: {d} is not a first derivative of a coordinate "
-                                     f"({', '.join(qnames)})")
-            for fn in e.atoms(sp.core.function.AppliedUndef):
-                if fn not in to_plain:
-                    raise ValueError(f"{label}: {fn} is neither a coordinate nor an input")
-                if fn in inputs and label != "forces":
-                    raise ValueError(f"{label}: the input {fn} may appear only in the forces")
-            for s in e.xreplace(to_plain).free_symbols:
-                if s in qp or s in dqp or s in up or s == tp:
-                    if s in up and label != "forces":
-                        raise ValueError(f"{label}: the input {s} may appear only in the forces")
-                    if s == tp and "t" not in allowed_plain[label]:
-                        raise ValueError(f"{label}: must not depend on time explicitly "
-                                         "(use an input or a time-dependent force)")
-                    continue
-                if s.name in qnames or s.name in dqnames:
-                    raise ValueError(f"{label}: {s.name!r} is a plain symbol; use the dynamicsymbol "
-                                     f"of the coordinate (and its .diff(t)) instead")
-                if s.name not in pvalues:
-                    raise ValueError(f"{label}: symbol {s.name!r} is neither a coordinate, a "
-                                     f"velocity, an input nor a parameter (give its value in params)")
-                other = by_name.setdefault(s.name, s)
-                if other != s:
-                    raise ValueError(f"two different symbols are named {s.name!r} "
-                                     "(different assumptions?)")
-    # An input in no force would be accepted and silently do nothing (a torque
-    # that never moves the pendulum); model files come through here too.
-    for ui, uname in zip(inputs, unames):
-        if not any(f.has(ui) for f in forces):
-            raise ValueError(f"input {uname} reaches no equation: give forces=[...] with "
-                             f"{uname} in the generalized force of a coordinate (in a model "
-                             f"file: a [forces] entry that uses {uname})")
-    pplain = {}
-    for pname in pvalues:
-        sym = by_name.get(pname)
-        key = psyms[pname]
-        if sym is None:
-            sym = key if isinstance(key, sp.Symbol) else sp.Symbol(pname)
-        pplain[pname] = sym
-    parameters = tuple(arguments.parameter(pname, pvalues[pname], arguments.domain(pplain[pname])) for pname in pvalues)
-    psym_tuple = tuple(pplain[p] for p in pvalues)
-    # the generated code uses plain, assumption-free parameter symbols of the same names
-    gen_p = tuple(sp.Symbol(p) for p in pvalues)
-    to_plain.update({s: g for s, g in zip(psym_tuple, gen_p)})
-    drawn = None if draw is None else _drawing(draw, q, qp, dqp, pplain, gen_p, to_plain, name)
-
-    # derivation
-    lm = LagrangesMethod(L, list(q))
-    lm.form_lagranges_equations()
-    M = sp.Matrix(lm.mass_matrix)
-    F = sp.Matrix(lm.forcing)
-    for i, qi in enumerate(q):
-        F[i] = F[i] + forces[i] - dissipation.diff(qi.diff(_T))
-    Mp = M.xreplace(to_plain)
-    Fp = F.xreplace(to_plain)
-    bad = Mp.free_symbols - set(qp) - set(gen_p)
-    if bad or Mp.has(sp.Derivative):
-        raise ValueError("L must be at most quadratic in the velocities (its mass matrix depends "
-                         f"on {', '.join(sorted(str(s) for s in bad)) or 'accelerations'})")
-    if Fp.has(sp.Derivative):
-        raise ValueError("the forcing depends on accelerations; check L and the forces")
-
-    Lp = L.xreplace(to_plain)
-    zero_v = {v: 0 for v in dqp}
-    L0 = Lp.xreplace(zero_v)
-    L1 = sp.expand(sum((Lp.diff(v).xreplace(zero_v) * v for v in dqp), sp.S.Zero))
-    energy = sum((v * Lp.diff(v) for v in dqp), sp.S.Zero) - Lp
-    Qp = [f.xreplace(to_plain) for f in forces]
-    Rp = dissipation.xreplace(to_plain)
-
-    red = lambda e: codegen.reduce_expression(e, gen_p, simplify)  # noqa: E731
-    Mr = sp.Matrix(n, n, lambda i, j: red(Mp[max(i, j), min(i, j)]))
-    Fr = sp.Matrix([red(e) for e in Fp])
-    V = red(-L0)
-    spec = codegen.Spec(
-        params=gen_p, q=qp, dq=dqp, u=up, t=tp, M=Mr, F=Fr,
-        energy=red(energy), potential=V,
-        gravity=sp.Matrix([red(V.diff(a)) for a in qp]),
-    )
-    fric = [Rp.diff(v) for v in dqp]
-    if all(e.free_symbols <= set(dqp) | set(gen_p) for e in fric):
-        spec.friction = sp.Matrix([red(e) for e in fric])
-    if all(e.free_symbols <= set(up) | set(gen_p) for e in Qp):
-        spec.input_forces = sp.Matrix([red(e) for e in Qp])
-    if red(L1) == 0:
-        C = sp.zeros(n, n)
-        for k in range(n):
-            for j in range(n):
-                C[k, j] = red(sum((Mr[k, j].diff(qp[i]) + Mr[k, i].diff(qp[j]) - Mr[i, j].diff(qp[k]))
-                                  / 2 * dqp[i] for i in range(n)))
-        spec.coriolis = C
+    forces = steps.generalized_forces(forces, q, qnames)
+    by_name = steps.symbols_by_name(L, dissipation, forces, syms, pvalues)
+    steps.check_inputs_reach_forces(syms, forces)
+    pplain, parameters, psym_tuple, gen_p = steps.parameter_symbols(psyms, pvalues, by_name, syms)
+    drawn = None if draw is None else _drawing(draw, q, syms.qp, syms.dqp, pplain, gen_p,
+                                               syms.to_plain, name)
+    Mp, Fp = steps.equations_of_motion(L, forces, dissipation, syms, gen_p)
+    Lp = L.xreplace(syms.to_plain)
+    Qp = [f.xreplace(syms.to_plain) for f in forces]
+    Rp = dissipation.xreplace(syms.to_plain)
+    spec = steps.spec(Lp, Mp, Fp, Qp, Rp, syms, gen_p, simplify)
     source, make, kernel = codegen.generate(spec, title=name)
 
     # symbolic side, back in the dynamic symbols
-    to_dynamic = {v: k for k, v in to_plain.items()}
-    derivation = Derivation(
-        L, q, inputs, psym_tuple, tuple(forces), dissipation,
-        Mr.xreplace(to_dynamic), Fr.xreplace(to_dynamic), to_dynamic)
-
-    text = _equations_text(qnames, Lp, Rp, Qp, Mr, Fr)
-    equations = _EquationsText(text)
+    to_dynamic = {v: k for k, v in syms.to_plain.items()}
+    derivation = Derivation(L, q, inputs, psym_tuple, tuple(forces), dissipation,
+                            spec.M.xreplace(to_dynamic), spec.F.xreplace(to_dynamic))
+    equations = _EquationsText(_equations_text(qnames, Lp, Rp, Qp, spec.M, spec.F))
     equations.derivation = derivation
+    cls = _model_class(
+        name, description, syms, parameters, source, derivation, equations, make, kernel,
+        arguments.units(coordinate_units, len(q), "coordinate_units"),
+        arguments.units(input_units, len(syms.unames), "input_units"), x0, u0, drawn)
+    return cls()
 
-    cunits = arguments.units(coordinate_units, n, "coordinate_units")
-    iunits = arguments.units(input_units, len(unames), "input_units")
+
+def _model_class(name, description, syms, parameters, source, derivation, equations, make,
+                 kernel, cunits, iunits, x0, u0, drawn) -> type:
+    """The new `LagrangianModel` subclass: names, units, parameters, the generated code."""
+    qnames, unames = syms.qnames, syms.unames
     ns = {
         "__doc__": f"Model derived from a Lagrangian by dynalab.symbolic: {description or name}.",
         "__module__": __name__,
@@ -485,7 +335,7 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
         "kernel": None if kernel is None else staticmethod(kernel[0]),
         "_kernel_constants": None if kernel is None else staticmethod(
             kernel_constants_from(kernel[1], tuple(p.name for p in parameters))),
-        "_x0": arguments.defaults(x0, 2 * n, "x0"),
+        "_x0": arguments.defaults(x0, 2 * len(qnames), "x0"),
         "_u0": arguments.defaults(u0, len(unames), "u0"),
         "_drawing": drawn,
     }
@@ -496,7 +346,7 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
         raise ValueError("description must be one non-empty line")
     cls = type(arguments.class_name(name), (LagrangianModel,), ns)
     cls.state_units = cunits + tuple(rate_unit(u) if u else "" for u in cunits)
-    return cls()
+    return cls
 
 
 def _drawing(draw, q, qp, dqp, pplain, gen_p, to_plain, name):
