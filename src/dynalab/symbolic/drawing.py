@@ -218,7 +218,7 @@ def read_draw(table, parse: Callable) -> DrawSpec:
 
 def expression_parser(scope: Mapping, allow: str) -> Callable:
     """``parse(value)`` for `read_draw`: text through the model file's checked parser
-    (`dynalab.symbolic.model_file.parse_expression`, with `scope` and its caps), a number or
+    (`dynalab.symbolic.model_expressions.parse_expression`, with `scope` and its caps), a number or
     a sympy expression as it is.
 
     Parameters
@@ -231,7 +231,7 @@ def expression_parser(scope: Mapping, allow: str) -> Callable:
 
     def parse(value):
         if isinstance(value, (str, int, float)) and not isinstance(value, bool):
-            from .model_file import parse_expression
+            from .model_expressions import parse_expression
 
             return parse_expression(value, dict(scope), allow)
         try:
