@@ -290,39 +290,8 @@ def from_equations(derivatives, *, params=None, inputs=(), outputs=None, name="e
         A derivative given as text (a model written as text is a TOML model file:
         `dynalab.symbolic.load_model`), or a key that is no symbol.
     """
-    if not isinstance(derivatives, Mapping):
-        raise TypeError("derivatives: expected a mapping {state: dx/dt expression}")
-    if not derivatives:
-        raise ValueError("derivatives: give at least one state")
-    if len(derivatives) > MAX_NAMES:
-        raise ValueError(f"derivatives: {len(derivatives)} states, at most {MAX_NAMES}")
-    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_\-]*", name):
-        raise ValueError(f"model name must be letters, digits, '_' or '-', got {name!r}")
-    params = {} if params is None else params
-    if not isinstance(params, Mapping):
-        raise TypeError("params must be a mapping of parameter symbols to values")
-    if len(params) > MAX_NAMES:
-        raise ValueError(f"params: {len(params)} parameters, at most {MAX_NAMES}")
-    inputs = tuple([inputs] if isinstance(inputs, (str, sp.Basic)) else inputs)
-    if len(inputs) > MAX_NAMES:
-        raise ValueError(f"inputs: {len(inputs)} inputs, at most {MAX_NAMES}")
-    outputs = {} if outputs is None else outputs
-    if not isinstance(outputs, Mapping):
-        raise TypeError("outputs: expected a mapping {name: expression}")
-
-    xnames = [_symbol_name(k, "state") for k in derivatives]
-    unames = [_symbol_name(k, "input") for k in inputs]
-    pnames = [_symbol_name(k, "parameter") for k in params]
-    onames = [_symbol_name(k, "output") for k in outputs]
-    seen: set = set()
-    for what, group in (("state", xnames), ("input", unames), ("parameter", pnames),
-                        ("output", onames)):
-        for s in group:
-            check_name(s, what, FirstOrderModel)
-            if s in seen:
-                raise ValueError(f"the name {s!r} is used twice (states, inputs, parameters "
-                                 "and outputs need different names)")
-            seen.add(s)
+    params, inputs, outputs = _checked_arguments(derivatives, params, inputs, outputs, name)
+    xnames, unames, pnames, onames = _checked_names(derivatives, inputs, params, outputs)
 
     # plain symbols for the generated code; the parameters assumption-free, as codegen wants
     xs = tuple(sp.Symbol(s, real=True) for s in xnames)
@@ -338,25 +307,27 @@ def from_equations(derivatives, *, params=None, inputs=(), outputs=None, name="e
               for k, (e, _, _) in zip(onames, out_specs))
     parameters = tuple(parameter(pn, value, domain(key) if isinstance(key, sp.Basic) else "real")
                        for pn, key, value in zip(pnames, params, params.values()))
-
-    drawn = None
-    if draw is not None:
-        what = (f"states {', '.join(xnames)}; parameters {', '.join(pnames) or '(none)'}")
-        scope = {s.name: s for s in xs + ps}
-        dspec = drawing.read_draw(draw, drawing.expression_parser(scope, what))
-        dspec = drawing.plain_drawing(dspec, {}, scope, what)
-        drawn = drawing.compile_drawing(dspec, xs, ps, name)
+    drawn = None if draw is None else _drawing(draw, xs, ps, name)
 
     red = lambda e: codegen.reduce_expression(e, ps, simplify)  # noqa: E731
     spec = codegen.FirstOrderSpec(params=ps, x=xs, u=us, t=t, f=tuple(red(e) for e in f),
                                   outputs=tuple(red(e) for e in y))
     source, make, kernel = codegen.generate_first_order(spec, title=name)
 
-    sunits = units(state_units, len(xnames), "state_units")
-    iunits = units(input_units, len(unames), "input_units")
-    sdesc = units(state_descriptions, len(xnames), "state_descriptions")
-    idesc = units(input_descriptions, len(unames), "input_descriptions")
     system = FirstOrderSystem(xs, us, ps, t, f, y)
+    cls = _model_class(name, description, xnames, unames, onames, out_specs, f, y, parameters,
+                       source, system, make, kernel, drawn, x0, u0,
+                       units(state_units, len(xnames), "state_units"),
+                       units(input_units, len(unames), "input_units"),
+                       units(state_descriptions, len(xnames), "state_descriptions"),
+                       units(input_descriptions, len(unames), "input_descriptions"))
+    return cls()
+
+
+def _model_class(name, description, xnames, unames, onames, out_specs, f, y, parameters,
+                 source, system, make, kernel, drawn, x0, u0, sunits, iunits, sdesc,
+                 idesc) -> type:
+    """The new `FirstOrderModel` subclass: names, units, parameters, the generated code."""
     description = description or f"first-order system ({', '.join(xnames)})"
     one_line_text(description, "description")
     if not description.strip():
@@ -382,15 +353,68 @@ def from_equations(derivatives, *, params=None, inputs=(), outputs=None, name="e
         "_make": staticmethod(make),
         "kernel": None if kernel is None else staticmethod(kernel[0]),
         "_kernel_constants": None if kernel is None else staticmethod(
-            kernel_constants_from(kernel[1], tuple(pnames))),
+            kernel_constants_from(kernel[1], tuple(p.name for p in parameters))),
         "_x0": defaults(x0, len(xnames), "x0"),
         "_u0": defaults(u0, len(unames), "u0"),
         "_drawing": drawn,
     }
     if drawn is not None:
         ns["geometry"] = drawing.geometry
-    cls = type(class_name(name), (FirstOrderModel,), ns)
-    return cls()
+    return type(class_name(name), (FirstOrderModel,), ns)
+
+
+def _checked_arguments(derivatives, params, inputs, outputs, name):
+    """``(params, inputs, outputs)`` as a mapping, a tuple and a mapping, each within its
+    size; the derivatives a non-empty mapping and the name registry-style."""
+    if not isinstance(derivatives, Mapping):
+        raise TypeError("derivatives: expected a mapping {state: dx/dt expression}")
+    if not derivatives:
+        raise ValueError("derivatives: give at least one state")
+    if len(derivatives) > MAX_NAMES:
+        raise ValueError(f"derivatives: {len(derivatives)} states, at most {MAX_NAMES}")
+    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_\-]*", name):
+        raise ValueError(f"model name must be letters, digits, '_' or '-', got {name!r}")
+    params = {} if params is None else params
+    if not isinstance(params, Mapping):
+        raise TypeError("params must be a mapping of parameter symbols to values")
+    if len(params) > MAX_NAMES:
+        raise ValueError(f"params: {len(params)} parameters, at most {MAX_NAMES}")
+    inputs = tuple([inputs] if isinstance(inputs, (str, sp.Basic)) else inputs)
+    if len(inputs) > MAX_NAMES:
+        raise ValueError(f"inputs: {len(inputs)} inputs, at most {MAX_NAMES}")
+    outputs = {} if outputs is None else outputs
+    if not isinstance(outputs, Mapping):
+        raise TypeError("outputs: expected a mapping {name: expression}")
+    return params, inputs, outputs
+
+
+def _checked_names(derivatives, inputs, params, outputs):
+    """The names of the states, inputs, parameters and outputs: valid, not reserved
+    (`arguments.check_name`), all different."""
+    xnames = [_symbol_name(k, "state") for k in derivatives]
+    unames = [_symbol_name(k, "input") for k in inputs]
+    pnames = [_symbol_name(k, "parameter") for k in params]
+    onames = [_symbol_name(k, "output") for k in outputs]
+    seen: set = set()
+    for what, group in (("state", xnames), ("input", unames), ("parameter", pnames),
+                        ("output", onames)):
+        for s in group:
+            check_name(s, what, FirstOrderModel)
+            if s in seen:
+                raise ValueError(f"the name {s!r} is used twice (states, inputs, parameters "
+                                 "and outputs need different names)")
+            seen.add(s)
+    return xnames, unames, pnames, onames
+
+
+def _drawing(draw, xs, ps, name):
+    """The compiled `draw=` of a first-order model (see `dynalab.symbolic.drawing`)."""
+    what = (f"states {', '.join(s.name for s in xs)}; "
+            f"parameters {', '.join(s.name for s in ps) or '(none)'}")
+    scope = {s.name: s for s in xs + ps}
+    dspec = drawing.read_draw(draw, drawing.expression_parser(scope, what))
+    dspec = drawing.plain_drawing(dspec, {}, scope, what)
+    return drawing.compile_drawing(dspec, xs, ps, name)
 
 
 def _equations_text(xnames, units, descriptions, f, onames, out_specs, y) -> str:
