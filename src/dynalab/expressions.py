@@ -41,17 +41,18 @@ import math
 import numpy as np
 
 from . import mathfunctions
+from .expression_text import MAX_LENGTH, PREFIX, fail, parse
+
+# export_m.py (being split by another engineer) still reads expressions._parse; it should
+# import dynalab.expression_text.parse, and then this line goes
+_parse = parse
 
 __all__ = ["Expression", "compile_expression", "compile_input", "FUNCTIONS",
            "CONSTANTS", "MAX_LENGTH"]
 
-#: Longest accepted text, in characters.
-MAX_LENGTH = 1000
-
 #: Deepest accepted nesting of the expression tree.
 MAX_DEPTH = 200
 
-_PREFIX = "input expression: "
 _INTERNAL = "__dl_"  # prefix of the generated names; the user can never type it
 
 #: Named constants.
@@ -106,128 +107,6 @@ _CONSTRUCTS = {
 }
 
 
-def _fail(message):
-    raise ValueError(_PREFIX + message)
-
-
-# ---------------------------------------------------------------------------
-# Text -> checked tree
-# ---------------------------------------------------------------------------
-
-#: Printable ASCII characters that are no part of any expression (``#`` starts a
-#: comment for Python's parser, ``;`` separates statements for Octave's).
-_FOREIGN = frozenset("#;\\$?`")
-
-
-def _character_problem(text):
-    """``(column, description)`` of the first character outside the grammar, or None.
-
-    Only printable ASCII is accepted (a space is the only blank): a line break
-    or a ``#`` would let the text end a comment or a statement wherever it is
-    shown, and Python's parser drops ``# ...`` silently.
-    """
-    for i, ch in enumerate(text):
-        if " " <= ch <= "~" and ch not in _FOREIGN:
-            continue
-        if ch == "#":
-            return i, "'#' (comments are not allowed)"
-        if " " < ch <= "~":
-            return i, f"{ch!r} is not allowed"
-        return i, f"U+{ord(ch):04X} is not allowed (one line of ASCII text)"
-    return None
-
-
-def _translate(text):
-    """Rewrite MATLAB spellings; return the new text and a column map.
-
-    ``columns[i]`` is the position in ``text`` of character ``i`` of the
-    result, so syntax errors point at what the user typed.
-    """
-    out, columns = [], []
-    i, n = 0, len(text)
-    while i < n:
-        pair = text[i:i + 2]
-        if pair in (".*", "./", ".^"):
-            i += 1  # drop the MATLAB element-wise dot
-            continue
-        if pair == "~=":
-            out.append("!=")
-            columns += [i, i + 1]
-            i += 2
-            continue
-        if text[i] == "^":
-            out.append("**")
-            columns += [i, i]
-        else:
-            out.append(text[i])
-            columns.append(i)
-        i += 1
-    columns.append(n)
-    return "".join(out), columns
-
-
-def _parse(text):
-    """Parse ``text`` into an :class:`ast.Expression`, with clear errors."""
-    if not isinstance(text, str):
-        raise TypeError(f"{_PREFIX}expected a string, got {type(text).__name__}")
-    if len(text) > MAX_LENGTH:
-        _fail(f"too long ({len(text)} characters, at most {MAX_LENGTH})")
-    if not text.strip(" \t\r\n"):
-        _fail("empty expression")
-    problem = _character_problem(text)
-    if problem is not None:
-        column, what = problem
-        _fail(f"invalid syntax at column {column + 1} in {text.strip()!r}: character {what}")
-    source, columns = _translate(text)
-    try:
-        return ast.parse(source.strip(), mode="eval")
-    except SyntaxError as exc:
-        bracket = _bracket_problem(source, columns)
-        if bracket is not None:
-            where, why = bracket
-            _fail(f"invalid syntax at {where} {text.strip()!r}: {why}")
-        lead = len(source) - len(source.lstrip())
-        # Python's offset is 1-based; 0 or None (or past the text) means "ran out of text"
-        offset = (exc.offset - 1 + lead if exc.offset and (exc.lineno or 1) == 1
-                  else len(source))
-        if offset >= len(source.rstrip()):
-            _fail(f"invalid syntax at the end of {text.strip()!r}: it stops before the "
-                  "expression is complete")
-        _fail(f"invalid syntax at column {columns[offset] + 1} in {text.strip()!r}")
-    except (ValueError, RecursionError, MemoryError):
-        _fail(f"cannot read {text.strip()[:40]!r}")
-
-
-_CLOSING = {")": "(", "]": "[", "}": "{"}
-
-
-def _bracket_problem(source, columns):
-    """What is wrong with the brackets of `source`, or None.
-
-    Returns ``(where, why)``, e.g. ``("the end of", "the '(' at column 4 is never
-    closed: add ')'")``, columns 1-based in the typed text. Python's own message
-    points at the opening bracket of ``sin(t`` as if the error were there; the
-    missing ``)`` belongs at the end.
-    """
-    stack = []
-    for i, ch in enumerate(source):
-        if ch in "([{":
-            stack.append((ch, i))
-        elif ch in _CLOSING:
-            if not stack:
-                return f"column {columns[i] + 1} in", f"this {ch!r} closes nothing"
-            opening, j = stack.pop()
-            if opening != _CLOSING[ch]:
-                return (f"column {columns[i] + 1} in",
-                        f"{ch!r} does not match the {opening!r} at column {columns[j] + 1}")
-    if stack:
-        opening, j = stack[-1]
-        closing = {v: k for k, v in _CLOSING.items()}[opening]
-        return ("the end of",
-                f"the {opening!r} at column {columns[j] + 1} is never closed: add {closing!r}")
-    return None
-
-
 class _Builder:
     """Check a parsed tree and build the tree that gets compiled.
 
@@ -265,22 +144,22 @@ class _Builder:
     # -- walk ----------------------------------------------------------------
     def build(self, node, depth=0):
         if depth > MAX_DEPTH:
-            _fail("expression is too deeply nested")
+            fail("expression is too deeply nested")
         depth += 1
         if isinstance(node, ast.Constant):
             value = node.value
             if isinstance(value, bool) or value is None or value is Ellipsis:
-                _fail(f"'{value}' is not allowed, use a number")
+                fail(f"'{value}' is not allowed, use a number")
             if isinstance(value, complex):
-                _fail("complex numbers are not allowed")
+                fail("complex numbers are not allowed")
             if isinstance(value, (str, bytes)):
-                _fail(f"strings are not allowed ({value!r})")
+                fail(f"strings are not allowed ({value!r})")
             if not isinstance(value, (int, float)):
-                _fail(f"{value!r} is not allowed")
+                fail(f"{value!r} is not allowed")
             try:
                 value = float(value)
             except OverflowError:
-                _fail("number is too large")
+                fail("number is too large")
             return self._number(value)
 
         if isinstance(node, ast.Name):
@@ -291,14 +170,14 @@ class _Builder:
             if name in CONSTANTS:
                 return self._number(CONSTANTS[name])
             if name in FUNCTIONS:
-                _fail(f"'{name}' is a function, call it as {name}(...)")
-            _fail(f"name '{name}' is not allowed ({self._allowed()})")
+                fail(f"'{name}' is a function, call it as {name}(...)")
+            fail(f"name '{name}' is not allowed ({self._allowed()})")
 
         if isinstance(node, ast.BinOp):
             op = type(node.op)
             if op in _REFUSED_BINOPS:
                 symbol = _REFUSED_BINOPS[op]
-                _fail(f"operator '{symbol}' is not allowed{_HINTS.get(symbol, '')}")
+                fail(f"operator '{symbol}' is not allowed{_HINTS.get(symbol, '')}")
             left = self.build(node.left, depth)
             right = self.build(node.right, depth)
             if op is ast.Pow:
@@ -312,14 +191,14 @@ class _Builder:
             if isinstance(node.op, ast.UAdd):
                 return ast.UnaryOp(ast.UAdd(), self.build(node.operand, depth))
             symbol = "not" if isinstance(node.op, ast.Not) else "~"
-            _fail(f"operator '{symbol}' is not allowed")
+            fail(f"operator '{symbol}' is not allowed")
 
         if isinstance(node, ast.Compare):
             for op in node.ops:
                 if not isinstance(op, _COMPARES):
                     word = {ast.Is: "is", ast.IsNot: "is not", ast.In: "in",
                             ast.NotIn: "not in"}.get(type(op), type(op).__name__)
-                    _fail(f"operator '{word}' is not allowed")
+                    fail(f"operator '{word}' is not allowed")
             compare = ast.Compare(self.build(node.left, depth), list(node.ops),
                                   [self.build(c, depth) for c in node.comparators])
             return ast.Call(self._internal("bool"), [compare], [])
@@ -328,27 +207,27 @@ class _Builder:
             return self._call(node, depth)
 
         if isinstance(node, ast.Attribute):
-            _fail(f"attribute access '.{node.attr}' is not allowed")
+            fail(f"attribute access '.{node.attr}' is not allowed")
         what = _CONSTRUCTS.get(type(node), f"'{type(node).__name__}' is")
-        _fail(f"{what} not allowed")
+        fail(f"{what} not allowed")
 
     def _call(self, node, depth):
         func = node.func
         if isinstance(func, ast.Attribute):
-            _fail(f"attribute access '.{func.attr}' is not allowed")
+            fail(f"attribute access '.{func.attr}' is not allowed")
         if not isinstance(func, ast.Name):
-            _fail("only named functions can be called, e.g. sin(t)")
+            fail("only named functions can be called, e.g. sin(t)")
         name = func.id
         if name in self.variables or name in CONSTANTS:
-            _fail(f"'{name}' is not a function")
+            fail(f"'{name}' is not a function")
         if name not in FUNCTIONS:
-            _fail(f"name '{name}' is not allowed ({self._allowed()})")
+            fail(f"name '{name}' is not allowed ({self._allowed()})")
         if node.keywords:
             key = node.keywords[0].arg
-            _fail(f"keyword arguments are not allowed ({name}(..., {key}=...))"
+            fail(f"keyword arguments are not allowed ({name}(..., {key}=...))"
                   if key else f"'**' arguments are not allowed in {name}()")
         if any(isinstance(a, ast.Starred) for a in node.args):
-            _fail(f"starred arguments are not allowed in {name}()")
+            fail(f"starred arguments are not allowed in {name}()")
         low, high = FUNCTIONS[name]
         count = len(node.args)
         if count < low or (high is not None and count > high):
@@ -356,7 +235,7 @@ class _Builder:
                 expected = f"at least {low} arguments"
             else:
                 expected = f"{low} argument" + ("s" if low != 1 else "")
-            _fail(f"{name}() takes {expected}, got {count}")
+            fail(f"{name}() takes {expected}, got {count}")
         args = [self.build(a, depth) for a in node.args]
         return ast.Call(self._internal("f_" + name), args, [])
 
@@ -366,9 +245,9 @@ def _check_variables(variables):
     for name in variables:
         if (not isinstance(name, str) or not name.isidentifier() or keyword.iskeyword(name)
                 or name.startswith(_INTERNAL)):
-            raise ValueError(f"{_PREFIX}invalid variable name {name!r}")
+            raise ValueError(f"{PREFIX}invalid variable name {name!r}")
     if len(set(variables)) != len(variables):
-        raise ValueError(f"{_PREFIX}duplicate variable names in {variables}")
+        raise ValueError(f"{PREFIX}duplicate variable names in {variables}")
     return variables
 
 
@@ -398,7 +277,7 @@ def _build_pair(nodes, variables, make_body, make_lambda):
             functions.append(_make_function(make_lambda(body, builder.used), namespace,
                                             builder.constants))
         except (RecursionError, MemoryError, SyntaxError, ValueError):
-            _fail("expression is too complex")
+            fail("expression is too complex")
         used = builder.used
     return functions[0], functions[1], used
 
@@ -449,10 +328,10 @@ class Expression:
     def _fallback(self, values):
         missing = [n for n in self.names if n not in values]
         if missing:
-            raise TypeError(f"{_PREFIX}missing value for {', '.join(missing)}")
+            raise TypeError(f"{PREFIX}missing value for {', '.join(missing)}")
         unknown = [n for n in values if n not in self.variables]
         if unknown:
-            raise TypeError(f"{_PREFIX}unknown variable {', '.join(unknown)} "
+            raise TypeError(f"{PREFIX}unknown variable {', '.join(unknown)} "
                             f"(variables: {', '.join(self.variables)})")
         with np.errstate(all="ignore"):
             return float(self._slow(**{k: np.float64(v) for k, v in values.items()}))
@@ -485,7 +364,7 @@ def compile_expression(text, variables=("t",)):
         allowed names, functions and operators.
     """
     variables = _check_variables(variables)
-    tree = _parse(text)
+    tree = parse(text)
     fast, slow, used = _build_pair(
         [tree.body], variables, lambda bodies: bodies[0],
         lambda body, used: _lambda(body, keyword_only=variables, required=used))
@@ -527,9 +406,9 @@ def compile_input(text, input_names, state_names, label="--u"):
     n_inputs = len(input_names)
     state_names = _check_variables(state_names)
     if "t" in state_names:
-        raise ValueError(f"{_PREFIX}a state cannot be named 't'")
+        raise ValueError(f"{PREFIX}a state cannot be named 't'")
     variables = ("t",) + state_names
-    tree = _parse(text)
+    tree = parse(text)
     body = tree.body
     nodes = list(body.elts) if isinstance(body, ast.Tuple) else [body]
     if len(nodes) != n_inputs:
