@@ -92,13 +92,35 @@ def test_lab_definitions_at_their_special_points():
         assert space["sat"](5.0, -1.0, 2.0) == 2.0 and space["clip"](-5.0, -1.0, 2.0) == -1.0
 
 
-def test_the_views_follow_the_table():
+#: The lists the table replaced (issue #15), as they were before: the same names must be
+#: accepted and refused, in the same order in messages.
+_BEFORE = {
+    "input": ("sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh",
+              "exp", "log", "log10", "sqrt", "abs", "sign", "floor", "ceil", "min", "max",
+              "mod", "heaviside", "step", "sat", "clip"),
+    "model": ("sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh",
+              "exp", "log", "sqrt"),
+}
+_BEFORE_SETS = {
+    "code": {"sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh",
+             "asinh", "acosh", "atanh", "exp", "log", "sqrt", "floor", "ceil", "copysign",
+             "hypot", "log10", "log2", "expm1", "log1p"},
+    "kernel": {"sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh",
+               "asinh", "acosh", "atanh", "exp", "log", "sqrt", "copysign", "hypot", "log10",
+               "log2", "expm1", "log1p"},
+}
+
+
+def test_the_views_accept_the_names_the_lists_did():
+    for use, names in _BEFORE.items():
+        assert mathfunctions.names(use) == names, use
+    for use, names in _BEFORE_SETS.items():
+        assert set(mathfunctions.names(use)) == names, use
     assert mathfunctions.names() == tuple(f.name for f in TABLE)
-    for use in mathfunctions.USES:
-        chosen = mathfunctions.names(use)
-        assert chosen == tuple(f.name for f in TABLE if use in f.uses)
-    assert set(mathfunctions.names("model")) <= set(mathfunctions.names("input"))
-    assert set(mathfunctions.names("kernel")) <= set(mathfunctions.names("code"))
+    arities = {"atan2": (2, 2), "min": (2, None), "max": (2, None), "mod": (2, 2),
+               "sat": (3, 3), "clip": (3, 3)}
+    for name in _BEFORE["input"]:
+        assert mathfunctions.get(name).arity == arities.get(name, (1, 1)), name
     assert mathfunctions.octave_name("ceil") == "ceil"
     assert mathfunctions.octave_name("min") is None  # n-ary: the export writes its own
     assert mathfunctions.octave_name("no_such_function") is None
@@ -154,3 +176,17 @@ def test_octave_spellings_give_the_same_values(requires_octave):
     for (f, args), got in zip(cases, values):
         expected = float(f.python(*args))
         assert abs(got - expected) <= 1e-14 * max(1.0, abs(expected)), (f.name, args, got)
+
+
+def test_the_sweep_library_rounds_every_kernel_function_as_math_does():
+    """`dynalab.sweep`'s ``lib`` on arrays equals ``math`` element by element, bit for bit,
+    for every function a kernel may call (its NumPy function where that rounds alike)."""
+    from dynalab.solvers.libm_arrays import array_lib
+
+    lib = array_lib()
+    for name in mathfunctions.names("kernel") + ("pow",):
+        record = mathfunctions.get(name)
+        columns = [np.array(column) for column in zip(*_arguments(record))]
+        got = getattr(lib, name)(*columns)
+        expected = [getattr(math, name)(*args) for args in _arguments(record)]
+        assert np.array_equal(got, np.array(expected)), name

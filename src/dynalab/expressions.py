@@ -89,7 +89,6 @@ _SLOW_NS = {"__builtins__": {}, _INTERNAL + "pow": np.power,
             _INTERNAL + "bool": np.float64,
             **{_INTERNAL + "f_" + k: v for k, v in _SLOW.items()}}
 
-_BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
 _REFUSED_BINOPS = {ast.Mod: "%", ast.FloorDiv: "//", ast.MatMult: "@",
                    ast.BitAnd: "&", ast.BitOr: "|", ast.BitXor: "^",
                    ast.LShift: "<<", ast.RShift: ">>"}
