@@ -40,16 +40,15 @@ import math
 
 import numpy as np
 
+from . import mathfunctions
+from .expression_text import MAX_LENGTH, PREFIX, fail, parse
+
 __all__ = ["Expression", "compile_expression", "compile_input", "FUNCTIONS",
            "CONSTANTS", "MAX_LENGTH"]
-
-#: Longest accepted text, in characters.
-MAX_LENGTH = 1000
 
 #: Deepest accepted nesting of the expression tree.
 MAX_DEPTH = 200
 
-_PREFIX = "input expression: "
 _INTERNAL = "__dl_"  # prefix of the generated names; the user can never type it
 
 #: Named constants.
@@ -57,61 +56,11 @@ CONSTANTS = {"pi": math.pi, "e": math.e}
 
 
 # ---------------------------------------------------------------------------
-# Functions.  Each one exists twice: a fast version working on Python floats
-# (``math``), and a numpy version used only when the fast one raised (domain
-# error, overflow, division by zero), which gives numpy's inf/nan instead.
+# Functions (the "input" ones of `dynalab.mathfunctions`).  Each one exists
+# twice: a fast version working on Python floats, and a numpy version used only
+# when the fast one raised (domain error, overflow, division by zero), which
+# gives numpy's inf/nan instead.
 # ---------------------------------------------------------------------------
-
-def _helpers(F):
-    """Build the hand-written functions, returning floats of type ``F``."""
-    one, zero, minus_one = F(1.0), F(0.0), F(-1.0)
-
-    def sign(x):
-        if x > 0:
-            return one
-        if x < 0:
-            return minus_one
-        return x if x != x else zero
-
-    def heaviside(x):
-        if x >= 0:
-            return one
-        if x < 0:
-            return zero
-        return x  # nan
-
-    def mod(x, y):
-        # MATLAB: mod(x, y) = x - floor(x/y)*y, with mod(x, 0) = x.
-        # Python's floored % has the same definition and is exact.
-        if y == 0:
-            return x
-        return x % y
-
-    def fmin(*args):
-        # MATLAB: NaN are ignored unless every argument is NaN.
-        result = args[0]
-        for a in args[1:]:
-            if a < result or result != result:
-                result = a
-        return result
-
-    def fmax(*args):
-        result = args[0]
-        for a in args[1:]:
-            if a > result or result != result:
-                result = a
-        return result
-
-    def clip(x, lo, hi):
-        if x < lo:
-            return lo
-        if x > hi:
-            return hi
-        return x
-
-    return {"sign": sign, "heaviside": heaviside, "step": heaviside, "mod": mod,
-            "min": fmin, "max": fmax, "sat": clip, "clip": clip}
-
 
 def _fast_floor(x):
     return float(math.floor(x))
@@ -121,37 +70,14 @@ def _fast_ceil(x):
     return float(math.ceil(x))
 
 
-_FAST = {
-    "sin": math.sin, "cos": math.cos, "tan": math.tan,
-    "asin": math.asin, "acos": math.acos, "atan": math.atan, "atan2": math.atan2,
-    "sinh": math.sinh, "cosh": math.cosh, "tanh": math.tanh,
-    "exp": math.exp, "log": math.log, "log10": math.log10, "sqrt": math.sqrt,
-    "abs": math.fabs, "floor": _fast_floor, "ceil": _fast_ceil,
-    **_helpers(float),
-}
+# math.floor and math.ceil return ints; an expression's value is a float
+_FAST = {**mathfunctions.python_namespace("input"), "floor": _fast_floor, "ceil": _fast_ceil}
 
-_SLOW = {
-    "sin": np.sin, "cos": np.cos, "tan": np.tan,
-    "asin": np.arcsin, "acos": np.arccos, "atan": np.arctan, "atan2": np.arctan2,
-    "sinh": np.sinh, "cosh": np.cosh, "tanh": np.tanh,
-    "exp": np.exp, "log": np.log, "log10": np.log10, "sqrt": np.sqrt,
-    "abs": np.abs, "floor": np.floor, "ceil": np.ceil,
-    **_helpers(np.float64),
-}
+_SLOW = mathfunctions.numpy_namespace("input")
 
 #: Allowed functions and their number of arguments ``(min, max)``;
 #: ``max`` is None for any number.
-FUNCTIONS = {
-    "sin": (1, 1), "cos": (1, 1), "tan": (1, 1),
-    "asin": (1, 1), "acos": (1, 1), "atan": (1, 1), "atan2": (2, 2),
-    "sinh": (1, 1), "cosh": (1, 1), "tanh": (1, 1),
-    "exp": (1, 1), "log": (1, 1), "log10": (1, 1), "sqrt": (1, 1),
-    "abs": (1, 1), "sign": (1, 1), "floor": (1, 1), "ceil": (1, 1),
-    "min": (2, None), "max": (2, None), "mod": (2, 2),
-    "heaviside": (1, 1), "step": (1, 1), "sat": (3, 3), "clip": (3, 3),
-}
-
-assert set(FUNCTIONS) == set(_FAST) == set(_SLOW)
+FUNCTIONS = {name: mathfunctions.get(name).arity for name in mathfunctions.names("input")}
 
 _FAST_NS = {"__builtins__": {}, _INTERNAL + "pow": math.pow, _INTERNAL + "bool": float,
             **{_INTERNAL + "f_" + k: v for k, v in _FAST.items()}}
@@ -159,7 +85,6 @@ _SLOW_NS = {"__builtins__": {}, _INTERNAL + "pow": np.power,
             _INTERNAL + "bool": np.float64,
             **{_INTERNAL + "f_" + k: v for k, v in _SLOW.items()}}
 
-_BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
 _REFUSED_BINOPS = {ast.Mod: "%", ast.FloorDiv: "//", ast.MatMult: "@",
                    ast.BitAnd: "&", ast.BitOr: "|", ast.BitXor: "^",
                    ast.LShift: "<<", ast.RShift: ">>"}
@@ -175,132 +100,6 @@ _CONSTRUCTS = {
     ast.JoinedStr: "strings are", ast.FormattedValue: "strings are",
     ast.Starred: "starred arguments are", ast.Await: "'await' is",
 }
-
-
-def _fail(message):
-    raise ValueError(_PREFIX + message)
-
-
-# ---------------------------------------------------------------------------
-# Text -> checked tree
-# ---------------------------------------------------------------------------
-
-#: Printable ASCII characters that are no part of any expression (``#`` starts a
-#: comment for Python's parser, ``;`` separates statements for Octave's).
-_FOREIGN = frozenset("#;\\$?`")
-
-
-def _character_problem(text):
-    """``(column, description)`` of the first character outside the grammar, or None.
-
-    Only printable ASCII is accepted (a space is the only blank): a line break
-    or a ``#`` would let the text end a comment or a statement wherever it is
-    shown, and Python's parser drops ``# ...`` silently.
-    """
-    for i, ch in enumerate(text):
-        if " " <= ch <= "~" and ch not in _FOREIGN:
-            continue
-        if ch == "#":
-            return i, "'#' (comments are not allowed)"
-        if " " < ch <= "~":
-            return i, f"{ch!r} is not allowed"
-        return i, f"U+{ord(ch):04X} is not allowed (one line of ASCII text)"
-    return None
-
-
-def _translate(text):
-    """Rewrite MATLAB spellings; return the new text and a column map.
-
-    ``columns[i]`` is the position in ``text`` of character ``i`` of the
-    result, so syntax errors point at what the user typed.
-    """
-    out, columns = [], []
-    i, n = 0, len(text)
-    while i < n:
-        pair = text[i:i + 2]
-        if pair in (".*", "./", ".^"):
-            i += 1  # drop the MATLAB element-wise dot
-            continue
-        if pair == "~=":
-            out.append("!=")
-            columns += [i, i + 1]
-            i += 2
-            continue
-        if text[i] == "^":
-            out.append("**")
-            columns += [i, i]
-        else:
-            out.append(text[i])
-            columns.append(i)
-        i += 1
-    columns.append(n)
-    return "".join(out), columns
-
-
-def _parse(text):
-    """Parse ``text`` into an :class:`ast.Expression`, with clear errors."""
-    if not isinstance(text, str):
-        raise TypeError(f"{_PREFIX}expected a string, got {type(text).__name__}")
-    if len(text) > MAX_LENGTH:
-        _fail(f"too long ({len(text)} characters, at most {MAX_LENGTH})")
-    if not text.strip(" \t\r\n"):
-        _fail("empty expression")
-    problem = _character_problem(text)
-    if problem is not None:
-        column, what = problem
-        _fail(f"invalid syntax at column {column + 1} in {text.strip()!r}: character {what}")
-    source, columns = _translate(text)
-    try:
-        return ast.parse(source.strip(), mode="eval")
-    except SyntaxError as exc:
-        bracket = _bracket_problem(source, columns)
-        if bracket is not None:
-            where, why = bracket
-            _fail(f"invalid syntax at {where} {text.strip()!r}: {why}")
-        lead = len(source) - len(source.lstrip())
-        # Python's offset is 1-based; 0 or None (or past the text) means "ran out of text"
-        offset = (exc.offset - 1 + lead if exc.offset and (exc.lineno or 1) == 1
-                  else len(source))
-        if offset >= len(source.rstrip()):
-            _fail(f"invalid syntax at the end of {text.strip()!r}: it stops before the "
-                  "expression is complete")
-        _fail(f"invalid syntax at column {columns[offset] + 1} in {text.strip()!r}")
-    except (ValueError, RecursionError, MemoryError):
-        _fail(f"cannot read {text.strip()[:40]!r}")
-
-
-_CLOSING = {")": "(", "]": "[", "}": "{"}
-
-
-#: The checked parse of an expression's text (MATLAB spellings read), for the Octave export.
-parse_tree = _parse
-
-
-def _bracket_problem(source, columns):
-    """What is wrong with the brackets of `source`, or None.
-
-    Returns ``(where, why)``, e.g. ``("the end of", "the '(' at column 4 is never
-    closed: add ')'")``, columns 1-based in the typed text. Python's own message
-    points at the opening bracket of ``sin(t`` as if the error were there; the
-    missing ``)`` belongs at the end.
-    """
-    stack = []
-    for i, ch in enumerate(source):
-        if ch in "([{":
-            stack.append((ch, i))
-        elif ch in _CLOSING:
-            if not stack:
-                return f"column {columns[i] + 1} in", f"this {ch!r} closes nothing"
-            opening, j = stack.pop()
-            if opening != _CLOSING[ch]:
-                return (f"column {columns[i] + 1} in",
-                        f"{ch!r} does not match the {opening!r} at column {columns[j] + 1}")
-    if stack:
-        opening, j = stack[-1]
-        closing = {v: k for k, v in _CLOSING.items()}[opening]
-        return ("the end of",
-                f"the {opening!r} at column {columns[j] + 1} is never closed: add {closing!r}")
-    return None
 
 
 class _Builder:
@@ -340,22 +139,22 @@ class _Builder:
     # -- walk ----------------------------------------------------------------
     def build(self, node, depth=0):
         if depth > MAX_DEPTH:
-            _fail("expression is too deeply nested")
+            fail("expression is too deeply nested")
         depth += 1
         if isinstance(node, ast.Constant):
             value = node.value
             if isinstance(value, bool) or value is None or value is Ellipsis:
-                _fail(f"'{value}' is not allowed, use a number")
+                fail(f"'{value}' is not allowed, use a number")
             if isinstance(value, complex):
-                _fail("complex numbers are not allowed")
+                fail("complex numbers are not allowed")
             if isinstance(value, (str, bytes)):
-                _fail(f"strings are not allowed ({value!r})")
+                fail(f"strings are not allowed ({value!r})")
             if not isinstance(value, (int, float)):
-                _fail(f"{value!r} is not allowed")
+                fail(f"{value!r} is not allowed")
             try:
                 value = float(value)
             except OverflowError:
-                _fail("number is too large")
+                fail("number is too large")
             return self._number(value)
 
         if isinstance(node, ast.Name):
@@ -366,14 +165,14 @@ class _Builder:
             if name in CONSTANTS:
                 return self._number(CONSTANTS[name])
             if name in FUNCTIONS:
-                _fail(f"'{name}' is a function, call it as {name}(...)")
-            _fail(f"name '{name}' is not allowed ({self._allowed()})")
+                fail(f"'{name}' is a function, call it as {name}(...)")
+            fail(f"name '{name}' is not allowed ({self._allowed()})")
 
         if isinstance(node, ast.BinOp):
             op = type(node.op)
             if op in _REFUSED_BINOPS:
                 symbol = _REFUSED_BINOPS[op]
-                _fail(f"operator '{symbol}' is not allowed{_HINTS.get(symbol, '')}")
+                fail(f"operator '{symbol}' is not allowed{_HINTS.get(symbol, '')}")
             left = self.build(node.left, depth)
             right = self.build(node.right, depth)
             if op is ast.Pow:
@@ -387,14 +186,14 @@ class _Builder:
             if isinstance(node.op, ast.UAdd):
                 return ast.UnaryOp(ast.UAdd(), self.build(node.operand, depth))
             symbol = "not" if isinstance(node.op, ast.Not) else "~"
-            _fail(f"operator '{symbol}' is not allowed")
+            fail(f"operator '{symbol}' is not allowed")
 
         if isinstance(node, ast.Compare):
             for op in node.ops:
                 if not isinstance(op, _COMPARES):
                     word = {ast.Is: "is", ast.IsNot: "is not", ast.In: "in",
                             ast.NotIn: "not in"}.get(type(op), type(op).__name__)
-                    _fail(f"operator '{word}' is not allowed")
+                    fail(f"operator '{word}' is not allowed")
             compare = ast.Compare(self.build(node.left, depth), list(node.ops),
                                   [self.build(c, depth) for c in node.comparators])
             return ast.Call(self._internal("bool"), [compare], [])
@@ -403,27 +202,27 @@ class _Builder:
             return self._call(node, depth)
 
         if isinstance(node, ast.Attribute):
-            _fail(f"attribute access '.{node.attr}' is not allowed")
+            fail(f"attribute access '.{node.attr}' is not allowed")
         what = _CONSTRUCTS.get(type(node), f"'{type(node).__name__}' is")
-        _fail(f"{what} not allowed")
+        fail(f"{what} not allowed")
 
     def _call(self, node, depth):
         func = node.func
         if isinstance(func, ast.Attribute):
-            _fail(f"attribute access '.{func.attr}' is not allowed")
+            fail(f"attribute access '.{func.attr}' is not allowed")
         if not isinstance(func, ast.Name):
-            _fail("only named functions can be called, e.g. sin(t)")
+            fail("only named functions can be called, e.g. sin(t)")
         name = func.id
         if name in self.variables or name in CONSTANTS:
-            _fail(f"'{name}' is not a function")
+            fail(f"'{name}' is not a function")
         if name not in FUNCTIONS:
-            _fail(f"name '{name}' is not allowed ({self._allowed()})")
+            fail(f"name '{name}' is not allowed ({self._allowed()})")
         if node.keywords:
             key = node.keywords[0].arg
-            _fail(f"keyword arguments are not allowed ({name}(..., {key}=...))"
+            fail(f"keyword arguments are not allowed ({name}(..., {key}=...))"
                   if key else f"'**' arguments are not allowed in {name}()")
         if any(isinstance(a, ast.Starred) for a in node.args):
-            _fail(f"starred arguments are not allowed in {name}()")
+            fail(f"starred arguments are not allowed in {name}()")
         low, high = FUNCTIONS[name]
         count = len(node.args)
         if count < low or (high is not None and count > high):
@@ -431,7 +230,7 @@ class _Builder:
                 expected = f"at least {low} arguments"
             else:
                 expected = f"{low} argument" + ("s" if low != 1 else "")
-            _fail(f"{name}() takes {expected}, got {count}")
+            fail(f"{name}() takes {expected}, got {count}")
         args = [self.build(a, depth) for a in node.args]
         return ast.Call(self._internal("f_" + name), args, [])
 
@@ -441,9 +240,9 @@ def _check_variables(variables):
     for name in variables:
         if (not isinstance(name, str) or not name.isidentifier() or keyword.iskeyword(name)
                 or name.startswith(_INTERNAL)):
-            raise ValueError(f"{_PREFIX}invalid variable name {name!r}")
+            raise ValueError(f"{PREFIX}invalid variable name {name!r}")
     if len(set(variables)) != len(variables):
-        raise ValueError(f"{_PREFIX}duplicate variable names in {variables}")
+        raise ValueError(f"{PREFIX}duplicate variable names in {variables}")
     return variables
 
 
@@ -473,7 +272,7 @@ def _build_pair(nodes, variables, make_body, make_lambda):
             functions.append(_make_function(make_lambda(body, builder.used), namespace,
                                             builder.constants))
         except (RecursionError, MemoryError, SyntaxError, ValueError):
-            _fail("expression is too complex")
+            fail("expression is too complex")
         used = builder.used
     return functions[0], functions[1], used
 
@@ -524,10 +323,10 @@ class Expression:
     def _fallback(self, values):
         missing = [n for n in self.names if n not in values]
         if missing:
-            raise TypeError(f"{_PREFIX}missing value for {', '.join(missing)}")
+            raise TypeError(f"{PREFIX}missing value for {', '.join(missing)}")
         unknown = [n for n in values if n not in self.variables]
         if unknown:
-            raise TypeError(f"{_PREFIX}unknown variable {', '.join(unknown)} "
+            raise TypeError(f"{PREFIX}unknown variable {', '.join(unknown)} "
                             f"(variables: {', '.join(self.variables)})")
         with np.errstate(all="ignore"):
             return float(self._slow(**{k: np.float64(v) for k, v in values.items()}))
@@ -560,7 +359,7 @@ def compile_expression(text, variables=("t",)):
         allowed names, functions and operators.
     """
     variables = _check_variables(variables)
-    tree = _parse(text)
+    tree = parse(text)
     fast, slow, used = _build_pair(
         [tree.body], variables, lambda bodies: bodies[0],
         lambda body, used: _lambda(body, keyword_only=variables, required=used))
@@ -602,9 +401,9 @@ def compile_input(text, input_names, state_names, label="--u"):
     n_inputs = len(input_names)
     state_names = _check_variables(state_names)
     if "t" in state_names:
-        raise ValueError(f"{_PREFIX}a state cannot be named 't'")
+        raise ValueError(f"{PREFIX}a state cannot be named 't'")
     variables = ("t",) + state_names
-    tree = _parse(text)
+    tree = parse(text)
     body = tree.body
     nodes = list(body.elts) if isinstance(body, ast.Tuple) else [body]
     if len(nodes) != n_inputs:

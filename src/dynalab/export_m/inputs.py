@@ -9,6 +9,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .. import mathfunctions
 from .. import signals as _signals
 from .._text import count
 from ..models import Model
@@ -17,9 +18,9 @@ from .octave_text import ExportError, octave_atom, octave_comment_text, octave_n
 __all__ = ["octave_input"]
 
 
-_DIRECT_FUNCTIONS = {"sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh",
-                     "tanh", "exp", "log", "log10", "sqrt", "abs", "sign", "floor", "ceil",
-                     "mod"}
+#: Input-expression functions spelled the same in Octave/MATLAB (from the one table).
+_DIRECT_FUNCTIONS = frozenset(name for name in mathfunctions.names("input")
+                              if mathfunctions.octave_name(name) == name)
 _OPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "^"}
 _CMPS = {ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=", ast.Eq: "==", ast.NotEq: "~="}
 
@@ -74,10 +75,11 @@ def _expression_to_octave(node: ast.AST, state_names: Sequence[str]) -> str:
 
 def _expression_input(text: str, model: Model) -> tuple[list[str], str]:
     from .. import expressions
+    from ..expression_text import parse
 
     try:
         expressions.compile_input(text, model.input_names, model.state_names)  # validates
-        tree = expressions.parse_tree(text)  # the same parse, with MATLAB spellings read
+        tree = parse(text)  # the same parse, with MATLAB spellings read
     except ValueError as exc:
         raise ExportError(str(exc)) from None
     body = tree.body

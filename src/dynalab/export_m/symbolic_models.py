@@ -7,6 +7,7 @@ from __future__ import annotations
 import re
 from typing import Sequence
 
+from .. import mathfunctions
 from ..models import Model
 from .octave_text import OCTAVE_KEYWORDS, ExportError, octave_comment_text
 
@@ -30,10 +31,7 @@ _OCTAVE_BUILTINS = frozenset("""
 _FIXED_NAMES = frozenset({"t", "x", "u", "dx"})
 
 #: sympy functions whose Octave spelling (by sympy's printer) is core MATLAB too.
-_SYMPY_FUNCTIONS = frozenset({
-    "sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh", "asinh",
-    "acosh", "atanh", "exp", "log", "Abs", "sign", "floor", "ceiling", "Max", "Min", "Mod",
-    "Heaviside", "Piecewise"})
+_SYMPY_FUNCTIONS = mathfunctions.sympy_class_names() | {"Piecewise"}
 
 _IDENTIFIER = r"[A-Za-z][A-Za-z0-9_]{0,62}"
 

@@ -12,19 +12,15 @@ The numeric functions are generated Python source (see
 
 from __future__ import annotations
 
-import keyword
-import numbers
-import re
-import unicodedata
-from typing import Any, Mapping
 
 import numpy as np
 import sympy as sp
-from sympy.physics.mechanics import LagrangesMethod, dynamicsymbols
+from sympy.physics.mechanics import dynamicsymbols
 
-from .._text import count as _count
-from ..models.base import MechanicalModel, Parameter, _check_state, _rate_unit
-from . import codegen, drawing
+from ..models.base import MechanicalModel, check_state, rate_unit
+from . import arguments, codegen, drawing
+from . import lagrange_equations as steps
+from .generated_model import GeneratedModel, kernel_constants_from
 
 __all__ = ["from_lagrangian", "LagrangianModel", "Derivation"]
 
@@ -53,7 +49,7 @@ class Derivation:
     """
 
     def __init__(self, lagrangian, coordinates, inputs, parameters, forces, dissipation,
-                 mass_matrix, forcing, to_dynamic):
+                 mass_matrix, forcing):
         self.lagrangian = lagrangian
         self.coordinates = coordinates
         self.inputs = inputs
@@ -62,7 +58,6 @@ class Derivation:
         self.dissipation = dissipation
         self.mass_matrix = mass_matrix
         self.forcing = forcing
-        self._to_dynamic = to_dynamic
 
     def equations(self) -> list:
         """``[Eq(sum_j M_ij q_j'', F_i), ...]``, one per coordinate."""
@@ -100,45 +95,6 @@ class _EquationsText(str):
 
     def __call__(self) -> list:
         return self.derivation.equations()
-
-
-class GeneratedModel:
-    """What the models made from generated code share (`from_lagrangian`, `from_equations`).
-
-    The class holds the compiled factory ``_make`` and the defaults given when the model
-    was made; each instance gets the functions for its parameter values. The names in
-    ``_direct`` become instance attributes that shadow the methods, so that `simulate`
-    calls the generated function without a Python layer in between.
-    """
-
-    _make: Any = None
-    _x0: tuple = ()
-    _u0: tuple = ()
-    _direct: tuple = ("rhs",)
-    #: The compiled `draw=` points (`dynalab.symbolic.drawing.Drawing`), or None; a class
-    #: with one also has the method ``geometry(x)`` (a class without has none: animations
-    #: then draw the time plot).
-    _drawing: Any = None
-
-    def _setup(self) -> None:
-        values = [self.params[p.name] for p in self.parameters]
-        funcs = type(self)._make(*values)
-        for key, fn in funcs.items():
-            object.__setattr__(self, "_gen_" + key, fn)
-        for name in self._direct:
-            object.__setattr__(self, name, funcs[name])
-        if self._drawing is not None:
-            object.__setattr__(self, "_gen_points", self._drawing.make(*values))
-
-    @property
-    def default_x0(self) -> np.ndarray:
-        """Initial state given when the model was made (zeros by default)."""
-        return np.array(self._x0, dtype=float) if self._x0 else np.zeros(self.n_states)
-
-    @property
-    def default_u(self) -> np.ndarray:
-        """Constant input given when the model was made (zeros by default)."""
-        return np.array(self._u0, dtype=float) if self._u0 else np.zeros(self.n_inputs)
 
 
 class LagrangianModel(GeneratedModel, MechanicalModel):
@@ -192,10 +148,10 @@ class LagrangianModel(GeneratedModel, MechanicalModel):
         x = np.asarray(x, dtype=float)
         if x.ndim == 2:
             if x.shape[1] != self.n_states:
-                _check_state(self, np.zeros(x.shape[1]))
+                check_state(self, np.zeros(x.shape[1]))
             fn = self._gen_energy
             return np.array([fn(row) for row in x.tolist()])
-        _check_state(self, x)
+        check_state(self, x)
         return self._gen_energy(x)
 
     def potential_energy(self, q):
@@ -234,133 +190,7 @@ class LagrangianModel(GeneratedModel, MechanicalModel):
         return self.derivation.latex()
 
 
-def _kernel_constants_from(constants, names):
-    """``_kernel_constants(params)`` from the generated ``kernel_constants(*values)``.
-
-    Parameter values may be arrays (a sweep): the constants are then computed for each
-    variant with floats, as its own model computes them, so a variant's numbers are
-    exactly those of its single run.
-    """
-
-    def kernel_constants(params):
-        values = [params[name] for name in names]
-        if not any(np.ndim(v) for v in values):
-            return constants(*[float(v) for v in values])
-        arrays = np.broadcast_arrays(*[np.asarray(v, dtype=float) for v in values])
-        rows = [constants(*row) for row in zip(*[a.ravel().tolist() for a in arrays])]
-        return tuple(np.array(column).reshape(arrays[0].shape) for column in zip(*rows))
-
-    return kernel_constants
-
-
 # -- argument checks ------------------------------------------------------------------------
-
-
-def _name_of(sym) -> str:
-    if isinstance(sym, sp.Symbol):
-        return sym.name
-    if isinstance(sym, sp.core.function.AppliedUndef):
-        return sym.func.__name__
-    raise TypeError(f"expected a sympy symbol or dynamicsymbol, got {sym!r}")
-
-
-_RESERVED = codegen.FUNCTION_NAMES
-
-
-def _check_name(name: str, what: str) -> None:
-    if not name.isidentifier() or keyword.iskeyword(name):
-        raise ValueError(f"{what} name {name!r} is not a valid identifier")
-    if name.startswith("_"):
-        raise ValueError(f"{what} name {name!r} must not start with '_'")
-    if name in _RESERVED or hasattr(LagrangianModel, name) or name == "geometry":
-        raise ValueError(f"{what} name {name!r} is reserved; choose another name")
-
-
-#: Most coordinates, inputs and parameters of one model (each table).
-MAX_NAMES = 1000
-
-#: Unicode categories refused in text fields (they could end a comment in generated code).
-_CONTROL_CATEGORIES = frozenset({"Cc", "Cf", "Zl", "Zp", "Cs"})
-
-
-def _expression(value, what: str):
-    """`value` as a sympy expression; text is refused (sympify would evaluate it as Python)."""
-    if isinstance(value, str):
-        raise TypeError(f"{what}: expected a sympy expression, got a string; build it from "
-                        "sympy symbols (a model written as text is a TOML model file: "
-                        "dynalab.symbolic.load_model)")
-    try:
-        expr = sp.sympify(value, strict=True)
-    except (sp.SympifyError, TypeError, ValueError):
-        raise TypeError(f"{what}: expected a sympy expression or a number, got "
-                        f"{type(value).__name__}") from None
-    if not isinstance(expr, sp.Expr):
-        raise TypeError(f"{what}: expected a scalar sympy expression, got {type(expr).__name__}")
-    return expr
-
-
-def _one_line_text(value: Any, what: str) -> str:
-    """A text field (description, unit): a string of one line without control characters."""
-    if not isinstance(value, str):
-        raise TypeError(f"{what}: expected text (str), got {type(value).__name__}")
-    for i, ch in enumerate(value):
-        if unicodedata.category(ch) in _CONTROL_CATEGORIES:
-            raise ValueError(f"{what}: control character U+{ord(ch):04X} at position {i + 1}; "
-                             "text fields are one line without control characters")
-    return value
-
-
-def _parameter(sym_name: str, value: Any, domain: str) -> Parameter:
-    if isinstance(value, Parameter):
-        if value.name != sym_name:
-            raise ValueError(f"parameter {sym_name!r}: its Parameter is named {value.name!r}")
-        _one_line_text(value.unit, f"parameter {sym_name!r}: unit")
-        _one_line_text(value.description, f"parameter {sym_name!r}: description")
-        return value
-    unit, description = "", f"parameter {sym_name}"
-    if isinstance(value, (tuple, list)):
-        if not 1 <= len(value) <= 3:
-            raise ValueError(f"parameter {sym_name!r}: expected value, (value, unit) or "
-                             f"(value, unit, description), got {value!r}")
-        value, *rest = value
-        if rest:
-            unit = _one_line_text(rest[0], f"parameter {sym_name!r}: unit")
-        if len(rest) > 1:
-            description = _one_line_text(rest[1], f"parameter {sym_name!r}: description")
-    if isinstance(value, sp.Basic):
-        if not value.is_number:
-            raise ValueError(f"parameter {sym_name!r}: value must be a number, got {value}")
-        value = float(value)
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"parameter {sym_name!r}: value must be a real number, got {value!r}")
-    return Parameter(sym_name, float(value), unit, description, domain)
-
-
-def _domain(sym) -> str:
-    if getattr(sym, "is_positive", None):
-        return "positive"
-    if getattr(sym, "is_nonnegative", None):
-        return "nonnegative"
-    return "real"
-
-
-def _units(values, count: int, what: str) -> tuple:
-    if values is None:
-        return ("",) * count
-    values = (values,) if isinstance(values, str) else tuple(values)
-    if len(values) != count:
-        raise ValueError(f"{what}: expected {_count(count, 'unit')}, got {len(values)}")
-    return tuple(_one_line_text(v, f"{what}[{k}]") for k, v in enumerate(values))
-
-
-def _class_name(name: str) -> str:
-    parts = [p for p in re.split(r"[^0-9A-Za-z]+", name) if p]
-    text = "".join(p[:1].upper() + p[1:] for p in parts)
-    return text if text.isidentifier() else "DerivedModel"
-
-
-def _sstr(expr) -> str:
-    return sp.sstr(expr).replace("**", "^")
 
 
 # -- main entry point ------------------------------------------------------------------------
@@ -447,195 +277,47 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
     >>> model.equations()
     [Eq(l**2*m*Derivative(th(t), (t, 2)), -b*Derivative(th(t), t) - g*l*m*sin(th(t)) + tau)]
     """
-    if isinstance(q, sp.Basic):
-        q = [q]
-    q = tuple(q)
-    if not q:
-        raise ValueError("q: give at least one generalized coordinate")
-    if len(q) > MAX_NAMES:
-        raise ValueError(f"q: {len(q)} coordinates, at most {MAX_NAMES}")
-    for qi in q:
-        if not isinstance(qi, sp.core.function.AppliedUndef) or qi.args != (_T,):
-            raise ValueError(f"coordinate {qi!r} must be a dynamicsymbol, e.g. dynamicsymbols('q1')")
-    n = len(q)
-    qnames = [_name_of(qi) for qi in q]
-    dqnames = ["d" + s for s in qnames]
-    inputs = tuple([inputs] if isinstance(inputs, sp.Basic) else inputs)
-    if len(inputs) > MAX_NAMES:
-        raise ValueError(f"inputs: {len(inputs)} inputs, at most {MAX_NAMES}")
-    unames = [_name_of(ui) for ui in inputs]
-    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_\-]*", name):
-        raise ValueError(f"model name must be letters, digits, '_' or '-', got {name!r}")
-
-    # parameters, by name
-    if not isinstance(params, Mapping):
-        raise TypeError("params must be a mapping of parameter symbols to values")
-    if len(params) > MAX_NAMES:
-        raise ValueError(f"params: {len(params)} parameters, at most {MAX_NAMES}")
-    psyms: dict[str, Any] = {}
-    pvalues: dict[str, Any] = {}
-    for key, value in params.items():
-        pname = key if isinstance(key, str) else _name_of(key)
-        if pname in pvalues:
-            raise ValueError(f"parameter {pname!r} is given twice")
-        psyms[pname] = key
-        pvalues[pname] = value
-
-    names = qnames + dqnames + unames + list(pvalues)
-    for what, group in (("coordinate", qnames), ("velocity", dqnames), ("input", unames),
-                        ("parameter", list(pvalues))):
-        for s in group:
-            _check_name(s, what)
-    seen: set = set()
-    dup = sorted({s for s in names if s in seen or seen.add(s)})  # linear: a set, no count()
-    if dup:
-        raise ValueError(f"names used twice (coordinates, velocities d<name>, inputs, parameters): "
-                         f"{', '.join(dup)}")
-
-    # plain symbols for the generated code
-    qp = tuple(sp.Symbol(s, real=True) for s in qnames)
-    dqp = tuple(sp.Symbol(s, real=True) for s in dqnames)
-    up = tuple(sp.Symbol(s, real=True) for s in unames)
-    tp = sp.Symbol("t", real=True)
-    to_plain: dict = {}
-    for qi, a, b in zip(q, qp, dqp):
-        to_plain[qi.diff(_T)] = b
-        to_plain[qi] = a
-    for ui, a in zip(inputs, up):
-        to_plain[ui] = a
-    to_plain[_T] = tp
-
-    L = _expression(L, "L")
-    dissipation = _expression(dissipation, "dissipation")
-    if forces is None:
-        forces = [sp.S.Zero] * n
-    elif isinstance(forces, Mapping):
-        unknown = [k for k in forces if k not in q and k not in qnames]
-        if unknown:
-            raise ValueError(f"forces: {unknown[0]!r} is not a coordinate ({', '.join(qnames)})")
-        forces = [_expression(forces.get(qi, forces.get(s, 0)), f"forces[{s!r}]")
-                  for qi, s in zip(q, qnames)]
-    else:
-        if isinstance(forces, (str, sp.Expr)):
-            forces = [forces]
-        forces = [_expression(f, f"forces[{k}]") for k, f in enumerate(
-            forces if isinstance(forces, (list, tuple)) else list(forces))]
-        if len(forces) != n:
-            raise ValueError(f"forces: expected {n} generalized forces ({', '.join(qnames)}), "
-                             f"got {len(forces)}")
-
-    # map the parameter symbols found in the expressions by name
-    by_name: dict[str, sp.Symbol] = {}
-    allowed_plain = {"L": set(), "dissipation": set(), "forces": {"t"}}
-    for label, exprs in (("L", [L]), ("dissipation", [dissipation]), ("forces", forces)):
-        for e in exprs:
-            for d in e.atoms(sp.Derivative):
-                if d not in to_plain:
-                    raise ValueError(f"{label}: {d} is not a first derivative of a coordinate "
-                                     f"({', '.join(qnames)})")
-            for fn in e.atoms(sp.core.function.AppliedUndef):
-                if fn not in to_plain:
-                    raise ValueError(f"{label}: {fn} is neither a coordinate nor an input")
-                if fn in inputs and label != "forces":
-                    raise ValueError(f"{label}: the input {fn} may appear only in the forces")
-            for s in e.xreplace(to_plain).free_symbols:
-                if s in qp or s in dqp or s in up or s == tp:
-                    if s in up and label != "forces":
-                        raise ValueError(f"{label}: the input {s} may appear only in the forces")
-                    if s == tp and "t" not in allowed_plain[label]:
-                        raise ValueError(f"{label}: must not depend on time explicitly "
-                                         "(use an input or a time-dependent force)")
-                    continue
-                if s.name in qnames or s.name in dqnames:
-                    raise ValueError(f"{label}: {s.name!r} is a plain symbol; use the dynamicsymbol "
-                                     f"of the coordinate (and its .diff(t)) instead")
-                if s.name not in pvalues:
-                    raise ValueError(f"{label}: symbol {s.name!r} is neither a coordinate, a "
-                                     f"velocity, an input nor a parameter (give its value in params)")
-                other = by_name.setdefault(s.name, s)
-                if other != s:
-                    raise ValueError(f"two different symbols are named {s.name!r} "
-                                     "(different assumptions?)")
-    # An input in no force would be accepted and silently do nothing (a torque
-    # that never moves the pendulum); model files come through here too.
-    for ui, uname in zip(inputs, unames):
-        if not any(f.has(ui) for f in forces):
-            raise ValueError(f"input {uname} reaches no equation: give forces=[...] with "
-                             f"{uname} in the generalized force of a coordinate (in a model "
-                             f"file: a [forces] entry that uses {uname})")
-    pplain = {}
-    for pname in pvalues:
-        sym = by_name.get(pname)
-        key = psyms[pname]
-        if sym is None:
-            sym = key if isinstance(key, sp.Symbol) else sp.Symbol(pname)
-        pplain[pname] = sym
-    parameters = tuple(_parameter(pname, pvalues[pname], _domain(pplain[pname])) for pname in pvalues)
-    psym_tuple = tuple(pplain[p] for p in pvalues)
-    # the generated code uses plain, assumption-free parameter symbols of the same names
-    gen_p = tuple(sp.Symbol(p) for p in pvalues)
-    to_plain.update({s: g for s, g in zip(psym_tuple, gen_p)})
-    drawn = None if draw is None else _drawing(draw, q, qp, dqp, pplain, gen_p, to_plain, name)
-
-    # derivation
-    lm = LagrangesMethod(L, list(q))
-    lm.form_lagranges_equations()
-    M = sp.Matrix(lm.mass_matrix)
-    F = sp.Matrix(lm.forcing)
-    for i, qi in enumerate(q):
-        F[i] = F[i] + forces[i] - dissipation.diff(qi.diff(_T))
-    Mp = M.xreplace(to_plain)
-    Fp = F.xreplace(to_plain)
-    bad = Mp.free_symbols - set(qp) - set(gen_p)
-    if bad or Mp.has(sp.Derivative):
-        raise ValueError("L must be at most quadratic in the velocities (its mass matrix depends "
-                         f"on {', '.join(sorted(str(s) for s in bad)) or 'accelerations'})")
-    if Fp.has(sp.Derivative):
-        raise ValueError("the forcing depends on accelerations; check L and the forces")
-
-    Lp = L.xreplace(to_plain)
-    zero_v = {v: 0 for v in dqp}
-    L0 = Lp.xreplace(zero_v)
-    L1 = sp.expand(sum((Lp.diff(v).xreplace(zero_v) * v for v in dqp), sp.S.Zero))
-    energy = sum((v * Lp.diff(v) for v in dqp), sp.S.Zero) - Lp
-    Qp = [f.xreplace(to_plain) for f in forces]
-    Rp = dissipation.xreplace(to_plain)
-
-    red = lambda e: codegen.reduce_expression(e, gen_p, simplify)  # noqa: E731
-    Mr = sp.Matrix(n, n, lambda i, j: red(Mp[max(i, j), min(i, j)]))
-    Fr = sp.Matrix([red(e) for e in Fp])
-    V = red(-L0)
-    spec = codegen.Spec(
-        params=gen_p, q=qp, dq=dqp, u=up, t=tp, M=Mr, F=Fr,
-        energy=red(energy), potential=V,
-        gravity=sp.Matrix([red(V.diff(a)) for a in qp]),
-    )
-    fric = [Rp.diff(v) for v in dqp]
-    if all(e.free_symbols <= set(dqp) | set(gen_p) for e in fric):
-        spec.friction = sp.Matrix([red(e) for e in fric])
-    if all(e.free_symbols <= set(up) | set(gen_p) for e in Qp):
-        spec.input_forces = sp.Matrix([red(e) for e in Qp])
-    if red(L1) == 0:
-        C = sp.zeros(n, n)
-        for k in range(n):
-            for j in range(n):
-                C[k, j] = red(sum((Mr[k, j].diff(qp[i]) + Mr[k, i].diff(qp[j]) - Mr[i, j].diff(qp[k]))
-                                  / 2 * dqp[i] for i in range(n)))
-        spec.coriolis = C
+    q = steps.coordinates(q)
+    qnames = [arguments.name_of(qi) for qi in q]
+    inputs = steps.input_symbols(inputs)
+    syms = steps.Symbols(q, inputs, qnames, ["d" + s for s in qnames],
+                         [arguments.name_of(ui) for ui in inputs])
+    steps.check_model_name(name)
+    psyms, pvalues = steps.parameters_by_name(params)
+    steps.check_names(syms, list(pvalues), LagrangianModel)
+    steps.plain_symbols(syms)
+    L = arguments.expression(L, "L")
+    dissipation = arguments.expression(dissipation, "dissipation")
+    forces = steps.generalized_forces(forces, q, qnames)
+    by_name = steps.symbols_by_name(L, dissipation, forces, syms, pvalues)
+    steps.check_inputs_reach_forces(syms, forces)
+    pplain, parameters, psym_tuple, gen_p = steps.parameter_symbols(psyms, pvalues, by_name, syms)
+    drawn = None if draw is None else _drawing(draw, q, syms.qp, syms.dqp, pplain, gen_p,
+                                               syms.to_plain, name)
+    Mp, Fp = steps.equations_of_motion(L, forces, dissipation, syms, gen_p)
+    Lp = L.xreplace(syms.to_plain)
+    Qp = [f.xreplace(syms.to_plain) for f in forces]
+    Rp = dissipation.xreplace(syms.to_plain)
+    spec = steps.spec(Lp, Mp, Fp, Qp, Rp, syms, gen_p, simplify)
     source, make, kernel = codegen.generate(spec, title=name)
 
     # symbolic side, back in the dynamic symbols
-    to_dynamic = {v: k for k, v in to_plain.items()}
-    derivation = Derivation(
-        L, q, inputs, psym_tuple, tuple(forces), dissipation,
-        Mr.xreplace(to_dynamic), Fr.xreplace(to_dynamic), to_dynamic)
-
-    text = _equations_text(qnames, Lp, Rp, Qp, Mr, Fr)
-    equations = _EquationsText(text)
+    to_dynamic = {v: k for k, v in syms.to_plain.items()}
+    derivation = Derivation(L, q, inputs, psym_tuple, tuple(forces), dissipation,
+                            spec.M.xreplace(to_dynamic), spec.F.xreplace(to_dynamic))
+    equations = _EquationsText(_equations_text(qnames, Lp, Rp, Qp, spec.M, spec.F))
     equations.derivation = derivation
+    cls = _model_class(
+        name, description, syms, parameters, source, derivation, equations, make, kernel,
+        arguments.units(coordinate_units, len(q), "coordinate_units"),
+        arguments.units(input_units, len(syms.unames), "input_units"), x0, u0, drawn)
+    return cls()
 
-    cunits = _units(coordinate_units, n, "coordinate_units")
-    iunits = _units(input_units, len(unames), "input_units")
+
+def _model_class(name, description, syms, parameters, source, derivation, equations, make,
+                 kernel, cunits, iunits, x0, u0, drawn) -> type:
+    """The new `LagrangianModel` subclass: names, units, parameters, the generated code."""
+    qnames, unames = syms.qnames, syms.unames
     ns = {
         "__doc__": f"Model derived from a Lagrangian by dynalab.symbolic: {description or name}.",
         "__module__": __name__,
@@ -652,19 +334,19 @@ def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name
         "_make": staticmethod(make),
         "kernel": None if kernel is None else staticmethod(kernel[0]),
         "_kernel_constants": None if kernel is None else staticmethod(
-            _kernel_constants_from(kernel[1], tuple(p.name for p in parameters))),
-        "_x0": _defaults(x0, 2 * n, "x0"),
-        "_u0": _defaults(u0, len(unames), "u0"),
+            kernel_constants_from(kernel[1], tuple(p.name for p in parameters))),
+        "_x0": arguments.defaults(x0, 2 * len(qnames), "x0"),
+        "_u0": arguments.defaults(u0, len(unames), "u0"),
         "_drawing": drawn,
     }
     if drawn is not None:
         ns["geometry"] = drawing.geometry
-    _one_line_text(ns["description"], "description")
+    arguments.one_line_text(ns["description"], "description")
     if not ns["description"].strip():
         raise ValueError("description must be one non-empty line")
-    cls = type(_class_name(name), (LagrangianModel,), ns)
-    cls.state_units = cunits + tuple(_rate_unit(u) if u else "" for u in cunits)
-    return cls()
+    cls = type(arguments.class_name(name), (LagrangianModel,), ns)
+    cls.state_units = cunits + tuple(rate_unit(u) if u else "" for u in cunits)
+    return cls
 
 
 def _drawing(draw, q, qp, dqp, pplain, gen_p, to_plain, name):
@@ -680,27 +362,16 @@ def _drawing(draw, q, qp, dqp, pplain, gen_p, to_plain, name):
     return drawing.compile_drawing(spec, (*qp, *dqp), gen_p, name)
 
 
-def _defaults(values, count, what) -> tuple:
-    if values is None:
-        return ()
-    values = tuple(float(v) for v in np.ravel(np.asarray(values, dtype=float)))
-    if len(values) != count:
-        raise ValueError(f"{what}: expected {_count(count, 'value')}, got {len(values)}")
-    if not all(np.isfinite(values)):
-        raise ValueError(f"{what}: values must be finite")
-    return values
-
-
 def _equations_text(qnames, L, R, Q, M, F) -> str:
     n = len(qnames)
     parts = ["Derived with sympy's LagrangesMethod: M(q) ddq = F(q, dq, u), from the Lagrangian "
-             f"L = {_sstr(L)}"]
+             f"L = {arguments.sstr(L)}"]
     if R != 0:
-        parts.append(f"Rayleigh dissipation R = {_sstr(R)} (friction forces -dR/ddq).")
+        parts.append(f"Rayleigh dissipation R = {arguments.sstr(R)} (friction forces -dR/ddq).")
     if any(f != 0 for f in Q):
-        parts.append("Generalized forces: " + "; ".join(f"Q_{s} = {_sstr(f)}" for s, f in zip(qnames, Q)))
-    entries = [f"M{i + 1}{j + 1} = {_sstr(M[i, j])}" for i in range(n) for j in range(i, n) if M[i, j] != 0]
+        parts.append("Generalized forces: " + "; ".join(f"Q_{s} = {arguments.sstr(f)}" for s, f in zip(qnames, Q)))
+    entries = [f"M{i + 1}{j + 1} = {arguments.sstr(M[i, j])}" for i in range(n) for j in range(i, n) if M[i, j] != 0]
     parts.append("Mass matrix (symmetric, upper triangle): " + "; ".join(entries) + ".")
-    parts.append("Forcing: " + "; ".join(f"F{i + 1} = {_sstr(F[i])}" for i in range(n)) + ".")
+    parts.append("Forcing: " + "; ".join(f"F{i + 1} = {arguments.sstr(F[i])}" for i in range(n)) + ".")
     return "\n\n".join(parts)
 
