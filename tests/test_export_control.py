@@ -360,6 +360,21 @@ def test_sample_count_matches_simulate_closed_loop():
         assert len(res.samples[0]) == sample_count(0.0, tf, Ts)
 
 
+def test_export_is_the_same_file_every_time(tmp_path):
+    """Exported files depend only on the scenario (a header once carried a memory address)."""
+    texts = []
+    for run in ("a", "b"):  # two controller objects, at two addresses
+        folder = tmp_path / run
+        folder.mkdir()
+        pd = StatePD(20.0, 5.0, "th", "dth", setpoint=3.0, u0=0.5, state_names=("th", "dth"),
+                     wrap=True)
+        export_closed_loop(DrivenPendulum(b=0.1), pd, (0.0, 2.0), [0.0, 0.0], folder)
+        texts.append({f.name: f.read_bytes() for f in sorted(folder.iterdir())})
+    assert texts[0] == texts[1] and len(texts[0]) == 3
+    ctrl = next(text for name, text in texts[0].items() if name.endswith("_ctrl.m"))
+    assert b" at 0x" not in ctrl and b"kp=20" in ctrl
+
+
 def test_swing_up_pumps_the_energy_in_octave(exported):
     """Physics, Octave side alone: the pendulum's energy J dth^2/2 + m g l (cos th - 1) (zero
     upright at rest) goes from -2 m g l (hanging) to the target 0."""

@@ -267,6 +267,11 @@ class StatePD:
         """The input, shape ``(1,)``."""
         return np.array([self.kp * self.error(x) - self.kd * float(x[self.rate]) + self.u0])
 
+    def __repr__(self) -> str:  # (written into exported files: no memory address)
+        return (f"StatePD(kp={self.kp:.6g}, kd={self.kd:.6g}, state={self.state}, "
+                f"rate={self.rate}, setpoint={self.setpoint:.6g}, u0={self.u0:.6g}"
+                f"{', wrap=True' if self.wrap else ''})")
+
 
 # -- the result ----------------------------------------------------------------
 
