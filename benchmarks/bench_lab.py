@@ -11,6 +11,9 @@ in a subprocess. Two phases of ``--seconds`` (default 30) each:
    2x of phase 1. The server's step/row caps are raised for this benchmark (MaxSteps
    1e9) so that only the wall time (``--wall``, default 5 s) can stop the runaway.
 
+Before them, ``--starts`` (default 5) cold starts of ``dynalab serve``: the median time to
+its address line and to its first answer (the issue's target: under 2 s).
+
 Traffic is bounded: at most ``--clients`` requests in flight, for ``2 * --seconds``.
 Results go to ``benchmarks/results/lab-<date>.json``.
 
@@ -96,16 +99,44 @@ def _summary(latencies, statuses):
             "max_s": max(latencies)}
 
 
+def _cold_start(env) -> tuple[float, float]:
+    """Seconds from ``dynalab serve`` to its address line, and to its first answer."""
+    port = _free_port()
+    start = time.monotonic()
+    proc = subprocess.Popen([sys.executable, "-m", "dynalab", "serve", "--port", str(port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env)
+    try:
+        proc.stdout.readline()
+        printed = time.monotonic() - start
+        deadline = start + 60
+        while True:
+            try:
+                httpx.get(f"http://127.0.0.1:{port}/api/models", timeout=2.0)
+                return printed, time.monotonic() - start
+            except httpx.HTTPError:
+                if time.monotonic() > deadline:
+                    raise SystemExit("bench_lab: dynalab serve did not answer")
+                time.sleep(0.01)
+    finally:
+        proc.terminate()
+        proc.wait(30)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--seconds", type=float, default=30.0, help="length of each phase (s)")
     p.add_argument("--clients", type=int, default=50)
     p.add_argument("--wall", type=float, default=5.0, help="the server's wall-time budget (s)")
     p.add_argument("--workers", type=int, default=2, help="the server's worker processes")
+    p.add_argument("--starts", type=int, default=5, help="cold starts of dynalab serve timed")
     args = p.parse_args(argv)
     port = _free_port()
     url = f"http://127.0.0.1:{port}"
     env = dict(os.environ, PYTHONPATH=os.path.join(os.path.dirname(HERE), "src"))
+    starts = [_cold_start(env) for _ in range(args.starts)]
+    startup = {"starts": len(starts),
+               "printed_median_s": statistics.median(s[0] for s in starts) if starts else None,
+               "answered_median_s": statistics.median(s[1] for s in starts) if starts else None}
     server = subprocess.Popen([sys.executable, "-c", SERVER, str(args.wall), str(args.workers),
                                str(port)], env=env)
     try:
@@ -128,7 +159,7 @@ def main(argv=None) -> int:
         server.wait(30)
     result = {"date": datetime.date.today().isoformat(), "clients": args.clients,
               "seconds": args.seconds, "workers": args.workers, "wall_s": args.wall,
-              "cpus": os.cpu_count(), "baseline": base, "with_runaway": loaded,
+              "cpus": os.cpu_count(), "startup": startup, "baseline": base, "with_runaway": loaded,
               "runaway": {"status": runaway.get("status"), "seconds": runaway.get("seconds"),
                           "budget": runaway.get("body", {}).get("budget"),
                           "error": runaway.get("body", {}).get("error")},
@@ -136,6 +167,10 @@ def main(argv=None) -> int:
     out = os.path.join(HERE, "results", f"lab-{result['date']}.json")
     with open(out, "w") as handle:
         json.dump(result, handle, indent=2)
+    if starts:
+        print(f"dynalab serve, {len(starts)} cold starts: address printed after "
+              f"{startup['printed_median_s']:.2f} s, first answer after "
+              f"{startup['answered_median_s']:.2f} s (medians; target < 2 s)")
     for name in ("baseline", "with_runaway"):
         s = result[name]
         print(f"{name:<13} {s['requests']:5d} requests, {s['answered_200']} answered 200, "
@@ -147,7 +182,8 @@ def main(argv=None) -> int:
     print(f"p95 with the runaway / without: {result['p95_ratio']:.2f} (target <= 2)")
     print(f"wrote {out}")
     ok = (base["answered_200"] == base["requests"] and loaded["answered_200"] == loaded["requests"]
-          and r["budget"] == "time" and result["p95_ratio"] <= 2.0)
+          and r["budget"] == "time" and result["p95_ratio"] <= 2.0
+          and (not starts or startup["printed_median_s"] < 2.0))
     return 0 if ok else 1
 
 
