@@ -104,3 +104,20 @@ def span(tspan: Any) -> tuple[float, float]:
     if not (math.isfinite(t0) and math.isfinite(tf) and tf > t0):
         raise ValueError(f"`tspan` must be finite with tf > t0, got {tspan!r}.")
     return t0, tf
+
+
+def number(value: Any, name: str, *, positive: bool = False) -> float:
+    """`value` as a float: finite (and > 0 with `positive`), else one line naming `name`."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+        raise ValueError(f"`{name}` must be a finite number, got {value!r}.")
+    if positive and value <= 0:
+        raise ValueError(f"`{name}` must be > 0, got {value!r}.")
+    return float(value)
+
+
+def state_names(state_names: Any) -> tuple[str, ...]:
+    """The state names of `state_names` (a sequence, or a model's ``state_names``)."""
+    names = getattr(state_names, "state_names", state_names)  # a model gives its names
+    if names is None:
+        raise ValueError("`state_names` is needed (e.g. model.state_names, or the model).")
+    return tuple(names)

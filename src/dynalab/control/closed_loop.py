@@ -44,21 +44,6 @@ from .controllers import is_dynamic, wrap_angle
 __all__ = ["Region", "Switched", "Sampled", "StatePD", "ClosedLoopResult", "simulate_closed_loop"]
 
 
-def _number(value: Any, name: str, *, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-        raise ValueError(f"`{name}` must be a finite number, got {value!r}.")
-    if positive and value <= 0:
-        raise ValueError(f"`{name}` must be > 0, got {value!r}.")
-    return float(value)
-
-
-def _names(state_names: Any) -> tuple[str, ...]:
-    names = getattr(state_names, "state_names", state_names)  # a model gives its names
-    if names is None:
-        raise ValueError("`state_names` is needed (e.g. model.state_names, or the model).")
-    return tuple(names)
-
-
 def _call(controller, t, x):
     return np.atleast_1d(np.asarray(controller(t, x), dtype=float))
 
@@ -91,16 +76,16 @@ class Region:
     """
 
     def __init__(self, state_names: Any, bounds: dict, center: dict | None = None, wrap: Sequence[str] = ()):
-        names = _names(state_names)
+        names = _checks.state_names(state_names)
         if not isinstance(bounds, dict) or not bounds:
             raise ValueError("`bounds` must be a non-empty dict of half-widths by state name.")
         self.state_names = names
         self.index = _checks.indices(list(bounds), names, "bounds", "state")
-        self.bounds = np.array([_number(bounds[names[i]], f"bounds[{names[i]!r}]", positive=True)
+        self.bounds = np.array([_checks.number(bounds[names[i]], f"bounds[{names[i]!r}]", positive=True)
                                 for i in self.index])
         center = {} if center is None else dict(center)
         _checks.indices(list(center), names, "center", "state")
-        self.center = np.array([_number(center.get(names[i], 0.0), f"center[{names[i]!r}]")
+        self.center = np.array([_checks.number(center.get(names[i], 0.0), f"center[{names[i]!r}]")
                                 for i in self.index])
         wrapped = set(_checks.indices(list(wrap), names, "wrap", "state"))
         if not wrapped <= set(self.index):
@@ -202,7 +187,7 @@ class Sampled:
         if not callable(controller):
             raise TypeError(f"`controller` must be callable as u(t, x), got {type(controller).__name__}.")
         self.controller = controller
-        self.Ts = _number(Ts, "Ts", positive=True)
+        self.Ts = _checks.number(Ts, "Ts", positive=True)
 
     def reset(self) -> None:
         reset = getattr(self.controller, "reset", None)
@@ -250,10 +235,10 @@ class StatePD:
 
     def __init__(self, kp: float, kd: float, state: Any, rate: Any, setpoint: float = 0.0, u0: float = 0.0,
                  *, state_names: Any = None, wrap: bool = False):
-        self.kp, self.kd = _number(kp, "kp"), _number(kd, "kd")
-        self.setpoint, self.u0 = _number(setpoint, "setpoint"), _number(u0, "u0")
+        self.kp, self.kd = _checks.number(kp, "kp"), _checks.number(kd, "kd")
+        self.setpoint, self.u0 = _checks.number(setpoint, "setpoint"), _checks.number(u0, "u0")
         named = isinstance(state, str) or isinstance(rate, str)
-        names = _names(state_names) if (named or state_names is not None) else tuple(
+        names = _checks.state_names(state_names) if (named or state_names is not None) else tuple(
             str(k) for k in range(max(int(state), int(rate)) + 1))
         (self.state,) = _checks.indices(state, names, "state", "state")
         (self.rate,) = _checks.indices(rate, names, "rate", "state")

@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _checks
-from .linear import LinearSystem, _pbh, _sorted
+from .linear import LinearSystem, pbh_test, sorted_by_real_part
 
 __all__ = ["lqr", "dlqr", "place"]
 
@@ -120,7 +120,7 @@ def lqr(*args):
     if dt is not None:
         raise ValueError("lqr: the system is discrete-time; use dlqr.")
     Q, R, N = _weights("lqr", A, B, Q, R, N[0] if N else None)
-    if not _pbh(A, B, lambda lam: lam.real >= -1e-10 * max(1.0, np.max(np.abs(A)))):
+    if not pbh_test(A, B, lambda lam: lam.real >= -1e-10 * max(1.0, np.max(np.abs(A)))):
         raise ValueError("lqr: (A, B) is not stabilizable (an unstable mode cannot be moved by the inputs).")
     try:
         S = solve_continuous_are(A, B, Q, R, s=N)
@@ -131,7 +131,7 @@ def lqr(*args):
     E = np.linalg.eigvals(A - B @ K)
     if not np.all(np.isfinite(K)) or np.max(E.real) >= 0:
         raise ValueError("lqr: no stabilizing Riccati solution; check that Q weights every undamped mode.")
-    return K, 0.5 * (S + S.T), _sorted(E)
+    return K, 0.5 * (S + S.T), sorted_by_real_part(E)
 
 
 def dlqr(*args):
@@ -160,7 +160,7 @@ def dlqr(*args):
     if args and isinstance(args[0], LinearSystem) and dt is None:
         raise ValueError("dlqr: the system is continuous-time; discretize it with sys.c2d(Ts) or use lqr.")
     Q, R, N = _weights("dlqr", A, B, Q, R, N[0] if N else None)
-    if not _pbh(A, B, lambda lam: abs(lam) >= 1.0 - 1e-10):
+    if not pbh_test(A, B, lambda lam: abs(lam) >= 1.0 - 1e-10):
         raise ValueError("dlqr: (A, B) is not stabilizable (an unstable mode cannot be moved by the inputs).")
     try:
         S = solve_discrete_are(A, B, Q, R, s=N)
@@ -170,7 +170,7 @@ def dlqr(*args):
     E = np.linalg.eigvals(A - B @ K)
     if not np.all(np.isfinite(K)) or np.max(np.abs(E)) >= 1:
         raise ValueError("dlqr: no stabilizing Riccati solution; check that Q weights every mode on the unit circle.")
-    return K, 0.5 * (S + S.T), _sorted(E)
+    return K, 0.5 * (S + S.T), sorted_by_real_part(E)
 
 
 def place(*args):
@@ -205,7 +205,7 @@ def place(*args):
     for value in p:
         if np.sum(np.isclose(p, value, rtol=1e-12, atol=0)) > rank:
             raise ValueError(f"place: pole {value:g} is repeated more than rank(B) = {rank} times.")
-    if not _pbh(A, B, lambda lam: True):
+    if not pbh_test(A, B, lambda lam: True):
         raise ValueError("place: (A, B) is not controllable, so its poles cannot all be placed.")
     # conjugate pairs as scipy wants them: exact conjugates
     if np.all(p.imag == 0):

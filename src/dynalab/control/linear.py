@@ -146,7 +146,7 @@ class LinearSystem:
     # -- analysis ---------------------------------------------------------------------
     def poles(self) -> np.ndarray:
         """Eigenvalues of ``A`` (rad/s, or dimensionless for discrete time), sorted by real then imaginary part."""
-        return _sorted(np.linalg.eigvals(self.A))
+        return sorted_by_real_part(np.linalg.eigvals(self.A))
 
     def ctrb(self) -> np.ndarray:
         """Controllability (reachability) matrix ``[B, AB, ..., A^(n-1) B]``, shape (n, n m)."""
@@ -169,19 +169,19 @@ class LinearSystem:
         eigenvalue ``lambda`` of ``A`` ([1]_ sec. 7.1), is better conditioned than the
         rank of `ctrb` (whose columns grow like powers of ``A``).
         """
-        return _pbh(self.A, self.B, lambda lam: True)
+        return pbh_test(self.A, self.B, lambda lam: True)
 
     def is_observable(self) -> bool:
         """True when ``(A, C)`` is observable (PBH test on the dual pair ``(A', C')``)."""
-        return _pbh(self.A.T, self.C.T, lambda lam: True)
+        return pbh_test(self.A.T, self.C.T, lambda lam: True)
 
     def is_stabilizable(self) -> bool:
         """True when every uncontrollable mode is stable (PBH test at the unstable eigenvalues)."""
-        return _pbh(self.A, self.B, self._unstable)
+        return pbh_test(self.A, self.B, self._unstable)
 
     def is_detectable(self) -> bool:
         """True when every unobservable mode is stable."""
-        return _pbh(self.A.T, self.C.T, self._unstable)
+        return pbh_test(self.A.T, self.C.T, self._unstable)
 
     def _unstable(self, lam: complex) -> bool:
         tol = 1e-10 * max(1.0, float(np.max(np.abs(self.A), initial=0.0)))
@@ -242,14 +242,16 @@ def _names(names, n, prefix, what) -> tuple:
     return names
 
 
-def _sorted(values: np.ndarray) -> np.ndarray:
+def sorted_by_real_part(values: np.ndarray) -> np.ndarray:
+    """Eigenvalues by real part, then imaginary part; real if none has an imaginary part."""
     values = np.asarray(values)
     order = np.lexsort((values.imag, values.real))
     out = values[order]
     return out.real if np.all(out.imag == 0) else out
 
 
-def _pbh(A: np.ndarray, B: np.ndarray, check: Callable[[complex], bool]) -> bool:
+def pbh_test(A: np.ndarray, B: np.ndarray, check: Callable[[complex], bool]) -> bool:
+    """Popov-Belevitch-Hautus: ``[A - lam I, B]`` has full rank at every eigenvalue `check` picks."""
     n = A.shape[0]
     if n == 0:
         return True

@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from . import _checks
-from .closed_loop import Sampled, _names, _number
+from .closed_loop import Sampled
 from .controllers import DynamicController, wrap_angle
 
 __all__ = ["PID"]
@@ -123,8 +123,8 @@ class PID(DynamicController):
                  state_names: Any = None, wrap: bool = False, umin: float = -math.inf,
                  umax: float = math.inf, antiwindup: str = "clamp", Tt: float | None = None,
                  input: Any = 0, xi0: float = 0.0):
-        self.kp, self.ki, self.kd = _number(kp, "kp"), _number(ki, "ki"), _number(kd, "kd")
-        self.setpoint = _number(setpoint, "setpoint")
+        self.kp, self.ki, self.kd = _checks.number(kp, "kp"), _checks.number(ki, "ki"), _checks.number(kd, "kd")
+        self.setpoint = _checks.number(setpoint, "setpoint")
         self.wrap = bool(wrap)
         self.umin, self.umax = _limit(umin, "umin"), _limit(umax, "umax")
         if self.umin > self.umax:
@@ -134,7 +134,7 @@ class PID(DynamicController):
         self.antiwindup = antiwindup
         self._bind_states(state, rate, state_names)
         self._bind_output(u0, input, state_names)
-        self.xi0 = _number(xi0, "xi0")
+        self.xi0 = _checks.number(xi0, "xi0")
         self.Tt = self._tracking_time(Tt) if antiwindup == "back-calculation" else None
         self.controller_state_names = (f"int_e_{self._state_name}",)
         units = getattr(state_names, "state_units", None)
@@ -143,7 +143,7 @@ class PID(DynamicController):
     # -- construction -----------------------------------------------------------
     def _bind_states(self, state, rate, state_names):
         if isinstance(state, str) or isinstance(rate, str) or state_names is not None:
-            names = _names(state_names)
+            names = _checks.state_names(state_names)
         else:  # indices only: names "0", "1", ... for the messages and the integral's name
             try:
                 names = tuple(str(k) for k in range(max(int(state), int(rate or 0)) + 1))
@@ -173,7 +173,7 @@ class PID(DynamicController):
 
     def _tracking_time(self, Tt):
         if Tt is not None:
-            return _number(Tt, "Tt", positive=True)
+            return _checks.number(Tt, "Tt", positive=True)
         if self.ki == 0.0 or self.kp <= 0.0 or self.ki * self.kp < 0.0:
             raise ValueError("`Tt` is needed for back-calculation here (the default sqrt(Ti Td) "
                              "needs kp > 0 and ki of its sign).")
