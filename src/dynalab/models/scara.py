@@ -6,7 +6,8 @@ import math
 
 import numpy as np
 
-from .base import MechanicalModel, Parameter, solve_spd
+from .base import MechanicalModel, Parameter
+from .spd import solve_spd
 from .geometry import Geometry, finish, state_rows
 
 __all__ = ["Scara"]

@@ -31,7 +31,7 @@ import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
 from .. import mathfunctions
-from ..models.base import not_spd_error, solve_spd
+from ..models.spd import not_spd_error, solve_spd
 
 __all__ = ["NAMESPACE", "FUNCTION_NAMES", "GENERATED_NAMES", "python_comment_text", "code",
            "Constants", "Assignment", "assignment_lines", "GeneratedFunction", "unpack_line",
