@@ -8,49 +8,24 @@ output buffer per operation (``multiply(a, b, T3)`` for ``a * b``), allocated on
 sweep. The ufuncs and their operands are the ones the plain expressions would use,
 so the numbers are the same bit for bit; only where they are kept changes.
 
-Only the kernel form of :mod:`dynalab.solvers.inline` is accepted (assignments, then
-``return [...]``), with ``+ - * /``, unary minus, ``abs`` and ``lib.<function>``;
-anything else (``**``, ``min``, a comparison) raises :class:`NotCompilable`, and the
-sweep calls the kernel as it is.
+The kernel is read and checked by :mod:`dynalab.solvers.kernel_ir` (the form the inliner
+reads too), with plain assignments only (``a = e``, ``a, b = e, f``); the operations
+translated are ``+ - * /``, unary minus, ``abs`` and ``lib.<function>``. Anything else
+(``**``, ``min``, a comparison) raises :class:`NotCompilable`, and the sweep calls the
+kernel as it is.
 """
 
 from __future__ import annotations
 
 import ast
-import inspect
-import textwrap
 
 import numpy as np
 
+from .kernel_ir import NotCompilable, read_kernel, require_plain_assignments, stored_names
+
 __all__ = ["ArrayKernel", "NotCompilable"]
 
-
-class NotCompilable(Exception):
-    """The kernel has something the array compiler does not translate."""
-
-
 _BINARY = {ast.Add: "add", ast.Sub: "subtract", ast.Mult: "multiply", ast.Div: "true_divide"}
-
-
-def _kernel_tree(kernel):
-    source = getattr(kernel, "__dynalab_source__", None)
-    if source is None:
-        try:
-            source = inspect.getsource(kernel)
-        except (OSError, TypeError) as exc:
-            raise NotCompilable(f"no source: {exc}") from None
-    func = ast.parse(textwrap.dedent(source)).body[0]
-    if not isinstance(func, ast.FunctionDef) or len(func.args.args) != 4:
-        raise NotCompilable("the kernel must be def kernel(x, u, c, lib)")
-    body = list(func.body)
-    if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
-        body = body[1:]
-    if not body or not isinstance(body[-1], ast.Return) \
-            or not isinstance(body[-1].value, (ast.List, ast.Tuple)):
-        raise NotCompilable("the kernel must end with return [dx0, dx1, ...]")
-    if not all(isinstance(stmt, ast.Assign) for stmt in body[:-1]):
-        raise NotCompilable("only plain assignments may precede the return")
-    return [a.arg for a in func.args.args], body[:-1], body[-1].value.elts
 
 
 class ArrayKernel:
@@ -75,55 +50,39 @@ class ArrayKernel:
     """
 
     def __init__(self, kernel, n: int, lib):
-        (x_name, u_name, c_name, lib_name), statements, results = _kernel_tree(kernel)
-        if len(results) != n:
-            raise NotCompilable(f"the kernel returns {len(results)} values, not {n}")
+        ir = read_kernel(kernel, n)
+        require_plain_assignments(ir)
         self.n = n
-        self._lib_name, self._lib = lib_name, lib
+        self._lib_name, self._lib = ir.names.lib, lib
         self._functions: dict = {}
         self._count = 0
         self._free: list = []
         # value of each name: (code, buffer or None); buffers held by names
-        self._names = {x_name: ("x", None), u_name: ("u", None), c_name: ("c", None)}
+        self._names = {ir.names.x: ("x", None), ir.names.u: ("u", None), ir.names.c: ("c", None)}
         self._holders: dict = {}
-        pairs = []  # (statement index, target node, value node), tuple assignments split
-        for i, stmt in enumerate(statements):
-            if len(stmt.targets) != 1:
-                raise NotCompilable("chained assignment")
-            target, value = stmt.targets[0], stmt.value
-            if isinstance(target, ast.Tuple) and isinstance(value, ast.Tuple) \
-                    and len(target.elts) == len(value.elts):
-                pairs += [(i, t, v) for t, v in zip(target.elts, value.elts)]
-            else:
-                pairs.append((i, target, value))
-        last_use: dict = {}
-        for i, stmt in enumerate(statements):
-            for node in ast.walk(stmt.value):
-                if isinstance(node, ast.Name):
-                    last_use[node.id] = i
-        for expr in results:
-            for node in ast.walk(expr):
-                if isinstance(node, ast.Name):
-                    last_use[node.id] = len(statements)
-        stores: dict = {}
-        for _, target, _ in pairs:
-            for node in ast.walk(target):
-                if isinstance(node, ast.Name):
-                    stores[node.id] = stores.get(node.id, 0) + 1
-        # A local assigned once, alone, and returned is computed straight into its row.
-        direct: dict = {}
-        for m, expr in enumerate(results):
-            if isinstance(expr, ast.Name) and stores.get(expr.id) == 1 and expr.id not in direct:
-                direct[expr.id] = m
-        lines = []
-        # Results that are states as they are (dq in "d/dt q = dq"), in runs of rows:
-        # one copy per run, at the start (x is all there is then).
+        pairs = _assignment_pairs(ir.statements)
+        direct = _direct_rows(pairs, ir.results)
+        lines: list = []
+        copied = self._copy_state_rows(pairs, direct, ir.names.x, lines)
+        self._emit_statements(pairs, _last_uses(ir.statements, ir.results), direct, copied,
+                              lines)
+        self._emit_results(ir.results, direct, copied, lines)
+        self.source = _program(n, self._count, lines)
+        namespace = {"_copyto": np.copyto}
+        namespace.update(self._functions)
+        exec(compile(self.source, "<dynalab array kernel>", "exec"), namespace)
+        self._evaluate = namespace["evaluate"]
+
+    # -- the program ----------------------------------------------------------------
+
+    def _copy_state_rows(self, pairs, direct, x_name, lines) -> set:
+        """Copy the results that are states as they are (dq in "d/dt q = dq"), in runs of
+        rows: one copy per run, at the start (x is all there is then). The rows copied."""
         state_rows = {}
         for _, target, value in pairs:
             if isinstance(target, ast.Name) and target.id in direct \
                     and isinstance(value, ast.Subscript) and isinstance(value.value, ast.Name) \
-                    and value.value.id == x_name and isinstance(value.slice, ast.Constant) \
-                    and isinstance(value.slice.value, int):
+                    and value.value.id == x_name:
                 state_rows[direct[target.id]] = (value.slice.value, target.id)
         copied = set()
         for m in sorted(state_rows):
@@ -141,9 +100,14 @@ class ArrayKernel:
                 name = state_rows[row][1]
                 self._names[name] = (f"R{row}", None)  # an output row: never reused
                 copied.add(row)
+        return copied
+
+    def _emit_statements(self, pairs, last_use, direct, copied, lines) -> None:
+        """The assignments, one source statement at a time (its values, then its names)."""
+        count = pairs[-1][0] + 1 if pairs else 0  # (a sentinel past the last statement)
         i_prev = None
         batch = []
-        for i, target, value in pairs + [(len(statements), None, None)]:
+        for i, target, value in pairs + [(count, None, None)]:
             if i != i_prev and batch:
                 # one source statement: evaluate every value, then bind the names
                 self._bind(batch, lines)
@@ -162,22 +126,15 @@ class ArrayKernel:
                 lines.append(f"_copyto(R{row}, {code})")
                 code, buf = f"R{row}", f"R{row}"
             batch.append((target, code, buf))
+
+    def _emit_results(self, results, direct, copied, lines) -> None:
+        """The returned values not yet in their rows, each written into ``R<m>``."""
         for m, expr in enumerate(results):
             if m in copied or (isinstance(expr, ast.Name) and direct.get(expr.id) == m
                                and self._names.get(expr.id, (None, None))[1] == f"R{m}"):
                 continue  # computed into R<m> above
             code, buf = self._code(expr, lines, f"R{m}")
             lines.append(code if buf == f"R{m}" else f"_copyto(R{m}, {code})")
-        header = ["def evaluate(x, u, c, out, buffers):",
-                  "    " + ", ".join(f"R{m}" for m in range(n)) + (", = out" if n == 1 else " = out")]
-        if self._count:
-            header.append("    " + ", ".join(f"T{j}" for j in range(self._count))
-                          + (", = buffers" if self._count == 1 else " = buffers"))
-        self.source = "\n".join(header + ["    " + line for line in lines]) + "\n"
-        namespace = {"_copyto": np.copyto}
-        namespace.update(self._functions)
-        exec(compile(self.source, "<dynalab array kernel>", "exec"), namespace)
-        self._evaluate = namespace["evaluate"]
 
     # -- buffers --------------------------------------------------------------------
 
@@ -202,16 +159,12 @@ class ArrayKernel:
         """Bind the names of one statement (``a, b = b, a`` binds both at once)."""
         if len(batch) == 1 and isinstance(batch[0][0], ast.Tuple):
             target, code, _ = batch[0]  # a, b = c: unpacking (rows, constants, inputs)
-            if not all(isinstance(e, ast.Name) for e in target.elts):
-                raise NotCompilable("assignment to something else than names")
             lines.append(", ".join(f"v_{e.id}" for e in target.elts)
                          + ("," if len(target.elts) == 1 else "") + f" = {code}")
             for e in target.elts:
                 self._drop(e.id)
                 self._names[e.id] = (f"v_{e.id}", None)
             return
-        if not all(isinstance(target, ast.Name) for target, _, _ in batch):
-            raise NotCompilable("assignment to something else than names")
         lines.append(", ".join(f"v_{t.id}" for t, _, _ in batch) + " = "
                      + ", ".join(code for _, code, _ in batch))
         for target, _, _ in batch:
@@ -307,3 +260,50 @@ class ArrayKernel:
 
 def _has_names(node) -> bool:
     return any(isinstance(n, ast.Name) for n in ast.walk(node))
+
+
+def _assignment_pairs(statements) -> list:
+    """``(statement index, target, value)`` per assignment, ``a, b = e, f`` split in two."""
+    pairs = []
+    for i, stmt in enumerate(statements):
+        target, value = stmt.targets[0], stmt.value
+        if isinstance(target, ast.Tuple) and isinstance(value, ast.Tuple) \
+                and len(target.elts) == len(value.elts):
+            pairs += [(i, t, v) for t, v in zip(target.elts, value.elts)]
+        else:
+            pairs.append((i, target, value))
+    return pairs
+
+
+def _last_uses(statements, results) -> dict:
+    """The index of the last statement reading each name (``len(statements)``: returned)."""
+    last_use: dict = {}
+    for i, stmt in enumerate(statements):
+        for node in ast.walk(stmt.value):
+            if isinstance(node, ast.Name):
+                last_use[node.id] = i
+    for expr in results:
+        for node in ast.walk(expr):
+            if isinstance(node, ast.Name):
+                last_use[node.id] = len(statements)
+    return last_use
+
+
+def _direct_rows(pairs, results) -> dict:
+    """A local assigned once, alone, and returned is computed straight into its row."""
+    stores = stored_names(target for _, target, _ in pairs)
+    direct: dict = {}
+    for m, expr in enumerate(results):
+        if isinstance(expr, ast.Name) and stores.get(expr.id) == 1 and expr.id not in direct:
+            direct[expr.id] = m
+    return direct
+
+
+def _program(n: int, buffers: int, lines) -> str:
+    """The source of ``evaluate(x, u, c, out, buffers)`` around the translated ``lines``."""
+    header = ["def evaluate(x, u, c, out, buffers):",
+              "    " + ", ".join(f"R{m}" for m in range(n)) + (", = out" if n == 1 else " = out")]
+    if buffers:
+        header.append("    " + ", ".join(f"T{j}" for j in range(buffers))
+                      + (", = buffers" if buffers == 1 else " = buffers"))
+    return "\n".join(header + ["    " + line for line in lines]) + "\n"

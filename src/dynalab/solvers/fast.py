@@ -280,7 +280,7 @@ def _generation_inputs(method, n, normcontrol, explicit, kernel, time_varying_u)
 
     if not _GENERATOR_SOURCES:  # the generator's own text (this module, the inliner, the law)
         here = os.path.dirname(__file__)
-        for module in ("fast.py", "inline.py", "step_control.py"):
+        for module in ("fast.py", "inline.py", "kernel_ir.py", "step_control.py"):
             try:
                 with open(os.path.join(here, module), "rb") as handle:
                     _GENERATOR_SOURCES.append(handle.read())

@@ -14,78 +14,62 @@ from __future__ import annotations
 
 import ast
 import copy
-import inspect
-import math
-import textwrap
+
+from .kernel_ir import BUILTINS, KernelNames, NotCompilable, read_kernel, stored_names
 
 __all__ = ["KernelInliner", "NotInlinable"]
 
-
-class NotInlinable(Exception):
-    """The kernel is not in the form that can be copied into the loop."""
+#: The kernel compilers' one refusal (:mod:`dynalab.solvers.kernel_ir`), by its old name.
+NotInlinable = NotCompilable
 
 
 class _Rename(ast.NodeTransformer):
-    def __init__(self, x, u, c, lib):
-        self.x, self.u, self.c, self.lib = x, u, c, lib
+    """The loop's names for the kernel's: ``x[k]`` -> ``__s<k>``, ``lib.f`` -> ``__lib_f``,
+    ``u``, ``c`` -> ``__u``, ``__c``, a local ``a`` -> ``__k_a`` (the form is checked already)."""
+
+    def __init__(self, names: KernelNames):
+        self.names = names
 
     def visit_Subscript(self, node):
-        if isinstance(node.value, ast.Name) and node.value.id == self.x:
-            index = node.slice
-            if isinstance(index, ast.Constant) and isinstance(index.value, int) \
-                    and not isinstance(index.value, bool) and index.value >= 0:
-                return ast.copy_location(ast.Name(id=f"__s{index.value}", ctx=node.ctx), node)
-            raise NotInlinable("x is indexed by something other than a constant")
+        if isinstance(node.value, ast.Name) and node.value.id == self.names.x:
+            return ast.copy_location(ast.Name(id=f"__s{node.slice.value}", ctx=node.ctx), node)
         return self.generic_visit(node)
 
     def visit_Attribute(self, node):
-        if isinstance(node.value, ast.Name) and node.value.id == self.lib:
-            if not hasattr(math, node.attr):
-                raise NotInlinable(f"lib.{node.attr} is not a math function")
-            return ast.copy_location(ast.Name(id=f"__lib_{node.attr}", ctx=ast.Load()), node)
-        return self.generic_visit(node)
+        return ast.copy_location(ast.Name(id=f"__lib_{node.attr}", ctx=ast.Load()), node)
 
     def visit_Name(self, node):
-        if node.id == self.x:
-            raise NotInlinable("x is used other than as x[k]")
-        if node.id == self.lib:
-            raise NotInlinable("lib is used other than as lib.function")
-        if node.id == self.u:
+        if node.id == self.names.u:
             return ast.copy_location(ast.Name(id="__u", ctx=node.ctx), node)
-        if node.id == self.c:
+        if node.id == self.names.c:
             return ast.copy_location(ast.Name(id="__c", ctx=node.ctx), node)
-        if node.id in ("float", "abs", "min", "max"):
+        if node.id in BUILTINS:
             return node
         return ast.copy_location(ast.Name(id=f"__k_{node.id}", ctx=node.ctx), node)
-
-
-def _names_in(node):
-    return [n for n in ast.walk(node) if isinstance(n, ast.Name)]
 
 
 def _drop_aliases(statements, results):
     """Remove ``a = b`` and ``a, b = (c, d)`` renamings (``q2 = x[1]``), using the names.
 
-    Only names assigned once, from names never assigned afterwards, are replaced, so the
-    arithmetic is untouched; it saves a store and a load per alias in every stage.
+    Only locals assigned once, from names never assigned, are replaced, so the
+    arithmetic is untouched; it saves a store and a load per alias in every stage. A
+    state written (``x[0] = x[1]``) is no alias: statements before it read the old value.
     """
-    stores: dict = {}
-    for stmt in statements:
-        for node in _names_in(stmt):
-            if isinstance(node.ctx, ast.Store):
-                stores[node.id] = stores.get(node.id, 0) + 1
+    stores = stored_names(statements)
 
     def pairs(stmt):
         if not isinstance(stmt, ast.Assign) or len(stmt.targets) != 1:
             return None
         target, value = stmt.targets[0], stmt.value
         if isinstance(target, ast.Name) and isinstance(value, ast.Name):
-            return [(target.id, value.id)]
-        if isinstance(target, ast.Tuple) and isinstance(value, ast.Tuple) \
+            found = [(target.id, value.id)]
+        elif isinstance(target, ast.Tuple) and isinstance(value, ast.Tuple) \
                 and len(target.elts) == len(value.elts) \
                 and all(isinstance(e, ast.Name) for e in target.elts + value.elts):
-            return [(t.id, v.id) for t, v in zip(target.elts, value.elts)]
-        return None
+            found = [(t.id, v.id) for t, v in zip(target.elts, value.elts)]
+        else:
+            return None
+        return None if any(t.startswith("__s") for t, _ in found) else found
 
     alias: dict = {}
     kept = []
@@ -119,48 +103,12 @@ class KernelInliner:
     """
 
     def __init__(self, kernel, n: int):
-        # Generated kernels (dynalab.symbolic) carry their source; others have a file.
-        source = getattr(kernel, "__dynalab_source__", None)
-        if source is None:
-            try:
-                source = textwrap.dedent(inspect.getsource(kernel))
-            except (OSError, TypeError) as exc:
-                raise NotInlinable(f"no source: {exc}") from None
-        tree = ast.parse(source)
-        func = tree.body[0]
-        if isinstance(func, ast.FunctionDef) is False:
-            raise NotInlinable("not a function definition")
-        args = [a.arg for a in func.args.args]
-        if len(args) != 4 or func.args.vararg or func.args.kwarg or func.args.kwonlyargs:
-            raise NotInlinable("the kernel must take exactly (x, u, c, lib)")
-        body = list(func.body)
-        if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
-            body = body[1:]  # the docstring
-        if not body or not isinstance(body[-1], ast.Return) \
-                or not isinstance(body[-1].value, (ast.List, ast.Tuple)):
-            raise NotInlinable("the kernel must end with return [dx0, dx1, ...]")
-        for stmt in body[:-1]:
-            if not isinstance(stmt, (ast.Assign, ast.AugAssign)):
-                raise NotInlinable("only assignments may precede the return")
-        results = body[-1].value.elts
-        if len(results) != n:
-            raise NotInlinable(f"the kernel returns {len(results)} values, not {n}")
-        rename = _Rename(*args)
-        statements = [rename.visit(stmt) for stmt in body[:-1]]
-        results = [rename.visit(expr) for expr in results]
+        ir = read_kernel(kernel, n)
+        rename = _Rename(ir.names)
+        statements = [rename.visit(stmt) for stmt in ir.statement_copies()]
+        results = [rename.visit(expr) for expr in ir.result_copies()]
         statements, results = _drop_aliases(statements, results)
-        # Leading statements that read only the constants (c, and u when it is constant)
-        # can run once before the loop instead of in every stage.
-        self._hoistable = 0
-        known = {"__c", "__u"}
-        for stmt in statements:
-            reads = {node.id for node in ast.walk(stmt.value)
-                     if isinstance(node, ast.Name) and isinstance(node.ctx, ast.Load)}
-            if not isinstance(stmt, ast.Assign) or not reads <= known:
-                break
-            known |= {node.id for target in stmt.targets for node in ast.walk(target)
-                      if isinstance(node, ast.Name)}
-            self._hoistable += 1
+        self._hoistable = _constant_prefix(statements)
         self._uses_u_first = [("__u" in {node.id for node in ast.walk(stmt)
                                           if isinstance(node, ast.Name)})
                               for stmt in statements]
@@ -169,21 +117,16 @@ class KernelInliner:
         self._statements = [ast.unparse(stmt) for stmt in statements]
         self._results = [ast.unparse(expr) for expr in results]
         self.n = n
-        # Which stage inputs the body reads, and which results are a stage input as it is
-        # (dq in "d/dt q = dq"): the loop then skips the unread ones and names the others
-        # after the result they become. Off if the body writes to x[k].
-        names = [node for tree in statements + results for node in ast.walk(tree)
-                 if isinstance(node, ast.Name) and node.id.startswith("__s")]
-        self._plain = not any(isinstance(node.ctx, ast.Store) for node in names)
-        self._reads = {int(node.id[3:]) for node in names}
+        # Which stage inputs the body reads (after the aliases went), and which results
+        # are a stage input as it is (dq in "d/dt q = dq"): the loop then skips the unread
+        # ones and names the others after the result they become. Off if the body writes
+        # to x[k].
+        self._plain = not ir.writes_states
+        self._reads = {int(node.id[3:]) for tree in statements + results
+                       for node in ast.walk(tree)
+                       if isinstance(node, ast.Name) and node.id.startswith("__s")}
         self._state_results = [int(expr.id[3:]) if isinstance(expr, ast.Name)
                                and expr.id.startswith("__s") else None for expr in results]
-
-    @staticmethod
-    def namespace() -> dict:
-        """Names the pasted code needs: the math functions as ``__lib_<name>``."""
-        return {f"__lib_{name}": getattr(math, name) for name in dir(math)
-                if not name.startswith("_")}
 
     def _split(self, time_varying_u: bool) -> int:
         """How many leading statements can be hoisted out of the loop."""
@@ -233,11 +176,7 @@ class KernelInliner:
         renames = {f"__s{m}": name for m, name in where.items()}
         # A result that is a local of the body assigned once is computed straight into
         # the result's name (z1 in "return [..., z1, ...]").
-        stores: dict = {}
-        for stmt in statements:
-            for node in ast.walk(stmt):
-                if isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
-                    stores[node.id] = stores.get(node.id, 0) + 1
+        stores = stored_names(statements)
         direct = set()
         for i, (name, expr) in enumerate(zip(outputs, self._result_trees)):
             if isinstance(expr, ast.Name) and stores.get(expr.id) == 1 \
@@ -264,3 +203,21 @@ class _StageNames(ast.NodeTransformer):
         if node.id in self.names:
             return ast.copy_location(ast.Name(id=self.names[node.id], ctx=node.ctx), node)
         return node
+
+
+def _constant_prefix(statements) -> int:
+    """How many leading statements read only the constants (c, and u when it is constant).
+
+    Those can run once before the loop instead of in every stage.
+    """
+    count = 0
+    known = {"__c", "__u"}
+    for stmt in statements:
+        reads = {node.id for node in ast.walk(stmt.value)
+                 if isinstance(node, ast.Name) and isinstance(node.ctx, ast.Load)}
+        if not isinstance(stmt, ast.Assign) or not reads <= known:
+            break
+        known |= {node.id for target in stmt.targets for node in ast.walk(target)
+                  if isinstance(node, ast.Name)}
+        count += 1
+    return count
