@@ -97,9 +97,12 @@ def test_the_ir_is_immutable_and_its_copies_are_free():
     with pytest.raises(dataclasses.FrozenInstanceError):
         ir.n = 4
     before = [ast.unparse(stmt) for stmt in ir.statements]
-    for stmt in ir.statement_copies():
+    statements, results = ir.fresh_trees()
+    for stmt in statements:
         stmt.value = ast.Constant(0.0)
+    results[0].id = "changed"
     assert [ast.unparse(stmt) for stmt in ir.statements] == before
+    assert ast.unparse(ir.results[0]) == "a"
     assert len(before) == 8  # the docstring is not a statement
 
 

@@ -105,8 +105,9 @@ class KernelInliner:
     def __init__(self, kernel, n: int):
         ir = read_kernel(kernel, n)
         rename = _Rename(ir.names)
-        statements = [rename.visit(stmt) for stmt in ir.statement_copies()]
-        results = [rename.visit(expr) for expr in ir.result_copies()]
+        statements, results = ir.fresh_trees()
+        statements = [rename.visit(stmt) for stmt in statements]
+        results = [rename.visit(expr) for expr in results]
         statements, results = _drop_aliases(statements, results)
         self._hoistable = _constant_prefix(statements)
         self._uses_u_first = [("__u" in {node.id for node in ast.walk(stmt)

@@ -62,7 +62,7 @@ class KernelIR:
     """A checked kernel: its assignments and returned values as parsed, and what they use.
 
     The syntax trees are shared by every consumer and must not be changed in place:
-    transform the copies :meth:`statement_copies` and :meth:`result_copies` give.
+    transform the fresh ones :meth:`fresh_trees` gives.
 
     Attributes
     ----------
@@ -80,6 +80,8 @@ class KernelIR:
         The ``k`` of every ``x[k]`` the body reads.
     writes_states : bool
         True when the body assigns to some ``x[k]``.
+    source : str
+        The kernel's source text, dedented.
     """
 
     names: KernelNames
@@ -89,14 +91,15 @@ class KernelIR:
     functions: frozenset
     states_read: frozenset
     writes_states: bool
+    source: str
 
-    def statement_copies(self) -> list:
-        """Fresh copies of :attr:`statements`, free to transform."""
-        return [copy.deepcopy(stmt) for stmt in self.statements]
+    def fresh_trees(self) -> tuple[list, list]:
+        """New copies of ``(statements, results)``, free to transform.
 
-    def result_copies(self) -> list:
-        """Fresh copies of :attr:`results`, free to transform."""
-        return [copy.deepcopy(expr) for expr in self.results]
+        (Parsed again from :attr:`source`: a few times faster than copying the trees.)
+        """
+        statements, results = _body(ast.parse(self.source).body[0])
+        return list(statements), list(results)
 
 
 def kernel_source(kernel) -> str:
@@ -132,18 +135,13 @@ def read_kernel(kernel, n: int) -> KernelIR:
     NotCompilable
         When the kernel is not in the accepted form (see the module docstring).
     """
-    func = _function_definition(kernel_source(kernel))
+    source = kernel_source(kernel)
+    func = _function_definition(source)
     args = func.args
     if len(args.args) != 4 or args.posonlyargs or args.vararg or args.kwarg or args.kwonlyargs:
         raise NotCompilable("kernel: must take exactly four parameters (x, u, c, lib)")
     names = KernelNames(*(a.arg for a in args.args))
-    body = list(func.body)
-    if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
-        body = body[1:]  # the docstring
-    if not body or not isinstance(body[-1], ast.Return) \
-            or not isinstance(body[-1].value, (ast.List, ast.Tuple)):
-        raise NotCompilable("kernel: must end with return [dx0, dx1, ...]")
-    statements, results = tuple(body[:-1]), tuple(body[-1].value.elts)
+    statements, results = _body(func)
     for stmt in statements:
         if not isinstance(stmt, (ast.Assign, ast.AugAssign)):
             raise NotCompilable(f"kernel: only assignments may precede the return, "
@@ -159,7 +157,7 @@ def read_kernel(kernel, n: int) -> KernelIR:
     return KernelIR(names=names, n=n, statements=statements, results=results,
                     functions=frozenset(checker.functions),
                     states_read=frozenset(checker.states_read),
-                    writes_states=checker.writes_states)
+                    writes_states=checker.writes_states, source=source)
 
 
 def require_plain_assignments(ir: KernelIR) -> None:
@@ -195,6 +193,17 @@ def _function_definition(source: str) -> ast.FunctionDef:
     if not tree.body or not isinstance(tree.body[0], ast.FunctionDef):
         raise NotCompilable("kernel: must be a function definition (def kernel(x, u, c, lib))")
     return tree.body[0]
+
+
+def _body(func) -> tuple[tuple, tuple]:
+    """``(statements, results)``: the body without its docstring, the returned values."""
+    body = list(func.body)
+    if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
+        body = body[1:]  # the docstring
+    if not body or not isinstance(body[-1], ast.Return) \
+            or not isinstance(body[-1].value, (ast.List, ast.Tuple)):
+        raise NotCompilable("kernel: must end with return [dx0, dx1, ...]")
+    return tuple(body[:-1]), tuple(body[-1].value.elts)
 
 
 def _names_only(target) -> bool:
