@@ -256,10 +256,7 @@ class _Checker:
                                 f"got {_line(node)!r}")
 
     def expression(self, tree) -> None:
-        # the x of each x[k] and the lib of each lib.f: the only places those names may be
-        allowed = {id(node.value) for node in ast.walk(tree)
-                   if isinstance(node, ast.Subscript) and _is_name(node.value, self.names.x)
-                   or isinstance(node, ast.Attribute) and _is_name(node.value, self.names.lib)}
+        allowed = set()  # the x of each x[k], the lib of each lib.f (seen before them)
         for node in ast.walk(tree):
             if not isinstance(node, _EXPRESSIONS):
                 raise NotCompilable(f"kernel: {_line(tree)!r} holds "
@@ -271,8 +268,10 @@ class _Checker:
                 self.call(node)
             elif isinstance(node, ast.Subscript) and _is_name(node.value, self.names.x):
                 self.states_read.add(self.state_index(node))
+                allowed.add(id(node.value))
             elif isinstance(node, ast.Attribute):
                 self.attribute(node)
+                allowed.add(id(node.value))
             elif isinstance(node, ast.Name):
                 self.name(node, tree, id(node) in allowed)
 
