@@ -5,9 +5,9 @@ arithmetic on the components ``x[0], x[1], ...``. Calling it six times per
 step costs more than its arithmetic; here its body is copied into the loop of
 :mod:`dynalab.solvers.fast`, once per stage, with ``x[k]`` replaced by the
 stage's own variables. The statements are the kernel's own, in its order, so
-the numbers are exactly those of calling it. Only this restricted form is
-accepted: anything else raises :class:`NotInlinable` and the loop calls the
-function instead.
+the numbers are exactly those of calling it. Only the form read and checked by
+:mod:`dynalab.solvers.kernel_ir` is accepted: anything else raises
+:class:`NotInlinable` (its ``NotCompilable``) and the loop calls the function instead.
 """
 
 from __future__ import annotations
