@@ -57,9 +57,8 @@ def test_kernel_gives_the_numbers_of_rhs(name):
 def test_simulate_pastes_the_kernel_into_the_loop(name, monkeypatch):
     factory, u = MODELS[name]
     model = factory()
-    monkeypatch.setattr(fast, "_CACHE", {})
     res = dynalab.simulate(model, (0, 3), u=u)
-    assert any(key[4] is type(model).kernel for key in fast._CACHE)
+    assert res.solution.loop == "scalar-kernel"
     # the loop that calls the generated scalar rhs: the same numbers
     u_in = as_input(model.default_u if u is None else u, model.n_inputs)
     called = fast.integrate_scalar(ODE45, model.scalar_rhs(u_in), (0, 3), model.default_x0)

@@ -112,16 +112,16 @@ INLINED = [(Scara.kernel, Scara().kernel_constants(), (3.0, 2.0, 0.0, 30.0), np.
 @pytest.mark.parametrize("solver", METHODS)
 @pytest.mark.parametrize("opts", [{}, {"NormControl": "on", "RelTol": 1e-6}])
 @pytest.mark.parametrize("case", INLINED, ids=["scara", "furuta", "furuta-full", "edge", "writes-x"])
-def test_inlined_kernel_gives_the_numbers_of_calling_it(solver, opts, case, monkeypatch):
-    monkeypatch.setattr(fast, "_CACHE", {})
+def test_inlined_kernel_gives_the_numbers_of_calling_it(solver, opts, case):
     kernel, c, u, x0 = case
     ufun = lambda t, x: [u[0] * np.cos(t)] + list(u[1:])  # noqa: E731
     for spec in ((kernel, tuple(c), u, None), (kernel, tuple(c), None, ufun)):
         options = dynalab.odeset(**opts)
         inlined = fast.integrate_scalar(METHODS[solver], None, [0, 3], x0, options, kernel=spec)
-        assert any(key[4] is kernel for key in fast._CACHE)  # the body was pasted in
+        assert inlined.loop == "scalar-kernel"  # the body was pasted in
         called = fast.integrate_scalar(METHODS[solver], fast.kernel_function(spec), [0, 3], x0,
                                        options)
+        assert called.loop == "scalar"
         assert inlined.stats == called.stats
         np.testing.assert_array_equal(inlined.t, called.t)
         np.testing.assert_array_equal(inlined.y, called.y)
@@ -144,8 +144,9 @@ def test_simulate_uses_the_numpy_path_when_options_need_it():
     assert with_events.t[-1] == pytest.approx(with_events.solution.te[0])
     plain = simulate(model, (0, 5))
     assert plain.stats.nsteps > with_events.stats.nsteps
-    assert not fast.use_fast_path(dynalab.odeset(Mass=np.eye(4)), 4)
-    assert not fast.use_fast_path(None, fast.MAX_FAST_STATES + 1)
+    assert with_events.solution.loop == "numpy" and plain.solution.loop == "scalar-kernel"
+    assert not fast.scalar_loop_fits(dynalab.odeset(Mass=np.eye(4)), 4)
+    assert not fast.scalar_loop_fits(None, fast.MAX_FAST_STATES + 1)
 
 
 def test_generated_source_is_deterministic_and_readable():
@@ -158,15 +159,15 @@ def test_generated_source_is_deterministic_and_readable():
 
 def test_compiled_loop_is_cached_on_disk(tmp_path, monkeypatch):
     monkeypatch.setenv("DYNALAB_CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(fast, "_CACHE", {})
+    fast.clear_cache()
     first = simulate(Scara(), (0, 2), u=[3.0, 2.0, 0.0, 30.0])
     files = list(tmp_path.glob("loop-*.marshal"))
     assert len(files) == 1
-    monkeypatch.setattr(fast, "_CACHE", {})  # as a new process: load from disk
+    fast.clear_cache()  # as a new process: load from disk
     again = simulate(Scara(), (0, 2), u=[3.0, 2.0, 0.0, 30.0])
     np.testing.assert_array_equal(first.x, again.x)
     files[0].write_bytes(b"not marshal data")  # a damaged cache file is regenerated
-    monkeypatch.setattr(fast, "_CACHE", {})
+    fast.clear_cache()
     np.testing.assert_array_equal(simulate(Scara(), (0, 2), u=[3.0, 2.0, 0.0, 30.0]).x, first.x)
 
 

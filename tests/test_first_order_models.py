@@ -155,9 +155,8 @@ def test_kernel_is_inlined_and_gives_the_numbers_of_rhs(path, monkeypatch):
         u = rng.uniform(0, 2, model.n_inputs)
         got = type(model).kernel(x.tolist(), u.tolist(), c, math)
         np.testing.assert_array_equal(got, model.rhs(0.0, x, u))
-    monkeypatch.setattr(fast, "_CACHE", {})
     res = dynalab.simulate(model, (0, 5))
-    assert any(key[4] is type(model).kernel for key in fast._CACHE)  # pasted into the loop
+    assert res.solution.loop == "scalar-kernel"  # pasted into the loop
     called = fast.integrate_scalar(ODE45, model.scalar_rhs(as_input(model.default_u,
                                                                      model.n_inputs)),
                                    (0, 5), model.default_x0)

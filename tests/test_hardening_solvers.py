@@ -97,14 +97,14 @@ def test_cache_folder_of_another_user_is_not_used(tmp_path):
 
 def test_changed_step_law_constant_never_reuses_an_old_loop(tmp_path, monkeypatch):
     monkeypatch.setenv("DYNALAB_CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(fast, "_CACHE", {})
+    fast.clear_cache()
     model = get_model("scara")
     default = simulate(model, (0, 10), u=[3, 2, 0, 30])
     entries = set(glob.glob(str(tmp_path / "loop-*")))
     assert entries
 
     monkeypatch.setattr(step_control, "FACMAX", 1.3)
-    monkeypatch.setattr(fast, "_CACHE", {})  # (a new process: only the disk is left)
+    fast.clear_cache()  # (a new process: only the disk is left)
     changed = simulate(model, (0, 10), u=[3, 2, 0, 30])
     assert set(glob.glob(str(tmp_path / "loop-*"))) > entries  # a new entry was made
     # The NumPy loop reads FACMAX as it runs: the reference for the changed constant.

@@ -241,7 +241,7 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
         progress = size >= 100 and hasattr(sys.stderr, "isatty") and sys.stderr.isatty()
     method = _METHODS.get(solver) if isinstance(solver, str) else None
     vectorisable = (method is not None and model.has_kernel and signal is None
-                    and fast.use_fast_path(opts, model.n_states))
+                    and fast.scalar_loop_fits(opts, model.n_states))
     if not vectorisable:
         return _one_by_one(model, tspan_arr, X0, U, signal, P, opts, solver, progress)
     return _vectorised(model, method, tspan_arr, X0, U, P, opts, progress)

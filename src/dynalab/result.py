@@ -70,6 +70,9 @@ class OdeResult:
         Why the integration stopped.
     solver : str
         Name of the solver ("ode45", ...).
+    loop : str
+        The loop that ran ("numpy", "scalar", "scalar-kernel": the model's kernel pasted
+        into the generated loop, "vectorised": a sweep); "" for other solvers.
     """
 
     t: np.ndarray
@@ -83,6 +86,7 @@ class OdeResult:
     solver: str = ""
     terminated_by_event: bool = False
     interpolant: Optional[Callable] = field(default=None, repr=False)
+    loop: str = ""
 
     def __iter__(self):
         return iter((self.t, self.y))

@@ -517,7 +517,7 @@ def _solvers_odeset(**kw):
 def _fast_solution(model, tspan, x0, u_fun, name, options):
     """Solve through the generated scalar loop when the model and options allow it."""
     method = _FAST_METHODS.get(name)
-    if method is None or not fast.use_fast_path(options, model.n_states):
+    if method is None or not fast.scalar_loop_fits(options, model.n_states):
         return None
     f = model.scalar_rhs(u_fun)  # None for models without a scalar form
     if f is None:

@@ -17,6 +17,7 @@ interpolant; ``Refine = 1`` gives Octave 7.3's rows.
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -53,210 +54,257 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra,
     tspan = check_tspan(tspan)
     x0 = check_y0(y0)
     n = x0.size
-    (t0, tf, direction, rtol, atol, normcontrol, maxstep, refine, explicit_times,
-     max_attempts, max_accepted) = run_settings(method, opts, tspan, n, stacklevel=3)
-    nonneg = None
-    if opts.NonNegative is not None:
-        bad = [i for i in opts.NonNegative if i >= n]
-        if bad:
-            raise ValueError(f"NonNegative indices must be below {n} (0-based), got {bad}")
-        if opts.Mass is not None:
-            warnings.warn("NonNegative is ignored when a Mass matrix is given", SolverWarning,
-                          stacklevel=3)
-        else:
-            nonneg = np.array(opts.NonNegative, dtype=int)
-    rhs = wrap_rhs(fun, t0, x0, extra, opts.Mass)
+    settings = run_settings(method, opts, tspan, n, stacklevel=3)
+    nonneg = _nonnegative_indices(opts, n)
+    rhs = wrap_rhs(fun, settings.t0, x0, extra, opts.Mass)
 
-    scalar = fast.use_fast_path(opts, n)
+    scalar = fast.scalar_loop_fits(opts, n)
     if loop == "scalar" and not scalar:
-        raise ValueError(f"loop='scalar' takes at most {fast.MAX_FAST_STATES} states and no "
-                         "Events, OutputFcn, Mass or NonNegative: use loop='auto' or 'numpy'")
+        raise ValueError(fast.SCALAR_LOOP_REFUSED)
     if scalar and loop != "numpy":
         def scalar_rhs(t, x):
             return rhs(t, np.array(x)).tolist()
 
         return fast.integrate_scalar(method, scalar_rhs, tspan, x0, opts)
 
+    tracker = None
+    if opts.Events is not None:
+        tracker = EventTracker(opts.Events, settings.t0, x0, extra)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        run = _numpy_loop(method, rhs, tspan, x0, opts, settings, nonneg, tracker)
+    return _numpy_result(method, run, tspan, x0, opts, settings, nonneg, tracker)
+
+
+def _nonnegative_indices(opts, n):
+    """The NonNegative indices as an int array, or None (not set, or ignored with Mass)."""
+    if opts.NonNegative is None:
+        return None
+    bad = [i for i in opts.NonNegative if i >= n]
+    if bad:
+        raise ValueError(f"NonNegative indices must be below {n} (0-based), got {bad}")
+    if opts.Mass is not None:
+        warnings.warn("NonNegative is ignored when a Mass matrix is given", SolverWarning,
+                      stacklevel=4)
+        return None
+    return np.array(opts.NonNegative, dtype=int)
+
+
+@dataclass
+class _NumpyRun:
+    """What the NumPy loop leaves: per accepted step its start time, end time, size,
+    start and end state and stages; the events found; the counters and the stop."""
+
+    t_olds: list = field(default_factory=list)
+    t_news: list = field(default_factory=list)
+    hs: list = field(default_factory=list)
+    x_olds: list = field(default_factory=list)
+    x_news: list = field(default_factory=list)
+    stage_list: list = field(default_factory=list)
+    events_found: list = field(default_factory=list)
+    attempts: int = 0
+    accepted: int = 0
+    t_old: float = 0.0
+    stop_reason: object = None
+    terminal_event: object = None
+
+    def record(self, t_old, t_new, h, x_old, x_new, K):
+        """Keep an accepted step."""
+        self.t_olds.append(t_old)
+        self.t_news.append(t_new)
+        self.hs.append(h)
+        self.x_olds.append(x_old)
+        self.x_news.append(x_new)
+        self.stage_list.append(K)
+
+
+def _first_step(rhs, method, t0, x0, opts, settings):
+    """The first slope and the first step (s, signed): ``f0, dt``."""
+    f0 = rhs(t0, x0)
+    if opts.InitialStep is None:
+        h = initial_step(rhs, t0, x0, f0, method.pair.order, settings.rtol, settings.atol,
+                         settings.normcontrol, is_failed_evaluation)
+    else:
+        h = opts.InitialStep
+    return f0, settings.direction * min(abs(h), settings.maxstep)
+
+
+def _stages(rhs, K, t_old, t_new, dt, x_old, a, b, b_hat, c, last):
+    """One attempt's stages (into ``K``), solution and error estimate: ``x_new, x_est``."""
+    dot = np.dot
+    A = dt * a
+    try:
+        for i in range(1, last):
+            K[i] = rhs(t_old + dt * c[i], x_old + dot(A[i, :i], K[:i]))
+        x_new = x_old + dot(dt * b, K[:last])
+        K[last] = rhs(t_new, x_new)
+    except Exception as exc:
+        if not is_failed_evaluation(exc):
+            raise
+        K[1:] = np.nan  # a failed evaluation: the step is rejected and shrinks
+        x_new = x_old + np.nan
+    return x_new, x_old + dot(dt * b_hat, K)
+
+
+def _error_norm(x_new, x_est, x_old, abs_old, rtol, atol, normcontrol):
+    """Octave's error of an attempt and ``|x_new|`` (None with NormControl)."""
+    if normcontrol:
+        d = x_new - x_est
+        err = np.sqrt(d @ d) / max(np.max(atol), rtol * max(np.sqrt(x_new @ x_new),
+                                                            np.sqrt(x_old @ x_old)))
+        return err, None
+    abs_new = np.abs(x_new)
+    scale = np.maximum(abs_new, abs_old)
+    scale *= rtol
+    np.maximum(scale, atol, out=scale)
+    d = x_new - x_est
+    np.abs(d, out=d)
+    d /= scale
+    return d.max(), abs_new
+
+
+def _step_hooks(method, run, tracker, output_fcn, t_old, t_new, step_h, x_old, x_new, K,
+                refine, times, out_index, direction):
+    """Events and OutputFcn after an accepted step: ``(out_index, stopped by OutputFcn)``
+    (a terminal event is left in ``run.terminal_event``)."""
+    if tracker is not None:
+        found = tracker.check_step(
+            t_old, t_new, x_new, step_interpolator(method.kernel, t_old, step_h, x_old, x_new, K))
+        run.events_found.extend(found)
+        if found and found[-1][3]:
+            run.terminal_event = found[-1]
+    if output_fcn is None:
+        return out_index, False
+    t_end_step = t_new if run.terminal_event is None else run.terminal_event[0]
+    rows_t, rows_y = step_rows(method.kernel, t_old, step_h, x_old, x_new, K, refine, times,
+                               out_index, t_end_step, direction)
+    if times is not None:
+        out_index += rows_t.size
+    return out_index, bool(rows_t.size and output_fcn(rows_t, rows_y, ""))
+
+
+def _numpy_loop(method, rhs, tspan, x0, opts, settings, nonneg, tracker) -> _NumpyRun:
+    """Octave's step sequence on NumPy vectors, with the hooks between steps."""
+    (t0, tf, direction, rtol, atol, normcontrol, maxstep, refine, explicit_times,
+     max_attempts, max_accepted) = settings
     pair = method.pair
     stages = pair.stages
     a, b, b_hat = pair.a, pair.b[:-1], pair.b_hat
     c = [float(ci) for ci in pair.c]  # Python floats: cheaper scalar arithmetic per stage
     last = stages - 1
-    dot = np.dot
+    n = x0.size
     exponent, fac = step_law(pair.order)
-
-    tracker = None
-    if opts.Events is not None:
-        tracker = EventTracker(opts.Events, t0, x0, extra)
+    times = tspan if explicit_times else None
     output_fcn = opts.OutputFcn
-
-    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        f0 = rhs(t0, x0)
-        if opts.InitialStep is None:
-            h = initial_step(rhs, t0, x0, f0, pair.order, rtol, atol, normcontrol,
-                             is_failed_evaluation)
-        else:
-            h = opts.InitialStep
-        dt = direction * min(abs(h), maxstep)
-
-        # Per accepted step: start time, size, start/end state, stages.
-        t_olds, t_news, hs, x_olds, x_news, stage_list = [], [], [], [], [], []
-        events_found = []
-        attempts = accepted = rejected_in_row = 0
-        t_old, x_old = t0, x0
-        abs_old = np.abs(x0)
-        comp = 0.0
-        t_last = t0
-        K = np.empty((stages, n))
-        K[0] = f0
-        stop_reason = None
-        terminal_event = None
-        out_index = 1  # next explicit output time to fill (explicit-tspan mode)
-
-        if output_fcn is not None:
-            output_fcn(np.array([t0, tf]), x0[None, :].copy(), "init")
-        monitor = RunMonitor(method.name, t0, tf, max_attempts,
-                             lambda t, x: rhs(t, np.array(x)).tolist(), boundary_of(method))
-        checkpoint = monitor.first_check()
-
-        while direction * t_old < direction * tf:
-            # Kahan-compensated time update, on every attempt.
-            y_ = dt - comp
-            t_new = t_old + y_
-            comp = (t_new - t_old) - y_
-
-            A = dt * a
-            try:
-                for i in range(1, last):
-                    K[i] = rhs(t_old + dt * c[i], x_old + dot(A[i, :i], K[:i]))
-                x_new = x_old + dot(dt * b, K[:last])
-                K[last] = rhs(t_new, x_new)
-            except Exception as exc:
-                if not is_failed_evaluation(exc):
-                    raise
-                K[1:] = np.nan  # a failed evaluation: the step is rejected and shrinks
-                x_new = x_old + np.nan
-            x_est = x_old + dot(dt * b_hat, K)
-            attempts += 1
-            if nonneg is not None:
-                x_new[nonneg] = np.abs(x_new[nonneg])
-                x_est[nonneg] = np.abs(x_est[nonneg])
-
-            if normcontrol:
-                d = x_new - x_est
-                err = np.sqrt(d @ d) / max(np.max(atol), rtol * max(np.sqrt(x_new @ x_new),
-                                                                    np.sqrt(x_old @ x_old)))
+    f0, dt = _first_step(rhs, method, t0, x0, opts, settings)
+    run = _NumpyRun(t_old=t0)
+    rejected_in_row = 0
+    t_old, x_old, abs_old, comp, t_last = t0, x0, np.abs(x0), 0.0, t0
+    K = np.empty((stages, n))
+    K[0] = f0
+    out_index = 1  # next explicit output time to fill (explicit-tspan mode)
+    if output_fcn is not None:
+        output_fcn(np.array([t0, tf]), x0[None, :].copy(), "init")
+    monitor = RunMonitor(method.name, t0, tf, max_attempts,
+                         lambda t, x: rhs(t, np.array(x)).tolist(), boundary_of(method))
+    checkpoint = monitor.first_check()
+    while direction * t_old < direction * tf:
+        y_ = dt - comp  # Kahan-compensated time update, on every attempt
+        t_new = t_old + y_
+        comp = (t_new - t_old) - y_
+        x_new, x_est = _stages(rhs, K, t_old, t_new, dt, x_old, a, b, b_hat, c, last)
+        run.attempts += 1
+        if nonneg is not None:
+            x_new[nonneg] = np.abs(x_new[nonneg])
+            x_est[nonneg] = np.abs(x_est[nonneg])
+        err, abs_new = _error_norm(x_new, x_est, x_old, abs_old, rtol, atol, normcontrol)
+        if err <= 1:
+            run.accepted += 1
+            rejected_in_row = 0
+            step_h = t_new - t_old
+            run.record(t_old, t_new, step_h, x_old, x_new, K)
+            K_next = np.empty((stages, n))
+            K_next[0] = K[-1]
+            out_index, stopped = _step_hooks(method, run, tracker, output_fcn, t_old, t_new,
+                                             step_h, x_old, x_new, K, refine, times,
+                                             out_index, direction)
+            if stopped:
+                run.stop_reason = "stopped by OutputFcn"
+            t_old, x_old, abs_old, K = t_new, x_new, abs_new, K_next
+            if explicit_times:
+                t_last = tspan[np.flatnonzero(direction * tspan <= direction * t_new)[-1]]
             else:
-                abs_new = np.abs(x_new)
-                scale = np.maximum(abs_new, abs_old)
-                scale *= rtol
-                np.maximum(scale, atol, out=scale)
-                d = x_new - x_est
-                np.abs(d, out=d)
-                d /= scale
-                err = d.max()
-
-            if err <= 1:
-                accepted += 1
-                rejected_in_row = 0
-                step_h = t_new - t_old
-                t_olds.append(t_old)
-                t_news.append(t_new)
-                hs.append(step_h)
-                x_olds.append(x_old)
-                x_news.append(x_new)
-                stage_list.append(K)
-                K_next = np.empty((stages, n))
-                K_next[0] = K[-1]
-
-                if tracker is not None:
-                    found = tracker.check_step(
-                        t_old, t_new, x_new,
-                        step_interpolator(method.kernel, t_old, step_h, x_old, x_new, K))
-                    events_found.extend(found)
-                    if found and found[-1][3]:
-                        terminal_event = found[-1]
-                if output_fcn is not None:
-                    t_end_step = t_new if terminal_event is None else terminal_event[0]
-                    rows_t, rows_y = step_rows(method.kernel, t_old, step_h, x_old, x_new, K,
-                                                refine, tspan if explicit_times else None,
-                                                out_index, t_end_step, direction)
-                    if explicit_times:
-                        out_index += rows_t.size
-                    if rows_t.size and output_fcn(rows_t, rows_y, ""):
-                        stop_reason = "stopped by OutputFcn"
-                t_old, x_old = t_new, x_new
-                abs_old = abs_new if not normcontrol else None
-                K = K_next
-                if explicit_times:
-                    reached = np.flatnonzero(direction * tspan <= direction * t_new)
-                    t_last = tspan[reached[-1]]
-                else:
-                    t_last = t_new
-                if terminal_event is not None:
-                    stop_reason = "terminal event"
-                    break
-                if stop_reason is not None:
-                    break
-                if accepted >= max_accepted and direction * t_old < direction * tf:
-                    stop_reason = "maxrows"
-                    break
-            else:
-                rejected_in_row += 1
-                if rejected_in_row >= MAX_CONSECUTIVE_REJECTIONS:
-                    stop_reason = "rejections"
-                    break
-            if attempts >= checkpoint:  # the step cap and the monitor, as in fast.py
-                if attempts >= max_attempts and direction * t_old < direction * tf:
-                    stop_reason = "maxsteps"
-                    break
-                checkpoint = monitor(t_old, accepted, attempts, dt, x_old.tolist())
-
-            # New step size, after accepted and rejected attempts alike.
-            dt = dt * step_factor(err + EPS, exponent, fac)
-            dt = direction * min(abs(dt), maxstep)
-            if not abs(dt) > np.spacing(abs(t_last)):
-                stop_reason = "small"
+                t_last = t_new
+            if run.terminal_event is not None:
+                run.stop_reason = "terminal event"
                 break
-            dt = direction * min(abs(dt), abs(tf - t_old))
-
+            if run.stop_reason is not None:
+                break
+            if run.accepted >= max_accepted and direction * t_old < direction * tf:
+                run.stop_reason = "maxrows"
+                break
+        else:
+            rejected_in_row += 1
+            if rejected_in_row >= MAX_CONSECUTIVE_REJECTIONS:
+                run.stop_reason = "rejections"
+                break
+        if run.attempts >= checkpoint:  # the step cap and the monitor, as in fast.py
+            if run.attempts >= max_attempts and direction * t_old < direction * tf:
+                run.stop_reason = "maxsteps"
+                break
+            checkpoint = monitor(t_old, run.accepted, run.attempts, dt, x_old.tolist())
+        # New step size, after accepted and rejected attempts alike.
+        dt = dt * step_factor(err + EPS, exponent, fac)
+        dt = direction * min(abs(dt), maxstep)
+        if not abs(dt) > np.spacing(abs(t_last)):
+            run.stop_reason = "small"
+            break
+        dt = direction * min(abs(dt), abs(tf - t_old))
     monitor.close()
-    stats = step_stats(stages, accepted, attempts)
-    t_end = t_old if terminal_event is None else terminal_event[0]
+    run.t_old = t_old
+    return run
+
+
+def _numpy_result(method, run, tspan, x0, opts, settings, nonneg, tracker) -> OdeResult:
+    """The OdeResult of a NumPy-loop run: rows, interpolant, message, events."""
+    t0, tf, direction, refine, explicit_times = (settings.t0, settings.tf, settings.direction,
+                                                 settings.refine, settings.explicit)
+    n = x0.size
+    terminal_event = run.terminal_event
+    stats = step_stats(method.pair.stages, run.accepted, run.attempts)
     interpolant = None
-    if accepted:
+    if run.accepted:
         interpolant = PiecewiseInterpolant(
-            np.array(t_olds), np.array(hs), np.array(x_olds), np.array(x_news),
-            np.array(stage_list), method.kernel, t_end)
-    t_out, y_out = assemble_output(method.kernel, t0, x0, t_olds, hs, x_olds, x_news,
-                                   stage_list, interpolant, refine,
+            np.array(run.t_olds), np.array(run.hs), np.array(run.x_olds), np.array(run.x_news),
+            np.array(run.stage_list), method.kernel,
+            run.t_old if terminal_event is None else terminal_event[0])
+    t_out, y_out = assemble_output(method.kernel, t0, x0, run.t_olds, run.hs, run.x_olds,
+                                   run.x_news, run.stage_list, interpolant, refine,
                                    tspan if explicit_times else None, direction,
-                                   terminal_event, t_news)
+                                   terminal_event, run.t_news)
     if nonneg is not None:
         # Interpolated rows too: a component declared non-negative never shows below 0.
         y_out[:, nonneg] = np.abs(y_out[:, nonneg])
-
     success = True
     if terminal_event is not None:
         message = f"stopped by a terminal event at t = {terminal_event[0]:.17g}"
-    elif stop_reason == "stopped by OutputFcn":
+    elif run.stop_reason == "stopped by OutputFcn":
         message = "stopped by OutputFcn"
-    elif stop_reason is not None:
+    elif run.stop_reason is not None:
         success = False
-        message = stop_message(stop_reason, t_old, tf, opts)
-        warnings.warn(f"{method.name}: {message}", SolverWarning, stacklevel=3)
+        message = stop_message(run.stop_reason, run.t_old, tf, opts)
+        warnings.warn(f"{method.name}: {message}", SolverWarning, stacklevel=4)
     else:
-        message = stop_message(None, t_old, tf, opts)
-    if output_fcn is not None:
-        output_fcn(np.empty(0), np.empty((0, n)), "done")
-
+        message = stop_message(None, run.t_old, tf, opts)
+    if opts.OutputFcn is not None:
+        opts.OutputFcn(np.empty(0), np.empty((0, n)), "done")
     result = OdeResult(t=t_out, y=y_out, stats=stats, success=success, message=message,
                        solver=method.name, terminated_by_event=terminal_event is not None,
-                       interpolant=interpolant)
+                       interpolant=interpolant, loop="numpy")
     if tracker is not None:
-        result.te = np.array([e[0] for e in events_found], dtype=float)
-        result.ye = np.array([e[1] for e in events_found], dtype=float).reshape(-1, n)
-        result.ie = np.array([e[2] for e in events_found], dtype=int)
+        events = run.events_found
+        result.te = np.array([e[0] for e in events], dtype=float)
+        result.ye = np.array([e[1] for e in events], dtype=float).reshape(-1, n)
+        result.ie = np.array([e[2] for e in events], dtype=int)
     if opts.Stats:
         print(stats.report())
     return result

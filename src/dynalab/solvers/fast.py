@@ -14,7 +14,7 @@ code as the NumPy path.
 
 Supported: RelTol, AbsTol (scalar or vector), NormControl, InitialStep,
 MaxStep, Refine and explicit output times. Events, OutputFcn, Mass and
-NonNegative use the NumPy path (:func:`use_fast_path` says which).
+NonNegative use the NumPy path (:func:`scalar_loop_fits` says which).
 """
 
 from __future__ import annotations
@@ -36,11 +36,14 @@ from .step_control import (AdaptiveMethod, SolverWarning, initial_step_scalar, r
 from .store import assemble_output, stored_stages, unpack_steps
 from .tableaus import DP5_MIDPOINT_WEIGHTS
 
-__all__ = ["use_fast_path", "integrate_scalar", "integrator_source", "compiled_loop",
-           "kernel_function", "MAX_FAST_STATES"]
+__all__ = ["scalar_loop_fits", "integrate_scalar", "integrator_source", "compiled_loop",
+           "clear_cache", "kernel_function", "MAX_FAST_STATES", "SCALAR_LOOP_REFUSED"]
 
 #: Above this many equations the NumPy path is as fast (and the generated code long).
 MAX_FAST_STATES = 24
+#: Why loop="scalar" is refused (ode45, ode23, simulate): what the loop does not take.
+SCALAR_LOOP_REFUSED = (f"loop='scalar' takes at most {MAX_FAST_STATES} states and no Events, "
+                       "OutputFcn, Mass or NonNegative: use loop='auto' or 'numpy'")
 
 #: Version of the code generator: raise it whenever the generated loop changes in a way
 #: the cache key would not see (the key already holds this module's and inline.py's text,
@@ -52,8 +55,8 @@ GENERATOR_VERSION = 2
 _spacing = math.ulp
 
 
-def use_fast_path(options, n: int) -> bool:
-    """True if a run with these options on ``n`` states can take the scalar path."""
+def scalar_loop_fits(options, n: int) -> bool:
+    """True if a run with these options on ``n`` states can take the scalar loop."""
     if n > MAX_FAST_STATES:
         return False
     if options is None:
@@ -66,6 +69,16 @@ def _r(value: float) -> str:
     return repr(float(value))
 
 
+def _names(prefix: str, n: int) -> str:
+    """``x0, x1, ...``: the names of a vector's components in the generated loop."""
+    return ", ".join(f"{prefix}{i}" for i in range(n))
+
+
+def _unpack(prefix: str, n: int, value: str) -> str:
+    """``x0, x1 = x``: one vector into its component names (``x0, = x`` for one)."""
+    return _names(prefix, n) + (f", = {value}" if n == 1 else f" = {value}")
+
+
 def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explicit: bool,
                       inliner=None, time_varying_u: bool = False) -> str:
     """Python source of the adaptive loop for ``method`` on ``n`` states.
@@ -75,144 +88,164 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
     ``inliner``: a :class:`~dynalab.solvers.inline.KernelInliner` whose kernel body
     is pasted into each stage instead of calling ``f``.
     """
-    pair = method.pair
-    s = pair.stages
-    a, b, bh, c = pair.a, pair.b, pair.b_hat, pair.c
-    comps = range(n)
-    out = []
-    emit = out.append
-
-    # comp, rejected, next_out: to resume a run (dynalab.sweep hands over its last variants).
-    # max_attempts, max_accepted: the work limits (step_control.work_limits), counted per call.
-    emit("def integrate(f, t0, tf, x, k0, dt, direction, rtol, atol, maxstep, spacing, times,"
-         " __c=None, __u=None, ufun=None, comp=0.0, rejected=0, next_out=1,"
-         " max_attempts=1000000, max_accepted=1000000, monitor=None, checkpoint=0):")
-
     def call(t_expr, inputs, outputs):
+        """A stage: ``f`` called, or the kernel's body pasted in."""
         if inliner is None:
             lhs = ", ".join(outputs) + ("," if n == 1 else "")
             return [f"{lhs} = f({t_expr}, [{', '.join(inputs)}])"]
         return inliner.stage_lines(t_expr, inputs, outputs, time_varying_u)
 
-    emit("    " + ", ".join(f"x{i}" for i in comps) + (", = x" if n == 1 else " = x"))
-    emit("    " + ", ".join(f"k0_{i}" for i in comps) + (", = k0" if n == 1 else " = k0"))
-    emit("    " + ", ".join(f"at{i}" for i in comps) + (", = atol" if n == 1 else " = atol"))
-    if not normcontrol:
-        emit("    " + ", ".join(f"ax{i}" for i in comps)
-             + " = " + ", ".join(f"abs(x{i})" for i in comps))
-    emit("    t_old = t0; t_last = times[next_out - 1]; n_times = len(times)")
-    if normcontrol:
-        emit("    atmax = max(atol)")
-    emit("    attempts = 0; accepted = 0; stop = None")
-    # Each accepted step is packed to bytes at once: list.append of a struct is some
-    # 5x cheaper than array.extend of a tuple, which converts the floats one by one.
-    width = 1 + n + len(stored_stages(method)) * n
-    emit(f"    steps = []; append = steps.append; pack = Struct('{width}d').pack")
-    # (the step law's constants are read from step_control at generation time: the cache
-    # key holds their values, so a changed constant makes a new loop)
-    exponent, fac = step_law(pair.order)
-    emit(f"    exponent = {_r(exponent)}; fac = {_r(fac)}")
-    if inliner is not None:
-        for line in inliner.setup_lines(time_varying_u):
-            emit("    " + line)
-    emit("    while direction * t_old < direction * tf:")
-    emit("        y_ = dt - comp; t_new = t_old + y_; comp = (t_new - t_old) - y_")
-    # Pre-multiplied coefficients, as Octave: A = dt*a, B = dt*b, B* = dt*b*.
-    for i in range(1, s):
-        for j in range(i):
-            if a[i, j] != 0:
-                emit(f"        A{i}{j} = dt * {_r(a[i, j])}")
-    for j in range(s):
-        if b[j] != 0:
-            emit(f"        B{j} = dt * {_r(b[j])}")
-        if bh[j] != 0:
-            emit(f"        E{j} = dt * {_r(bh[j])}")
+    out = _prologue_source(method, n, normcontrol, inliner, time_varying_u)
+    out.append("    while direction * t_old < direction * tf:")
+    out.append("        y_ = dt - comp; t_new = t_old + y_; comp = (t_new - t_old) - y_")
+    out += _coefficients_source(method.pair)
     # The stages and the error norm run in a try block (free in CPython >= 3.11 unless it
     # raises): where Python's floats raise (overflow, 1/0, math domain) IEEE arithmetic
     # gives inf or nan, and the step fails and shrinks, as in the NumPy loop and Octave.
-    emit("        try:")
+    out.append("        try:")
+    out += ["            " + line for line in _stages_source(method.pair, n, call)]
+    out += ["            " + line for line in _error_source(n, normcontrol)]
+    out.append("        except Exception as exc:")
+    out.append("            if not __failed(exc): raise")
+    out.append("            err = __nan")
+    out.append("        attempts += 1")
+    out += _decision_source(method, n, normcontrol, explicit)
+    out += _step_size_source(n)
+    return "\n".join(out) + "\n"
+
+
+def _prologue_source(method, n, normcontrol, inliner, time_varying_u) -> list:
+    """The loop's signature and what it sets up before the first attempt."""
+    # comp, rejected, next_out: to resume a run (dynalab.sweep hands over its last variants).
+    # max_attempts, max_accepted: the work limits (step_control.work_limits), counted per call.
+    out = ["def integrate(f, t0, tf, x, k0, dt, direction, rtol, atol, maxstep, spacing, times,"
+           " __c=None, __u=None, ufun=None, comp=0.0, rejected=0, next_out=1,"
+           " max_attempts=1000000, max_accepted=1000000, monitor=None, checkpoint=0):",
+           "    " + _unpack("x", n, "x"), "    " + _unpack("k0_", n, "k0"),
+           "    " + _unpack("at", n, "atol")]
+    if not normcontrol:
+        out.append("    " + _names("ax", n) + " = " + ", ".join(f"abs(x{i})" for i in range(n)))
+    out.append("    t_old = t0; t_last = times[next_out - 1]; n_times = len(times)")
+    if normcontrol:
+        out.append("    atmax = max(atol)")
+    out.append("    attempts = 0; accepted = 0; stop = None")
+    # Each accepted step is packed to bytes at once: list.append of a struct is some
+    # 5x cheaper than array.extend of a tuple, which converts the floats one by one.
+    width = 1 + n + len(stored_stages(method)) * n
+    out.append(f"    steps = []; append = steps.append; pack = Struct('{width}d').pack")
+    # (the step law's constants are read from step_control at generation time: the cache
+    # key holds their values, so a changed constant makes a new loop)
+    exponent, fac = step_law(method.pair.order)
+    out.append(f"    exponent = {_r(exponent)}; fac = {_r(fac)}")
+    if inliner is not None:
+        out += ["    " + line for line in inliner.setup_lines(time_varying_u)]
+    return out
+
+
+def _coefficients_source(pair) -> list:
+    """Pre-multiplied coefficients, as Octave: A = dt*a, B = dt*b, B* = dt*b*."""
+    s, a, b, bh = pair.stages, pair.a, pair.b, pair.b_hat
+    out = [f"        A{i}{j} = dt * {_r(a[i, j])}"
+           for i in range(1, s) for j in range(i) if a[i, j] != 0]
+    for j in range(s):
+        if b[j] != 0:
+            out.append(f"        B{j} = dt * {_r(b[j])}")
+        if bh[j] != 0:
+            out.append(f"        E{j} = dt * {_r(bh[j])}")
+    return out
+
+
+def _stages_source(pair, n, call) -> list:
+    """The stages, the solution ``n<m>`` and the error estimate ``e<m>`` (unindented)."""
+    s, a, b, bh, c = pair.stages, pair.a, pair.b, pair.b_hat, pair.c
+    out = []
     for i in range(1, s - 1):
         args = []
-        for m in comps:
+        for m in range(n):
             terms = [f"k{j}_{m}*A{i}{j}" for j in range(i) if a[i, j] != 0]
             args.append(f"x{m} + ({' + '.join(terms)})" if terms else f"x{m}")
-        for line in call(f"t_old + dt * {_r(c[i])}", args, [f"k{i}_{m}" for m in comps]):
-            emit("            " + line)
-    for m in comps:
+        out += call(f"t_old + dt * {_r(c[i])}", args, [f"k{i}_{m}" for m in range(n)])
+    for m in range(n):
         terms = [f"k{j}_{m}*B{j}" for j in range(s - 1) if b[j] != 0]
-        emit(f"            n{m} = x{m} + ({' + '.join(terms)})")
-    last = s - 1
-    for line in call("t_new", [f"n{m}" for m in comps], [f"k{last}_{m}" for m in comps]):
-        emit("            " + line)
-    for m in comps:
+        out.append(f"n{m} = x{m} + ({' + '.join(terms)})")
+    out += call("t_new", [f"n{m}" for m in range(n)], [f"k{s - 1}_{m}" for m in range(n)])
+    for m in range(n):
         terms = [f"k{j}_{m}*E{j}" for j in range(s) if bh[j] != 0]
-        emit(f"            e{m} = x{m} + ({' + '.join(terms)})")
+        out.append(f"e{m} = x{m} + ({' + '.join(terms)})")
+    return out
+
+
+def _error_source(n, normcontrol) -> list:
+    """Octave's error norm of the attempt, ``err`` (unindented)."""
+    comps = range(n)
     if normcontrol:
-        for m in comps:
-            emit(f"            d{m} = n{m} - e{m}")
-        emit("            dn = sqrt(" + " + ".join(f"d{m}*d{m}" for m in comps) + ")")
-        emit("            nn = sqrt(" + " + ".join(f"n{m}*n{m}" for m in comps) + ")")
-        emit("            no = sqrt(" + " + ".join(f"x{m}*x{m}" for m in comps) + ")")
-        emit("            sc = rtol * (nn if nn > no else no)")
-        emit("            err = dn / (sc if sc > atmax else atmax)")
-        emit("            if err != err or " + " or ".join(f"n{m} - n{m} != 0.0" for m in comps)
-             + ": err = __nan")
-    else:
-        emit("            err = 0.0")
-        for m in comps:
-            emit(f"            an{m} = abs(n{m}); sc = rtol * (an{m} if an{m} > ax{m} else ax{m})")
-            emit(f"            q = abs(n{m} - e{m}) / (sc if sc > at{m} else at{m})")
-            # NaN wins (as NumPy's max): a non-finite solution is never accepted.
-            emit("            if q > err or q != q: err = q")
-    emit("        except Exception as exc:")
-    emit("            if not __failed(exc): raise")
-    emit("            err = __nan")
-    emit("        attempts += 1")
-    emit("        if err <= 1.0:")
-    emit("            accepted += 1; rejected = 0")
+        out = [f"d{m} = n{m} - e{m}" for m in comps]
+        out.append("dn = sqrt(" + " + ".join(f"d{m}*d{m}" for m in comps) + ")")
+        out.append("nn = sqrt(" + " + ".join(f"n{m}*n{m}" for m in comps) + ")")
+        out.append("no = sqrt(" + " + ".join(f"x{m}*x{m}" for m in comps) + ")")
+        out.append("sc = rtol * (nn if nn > no else no)")
+        out.append("err = dn / (sc if sc > atmax else atmax)")
+        out.append("if err != err or " + " or ".join(f"n{m} - n{m} != 0.0" for m in comps)
+                   + ": err = __nan")
+        return out
+    out = ["err = 0.0"]
+    for m in comps:
+        out.append(f"an{m} = abs(n{m}); sc = rtol * (an{m} if an{m} > ax{m} else ax{m})")
+        out.append(f"q = abs(n{m} - e{m}) / (sc if sc > at{m} else at{m})")
+        # NaN wins (as NumPy's max): a non-finite solution is never accepted.
+        out.append("if q > err or q != q: err = q")
+    return out
+
+
+def _decision_source(method, n, normcontrol, explicit) -> list:
+    """Accept (store the step, move on) or reject the attempt."""
+    comps = range(n)
+    last = method.pair.stages - 1
+    out = ["        if err <= 1.0:", "            accepted += 1; rejected = 0"]
     # One flat row per accepted step: t_new, x_new (n), and the stages the interpolant
     # needs except the last (it is the next step's first: FSAL). t_old and x_old are the
     # previous row's; see store.unpack_steps.
     flat = ["t_new"] + [f"n{m}" for m in comps] \
         + [f"k{j}_{m}" for j in stored_stages(method) for m in comps]
-    emit(f"            append(pack({', '.join(flat)}))")
-    xs_new = ", ".join(f"n{m}" for m in comps)
+    out.append(f"            append(pack({', '.join(flat)}))")
     if explicit:
-        emit("            while next_out < n_times and direction * times[next_out] <= direction * t_new:")
-        emit("                next_out += 1")
-        emit("            t_old = t_new; t_last = times[next_out - 1]")
+        out.append("            while next_out < n_times and direction * times[next_out] <= direction * t_new:")
+        out.append("                next_out += 1")
+        out.append("            t_old = t_new; t_last = times[next_out - 1]")
     else:
-        emit("            t_old = t_new; t_last = t_new")
-    emit("            " + ", ".join(f"x{m}" for m in comps) + " = " + xs_new)
+        out.append("            t_old = t_new; t_last = t_new")
+    out.append("            " + _names("x", n) + " = " + _names("n", n))
     if not normcontrol:
-        emit("            " + ", ".join(f"ax{m}" for m in comps) + " = "
-             + ", ".join(f"an{m}" for m in comps))
-    emit("            " + ", ".join(f"k0_{m}" for m in comps) + " = "
-         + ", ".join(f"k{last}_{m}" for m in comps))
-    emit("            if accepted >= max_accepted and direction * t_old < direction * tf:")
-    emit("                stop = 'maxrows'; break")
-    emit("        else:")
-    emit("            rejected += 1")
-    emit(f"            if rejected >= {step_control.MAX_CONSECUTIVE_REJECTIONS}:")
-    emit("                stop = 'rejections'; break")
+        out.append("            " + _names("ax", n) + " = " + _names("an", n))
+    out.append("            " + _names("k0_", n) + " = " + _names(f"k{last}_", n))
+    out.append("            if accepted >= max_accepted and direction * t_old < direction * tf:")
+    out.append("                stop = 'maxrows'; break")
+    out.append("        else:")
+    out.append("            rejected += 1")
+    out.append(f"            if rejected >= {step_control.MAX_CONSECUTIVE_REJECTIONS}:")
+    out.append("                stop = 'rejections'; break")
+    return out
+
+
+def _step_size_source(n) -> list:
+    """The work limits, the monitor, the next step size and the loop's return."""
     # One test per attempt serves both the step cap and the monitor (solvers/monitor.py).
-    emit("        if attempts >= checkpoint:")
-    emit("            if attempts >= max_attempts and direction * t_old < direction * tf:")
-    emit("                stop = 'maxsteps'; break")
-    emit("            checkpoint = max_attempts if monitor is None else "
-         "monitor(t_old, accepted, attempts, dt, (" + ", ".join(f"x{m}" for m in comps) + ",))")
-    out.extend(step_control.step_factor_source("        "))
-    emit("        dt = dt * factor")
-    emit("        adt = abs(dt)")
-    emit("        if adt > maxstep: adt = maxstep")
-    emit("        dt = direction * adt")
-    emit("        if not adt > spacing(abs(t_last)):")
-    emit("            stop = 'small'; break")
-    emit("        rest = abs(tf - t_old)")
-    emit("        if adt > rest: dt = direction * rest")
-    emit("    return steps, attempts, accepted, stop, t_old, ("
-         + ", ".join(f"k0_{m}" for m in comps) + ",)")
-    return "\n".join(out) + "\n"
+    out = ["        if attempts >= checkpoint:",
+           "            if attempts >= max_attempts and direction * t_old < direction * tf:",
+           "                stop = 'maxsteps'; break",
+           "            checkpoint = max_attempts if monitor is None else "
+           "monitor(t_old, accepted, attempts, dt, (" + _names("x", n) + ",))"]
+    out += step_control.step_factor_source("        ")
+    out += ["        dt = dt * factor",
+            "        adt = abs(dt)",
+            "        if adt > maxstep: adt = maxstep",
+            "        dt = direction * adt",
+            "        if not adt > spacing(abs(t_last)):",
+            "            stop = 'small'; break",
+            "        rest = abs(tf - t_old)",
+            "        if adt > rest: dt = direction * rest",
+            "    return steps, attempts, accepted, stop, t_old, (" + _names("k0_", n) + ",)"]
+    return out
 
 
 def kernel_function(spec):
@@ -226,6 +259,15 @@ def kernel_function(spec):
 _CACHE: dict = {}
 
 
+def clear_cache() -> None:
+    """Forget the compiled loops held in memory, as a new process would start.
+
+    The disk cache (:mod:`dynalab.solvers.code_cache`) stays: the next run loads its
+    loop from there, or generates it if the entry is missing or damaged.
+    """
+    _CACHE.clear()
+
+
 def _step_law() -> tuple:
     """The step-law constants the generated loop bakes in (read where they are defined)."""
     return (step_control.FACMIN, step_control.FACMAX, step_control.SAFETY_ERR,
@@ -233,7 +275,7 @@ def _step_law() -> tuple:
 
 
 def compiled_loop(method: AdaptiveMethod, n: int, normcontrol: bool, explicit: bool,
-              kernel=None, time_varying_u: bool = False):
+                  kernel=None, time_varying_u: bool = False):
     """The compiled loop, generated once per (method, n, NormControl, explicit times, kernel).
 
     The compiled code is also kept on disk (:mod:`dynalab.solvers.code_cache`, under a name
@@ -310,55 +352,33 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
     (:mod:`dynalab.solvers.inline`) and ``f`` serves only the initial step. ``u``
     is the constant input tuple, or None with ``ufun(t, x) -> list`` for a
     time-varying one. Falls back to calling ``f`` if the kernel cannot be inlined.
+    The result's ``loop`` says which: "scalar-kernel" (pasted in) or "scalar".
     """
     opts = check_options(options)
     tspan = check_tspan(tspan)
     x0 = check_y0(y0)
     n = x0.size
-    if not use_fast_path(opts, n):
+    if not scalar_loop_fits(opts, n):
         raise ValueError("these options need the NumPy path (integrate_adaptive)")
+    settings = run_settings(method, opts, tspan, n, stacklevel=3)
     (t0, tf, direction, rtol, atol, normcontrol, maxstep, refine, explicit_times,
-     max_attempts, max_accepted) = run_settings(method, opts, tspan, n, stacklevel=3)
+     max_attempts, max_accepted) = settings
     atol_list = atol.tolist() if isinstance(atol, np.ndarray) else [float(atol)] * n
     values = dict(opts.items())  # (plain dict reads: solves are short)
-
     if f is None:
         if kernel is None:
             raise TypeError("integrate_scalar needs f or a kernel")
         f = kernel_function(kernel)
     x0_list = x0.tolist()
     # (plain floats from here: no NumPy error state to manage)
-    try:
-        f0 = [float(v) for v in f(t0, x0_list)]
-    except Exception as exc:
-        if not is_failed_evaluation(exc):
-            raise
-        raise ValueError(f"f(t0, y0) cannot be evaluated: no finite value ({exc})") from None
-    if len(f0) != n:
-        raise ValueError(f"f(t, y) must return {count(n, 'value')} (one per component of y0), "
-                         f"got {len(f0)}")
-    if not all(v - v == 0.0 for v in f0):
-        raise ValueError(f"f(t0, y0) returned non-finite values {f0!r}")
+    f0 = _first_slope(f, t0, x0_list, n)
     if values.get("InitialStep") is None:
         h = initial_step_scalar(f, t0, x0_list, f0, method.pair.order, rtol, atol_list,
                                 normcontrol, is_failed_evaluation)
     else:
         h = values["InitialStep"]
     dt = direction * min(abs(h), maxstep)
-    extra = {}
-    integrate = None
-    if kernel is not None:
-        kernel_fn, c_values, u_values, ufun = kernel
-        from .inline import NotInlinable
-
-        try:
-            integrate = compiled_loop(method, n, normcontrol, explicit_times, kernel_fn,
-                                      u_values is None)
-            extra = {"__c": tuple(c_values), "__u": u_values, "ufun": ufun}
-        except NotInlinable:
-            integrate = None
-    if integrate is None:
-        integrate = compiled_loop(method, n, normcontrol, explicit_times)
+    integrate, extra = _loop_for(method, n, normcontrol, explicit_times, kernel)
     times = tspan.tolist() if explicit_times else [t0]
     monitor = RunMonitor(method.name, t0, tf, max_attempts, f, boundary_of(method))
     try:
@@ -374,25 +394,64 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
                          f"later it did not ({exc})") from None
     finally:
         monitor.close()
+    result = _scalar_result(method, steps, k_last, t0, x0, t_old, refine,
+                            tspan if explicit_times else None, direction,
+                            step_stats(method.pair.stages, accepted, attempts))
+    result.loop = "scalar-kernel" if extra else "scalar"
+    result.success = stop is None
+    result.message = stop_message(stop, t_old, tf, opts)
+    if stop is not None:
+        warnings.warn(f"{method.name}: {result.message}", SolverWarning, stacklevel=3)
+    if values.get("Stats"):
+        print(result.stats.report())
+    return result
 
-    stages = method.pair.stages
+
+def _first_slope(f, t0, x0_list, n) -> list:
+    """``f(t0, x0)`` as a list of n finite floats, or one clear ValueError."""
+    try:
+        f0 = [float(v) for v in f(t0, x0_list)]
+    except Exception as exc:
+        if not is_failed_evaluation(exc):
+            raise
+        raise ValueError(f"f(t0, y0) cannot be evaluated: no finite value ({exc})") from None
+    if len(f0) != n:
+        raise ValueError(f"f(t, y) must return {count(n, 'value')} (one per component of y0), "
+                         f"got {len(f0)}")
+    if not all(v - v == 0.0 for v in f0):
+        raise ValueError(f"f(t0, y0) returned non-finite values {f0!r}")
+    return f0
+
+
+def _loop_for(method, n, normcontrol, explicit, kernel):
+    """The compiled loop for a run and its extra arguments: ``(integrate, extra)``, with
+    ``extra`` empty when the loop calls ``f`` (no kernel, or one that cannot be inlined)."""
+    if kernel is not None:
+        kernel_fn, c_values, u_values, ufun = kernel
+        from .inline import NotInlinable
+
+        try:
+            integrate = compiled_loop(method, n, normcontrol, explicit, kernel_fn,
+                                      u_values is None)
+            return integrate, {"__c": tuple(c_values), "__u": u_values, "ufun": ufun}
+        except NotInlinable:
+            pass
+    return compiled_loop(method, n, normcontrol, explicit), {}
+
+
+def _scalar_result(method, steps, k_last, t0, x0, t_end, refine, times, direction,
+                   stats) -> OdeResult:
+    """The rows and the interpolant of the generated loop's packed steps."""
     if steps:
         t_olds, hs, x_olds, x_news, stage_arr, t_news = unpack_steps(method, steps, t0, x0,
-                                                                     k_last, n)
+                                                                     k_last, x0.size)
         interpolant = PiecewiseInterpolant(t_olds, hs, x_olds, x_news, stage_arr,
-                                           method.kernel, t_old)
+                                           method.kernel, t_end)
     else:
         t_olds = hs = x_olds = x_news = stage_arr = t_news = []
         interpolant = None
     t_out, y_out = assemble_output(method.kernel, t0, x0, t_olds, hs, x_olds, x_news,
-                                   stage_arr, interpolant, refine,
-                                   tspan if explicit_times else None, direction, None, t_news)
-    stats = step_stats(stages, accepted, attempts)
-    success = stop is None
-    message = stop_message(stop, t_old, tf, opts)
-    if stop is not None:
-        warnings.warn(f"{method.name}: {message}", SolverWarning, stacklevel=3)
-    if values.get("Stats"):
-        print(stats.report())
-    return OdeResult(t=t_out, y=y_out, stats=stats, success=success, message=message,
-                     solver=method.name, interpolant=interpolant)
+                                   stage_arr, interpolant, refine, times, direction, None,
+                                   t_news)
+    return OdeResult(t=t_out, y=y_out, stats=stats, solver=method.name,
+                     interpolant=interpolant)

@@ -92,7 +92,7 @@ def array_lib() -> LibmArrays:
     return _LIB
 
 
-def combine(x, K, coefs, count, out=None):
+def combine(x, K, coefs, count, out=None, multiply_add=False):
     """``x + (K0*(dt*w0) + K1*(dt*w1) + ...)`` over the first ``count`` stages.
 
     ``coefs``: ``dt * w_j`` per stage and variant, shape (count, k). The same products,
@@ -101,11 +101,12 @@ def combine(x, K, coefs, count, out=None):
     sequentially, but on some builds it fuses each multiply-add (NumPy on aarch64: one
     rounding for ``acc + a*b``, issue 20); there each product is made by ``multiply`` and
     added by ``add`` instead (`einsum_rounds_each_product`). A zero weight adds exactly
-    0 (the scalar loop leaves the term out).
+    0 (the scalar loop leaves the term out). ``multiply_add``: take ``multiply`` and
+    ``add`` even where einsum would do (the same numbers; what fusing builds run).
     """
     if count == 1:  # (einsum's setup costs more than this product)
         acc = np.multiply(K[0], coefs[0], out=out)
-    elif einsum_rounds_each_product():
+    elif not multiply_add and einsum_rounds_each_product():
         acc = np.einsum("jk,jnk->nk", coefs, K[:count], out=out)
     else:
         products = np.multiply(K[:count], coefs[:, None, :])

@@ -61,11 +61,36 @@ def _stage_weights(pair):
     return np.concatenate(lines), [slice(end - len(w), end) for end, w in zip(ends, lines)]
 
 
-def _select(keep, vectors, columns, lists):
-    """The active variants' entries at positions ``keep``: of 1-D arrays, of the columns of
-    (n, k) arrays, of each array in lists of arrays."""
-    return ([v[keep] for v in vectors], [c[:, keep] for c in columns],
-            [[a[keep] for a in group] for group in lists])
+class _Active:
+    """The variants still in the vectorised loop: their indices, times (s), step sizes
+    (s), counters (arrays of shape (k,)), states, ``|x|`` and first stages (n, k), and
+    the kernel's constants and inputs (lists of (k,) arrays)."""
+
+    __slots__ = ("idx", "t_old", "t_last", "comp", "dt", "attempts", "accepted", "rejected",
+                 "x", "ax", "k0", "C", "Uc")
+
+    def __init__(self, x, k0, dt, t0, C, Uc):
+        size = x.shape[1]
+        self.idx = np.arange(size)
+        self.t_old = np.full(size, t0)
+        self.t_last = self.t_old.copy()
+        self.comp = np.zeros(size)
+        self.dt = dt
+        self.attempts = np.zeros(size, dtype=np.int64)
+        self.accepted = np.zeros(size, dtype=np.int64)
+        self.rejected = np.zeros(size, dtype=np.int64)
+        self.x, self.ax, self.k0 = x, np.abs(x), k0
+        self.C, self.Uc = C, Uc
+
+    def keep(self, positions):
+        """Only the variants at ``positions`` stay."""
+        for name in ("idx", "t_old", "t_last", "comp", "dt", "attempts", "accepted",
+                     "rejected"):
+            setattr(self, name, getattr(self, name)[positions])
+        self.x, self.ax, self.k0 = (self.x[:, positions], self.ax[:, positions],
+                                    self.k0[:, positions])
+        self.C = [a[positions] for a in self.C]
+        self.Uc = [a[positions] for a in self.Uc]
 
 
 def _scalar_loop(method, n, normcontrol, explicit, kernel):
@@ -78,7 +103,8 @@ def _scalar_loop(method, n, normcontrol, explicit, kernel):
         return fast.compiled_loop(method, n, normcontrol, explicit), False
 
 
-def integrate_columns(method, kernel, f, X0, C, Uc, tspan, opts, bar) -> ColumnsRun:
+def integrate_columns(method, kernel, f, X0, C, Uc, tspan, opts, bar, *,
+                      scalar_tail: int = SCALAR_TAIL, multiply_add: bool = False) -> ColumnsRun:
     """Integrate every variant of a sweep together.
 
     Parameters
@@ -94,182 +120,231 @@ def integrate_columns(method, kernel, f, X0, C, Uc, tspan, opts, bar) -> Columns
     tspan : ndarray
     opts : OdeOptions
     bar : dynalab._progress.Progress
+    scalar_tail : int
+        When this few variants are left, each finishes in the scalar loop (0: never).
+    multiply_add : bool
+        Stage sums by multiply and add even where einsum rounds as the scalar loop
+        (:func:`~.libm_arrays.combine`). Neither changes a number.
     """
     size, n = X0.shape
-    (t0, tf, direction, rtol, atol, normcontrol, maxstep, refine, explicit, max_attempts,
-     max_accepted) = run_settings(method, opts, tspan, n, stacklevel=4)
-    atol = np.broadcast_to(np.asarray(atol, dtype=float), (n,)).copy()
-    # (no stage times: a kernel sees time only through u, constant in a vectorised sweep)
-    s = method.pair.stages
-    weights, rows = _stage_weights(method.pair)
-    exponent, fac = step_law(method.pair.order)
+    settings = run_settings(method, opts, tspan, n, stacklevel=4)
     kept = stored_stages(method)
     # Stages the interpolant needs, but the last (it is the next step's first): 0..depth-1.
     depth = max(kept) + 1
     run = ColumnsRun(store=StepColumns(n, depth, size * 64),  # (64 steps each at first)
                      kept=kept, attempts=np.zeros(size, dtype=np.int64),
-                     accepted=np.zeros(size, dtype=np.int64), final_t=np.full(size, t0),
+                     accepted=np.zeros(size, dtype=np.int64), final_t=np.full(size, settings.t0),
                      k_final=np.zeros((size, n)), stop=np.zeros(size, dtype=np.int8),
-                     refine=refine, direction=direction, explicit=explicit)
-    store = run.store
-    times = tspan if explicit else None
-
+                     refine=settings.refine, direction=settings.direction,
+                     explicit=settings.explicit)
     with np.errstate(all="ignore"):
-        x = X0.T.copy()                      # (n, k): one column per variant
-        k0 = f(x, C, Uc)
-        bad = ~np.all(np.isfinite(k0), axis=0)
-        if bad.any():
-            raise ValueError(f"the right-hand side is not finite at t0 for variant "
-                             f"{int(np.argmax(bad))}")
-        if opts.InitialStep is None:
-            h = initial_step_columns(lambda xx: f(xx, C, Uc), x, k0, method.pair.order, rtol,
-                                     atol, normcontrol)
-        else:
-            h = np.full(size, float(opts.InitialStep))
-        dt = direction * np.minimum(np.abs(h), maxstep)
-
-        # AbsTol as a full (n, size) array: a broadcast column would send NumPy's ufunc
-        # down its buffered path. Its columns are all alike, so the first k serve k variants.
-        atol_full = np.repeat(atol[:, None], size, axis=1)
-        idx = np.arange(size)
-        t_old = np.full(size, t0)
-        t_last = t_old.copy()
-        comp = np.zeros(size)
-        ax = np.abs(x)
-        attempts = np.zeros(size, dtype=np.int64)
-        accepted = np.zeros(size, dtype=np.int64)
-        rejected = np.zeros(size, dtype=np.int64)
+        act = _first_columns(method, f, X0, C, Uc, opts, settings)
+        step = _ColumnStep(method, f, settings, tspan, n, size, depth, multiply_add)
+        tail = (_scalar_loop(method, n, settings.normcontrol, settings.explicit, kernel)
+                if scalar_tail else None)
         done_count = 0
-
-        tail = _scalar_loop(method, n, normcontrol, explicit, kernel) if SCALAR_TAIL else None
-        scratch: dict = {}
-        while idx.size:
-            if tail is not None and idx.size <= SCALAR_TAIL:
-                left = _hand_over(run, tail, kernel, idx, t_old, dt, comp, rejected, attempts,
-                                  accepted, x, k0, C, Uc, tf, rtol, atol, maxstep, times,
-                                  max_attempts, max_accepted)
-                done_count += idx.size - left.size
+        while act.idx.size:
+            if tail is not None and act.idx.size <= scalar_tail:
+                left = _hand_over(run, tail, kernel, act, settings, step.times)
+                done_count += act.idx.size - left.size
                 bar.update(done_count)
                 tail = None
                 if not left.size:
                     break
-                (idx, t_old, t_last, comp, dt, attempts, accepted, rejected), (x, ax, k0), \
-                    (C, Uc) = _select(left, (idx, t_old, t_last, comp, dt, attempts, accepted,
-                                             rejected), (x, ax, k0), (C, Uc))
-            y_ = dt - comp
-            t_new = t_old + y_
-            comp = (t_new - t_old) - y_
-            # x_new and the stages side by side, so that a step is stored by one copy.
-            W = np.empty((1 + s,) + x.shape)
-            K = W[1:]
-            K[0] = k0
-            k = idx.size
-            if k not in scratch:  # work arrays for k variants, reused while k stays
-                scratch.clear()
-                scratch[k] = (np.empty((len(weights), k)), np.empty((n, k)), np.empty((n, k)))
-            coefs, stage_x, x_est = scratch[k]
-            np.multiply.outer(weights, dt, out=coefs)  # every dt * a_ij, dt * b_j, dt * b*_j
-            for i in range(1, s - 1):
-                f(combine(x, K, coefs[rows[i - 1]], i, out=stage_x), C, Uc, K[i])
-            x_new = combine(x, K, coefs[rows[s - 2]], s - 1, out=W[0])
-            f(x_new, C, Uc, K[s - 1])
-            combine(x, K, coefs[rows[s - 1]], s, out=x_est)
-            attempts += 1
-            if normcontrol:
-                d = x_new - x_est
-                dn = np.sqrt(np.sum(d * d, axis=0))
-                nn = np.sqrt(np.sum(x_new * x_new, axis=0))
-                no = np.sqrt(np.sum(x * x, axis=0))
-                err = dn / np.maximum(rtol * np.maximum(nn, no), np.max(atol))
-                an = None
-            else:
-                an = np.abs(x_new)
-                sc = np.maximum(an, ax)
-                sc *= rtol
-                np.maximum(sc, atol_full[:, :idx.size], out=sc)
-                d = np.subtract(x_new, x_est, out=x_est)
-                np.abs(d, out=d)
-                d /= sc
-                # NaN propagates through the max: a non-finite solution is never accepted.
-                err = d.max(axis=0)
-            if normcontrol:
-                err = np.where(np.all(np.isfinite(x_new), axis=0), err, np.nan)
-            ok = err <= 1.0
-            if ok.any():
-                all_ok = ok.all()
-                store.add(idx if all_ok else np.where(ok, idx, -1), t_old, t_new - t_old,
-                          W[:1 + depth])
-                if explicit:
-                    reached = np.searchsorted(direction * times, direction * t_new, side="right")
-                    t_last = np.where(ok, times[np.maximum(reached, 1) - 1], t_last)
-                if all_ok:  # the new arrays become the state (W is fresh each attempt)
-                    t_old = t_new
-                    if not explicit:
-                        t_last = t_new
-                    x, k0 = x_new, K[-1]
-                    if an is not None:
-                        ax = an
-                    accepted += 1
-                else:
-                    t_old = np.where(ok, t_new, t_old)
-                    if not explicit:
-                        t_last = np.where(ok, t_new, t_last)
-                    # The new arrays become the state, with the few rejected columns put
-                    # back (cheaper than a masked copy of every column); W was stored above.
-                    back = np.flatnonzero(~ok)
-                    x_new[:, back] = x[:, back]
-                    K[-1][:, back] = k0[:, back]
-                    x, k0 = x_new, K[-1]
-                    if an is not None:
-                        an[:, back] = ax[:, back]
-                        ax = an
-                    accepted += ok
-            rejected = np.where(ok, 0, rejected + 1)
-            too_many = rejected >= MAX_CONSECUTIVE_REJECTIONS
-            # the work limits, as the scalar loop tests them (rows first: on an accepted step)
-            over = (attempts >= max_attempts) | (accepted >= max_accepted)
-            limit = np.where(ok & (accepted >= max_accepted), 4, 3)
-
-            factor = step_factor_columns(err + EPS, exponent, fac)
-            dt = dt * factor
-            adt = np.minimum(np.abs(dt), maxstep)
-            dt = direction * adt
-            small = ~(adt > np.spacing(np.abs(t_last)))
-            rest = np.abs(tf - t_old)
-            dt = np.where(adt > rest, direction * rest, dt)
-
-            going = direction * t_old < direction * tf
-            finished = ~going | too_many | small | over
-            if finished.any():
-                gone = np.flatnonzero(finished)
-                g = idx[gone]
-                run.attempts[g] = attempts[gone]
-                run.accepted[g] = accepted[gone]
-                run.final_t[g] = t_old[gone]
-                run.k_final[g] = k0[:, gone].T
-                # In the scalar loop's order: tf reached, rejections, limits, collapse.
-                reason = np.where(small[gone], 1, 0)
-                reason = np.where(over[gone], limit[gone], reason)
-                reason = np.where(too_many[gone], 2, reason)
-                reason = np.where(~going[gone], 0, reason)
-                run.stop[g] = reason
-                (idx, t_old, t_last, comp, dt, attempts, accepted, rejected), (x, ax, k0), \
-                    (C, Uc) = _select(np.flatnonzero(~finished),
-                                      (idx, t_old, t_last, comp, dt, attempts, accepted,
-                                       rejected), (x, ax, k0), (C, Uc))
-                done_count += gone.size
+                act.keep(left)
+            finished = step.take(act, run.store)
+            if finished is not None:
+                done_count += _retire(run, act, *finished)
                 bar.update(done_count)
     return run
 
 
-def _hand_over(run, tail, kernel, idx, t_old, dt, comp, rejected, attempts, accepted, x, k0,
-               C, Uc, tf, rtol, atol, maxstep, times, max_attempts, max_accepted):
+def _first_columns(method, f, X0, C, Uc, opts, settings) -> _Active:
+    """The first slopes and steps of every variant (a right-hand side that is not finite
+    at t0 is one ValueError naming the first such variant)."""
+    size, n = X0.shape
+    atol = np.broadcast_to(np.asarray(settings.atol, dtype=float), (n,)).copy()
+    x = X0.T.copy()                      # (n, k): one column per variant
+    k0 = f(x, C, Uc)
+    bad = ~np.all(np.isfinite(k0), axis=0)
+    if bad.any():
+        raise ValueError(f"the right-hand side is not finite at t0 for variant "
+                         f"{int(np.argmax(bad))}")
+    if opts.InitialStep is None:
+        h = initial_step_columns(lambda xx: f(xx, C, Uc), x, k0, method.pair.order,
+                                 settings.rtol, atol, settings.normcontrol)
+    else:
+        h = np.full(size, float(opts.InitialStep))
+    dt = settings.direction * np.minimum(np.abs(h), settings.maxstep)
+    return _Active(x, k0, dt, settings.t0, C, Uc)
+
+
+class _ColumnStep:
+    """One attempt of every active variant, and what it decides: the constants of a run
+    (tableau weights, tolerances, law) and the work arrays, made once."""
+
+    def __init__(self, method, f, settings, tspan, n, size, depth, multiply_add):
+        self.f, self.settings, self.depth, self.multiply_add = f, settings, depth, multiply_add
+        self.s, self.n = method.pair.stages, n
+        self.weights, self.rows = _stage_weights(method.pair)
+        self.exponent, self.fac = step_law(method.pair.order)
+        self.times = tspan if settings.explicit else None
+        self.atol = np.broadcast_to(np.asarray(settings.atol, dtype=float), (n,)).copy()
+        # AbsTol as a full (n, size) array: a broadcast column would send NumPy's ufunc
+        # down its buffered path. Its columns are all alike, so the first k serve k variants.
+        self.atol_full = np.repeat(self.atol[:, None], size, axis=1)
+        self.scratch: dict = {}
+
+    def take(self, act, store):
+        """One attempt: the stages, the error, accepted steps stored and taken, the next
+        step sizes. Returns ``(finished, small, over, limit, too_many, going)`` (masks
+        over the active variants) when some finish, else None."""
+        t_new, W, K, x_new, err, an = self.attempt(act)
+        ok = err <= 1.0
+        if ok.any():
+            self.accept(act, store, ok, t_new, W, K, x_new, an)
+        return self.next_step(act, ok, err)
+
+    def attempt(self, act):
+        """The Kahan time update, the stages, the solution and Octave's error."""
+        f, s, rows, n, x = self.f, self.s, self.rows, self.n, act.x
+        y_ = act.dt - act.comp
+        t_new = act.t_old + y_
+        act.comp = (t_new - act.t_old) - y_
+        # x_new and the stages side by side, so that a step is stored by one copy.
+        W = np.empty((1 + s,) + x.shape)
+        K = W[1:]
+        K[0] = act.k0
+        k = act.idx.size
+        if k not in self.scratch:  # work arrays for k variants, reused while k stays
+            self.scratch.clear()
+            self.scratch[k] = (np.empty((len(self.weights), k)), np.empty((n, k)),
+                               np.empty((n, k)))
+        coefs, stage_x, x_est = self.scratch[k]
+        np.multiply.outer(self.weights, act.dt, out=coefs)  # every dt*a_ij, dt*b_j, dt*b*_j
+        C, Uc, fused = act.C, act.Uc, self.multiply_add
+        for i in range(1, s - 1):
+            f(combine(x, K, coefs[rows[i - 1]], i, out=stage_x, multiply_add=fused), C, Uc,
+              K[i])
+        x_new = combine(x, K, coefs[rows[s - 2]], s - 1, out=W[0], multiply_add=fused)
+        f(x_new, C, Uc, K[s - 1])
+        combine(x, K, coefs[rows[s - 1]], s, out=x_est, multiply_add=fused)
+        act.attempts += 1
+        err, an = _error_columns(x_new, x_est, x, act.ax, self.settings, self.atol,
+                                 self.atol_full[:, :k])
+        return t_new, W, K, x_new, err, an
+
+    def accept(self, act, store, ok, t_new, W, K, x_new, an):
+        """Store the accepted attempts; they become those variants' state."""
+        explicit = self.settings.explicit
+        all_ok = ok.all()
+        store.add(act.idx if all_ok else np.where(ok, act.idx, -1), act.t_old,
+                  t_new - act.t_old, W[:1 + self.depth])
+        if explicit:
+            direction, times = self.settings.direction, self.times
+            reached = np.searchsorted(direction * times, direction * t_new, side="right")
+            act.t_last = np.where(ok, times[np.maximum(reached, 1) - 1], act.t_last)
+        if all_ok:  # the new arrays become the state (W is fresh each attempt)
+            act.t_old = t_new
+            if not explicit:
+                act.t_last = t_new
+            act.x, act.k0 = x_new, K[-1]
+            if an is not None:
+                act.ax = an
+            act.accepted += 1
+            return
+        act.t_old = np.where(ok, t_new, act.t_old)
+        if not explicit:
+            act.t_last = np.where(ok, t_new, act.t_last)
+        # The new arrays become the state, with the few rejected columns put back
+        # (cheaper than a masked copy of every column); W was stored above.
+        back = np.flatnonzero(~ok)
+        x_new[:, back] = act.x[:, back]
+        K[-1][:, back] = act.k0[:, back]
+        act.x, act.k0 = x_new, K[-1]
+        if an is not None:
+            an[:, back] = act.ax[:, back]
+            act.ax = an
+        act.accepted += ok
+
+    def next_step(self, act, ok, err):
+        """The rejection count, the work limits and the next step size of each variant;
+        the masks of :meth:`take` when some variants finish."""
+        settings = self.settings
+        direction, tf, maxstep = settings.direction, settings.tf, settings.maxstep
+        act.rejected = np.where(ok, 0, act.rejected + 1)
+        too_many = act.rejected >= MAX_CONSECUTIVE_REJECTIONS
+        # the work limits, as the scalar loop tests them (rows first: on an accepted step)
+        accepted = act.accepted
+        over = (act.attempts >= settings.max_attempts) | (accepted >= settings.max_accepted)
+        limit = np.where(ok & (accepted >= settings.max_accepted), 4, 3)
+
+        factor = step_factor_columns(err + EPS, self.exponent, self.fac)
+        dt = act.dt * factor
+        adt = np.minimum(np.abs(dt), maxstep)
+        dt = direction * adt
+        small = ~(adt > np.spacing(np.abs(act.t_last)))
+        rest = np.abs(tf - act.t_old)
+        act.dt = np.where(adt > rest, direction * rest, dt)
+
+        going = direction * act.t_old < direction * tf
+        finished = ~going | too_many | small | over
+        if finished.any():
+            return finished, small, over, limit, too_many, going
+        return None
+
+
+def _error_columns(x_new, x_est, x, ax, settings, atol, atol_full):
+    """Octave's error of each variant's attempt and ``|x_new|`` (None with NormControl);
+    overwrites ``x_est``."""
+    rtol = settings.rtol
+    if settings.normcontrol:
+        d = x_new - x_est
+        dn = np.sqrt(np.sum(d * d, axis=0))
+        nn = np.sqrt(np.sum(x_new * x_new, axis=0))
+        no = np.sqrt(np.sum(x * x, axis=0))
+        err = dn / np.maximum(rtol * np.maximum(nn, no), np.max(atol))
+        return np.where(np.all(np.isfinite(x_new), axis=0), err, np.nan), None
+    an = np.abs(x_new)
+    sc = np.maximum(an, ax)
+    sc *= rtol
+    np.maximum(sc, atol_full, out=sc)
+    d = np.subtract(x_new, x_est, out=x_est)
+    np.abs(d, out=d)
+    d /= sc
+    # NaN propagates through the max: a non-finite solution is never accepted.
+    return d.max(axis=0), an
+
+
+def _retire(run, act, finished, small, over, limit, too_many, going) -> int:
+    """Record how the finished variants ended and drop them; returns how many."""
+    gone = np.flatnonzero(finished)
+    g = act.idx[gone]
+    run.attempts[g] = act.attempts[gone]
+    run.accepted[g] = act.accepted[gone]
+    run.final_t[g] = act.t_old[gone]
+    run.k_final[g] = act.k0[:, gone].T
+    # In the scalar loop's order: tf reached, rejections, limits, collapse.
+    reason = np.where(small[gone], 1, 0)
+    reason = np.where(over[gone], limit[gone], reason)
+    reason = np.where(too_many[gone], 2, reason)
+    reason = np.where(~going[gone], 0, reason)
+    run.stop[g] = reason
+    act.keep(np.flatnonzero(~finished))
+    return gone.size
+
+
+def _hand_over(run, tail, kernel, act, settings, times):
     """Finish the active variants in the scalar loop; returns the positions of those that
     stay in the vectorised loop (the scalar loop met 1/0 or an overflow)."""
+    n = act.x.shape[0]
+    atol = np.broadcast_to(np.asarray(settings.atol, dtype=float), (n,)).copy()
+    idx, t_old, attempts, accepted = act.idx, act.t_old, act.attempts, act.accepted
     left = []
     for pos, outcome in enumerate(_finish_in_scalar_loop(
-            tail, kernel, t_old, dt, comp, rejected, x, k0, C, Uc, tf, run.direction, rtol,
-            atol, maxstep, times, max_attempts - attempts, max_accepted - accepted)):
+            tail, kernel, t_old, act.dt, act.comp, act.rejected, act.x, act.k0, act.C,
+            act.Uc, settings.tf, run.direction, settings.rtol, atol, settings.maxstep, times,
+            settings.max_attempts - attempts, settings.max_accepted - accepted)):
         if outcome is None:
             left.append(pos)
             continue
