@@ -11,6 +11,7 @@ from dynalab.models.registry import MODELS
 from dynalab.signals import as_input
 from dynalab.simulate import simulate
 from dynalab.solvers import fast
+from dynalab.solvers.loop_choice import choose_loop
 from dynalab.solvers.ode23 import ODE23
 from dynalab.solvers.ode45 import ODE45
 from octave import run_cases
@@ -181,3 +182,38 @@ def test_command_line_run_imports_neither_scipy_nor_matplotlib(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120, check=True).stdout
     assert out.strip().splitlines()[-1] == "[]"
+
+
+def test_one_decision_names_the_loop_of_each_run():
+    """``choose_loop`` decides once; ``simulate(loop=)`` runs it and the result says which
+    loop ran. Both loops give the steps of ode45's NumPy loop on ``model.rhs`` (the loop
+    the parity tests hold against Octave)."""
+    model = FurutaPendulum()
+    u = as_input([0.2], 1)
+    events = dynalab.odeset(Events=lambda t, x: (x[1] - 1.0, True, 1))
+    assert choose_loop(model, "ode45", None, u).loop == "scalar"
+    assert choose_loop(model, "ode45", None, u).vectorisable
+    assert choose_loop(model, "ode45", events, u).loop == "numpy"
+    assert choose_loop(model, "ode15s", None, u).loop == "solver"
+    assert not choose_loop(model, "ode45", None, as_input(lambda t: [0.2 * t], 1)).vectorisable
+    reference = dynalab.ode45(lambda t, x: model.rhs(t, x, np.array([0.2])), (0, 5),
+                              model.default_x0, loop="numpy")
+    numpy_run = simulate(model, (0, 5), u=[0.2], loop="numpy")
+    scalar_run = simulate(model, (0, 5), u=[0.2], loop="scalar")
+    assert (numpy_run.solution.loop, scalar_run.solution.loop) == ("numpy", "scalar-kernel")
+    assert numpy_run.stats == reference.stats == scalar_run.stats
+    np.testing.assert_array_equal(numpy_run.x, reference.y)
+    # (the kernel rounds as rhs does to within an ulp; 5 s of the pendulum grow that)
+    np.testing.assert_allclose(scalar_run.x, reference.y, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"loop": "fast"}, "loop must be one of 'auto', 'numpy', 'scalar', got 'fast'"),
+    ({"loop": "scalar", "options": dynalab.odeset(Events=lambda t, x: (x[1], True, 1))},
+     "loop='scalar' takes at most 24 states and no Events"),
+    ({"loop": "numpy", "solver": "ode15s"}, "loop='numpy' is for ode45 and ode23, not 'ode15s'"),
+], ids=["unknown", "scalar-with-events", "numpy-for-ode15s"])
+def test_a_loop_that_cannot_run_is_one_clear_line(kwargs, words):
+    with pytest.raises(ValueError, match=words) as info:
+        simulate(FurutaPendulum(), (0, 1), **kwargs)
+    assert "\n" not in str(info.value)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import glob
 import math
 import os
+import re
 import stat
 import subprocess
 import sys
@@ -288,6 +289,17 @@ def test_sweep_keeps_the_limits_and_equals_single_runs():
             assert batch[i].message == single.message
             assert batch[i].stats == single.stats
             np.testing.assert_array_equal(batch[i].x, single.x)
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"scalar_tail": -1}, "scalar_tail must be an integer >= 0 (a number of variants), got -1"),
+    ({"scalar_tail": 2.5}, "scalar_tail must be an integer >= 0"),
+    ({"stage_sums": "fma"}, "stage_sums must be one of 'auto', 'multiply-add', got 'fma'"),
+], ids=["negative-tail", "fractional-tail", "unknown-stage-sums"])
+def test_sweep_tuning_keywords_are_checked(kwargs, words):
+    with pytest.raises(ValueError, match=re.escape(words)) as info:
+        dynalab.sweep("scara", (0, 1), u=np.ones((3, 4)), **kwargs)
+    assert "\n" not in str(info.value)
 
 
 def test_stiff_solver_budget():

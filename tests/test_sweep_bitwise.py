@@ -58,14 +58,13 @@ CASES = _cases()
 
 @pytest.mark.parametrize("tail", [vectorised.SCALAR_TAIL, 0], ids=["with-scalar-tail", "all-vectorised"])
 @pytest.mark.parametrize("name", CASES)
-def test_sweep_equals_single_runs_bit_for_bit(name, tail, monkeypatch):
-    _check_sweep(name, tail, monkeypatch)
+def test_sweep_equals_single_runs_bit_for_bit(name, tail):
+    _check_sweep(name, tail)
 
 
-def test_sweep_with_multiply_add_stage_sums_equals_single_runs(monkeypatch):
+def test_sweep_with_multiply_add_stage_sums_equals_single_runs():
     """The stage sums aarch64 takes (multiply, then add), checked on every platform."""
-    monkeypatch.setattr(libm_arrays, "_EINSUM_SEPARATE", [False])
-    _check_sweep("lagrangian-scara", 0, monkeypatch)
+    _check_sweep("lagrangian-scara", 0, stage_sums="multiply-add")
 
 
 @pytest.mark.parametrize("solver, tspan, opts", [
@@ -73,13 +72,12 @@ def test_sweep_with_multiply_add_stage_sums_equals_single_runs(monkeypatch):
     ("ode23", (0, 10), {}),
     ("ode45", np.linspace(0, 10, 21), {"RelTol": 1e-7, "AbsTol": 1e-9}),
 ], ids=["normcontrol", "ode23", "explicit-times-tolerances"])
-def test_sweep_options_equal_single_runs_bit_for_bit(solver, tspan, opts, monkeypatch):
+def test_sweep_options_equal_single_runs_bit_for_bit(solver, tspan, opts):
     """NormControl (its sums of squares), ode23's tableau, output times: all vectorised."""
-    monkeypatch.setattr(vectorised, "SCALAR_TAIL", 0)
     model = derived_scara()
     u = _torques([3.0, 2.0, 0.0, 30.0], [1.0, 0.5, 0.2, 5.0])
     options = dynalab.odeset(**opts)
-    result = dynalab.sweep(model, tspan, u=u, solver=solver, options=options)
+    result = dynalab.sweep(model, tspan, u=u, solver=solver, options=options, scalar_tail=0)
     assert result.vectorised
     for i in (0, 17, 39):
         single = dynalab.simulate(model, tspan, u=u[i], solver=solver, options=options)
@@ -88,12 +86,11 @@ def test_sweep_options_equal_single_runs_bit_for_bit(solver, tspan, opts, monkey
         np.testing.assert_array_equal(result[i].x, single.x)
 
 
-def _check_sweep(name, tail, monkeypatch):
+def _check_sweep(name, tail, stage_sums="auto"):
     factory, tspan, kwargs, single_args = CASES[name]
     model = factory()
     assert model.has_kernel
-    monkeypatch.setattr(vectorised, "SCALAR_TAIL", tail)
-    result = dynalab.sweep(model, tspan, **kwargs)
+    result = dynalab.sweep(model, tspan, **kwargs, scalar_tail=tail, stage_sums=stage_sums)
     assert result.vectorised and len(result) == B
     for i in (0, 7, 17, 26, 39):
         args = single_args(model, i)
@@ -121,12 +118,11 @@ def test_einsum_probe_matches_this_platform():
 
 
 @pytest.fixture(params=["as-probed", "multiply-add"])
-def stage_sums(request, monkeypatch):
+def stage_sums(request):
     """The stage sums as this platform's probe chooses them, and the other way forced
-    (einsum where it fuses: the multiply-and-add path is what aarch64 runs)."""
-    if request.param == "multiply-add":
-        monkeypatch.setattr(libm_arrays, "_EINSUM_SEPARATE", [False])
-    return request.param
+    (einsum where it fuses: the multiply-and-add path is what aarch64 runs): the
+    ``multiply_add`` argument of ``combine``."""
+    return request.param == "multiply-add"
 
 
 @pytest.mark.parametrize("k", [1, 2, 3, 7, 8, 33, 1000])
@@ -141,7 +137,8 @@ def test_stage_sum_rounds_each_product(k, stage_sums):
     coefs = np.array([np.full(k, 1.0), np.full(k, a), np.full(k, 0.5)])
     K = np.array([np.full((n, k), -1.0), np.full((n, k), b), np.full((n, k), 0.0)])
     for count in (2, 3):
-        got = libm_arrays.combine(np.zeros((n, k)), K, coefs[:count], count)
+        got = libm_arrays.combine(np.zeros((n, k)), K, coefs[:count], count,
+                                  multiply_add=stage_sums)
         expected = _scalar_sum(0.0, [-1.0 * 1.0, b * a, 0.0 * 0.5][:count])
         assert expected == 0.0 and math.copysign(1.0, expected) == 1.0
         np.testing.assert_array_equal(got, np.full((n, k), expected))
@@ -151,7 +148,7 @@ def test_stage_sum_rounds_each_product(k, stage_sums):
         coefs = rng.uniform(-1, 1, (count, k)) * 0.05
         K = rng.uniform(-30, 30, (count, n, k))
         x = rng.uniform(-3, 3, (n, k))
-        got = libm_arrays.combine(x, K, coefs, count)
+        got = libm_arrays.combine(x, K, coefs, count, multiply_add=stage_sums)
         want = [[_scalar_sum(x[m, j], [K[i, m, j] * coefs[i, j] for i in range(count)])
                  for j in range(k)] for m in range(n)]
         np.testing.assert_array_equal(got, want)

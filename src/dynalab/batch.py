@@ -21,22 +21,23 @@ import numpy as np
 
 from ._progress import Progress
 from ._validation import check_options, check_tspan
-from .models import Model, get_model
 from .result import OdeResult
-from .simulate import SimulationResult, options_from_keywords, simulate
-from .solvers import fast
+from .signals import as_input
+from .simulate import SimulationResult, options_from_keywords, resolve_model, simulate
 from .solvers.array_kernel import ArrayKernel, NotCompilable
 from .solvers.dense import PiecewiseInterpolant
 from .solvers.libm_arrays import array_lib
+from .solvers.loop_choice import choose_loop
 from .solvers.step_control import STOP_CODES, SolverWarning, step_stats, stop_message
 from .solvers.store import assemble_output
-from .solvers.vectorised import integrate_columns
-from .solvers.ode23 import ODE23
-from .solvers.ode45 import ODE45
+from .solvers.vectorised import SCALAR_TAIL, integrate_columns
 
-__all__ = ["sweep", "SweepResult"]
+__all__ = ["sweep", "SweepResult", "STAGE_SUMS"]
 
-_METHODS = {"ode45": ODE45, "ode23": ODE23}
+#: The ways the vectorised loop may sum its stages (the same numbers either way): "auto",
+#: einsum where it rounds each product as the scalar loop does, else multiply and add;
+#: "multiply-add" always (what builds whose einsum fuses take, NumPy's aarch64 wheels).
+STAGE_SUMS = ("auto", "multiply-add")
 
 
 class SweepResult:
@@ -58,7 +59,8 @@ class SweepResult:
         True if the variants were integrated together.
     """
 
-    def __init__(self, model, size, x0, u, params, builder, stats, success, vectorised):
+    def __init__(self, model, size, x0, u, params, builder, stats, success, vectorised,
+                 final_states=None):
         self.model = model
         self.size = size
         self.x0 = x0
@@ -69,6 +71,7 @@ class SweepResult:
         self._stats = stats  # a list, or a function making it (on first use)
         self.success = success
         self.vectorised = vectorised
+        self._final_states = final_states  # (size, n_states), or None: read from batch[i]
 
     @property
     def stats(self) -> list:
@@ -95,9 +98,8 @@ class SweepResult:
 
     def final_states(self) -> np.ndarray:
         """The state at the end of each variant's run, shape (size, n_states)."""
-        cached = getattr(self, "_final_states", None)
-        if cached is not None:
-            return cached.copy()
+        if self._final_states is not None:
+            return self._final_states.copy()
         return np.array([self[i].x[-1] for i in range(self.size)])
 
     def __repr__(self) -> str:
@@ -177,7 +179,7 @@ def _variant_model(model, P, i):
 def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None,
           options=None, solver="ode45", progress=None, *, reltol=None, abstol=None,
           refine=None, max_step=None, initial_step=None, max_steps=None,
-          max_rows=None) -> SweepResult:
+          max_rows=None, scalar_tail=SCALAR_TAIL, stage_sums="auto") -> SweepResult:
     """Simulate many variants of ``model`` at once.
 
     Parameters
@@ -201,6 +203,11 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
     reltol, abstol, refine, max_step, initial_step, max_steps, max_rows : optional
         Shortcuts for ``options=odeset(RelTol=..., ...)``, as in :func:`simulate`
         (keyword only; refused together with `options`).
+    scalar_tail : int, optional
+        When this few variants are left, each finishes in the scalar loop (0: the
+        vectorised loop to the end). Neither this nor `stage_sums` changes a number.
+    stage_sums : {"auto", "multiply-add"}, optional
+        How the vectorised loop sums its stages (:data:`STAGE_SUMS`).
 
     Returns
     -------
@@ -226,25 +233,36 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
     >>> tight[4].stats.nsteps == alone.stats.nsteps, bool(abs(tight[4].x - alone.x).max() < 1e-12)
     (True, True)
     """
-    if isinstance(model, str):
-        model = get_model(model)
-    if not isinstance(model, Model):
-        raise TypeError(f"model must be a dynalab model or a model name, got {type(model).__name__}")
+    model = resolve_model(model)
     options = options_from_keywords(options, solver, reltol=reltol, abstol=abstol,
                                     refine=refine, max_step=max_step,
                                     initial_step=initial_step, max_steps=max_steps,
                                     max_rows=max_rows)
+    tuning = _vectorised_tuning(scalar_tail, stage_sums)
     tspan_arr = check_tspan(tspan)
     opts = check_options(options)
     size, X0, U, signal, P = _prepare(model, x0, u, params)
     if progress is None:
         progress = size >= 100 and hasattr(sys.stderr, "isatty") and sys.stderr.isatty()
-    method = _METHODS.get(solver) if isinstance(solver, str) else None
-    vectorisable = (method is not None and model.has_kernel and signal is None
-                    and fast.scalar_loop_fits(opts, model.n_states))
-    if not vectorisable:
+    # Together exactly where each variant's own run takes the scalar loop with the kernel:
+    # the vectorised loop has that loop's arithmetic, so the same steps and values.
+    choice = None if signal is not None else choose_loop(
+        model, solver, opts, as_input(U[0], model.n_inputs))
+    if choice is None or not choice.vectorisable:
         return _one_by_one(model, tspan_arr, X0, U, signal, P, opts, solver, progress)
-    return _vectorised(model, method, tspan_arr, X0, U, P, opts, progress)
+    return _vectorised(model, choice.method, tspan_arr, X0, U, P, opts, progress, tuning)
+
+
+def _vectorised_tuning(scalar_tail, stage_sums) -> dict:
+    """The keywords `scalar_tail` and `stage_sums` checked, as integrate_columns takes them."""
+    if isinstance(scalar_tail, bool) or not isinstance(scalar_tail, (int, np.integer)) \
+            or scalar_tail < 0:
+        raise ValueError(f"scalar_tail must be an integer >= 0 (a number of variants), "
+                         f"got {scalar_tail!r}")
+    if not isinstance(stage_sums, str) or stage_sums not in STAGE_SUMS:
+        raise ValueError(f"stage_sums must be one of {', '.join(map(repr, STAGE_SUMS))}, "
+                         f"got {stage_sums!r}")
+    return {"scalar_tail": int(scalar_tail), "multiply_add": stage_sums == "multiply-add"}
 
 
 def _one_by_one(model, tspan, X0, U, signal, P, opts, solver, progress):
@@ -276,7 +294,7 @@ def _array_kernel(kernel, n, lib):
     return _ARRAY_KERNELS[key]
 
 
-def _vectorised(model, method, tspan, X0, U, P, opts, progress):
+def _vectorised(model, method, tspan, X0, U, P, opts, progress, tuning):
     n, size = model.n_states, len(X0)
     kernel = type(model).kernel
     params = dict(model.params)
@@ -304,7 +322,7 @@ def _vectorised(model, method, tspan, X0, U, P, opts, progress):
         return result
 
     bar = Progress(size, progress)
-    run = integrate_columns(method, kernel, f, X0, C, Uc, tspan, opts, bar)
+    run = integrate_columns(method, kernel, f, X0, C, Uc, tspan, opts, bar, **tuning)
     bar.close()
     return _collect(model, method, tspan, X0, U, P, run, opts)
 
@@ -362,7 +380,8 @@ def _collect(model, method, tspan, X0, U, P, run, opts):
                                        direction, None, t_news)
         message = stop_message(STOP_CODES[stop[i]], final_t[i], tf, opts)
         solution = OdeResult(t=t_out, y=y_out, stats=stats_of(i), success=bool(success[i]),
-                             message=message, solver=method.name, interpolant=interpolant)
+                             message=message, solver=method.name, interpolant=interpolant,
+                             loop="vectorised")
         variant = _variant_model(model, P, i)
         if model.n_inputs:
             u_hist = np.repeat(U[i][None, :], len(t_out), axis=0)
@@ -373,7 +392,6 @@ def _collect(model, method, tspan, X0, U, P, run, opts):
     final_states = X0.copy()
     if last_rows is not None:
         final_states[last_rows >= 0] = XN[:, last_rows[last_rows >= 0]].T
-    result = SweepResult(model, size, X0, U, P, build, all_stats, success, vectorised=True)
-    result._final_states = final_states
-    return result
+    return SweepResult(model, size, X0, U, P, build, all_stats, success, vectorised=True,
+                       final_states=final_states)
 

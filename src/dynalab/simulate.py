@@ -6,6 +6,31 @@ rows and statistics, values equal to round-off. Models that give a scalar form
 of their right-hand side (``model.scalar_rhs``) are solved by the generated
 scalar loop of :mod:`dynalab.solvers.fast`, several times faster for small
 systems; the rules, and so the step sequence, are those of ``ode45``.
+
+Examples
+--------
+The step response of the mass-spring-damper (1 N on m = 1 kg, c = 1 N s/m,
+k = 20 N/m) against its closed form:
+
+>>> import math
+>>> from dynalab import simulate
+>>> res = simulate("mass_spring_damper", (0, 2), reltol=1e-8, abstol=1e-10)
+>>> res.state_names, res.input_names
+(('x', 'dx'), ('F',))
+>>> wd, a = math.sqrt(20 - 0.5**2), 0.5      # damped frequency, decay rate c/(2 m)
+>>> exact = (1 - math.exp(-2 * a) * (math.cos(2 * wd) + a / wd * math.sin(2 * wd))) / 20
+>>> abs(float(res["x"][-1]) - exact) < 1e-8
+True
+
+The same with Octave's option names, and a free pendulum (no drive: ``u=0``):
+
+>>> from dynalab import odeset
+>>> same = simulate("mass_spring_damper", (0, 2), options=odeset(RelTol=1e-8, AbsTol=1e-10))
+>>> bool((same.x == res.x).all())
+True
+>>> free = simulate("pendulum", (0, 5), x0=[1, 0], u=0, refine=1)
+>>> free.stats.nsteps == len(free.t) - 1   # Refine 1: one row per step
+True
 """
 
 from __future__ import annotations
@@ -20,8 +45,7 @@ from ._text import count
 
 from . import solvers as _solvers
 from .solvers import fast
-from .solvers.ode23 import ODE23
-from .solvers.ode45 import ODE45
+from .solvers.loop_choice import choose_loop
 from ._files import atomic_open
 from ._validation import check_y0
 from .models import Model, get_model
@@ -29,7 +53,7 @@ from .result import OdeResult
 from .signals import as_input
 
 __all__ = ["simulate", "SimulationResult", "SOLVERS", "FigureError", "save_figure",
-           "KEYWORD_OPTIONS", "options_from_keywords"]
+           "KEYWORD_OPTIONS", "options_from_keywords", "resolve_model"]
 
 #: Solvers by name. The fixed-step ones need the step ``h``.
 SOLVERS: dict[str, Callable] = {
@@ -38,7 +62,6 @@ SOLVERS: dict[str, Callable] = {
     "euler": _solvers.euler, "heun": _solvers.heun, "rk4": _solvers.rk4,
 }
 FIXED_STEP = ("euler", "heun", "rk4")
-_FAST_METHODS = {"ode45": ODE45, "ode23": ODE23}
 
 
 class SimulationResult:
@@ -389,7 +412,8 @@ def options_from_keywords(options, solver, **keywords):
 
 def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None,
              check=False, check_band=None, check_tighten=None, *, reltol=None, abstol=None,
-             refine=None, max_step=None, initial_step=None, max_steps=None, max_rows=None):
+             refine=None, max_step=None, initial_step=None, max_steps=None, max_rows=None,
+             loop="auto"):
     """Simulate ``model`` over ``tspan`` with input ``u``.
 
     Parameters
@@ -416,19 +440,21 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
         not read (``Refine`` with ``ode15s``): nothing is silently ignored.
     h : float, optional
         Step size for the fixed-step solvers (s); refused for the others.
-    check : bool, optional
+    check, check_band, check_tighten : bool, float, float, optional
         Also solve with both tolerances ``check_tighten`` (default 1000) times
         tighter and attach ``res.check`` (a :class:`dynalab.check.ConvergenceCheck`):
         is every state within ``check_band`` (default 0.01, i.e. 1%) of its range
-        of that reference, and from when not. For the fixed-step solvers the
-        reference is ode45 at RelTol 1e-9, AbsTol 1e-12.
-    check_band, check_tighten : float, optional
-        Thresholds of the check (defaults 0.01 and 1000).
+        of that reference, and from when not (fixed-step solvers: against ode45 at
+        RelTol 1e-9, AbsTol 1e-12).
     reltol, abstol, refine, max_step, initial_step, max_steps, max_rows : optional
         Shortcuts for ``options=odeset(RelTol=..., AbsTol=..., Refine=...,
         MaxStep=..., InitialStep=..., MaxSteps=..., MaxRows=...)`` (keyword only;
         defaults as in odeset: RelTol 1e-3, AbsTol 1e-6). Refused together with
         `options` and for the fixed-step solvers.
+    loop : {"auto", "numpy", "scalar"}, optional
+        Which loop takes ode45's or ode23's steps, as in :func:`dynalab.ode45`
+        (keyword only; :func:`choose_loop` decides "auto"). ``res.solution.loop`` says
+        which ran.
 
     Returns
     -------
@@ -440,35 +466,9 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
     ValueError
         A bad argument (the message names it); options a solver does not read.
 
-    Examples
-    --------
-    The step response of the mass-spring-damper (1 N on m = 1 kg, c = 1 N s/m,
-    k = 20 N/m) against its closed form:
-
-    >>> import math
-    >>> from dynalab import simulate
-    >>> res = simulate("mass_spring_damper", (0, 2), reltol=1e-8, abstol=1e-10)
-    >>> res.state_names, res.input_names
-    (('x', 'dx'), ('F',))
-    >>> wd, a = math.sqrt(20 - 0.5**2), 0.5      # damped frequency, decay rate c/(2 m)
-    >>> exact = (1 - math.exp(-2 * a) * (math.cos(2 * wd) + a / wd * math.sin(2 * wd))) / 20
-    >>> abs(float(res["x"][-1]) - exact) < 1e-8
-    True
-
-    The same with Octave's option names, and a free pendulum (no drive: ``u=0``):
-
-    >>> from dynalab import odeset
-    >>> same = simulate("mass_spring_damper", (0, 2), options=odeset(RelTol=1e-8, AbsTol=1e-10))
-    >>> bool((same.x == res.x).all())
-    True
-    >>> free = simulate("pendulum", (0, 5), x0=[1, 0], u=0, refine=1)
-    >>> free.stats.nsteps == len(free.t) - 1   # Refine 1: one row per step
-    True
+    See the module's examples.
     """
-    if isinstance(model, str):
-        model = get_model(model)
-    if not isinstance(model, Model):
-        raise TypeError(f"model must be a dynalab model or a model name, got {type(model).__name__}")
+    model = resolve_model(model)
     options = options_from_keywords(options, solver, reltol=reltol, abstol=abstol,
                                     refine=refine, max_step=max_step,
                                     initial_step=initial_step, max_steps=max_steps,
@@ -478,34 +478,57 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
     if getattr(u, "_dynalab_loop", None):  # PID, Switched, Sampled of dynalab.control
         from .control.augmented import simulate_controlled
 
+        if loop != "auto":
+            raise ValueError("loop= is not taken with a dynalab.control controller (its "
+                             "runs choose their loops)")
         return simulate_controlled(model, tspan, x0, u, solver=solver, options=options, h=h, check=check,
                                    check_band=check_band, check_tighten=check_tighten)
-    x0 = model.default_x0 if x0 is None else x0
-    x0 = check_y0(x0)
+    x0 = _initial_state(model, x0)
+    u_fun = as_input(model.default_u if u is None else u, model.n_inputs)
+    result = _run(model, tspan, x0, u_fun, name, solve, options, h, loop)
+    if check:
+        result.check = _convergence_check(result, model, tspan, x0, u_fun, name, solve,
+                                          options, check_band, check_tighten, loop)
+    return result
+
+
+def resolve_model(model) -> Model:
+    """A model instance, or a registry name made into one; else a TypeError."""
+    if isinstance(model, str):
+        model = get_model(model)
+    if not isinstance(model, Model):
+        raise TypeError(f"model must be a dynalab model or a model name, got {type(model).__name__}")
+    return model
+
+
+def _initial_state(model, x0) -> np.ndarray:
+    """``x0`` checked against the model's states (its default if None)."""
+    x0 = check_y0(model.default_x0 if x0 is None else x0)
     if x0.size != model.n_states:
         raise ValueError(f"x0 must have {count(model.n_states, 'value')} "
                          f"({', '.join(model.state_names)}), got {x0.size}")
-    u_fun = as_input(model.default_u if u is None else u, model.n_inputs)
-    result = _run(model, tspan, x0, u_fun, name, solve, options, h)
-    if check:
-        from .check import BAND, TIGHTEN, cannot_check, compare_runs, reference_options
+    return x0
 
-        band = BAND if check_band is None else check_band
-        tighten = TIGHTEN if check_tighten is None else check_tighten
-        if name in FIXED_STEP:
-            ref_name, ref_solve = "ode45", SOLVERS["ode45"]
-            ref_options, ref_h = _solvers_odeset(RelTol=1e-9, AbsTol=1e-12), None
-        else:
-            ref_name, ref_solve, ref_h = name, solve, None
-            ref_options, used = reference_options(options, tighten)
-        if ref_options is None:  # no tighter run fits in double precision
-            result.check = cannot_check(result, options, band=band, tighten=tighten)
-        else:
-            if name not in FIXED_STEP:
-                tighten = used  # (less than asked where RelTol meets its floor)
-            reference = _run(model, tspan, x0, u_fun, ref_name, ref_solve, ref_options, ref_h)
-            result.check = compare_runs(result, reference, band=band, tighten=tighten)
-    return result
+
+def _convergence_check(result, model, tspan, x0, u_fun, name, solve, options, check_band,
+                       check_tighten, loop):
+    """``res.check`` of :func:`simulate`: the run against one with tighter tolerances."""
+    from .check import BAND, TIGHTEN, cannot_check, compare_runs, reference_options
+
+    band = BAND if check_band is None else check_band
+    tighten = TIGHTEN if check_tighten is None else check_tighten
+    if name in FIXED_STEP:
+        ref_name, ref_solve, ref_loop = "ode45", SOLVERS["ode45"], "auto"
+        ref_options, ref_h = _solvers_odeset(RelTol=1e-9, AbsTol=1e-12), None
+    else:
+        ref_name, ref_solve, ref_h, ref_loop = name, solve, None, loop
+        ref_options, used = reference_options(options, tighten)
+    if ref_options is None:  # no tighter run fits in double precision
+        return cannot_check(result, options, band=band, tighten=tighten)
+    if name not in FIXED_STEP:
+        tighten = used  # (less than asked where RelTol meets its floor)
+    reference = _run(model, tspan, x0, u_fun, ref_name, ref_solve, ref_options, ref_h, ref_loop)
+    return compare_runs(result, reference, band=band, tighten=tighten)
 
 
 def _solvers_odeset(**kw):
@@ -514,23 +537,12 @@ def _solvers_odeset(**kw):
     return odeset(**kw)
 
 
-def _fast_solution(model, tspan, x0, u_fun, name, options):
-    """Solve through the generated scalar loop when the model and options allow it."""
-    method = _FAST_METHODS.get(name)
-    if method is None or not fast.scalar_loop_fits(options, model.n_states):
-        return None
-    f = model.scalar_rhs(u_fun)  # None for models without a scalar form
-    if f is None:
-        return None
-    # With a kernel the loop runs its body inline; f (the same numbers, with the model's
-    # own checks, e.g. a mass matrix that is not positive definite) gives the first slope.
-    spec = model.kernel_spec(u_fun) if hasattr(model, "kernel_spec") else None
-    return fast.integrate_scalar(method, f, tspan, x0, options, kernel=spec)
-
-
-def _run(model, tspan, x0, u_fun, name, solve, options, h):
-    solution = _fast_solution(model, tspan, x0, u_fun, name, options)
-    if solution is not None:
+def _run(model, tspan, x0, u_fun, name, solve, options, h, loop="auto"):
+    choice = choose_loop(model, name if solve is SOLVERS.get(name) else None, options, u_fun,
+                         loop)
+    if choice.f is not None:
+        solution = fast.integrate_scalar(choice.method, choice.f, tspan, x0, options,
+                                         kernel=choice.kernel)
         return SimulationResult(model, solution, _input_history(model, u_fun, solution), name)
     rhs_model = model.rhs
     if u_fun.kind == "constant":
@@ -549,7 +561,10 @@ def _run(model, tspan, x0, u_fun, name, solve, options, h):
     else:
         if h is not None:
             raise ValueError(f"h is only for the fixed-step solvers ({', '.join(FIXED_STEP)})")
-        solution = solve(rhs, tspan, x0, options)
+        if choice.method is None:
+            solution = solve(rhs, tspan, x0, options)
+        else:  # (the loop chosen above: "scalar" here calls the model's NumPy rhs)
+            solution = solve(rhs, tspan, x0, options, loop=choice.loop)
     return SimulationResult(model, solution, _input_history(model, u_fun, solution), name)
 
 
