@@ -9,22 +9,13 @@ systems; the rules, and so the step sequence, are those of ``ode45``.
 
 Examples
 --------
-The step response of the mass-spring-damper (1 N on m = 1 kg, c = 1 N s/m,
-k = 20 N/m) against its closed form:
+The names of a run, the same run with Octave's option names, and a free pendulum (no
+drive: ``u=0``):
 
->>> import math
->>> from dynalab import simulate
+>>> from dynalab import odeset, simulate
 >>> res = simulate("mass_spring_damper", (0, 2), reltol=1e-8, abstol=1e-10)
 >>> res.state_names, res.input_names
 (('x', 'dx'), ('F',))
->>> wd, a = math.sqrt(20 - 0.5**2), 0.5      # damped frequency, decay rate c/(2 m)
->>> exact = (1 - math.exp(-2 * a) * (math.cos(2 * wd) + a / wd * math.sin(2 * wd))) / 20
->>> abs(float(res["x"][-1]) - exact) < 1e-8
-True
-
-The same with Octave's option names, and a free pendulum (no drive: ``u=0``):
-
->>> from dynalab import odeset
 >>> same = simulate("mass_spring_damper", (0, 2), options=odeset(RelTol=1e-8, AbsTol=1e-10))
 >>> bool((same.x == res.x).all())
 True
@@ -425,12 +416,11 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
     x0 : array_like, optional
         Initial state (``model.default_x0`` if omitted).
     u : None, number, array_like, callable u(t) or u(t, x), or controller, optional
-        Input: a constant vector, a signal of time, or a feedback law
-        (``model.default_u`` if omitted; see :func:`dynalab.signals.as_input`).
-        A controller with states (``dynalab.control.PID``) is integrated with
-        the plant: the result has the plant's states, then the controller's
-        (``int_e_th``); `x0` may give the plant's only. A ``Switched`` or
-        ``Sampled`` controller runs ``simulate_closed_loop`` (ode45, `options`).
+        Input: a constant vector, a signal of time, or a feedback law (``model.default_u``
+        if omitted; see :func:`dynalab.signals.as_input`). A controller with states
+        (``dynalab.control.PID``) is integrated with the plant: the result has the
+        plant's states, then the controller's (``int_e_th``); `x0` may give the plant's
+        only. ``Switched``, ``Sampled``: ``simulate_closed_loop`` (ode45, `options`).
     solver : str or callable, optional
         ``"ode45"`` (default), ``"ode23"``, ``"ode15s"``, ``"ode23s"``, or a
         fixed-step ``"euler"``, ``"heun"``, ``"rk4"`` (these need ``h``).
@@ -466,7 +456,18 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
     ValueError
         A bad argument (the message names it); options a solver does not read.
 
-    See the module's examples.
+    Examples
+    --------
+    The step response of the mass-spring-damper (1 N on m = 1 kg, c = 1 N s/m,
+    k = 20 N/m) against its closed form (more in the module's examples):
+
+    >>> import math
+    >>> from dynalab import simulate
+    >>> res = simulate("mass_spring_damper", (0, 2), reltol=1e-8, abstol=1e-10)
+    >>> wd, a = math.sqrt(20 - 0.5**2), 0.5      # damped frequency, decay rate c/(2 m)
+    >>> exact = (1 - math.exp(-2 * a) * (math.cos(2 * wd) + a / wd * math.sin(2 * wd))) / 20
+    >>> abs(float(res["x"][-1]) - exact) < 1e-8
+    True
     """
     model = resolve_model(model)
     options = options_from_keywords(options, solver, reltol=reltol, abstol=abstol,
@@ -476,13 +477,8 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
     name, solve = _resolve_solver(solver)
     _check_solver_arguments(name, solve, options, h)
     if getattr(u, "_dynalab_loop", None):  # PID, Switched, Sampled of dynalab.control
-        from .control.augmented import simulate_controlled
-
-        if loop != "auto":
-            raise ValueError("loop= is not taken with a dynalab.control controller (its "
-                             "runs choose their loops)")
-        return simulate_controlled(model, tspan, x0, u, solver=solver, options=options, h=h, check=check,
-                                   check_band=check_band, check_tighten=check_tighten)
+        return _controlled(model, tspan, x0, u, solver, options, h, check, check_band,
+                           check_tighten, loop)
     x0 = _initial_state(model, x0)
     u_fun = as_input(model.default_u if u is None else u, model.n_inputs)
     result = _run(model, tspan, x0, u_fun, name, solve, options, h, loop)
@@ -490,6 +486,18 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
         result.check = _convergence_check(result, model, tspan, x0, u_fun, name, solve,
                                           options, check_band, check_tighten, loop)
     return result
+
+
+def _controlled(model, tspan, x0, u, solver, options, h, check, check_band, check_tighten,
+                loop):
+    """A run with a controller of dynalab.control (its own runs choose their loops)."""
+    from .control.augmented import simulate_controlled
+
+    if loop != "auto":
+        raise ValueError("loop= is not taken with a dynalab.control controller (its runs "
+                         "choose their loops)")
+    return simulate_controlled(model, tspan, x0, u, solver=solver, options=options, h=h,
+                               check=check, check_band=check_band, check_tighten=check_tighten)
 
 
 def resolve_model(model) -> Model:
