@@ -17,8 +17,6 @@ interpolant; ``Refine = 1`` gives Octave 7.3's rows.
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from .._validation import check_options, check_tspan, check_y0, is_failed_evaluation, wrap_rhs
@@ -89,23 +87,19 @@ def _nonnegative_indices(opts, n):
     return np.array(opts.NonNegative, dtype=int)
 
 
-@dataclass
 class _NumpyRun:
     """What the NumPy loop leaves: per accepted step its start time, end time, size,
     start and end state and stages; the events found; the counters and the stop."""
 
-    t_olds: list = field(default_factory=list)
-    t_news: list = field(default_factory=list)
-    hs: list = field(default_factory=list)
-    x_olds: list = field(default_factory=list)
-    x_news: list = field(default_factory=list)
-    stage_list: list = field(default_factory=list)
-    events_found: list = field(default_factory=list)
-    attempts: int = 0
-    accepted: int = 0
-    t_old: float = 0.0
-    stop_reason: object = None
-    terminal_event: object = None
+    __slots__ = ("t_olds", "t_news", "hs", "x_olds", "x_news", "stage_list", "events_found",
+                 "attempts", "accepted", "t_old", "stop_reason", "terminal_event")
+
+    def __init__(self, t0):
+        self.t_olds, self.t_news, self.hs, self.x_olds, self.x_news = [], [], [], [], []
+        self.stage_list, self.events_found = [], []
+        self.attempts = self.accepted = 0
+        self.t_old = t0
+        self.stop_reason = self.terminal_event = None
 
     def record(self, t_old, t_new, h, x_old, x_new, K):
         """Keep an accepted step."""
@@ -196,7 +190,7 @@ def _numpy_loop(method, rhs, tspan, x0, opts, settings, nonneg, tracker) -> _Num
     times = tspan if explicit_times else None
     output_fcn = opts.OutputFcn
     f0, dt = _first_step(rhs, method, t0, x0, opts, settings)
-    run = _NumpyRun(t_old=t0)
+    run = _NumpyRun(t0)
     rejected_in_row = 0
     t_old, x_old, abs_old, comp, t_last = t0, x0, np.abs(x0), 0.0, t0
     K = np.empty((stages, n))

@@ -10,9 +10,6 @@ that each variant takes the steps, with the same numbers, of its own single run.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any
-
 from . import fast
 from .adaptive import LOOPS
 from .ode23 import ODE23
@@ -24,7 +21,6 @@ __all__ = ["LoopChoice", "choose_loop", "LOOP_METHODS"]
 LOOP_METHODS = {"ode45": ODE45, "ode23": ODE23}
 
 
-@dataclass(frozen=True)
 class LoopChoice:
     """Which loop runs a problem: what :func:`choose_loop` decides, once.
 
@@ -43,10 +39,14 @@ class LoopChoice:
         loop pastes in.
     """
 
-    loop: str
-    method: Any = None
-    f: Any = None
-    kernel: Any = None
+    __slots__ = ("loop", "method", "f", "kernel")
+
+    def __init__(self, loop: str, method=None, f=None, kernel=None):
+        self.loop, self.method, self.f, self.kernel = loop, method, f, kernel
+
+    def __repr__(self) -> str:
+        return (f"LoopChoice(loop={self.loop!r}, method={getattr(self.method, 'name', None)!r}, "
+                f"kernel={self.kernel is not None})")
 
     @property
     def vectorisable(self) -> bool:
