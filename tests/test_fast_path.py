@@ -11,6 +11,7 @@ from dynalab.models.registry import MODELS
 from dynalab.signals import as_input
 from dynalab.simulate import simulate
 from dynalab.solvers import fast
+from dynalab.solvers.loop_choice import choose_loop
 from dynalab.solvers.ode23 import ODE23
 from dynalab.solvers.ode45 import ODE45
 from helpers import edge_kernel as _edge_kernel
@@ -107,16 +108,16 @@ INLINED = [(Scara.kernel, Scara().kernel_constants(), (3.0, 2.0, 0.0, 30.0), np.
 @pytest.mark.parametrize("solver", METHODS)
 @pytest.mark.parametrize("opts", [{}, {"NormControl": "on", "RelTol": 1e-6}])
 @pytest.mark.parametrize("case", INLINED, ids=["scara", "furuta", "furuta-full", "edge", "writes-x"])
-def test_inlined_kernel_gives_the_numbers_of_calling_it(solver, opts, case, monkeypatch):
-    monkeypatch.setattr(fast, "_CACHE", {})
+def test_inlined_kernel_gives_the_numbers_of_calling_it(solver, opts, case):
     kernel, c, u, x0 = case
     ufun = lambda t, x: [u[0] * np.cos(t)] + list(u[1:])  # noqa: E731
     for spec in ((kernel, tuple(c), u, None), (kernel, tuple(c), None, ufun)):
         options = dynalab.odeset(**opts)
         inlined = fast.integrate_scalar(METHODS[solver], None, [0, 3], x0, options, kernel=spec)
-        assert any(key[4] is kernel for key in fast._CACHE)  # the body was pasted in
+        assert inlined.loop == "scalar-kernel"  # the body was pasted in
         called = fast.integrate_scalar(METHODS[solver], fast.kernel_function(spec), [0, 3], x0,
                                        options)
+        assert called.loop == "scalar"
         assert inlined.stats == called.stats
         np.testing.assert_array_equal(inlined.t, called.t)
         np.testing.assert_array_equal(inlined.y, called.y)
@@ -139,8 +140,9 @@ def test_simulate_uses_the_numpy_path_when_options_need_it():
     assert with_events.t[-1] == pytest.approx(with_events.solution.te[0])
     plain = simulate(model, (0, 5))
     assert plain.stats.nsteps > with_events.stats.nsteps
-    assert not fast.use_fast_path(dynalab.odeset(Mass=np.eye(4)), 4)
-    assert not fast.use_fast_path(None, fast.MAX_FAST_STATES + 1)
+    assert with_events.solution.loop == "numpy" and plain.solution.loop == "scalar-kernel"
+    assert not fast.scalar_loop_fits(dynalab.odeset(Mass=np.eye(4)), 4)
+    assert not fast.scalar_loop_fits(None, fast.MAX_FAST_STATES + 1)
 
 
 def test_generated_source_is_deterministic_and_readable():
@@ -153,15 +155,15 @@ def test_generated_source_is_deterministic_and_readable():
 
 def test_compiled_loop_is_cached_on_disk(tmp_path, monkeypatch):
     monkeypatch.setenv("DYNALAB_CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(fast, "_CACHE", {})
+    fast.clear_cache()
     first = simulate(Scara(), (0, 2), u=[3.0, 2.0, 0.0, 30.0])
     files = list(tmp_path.glob("loop-*.marshal"))
     assert len(files) == 1
-    monkeypatch.setattr(fast, "_CACHE", {})  # as a new process: load from disk
+    fast.clear_cache()  # as a new process: load from disk
     again = simulate(Scara(), (0, 2), u=[3.0, 2.0, 0.0, 30.0])
     np.testing.assert_array_equal(first.x, again.x)
     files[0].write_bytes(b"not marshal data")  # a damaged cache file is regenerated
-    monkeypatch.setattr(fast, "_CACHE", {})
+    fast.clear_cache()
     np.testing.assert_array_equal(simulate(Scara(), (0, 2), u=[3.0, 2.0, 0.0, 30.0]).x, first.x)
 
 
@@ -175,3 +177,38 @@ def test_command_line_run_imports_neither_scipy_nor_matplotlib(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120, check=True).stdout
     assert out.strip().splitlines()[-1] == "[]"
+
+
+def test_one_decision_names_the_loop_of_each_run():
+    """``choose_loop`` decides once; ``simulate(loop=)`` runs it and the result says which
+    loop ran. Both loops give the steps of ode45's NumPy loop on ``model.rhs`` (the loop
+    the parity tests hold against Octave)."""
+    model = FurutaPendulum()
+    u = as_input([0.2], 1)
+    events = dynalab.odeset(Events=lambda t, x: (x[1] - 1.0, True, 1))
+    assert choose_loop(model, "ode45", None, u).loop == "scalar"
+    assert choose_loop(model, "ode45", None, u).vectorisable
+    assert choose_loop(model, "ode45", events, u).loop == "numpy"
+    assert choose_loop(model, "ode15s", None, u).loop == "solver"
+    assert not choose_loop(model, "ode45", None, as_input(lambda t: [0.2 * t], 1)).vectorisable
+    reference = dynalab.ode45(lambda t, x: model.rhs(t, x, np.array([0.2])), (0, 5),
+                              model.default_x0, loop="numpy")
+    numpy_run = simulate(model, (0, 5), u=[0.2], loop="numpy")
+    scalar_run = simulate(model, (0, 5), u=[0.2], loop="scalar")
+    assert (numpy_run.solution.loop, scalar_run.solution.loop) == ("numpy", "scalar-kernel")
+    assert numpy_run.stats == reference.stats == scalar_run.stats
+    np.testing.assert_array_equal(numpy_run.x, reference.y)
+    # (the kernel rounds as rhs does to within an ulp; 5 s of the pendulum grow that)
+    np.testing.assert_allclose(scalar_run.x, reference.y, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"loop": "fast"}, "loop must be one of 'auto', 'numpy', 'scalar', got 'fast'"),
+    ({"loop": "scalar", "options": dynalab.odeset(Events=lambda t, x: (x[1], True, 1))},
+     "loop='scalar' takes at most 24 states and no Events"),
+    ({"loop": "numpy", "solver": "ode15s"}, "loop='numpy' is for ode45 and ode23, not 'ode15s'"),
+], ids=["unknown", "scalar-with-events", "numpy-for-ode15s"])
+def test_a_loop_that_cannot_run_is_one_clear_line(kwargs, words):
+    with pytest.raises(ValueError, match=words) as info:
+        simulate(FurutaPendulum(), (0, 1), **kwargs)
+    assert "\n" not in str(info.value)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import glob
 import math
 import os
+import re
 import stat
 import subprocess
 import sys
@@ -97,14 +98,14 @@ def test_cache_folder_of_another_user_is_not_used(tmp_path):
 
 def test_changed_step_law_constant_never_reuses_an_old_loop(tmp_path, monkeypatch):
     monkeypatch.setenv("DYNALAB_CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(fast, "_CACHE", {})
+    fast.clear_cache()
     model = get_model("scara")
     default = simulate(model, (0, 10), u=[3, 2, 0, 30])
     entries = set(glob.glob(str(tmp_path / "loop-*")))
     assert entries
 
     monkeypatch.setattr(step_control, "FACMAX", 1.3)
-    monkeypatch.setattr(fast, "_CACHE", {})  # (a new process: only the disk is left)
+    fast.clear_cache()  # (a new process: only the disk is left)
     changed = simulate(model, (0, 10), u=[3, 2, 0, 30])
     assert set(glob.glob(str(tmp_path / "loop-*"))) > entries  # a new entry was made
     # The NumPy loop reads FACMAX as it runs: the reference for the changed constant.
@@ -290,6 +291,17 @@ def test_sweep_keeps_the_limits_and_equals_single_runs():
             assert batch[i].message == single.message
             assert batch[i].stats == single.stats
             np.testing.assert_array_equal(batch[i].x, single.x)
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"scalar_tail": -1}, "scalar_tail must be an integer >= 0 (a number of variants), got -1"),
+    ({"scalar_tail": 2.5}, "scalar_tail must be an integer >= 0"),
+    ({"stage_sums": "fma"}, "stage_sums must be one of 'auto', 'multiply-add', got 'fma'"),
+], ids=["negative-tail", "fractional-tail", "unknown-stage-sums"])
+def test_sweep_tuning_keywords_are_checked(kwargs, words):
+    with pytest.raises(ValueError, match=re.escape(words)) as info:
+        dynalab.sweep("scara", (0, 1), u=np.ones((3, 4)), **kwargs)
+    assert "\n" not in str(info.value)
 
 
 def test_stiff_solver_budget():
