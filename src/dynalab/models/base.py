@@ -267,8 +267,10 @@ class Model:
     # plain arithmetic and ``lib.cos``/``lib.sin``/``lib.sqrt``, so that the same code runs
     # on floats (``lib = math``, the fast scalar solver) and on one NumPy array per
     # component (``lib = numpy``, many variants at once in `dynalab.sweep`), and
-    # ``_kernel_constants(params, **options)`` (static) computing its constants ``c`` from
-    # parameter values that may be floats or arrays.
+    # ``kernel_constants_of(params, **options)`` (static) computing its constants ``c`` from
+    # parameter values that may be floats or arrays (``options`` from `kernel_options`).
+    # Both are the public model-author protocol; the physics they compute is checked
+    # against the model's symbolic source (`dynalab.models.symbolic_forms`).
 
     kernel = None
 
@@ -277,8 +279,8 @@ class Model:
         """True when the model has a scalar kernel (fast solver path, vectorised sweeps)."""
         return type(self).kernel is not None
 
-    def _kernel_options(self) -> dict:
-        """Keyword options of `_kernel_constants` besides the parameters (e.g. ``full``)."""
+    def kernel_options(self) -> dict:
+        """Keyword options of `kernel_constants_of` besides the parameters (e.g. ``full``)."""
         return {}
 
     def kernel_constants(self, params: Mapping[str, Any] | None = None) -> tuple:
@@ -286,10 +288,10 @@ class Model:
         if params is None:
             cached = self.__dict__.get("_kernel_constants_cache")
             if cached is None:  # parameters are read-only, so once per model is enough
-                cached = type(self)._kernel_constants(dict(self.params), **self._kernel_options())
+                cached = type(self).kernel_constants_of(dict(self.params), **self.kernel_options())
                 self.__dict__["_kernel_constants_cache"] = cached
             return cached
-        return type(self)._kernel_constants(params, **self._kernel_options())
+        return type(self).kernel_constants_of(params, **self.kernel_options())
 
     def kernel_spec(self, u):
         """``(kernel, c, u_const, ufun)`` for the solver to inline the kernel, or None.

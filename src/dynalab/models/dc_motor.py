@@ -111,7 +111,7 @@ class DCMotor(Model):
 
 
     @staticmethod
-    def _kernel_constants(p):
+    def kernel_constants_of(p):
         """Constants of :meth:`kernel` (floats, or arrays for a sweep)."""
         return p["J"], p["b"], p["K"], p["R"], p["L"]
 

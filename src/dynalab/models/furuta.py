@@ -216,13 +216,13 @@ class FurutaPendulum(MechanicalModel):
                       trace="bob", dim=3, view=(25.0, -60.0))
 
     @staticmethod
-    def _kernel_constants(p, full=False):
+    def kernel_constants_of(p, full=False):
         """Constants of :meth:`kernel` from the parameters (floats, or arrays for a sweep)."""
         k = p["m1"] * p["l1"] ** 2 + (p["I1"] if full else 0.0)
         return (p["I0"] + p["m1"] * p["L0"] ** 2, k, p["m1"] * p["L0"] * p["l1"],
                 p["I1"] + p["m1"] * p["l1"] ** 2, p["m1"] * p["g"] * p["l1"], p["b0"], p["b1"])
 
-    def _kernel_options(self):
+    def kernel_options(self):
         return {"full": self.full}
 
     @staticmethod

@@ -84,7 +84,7 @@ class Lorenz(Model):
 
 
     @staticmethod
-    def _kernel_constants(p):
+    def kernel_constants_of(p):
         """Constants of :meth:`kernel` (floats, or arrays for a sweep)."""
         return p["sigma"], p["rho"], p["beta"]
 

@@ -118,7 +118,7 @@ class MassSpringDamper(MechanicalModel):
 
 
     @staticmethod
-    def _kernel_constants(p):
+    def kernel_constants_of(p):
         """Constants of :meth:`kernel` (floats, or arrays for a sweep)."""
         return p["m"], p["c"], p["k"]
 
@@ -221,7 +221,7 @@ class Duffing(Model):
 
 
     @staticmethod
-    def _kernel_constants(p):
+    def kernel_constants_of(p):
         """Constants of :meth:`kernel` (floats, or arrays for a sweep)."""
         return p["delta"], p["alpha"], p["beta"]
 
@@ -301,7 +301,7 @@ class VanDerPol(Model):
 
 
     @staticmethod
-    def _kernel_constants(p):
+    def kernel_constants_of(p):
         """Constants of :meth:`kernel` (floats, or arrays for a sweep)."""
         return (p["mu"],)
 

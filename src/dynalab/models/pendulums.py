@@ -116,7 +116,7 @@ class DrivenPendulum(MechanicalModel):
 
 
     @staticmethod
-    def _kernel_constants(p):
+    def kernel_constants_of(p):
         """Constants of :meth:`kernel` (floats, or arrays for a sweep)."""
         return p["m"] * p["l"] ** 2, p["m"] * p["g"] * p["l"], p["b"]
 
@@ -249,7 +249,7 @@ class DoublePendulum(MechanicalModel):
 
 
     @staticmethod
-    def _kernel_constants(p):
+    def kernel_constants_of(p):
         """Constants of :meth:`kernel` (floats, or arrays for a sweep)."""
         return ((p["m1"] + p["m2"]) * p["l1"] ** 2, p["m2"] * p["l2"] ** 2,
                 p["m2"] * p["l1"] * p["l2"], (p["m1"] + p["m2"]) * p["g"] * p["l1"],
@@ -401,7 +401,7 @@ class CartPole(MechanicalModel):
 
 
     @staticmethod
-    def _kernel_constants(p):
+    def kernel_constants_of(p):
         """Constants of :meth:`kernel` (floats, or arrays for a sweep)."""
         return (p["mc"] + p["mp"], p["mp"] * p["l"], p["J"] + p["mp"] * p["l"] ** 2,
                 p["mp"] * p["g"] * p["l"], p["bc"], p["bp"])

@@ -227,7 +227,7 @@ class Scara(MechanicalModel):
                       view=(30.0, -60.0), equal=False)
 
     @staticmethod
-    def _kernel_constants(p):
+    def kernel_constants_of(p):
         """Constants of :meth:`kernel` from the parameters (floats, or arrays for a sweep)."""
         m34 = p["m3"] + p["m4"]
         i34 = p["I3"] + p["I4"]

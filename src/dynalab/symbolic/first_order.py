@@ -352,7 +352,7 @@ def _model_class(name, description, xnames, unames, onames, out_specs, f, y, par
         "system": system,
         "_make": staticmethod(make),
         "kernel": None if kernel is None else staticmethod(kernel[0]),
-        "_kernel_constants": None if kernel is None else staticmethod(
+        "kernel_constants_of": None if kernel is None else staticmethod(
             kernel_constants_from(kernel[1], tuple(p.name for p in parameters))),
         "_x0": defaults(x0, len(xnames), "x0"),
         "_u0": defaults(u0, len(unames), "u0"),

@@ -2,7 +2,7 @@
 
 `GeneratedModel` is the base of `dynalab.symbolic.lagrangian.LagrangianModel` and
 `dynalab.symbolic.first_order.FirstOrderModel`; `kernel_constants_from` turns the generated
-``kernel_constants(*values)`` into the model protocol's ``_kernel_constants(params)``.
+``kernel_constants(*values)`` into the model protocol's ``kernel_constants_of(params)``.
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ class GeneratedModel:
 
 
 def kernel_constants_from(constants, names):
-    """``_kernel_constants(params)`` from the generated ``kernel_constants(*values)``.
+    """``kernel_constants_of(params)`` from the generated ``kernel_constants(*values)``.
 
     Parameter values may be arrays (a sweep): the constants are then computed for each
     variant with floats, as its own model computes them, so a variant's numbers are

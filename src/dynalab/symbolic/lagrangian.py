@@ -333,7 +333,7 @@ def _model_class(name, description, syms, parameters, source, derivation, equati
         "derivation": derivation,
         "_make": staticmethod(make),
         "kernel": None if kernel is None else staticmethod(kernel[0]),
-        "_kernel_constants": None if kernel is None else staticmethod(
+        "kernel_constants_of": None if kernel is None else staticmethod(
             kernel_constants_from(kernel[1], tuple(p.name for p in parameters))),
         "_x0": arguments.defaults(x0, 2 * len(qnames), "x0"),
         "_u0": arguments.defaults(u0, len(unames), "u0"),
