@@ -23,6 +23,7 @@ from dynalab.solvers.array_kernel import ArrayKernel
 from dynalab.solvers.array_kernel import NotCompilable as ArrayRefusal
 from dynalab.solvers.inline import KernelInliner, NotInlinable
 from dynalab.solvers.kernel_ir import KernelNames, NotCompilable, read_kernel
+from dynalab.solvers.libm_arrays import array_lib
 from dynalab.symbolic import load_model
 
 EXAMPLES = pathlib.Path(__file__).resolve().parent.parent / "examples" / "models"
@@ -265,11 +266,18 @@ def inlined(kernel, n, time_varying_u, names_as_inputs):
 
 
 class NumpyUfuncs:
-    """NumPy's functions, each marked as its own exact ufunc: the array compiler then calls
-    it with an output buffer (its fast form) while the kernel on ``numpy`` allocates."""
+    """The sweep's ``lib`` (`libm_arrays.array_lib`: NumPy's function where it rounds as
+    libm, else libm element by element), each exact NumPy function wrapped anew and marked
+    as its own ufunc: the array compiler then calls it with an output buffer while the
+    kernel on ``array_lib()`` allocates. (A NumPy function that does not round as libm,
+    e.g. NumPy 1.24's SIMD sin on Debian 12, may round differently with an output buffer:
+    the sweep never uses it so.)"""
 
     def __getattr__(self, name):
-        ufunc = getattr(np, name)
+        chosen = getattr(array_lib(), name)
+        ufunc = getattr(chosen, "ufunc", None)
+        if ufunc is None:
+            return chosen
 
         def call(*arrays):
             return ufunc(*arrays)
@@ -316,7 +324,7 @@ def test_the_inlined_lines_give_each_accepted_forms_numbers(name):
 
 @pytest.mark.parametrize("model", MODELS)
 @pytest.mark.parametrize("uniform", [False, True], ids=["per-variant", "uniform-constants"])
-def test_the_array_program_gives_the_kernels_numbers_on_numpy(model, uniform):
+def test_the_array_program_gives_the_kernels_numbers_on_arrays(model, uniform):
     kernel, n = type(model).kernel, model.n_states
     rng = np.random.default_rng(16)
     k = 129
@@ -327,8 +335,8 @@ def test_the_array_program_gives_the_kernels_numbers_on_numpy(model, uniform):
     else:
         c, u = [v * (1.0 + 0.01 * rng.normal(size=k)) for v in constants], list(u)
     with np.errstate(all="ignore"):
-        expected = np.array([np.broadcast_to(v, (k,)) for v in kernel(x, u, c, np)])
-        for lib in (np, NumpyUfuncs()):  # calls that allocate, calls into buffers
+        expected = np.array([np.broadcast_to(v, (k,)) for v in kernel(x, u, c, array_lib())])
+        for lib in (array_lib(), NumpyUfuncs()):  # calls that allocate, calls into buffers
             out = np.full((n, k), np.nan)
             ArrayKernel(kernel, n, lib).bind(k)(x, u, c, out)
             np.testing.assert_array_equal(out, expected)
@@ -338,7 +346,7 @@ def test_the_array_program_gives_an_accepted_forms_numbers():
     rng = np.random.default_rng(5)
     x = rng.uniform(-2.0, 2.0, (6, 33))
     u, c = [rng.uniform(-1.0, 1.0, 33)], [0.7 + 0.01 * rng.normal(size=33)]
-    expected = np.array([np.broadcast_to(v, (33,)) for v in _array_kernel(x, u, c, np)])
+    expected = np.array([np.broadcast_to(v, (33,)) for v in _array_kernel(x, u, c, array_lib())])
     out = np.full((6, 33), np.nan)
     ArrayKernel(_array_kernel, 6, NumpyUfuncs()).bind(33)(x, u, c, out)
     np.testing.assert_array_equal(out, expected)
