@@ -131,6 +131,21 @@ def test_model_description_has_the_equations_as_latex(client):
     assert [row.split(" = ")[0] for row in lorenz] == [r"\dot{x}", r"\dot{y}", r"\dot{z}"]
 
 
+def test_equations_are_prepared_once_for_many_pages(models_dir):
+    """The start-up thread's preparation gives what each page's request gives, and eight
+    pages asking at once get one derivation's result."""
+    from dynalab.lab.api import Catalog, describe
+
+    catalog = Catalog.build(models_dir)
+    catalog.prepare_equations()  # (what the server's start-up thread runs)
+    fresh = Catalog.build(models_dir)
+    with ThreadPoolExecutor(8) as pool:
+        rows = list(pool.map(lambda _: fresh.equations_latex("furuta"), range(8)))
+    assert all(row is rows[0] for row in rows)  # made once, shared
+    for name in ("pendulum", "furuta", "damped_pendulum"):
+        assert describe(catalog, name)["equations_latex"] == describe(fresh, name)["equations_latex"]
+
+
 def test_unknown_model_and_path_are_404(client):
     r = client.get("/api/models/nope")
     assert r.status_code == 404

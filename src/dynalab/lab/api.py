@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import threading
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -99,6 +100,7 @@ class Catalog:
     skipped: list = field(default_factory=list)  # (file, why) of files not offered
     _models: dict = field(default_factory=dict, repr=False)
     _latex: dict = field(default_factory=dict, repr=False)
+    _latex_lock: Any = field(default_factory=threading.Lock, repr=False)
 
     @classmethod
     def build(cls, models_dir: str | os.PathLike | None = None) -> "Catalog":
@@ -146,14 +148,24 @@ class Catalog:
         None without sympy (the page then shows the plain text): the equations depend on
         the model's options, not on its parameter values, so once per catalog entry is enough.
         """
-        if name not in self._latex:
+        with self._latex_lock:  # (one sympy derivation at a time: many pages open at once)
+            if name not in self._latex:
+                try:
+                    from ..symbolic import equations_latex
+                except ImportError:
+                    self._latex[name] = None
+                else:
+                    self._latex[name] = equations_latex(self.model(name))
+            return self._latex[name]
+
+    def prepare_equations(self) -> None:
+        """Derive every entry's LaTeX now (the server's start-up thread), so that no page
+        waits for sympy; an entry that fails is left to its request, which says why."""
+        for name in list(self.entries):
             try:
-                from ..symbolic import equations_latex
-            except ImportError:
-                self._latex[name] = None
-            else:
-                self._latex[name] = equations_latex(self.model(name))
-        return self._latex[name]
+                self.equations_latex(name)
+            except Exception:  # (its describe request reports it)
+                pass
 
 
 @dataclass(frozen=True)

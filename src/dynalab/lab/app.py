@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import threading
 
 from .api import MAX_BODY, ApiError, Catalog, describe, list_entry, parse_json, parse_request
 from .budget import Budget, BudgetExceeded, ServerBusy, WorkerError, WorkerPool
@@ -179,6 +180,9 @@ def create_app(models_dir=None, budget: Budget | None = None):
     @contextlib.asynccontextmanager
     async def lifespan(app):
         pool.start()
+        # the equations' LaTeX (sympy, about 1 s a model here) derived behind the first pages
+        threading.Thread(target=catalog.prepare_equations, name="dynalab-equations",
+                         daemon=True).start()
         try:
             yield
         finally:
