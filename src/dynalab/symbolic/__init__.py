@@ -29,9 +29,9 @@ array([ 0., -4.])
 
 from .first_order import FirstOrderModel, FirstOrderSystem, from_equations
 from .lagrangian import Derivation, LagrangianModel, from_lagrangian
-from .latex import equations_latex
+from .latex import equations_latex, equations_paragraphs, equations_text
 from .model_file import load_model, parse_model_text
 
 __all__ = ["from_lagrangian", "LagrangianModel", "Derivation", "from_equations",
            "FirstOrderModel", "FirstOrderSystem", "load_model", "parse_model_text",
-           "equations_latex"]
+           "equations_latex", "equations_text", "equations_paragraphs"]
