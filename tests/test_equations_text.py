@@ -18,6 +18,7 @@ sp = pytest.importorskip("sympy")
 
 from sympy.parsing.sympy_parser import parse_expr  # noqa: E402
 
+from dynalab import cli  # noqa: E402
 from dynalab.models import FurutaPendulum, Model, Parameter, get_model  # noqa: E402
 from dynalab.models.registry import MODELS  # noqa: E402
 from dynalab.models.symbolic_forms import symbolic_form  # noqa: E402
@@ -144,3 +145,23 @@ def test_a_model_without_a_symbolic_source_keeps_its_own_text():
 
     assert equations_text(Own()) is None
     assert equations_paragraphs(Own()) == ["dx/dt = -a x, typed by its author."]
+
+
+def test_show_prints_the_derived_equations_then_the_notes(capsys):
+    assert cli.main(["show", "furuta"]) == 0
+    out = capsys.readouterr().out
+    shown = out.split("\nequations:\n", 1)[1]
+    joined = " ".join(shown.split())
+    for row in equations_text(get_model("furuta")):
+        assert " ".join(row.split()) in joined
+    assert joined.index("ddth0") < joined.index("arm angle") < joined.index("pulse")
+    # the hand-typed equations are gone: each equation appears once
+    assert joined.count("= tau") == 1 and joined.count("= 0") == 1
+
+
+def test_show_of_a_model_file_prints_its_derived_equations(capsys):
+    path = next(p for p in FILES if getattr(load_model(p), "derivation", None) is not None)
+    assert cli.main(["show", str(path)]) == 0
+    out = capsys.readouterr().out
+    first = equations_text(load_model(path))[0]
+    assert " ".join(first.split()) in " ".join(out.split("\nequations:\n", 1)[1].split())

@@ -92,11 +92,25 @@ def cmd_show(args) -> int:
     for p in model.parameters:
         unit = f" [{p.unit}]" if p.unit else ""
         print(f"  {p.name:<8} = {model.params[p.name]:g}{unit}  {p.description}")
-    if model.equations:
+    rows, paragraphs = _equations_paragraphs(model)
+    if paragraphs:
         print("\nequations:")
         import textwrap
 
-        for paragraph in model.equations.strip().split("\n\n"):
-            print(textwrap.fill(" ".join(paragraph.split()), width=88, initial_indent="  ",
-                                subsequent_indent="  "))
+        for k, paragraph in enumerate(paragraphs):
+            hanging = "      " if k < rows else "  "  # a wrapped equation reads as one
+            print(textwrap.fill(paragraph, width=88, initial_indent="  ",
+                                subsequent_indent=hanging))
     return 0
+
+
+def _equations_paragraphs(model) -> tuple[int, list[str]]:
+    """``(number of equations, paragraphs)``: the equations derived from the model's
+    symbolic source, then its notes; without sympy, the model's own text only."""
+    try:
+        from .symbolic import equations_paragraphs, equations_text
+    except ImportError:
+        text = (model.equations or "").strip()
+        return 0, [" ".join(p.split()) for p in text.split("\n\n")] if text else []
+    rows = equations_text(model) or []
+    return len(rows), equations_paragraphs(model, rows)

@@ -99,6 +99,7 @@ class Catalog:
     skipped: list = field(default_factory=list)  # (file, why) of files not offered
     _models: dict = field(default_factory=dict, repr=False)
     _latex: dict = field(default_factory=dict, repr=False)
+    _text: dict = field(default_factory=dict, repr=False)
 
     @classmethod
     def build(cls, models_dir: str | os.PathLike | None = None) -> "Catalog":
@@ -154,6 +155,22 @@ class Catalog:
             else:
                 self._latex[name] = equations_latex(self.model(name))
         return self._latex[name]
+
+    def equations_text(self, name: str) -> str:
+        """The page's plain-text equations: derived ones, then the model's notes, made once.
+
+        Without sympy, the model's own text (its notes).
+        """
+        if name not in self._text:
+            model = self.model(name)
+            try:
+                from ..symbolic import equations_paragraphs
+            except ImportError:
+                paragraphs = [" ".join(p.split()) for p in model.equations.strip().split("\n\n")]
+            else:
+                paragraphs = equations_paragraphs(model)
+            self._text[name] = "\n\n".join(paragraphs)
+        return self._text[name]
 
 
 @dataclass(frozen=True)
@@ -393,8 +410,7 @@ def describe(catalog: Catalog, name: str) -> dict:
                    for n, u, v in zip(model.input_names, model.input_units, u0)],
         "parameters": [{"name": p.name, "value": float(model.params[p.name]), "unit": p.unit,
                         "description": p.description} for p in model.parameters],
-        "equations": "\n\n".join(" ".join(par.split())
-                                  for par in model.equations.strip().split("\n\n")),
+        "equations": catalog.equations_text(entry.name),
         "equations_latex": catalog.equations_latex(entry.name),
         "controls": _controls(entry),
         "defaults": {"tspan": list(DEFAULT_TSPAN), "solver": "ode45", "RelTol": 1e-3,

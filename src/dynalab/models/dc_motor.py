@@ -40,7 +40,6 @@ class DCMotor(Model):
     name = "dc_motor"
     description = "armature-controlled DC motor (voltage in, angle and speed out)"
     equations = (
-        "dth/dt = w; J dw/dt = K i - b w - tau_load; L di/dt = V - R i - K w.\n\n"
         "th angle (rad), w speed (rad/s), i armature current (A), V armature voltage (V), "
         "tau_load load torque (N m).\n\nDefault: 1 V step from rest, no load."
     )

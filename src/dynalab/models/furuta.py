@@ -85,10 +85,6 @@ class FurutaPendulum(MechanicalModel):
     description = "rotary inverted (Furuta) pendulum, the paper's case 2"
     equations = (
         "th0 arm angle (rad), th1 pendulum angle (rad, 0 = upright), tau motor torque on the arm.\n\n"
-        "(I0 + L0^2 m1 + l1^2 m1 sin^2 th1) ddth0 + L0 l1 m1 cos th1 ddth1 "
-        "+ 2 l1^2 m1 dth0 dth1 sin th1 cos th1 - L0 l1 m1 dth1^2 sin th1 + b0 dth0 = tau\n\n"
-        "L0 l1 m1 cos th1 ddth0 + (I1 + l1^2 m1) ddth1 - l1^2 m1 dth0^2 sin th1 cos th1 "
-        "- m1 g l1 sin th1 + b1 dth1 = 0\n\n"
         "full=True keeps the pendulum inertia about its other axes: l1^2 m1 becomes l1^2 m1 + I1 "
         "in the sin^2 th1 and sin th1 cos th1 terms.\n\n"
         "Default: from the paper's zero state, a torque pulse of 0.01 N m during 0.1 s tips the "

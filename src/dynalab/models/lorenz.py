@@ -40,7 +40,7 @@ class Lorenz(Model):
     name = "lorenz"
     description = "Lorenz system (chaotic convection model)"
     equations = (
-        "dx/dt = sigma (y - x), dy/dt = x (rho - z) - y, dz/dt = x y - beta z (dimensionless).\n\n"
+        "x, y, z dimensionless (Lorenz's three-mode model of convection).\n\n"
         "Default: sigma = 10, rho = 28, beta = 8/3 from (1, 1, 1)."
     )
     state_names = ("x", "y", "z")

@@ -35,7 +35,7 @@ class MassSpringDamper(MechanicalModel):
     name = "mass_spring_damper"
     description = "mass-spring-damper driven by a force"
     equations = (
-        "m ddx + c dx + k x = F, x displacement from the spring's rest length (m), F force (N).\n\n"
+        "x displacement from the spring's rest length (m), F force (N).\n\n"
         "Default: step response to F = 1 N from rest."
     )
     coordinates = ("x",)
@@ -157,7 +157,7 @@ class Duffing(Model):
     name = "duffing"
     description = "Duffing oscillator (forced, cubic stiffness; double well by default)"
     equations = (
-        "ddx + delta dx + alpha x + beta x^3 = F, per unit mass: x (m), F acceleration (m/s^2).\n\n"
+        "Per unit mass: x position (m), dx velocity (m/s), F acceleration (m/s^2).\n\n"
         "Default: chaotic double well, alpha = -1, beta = 1, delta = 0.3, F = 0.5 cos(1.2 t), "
         "from rest at x = 1."
     )
@@ -259,7 +259,8 @@ class VanDerPol(Model):
     name = "vanderpol"
     description = "Van der Pol oscillator (self-excited, limit cycle)"
     equations = (
-        "ddx - mu (1 - x^2) dx + x = 0, as dx/dt = y, dy/dt = mu (1 - x^2) y - x (dimensionless).\n\n"
+        "The second-order van der Pol oscillator as two states: x and its derivative y "
+        "(dimensionless).\n\n"
         "Default: mu = 1 from x = 2, y = 0."
     )
     state_names = ("x", "y")

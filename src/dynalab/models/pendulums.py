@@ -43,8 +43,7 @@ class DrivenPendulum(MechanicalModel):
     name = "pendulum"
     description = "damped driven pendulum (point mass on a massless rod)"
     equations = (
-        "m l^2 ddth + b dth + m g l sin th = tau, th from the downward vertical (rad), "
-        "tau torque at the pivot.\n\nDefault: the chaotic drive of Baker and Gollub, "
+        "th from the downward vertical (rad), tau torque at the pivot.\n\nDefault: the chaotic drive of Baker and Gollub, "
         "tau = 1.5 m g l cos((2/3) w0 t) with w0 = sqrt(g/l), from rest."
     )
     coordinates = ("th",)
@@ -159,10 +158,8 @@ class DoublePendulum(MechanicalModel):
     name = "double_pendulum"
     description = "planar double pendulum (point masses, absolute angles)"
     equations = (
-        "(m1+m2) l1^2 ddth1 + m2 l1 l2 cos(th1-th2) ddth2 + m2 l1 l2 sin(th1-th2) dth2^2 "
-        "+ (m1+m2) g l1 sin th1 = tau1 - tau2 - b1 dth1 + b2 (dth2-dth1)\n\n"
-        "m2 l1 l2 cos(th1-th2) ddth1 + m2 l2^2 ddth2 - m2 l1 l2 sin(th1-th2) dth1^2 "
-        "+ m2 g l2 sin th2 = tau2 - b2 (dth2-dth1)\n\nAngles from the downward vertical (rad). "
+        "Angles from the downward vertical (rad); tau1 acts at the pivot and tau2 at the "
+        "elbow (the elbow torque reacts on the upper rod), b2 damps the relative angle.\n\n"
         "Default: both rods horizontal, released from rest."
     )
     coordinates = ("th1", "th2")
@@ -305,8 +302,6 @@ class CartPole(MechanicalModel):
     name = "cartpole"
     description = "cart-pole: inverted pendulum on a cart pushed by a force"
     equations = (
-        "(mc+mp) ddx + mp l cos th ddth - mp l sin th dth^2 + bc dx = F\n\n"
-        "mp l cos th ddx + (J + mp l^2) ddth - mp g l sin th + bp dth = 0\n\n"
         "x cart position (m), th pole angle from upright (rad), F force on the cart (N). "
         "\n\nDefault: released 0.1 rad off upright, F = 0."
     )

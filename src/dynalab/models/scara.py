@@ -77,14 +77,9 @@ class Scara(MechanicalModel):
     name = "scara"
     description = "SCARA robot, 4 DOF (3 revolute + 1 prismatic), the paper's case 1"
     equations = (
-        "M(q) ddq + C(q,dq) dq + B dq + g = tau, with q1, q2, q3 revolute joints in the "
-        "horizontal plane (rad) and q4 the vertical displacement of the end effector (m, up).\n\n"
-        "M11 = I1+I2+I3+I4 + m1 lc1^2 + m2 l1^2 + m2 (lc2^2 + 2 l1 lc2 cos q2) "
-        "+ (m3+m4)(l1^2 + l2^2 + 2 l1 l2 cos q2); "
-        "M12 = I2+I3+I4 + m2 (lc2^2 + l1 lc2 cos q2) + (m3+m4)(l2^2 + l1 l2 cos q2); "
-        "M13 = M23 = M33 = I3+I4; M22 = I2+I3+I4 + m2 lc2^2 + (m3+m4) l2^2; M44 = m4.\n\n"
-        "With h = (m2 lc2 + (m3+m4) l2) l1 sin q2: C11 = -h dq2, C12 = -h (dq1+dq2), "
-        "C21 = h dq1. Gravity acts on q4 only: g = [0, 0, 0, m4 g]. B = diag(B1..B4).\n\n"
+        "q1, q2, q3 revolute joints in the horizontal plane (rad), q4 the vertical "
+        "displacement of the end effector (m, up); gravity acts on q4 only, B1..B4 are the "
+        "joints' viscous friction, tau1..tau4 the joint torques and force.\n\n"
         "Default: the paper's run, tau = [3, 2, 0, 30] from rest."
     )
     coordinates = ("q1", "q2", "q3", "q4")
