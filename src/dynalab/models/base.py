@@ -111,7 +111,9 @@ class Model:
     description : str
         One-line description.
     equations : str
-        The equations of motion in words, for ``dynalab show``.
+        Notes for ``dynalab show`` and the lab: what the symbols mean, options,
+        the default scenario. A model with a symbolic source has its equations
+        derived (`dynalab.symbolic.equations_text`); any other writes them here.
     parameters : tuple of Parameter
         Parameter definitions, with defaults and units.
     state_names, state_units : tuple of str
