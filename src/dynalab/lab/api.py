@@ -100,7 +100,8 @@ class Catalog:
     skipped: list = field(default_factory=list)  # (file, why) of files not offered
     _models: dict = field(default_factory=dict, repr=False)
     _latex: dict = field(default_factory=dict, repr=False)
-    _latex_lock: Any = field(default_factory=threading.Lock, repr=False)
+    _text: dict = field(default_factory=dict, repr=False)
+    _sympy_lock: Any = field(default_factory=threading.Lock, repr=False)
 
     @classmethod
     def build(cls, models_dir: str | os.PathLike | None = None) -> "Catalog":
@@ -148,7 +149,7 @@ class Catalog:
         None without sympy (the page then shows the plain text): the equations depend on
         the model's options, not on its parameter values, so once per catalog entry is enough.
         """
-        with self._latex_lock:  # (one sympy derivation at a time: many pages open at once)
+        with self._sympy_lock:  # (one sympy derivation at a time: many pages open at once)
             if name not in self._latex:
                 try:
                     from ..symbolic import equations_latex
@@ -159,13 +160,32 @@ class Catalog:
             return self._latex[name]
 
     def prepare_equations(self) -> None:
-        """Derive every entry's LaTeX now (the server's start-up thread), so that no page
-        waits for sympy; an entry that fails is left to its request, which says why."""
+        """Derive every entry's equations now (the server's start-up thread), so that no
+        page waits for sympy; an entry that fails is left to its request, which says why."""
         for name in list(self.entries):
             try:
                 self.equations_latex(name)
+                self.equations_text(name)
             except Exception:  # (its describe request reports it)
                 pass
+
+    def equations_text(self, name: str) -> str:
+        """The page's plain-text equations: derived ones, then the model's notes, made once.
+
+        Without sympy, the model's own text (its notes).
+        """
+        with self._sympy_lock:
+            if name not in self._text:
+                model = self.model(name)
+                try:
+                    from ..symbolic import equations_paragraphs
+                except ImportError:
+                    paragraphs = [" ".join(p.split())
+                                  for p in model.equations.strip().split("\n\n")]
+                else:
+                    paragraphs = equations_paragraphs(model)
+                self._text[name] = "\n\n".join(paragraphs)
+            return self._text[name]
 
 
 @dataclass(frozen=True)
@@ -405,8 +425,7 @@ def describe(catalog: Catalog, name: str) -> dict:
                    for n, u, v in zip(model.input_names, model.input_units, u0)],
         "parameters": [{"name": p.name, "value": float(model.params[p.name]), "unit": p.unit,
                         "description": p.description} for p in model.parameters],
-        "equations": "\n\n".join(" ".join(par.split())
-                                  for par in model.equations.strip().split("\n\n")),
+        "equations": catalog.equations_text(entry.name),
         "equations_latex": catalog.equations_latex(entry.name),
         "controls": _controls(entry),
         "defaults": {"tspan": list(DEFAULT_TSPAN), "solver": "ode45", "RelTol": 1e-3,
