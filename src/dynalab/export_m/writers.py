@@ -45,8 +45,8 @@ def rhs_file(model: Model, name: str, u_lines: list[str], u_what: str,
     if model.n_inputs:
         inputs = ", ".join(unit_label(n, u) for n, u in zip(model.input_names, model.input_units))
         lines += comment_block(f"Input u = [{inputs}]: {u_what}.")
-    lines += ["%", "%   Equations (as dynalab documents them):"]
-    lines += comment_block(model.equations)
+    lines += ["%", "%   Equations (printed by dynalab from the model's symbolic source):"]
+    lines += comment_block("\n\n".join(_equation_paragraphs(model)))
     lines += [
         "%",
         f"%   Written by dynalab export-m from {text(repr(model))}; runs in GNU Octave and MATLAB.",
@@ -230,3 +230,12 @@ def effective_tolerances(options) -> dict[str, Any]:
     values = {**DEFAULT_TOLERANCES, **(dict(options.items()) if options is not None else {})}
     return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in values.items()
             if k in ("RelTol", "AbsTol", "NormControl", "InitialStep", "MaxStep", "Refine")}
+
+
+def _equation_paragraphs(model) -> list[str]:
+    """The derived equations, then the model's notes; without sympy, the notes alone."""
+    try:
+        from ..symbolic import equations_paragraphs
+    except ImportError:
+        return [model.equations]
+    return equations_paragraphs(model)
