@@ -14,7 +14,6 @@ A sheet whose commands name ``export-m``'s partner ``compare --octave`` needs GN
 from __future__ import annotations
 
 import ast
-import contextlib
 import dataclasses
 import os
 import pathlib
@@ -170,6 +169,8 @@ def command_words(line: str, where: str) -> list:
 
 @pytest.mark.parametrize("name", SHEETS, ids=[n[:-3] for n in SHEETS])
 def test_sheet_structure_and_both_versions_agree(name):
+    for folder in (SPANISH, ENGLISH):
+        assert (folder / name).exists(), f"{name}: no version in {folder.relative_to(ROOT)}"
     spanish, english = read_sheet(SPANISH / name), read_sheet(ENGLISH / name)
     check_structure(spanish, "es")
     check_structure(english, "en")
@@ -221,16 +222,6 @@ def run_python(block: Block, sheet: Sheet, namespace: dict) -> None:
                              f"{type(exc).__name__}: {exc}") from None
 
 
-@contextlib.contextmanager
-def working_directory(folder: pathlib.Path):
-    old = os.getcwd()
-    os.chdir(folder)
-    try:
-        yield
-    finally:
-        os.chdir(old)
-
-
 def evaluate_check(check: Check, sheet: Sheet, namespace: dict) -> None:
     where = sheet.where(check.line)
     try:
@@ -243,20 +234,22 @@ def evaluate_check(check: Check, sheet: Sheet, namespace: dict) -> None:
 
 
 @pytest.mark.parametrize("name", SHEETS, ids=[n[:-3] for n in SHEETS])
-def test_sheet_runs_and_its_numbers_hold(name, tmp_path, request):
+def test_sheet_runs_and_its_numbers_hold(name, tmp_path, request, monkeypatch):
     sheet = read_sheet(SPANISH / name)
     check_structure(sheet, "es")
     if needs_octave(sheet):
         request.getfixturevalue("requires_octave")
+    # the sheet's folder is the working directory of its commands and its Python alike
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MPLBACKEND", "Agg")
     namespace = {"__name__": f"sheet_{name[:2]}"}
-    with working_directory(tmp_path):
-        for block in sheet.blocks:
-            if block.tag == "sh":
-                for offset, line in enumerate(block.text.splitlines(), start=1):
-                    words = command_words(line, sheet.where(block.line + offset))
-                    if words:
-                        run_command(words, sheet.where(block.line + offset), tmp_path)
-            elif block.tag == "python":
-                run_python(block, sheet, namespace)
-        for check in sheet.checks:
-            evaluate_check(check, sheet, namespace)
+    for block in sheet.blocks:
+        if block.tag == "sh":
+            for offset, line in enumerate(block.text.splitlines(), start=1):
+                words = command_words(line, sheet.where(block.line + offset))
+                if words:
+                    run_command(words, sheet.where(block.line + offset), tmp_path)
+        elif block.tag == "python":
+            run_python(block, sheet, namespace)
+    for check in sheet.checks:
+        evaluate_check(check, sheet, namespace)
