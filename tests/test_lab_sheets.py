@@ -6,9 +6,11 @@ blocks tagged ``sh`` hold one ``dynalab ...`` command per line, those tagged ``p
 share one namespace, those tagged ``text`` are for reading only. A stated number carries
 ``<!-- check: EXPR -->``: EXPR is evaluated in the sheet's namespace after all its blocks
 ran and must be true. Both versions have the same blocks, character for character, and
-the same checks in the same order; the Spanish one is run, in a fresh temporary folder.
-A sheet whose commands name ``export-m``'s partner ``compare --octave`` needs GNU Octave
-(skipped without it, fails with ``DYNALAB_REQUIRE_OCTAVE=1``).
+the same checks in the same order; the Spanish one is run, in a fresh temporary folder
+(``dynalab`` as ``python -m dynalab``, exit code 0 required). A sheet with a
+``compare ... --octave`` command, or Python calling ``compare_with_octave``, needs GNU
+Octave: skipped without it, failed with ``DYNALAB_REQUIRE_OCTAVE=1`` (conftest's gating).
+Every failure names the sheet's file and line.
 """
 
 from __future__ import annotations
