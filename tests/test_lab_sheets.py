@@ -39,9 +39,11 @@ SECTIONS = {
     "en": ("Objectives", "Background", "Procedure", "Questions", "Expected results"),
 }
 TITLE = {"es": re.compile(r"^# Práctica (\d+): \S"), "en": re.compile(r"^# Lab (\d+): \S")}
+TITLE_FORM = {"es": "# Práctica N: title", "en": "# Lab N: title"}
 BLOCK_TAGS = ("sh", "python", "text")
 FENCE = re.compile(r"^```(\S*)\s*$")
 CHECK = re.compile(r"<!--\s*check:(.*?)-->", re.S)
+CHECK_START = re.compile(r"<!--\s*check\b")
 
 #: wall-clock bound of one command of a sheet (seconds on this machine, scaled)
 COMMAND_TIMEOUT = 60.0
@@ -118,8 +120,9 @@ def test_every_sheet_has_both_languages():
     spanish = {p.name for p in SPANISH.glob("*.md") if p.name != "README.md"}
     english = {p.name for p in ENGLISH.glob("*.md") if p.name != "README.md"}
     assert spanish, "no lab sheets in docs/practicas"
-    assert not spanish - english, f"no English version in docs/labs of {sorted(spanish - english)}"
-    assert not english - spanish, f"no Spanish version in docs/practicas of {sorted(english - spanish)}"
+    assert not spanish - english, f"no English version in docs/labs: {sorted(spanish - english)}"
+    assert not english - spanish, (
+        f"no Spanish version in docs/practicas: {sorted(english - spanish)}")
     bad = [n for n in spanish | english if not SHEET_NAME.match(n)]
     assert not bad, f"sheet names must be NN-slug.md: {sorted(bad)}"
 
@@ -134,15 +137,17 @@ def test_the_indexes_list_every_sheet():
 def check_structure(sheet: Sheet, lang: str) -> None:
     where = sheet.path.relative_to(ROOT)
     assert sheet.title_number is not None, (
-        f"{where}:1: the first line must be '{TITLE[lang].pattern[1:-4]}: title'")
+        f"{where}:1: the first line must be '{TITLE_FORM[lang]}'")
     assert sheet.title_number == int(sheet.path.name[:2]), (
-        f"{where}:1: the title's number {sheet.title_number} is not the file's {sheet.path.name[:2]}")
+        f"{where}:1: the title's number {sheet.title_number} is not the file's "
+        f"{sheet.path.name[:2]}")
     assert sheet.headings == SECTIONS[lang], (
         f"{where}: the '## ' sections must be {list(SECTIONS[lang])} in this order, "
         f"found {list(sheet.headings)}")
     for block in sheet.blocks:
-        assert block.tag in BLOCK_TAGS, (
-            f"{sheet.where(block.line)}: code block tagged {block.tag!r}, expected one of {BLOCK_TAGS}")
+        assert block.tag in BLOCK_TAGS, (f"{sheet.where(block.line)}: code block tagged "
+                                         f"{block.tag!r}, expected one of {BLOCK_TAGS}")
+    check_comments_are_well_formed(sheet)
     for check in sheet.checks:
         try:
             ast.parse(check.expr, mode="eval")
@@ -153,6 +158,18 @@ def check_structure(sheet: Sheet, lang: str) -> None:
         if block.tag == "sh":
             for offset, line in enumerate(block.text.splitlines(), start=1):
                 command_words(line, sheet.where(block.line + offset))
+
+
+def check_comments_are_well_formed(sheet: Sheet) -> None:
+    """Every ``<!-- check`` of the prose opens a check that was read (none silently lost)."""
+    in_blocks = {n for b in sheet.blocks
+                 for n in range(b.line, b.line + b.text.count("\n") + 2)}
+    checked = {c.line for c in sheet.checks}
+    lines = sheet.path.read_text(encoding="utf-8").splitlines()
+    for number, line in enumerate(lines, start=1):
+        assert number in in_blocks or number in checked or not CHECK_START.search(line), (
+            f"{sheet.where(number)}: a check must read '<!-- check: EXPR -->', "
+            f"found {line.strip()!r}")
 
 
 def command_words(line: str, where: str) -> list:
