@@ -14,6 +14,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -372,15 +373,25 @@ def test_main_catches_what_the_library_raises(capsys, monkeypatch):
         assert len(err.strip().splitlines()) == 1 and words in err and "Traceback" not in err
 
 
+def _sigint_as_from_a_terminal():
+    """In the child: SIGINT at its default and not blocked, as a terminal gives it (a shell's
+    background job passes it on ignored, a thread of the test process may have it blocked;
+    either way Python would never see the Ctrl-C)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, [signal.SIGINT])
+
+
 def test_ctrl_c_is_one_line_and_exit_130(tmp_path):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen([sys.executable, "-m", "dynalab", "run", "pendulum", "--t", "0,1e6",
                              "--format", "csv", "--out", str(tmp_path)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
-                            # as from a terminal: a shell's background job (``cmd &``, CI)
-                            # passes SIGINT on ignored, and Python then installs no handler
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    time.sleep(3.0)  # well past the imports: inside the solver
+                            preexec_fn=_sigint_as_from_a_terminal)
+    # the scenario line comes just before the run: past the imports (which take seconds on
+    # the emulated arm64 stand-in), then a moment inside the solver
+    ready, _, _ = select.select([proc.stdout], [], [], seconds(60))
+    assert ready and proc.stdout.readline().startswith(b"pendulum: "), proc.communicate()
+    time.sleep(0.5)
     assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=seconds(30))
