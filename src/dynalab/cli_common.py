@@ -11,6 +11,7 @@ import os
 import numpy as np
 
 from ._text import count
+from .solvers.step_control import ABSTOL_DEFAULT, RELTOL_DEFAULT
 
 FORMATS = ("csv", "mat", "png", "svg", "pdf", "gif", "html", "mp4")
 DATA_FORMATS = ("csv", "mat")
@@ -167,8 +168,13 @@ def options_from_args(args):
 
 def add_option_flags(p):
     """The solver option flags (odeset's options), with their defaults in the help."""
-    p.add_argument("--reltol", type=float, help="relative tolerance RelTol (default 1e-3)")
-    p.add_argument("--abstol", type=float, help="absolute tolerance AbsTol (default 1e-6)")
+    def short(value):  # 1e-3, as MATLAB's documentation writes it
+        return format(value, ".0e").replace("e-0", "e-")
+
+    p.add_argument("--reltol", type=float,
+                   help=f"relative tolerance RelTol (default {short(RELTOL_DEFAULT)})")
+    p.add_argument("--abstol", type=float,
+                   help=f"absolute tolerance AbsTol (default {short(ABSTOL_DEFAULT)})")
     p.add_argument("--refine", type=int,
                    help="output rows per step, Refine (default 4 for ode45, 1 for ode23)")
     p.add_argument("--maxstep", type=float, help="largest step MaxStep in s (default |tf-t0|/10)")

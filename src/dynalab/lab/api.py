@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .._text import count
+from ..solvers.step_control import ABSTOL_DEFAULT, RELTOL_DEFAULT
 
 __all__ = ["ApiError", "Catalog", "Request", "parse_json", "parse_request",
            "ALLOWED_OPTIONS", "SOLVERS", "MAX_POINTS", "MAX_BODY"]
@@ -428,6 +429,6 @@ def describe(catalog: Catalog, name: str) -> dict:
         "equations": catalog.equations_text(entry.name),
         "equations_latex": catalog.equations_latex(entry.name),
         "controls": _controls(entry),
-        "defaults": {"tspan": list(DEFAULT_TSPAN), "solver": "ode45", "RelTol": 1e-3,
-                     "AbsTol": 1e-6},
+        "defaults": {"tspan": list(DEFAULT_TSPAN), "solver": "ode45",
+                     "RelTol": RELTOL_DEFAULT, "AbsTol": ABSTOL_DEFAULT},
     }
