@@ -19,6 +19,12 @@ import sys
 
 import pytest
 
+# The tests read dynalab's English messages: whatever this machine's locale, English here
+# (and in the processes the tests start); the Spanish tests ask for Spanish explicitly.
+for _variable in ("LC_ALL", "LC_MESSAGES"):
+    os.environ.pop(_variable, None)
+os.environ["LANGUAGE"] = "en"
+
 sys.path.insert(0, os.path.dirname(__file__))
 
 import octave  # noqa: E402  (tests/octave.py, the Octave harness)
