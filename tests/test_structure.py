@@ -64,8 +64,10 @@ def test_no_private_name_crosses_a_module():
             if isinstance(node, ast.ImportFrom) and node.module != "__future__":
                 for alias in node.names:
                     target = _target(name, node)
+                    # gettext's "_" (dynalab.i18n) is public by convention, not private
+                    public = alias.name in ("_", "N_") and target == "dynalab.i18n"
                     if (alias.name.startswith("_") and not alias.name.startswith("__")
-                            and f"{target}.{alias.name}" not in MODULES):
+                            and not public and f"{target}.{alias.name}" not in MODULES):
                         crossing.append(f"{name}: {alias.name} from {target}")
     assert crossing == []
 
