@@ -43,8 +43,8 @@ TEXT_KEYWORDS = {"help", "description", "epilog", "title", "label", "xlabel", "y
 TEXT_ATTRIBUTES = {"description", "equations", "summary", "title"}
 TEXT_CALLS = {"print", "Parameter", "CliError", "ApiError"}
 EXEMPT = "# i18n: not translated"
-_WORD = re.compile(r"[A-Za-z]{2,}")
-_FIELD = re.compile(r"\{[^{}]*\}")
+WORD = re.compile(r"[A-Za-z]{2,}")
+FIELD = re.compile(r"\{[^{}]*\}")
 
 
 def source_files(paths=None) -> list[Path]:
@@ -225,7 +225,7 @@ def pot_problems(extracted, committed) -> list[str]:
 def _has_words(node) -> bool:
     """True if ``node`` is literal text with words (not only placeholders, names, numbers)."""
     if isinstance(node, ast.Constant) and isinstance(node.value, str):
-        return bool(_WORD.search(_FIELD.sub("", node.value)))
+        return bool(WORD.search(FIELD.sub("", node.value)))
     if isinstance(node, ast.JoinedStr):
         return any(_has_words(v) for v in node.values if isinstance(v, ast.Constant))
     if isinstance(node, ast.BinOp):

@@ -43,10 +43,12 @@ LOCALEDIR = Path(__file__).with_name("locale")
 LANGUAGES = ("en", "es")
 SOURCE_LANGUAGE = "en"
 
-# The language chosen by the program (--lang, lang=); None: read the environment.
-# A context variable, so that each request of the lab's server may have its own.
+# The language of a `with language(...)` block: a context variable, so that each request
+# of the lab's server (and each thread) has its own; None outside such a block.
 _chosen: contextvars.ContextVar[str | None] = contextvars.ContextVar("dynalab_language",
                                                                     default=None)
+# The program's language (--lang, set_language), for every thread; None: the environment's.
+_program_language: str | None = None
 _translations: dict[str, gettext.NullTranslations] = {}
 
 
@@ -93,12 +95,18 @@ def language_from_environment(environ=None) -> str:
 def current_language() -> str:
     """The language messages are written in now."""
     chosen = _chosen.get()
-    return chosen if chosen is not None else language_from_environment()
+    if chosen is not None:
+        return chosen
+    return _program_language if _program_language is not None else language_from_environment()
 
 
 def set_language(lang) -> None:
-    """Choose the language for the rest of this program (``None``: the environment's)."""
-    _chosen.set(None if lang is None else check_language(lang))
+    """Choose the language of the whole program, every thread (``None``: the environment's).
+
+    ``dynalab --lang`` calls it; a ``with language(...)`` block still takes precedence.
+    """
+    global _program_language
+    _program_language = None if lang is None else check_language(lang)
 
 
 @contextlib.contextmanager
