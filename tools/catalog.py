@@ -350,7 +350,7 @@ def main(argv=None) -> int:
     parser.add_argument("action", choices=("extract", "update", "compile", "check", "merge"))
     parser.add_argument("paths", nargs="*", help="source files (check) or .po parts (merge)")
     parser.add_argument("--po", help="the .po file to check against (default: Spanish)")
-    args = parser.parse_args(argv)
+    args = parser.parse_intermixed_args(argv)
     if args.action == "extract":
         write_pot(extract())
     elif args.action == "update":
