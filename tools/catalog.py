@@ -313,9 +313,13 @@ def unmarked(paths=None) -> list[str]:
         for node in ast.walk(ast.parse(text, filename=str(path))):
             if isinstance(node, ast.Call) and _callee(node) in KEYWORDS \
                     and isinstance(node.func, ast.Name):
+                # _(text) of a name is the display of a text marked elsewhere (N_); a text
+                # built here (an f-string, a sum, a .format) can never be in the catalog.
                 wanted = 2 if node.func.id == "ngettext" else 1
-                if len(node.args) < wanted or not all(
-                        isinstance(a, ast.Constant) and isinstance(a.value, str)
+                if len(node.args) < wanted or any(
+                        isinstance(a, (ast.JoinedStr, ast.BinOp))
+                        or (isinstance(a, ast.Call) and _callee(a) == "format")
+                        or (isinstance(a, ast.Constant) and not isinstance(a.value, str))
                         for a in node.args[:wanted]):
                     problems.append(f"{where}:{node.lineno}: {node.func.id}() needs literal "
                                     "text (gettext cannot find an f-string or a variable)")
