@@ -30,7 +30,9 @@ def __getattr__(name):
         import importlib
 
         return importlib.import_module(".control", __name__)
-    raise AttributeError(f"module 'dynalab' has no attribute {name!r}")
+    from .i18n import _
+
+    raise AttributeError(_("module 'dynalab' has no attribute {name!r}").format(name=name))
 
 __all__ = ["odeset", "odeget", "OdeOptions", "OdeResult", "OdeStats", "SolverWarning",
            "ode45", "ode23", "euler", "heun", "rk4", "ode15s", "ode23s", "simulate",

@@ -14,6 +14,8 @@ import os
 import tempfile
 from typing import IO, Iterator
 
+from .i18n import _
+
 __all__ = ["FileWriteError", "atomic_open", "atomic_path"]
 
 
@@ -21,7 +23,8 @@ class FileWriteError(OSError):
     """A file could not be written; ``filename`` is the target, not the temporary."""
 
     def __str__(self) -> str:
-        return f"cannot write {self.filename}: {self.strerror}"
+        return _("cannot write {filename}: {reason}").format(filename=self.filename,
+                                                              reason=self.strerror)
 
 
 def _write_error(path: str, exc: OSError) -> FileWriteError:
@@ -67,7 +70,7 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", **kwargs) -> Iterator[
         Any OSError while writing, with ``filename`` set to `path`.
     """
     if mode not in ("w", "wb"):
-        raise ValueError(f"mode must be 'w' or 'wb', got {mode!r}")
+        raise ValueError(_("mode must be 'w' or 'wb', got {mode!r}").format(mode=mode))
     with atomic_path(path) as tmp:
         with open(tmp, mode, **kwargs) as handle:
             yield handle

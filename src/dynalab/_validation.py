@@ -6,7 +6,7 @@ import numbers
 
 import numpy as np
 
-from ._text import count
+from .i18n import _, ngettext
 
 __all__ = ["check_fun", "check_tspan", "check_y0", "check_step", "wrap_rhs", "check_options",
            "is_failed_evaluation", "nan_on_failure"]
@@ -43,8 +43,8 @@ def nan_on_failure(rhs, n):
 
 def check_fun(fun, name="f"):
     if not callable(fun):
-        raise TypeError(f"{name} must be a function f(t, y) returning dy/dt, "
-                        f"got {type(fun).__name__}")
+        raise TypeError(_("{name} must be a function f(t, y) returning dy/dt, got {got}")
+                        .format(name=name, got=type(fun).__name__))
 
 
 def check_tspan(tspan):
@@ -56,20 +56,24 @@ def check_tspan(tspan):
         if t0 - t0 == 0.0 and tf - tf == 0.0 and t0 != tf:
             return np.array((t0, tf))
     if isinstance(tspan, (str, bytes)) or isinstance(tspan, numbers.Number):
-        raise ValueError(f"tspan must be a vector [t0, tf] or [t0, t1, ..., tf], got {tspan!r}")
+        raise ValueError(_("tspan must be a vector [t0, tf] or [t0, t1, ..., tf], got {tspan!r}")
+                         .format(tspan=tspan))
     try:
         arr = np.asarray(tspan, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"tspan must be a vector of numbers, got {tspan!r}") from None
+        raise ValueError(_("tspan must be a vector of numbers, got {tspan!r}")
+                         .format(tspan=tspan)) from None
     if arr.ndim != 1 or arr.size < 2:
-        raise ValueError(f"tspan must have at least 2 elements [t0, tf], got {tspan!r}")
+        raise ValueError(_("tspan must have at least 2 elements [t0, tf], got {tspan!r}")
+                         .format(tspan=tspan))
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"tspan must contain finite numbers, got {tspan!r}")
+        raise ValueError(_("tspan must contain finite numbers, got {tspan!r}").format(tspan=tspan))
     if arr[0] == arr[-1] or arr[0] == arr[1]:
-        raise ValueError(f"tspan must have different start and end times, got {tspan!r}")
+        raise ValueError(_("tspan must have different start and end times, got {tspan!r}")
+                         .format(tspan=tspan))
     steps = np.diff(arr) * np.sign(arr[-1] - arr[0])
     if np.any(steps <= 0):
-        raise ValueError("tspan must be strictly increasing or strictly decreasing")
+        raise ValueError(_("tspan must be strictly increasing or strictly decreasing"))
     return arr
 
 
@@ -79,25 +83,27 @@ def check_y0(y0):
             and np.isfinite(y0).all():
         return y0.copy()  # already a clean vector (the common case inside dynalab)
     if isinstance(y0, (str, bytes)):
-        raise ValueError(f"y0 must be a number or a vector of numbers, got {y0!r}")
+        raise ValueError(_("y0 must be a number or a vector of numbers, got {y0!r}").format(y0=y0))
     try:
         arr = np.asarray(y0, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"y0 must be a number or a vector of numbers, got {y0!r}") from None
+        raise ValueError(_("y0 must be a number or a vector of numbers, got {y0!r}")
+                         .format(y0=y0)) from None
     if np.iscomplexobj(np.asarray(y0)):
-        raise ValueError("y0 must be real; complex initial values are not supported")
+        raise ValueError(_("y0 must be real; complex initial values are not supported"))
     arr = arr.reshape(-1).copy()
     if arr.size == 0:
-        raise ValueError("y0 must have at least one component")
+        raise ValueError(_("y0 must have at least one component"))
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"y0 must contain finite numbers, got {y0!r}")
+        raise ValueError(_("y0 must contain finite numbers, got {y0!r}").format(y0=y0))
     return arr
 
 
 def check_step(h, name="h"):
     if isinstance(h, bool) or not isinstance(h, (numbers.Real, np.floating, np.integer)) \
             or not np.isfinite(h) or h <= 0:
-        raise ValueError(f"{name} must be a positive finite step size, got {h!r}")
+        raise ValueError(_("{name} must be a positive finite step size, got {h!r}")
+                         .format(name=name, h=h))
     return float(h)
 
 
@@ -111,15 +117,17 @@ def _mass_solver(mass, n):
         def solve(t, y, rhs):
             m = np.asarray(mass(t, y), dtype=float)
             if m.shape != (n, n):
-                raise ValueError(f"Mass(t, y) must return a {n}x{n} matrix, got shape {m.shape}")
+                raise ValueError(_("Mass(t, y) must return a {n}x{n} matrix, got shape {shape}")
+                                 .format(n=n, shape=m.shape))
             try:
                 return np.linalg.solve(m, rhs)
             except np.linalg.LinAlgError:
-                raise ValueError(f"Mass(t, y) is singular at t = {t:.6g} (dynalab's explicit "
-                                 "solvers need M invertible)") from None
+                raise ValueError(_("Mass(t, y) is singular at t = {t:.6g} (dynalab's explicit "
+                                   "solvers need M invertible)").format(t=t)) from None
         return solve
     if mass.shape != (n, n):
-        raise ValueError(f"Mass must be a {n}x{n} matrix for {n} components, got shape {mass.shape}")
+        raise ValueError(_("Mass must be a {n}x{n} matrix for {n} components, got shape {shape}")
+                         .format(n=n, shape=mass.shape))
     # As Octave's backslash: Cholesky for a symmetric positive definite matrix, else LU.
     if np.array_equal(mass, mass.T):
         try:
@@ -129,7 +137,7 @@ def _mass_solver(mass, n):
             pass
     lu = scipy.linalg.lu_factor(mass)
     if np.any(np.diag(lu[0]) == 0):
-        raise ValueError("Mass must be non-singular (dynalab's explicit solvers need M invertible)")
+        raise ValueError(_("Mass must be non-singular (dynalab's explicit solvers need M invertible)"))
     return lambda t, y, rhs: scipy.linalg.lu_solve(lu, rhs)
 
 
@@ -146,25 +154,34 @@ def wrap_rhs(fun, t0, y0, extra, mass=None, name="f"):
         first = fun(t0, y0.copy(), *extra)
     except Exception as exc:  # the user's function: say where it failed
         if is_failed_evaluation(exc):  # (no step to shrink at the initial point)
-            raise ValueError(f"{name}(t0, y0) cannot be evaluated: no finite value "
-                             f"({type(exc).__name__}: {exc})") from None
-        raise type(exc)(f"{name}(t0, y0) raised {type(exc).__name__}: {exc}") from exc
+            raise ValueError(_("{name}(t0, y0) cannot be evaluated: no finite value "
+                               "({error}: {exc})").format(name=name, error=type(exc).__name__,
+                                                          exc=exc)) from None
+        raise type(exc)(_("{name}(t0, y0) raised {error}: {exc}")
+                        .format(name=name, error=type(exc).__name__, exc=exc)) from exc
     try:
         first = np.asarray(first, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}(t, y) must return a vector of {n} numbers, got {first!r}") from None
+        raise ValueError(_("{name}(t, y) must return a vector of {n} numbers, got {first!r}")
+                         .format(name=name, n=n, first=first)) from None
     if first.size != n:
-        raise ValueError(f"{name}(t, y) must return {count(n, 'value')} (one per component of y0), "
-                         f"got {first.size}")
+        raise ValueError(ngettext("{name}(t, y) must return {n} value (one per component of y0), "
+                                  "got {got}",
+                                  "{name}(t, y) must return {n} values (one per component of y0), "
+                                  "got {got}", n).format(name=name, n=n, got=first.size))
     if not np.all(np.isfinite(first)):
-        raise ValueError(f"{name}(t0, y0) returned non-finite values {first.reshape(-1)!r}")
+        raise ValueError(_("{name}(t0, y0) returned non-finite values {values!r}")
+                         .format(name=name, values=first.reshape(-1)))
     column = first.shape != (n,)
 
     # Checked at every call (a shape test costs little next to f): an f whose output
     # changes length later in the run is named, not a broadcasting error.
     def wrong_length(value, t):
-        return ValueError(f"{name}(t, y) must return {count(n, 'value')} at every call; at "
-                          f"t = {t:.6g} it returned {np.size(value)}")
+        return ValueError(ngettext("{name}(t, y) must return {n} value at every call; at "
+                                   "t = {t:.6g} it returned {got}",
+                                   "{name}(t, y) must return {n} values at every call; at "
+                                   "t = {t:.6g} it returned {got}", n)
+                          .format(name=name, n=n, t=t, got=np.size(value)))
 
     shape = (n,)
     if solve is None and not column and not extra:
@@ -191,5 +208,6 @@ def check_options(options):
     if options is None:
         return OdeOptions()
     if not isinstance(options, OdeOptions):
-        raise TypeError(f"options must be made by dynalab.odeset(...), got {type(options).__name__}")
+        raise TypeError(_("options must be made by dynalab.odeset(...), got {got}")
+                        .format(got=type(options).__name__))
     return options

@@ -20,6 +20,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ._progress import Progress
+from .i18n import _, check_language, language, ngettext
 from ._validation import check_options, check_tspan
 from .result import OdeResult
 from .signals import as_input
@@ -57,6 +58,9 @@ class SweepResult:
     success : ndarray of bool, shape (size,)
     vectorised : bool
         True if the variants were integrated together.
+    lang : str or None
+        The language of ``sweep(..., lang=)`` (None: not given): ``batch[i]`` is made
+        in it (its messages) and keeps it (its figures).
     """
 
     def __init__(self, model, size, x0, u, params, builder, stats, success, vectorised,
@@ -72,6 +76,7 @@ class SweepResult:
         self.success = success
         self.vectorised = vectorised
         self._final_states = final_states  # (size, n_states), or None: read from batch[i]
+        self.lang = None  # sweep(..., lang=)
 
     @property
     def stats(self) -> list:
@@ -85,12 +90,18 @@ class SweepResult:
 
     def __getitem__(self, i: int) -> SimulationResult:
         if not isinstance(i, (int, np.integer)) or isinstance(i, bool):
-            raise TypeError(f"batch index must be an integer, got {type(i).__name__}")
+            raise TypeError(_("batch index must be an integer, got {got}")
+                            .format(got=type(i).__name__))
         if not -self.size <= i < self.size:
-            raise IndexError(f"variant {i} out of range (the sweep has {self.size})")
+            raise IndexError(_("variant {i} out of range (the sweep has {size})")
+                             .format(i=i, size=self.size))
         i = int(i) % self.size
         if i not in self._cache:
-            self._cache[i] = self._builder(i)
+            with language(self.lang):  # its message in the sweep's language
+                variant = self._builder(i)
+            if variant.lang is None:
+                variant.lang = self.lang
+            self._cache[i] = variant
         return self._cache[i]
 
     def __iter__(self):
@@ -109,7 +120,8 @@ class SweepResult:
 
 def _batch_size(name, value, current):
     if current is not None and value != current:
-        raise ValueError(f"{name} makes {value} variants but another argument makes {current}")
+        raise ValueError(_("{name} makes {value} variants but another argument makes {current}")
+                         .format(name=name, value=value, current=current))
     return value
 
 
@@ -121,12 +133,14 @@ def _prepare(model, x0, u, params):
     try:
         x0_arr = np.asarray(x0, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"x0 must be numbers, shape ({n},) or (variants, {n})") from None
+        raise ValueError(_("x0 must be numbers, shape ({n},) or (variants, {n})")
+                         .format(n=n)) from None
     if x0_arr.ndim == 2:
         size = _batch_size("x0", x0_arr.shape[0], size)
     if x0_arr.shape[-1:] != (n,) or x0_arr.ndim > 2 or not np.all(np.isfinite(x0_arr)):
-        raise ValueError(f"x0 must have shape ({n},) or (variants, {n}) with finite values "
-                         f"({', '.join(model.state_names)}), got shape {x0_arr.shape}")
+        raise ValueError(_("x0 must have shape ({n},) or (variants, {n}) with finite values "
+                           "({names}), got shape {shape}")
+                         .format(n=n, names=", ".join(model.state_names), shape=x0_arr.shape))
     signal = None
     u = model.default_u if u is None else u
     if callable(u):
@@ -136,34 +150,39 @@ def _prepare(model, x0, u, params):
         try:
             u_arr = np.asarray(u, dtype=float)
         except (TypeError, ValueError):
-            raise ValueError(f"u must be numbers of shape ({m},) or (variants, {m}), or a "
-                             "signal u(t)") from None
+            raise ValueError(_("u must be numbers of shape ({m},) or (variants, {m}), or a "
+                               "signal u(t)").format(m=m)) from None
         if u_arr.ndim == 0 and m == 1:
             u_arr = u_arr.reshape(1)
         if u_arr.ndim == 2:
             size = _batch_size("u", u_arr.shape[0], size)
         if u_arr.shape[-1:] != (m,) or u_arr.ndim > 2 or not np.all(np.isfinite(u_arr)):
-            raise ValueError(f"u must have shape ({m},) or (variants, {m}) with finite values "
-                             f"({', '.join(model.input_names)}), got shape {u_arr.shape}")
+            raise ValueError(_("u must have shape ({m},) or (variants, {m}) with finite "
+                               "values ({names}), got shape {shape}")
+                             .format(m=m, names=", ".join(model.input_names),
+                                     shape=u_arr.shape))
     swept: dict[str, np.ndarray] = {}
     valid = {p.name: p for p in model.parameters}
     for name, value in (params or {}).items():
         if name not in valid:
-            raise TypeError(f"params: {type(model).__name__} has no parameter {name!r}; "
-                            f"valid: {', '.join(valid)}")
+            raise TypeError(_("params: {model} has no parameter {name!r}; valid: {valid}")
+                            .format(model=type(model).__name__, name=name,
+                                    valid=", ".join(valid)))
         arr = np.asarray(value, dtype=float)
         if arr.ndim > 1:
-            raise ValueError(f"params[{name!r}] must be a number or a 1-D array of values")
+            raise ValueError(_("params[{name!r}] must be a number or a 1-D array of values")
+                             .format(name=name))
         if arr.ndim == 1:
             size = _batch_size(f"params[{name!r}]", arr.shape[0], size)
         for v in np.unique(arr):
-            _, problem = valid[name].check(float(v))
+            _value, problem = valid[name].check(float(v))
             if problem:
-                raise ValueError(f"params[{name!r}]: {problem}")
+                raise ValueError(_("params[{name!r}]: {problem}").format(name=name,
+                                                                         problem=problem))
         swept[name] = arr
     size = 1 if size is None else size
     if size == 0:
-        raise ValueError("the sweep has no variants (a batch axis of length 0)")
+        raise ValueError(_("the sweep has no variants (a batch axis of length 0)"))
     X0 = np.broadcast_to(x0_arr, (size, n)).astype(float)
     U = None if u_arr is None else np.broadcast_to(u_arr, (size, m)).astype(float)
     P = {name: np.broadcast_to(arr, (size,)).astype(float) for name, arr in swept.items()}
@@ -179,7 +198,8 @@ def _variant_model(model, P, i):
 def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None,
           options=None, solver="ode45", progress=None, *, reltol=None, abstol=None,
           refine=None, max_step=None, initial_step=None, max_steps=None,
-          max_rows=None, scalar_tail=SCALAR_TAIL, stage_sums="auto") -> SweepResult:
+          max_rows=None, scalar_tail=SCALAR_TAIL, stage_sums="auto",
+          lang=None) -> SweepResult:
     """Simulate many variants of ``model`` at once.
 
     Parameters
@@ -208,6 +228,10 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
         vectorised loop to the end). Neither this nor `stage_sums` changes a number.
     stage_sums : {"auto", "multiply-add"}, optional
         How the vectorised loop sums its stages (:data:`STAGE_SUMS`).
+    lang : {"en", "es"} or None, optional
+        The language of the messages, warnings and progress (keyword only; None: the
+        current one). The result keeps it (``batch.lang``); each ``batch[i]`` is made
+        in it and draws in it. The numbers do not depend on it.
 
     Returns
     -------
@@ -233,11 +257,21 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
     >>> tight[4].stats.nsteps == alone.stats.nsteps, bool(abs(tight[4].x - alone.x).max() < 1e-12)
     (True, True)
     """
+    lang = None if lang is None else check_language(lang, "lang")
+    with language(lang):
+        result = _sweep(model, tspan, x0, u, params, options, solver, progress,
+                        scalar_tail, stage_sums, reltol=reltol, abstol=abstol, refine=refine,
+                        max_step=max_step, initial_step=initial_step, max_steps=max_steps,
+                        max_rows=max_rows)
+    result.lang = lang
+    return result
+
+
+def _sweep(model, tspan, x0, u, params, options, solver, progress, scalar_tail, stage_sums,
+           **keywords):
+    """:func:`sweep` in the language chosen (``keywords``: the option shortcuts)."""
     model = resolve_model(model)
-    options = options_from_keywords(options, solver, reltol=reltol, abstol=abstol,
-                                    refine=refine, max_step=max_step,
-                                    initial_step=initial_step, max_steps=max_steps,
-                                    max_rows=max_rows)
+    options = options_from_keywords(options, solver, **keywords)
     tuning = _vectorised_tuning(scalar_tail, stage_sums)
     tspan_arr = check_tspan(tspan)
     opts = check_options(options)
@@ -257,11 +291,11 @@ def _vectorised_tuning(scalar_tail, stage_sums) -> dict:
     """The keywords `scalar_tail` and `stage_sums` checked, as integrate_columns takes them."""
     if isinstance(scalar_tail, bool) or not isinstance(scalar_tail, (int, np.integer)) \
             or scalar_tail < 0:
-        raise ValueError(f"scalar_tail must be an integer >= 0 (a number of variants), "
-                         f"got {scalar_tail!r}")
+        raise ValueError(_("scalar_tail must be an integer >= 0 (a number of variants), "
+                           "got {got!r}").format(got=scalar_tail))
     if not isinstance(stage_sums, str) or stage_sums not in STAGE_SUMS:
-        raise ValueError(f"stage_sums must be one of {', '.join(map(repr, STAGE_SUMS))}, "
-                         f"got {stage_sums!r}")
+        raise ValueError(_("stage_sums must be one of {choices}, got {got!r}")
+                         .format(choices=", ".join(map(repr, STAGE_SUMS)), got=stage_sums))
     return {"scalar_tail": int(scalar_tail), "multiply_add": stage_sums == "multiply-add"}
 
 
@@ -353,8 +387,12 @@ def _collect(model, method, tspan, X0, U, P, run, opts):
         return step_stats(stages, int(accepted[i]), int(attempts[i]))
     success = stop == 0
     if not success.all():
-        warnings.warn(f"sweep: {int(np.sum(~success))} of {size} variants stopped before the "
-                      "end of tspan (see batch[i].message)", SolverWarning, stacklevel=3)
+        warnings.warn(ngettext("sweep: {failed} of {size} variant stopped before the end of "
+                               "tspan (see batch[i].message)",
+                               "sweep: {failed} of {size} variants stopped before the end of "
+                               "tspan (see batch[i].message)", size)
+                      .format(failed=int(np.sum(~success)), size=size), SolverWarning,
+                      stacklevel=3)
     t0, tf = float(tspan[0]), float(tspan[-1])
 
     def build(i):

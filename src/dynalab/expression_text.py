@@ -11,18 +11,24 @@ from __future__ import annotations
 
 import ast
 
+from .i18n import _
+
 __all__ = ["parse", "fail", "PREFIX", "MAX_LENGTH"]
 
 #: Longest accepted text, in characters.
 MAX_LENGTH = 1000
 
-#: The start of every message about an input expression.
+#: The start of every message about an input expression, in English (the messages are
+#: translated whole: ``_("input expression: {message}")``).
 PREFIX = "input expression: "
 
 
 def fail(message):
-    """Raise the `ValueError` of an input expression: ``input expression: <message>``."""
-    raise ValueError(PREFIX + message)
+    """Raise the `ValueError` of an input expression: ``input expression: <message>``.
+
+    ``message`` is already in the user's language (``_("...")`` at the call).
+    """
+    raise ValueError(_("input expression: {message}").format(message=message))
 
 
 #: Printable ASCII characters that are no part of any expression (``#`` starts a
@@ -41,10 +47,10 @@ def _character_problem(text):
         if " " <= ch <= "~" and ch not in _FOREIGN:
             continue
         if ch == "#":
-            return i, "'#' (comments are not allowed)"
+            return i, _("'#' (comments are not allowed)")
         if " " < ch <= "~":
-            return i, f"{ch!r} is not allowed"
-        return i, f"U+{ord(ch):04X} is not allowed (one line of ASCII text)"
+            return i, _("{ch!r} is not allowed").format(ch=ch)
+        return i, _("U+{code:04X} is not allowed (one line of ASCII text)").format(code=ord(ch))
     return None
 
 
@@ -80,33 +86,40 @@ def _translate(text):
 def parse(text):
     """Parse ``text`` into an :class:`ast.Expression`, with clear errors."""
     if not isinstance(text, str):
-        raise TypeError(f"{PREFIX}expected a string, got {type(text).__name__}")
+        raise TypeError(_("input expression: expected a string, got {got}")
+                        .format(got=type(text).__name__))
     if len(text) > MAX_LENGTH:
-        fail(f"too long ({len(text)} characters, at most {MAX_LENGTH})")
+        fail(_("too long ({n} characters, at most {most})").format(n=len(text), most=MAX_LENGTH))
     if not text.strip(" \t\r\n"):
-        fail("empty expression")
+        fail(_("empty expression"))
     problem = _character_problem(text)
     if problem is not None:
         column, what = problem
-        fail(f"invalid syntax at column {column + 1} in {text.strip()!r}: character {what}")
+        fail(_("invalid syntax at column {column} in {text!r}: character {what}")
+             .format(column=column + 1, text=text.strip(), what=what))
     source, columns = _translate(text)
     try:
         return ast.parse(source.strip(), mode="eval")
     except SyntaxError as exc:
         bracket = _bracket_problem(source, columns)
         if bracket is not None:
-            where, why = bracket
-            fail(f"invalid syntax at {where} {text.strip()!r}: {why}")
+            column, why = bracket
+            if column is None:
+                fail(_("invalid syntax at the end of {text!r}: {why}")
+                     .format(text=text.strip(), why=why))
+            fail(_("invalid syntax at column {column} in {text!r}: {why}")
+                 .format(column=column, text=text.strip(), why=why))
         lead = len(source) - len(source.lstrip())
         # Python's offset is 1-based; 0 or None (or past the text) means "ran out of text"
         offset = (exc.offset - 1 + lead if exc.offset and (exc.lineno or 1) == 1
                   else len(source))
         if offset >= len(source.rstrip()):
-            fail(f"invalid syntax at the end of {text.strip()!r}: it stops before the "
-                  "expression is complete")
-        fail(f"invalid syntax at column {columns[offset] + 1} in {text.strip()!r}")
+            fail(_("invalid syntax at the end of {text!r}: it stops before the expression "
+                   "is complete").format(text=text.strip()))
+        fail(_("invalid syntax at column {column} in {text!r}")
+             .format(column=columns[offset] + 1, text=text.strip()))
     except (ValueError, RecursionError, MemoryError):
-        fail(f"cannot read {text.strip()[:40]!r}")
+        fail(_("cannot read {text!r}").format(text=text.strip()[:40]))
 
 
 _CLOSING = {")": "(", "]": "[", "}": "{"}
@@ -115,8 +128,8 @@ _CLOSING = {")": "(", "]": "[", "}": "{"}
 def _bracket_problem(source, columns):
     """What is wrong with the brackets of `source`, or None.
 
-    Returns ``(where, why)``, e.g. ``("the end of", "the '(' at column 4 is never
-    closed: add ')'")``, columns 1-based in the typed text. Python's own message
+    Returns ``(column, why)``, e.g. ``(None, "the '(' at column 4 is never closed:
+    add ')'")`` (None: at the end of the text), columns 1-based in the typed text. Python's own message
     points at the opening bracket of ``sin(t`` as if the error were there; the
     missing ``)`` belongs at the end.
     """
@@ -126,14 +139,15 @@ def _bracket_problem(source, columns):
             stack.append((ch, i))
         elif ch in _CLOSING:
             if not stack:
-                return f"column {columns[i] + 1} in", f"this {ch!r} closes nothing"
+                return columns[i] + 1, _("this {ch!r} closes nothing").format(ch=ch)
             opening, j = stack.pop()
             if opening != _CLOSING[ch]:
-                return (f"column {columns[i] + 1} in",
-                        f"{ch!r} does not match the {opening!r} at column {columns[j] + 1}")
+                return (columns[i] + 1,
+                        _("{ch!r} does not match the {opening!r} at column {column}")
+                        .format(ch=ch, opening=opening, column=columns[j] + 1))
     if stack:
         opening, j = stack[-1]
         closing = {v: k for k, v in _CLOSING.items()}[opening]
-        return ("the end of",
-                f"the {opening!r} at column {columns[j] + 1} is never closed: add {closing!r}")
+        return (None, _("the {opening!r} at column {column} is never closed: add {closing!r}")
+                .format(opening=opening, column=columns[j] + 1, closing=closing))
     return None

@@ -41,7 +41,8 @@ import math
 import numpy as np
 
 from . import mathfunctions
-from .expression_text import MAX_LENGTH, PREFIX, fail, parse
+from .expression_text import MAX_LENGTH, fail, parse
+from .i18n import _, ngettext
 
 __all__ = ["Expression", "compile_expression", "compile_input", "FUNCTIONS",
            "CONSTANTS", "MAX_LENGTH"]
@@ -88,17 +89,34 @@ _SLOW_NS = {"__builtins__": {}, _INTERNAL + "pow": np.power,
 _REFUSED_BINOPS = {ast.Mod: "%", ast.FloorDiv: "//", ast.MatMult: "@",
                    ast.BitAnd: "&", ast.BitOr: "|", ast.BitXor: "^",
                    ast.LShift: "<<", ast.RShift: ">>"}
-_HINTS = {"%": " (use mod(x, y))", "//": " (use floor(x/y))"}
+_HINTS = {"%": "mod(x, y)", "//": "floor(x/y)"}  # what to write instead (code)
 _COMPARES = (ast.Lt, ast.LtE, ast.Gt, ast.GtE, ast.Eq, ast.NotEq)
+
+def _comprehensions():
+    return _("comprehensions are not allowed")
+
+
+def _strings():
+    return _("strings are not allowed")
+
+
+#: The message of each refused construct, made when it is raised (in the user's language).
 _CONSTRUCTS = {
-    ast.Subscript: "indexing [...] is", ast.Slice: "slices are", ast.Lambda: "lambda is",
-    ast.ListComp: "comprehensions are", ast.SetComp: "comprehensions are",
-    ast.DictComp: "comprehensions are", ast.GeneratorExp: "comprehensions are",
-    ast.List: "lists [...] are", ast.Tuple: "tuples are", ast.Set: "sets are",
-    ast.Dict: "dictionaries are", ast.IfExp: "'if ... else' is",
-    ast.BoolOp: "'and' / 'or' are", ast.NamedExpr: "':=' is",
-    ast.JoinedStr: "strings are", ast.FormattedValue: "strings are",
-    ast.Starred: "starred arguments are", ast.Await: "'await' is",
+    ast.Subscript: lambda: _("indexing [...] is not allowed"),
+    ast.Slice: lambda: _("slices are not allowed"),
+    ast.Lambda: lambda: _("lambda is not allowed"),
+    ast.ListComp: _comprehensions, ast.SetComp: _comprehensions,
+    ast.DictComp: _comprehensions, ast.GeneratorExp: _comprehensions,
+    ast.List: lambda: _("lists [...] are not allowed"),
+    ast.Tuple: lambda: _("tuples are not allowed"),
+    ast.Set: lambda: _("sets are not allowed"),
+    ast.Dict: lambda: _("dictionaries are not allowed"),
+    ast.IfExp: lambda: _("'if ... else' is not allowed"),
+    ast.BoolOp: lambda: _("'and' / 'or' are not allowed"),
+    ast.NamedExpr: lambda: _("':=' is not allowed"),
+    ast.JoinedStr: _strings, ast.FormattedValue: _strings,
+    ast.Starred: lambda: _("starred arguments are not allowed"),
+    ast.Await: lambda: _("'await' is not allowed"),
 }
 
 
@@ -121,9 +139,8 @@ class _Builder:
 
     # -- helpers -------------------------------------------------------------
     def _allowed(self):
-        return (f"allowed: {', '.join(self.variables)}"
-                + (", " if self.variables else "")
-                + f"{', '.join(CONSTANTS)}, functions {', '.join(FUNCTIONS)}")
+        return _("allowed: {names}, functions {functions}").format(
+            names=", ".join(self.variables + tuple(CONSTANTS)), functions=", ".join(FUNCTIONS))
 
     def _number(self, value):
         if not self.slow:
@@ -139,22 +156,22 @@ class _Builder:
     # -- walk ----------------------------------------------------------------
     def build(self, node, depth=0):
         if depth > MAX_DEPTH:
-            fail("expression is too deeply nested")
+            fail(_("expression is too deeply nested"))
         depth += 1
         if isinstance(node, ast.Constant):
             value = node.value
             if isinstance(value, bool) or value is None or value is Ellipsis:
-                fail(f"'{value}' is not allowed, use a number")
+                fail(_("'{value}' is not allowed, use a number").format(value=value))
             if isinstance(value, complex):
-                fail("complex numbers are not allowed")
+                fail(_("complex numbers are not allowed"))
             if isinstance(value, (str, bytes)):
-                fail(f"strings are not allowed ({value!r})")
+                fail(_("strings are not allowed ({value!r})").format(value=value))
             if not isinstance(value, (int, float)):
-                fail(f"{value!r} is not allowed")
+                fail(_("{value!r} is not allowed").format(value=value))
             try:
                 value = float(value)
             except OverflowError:
-                fail("number is too large")
+                fail(_("number is too large"))
             return self._number(value)
 
         if isinstance(node, ast.Name):
@@ -165,14 +182,18 @@ class _Builder:
             if name in CONSTANTS:
                 return self._number(CONSTANTS[name])
             if name in FUNCTIONS:
-                fail(f"'{name}' is a function, call it as {name}(...)")
-            fail(f"name '{name}' is not allowed ({self._allowed()})")
+                fail(_("'{name}' is a function, call it as {name}(...)").format(name=name))
+            fail(_("name '{name}' is not allowed ({allowed})")
+                 .format(name=name, allowed=self._allowed()))
 
         if isinstance(node, ast.BinOp):
             op = type(node.op)
             if op in _REFUSED_BINOPS:
                 symbol = _REFUSED_BINOPS[op]
-                fail(f"operator '{symbol}' is not allowed{_HINTS.get(symbol, '')}")
+                if symbol in _HINTS:
+                    fail(_("operator '{symbol}' is not allowed (use {hint})")
+                         .format(symbol=symbol, hint=_HINTS[symbol]))
+                fail(_("operator '{symbol}' is not allowed").format(symbol=symbol))
             left = self.build(node.left, depth)
             right = self.build(node.right, depth)
             if op is ast.Pow:
@@ -186,14 +207,14 @@ class _Builder:
             if isinstance(node.op, ast.UAdd):
                 return ast.UnaryOp(ast.UAdd(), self.build(node.operand, depth))
             symbol = "not" if isinstance(node.op, ast.Not) else "~"
-            fail(f"operator '{symbol}' is not allowed")
+            fail(_("operator '{symbol}' is not allowed").format(symbol=symbol))
 
         if isinstance(node, ast.Compare):
             for op in node.ops:
                 if not isinstance(op, _COMPARES):
                     word = {ast.Is: "is", ast.IsNot: "is not", ast.In: "in",
                             ast.NotIn: "not in"}.get(type(op), type(op).__name__)
-                    fail(f"operator '{word}' is not allowed")
+                    fail(_("operator '{symbol}' is not allowed").format(symbol=word))
             compare = ast.Compare(self.build(node.left, depth), list(node.ops),
                                   [self.build(c, depth) for c in node.comparators])
             return ast.Call(self._internal("bool"), [compare], [])
@@ -202,35 +223,42 @@ class _Builder:
             return self._call(node, depth)
 
         if isinstance(node, ast.Attribute):
-            fail(f"attribute access '.{node.attr}' is not allowed")
-        what = _CONSTRUCTS.get(type(node), f"'{type(node).__name__}' is")
-        fail(f"{what} not allowed")
+            fail(_("attribute access '.{attr}' is not allowed").format(attr=node.attr))
+        message = _CONSTRUCTS.get(type(node))
+        if message is not None:
+            fail(message())
+        fail(_("'{construct}' is not allowed").format(construct=type(node).__name__))
 
     def _call(self, node, depth):
         func = node.func
         if isinstance(func, ast.Attribute):
-            fail(f"attribute access '.{func.attr}' is not allowed")
+            fail(_("attribute access '.{attr}' is not allowed").format(attr=func.attr))
         if not isinstance(func, ast.Name):
-            fail("only named functions can be called, e.g. sin(t)")
+            fail(_("only named functions can be called, e.g. sin(t)"))
         name = func.id
         if name in self.variables or name in CONSTANTS:
-            fail(f"'{name}' is not a function")
+            fail(_("'{name}' is not a function").format(name=name))
         if name not in FUNCTIONS:
-            fail(f"name '{name}' is not allowed ({self._allowed()})")
+            fail(_("name '{name}' is not allowed ({allowed})")
+                 .format(name=name, allowed=self._allowed()))
         if node.keywords:
             key = node.keywords[0].arg
-            fail(f"keyword arguments are not allowed ({name}(..., {key}=...))"
-                  if key else f"'**' arguments are not allowed in {name}()")
+            if key:
+                fail(_("keyword arguments are not allowed ({name}(..., {key}=...))")
+                     .format(name=name, key=key))
+            fail(_("'**' arguments are not allowed in {name}()").format(name=name))
         if any(isinstance(a, ast.Starred) for a in node.args):
-            fail(f"starred arguments are not allowed in {name}()")
+            fail(_("starred arguments are not allowed in {name}()").format(name=name))
         low, high = FUNCTIONS[name]
         count = len(node.args)
         if count < low or (high is not None and count > high):
             if high is None:
-                expected = f"at least {low} arguments"
-            else:
-                expected = f"{low} argument" + ("s" if low != 1 else "")
-            fail(f"{name}() takes {expected}, got {count}")
+                fail(ngettext("{name}() takes at least {low} argument, got {count}",
+                              "{name}() takes at least {low} arguments, got {count}", low)
+                     .format(name=name, low=low, count=count))
+            fail(ngettext("{name}() takes {low} argument, got {count}",
+                          "{name}() takes {low} arguments, got {count}", low)
+                 .format(name=name, low=low, count=count))
         args = [self.build(a, depth) for a in node.args]
         return ast.Call(self._internal("f_" + name), args, [])
 
@@ -240,9 +268,11 @@ def _check_variables(variables):
     for name in variables:
         if (not isinstance(name, str) or not name.isidentifier() or keyword.iskeyword(name)
                 or name.startswith(_INTERNAL)):
-            raise ValueError(f"{PREFIX}invalid variable name {name!r}")
+            raise ValueError(_("input expression: invalid variable name {name!r}")
+                             .format(name=name))
     if len(set(variables)) != len(variables):
-        raise ValueError(f"{PREFIX}duplicate variable names in {variables}")
+        raise ValueError(_("input expression: duplicate variable names in {variables}")
+                         .format(variables=variables))
     return variables
 
 
@@ -272,7 +302,7 @@ def _build_pair(nodes, variables, make_body, make_lambda):
             functions.append(_make_function(make_lambda(body, builder.used), namespace,
                                             builder.constants))
         except (RecursionError, MemoryError, SyntaxError, ValueError):
-            fail("expression is too complex")
+            fail(_("expression is too complex"))
         used = builder.used
     return functions[0], functions[1], used
 
@@ -323,11 +353,13 @@ class Expression:
     def _fallback(self, values):
         missing = [n for n in self.names if n not in values]
         if missing:
-            raise TypeError(f"{PREFIX}missing value for {', '.join(missing)}")
+            raise TypeError(_("input expression: missing value for {names}")
+                            .format(names=", ".join(missing)))
         unknown = [n for n in values if n not in self.variables]
         if unknown:
-            raise TypeError(f"{PREFIX}unknown variable {', '.join(unknown)} "
-                            f"(variables: {', '.join(self.variables)})")
+            raise TypeError(_("input expression: unknown variable {names} (variables: "
+                              "{variables})").format(names=", ".join(unknown),
+                                                     variables=", ".join(self.variables)))
         with np.errstate(all="ignore"):
             return float(self._slow(**{k: np.float64(v) for k, v in values.items()}))
 
@@ -401,7 +433,7 @@ def compile_input(text, input_names, state_names, label="--u"):
     n_inputs = len(input_names)
     state_names = _check_variables(state_names)
     if "t" in state_names:
-        raise ValueError(f"{PREFIX}a state cannot be named 't'")
+        raise ValueError(_("input expression: a state cannot be named 't'"))
     variables = ("t",) + state_names
     tree = parse(text)
     body = tree.body
@@ -409,10 +441,13 @@ def compile_input(text, input_names, state_names, label="--u"):
     if len(nodes) != n_inputs:
         count = len(nodes)
         if n_inputs == 0:
-            raise ValueError(f"{label}: this model has no inputs, got {count} "
-                             f"value{'s' if count != 1 else ''}")
-        raise ValueError(f"{label} needs {n_inputs} value{'s' if n_inputs != 1 else ''} "
-                         f"({', '.join(input_names)}), got {count}")
+            raise ValueError(ngettext("{label}: this model has no inputs, got {count} value",
+                                      "{label}: this model has no inputs, got {count} values",
+                                      count).format(label=label, count=count))
+        raise ValueError(ngettext("{label} needs {n} value ({names}), got {count}",
+                                  "{label} needs {n} values ({names}), got {count}", n_inputs)
+                         .format(label=label, n=n_inputs, names=", ".join(input_names),
+                                 count=count))
     fast, slow, used = _build_pair(
         nodes, variables, lambda bodies: ast.Tuple(bodies, ast.Load()),
         lambda body, used: _lambda(body, positional=variables))
@@ -431,9 +466,11 @@ def compile_input(text, input_names, state_names, label="--u"):
                 return np.array(fast(float(t), *values), dtype=float)
             except (ArithmeticError, ValueError, TypeError):
                 if len(values) != n_states:
-                    raise ValueError(f"{label}: expected {n_states} state values "
-                                     f"({', '.join(state_names)}), got {len(values)}"
-                                     ) from None
+                    raise ValueError(_("{label}: expected {n} state values ({names}), "
+                                       "got {got}")
+                                     .format(label=label, n=n_states,
+                                             names=", ".join(state_names),
+                                             got=len(values))) from None
                 with np.errstate(all="ignore"):
                     return np.array(slow(np.float64(t), *map(np.float64, values)),
                                     dtype=float)

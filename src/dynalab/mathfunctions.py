@@ -21,6 +21,8 @@ from typing import Callable
 
 import numpy as np
 
+from .i18n import _
+
 __all__ = ["MathFunction", "TABLE", "USES", "NAMES", "names", "get", "python_namespace",
            "numpy_namespace", "sympy_namespace", "sympy_class_names", "octave_name"]
 
@@ -199,7 +201,8 @@ def names(use: str | None = None) -> tuple[str, ...]:
     if use is None:
         return NAMES
     if use not in USES:
-        raise ValueError(f"use: expected one of {', '.join(USES)}, got {use!r}")
+        raise ValueError(_("use: expected one of {choices}, got {use!r}")
+                         .format(choices=", ".join(USES), use=use))
     return tuple(f.name for f in TABLE if use in f.uses)
 
 

@@ -12,24 +12,27 @@ from typing import Any
 
 import numpy as np
 
+from .i18n import _, N_
+
 __all__ = ["OdeOptions", "odeset", "odeget", "OPTION_NAMES"]
 
-#: Canonical option names, with a one-line description of what each expects.
+#: Canonical option names, with a one-line description of what each expects (marked for
+#: the catalog; show it with ``_(OPTION_NAMES[name])``).
 OPTION_NAMES = {
-    "RelTol": "relative tolerance, a positive scalar (default 1e-3)",
-    "AbsTol": "absolute tolerance, a positive scalar or one value per component (default 1e-6)",
-    "NormControl": "'on'/'off' or True/False: control the 2-norm of the error (default off)",
-    "InitialStep": "first step size, a positive scalar (default: automatic)",
-    "MaxStep": "largest step size, a positive scalar (default 0.1*|tf - t0|)",
-    "Refine": "output points per step, a positive integer (default 4 for ode45, 1 otherwise)",
-    "Events": "event function value, isterminal, direction = events(t, y)",
-    "OutputFcn": "function stop = outputfcn(t, y, flag) called after each step",
-    "Stats": "'on'/'off' or True/False: print step statistics (default off)",
-    "NonNegative": "indices (0-based) of components kept non-negative",
-    "Mass": "mass matrix M (constant, or a function M(t, y)) in M y' = f(t, y)",
+    "RelTol": N_("relative tolerance, a positive scalar (default 1e-3)"),
+    "AbsTol": N_("absolute tolerance, a positive scalar or one value per component (default 1e-6)"),
+    "NormControl": N_("'on'/'off' or True/False: control the 2-norm of the error (default off)"),
+    "InitialStep": N_("first step size, a positive scalar (default: automatic)"),
+    "MaxStep": N_("largest step size, a positive scalar (default 0.1*|tf - t0|)"),
+    "Refine": N_("output points per step, a positive integer (default 4 for ode45, 1 otherwise)"),
+    "Events": N_("event function value, isterminal, direction = events(t, y)"),
+    "OutputFcn": N_("function stop = outputfcn(t, y, flag) called after each step"),
+    "Stats": N_("'on'/'off' or True/False: print step statistics (default off)"),
+    "NonNegative": N_("indices (0-based) of components kept non-negative"),
+    "Mass": N_("mass matrix M (constant, or a function M(t, y)) in M y' = f(t, y)"),
     # dynalab's own work limits (not in Octave or MATLAB): a run never hangs or fills memory.
-    "MaxSteps": "most step attempts per run, a positive integer (default 1000000)",
-    "MaxRows": "most output rows per run, a positive integer (default 5000000)",
+    "MaxSteps": N_("most step attempts per run, a positive integer (default 1000000)"),
+    "MaxRows": N_("most output rows per run, a positive integer (default 5000000)"),
 }
 
 #: Defaults of the work limits (see OPTION_NAMES): generous for a course, never a hang.
@@ -48,7 +51,8 @@ def _is_real_scalar(value: Any) -> bool:
 
 def _positive_scalar(name: str, value: Any) -> float:
     if not _is_real_scalar(value) or not np.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+        raise ValueError(_("{name} must be a positive finite number, got {value!r}")
+                         .format(name=name, value=value))
     return float(value)
 
 
@@ -57,7 +61,8 @@ def _on_off(name: str, value: Any) -> bool:
         return bool(value)
     if isinstance(value, str) and value.lower() in ("on", "off"):
         return value.lower() == "on"
-    raise ValueError(f"{name} must be 'on', 'off', True or False, got {value!r}")
+    raise ValueError(_("{name} must be 'on', 'off', True or False, got {value!r}")
+                     .format(name=name, value=value))
 
 
 def _validate(name: str, value: Any) -> Any:
@@ -73,30 +78,32 @@ def _validate(name: str, value: Any) -> Any:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
             raise ValueError(
-                f"AbsTol must be a positive number or a vector of positive numbers, got {value!r}"
-            ) from None
+                _("AbsTol must be a positive number or a vector of positive numbers, got {value!r}")
+                .format(value=value)) from None
         if arr.ndim != 1 or arr.size == 0 or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
             raise ValueError(
-                f"AbsTol must be a positive number or a vector of positive numbers, got {value!r}"
-            )
+                _("AbsTol must be a positive number or a vector of positive numbers, got {value!r}")
+                .format(value=value))
         return arr.copy()
     if name in ("NormControl", "Stats"):
         return _on_off(name, value)
     if name in ("Refine", "MaxSteps", "MaxRows"):
         if (isinstance(value, bool) or not _is_real_scalar(value) or not np.isfinite(value)
                 or value != int(value) or value < 1):
-            raise ValueError(f"{name} must be a positive integer, got {value!r}")
+            raise ValueError(_("{name} must be a positive integer, got {value!r}")
+                             .format(name=name, value=value))
         return int(value)
     if name in ("Events", "OutputFcn"):
         if not callable(value):
-            raise TypeError(f"{name} must be a function, got {type(value).__name__}")
+            raise TypeError(_("{name} must be a function, got {got}")
+                            .format(name=name, got=type(value).__name__))
         return value
     if name == "NonNegative":
         items = np.atleast_1d(np.asarray(value))
         if items.ndim != 1 or items.dtype.kind not in "iu" or np.any(items < 0):
             raise ValueError(
-                f"NonNegative must be a list of 0-based component indices, got {value!r}"
-            )
+                _("NonNegative must be a list of 0-based component indices, got {value!r}")
+                .format(value=value))
         return tuple(int(i) for i in items)
     if name == "Mass":
         if callable(value):
@@ -104,24 +111,25 @@ def _validate(name: str, value: Any) -> Any:
         try:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
-            raise ValueError(f"Mass must be a square matrix or a function M(t, y), got {value!r}") from None
+            raise ValueError(_("Mass must be a square matrix or a function M(t, y), got {value!r}")
+                             .format(value=value)) from None
         if arr.ndim != 2 or arr.shape[0] != arr.shape[1] or not np.all(np.isfinite(arr)):
             raise ValueError(
-                f"Mass must be a square matrix of finite numbers or a function M(t, y), "
-                f"got shape {arr.shape}"
-            )
+                _("Mass must be a square matrix of finite numbers or a function M(t, y), "
+                  "got shape {shape}").format(shape=arr.shape))
         return arr.copy()
     raise AssertionError(name)  # pragma: no cover - names are checked before
 
 
 def _canonical(name: Any) -> str:
     if not isinstance(name, str):
-        raise TypeError(f"option names must be strings, got {name!r}")
+        raise TypeError(_("option names must be strings, got {name!r}").format(name=name))
     try:
         return _CANONICAL[name.lower()]
     except KeyError:
         valid = ", ".join(OPTION_NAMES)
-        raise TypeError(f"unknown option {name!r}; valid options are: {valid}") from None
+        raise TypeError(_("unknown option {name!r}; valid options are: {valid}")
+                        .format(name=name, valid=valid)) from None
 
 
 class OdeOptions:
@@ -208,7 +216,7 @@ def odeset(*args: Any, **options: Any) -> OdeOptions:
     if rest and isinstance(rest[0], OdeOptions):
         base = rest.pop(0).copy()
     if len(rest) % 2:
-        raise TypeError("odeset expects name/value pairs, got an odd number of arguments")
+        raise TypeError(_("odeset expects name/value pairs, got an odd number of arguments"))
     for name, value in zip(rest[::2], rest[1::2]):
         setattr(base, name, value)
     for name, value in options.items():
@@ -222,6 +230,7 @@ def odeget(options: OdeOptions | None, name: str, default: Any = None) -> Any:
     if options is None:
         return default
     if not isinstance(options, OdeOptions):
-        raise TypeError(f"options must be made by odeset, got {type(options).__name__}")
+        raise TypeError(_("options must be made by odeset, got {got}")
+                        .format(got=type(options).__name__))
     value = options._values[canonical]
     return default if value is None else value

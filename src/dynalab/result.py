@@ -7,6 +7,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from .i18n import _
+
 __all__ = ["OdeStats", "OdeResult"]
 
 
@@ -37,9 +39,10 @@ class OdeStats:
 
     def report(self) -> str:
         """The three lines Octave prints with ``Stats = "on"``."""
-        return (f"Number of successful steps: {self.nsteps}\n"
-                f"Number of failed attempts:  {self.nfailed}\n"
-                f"Number of function calls:   {self.nfevals}")
+        return (_("Number of successful steps: {nsteps}\n"
+                  "Number of failed attempts:  {nfailed}\n"
+                  "Number of function calls:   {nfevals}")
+                .format(nsteps=self.nsteps, nfailed=self.nfailed, nfevals=self.nfevals))
 
 
 @dataclass
@@ -97,7 +100,9 @@ class OdeResult:
     def __call__(self, tq):
         """Evaluate the solution at time(s) ``tq`` inside its interval."""
         if self.interpolant is None:
-            raise ValueError(f"{self.solver or 'this solver'} keeps no dense output")
+            if not self.solver:
+                raise ValueError(_("this solver keeps no dense output"))
+            raise ValueError(_("{solver} keeps no dense output").format(solver=self.solver))
         return self.interpolant(tq)
 
     def __repr__(self) -> str:

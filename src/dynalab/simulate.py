@@ -30,12 +30,11 @@ from typing import Callable
 
 import numpy as np
 
-from ._text import count
-
 from . import solvers as _solvers
 from .solvers import fast
 from .solvers.loop_choice import choose_loop
 from ._validation import check_y0
+from .i18n import _, check_language, language, ngettext
 from .models import Model, get_model
 from .signals import as_input
 from .simulation_result import FIGURE_FORMATS, FigureError, SimulationResult, save_figure  # noqa: F401 (the names simulate exported first)
@@ -57,7 +56,8 @@ def _resolve_solver(solver):
         return getattr(solver, "__name__", "solver"), solver
     if isinstance(solver, str) and solver.lower() in SOLVERS:
         return solver.lower(), SOLVERS[solver.lower()]
-    raise ValueError(f"solver must be one of {', '.join(SOLVERS)} (or a function), got {solver!r}")
+    raise ValueError(_("solver must be one of {choices} (or a function), got {solver!r}")
+                     .format(choices=", ".join(SOLVERS), solver=solver))
 
 
 #: The options each built-in solver reads; any other option set is refused, not ignored.
@@ -73,21 +73,24 @@ def _check_solver_arguments(name, solve, options, h):
         return  # a user's own solver function: it decides what it takes
     if name in FIXED_STEP:
         if h is None:
-            raise ValueError(f"solver {name!r} is fixed-step: give the step size h")
+            raise ValueError(_("solver {name!r} is fixed-step: give the step size h")
+                             .format(name=name))
         set_options = [] if options is None else _option_names(options)
         if set_options:
-            raise ValueError(f"options ({', '.join(set_options)}) are not used by the "
-                             f"fixed-step solver {name!r}; it takes only the step size h")
+            raise ValueError(_("options ({options}) are not used by the fixed-step solver "
+                               "{name!r}; it takes only the step size h")
+                             .format(options=", ".join(set_options), name=name))
         return
     if h is not None:
-        raise ValueError(f"h is only for the fixed-step solvers ({', '.join(FIXED_STEP)}); "
-                         f"{name} chooses its own steps (set RelTol, AbsTol, MaxStep instead)")
+        raise ValueError(_("h is only for the fixed-step solvers ({fixed}); {name} chooses "
+                           "its own steps (set RelTol, AbsTol, MaxStep instead)")
+                         .format(fixed=", ".join(FIXED_STEP), name=name))
     used = _USED_OPTIONS.get(name)
     if used is not None and options is not None:
         unused = [k for k in _option_names(options) if k not in used]
         if unused:
-            raise ValueError(f"option {unused[0]} is not used by {name}; it reads "
-                             f"{', '.join(used)}")
+            raise ValueError(_("option {option} is not used by {name}; it reads {used}")
+                             .format(option=unused[0], name=name, used=", ".join(used)))
 
 
 def _option_names(options):
@@ -95,8 +98,9 @@ def _option_names(options):
     from .options import OdeOptions
 
     if not isinstance(options, OdeOptions):
-        raise TypeError(f"options must be made by dynalab.odeset(...), got {type(options).__name__}")
-    return [k for k, _ in options.items()]
+        raise TypeError(_("options must be made by dynalab.odeset(...), got {got}")
+                        .format(got=type(options).__name__))
+    return [k for k, _value in options.items()]
 
 
 #: The option keywords of `simulate` and `sweep` and their odeset names.
@@ -133,12 +137,15 @@ def options_from_keywords(options, solver, **keywords):
         return options
     names = ", ".join(f"{k}=" for k in given)
     if options is not None:
-        raise ValueError(f"give the solver options either as keywords ({names}) or as "
-                         "options=odeset(...), not both")
+        raise ValueError(_("give the solver options either as keywords ({names}) or as "
+                           "options=odeset(...), not both").format(names=names))
     name = solver.lower() if isinstance(solver, str) else None
     if name in FIXED_STEP:
-        raise ValueError(f"{names} {'is' if len(given) == 1 else 'are'} not used by the "
-                         f"fixed-step solver {name!r}; it takes only the step size h")
+        raise ValueError(ngettext("{names} is not used by the fixed-step solver {name!r}; "
+                                  "it takes only the step size h",
+                                  "{names} are not used by the fixed-step solver {name!r}; "
+                                  "it takes only the step size h", len(given))
+                         .format(names=names, name=name))
     from .options import odeset
 
     return odeset(**{KEYWORD_OPTIONS[k]: v for k, v in given.items()})
@@ -147,7 +154,7 @@ def options_from_keywords(options, solver, **keywords):
 def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None,
              check=False, check_band=None, check_tighten=None, *, reltol=None, abstol=None,
              refine=None, max_step=None, initial_step=None, max_steps=None, max_rows=None,
-             loop="auto"):
+             loop="auto", lang=None):
     """Simulate ``model`` over ``tspan`` with input ``u``.
 
     Parameters
@@ -188,16 +195,22 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
         Which loop takes ode45's or ode23's steps, as in :func:`dynalab.ode45`
         (keyword only; :func:`choose_loop` decides "auto"). ``res.solution.loop`` says
         which ran.
+    lang : {"en", "es"} or None, optional
+        The language of the messages raised and warned while it runs (keyword only;
+        None: the current one, ``--lang`` or the environment's). The result keeps it
+        as ``res.lang``, so that ``res.plot()`` draws in it. The numbers do not depend
+        on it.
 
     Returns
     -------
     SimulationResult
-        With ``res.check`` set when ``check=True`` (else None).
+        With ``res.check`` set when ``check=True`` (else None), and ``res.lang``.
 
     Raises
     ------
     ValueError
-        A bad argument (the message names it); options a solver does not read.
+        A bad argument (the message names it); options a solver does not read; a
+        `lang` dynalab does not speak.
 
     Examples
     --------
@@ -212,11 +225,21 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
     >>> abs(float(res["x"][-1]) - exact) < 1e-8
     True
     """
+    lang = None if lang is None else check_language(lang, "lang")
+    with language(lang):
+        result = _simulate(model, tspan, x0, u, solver, options, h, check, check_band,
+                           check_tighten, loop, reltol=reltol, abstol=abstol, refine=refine,
+                           max_step=max_step, initial_step=initial_step,
+                           max_steps=max_steps, max_rows=max_rows)
+    result.lang = lang
+    return result
+
+
+def _simulate(model, tspan, x0, u, solver, options, h, check, check_band, check_tighten,
+              loop, **keywords):
+    """:func:`simulate` in the language chosen (``keywords``: the option shortcuts)."""
     model = resolve_model(model)
-    options = options_from_keywords(options, solver, reltol=reltol, abstol=abstol,
-                                    refine=refine, max_step=max_step,
-                                    initial_step=initial_step, max_steps=max_steps,
-                                    max_rows=max_rows)
+    options = options_from_keywords(options, solver, **keywords)
     name, solve = _resolve_solver(solver)
     _check_solver_arguments(name, solve, options, h)
     if getattr(u, "_dynalab_loop", None):  # PID, Switched, Sampled of dynalab.control
@@ -237,8 +260,8 @@ def _controlled(model, tspan, x0, u, solver, options, h, check, check_band, chec
     from .control.augmented import simulate_controlled
 
     if loop != "auto":
-        raise ValueError("loop= is not taken with a dynalab.control controller (its runs "
-                         "choose their loops)")
+        raise ValueError(_("loop= is not taken with a dynalab.control controller (its runs "
+                           "choose their loops)"))
     return simulate_controlled(model, tspan, x0, u, solver=solver, options=options, h=h,
                                check=check, check_band=check_band, check_tighten=check_tighten)
 
@@ -248,7 +271,8 @@ def resolve_model(model) -> Model:
     if isinstance(model, str):
         model = get_model(model)
     if not isinstance(model, Model):
-        raise TypeError(f"model must be a dynalab model or a model name, got {type(model).__name__}")
+        raise TypeError(_("model must be a dynalab model or a model name, got {got}")
+                        .format(got=type(model).__name__))
     return model
 
 
@@ -256,8 +280,11 @@ def _initial_state(model, x0) -> np.ndarray:
     """``x0`` checked against the model's states (its default if None)."""
     x0 = check_y0(model.default_x0 if x0 is None else x0)
     if x0.size != model.n_states:
-        raise ValueError(f"x0 must have {count(model.n_states, 'value')} "
-                         f"({', '.join(model.state_names)}), got {x0.size}")
+        raise ValueError(ngettext("x0 must have {n} value ({names}), got {got}",
+                                  "x0 must have {n} values ({names}), got {got}",
+                                  model.n_states)
+                         .format(n=model.n_states, names=", ".join(model.state_names),
+                                 got=x0.size))
     return x0
 
 
@@ -307,11 +334,13 @@ def _run(model, tspan, x0, u_fun, name, solve, options, h, loop="auto"):
 
     if name in FIXED_STEP:
         if h is None:
-            raise ValueError(f"solver {name!r} is fixed-step: give the step size h")
+            raise ValueError(_("solver {name!r} is fixed-step: give the step size h")
+                             .format(name=name))
         solution = solve(rhs, tspan, x0, h)
     else:
         if h is not None:
-            raise ValueError(f"h is only for the fixed-step solvers ({', '.join(FIXED_STEP)})")
+            raise ValueError(_("h is only for the fixed-step solvers ({fixed})")
+                             .format(fixed=", ".join(FIXED_STEP)))
         if choice.method is None:
             solution = solve(rhs, tspan, x0, options)
         else:  # (the loop chosen above: "scalar" here calls the model's NumPy rhs)

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ._files import atomic_open
+from .i18n import _, language
 from .models import Model
 from .result import OdeResult
 
@@ -35,6 +36,9 @@ class SimulationResult:
     model : Model
     solution : OdeResult
         The solver's own result (``stats``, events, dense output).
+    lang : str or None
+        The language of ``simulate(..., lang=)`` (None: not given), in which
+        :meth:`plot` and :meth:`animate` draw unless told otherwise.
     """
 
     def __init__(self, model: Model, solution: OdeResult, u_history: np.ndarray, solver: str):
@@ -45,6 +49,7 @@ class SimulationResult:
         self.u = u_history
         self.solver = solver
         self.check = None  # a ConvergenceCheck when simulate(..., check=True)
+        self.lang = None  # simulate(..., lang=): the language of the figures
 
     # -- access ---------------------------------------------------------------
     @property
@@ -76,7 +81,8 @@ class SimulationResult:
         if name in self.input_names:
             return self.u[:, self.input_names.index(name)]
         valid = ", ".join(("t",) + self.state_names + self.input_names)
-        raise KeyError(f"{name!r} is not a state or input of {self.model.name}; valid: {valid}")
+        raise KeyError(_("{name!r} is not a state or input of {model}; valid: {valid}")
+                       .format(name=name, model=self.model.name, valid=valid))
 
     def __call__(self, tq):
         """States at any time(s) inside the run (dense output of the solver)."""
@@ -141,7 +147,8 @@ class SimulationResult:
             savemat(handle, data, oned_as="column")
         return os.fspath(path)
 
-    def plot(self, path: str | os.PathLike | None = None, **kwargs):
+    def plot(self, path: str | os.PathLike | None = None, *, lang: str | None = None,
+             **kwargs):
         """Plot the run (see :func:`dynalab.plotting.plot_simulation`); save it if ``path``.
 
         ``res.plot()`` draws the states and inputs against time;
@@ -154,6 +161,16 @@ class SimulationResult:
         The file is written atomically: if the figure cannot be drawn, an existing
         file of that name is left as it was.
 
+        Parameters
+        ----------
+        path : str or path, optional
+            Where to save the figure.
+        lang : {"en", "es"} or None, optional
+            The language of the titles, labels and messages (None: ``self.lang``, the
+            one ``simulate(..., lang=)`` was given, else the current language).
+        **kwargs
+            Those of ``plot_simulation``.
+
         Raises
         ------
         FigureError
@@ -164,13 +181,15 @@ class SimulationResult:
         """
         from .plotting import plot_simulation
 
-        fig = plot_simulation(self, **kwargs)
-        if path is not None:
-            save_figure(fig, path, self.x, dpi=kwargs.get("dpi") or 150)
+        with language(lang or self.lang):
+            fig = plot_simulation(self, **kwargs)
+            if path is not None:
+                save_figure(fig, path, self.x, dpi=kwargs.get("dpi") or 150)
         return fig
 
     def animate(self, path: str | os.PathLike | None = None, fps: float = 30,
-                speed: float = 1.0, trail: float | None = None, view=None, **kwargs):
+                speed: float = 1.0, trail: float | None = None, view=None,
+                lang: str | None = None, **kwargs):
         """Animate the run in real time; write it to `path` if given.
 
         Frames are drawn at ``t0 + k * speed / fps`` (s), evaluated through the dense
@@ -191,6 +210,9 @@ class SimulationResult:
         view : (float, float), "top", "side" or "time", optional
             Elevation and azimuth (degrees) of a 3-D drawing, a 3-D drawing seen flat
             from above or from the side, or "time" for the time plot with a cursor.
+        lang : {"en", "es"} or None, optional
+            The language of the figure's texts and of the messages (None: ``self.lang``,
+            else the current language).
         **kwargs
             ``figsize`` (inches), ``dpi`` (default 100); for controlled runs
             ``reference`` (callable ``t -> state``, or the positions: its dashed path
@@ -214,7 +236,9 @@ class SimulationResult:
         """
         from .animation import animate
 
-        return animate(self, path, fps=fps, speed=speed, trail=trail, view=view, **kwargs)
+        with language(lang or self.lang):
+            return animate(self, path, fps=fps, speed=speed, trail=trail, view=view,
+                           **kwargs)
 
 
 class FigureError(ValueError):
@@ -253,8 +277,9 @@ def save_figure(fig, path, data=None, dpi=150) -> str:
     path = os.fspath(path)
     fmt = os.path.splitext(path)[1].lstrip(".").lower()
     if fmt not in FIGURE_FORMATS:
-        raise FigureError(f"cannot draw the figure {path}: unknown format {fmt!r} "
-                          f"(use {', '.join('.' + f for f in FIGURE_FORMATS)})")
+        raise FigureError(_("cannot draw the figure {path}: unknown format {fmt!r} (use {use})")
+                          .format(path=path, fmt=fmt,
+                                  use=", ".join("." + f for f in FIGURE_FORMATS)))
     try:
         # overflow warnings of matplotlib's axis arithmetic would be lines of noise
         with np.errstate(all="ignore"), atomic_open(path, "wb") as handle:
@@ -265,11 +290,14 @@ def save_figure(fig, path, data=None, dpi=150) -> str:
         # matplotlib fails deep inside its tick locators when an axis range overflows
         # (an IndexError of an empty tick array in matplotlib 3.6, Debian 12's)
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        hint = ""
         if data is not None:
             values = np.asarray(data, dtype=float)
             finite = values[np.isfinite(values)]
             if finite.size and np.max(np.abs(finite)) > 1e300:
-                hint = f" (values up to {np.max(np.abs(finite)):.3g} are too large to plot)"
-        raise FigureError(f"cannot draw the figure {path}: {reason}{hint}") from None
+                raise FigureError(_("cannot draw the figure {path}: {reason} (values up to "
+                                    "{largest:.3g} are too large to plot)")
+                                  .format(path=path, reason=reason,
+                                          largest=np.max(np.abs(finite)))) from None
+        raise FigureError(_("cannot draw the figure {path}: {reason}")
+                          .format(path=path, reason=reason)) from None
     return path

@@ -33,6 +33,8 @@ from typing import Any
 
 import numpy as np
 
+from .i18n import _, ngettext
+
 __all__ = ["Trajectory", "quintic", "trapezoidal", "via_points", "cartesian_via_points",
            "pick_place"]
 
@@ -40,10 +42,14 @@ __all__ = ["Trajectory", "quintic", "trapezoidal", "via_points", "cartesian_via_
 def _points(value: Any, name: str, m: int | None = None) -> np.ndarray:
     arr = np.atleast_1d(np.asarray(value, dtype=float))
     if arr.ndim != 1 or (m is not None and arr.size != m) or arr.size == 0:
-        want = f"{m} values" if m is not None else "a non-empty vector"
-        raise ValueError(f"`{name}` must be {want}, got shape {np.shape(value)}.")
+        if m is None:
+            raise ValueError(_("`{name}` must be a non-empty vector, got shape {shape}.")
+                             .format(name=name, shape=np.shape(value)))
+        raise ValueError(ngettext("`{name}` must be {m} value, got shape {shape}.",
+                                  "`{name}` must be {m} values, got shape {shape}.", m)
+                         .format(name=name, m=m, shape=np.shape(value)))
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"`{name}` must be finite (no inf or nan).")
+        raise ValueError(_("`{name}` must be finite (no inf or nan).").format(name=name))
     return arr
 
 
@@ -51,9 +57,11 @@ def _positive(value: Any, name: str) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise TypeError(f"`{name}` must be a number, got {type(value).__name__}.") from None
+        raise TypeError(_("`{name}` must be a number, got {got}.")
+                        .format(name=name, got=type(value).__name__)) from None
     if not (np.isfinite(v) and v > 0.0):
-        raise ValueError(f"`{name}` must be a positive finite duration (s), got {value!r}.")
+        raise ValueError(_("`{name}` must be a positive finite duration (s), got {value!r}.")
+                         .format(name=name, value=value))
     return v
 
 
@@ -84,7 +92,8 @@ class Trajectory:
         self.kind = kind
         k, d1, m = self.coeffs.shape
         if self.breaks.shape != (k + 1,) or np.any(np.diff(self.breaks) <= 0):
-            raise ValueError("Trajectory: `breaks` must be k + 1 increasing times for k segments.")
+            raise ValueError(_("Trajectory: `breaks` must be k + 1 increasing times for k "
+                               "segments."))
         j = np.arange(d1, dtype=float)
         # derivative coefficients, still lowest power first
         self._dc = self.coeffs[:, 1:, :] * j[None, 1:, None]
@@ -117,7 +126,7 @@ class Trajectory:
     def _locate(self, t):
         t = np.asarray(t, dtype=float)
         if not np.all(np.isfinite(t)):
-            raise ValueError("Trajectory: `t` must be finite (no inf or nan).")
+            raise ValueError(_("Trajectory: `t` must be finite (no inf or nan)."))
         flat = np.atleast_1d(t).ravel()
         idx = np.clip(np.searchsorted(self.breaks, flat, side="right") - 1, 0, len(self.breaks) - 2)
         tc = np.clip(flat, self.t0, self.tf)
@@ -213,20 +222,22 @@ def trapezoidal(q0: Any, qf: Any, T: float, vmax: Any = None, accel_fraction: fl
     T = _positive(T, "T")
     D = qf - q0
     if vmax is not None and accel_fraction is not None:
-        raise ValueError("trapezoidal: give `vmax` or `accel_fraction`, not both.")
+        raise ValueError(_("trapezoidal: give `vmax` or `accel_fraction`, not both."))
     if vmax is not None:
         v = _points(vmax, "vmax", q0.size) if np.ndim(vmax) else np.full(q0.size, float(vmax))
         if np.any(~(v > 0)):
-            raise ValueError("trapezoidal: `vmax` must be positive.")
+            raise ValueError(_("trapezoidal: `vmax` must be positive."))
         need = np.max(np.abs(D) / v)                 # T - tb for the limiting coordinate
         if need > 0 and (need >= T or need < T / 2.0):
-            raise ValueError(f"trapezoidal: `vmax` must lie in (|D|/T, 2|D|/T] for the limiting "
-                             f"coordinate: it would need T - tb = {need:g} s with T = {T:g} s.")
+            raise ValueError(_("trapezoidal: `vmax` must lie in (|D|/T, 2|D|/T] for the "
+                               "limiting coordinate: it would need T - tb = {need:g} s with "
+                               "T = {T:g} s.").format(need=need, T=T))
         tb = T - need if need > 0 else T / 3.0
     else:
         f = 1.0 / 3.0 if accel_fraction is None else float(accel_fraction)
         if not 0.0 < f <= 0.5:
-            raise ValueError(f"trapezoidal: `accel_fraction` must be in (0, 1/2], got {accel_fraction!r}.")
+            raise ValueError(_("trapezoidal: `accel_fraction` must be in (0, 1/2], got "
+                               "{got!r}.").format(got=accel_fraction))
         tb = f * T
     vs = 1.0 / (T - tb)                              # normalised cruise speed
     a = vs / tb
@@ -276,14 +287,15 @@ def via_points(points: Any, times: Any, kind: str = "quintic") -> Trajectory:
         P = P[:, None]
     t = np.asarray(times, dtype=float)
     if P.ndim != 2 or P.shape[0] < 2:
-        raise ValueError(f"via_points: `points` must have shape (k, m) with k >= 2, got {np.shape(points)}.")
+        raise ValueError(_("via_points: `points` must have shape (k, m) with k >= 2, got "
+                           "{shape}.").format(shape=np.shape(points)))
     if t.shape != (P.shape[0],):
-        raise ValueError(f"via_points: `times` must have {P.shape[0]} values (rows of points), "
-                         f"got shape {np.shape(times)}.")
+        raise ValueError(_("via_points: `times` must have {k} values (rows of points), got "
+                           "shape {shape}.").format(k=P.shape[0], shape=np.shape(times)))
     if not (np.all(np.isfinite(P)) and np.all(np.isfinite(t))):
-        raise ValueError("via_points: `points` and `times` must be finite (no inf or nan).")
+        raise ValueError(_("via_points: `points` and `times` must be finite (no inf or nan)."))
     if np.any(np.diff(t) <= 0):
-        raise ValueError("via_points: `times` must be strictly increasing.")
+        raise ValueError(_("via_points: `times` must be strictly increasing."))
     if kind == "quintic":
         v = _via_velocities(P, t)
         z = np.zeros(P.shape[1])
@@ -295,7 +307,8 @@ def via_points(points: Any, times: Any, kind: str = "quintic") -> Trajectory:
 
         c = CubicSpline(t, P, bc_type="clamped").c     # (4, k-1, m), highest power first
         return Trajectory(t, np.transpose(c[::-1], (1, 0, 2)), "via cubic")
-    raise ValueError(f"via_points: `kind` must be 'quintic' or 'cubic', got {kind!r}.")
+    raise ValueError(_("via_points: `kind` must be 'quintic' or 'cubic', got {kind!r}.")
+                     .format(kind=kind))
 
 
 def cartesian_via_points(model: Any, points: Any, times: Any, phi: Any = 0.0, elbow: str = "down",
@@ -314,7 +327,8 @@ def cartesian_via_points(model: Any, points: Any, times: Any, phi: Any = 0.0, el
 
     P = np.asarray(points, dtype=float)
     if P.ndim != 2 or P.shape[1] != 3:
-        raise ValueError(f"cartesian_via_points: `points` must have shape (k, 3), got {np.shape(points)}.")
+        raise ValueError(_("cartesian_via_points: `points` must have shape (k, 3), got "
+                           "{shape}.").format(shape=np.shape(points)))
     Q = inverse_kinematics(model, P, phi, elbow=elbow)
     Q[:, :3] = np.unwrap(Q[:, :3], axis=0)
     traj = via_points(Q, times, kind)
