@@ -19,6 +19,7 @@ from __future__ import annotations
 import warnings
 import numpy as np
 
+from ..i18n import _
 from .._validation import check_options, check_tspan, check_y0, is_failed_evaluation, wrap_rhs
 from ..result import OdeResult
 from . import fast
@@ -47,7 +48,8 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra,
     round-off, checked against Octave by the parity tests).
     """
     if not isinstance(loop, str) or loop not in LOOPS:
-        raise ValueError(f"loop must be one of {', '.join(map(repr, LOOPS))}, got {loop!r}")
+        raise ValueError(_("loop must be one of {choices}, got {loop!r}")
+                         .format(choices=", ".join(map(repr, LOOPS)), loop=loop))
     opts = check_options(options)
     tspan = check_tspan(tspan)
     x0 = check_y0(y0)
@@ -58,7 +60,7 @@ def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra,
 
     scalar = fast.scalar_loop_fits(opts, n)
     if loop == "scalar" and not scalar:
-        raise ValueError(fast.SCALAR_LOOP_REFUSED)
+        raise ValueError(fast.scalar_loop_refused())
     if scalar and loop != "numpy":
         def scalar_rhs(t, x):
             return rhs(t, np.array(x)).tolist()
@@ -79,9 +81,10 @@ def _nonnegative_indices(opts, n):
         return None
     bad = [i for i in opts.NonNegative if i >= n]
     if bad:
-        raise ValueError(f"NonNegative indices must be below {n} (0-based), got {bad}")
+        raise ValueError(_("NonNegative indices must be below {n} (0-based), got {bad}")
+                         .format(n=n, bad=bad))
     if opts.Mass is not None:
-        warnings.warn("NonNegative is ignored when a Mass matrix is given", SolverWarning,
+        warnings.warn(_("NonNegative is ignored when a Mass matrix is given"), SolverWarning,
                       stacklevel=4)
         return None
     return np.array(opts.NonNegative, dtype=int)
@@ -280,13 +283,14 @@ def _numpy_result(method, run, tspan, x0, opts, settings, nonneg, tracker) -> Od
         y_out[:, nonneg] = np.abs(y_out[:, nonneg])
     success = True
     if terminal_event is not None:
-        message = f"stopped by a terminal event at t = {terminal_event[0]:.17g}"
+        message = _("stopped by a terminal event at t = {t:.17g}").format(t=terminal_event[0])
     elif run.stop_reason == "stopped by OutputFcn":
-        message = "stopped by OutputFcn"
+        message = _("stopped by OutputFcn")
     elif run.stop_reason is not None:
         success = False
         message = stop_message(run.stop_reason, run.t_old, tf, opts)
-        warnings.warn(f"{method.name}: {message}", SolverWarning, stacklevel=4)
+        warnings.warn(_("{solver}: {message}").format(solver=method.name, message=message),
+                      SolverWarning, stacklevel=4)
     else:
         message = stop_message(None, run.t_old, tf, opts)
     if opts.OutputFcn is not None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..i18n import _
 from .tableaus import DP5_MIDPOINT_WEIGHTS
 
 __all__ = ["dp5_quartic", "hermite_cubic", "PiecewiseInterpolant"]
@@ -138,18 +139,18 @@ class PiecewiseInterpolant:
         scalar = tq_arr.ndim == 0
         tq_arr = np.atleast_1d(tq_arr)
         if tq_arr.ndim != 1:
-            raise ValueError(f"tq must be a number or a 1-D array of times, got shape {tq_arr.shape}")
+            raise ValueError(_("tq must be a number or a 1-D array of times, got shape {shape}")
+                             .format(shape=tq_arr.shape))
         lo, hi = sorted((self.t_start, self.t_end))
         span = hi - lo
         slack = 8 * np.finfo(float).eps * max(abs(lo), abs(hi), span)
         bad = ~np.isfinite(tq_arr) | (tq_arr < lo - slack) | (tq_arr > hi + slack)
         if np.any(bad):
             raise ValueError(
-                f"tq must lie in the solution's interval [{lo:g}, {hi:g}]; "
-                f"got {tq_arr[bad][0]!r}"
-            )
+                _("tq must lie in the solution's interval [{lo:g}, {hi:g}]; got {got!r}")
+                .format(lo=lo, hi=hi, got=tq_arr[bad][0]))
         if len(self.t_old) == 0:
-            raise ValueError("the solution has no steps to interpolate")
+            raise ValueError(_("the solution has no steps to interpolate"))
         idx = self.step_index(tq_arr)
         s = ((tq_arr - self.t_old[idx]) / self.h[idx])[:, None]
         values = self.kernel(self.x_old[idx], self.x_new[idx], self.K[idx], self.h[idx], s)[:, 0]

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..i18n import _
+
 __all__ = ["EventTracker"]
 
 
@@ -38,10 +40,13 @@ class EventTracker:
             out = self._events(t, y, *self._extra)
         except Exception as exc:
             if first:
-                raise type(exc)(f"Events(t0, y0) raised {type(exc).__name__}: {exc}") from exc
+                raise type(exc)(_("{name}(t0, y0) raised {error}: {exc}")
+                                .format(name="Events", error=type(exc).__name__,
+                                        exc=exc)) from exc
             raise
         if not isinstance(out, (tuple, list)) or len(out) != 3:
-            raise ValueError("Events must return three values: value, isterminal, direction")
+            raise ValueError(_("Events must return three values: value, isterminal, "
+                               "direction"))
         value = np.asarray(out[0], dtype=float).reshape(-1)
         if not first:
             return value, None, None
@@ -51,10 +56,11 @@ class EventTracker:
             direction = np.broadcast_to(np.sign(np.asarray(out[2], dtype=float)).reshape(-1), (k,))
         except ValueError:
             raise ValueError(
-                f"Events must return isterminal and direction with one entry per value ({k})"
-            ) from None
+                _("Events must return isterminal and direction with one entry per value ({k})")
+                .format(k=k)) from None
         if not np.all(np.isfinite(value)):
-            raise ValueError(f"Events(t0, y0) returned non-finite values {value!r}")
+            raise ValueError(_("{name}(t0, y0) returned non-finite values {values!r}")
+                             .format(name="Events", values=value))
         return value, isterminal.copy(), direction.copy()
 
     def check_step(self, t_old, t_new, x_new, interpolate):
@@ -71,9 +77,9 @@ class EventTracker:
             The events of this step in time order, ending with the first
             terminal one if any (later ones would lie after the stop).
         """
-        current, _, _ = self._evaluate(t_new, x_new)
+        current, _terminal, _direction = self._evaluate(t_new, x_new)
         if current.shape != self._previous.shape:
-            raise ValueError("Events returned a different number of values than at t0")
+            raise ValueError(_("Events returned a different number of values than at t0"))
         previous = self._previous
         self._previous = current
         crossed = (previous * current < 0) | ((current == 0) & (previous != 0))
@@ -94,7 +100,7 @@ class EventTracker:
             found.append((te, int(i), bool(self.isterminal[i])))
         direction = 1.0 if t_new >= t_old else -1.0
         found.sort(key=lambda item: (direction * item[0], item[1]))
-        stop = next((direction * te for te, _, terminal in found if terminal), np.inf)
+        stop = next((direction * te for te, _ye, terminal in found if terminal), np.inf)
         events = []
         for te, i, terminal in found:
             if direction * te > stop:

@@ -25,7 +25,7 @@ import warnings
 
 import numpy as np
 
-from .._text import count
+from ..i18n import _, ngettext
 from .._validation import check_options, check_tspan, check_y0, is_failed_evaluation
 from ..result import OdeResult
 from . import step_control
@@ -37,13 +37,21 @@ from .store import assemble_output, stored_stages, unpack_steps
 from .tableaus import DP5_MIDPOINT_WEIGHTS
 
 __all__ = ["scalar_loop_fits", "integrate_scalar", "integrator_source", "compiled_loop",
-           "clear_cache", "kernel_function", "MAX_FAST_STATES", "SCALAR_LOOP_REFUSED"]
+           "clear_cache", "kernel_function", "MAX_FAST_STATES", "SCALAR_LOOP_REFUSED",
+           "scalar_loop_refused"]
 
 #: Above this many equations the NumPy path is as fast (and the generated code long).
 MAX_FAST_STATES = 24
-#: Why loop="scalar" is refused (ode45, ode23, simulate): what the loop does not take.
+#: Why loop="scalar" is refused (ode45, ode23, simulate): what the loop does not take (in
+#: English; the message raised is :func:`scalar_loop_refused`, in the user's language).
 SCALAR_LOOP_REFUSED = (f"loop='scalar' takes at most {MAX_FAST_STATES} states and no Events, "
                        "OutputFcn, Mass or NonNegative: use loop='auto' or 'numpy'")
+
+
+def scalar_loop_refused() -> str:
+    """:data:`SCALAR_LOOP_REFUSED` in the current language (for the ValueError raised)."""
+    return _("loop='scalar' takes at most {n} states and no Events, OutputFcn, Mass or "
+             "NonNegative: use loop='auto' or 'numpy'").format(n=MAX_FAST_STATES)
 
 #: Version of the code generator: raise it whenever the generated loop changes in a way
 #: the cache key would not see (the key already holds this module's and inline.py's text,
@@ -359,7 +367,7 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
     x0 = check_y0(y0)
     n = x0.size
     if not scalar_loop_fits(opts, n):
-        raise ValueError("these options need the NumPy path (integrate_adaptive)")
+        raise ValueError("these options need the NumPy path (integrate_adaptive)")  # i18n: not translated (dynalab's own call, never the user's)
     settings = run_settings(method, opts, tspan, n, stacklevel=3)
     (t0, tf, direction, rtol, atol, normcontrol, maxstep, refine, explicit_times,
      max_attempts, max_accepted) = settings
@@ -367,7 +375,7 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
     values = dict(opts.items())  # (plain dict reads: solves are short)
     if f is None:
         if kernel is None:
-            raise TypeError("integrate_scalar needs f or a kernel")
+            raise TypeError("integrate_scalar needs f or a kernel")  # i18n: not translated (dynalab's own call)
         f = kernel_function(kernel)
     x0_list = x0.tolist()
     # (plain floats from here: no NumPy error state to manage)
@@ -390,8 +398,11 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
         if "values to unpack" not in str(exc):
             raise
         # (the loop unpacks f's list into n names: a length that changed is said here)
-        raise ValueError(f"f(t, y) must return {count(n, 'value')} at every call, as at t0; "
-                         f"later it did not ({exc})") from None
+        raise ValueError(ngettext("f(t, y) must return {n} value at every call, as at t0; "
+                                  "later it did not ({exc})",
+                                  "f(t, y) must return {n} values at every call, as at t0; "
+                                  "later it did not ({exc})", n)
+                         .format(n=n, exc=exc)) from None
     finally:
         monitor.close()
     result = _scalar_result(method, steps, k_last, t0, x0, t_old, refine,
@@ -401,7 +412,9 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
     result.success = stop is None
     result.message = stop_message(stop, t_old, tf, opts)
     if stop is not None:
-        warnings.warn(f"{method.name}: {result.message}", SolverWarning, stacklevel=3)
+        warnings.warn(_("{solver}: {message}").format(solver=method.name,
+                                                      message=result.message),
+                      SolverWarning, stacklevel=3)
     if values.get("Stats"):
         print(result.stats.report())
     return result
@@ -414,12 +427,16 @@ def _first_slope(f, t0, x0_list, n) -> list:
     except Exception as exc:
         if not is_failed_evaluation(exc):
             raise
-        raise ValueError(f"f(t0, y0) cannot be evaluated: no finite value ({exc})") from None
+        raise ValueError(_("f(t0, y0) cannot be evaluated: no finite value ({exc})")
+                         .format(exc=exc)) from None
     if len(f0) != n:
-        raise ValueError(f"f(t, y) must return {count(n, 'value')} (one per component of y0), "
-                         f"got {len(f0)}")
+        raise ValueError(ngettext("{name}(t, y) must return {n} value (one per component of "
+                                  "y0), got {got}",
+                                  "{name}(t, y) must return {n} values (one per component of "
+                                  "y0), got {got}", n).format(name="f", n=n, got=len(f0)))
     if not all(v - v == 0.0 for v in f0):
-        raise ValueError(f"f(t0, y0) returned non-finite values {f0!r}")
+        raise ValueError(_("{name}(t0, y0) returned non-finite values {values!r}")
+                         .format(name="f", values=f0))
     return f0
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..i18n import _
 from .._validation import check_step, check_tspan, check_y0, nan_on_failure, wrap_rhs
 from ..result import OdeResult, OdeStats
 from .dense import PiecewiseInterpolant, hermite_cubic
@@ -35,8 +36,9 @@ def integrate_fixed(tableau: FixedTableau, name, f, tspan, y0, h, extra):
     h = check_step(h, "h")
     expected = np.sum(np.ceil(np.abs(np.diff(tspan)) / h))
     if expected > MAX_FIXED_STEPS:
-        raise ValueError(f"h = {h:g} would take about {expected:.3g} steps "
-                         f"(more than {MAX_FIXED_STEPS:.0e}); choose a larger h")
+        raise ValueError(_("h = {h:g} would take about {expected:.3g} steps (more than "
+                           "{most:.0e}); choose a larger h")
+                         .format(h=h, expected=expected, most=MAX_FIXED_STEPS))
     rhs = nan_on_failure(wrap_rhs(f, tspan[0], x0, extra), x0.size)
     explicit = tspan.size > 2
     grid = np.concatenate([_grid(a, b, h)[(1 if i else 0):]
@@ -62,9 +64,9 @@ def integrate_fixed(tableau: FixedTableau, name, f, tspan, y0, h, extra):
         F[-1] = rhs(grid[-1], x)
     finite = np.all(np.isfinite(X), axis=1)
     success = bool(finite.all())
-    message = "integration reached tf" if success else (
-        f"the solution became non-finite at t = {grid[np.argmin(finite)]:.6g}; "
-        "h may be too large for this problem (unstable)")
+    message = _("integration reached tf") if success else (
+        _("the solution became non-finite at t = {t:.6g}; h may be too large for this "
+          "problem (unstable)").format(t=grid[np.argmin(finite)]))
     hs = np.diff(grid)
     interpolant = PiecewiseInterpolant(grid[:-1], hs, X[:-1], X[1:],
                                        np.stack((F[:-1], F[1:]), axis=1), hermite_cubic, grid[-1])
@@ -79,7 +81,8 @@ def integrate_fixed(tableau: FixedTableau, name, f, tspan, y0, h, extra):
         import warnings
 
         from .step_control import SolverWarning
-        warnings.warn(f"{name}: {message}", SolverWarning, stacklevel=3)
+        warnings.warn(_("{solver}: {message}").format(solver=name, message=message),
+                      SolverWarning, stacklevel=3)
     return OdeResult(t=t_out, y=y_out, stats=stats, success=success, message=message,
                      solver=name, interpolant=interpolant)
 

@@ -10,6 +10,7 @@ that each variant takes the steps, with the same numbers, of its own single run.
 
 from __future__ import annotations
 
+from ..i18n import _
 from . import fast
 from .adaptive import LOOPS
 from .ode23 import ODE23
@@ -77,16 +78,20 @@ def choose_loop(model, solver, options, u, loop: str = "auto") -> LoopChoice:
     LoopChoice
     """
     if not isinstance(loop, str) or loop not in LOOPS:
-        raise ValueError(f"loop must be one of {', '.join(map(repr, LOOPS))}, got {loop!r}")
+        raise ValueError(_("loop must be one of {choices}, got {loop!r}")
+                         .format(choices=", ".join(map(repr, LOOPS)), loop=loop))
     method = LOOP_METHODS.get(solver.lower()) if isinstance(solver, str) else None
     if method is None:
         if loop != "auto":
-            what = repr(solver) if isinstance(solver, str) else "a solver function"
-            raise ValueError(f"loop={loop!r} is for ode45 and ode23, not {what}")
+            if isinstance(solver, str):
+                raise ValueError(_("loop={loop!r} is for ode45 and ode23, not {solver!r}")
+                                 .format(loop=loop, solver=solver))
+            raise ValueError(_("loop={loop!r} is for ode45 and ode23, not a solver function")
+                             .format(loop=loop))
         return LoopChoice("solver")
     fits = fast.scalar_loop_fits(options, model.n_states)
     if loop == "scalar" and not fits:
-        raise ValueError(fast.SCALAR_LOOP_REFUSED)
+        raise ValueError(fast.scalar_loop_refused())
     if loop == "numpy" or not fits:
         return LoopChoice("numpy", method)
     f = model.scalar_rhs(u)  # None for models without a scalar form

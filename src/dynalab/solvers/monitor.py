@@ -26,6 +26,8 @@ import sys
 import time
 import warnings
 
+from ..i18n import _
+
 __all__ = ["RunMonitor", "reporting", "spectral_radius_estimate", "real_stability_boundary",
            "boundary_of", "CHECK_EVERY", "PROGRESS_AFTER"]
 
@@ -120,17 +122,19 @@ class RunMonitor:
             from .step_control import SolverWarning
 
             warnings.warn(
-                f"{self.solver}: the problem looks stiff at t = {t:.6g} s: the steps (about "
-                f"{abs(h):.2g} s) are held at the edge of the method's stability "
-                f"(|h|*rho(J) = {abs(h) * rho:.2g}), far below what the tolerances ask; an "
-                "implicit solver takes far fewer steps here: try ode15s",
+                _("{solver}: the problem looks stiff at t = {t:.6g} s: the steps (about "
+                  "{h:.2g} s) are held at the edge of the method's stability "
+                  "(|h|*rho(J) = {hrho:.2g}), far below what the tolerances ask; an "
+                  "implicit solver takes far fewer steps here: try ode15s")
+                .format(solver=self.solver, t=t, h=abs(h), hrho=abs(h) * rho),
                 SolverWarning, stacklevel=4)
 
     def _print(self, t, accepted, attempts, now):
         rate = attempts / (now - self.start)
-        line = (f"{self.solver}: t = {t:.6g} of {self.tf:g} s, {accepted} steps "
-                f"({attempts - accepted} failed), {rate:,.0f} steps/s, "
-                f"{now - self.start:.0f} s")
+        line = (_("{solver}: t = {t:.6g} of {tf:g} s, {accepted} steps ({failed} failed), "
+                  "{rate:,.0f} steps/s, {elapsed:.0f} s")
+                .format(solver=self.solver, t=t, tf=self.tf, accepted=accepted,
+                        failed=attempts - accepted, rate=rate, elapsed=now - self.start))
         if _is_terminal(self.stream):  # one line, rewritten in place
             self.stream.write("\r" + line + "\033[K")
         else:
@@ -156,7 +160,7 @@ def spectral_radius_estimate(f, t, x, iterations: int = 4):
         scale = math.sqrt(sum(v * v for v in x)) or 1.0
         v = [1.0 / math.sqrt(len(x))] * len(x)
         rho = 0.0
-        for _ in range(iterations):
+        for _iteration in range(iterations):
             eps = 1.4901161193847656e-08 * scale  # sqrt(eps) of the state's size
             f1 = f(t, [xi + eps * vi for xi, vi in zip(x, v)])
             w = [(a - b) / eps for a, b in zip(f1, f0)]
@@ -191,7 +195,7 @@ def real_stability_boundary(pair) -> float:
     a, b = np.asarray(pair.a, dtype=float), np.asarray(pair.b, dtype=float)
     coefficients = [1.0]
     power = np.ones(len(b))
-    for _ in range(len(b)):
+    for _iteration in range(len(b)):
         coefficients.append(float(b @ power))
         power = a @ power
     r = np.arange(1, 20001) * 1e-3

@@ -26,6 +26,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
+from ..i18n import _
 from ..options import MAX_ROWS_DEFAULT, MAX_STEPS_DEFAULT
 from ..result import OdeStats
 from .tableaus import EmbeddedPair
@@ -82,11 +83,11 @@ def tolerances(opts, n: int, stacklevel: int = 2):
     rtol = RELTOL_DEFAULT if opts.RelTol is None else opts.RelTol
     atol = ABSTOL_DEFAULT if opts.AbsTol is None else opts.AbsTol
     if isinstance(atol, np.ndarray) and atol.size != n:
-        raise ValueError(f"AbsTol must be a scalar or have {n} entries (one per component), "
-                         f"got {atol.size}")
+        raise ValueError(_("AbsTol must be a scalar or have {n} entries (one per component), "
+                           "got {got}").format(n=n, got=atol.size))
     if rtol < 100 * EPS:
-        warnings.warn(f"RelTol = {rtol:g} is below 100*eps; results may be dominated by "
-                      "round-off", SolverWarning, stacklevel=stacklevel + 1)
+        warnings.warn(_("RelTol = {rtol:g} is below 100*eps; results may be dominated by "
+                        "round-off").format(rtol=rtol), SolverWarning, stacklevel=stacklevel + 1)
     return rtol, atol
 
 
@@ -336,14 +337,16 @@ def work_limits(opts, t0: float, tf: float, maxstep: float, refine: int, explici
     max_rows = MAX_ROWS_DEFAULT if opts.MaxRows is None else opts.MaxRows
     least = math.ceil(abs(tf - t0) / maxstep)  # steps needed at MaxStep
     if least > max_steps:
-        raise ValueError(f"MaxStep = {maxstep:g} s needs at least {least:.3g} steps over tspan, "
-                         f"more than MaxSteps = {max_steps}: take a larger MaxStep, or raise "
-                         "MaxSteps")
+        raise ValueError(_("MaxStep = {maxstep:g} s needs at least {least:.3g} steps over "
+                           "tspan, more than MaxSteps = {max_steps}: take a larger MaxStep, or "
+                           "raise MaxSteps").format(maxstep=maxstep, least=least,
+                                                    max_steps=max_steps))
     if explicit:
         return max_steps, max_steps
     if 1 + refine * least > max_rows:
-        raise ValueError(f"Refine = {refine} gives at least {1 + refine * least:.3g} output rows, "
-                         f"more than MaxRows = {max_rows}: lower Refine, or raise MaxRows")
+        raise ValueError(_("Refine = {refine} gives at least {rows:.3g} output rows, more "
+                           "than MaxRows = {max_rows}: lower Refine, or raise MaxRows")
+                         .format(refine=refine, rows=1 + refine * least, max_rows=max_rows))
     return max_steps, (max_rows - 1) // refine
 
 
@@ -351,21 +354,21 @@ def stop_message(why, t: float, tf: float, opts) -> str:
     """The message of a run, for every loop: ``why`` is a code of :data:`STOP_CODES` (None:
     tf reached); ``opts`` gives the limits named by ``"maxsteps"``, ``"maxrows"``."""
     if why is None:
-        return "integration reached tf"
+        return _("integration reached tf")
     max_attempts = MAX_STEPS_DEFAULT if opts.MaxSteps is None else opts.MaxSteps
     max_rows = MAX_ROWS_DEFAULT if opts.MaxRows is None else opts.MaxRows
     if why == "rejections":
-        reason = (f"{MAX_CONSECUTIVE_REJECTIONS} consecutive step rejections at t = {t:.17g}: "
-                  "the problem may be stiff (try ode15s) or singular")
+        reason = _("{n} consecutive step rejections at t = {t:.17g}: the problem may be "
+                   "stiff (try ode15s) or singular").format(n=MAX_CONSECUTIVE_REJECTIONS, t=t)
     elif why == "small":
-        reason = (f"step size became too small at t = {t:.17g} (a singularity or blow-up? "
-                  "if the problem is stiff, try ode15s)")
+        reason = _("step size became too small at t = {t:.17g} (a singularity or blow-up? "
+                   "if the problem is stiff, try ode15s)").format(t=t)
     elif why == "maxsteps":
-        reason = (f"{max_attempts} step attempts (MaxSteps) reached at t = {t:.6g}: raise "
-                  "MaxSteps, or check the model (if it is stiff, try ode15s)")
+        reason = _("{n} step attempts (MaxSteps) reached at t = {t:.6g}: raise MaxSteps, or "
+                   "check the model (if it is stiff, try ode15s)").format(n=max_attempts, t=t)
     elif why == "maxrows":
-        reason = (f"the output reached MaxRows = {max_rows} rows at t = {t:.6g}: lower "
-                  "Refine, give output times in tspan, or raise MaxRows")
+        reason = _("the output reached MaxRows = {n} rows at t = {t:.6g}: lower Refine, give "
+                   "output times in tspan, or raise MaxRows").format(n=max_rows, t=t)
     else:  # pragma: no cover - the loops only make the codes above
         raise AssertionError(why)
-    return f"integration stopped before tf = {tf:g}: {reason}"
+    return _("integration stopped before tf = {tf:g}: {reason}").format(tf=tf, reason=reason)

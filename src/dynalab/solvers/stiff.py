@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..i18n import _
 from .._validation import check_options, check_tspan, check_y0, nan_on_failure, wrap_rhs
 from ..options import MAX_STEPS_DEFAULT
 from ..result import OdeResult, OdeStats
@@ -52,8 +53,10 @@ def _budgeted(rhs, max_steps, name):
         calls += 1
         counted.last_t = t
         if calls > budget:
-            raise ValueError(f"{name}: more than {budget} evaluations of f (MaxSteps = "
-                             f"{max_steps}) at t = {t:.6g}: raise MaxSteps, or check the model")
+            raise ValueError(_("{name}: more than {budget} evaluations of f (MaxSteps = "
+                               "{max_steps}) at t = {t:.6g}: raise MaxSteps, or check the "
+                               "model").format(name=name, budget=budget, max_steps=max_steps,
+                                               t=t))
         return rhs(t, y)
     counted.last_t = None
     return counted
@@ -71,8 +74,8 @@ def _solve_stiff(method, name, f, tspan, y0, options, extra):
     rtol = RELTOL_DEFAULT if opts.RelTol is None else opts.RelTol
     atol = ABSTOL_DEFAULT if opts.AbsTol is None else opts.AbsTol
     if isinstance(atol, np.ndarray) and atol.size != n:
-        raise ValueError(f"AbsTol must be a scalar or have {n} entries (one per component), "
-                         f"got {atol.size}")
+        raise ValueError(_("AbsTol must be a scalar or have {n} entries (one per component), "
+                           "got {got}").format(n=n, got=atol.size))
     kwargs = dict(method=method, rtol=rtol, atol=atol, dense_output=True)
     kwargs["max_step"] = (default_max_step(tspan[0], tspan[-1]) if opts.MaxStep is None
                           else opts.MaxStep)
@@ -89,8 +92,9 @@ def _solve_stiff(method, name, f, tspan, y0, options, extra):
         except ValueError as exc:
             if "infs or NaNs" not in str(exc):  # (scipy's LU of a non-finite Jacobian)
                 raise
-            raise ValueError(f"{name}: f became non-finite near t = {rhs.last_t:.6g}, so its "
-                             "Jacobian cannot be formed (a blow-up?)") from None
+            raise ValueError(_("{name}: f became non-finite near t = {t:.6g}, so its "
+                               "Jacobian cannot be formed (a blow-up?)")
+                             .format(name=name, t=rhs.last_t)) from None
     terminated = sol.status == 1
     success = sol.status >= 0
     stats = OdeStats(nsteps=max(len(sol.sol.ts) - 1, 0) if sol.sol is not None else 0,
@@ -101,9 +105,9 @@ def _solve_stiff(method, name, f, tspan, y0, options, extra):
                        interpolant=(lambda tq: _dense(sol.sol, tq)) if sol.sol else None)
     if opts.Events is not None:
         found = sorted((te, i) for i, times in enumerate(sol.t_events) for te in times)
-        result.te = np.array([te for te, _ in found], dtype=float)
-        result.ie = np.array([i for _, i in found], dtype=int)
-        result.ye = np.array([sol.sol(te) for te, _ in found], dtype=float).reshape(-1, n)
+        result.te = np.array([te for te, _i in found], dtype=float)
+        result.ie = np.array([i for _te, i in found], dtype=int)
+        result.ye = np.array([sol.sol(te) for te, _i in found], dtype=float).reshape(-1, n)
         if terminated and tspan.size > 2 and result.te.size:
             result.t = np.append(result.t, result.te[-1])
             result.y = np.vstack((result.y, result.ye[-1]))
@@ -111,7 +115,8 @@ def _solve_stiff(method, name, f, tspan, y0, options, extra):
         import warnings
 
         from .step_control import SolverWarning
-        warnings.warn(f"{name}: {sol.message}", SolverWarning, stacklevel=3)
+        warnings.warn(_("{solver}: {message}").format(solver=name, message=sol.message),
+                      SolverWarning, stacklevel=3)
     return result
 
 

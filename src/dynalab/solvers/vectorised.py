@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..i18n import _
 from . import fast
 from .libm_arrays import combine
 from .step_control import (EPS, MAX_CONSECUTIVE_REJECTIONS, STOP_CODES, initial_step_columns,
@@ -168,8 +169,8 @@ def _first_columns(method, f, X0, C, Uc, opts, settings) -> _Active:
     k0 = f(x, C, Uc)
     bad = ~np.all(np.isfinite(k0), axis=0)
     if bad.any():
-        raise ValueError(f"the right-hand side is not finite at t0 for variant "
-                         f"{int(np.argmax(bad))}")
+        raise ValueError(_("the right-hand side is not finite at t0 for variant {i}")
+                         .format(i=int(np.argmax(bad))))
     if opts.InitialStep is None:
         h = initial_step_columns(lambda xx: f(xx, C, Uc), x, k0, method.pair.order,
                                  settings.rtol, atol, settings.normcontrol)
