@@ -367,7 +367,8 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
     x0 = check_y0(y0)
     n = x0.size
     if not scalar_loop_fits(opts, n):
-        raise ValueError("these options need the NumPy path (integrate_adaptive)")  # i18n: not translated (dynalab's own call, never the user's)
+        raise ValueError(  # dynalab's own call (simulate, ode45 choose the loop), never the user's
+            "these options need the NumPy path (integrate_adaptive)")  # i18n: not translated (internal)
     settings = run_settings(method, opts, tspan, n, stacklevel=3)
     (t0, tf, direction, rtol, atol, normcontrol, maxstep, refine, explicit_times,
      max_attempts, max_accepted) = settings
@@ -375,7 +376,8 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
     values = dict(opts.items())  # (plain dict reads: solves are short)
     if f is None:
         if kernel is None:
-            raise TypeError("integrate_scalar needs f or a kernel")  # i18n: not translated (dynalab's own call)
+            raise TypeError(  # dynalab's own call: simulate passes one of them
+                "integrate_scalar needs f or a kernel")  # i18n: not translated (internal)
         f = kernel_function(kernel)
     x0_list = x0.tolist()
     # (plain floats from here: no NumPy error state to manage)
