@@ -181,7 +181,7 @@ class SimulationResult:
         """
         from .plotting import plot_simulation
 
-        with language(lang or self.lang):
+        with language(lang or getattr(self, "lang", None)):
             fig = plot_simulation(self, **kwargs)
             if path is not None:
                 save_figure(fig, path, self.x, dpi=kwargs.get("dpi") or 150)
@@ -236,7 +236,7 @@ class SimulationResult:
         """
         from .animation import animate
 
-        with language(lang or self.lang):
+        with language(lang or getattr(self, "lang", None)):
             return animate(self, path, fps=fps, speed=speed, trail=trail, view=view,
                            **kwargs)
 
