@@ -22,8 +22,11 @@ import threading
 from dataclasses import dataclass, field
 from typing import Any
 
-from .._text import count
+from .. import i18n
+from ..i18n import N_, ngettext
 from ..solvers.step_control import ABSTOL_DEFAULT, RELTOL_DEFAULT
+
+_ = i18n._  # gettext's _, assigned: the lab's modules import no name `_x` (test_lab_api)
 
 __all__ = ["ApiError", "Catalog", "Request", "parse_json", "parse_request",
            "ALLOWED_OPTIONS", "SOLVERS", "MAX_POINTS", "MAX_BODY"]
@@ -59,23 +62,35 @@ class ApiError(ValueError):
         return out
 
 
+def shown(text: str) -> str:
+    """A text marked with ``N_`` where it is defined (a model's description, a parameter's,
+    the ``equations`` notes), in the current language; ``""`` stays ``""``."""
+    return i18n._(text) if text else text
+
+
 def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def field_error(name: str, exc: BaseException) -> "ApiError":
+    """``name: message`` of ``exc`` (already in the user's language), naming the field."""
+    return ApiError(f"{name}: {_one_line(exc)}", field=name)
 
 
 def parse_json(raw: bytes) -> dict:
     """The body as a JSON object (400 if it is not one; NaN and Infinity refused)."""
     def no_constant(name):
-        raise ValueError(f"{name} is not JSON (send null)")
+        raise ValueError(_("{name} is not JSON (send null)").format(name=name))
 
     try:
         data = json.loads(raw.decode("utf-8"), parse_constant=no_constant)
     except UnicodeDecodeError:
-        raise ApiError("the body is not UTF-8 text", status=400) from None
+        raise ApiError(_("the body is not UTF-8 text"), status=400) from None
     except (ValueError, RecursionError) as exc:
-        raise ApiError(f"malformed JSON: {_one_line(exc)}", status=400) from None
+        raise ApiError(_("malformed JSON: {why}").format(why=_one_line(exc)), status=400) from None
     if not isinstance(data, dict):
-        raise ApiError(f"the body must be a JSON object, got {type(data).__name__}", status=400)
+        raise ApiError(_("the body must be a JSON object, got {got}")
+                       .format(got=type(data).__name__), status=400)
     return data
 
 
@@ -113,7 +128,7 @@ class Catalog:
             return cat
         folder = os.fspath(models_dir)
         if not os.path.isdir(folder):
-            raise ValueError(f"--models: {folder!r} is not a folder")
+            raise ValueError(_("--models: {folder!r} is not a folder").format(folder=folder))
         for file in sorted(os.listdir(folder)):
             path = os.path.abspath(os.path.join(folder, file))
             if not file.lower().endswith(".toml") or not os.path.isfile(path):
@@ -121,7 +136,8 @@ class Catalog:
             name = file[:-5]
             if name in cat.entries or not name.replace("_", "").replace("-", "").isalnum() \
                     or not name.isascii():
-                cat.skipped.append((file, f"name {name!r} is taken or not a plain name"))
+                cat.skipped.append((file, _("name {name!r} is taken or not a plain name")
+                                    .format(name=name)))
                 continue
             entry = Entry(name, "file", path)
             try:
@@ -135,7 +151,8 @@ class Catalog:
     def entry(self, name: Any, field_name: str = "model", status: int = 422) -> Entry:
         if not isinstance(name, str) or name not in self.entries:
             shown = name if isinstance(name, str) else json.dumps(name)[:40]
-            raise ApiError(f"unknown model {shown!r}", field_name, status)
+            raise ApiError(_("unknown model {name!r}").format(name=shown), field=field_name,
+                           status=status)
         return self.entries[name]
 
     def model(self, name: str):
@@ -171,22 +188,24 @@ class Catalog:
                 pass
 
     def equations_text(self, name: str) -> str:
-        """The page's plain-text equations: derived ones, then the model's notes, made once.
+        """The page's plain-text equations: derived ones (made once), then the model's notes
+        in the current language (as `dynalab.symbolic.equations_paragraphs` orders them).
 
         Without sympy, the model's own text (its notes).
         """
         with self._sympy_lock:
             if name not in self._text:
-                model = self.model(name)
                 try:
-                    from ..symbolic import equations_paragraphs
+                    from ..symbolic import equations_text
                 except ImportError:
-                    paragraphs = [" ".join(p.split())
-                                  for p in model.equations.strip().split("\n\n")]
+                    rows = []
                 else:
-                    paragraphs = equations_paragraphs(model)
-                self._text[name] = "\n\n".join(paragraphs)
-            return self._text[name]
+                    rows = equations_text(self.model(name)) or []
+                self._text[name] = list(rows)
+            rows = self._text[name]
+        notes = shown(self.model(name).equations or "").strip().split("\n\n")
+        paragraphs = [*rows, *(" ".join(p.split()) for p in notes if p.strip())]
+        return "\n\n".join(paragraphs)
 
 
 @dataclass(frozen=True)
@@ -211,22 +230,25 @@ def _number(value, name, positive=False) -> float:
     """A finite JSON number; the error names the top-level field (``params`` of ``params.m1``)."""
     top = name.split(".")[0]
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ApiError(f"{name}: expected a finite number, got {json.dumps(value)[:40]}", top)
+        raise ApiError(_("{name}: expected a finite number, got {got}")
+                       .format(name=name, got=json.dumps(value)[:40]), field=top)
     if positive and not value > 0:
-        raise ApiError(f"{name}: expected a number > 0, got {value!r}", top)
+        raise ApiError(_("{name}: expected a number > 0, got {got!r}").format(name=name, got=value),
+                       field=top)
     return float(value)
 
 
 def _numbers(values, name) -> list[float]:
     if not isinstance(values, list):
-        raise ApiError(f"{name}: expected a list of numbers, got {type(values).__name__}", name)
+        raise ApiError(_("{name}: expected a list of numbers, got {got}")
+                       .format(name=name, got=type(values).__name__), field=name)
     return [_number(v, name) for v in values]
 
 
 def _params(data, catalog, entry):
     params = data.get("params") or {}
     if not isinstance(params, dict):
-        raise ApiError("params: expected an object of parameter values", "params")
+        raise ApiError(_("params: expected an object of parameter values"), field="params")
     clean = {}
     for key, value in params.items():
         clean[key] = _number(value, f"params.{key}")
@@ -234,12 +256,13 @@ def _params(data, catalog, entry):
     known = [p.name for p in base.parameters]
     for key in clean:
         if key not in known:
-            raise ApiError(f"params: {entry.name} has no parameter {key!r}; valid: "
-                           f"{', '.join(known)}", "params")
+            raise ApiError(_("params: {model} has no parameter {name!r}; valid: {valid}")
+                           .format(model=entry.name, name=key, valid=", ".join(known)),
+                           field="params")
     try:
         model = base.with_params(**clean) if clean else base
     except (TypeError, ValueError) as exc:
-        raise ApiError(f"params: {_one_line(exc)}", "params") from None
+        raise field_error("params", exc) from None
     return clean, model
 
 
@@ -248,8 +271,10 @@ def _state(data, model):
         return None
     x0 = _numbers(data["x0"], "x0")
     if len(x0) != model.n_states:
-        raise ApiError(f"x0: needs {count(model.n_states, 'value')} "
-                       f"({', '.join(model.state_names)}), got {len(x0)}", "x0")
+        n = model.n_states
+        raise ApiError(ngettext("x0: needs {n} value ({names}), got {got}",
+                                "x0: needs {n} values ({names}), got {got}", n)
+                       .format(n=n, names=", ".join(model.state_names), got=len(x0)), field="x0")
     return x0
 
 
@@ -263,17 +288,20 @@ def _input(data, model):
     if isinstance(u, list):
         values = _numbers(u, "u")
         if len(values) != model.n_inputs:
-            raise ApiError(f"u: needs {count(model.n_inputs, 'value')} "
-                           f"({', '.join(model.input_names)}), got {len(values)}", "u")
+            n = model.n_inputs
+            raise ApiError(ngettext("u: needs {n} value ({names}), got {got}",
+                                    "u: needs {n} values ({names}), got {got}", n)
+                           .format(n=n, names=", ".join(model.input_names), got=len(values)),
+                           field="u")
         return values, np.array(values)
     if not isinstance(u, str):
-        raise ApiError("u: expected a list of numbers, an expression text or null", "u")
+        raise ApiError(_("u: expected a list of numbers, an expression text or null"), field="u")
     from ..expressions import compile_input
 
     try:
         law = compile_input(u, model.input_names, model.state_names, label="u")
     except (ValueError, TypeError, RecursionError) as exc:
-        raise ApiError(_one_line(exc), "u") from None
+        raise ApiError(_one_line(exc), field="u") from None
 
     def feedback(t, x):  # two parameters: simulate passes the state
         return law(t, x)
@@ -285,8 +313,8 @@ def _span(data):
         return DEFAULT_TSPAN
     tspan = _numbers(data["tspan"], "tspan")
     if len(tspan) != 2 or not tspan[1] > tspan[0]:
-        raise ApiError(f"tspan: expected [t0, tf] with tf > t0 (s), got {data['tspan']!r}",
-                       "tspan")
+        raise ApiError(_("tspan: expected [t0, tf] with tf > t0 (s), got {got!r}")
+                       .format(got=data["tspan"]), field="tspan")
     return tuple(tspan)
 
 
@@ -295,20 +323,22 @@ def _options(data):
 
     options = data.get("options") or {}
     if not isinstance(options, dict):
-        raise ApiError("options: expected an object such as {\"RelTol\": 1e-3}", "options")
+        raise ApiError(_("options: expected an object such as {example}")
+                       .format(example='{"RelTol": 1e-3}'), field="options")
     clean = {}
     for key, value in options.items():
         if key not in ALLOWED_OPTIONS:
-            why = (" (the server's budget sets it)" if key.lower() in ("maxsteps", "maxrows")
-                   else "")
-            raise ApiError(f"options: {key!r} cannot be set here{why}; allowed: "
-                           f"{', '.join(ALLOWED_OPTIONS)}", "options")
+            text = (_("options: {name!r} cannot be set here (the server's budget sets it); "
+                      "allowed: {allowed}") if key.lower() in ("maxsteps", "maxrows") else
+                    _("options: {name!r} cannot be set here; allowed: {allowed}"))
+            raise ApiError(text.format(name=key, allowed=", ".join(ALLOWED_OPTIONS)),
+                           field="options")
         if value is not None:
             clean[key] = (_number(value, f"options.{key}") if key != "Refine" else value)
     try:
         odeset(**clean)  # Octave's checks and messages
     except (TypeError, ValueError) as exc:
-        raise ApiError(f"options: {_one_line(exc)}", "options") from None
+        raise field_error("options", exc) from None
     return clean
 
 
@@ -319,31 +349,35 @@ def _control(data, entry, u, solver, check):
     if ctrl is None:
         return None
     if not isinstance(ctrl, dict):
-        raise ApiError("control: expected an object such as {\"name\": \"lqr\"} or null",
-                       "control")
+        raise ApiError(_("control: expected an object such as {example} or null")
+                       .format(example='{"name": "lqr"}'), field="control")
     for key in ctrl:
         if key not in CONTROL_KEYS:
-            raise ApiError(f"control: unknown key {key!r}; allowed: {', '.join(CONTROL_KEYS)}",
-                           "control")
+            raise ApiError(_("control: unknown key {key!r}; allowed: {allowed}")
+                           .format(key=key, allowed=", ".join(CONTROL_KEYS)), field="control")
     if entry.kind != "builtin" or entry.name not in SCENARIOS:
-        raise ApiError(f"control: no ready scenario for {entry.name!r}; scenarios exist for "
-                       f"{', '.join(SCENARIOS)}", "control")
-    refused = ((u is not None, "u", "the controller computes the input"),
-               (solver != "ode45", "solver", "closed loops run on ode45, segment by segment"),
-               (check, "check", "a closed loop is not rerun tighter"))
+        raise ApiError(_("control: no ready scenario for {model!r}; scenarios exist for "
+                         "{models}").format(model=entry.name, models=", ".join(SCENARIOS)),
+                       field="control")
+    refused = ((u is not None, "u", N_("the controller computes the input")),
+               (solver != "ode45", "solver", N_("closed loops run on ode45, segment by segment")),
+               (check, "check", N_("a closed loop is not rerun tighter")))
     for bad, name, why in refused:
         if bad:
-            raise ApiError(f"{name} cannot be used with control ({why}); remove it", name)
+            raise ApiError(_("{name} cannot be used with control ({why}); remove it")
+                           .format(name=name, why=i18n._(why)), field=name)
     name = ctrl.get("name")
     if name not in SCENARIOS[entry.name]:
-        raise ApiError(f"control: unknown control {name!r} for {entry.name}; choose from "
-                       f"{', '.join(SCENARIOS[entry.name])}", "control")
+        raise ApiError(_("control: unknown control {name!r} for {model}; choose from {choices}")
+                       .format(name=name, model=entry.name,
+                               choices=", ".join(SCENARIOS[entry.name])), field="control")
     clean = {"name": name, "track": ctrl.get("track")}
     for key in ("umax", "Ts"):
         value = ctrl.get(key)
         clean[key] = None if value is None else _number(value, f"control.{key}", positive=True)
     if clean["track"] is not None and not isinstance(clean["track"], str):
-        raise ApiError("control.track: expected a name such as \"pick-place\"", "control")
+        raise ApiError(_("control.track: expected a name such as {example}")
+                       .format(example='"pick-place"'), field="control")
     return clean
 
 
@@ -351,9 +385,10 @@ def parse_request(data: dict, catalog: Catalog) -> Request:
     """Check a run request; raise `ApiError` naming the first bad field."""
     for key in data:
         if key not in KEYS:
-            raise ApiError(f"unknown key {key!r}; allowed: {', '.join(KEYS)}", str(key)[:40])
+            raise ApiError(_("unknown key {key!r}; allowed: {allowed}")
+                           .format(key=key, allowed=", ".join(KEYS)), field=str(key)[:40])
     if "model" not in data:
-        raise ApiError("model: missing (a name from GET /api/models)", "model")
+        raise ApiError(_("model: missing (a name from GET /api/models)"), field="model")
     entry = catalog.entry(data["model"])
     params, model = _params(data, catalog, entry)
     x0 = _state(data, model)
@@ -361,16 +396,18 @@ def parse_request(data: dict, catalog: Catalog) -> Request:
     tspan = _span(data)
     solver = data.get("solver") or "ode45"
     if solver not in SOLVERS:
-        raise ApiError(f"solver: expected one of {', '.join(SOLVERS)}, got {solver!r}", "solver")
+        raise ApiError(_("solver: expected one of {choices}, got {got!r}")
+                       .format(choices=", ".join(SOLVERS), got=solver), field="solver")
     options = _options(data)
     check = data.get("check", False)
     if not isinstance(check, bool):
-        raise ApiError(f"check: expected true or false, got {check!r}", "check")
+        raise ApiError(_("check: expected true or false, got {got!r}").format(got=check),
+                       field="check")
     points = data.get("points", DEFAULT_POINTS)
     if isinstance(points, bool) or not isinstance(points, int) \
             or not MIN_POINTS <= points <= MAX_POINTS:
-        raise ApiError(f"points: expected an integer from {MIN_POINTS} to {MAX_POINTS}, got "
-                       f"{points!r}", "points")
+        raise ApiError(_("points: expected an integer from {low} to {high}, got {got!r}")
+                       .format(low=MIN_POINTS, high=MAX_POINTS, got=points), field="points")
     control = _control(data, entry, u, solver, check)
     if control is not None and data.get("tspan") is None:
         tspan = None  # the scenario's own span
@@ -402,7 +439,7 @@ def list_entry(catalog: Catalog, name: str) -> dict:
 
     entry, model = catalog.entries[name], catalog.model(name)
     controls = list(SCENARIOS.get(name, ())) if entry.kind == "builtin" else []
-    return {"name": name, "title": model.description, "kind": entry.kind,
+    return {"name": name, "title": shown(model.description), "kind": entry.kind,
             "n_states": model.n_states, "has_geometry": callable(getattr(model, "geometry", None)),
             "controls": controls}
 
@@ -419,13 +456,14 @@ def describe(catalog: Catalog, name: str) -> dict:
     u0 = (np.ravel(as_input(model.default_u, model.n_inputs)(0.0, x0)) if model.n_inputs
           else [])
     return {
-        "name": entry.name, "title": model.description, "description": model.description,
+        "name": entry.name, "title": shown(model.description),
+        "description": shown(model.description),
         "states": [{"name": n, "unit": u, "x0": float(v)}
                    for n, u, v in zip(model.state_names, model.state_units, x0)],
         "inputs": [{"name": n, "unit": u, "u0": float(v)}
                    for n, u, v in zip(model.input_names, model.input_units, u0)],
         "parameters": [{"name": p.name, "value": float(model.params[p.name]), "unit": p.unit,
-                        "description": p.description} for p in model.parameters],
+                        "description": shown(p.description)} for p in model.parameters],
         "equations": catalog.equations_text(entry.name),
         "equations_latex": catalog.equations_latex(entry.name),
         "controls": _controls(entry),

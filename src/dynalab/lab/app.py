@@ -6,6 +6,8 @@ Routes (see the README's "Browser lab" section and `dynalab.lab.api`):
 =====================  =================================================================
 ``GET /``              the page (``static/index.html``)
 ``GET /static/...``    the page's files (Starlette's `StaticFiles`: no path outside it)
+``GET /api/i18n``      the languages and the server's: ``{"languages", "default"}``
+``GET /api/i18n/L``    the page's texts in language ``L`` (`dynalab.lab.page_texts`)
 ``GET /api/models``    the catalog
 ``GET /api/models/X``  one model: states, inputs, parameters with units, equations, controls
 ``POST /api/simulate`` a run: frames of the dense output, stats, check, geometry
@@ -14,7 +16,9 @@ Routes (see the README's "Browser lab" section and `dynalab.lab.api`):
 
 Errors are JSON ``{"error": one line, "field": name or null}``: 400 malformed
 JSON, 404 unknown model or path, 413 body over 64 KiB, 422 a bad value or a run
-over its budget (with ``"budget": "time" | "steps" | "rows"``), 503 busy. Runs
+over its budget (with ``"budget": "time" | "steps" | "rows"``), 503 busy. Messages,
+model and parameter descriptions and notes are in the request's language
+(`dynalab.lab.language`: ``?lang=``, else ``Accept-Language``, else the server's). Runs
 go to a `WorkerPool` of processes (`dynalab.lab.budget`), never the event loop.
 Works with Starlette 0.26 (Debian 12) to 1.x.
 """
@@ -25,8 +29,13 @@ import contextlib
 import os
 import threading
 
+from .. import i18n
+from ..i18n import LANGUAGES, check_language, current_language, language
 from .api import MAX_BODY, ApiError, Catalog, describe, list_entry, parse_json, parse_request
 from .budget import Budget, BudgetExceeded, ServerBusy, WorkerError, WorkerPool
+from .language import request_language
+
+_ = i18n._  # gettext's _, assigned: the lab's modules import no name `_x` (test_lab_api)
 
 __all__ = ["create_app", "STATIC_DIR"]
 
@@ -40,16 +49,21 @@ def _error(exc: ApiError):
     return JSONResponse(exc.body(), status_code=exc.status, headers=_HEADERS)
 
 
+def _too_large() -> ApiError:
+    return ApiError(_("the request body is over {size} KiB").format(size=MAX_BODY // 1024),
+                    status=413)
+
+
 async def _body(request) -> dict:
     """The request's JSON object, read at most `MAX_BODY` bytes far (413 beyond)."""
     declared = request.headers.get("content-length")
     if declared is not None and declared.isdigit() and int(declared) > MAX_BODY:
-        raise ApiError(f"the request body is over {MAX_BODY // 1024} KiB", status=413)
+        raise _too_large()
     chunks, size = [], 0
     async for chunk in request.stream():
         size += len(chunk)
         if size > MAX_BODY:
-            raise ApiError(f"the request body is over {MAX_BODY // 1024} KiB", status=413)
+            raise _too_large()
         chunks.append(chunk)
     return parse_json(b"".join(chunks))
 
@@ -59,7 +73,8 @@ def _job(request, data: dict, **extra) -> dict:
     parse_request(data, catalog)  # a bad value is answered here, without a worker
     budget: Budget = request.app.state.budget
     return {"data": data, "entries": {n: (e.kind, e.path) for n, e in catalog.entries.items()},
-            "budget": {"max_steps": budget.max_steps, "max_rows": budget.max_rows}, **extra}
+            "budget": {"max_steps": budget.max_steps, "max_rows": budget.max_rows},
+            "lang": current_language(), **extra}
 
 
 async def _in_pool(request, function, job):
@@ -76,19 +91,67 @@ async def _in_pool(request, function, job):
         raise
     except Exception as exc:  # a bug: still one line for the page, as the CLI does
         text = " ".join(str(exc).split())
-        raise ApiError(f"internal error: {type(exc).__name__}: {text} (please report)", None,
-                       500) from None
+        raise ApiError(_("internal error: {kind}: {text} (please report)")
+                       .format(kind=type(exc).__name__, text=text), None, 500) from None
+
+
+def _language(request) -> str:
+    """The request's language (`dynalab.lab.language`); a bad ``?lang=`` is a 400."""
+    default = request.app.state.lang
+    with language(default):  # the refusal in the server's language
+        try:
+            return request_language(request.query_params.get("lang"),
+                                    request.headers.get("accept-language"), default)
+        except ValueError as exc:
+            raise ApiError(str(exc), field="lang", status=400) from None
 
 
 def _handled(endpoint):
-    """Answer an `ApiError` (from this process or a worker) as its JSON body."""
+    """Run the request in its language; answer an `ApiError` (from this process or a worker)
+    as its JSON body."""
     async def wrapper(request):
         try:
-            return await endpoint(request)
+            lang = _language(request)
         except ApiError as exc:
             return _error(exc)
+        with language(lang):
+            try:
+                return await endpoint(request)
+            except ApiError as exc:
+                return _error(exc)
     wrapper.__name__ = endpoint.__name__
     return wrapper
+
+
+def _in_language(lang, function, *args):
+    """``function(*args)`` in ``lang`` (a thread of the pool does not share the request's
+    context)."""
+    with language(lang):
+        return function(*args)
+
+
+@_handled
+async def languages(request):
+    from starlette.responses import JSONResponse
+
+    default = request.app.state.lang or current_language()
+    return JSONResponse({"languages": list(LANGUAGES), "default": default}, headers=_HEADERS)
+
+
+@_handled
+async def page_texts(request):
+    from starlette.responses import JSONResponse
+
+    from .page_texts import page_texts as texts
+
+    asked = request.path_params["lang"]
+    try:
+        lang = check_language(asked, "lang")
+    except ValueError:
+        raise ApiError(_("no page texts in the language {got!r}; choose from {choices}")
+                       .format(got=asked[:20], choices=", ".join(LANGUAGES)), field="lang",
+                       status=404) from None
+    return JSONResponse(texts(lang), headers=_HEADERS)
 
 
 @_handled
@@ -106,7 +169,8 @@ async def model(request):
     from starlette.responses import JSONResponse
 
     name = request.path_params["name"]
-    info = await run_in_threadpool(describe, request.app.state.catalog, name)
+    info = await run_in_threadpool(_in_language, current_language(), describe,
+                                   request.app.state.catalog, name)
     return JSONResponse(info, headers=_HEADERS)
 
 
@@ -128,8 +192,9 @@ async def export(request):
 
     fmt = request.path_params["fmt"]
     if fmt not in EXPORTS:
-        raise ApiError(f"unknown export format {fmt[:20]!r}; choose from {', '.join(EXPORTS)}",
-                       "fmt", 404)
+        raise ApiError(_("unknown export format {fmt!r}; choose from {choices}")
+                       .format(fmt=fmt[:20], choices=", ".join(EXPORTS)), field="fmt",
+                       status=404)
     job = _job(request, await _body(request), fmt=fmt)
     name, media, data = await _in_pool(request, export_job, job)
     headers = {**_HEADERS, "Content-Disposition": f'attachment; filename="{name}"'}
@@ -146,13 +211,19 @@ async def _not_found(request, exc):
     from starlette.responses import JSONResponse, PlainTextResponse
 
     code = getattr(exc, "status_code", 404)
-    text = "method not allowed" if code == 405 else f"no such page: {request.url.path[:80]}"
+    try:
+        lang = _language(request)
+    except ApiError:  # (a bad ?lang= on a page that does not exist: the server's language)
+        lang = request.app.state.lang
+    with language(lang):
+        text = (_("method not allowed") if code == 405 else
+                _("no such page: {path}").format(path=request.url.path[:80]))
     if request.url.path.startswith("/api/"):
         return JSONResponse({"error": text, "field": None}, status_code=code, headers=_HEADERS)
     return PlainTextResponse(text, status_code=code)
 
 
-def create_app(models_dir=None, budget: Budget | None = None):
+def create_app(models_dir=None, budget: Budget | None = None, lang: str | None = None):
     """The lab as a Starlette app.
 
     Parameters
@@ -164,6 +235,11 @@ def create_app(models_dir=None, budget: Budget | None = None):
     budget : Budget, optional
         Limits of every run and of the worker pool (default `Budget()`:
         10 s, 200000 steps, 400000 rows, 2 workers, 64 waiting).
+    lang : {"en", "es"}, optional
+        The server's language: a request that names none (no ``?lang=``, no
+        ``Accept-Language`` dynalab speaks) is answered in it. Default: the language
+        current at each request (`dynalab.i18n.current_language`: ``dynalab serve
+        --lang``, else the environment).
 
     Returns
     -------
@@ -174,6 +250,7 @@ def create_app(models_dir=None, budget: Budget | None = None):
     from starlette.staticfiles import StaticFiles
 
     budget = Budget() if budget is None else budget
+    lang = None if lang is None else check_language(lang, "lang")
     catalog = Catalog.build(models_dir)
     pool = WorkerPool(budget)
 
@@ -190,6 +267,8 @@ def create_app(models_dir=None, budget: Budget | None = None):
 
     routes = [
         Route("/", index, methods=["GET"]),
+        Route("/api/i18n", languages, methods=["GET"]),
+        Route("/api/i18n/{lang}", page_texts, methods=["GET"]),
         Route("/api/models", models, methods=["GET"]),
         Route("/api/models/{name}", model, methods=["GET"]),
         Route("/api/simulate", simulate, methods=["POST"]),
@@ -199,4 +278,5 @@ def create_app(models_dir=None, budget: Budget | None = None):
     app = Starlette(routes=routes, lifespan=lifespan,
                     exception_handlers={404: _not_found, 405: _not_found})
     app.state.catalog, app.state.budget, app.state.pool = catalog, budget, pool
+    app.state.lang = lang
     return app

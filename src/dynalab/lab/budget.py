@@ -14,6 +14,7 @@ not include a fresh worker's start-up.
 
 from __future__ import annotations
 
+import contextvars
 import os
 import queue
 import socket
@@ -23,6 +24,10 @@ import threading
 from multiprocessing.connection import Connection
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+
+from .. import i18n
+
+_ = i18n._  # gettext's _, assigned: the lab's modules import no name `_x` (test_lab_api)
 
 __all__ = ["Budget", "BudgetExceeded", "ServerBusy", "WorkerPool", "WorkerError", "serve_worker"]
 
@@ -58,9 +63,11 @@ class Budget:
         for name in ("wall_s", "max_steps", "max_rows", "workers"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-                raise ValueError(f"Budget: `{name}` must be a number > 0, got {value!r}")
+                raise ValueError(_("Budget: `{name}` must be a number > 0, got {got!r}")
+                                 .format(name=name, got=value))
         if isinstance(self.queue, bool) or not isinstance(self.queue, int) or self.queue < 0:
-            raise ValueError(f"Budget: `queue` must be an integer >= 0, got {self.queue!r}")
+            raise ValueError(_("Budget: `queue` must be an integer >= 0, got {got!r}")
+                             .format(got=self.queue))
 
 
 class BudgetExceeded(Exception):
@@ -136,7 +143,7 @@ class _Worker:
     def call(self, message, wall_s: float):
         if not self.ready:
             if not self.conn.poll(START_TIMEOUT) or self.conn.recv() != "ready":
-                raise WorkerError("a lab worker did not start")
+                raise WorkerError(_("a lab worker did not start"))
             self.ready = True
         self.conn.send(message)
         if not self.conn.poll(wall_s):
@@ -205,13 +212,15 @@ class WorkerPool:
                 reply = worker.call((function, argument), self.budget.wall_s)
             except TimeoutError:
                 self._retire(worker)
-                raise BudgetExceeded("time", f"the run was stopped: wall-time budget of "
-                                     f"{self.budget.wall_s:g} s reached (shorten tspan, "
-                                     "loosen RelTol/AbsTol or raise MaxStep)") from None
+                raise BudgetExceeded("time", _(
+                    "the run was stopped: wall-time budget of {seconds:g} s reached (shorten "
+                    "tspan, loosen RelTol/AbsTol or raise MaxStep)")
+                    .format(seconds=self.budget.wall_s)) from None
             except (EOFError, OSError, WorkerError) as exc:
                 self._retire(worker)
-                raise WorkerError(f"the simulation's worker process ended without an answer "
-                                  f"(out of memory?): {type(exc).__name__}") from None
+                raise WorkerError(_("the simulation's worker process ended without an "
+                                    "answer (out of memory?): {kind}")
+                                  .format(kind=type(exc).__name__)) from None
             except BaseException:
                 self._retire(worker)
                 raise
@@ -237,13 +246,15 @@ class WorkerPool:
 
         with self._lock:
             if self._pending >= self.budget.workers + self.budget.queue:
-                raise ServerBusy("the lab is busy: every worker is running and the queue is "
-                                 "full; try again in a moment")
+                raise ServerBusy(_("the lab is busy: every worker is running and the queue "
+                                   "is full; try again in a moment"))
             self._pending += 1
         try:
             loop = asyncio.get_running_loop()
-            return await loop.run_in_executor(self._threads, self._run_blocking, function,
-                                              argument)
+            # in the caller's context: its messages in the request's language
+            context = contextvars.copy_context()
+            return await loop.run_in_executor(self._threads, context.run, self._run_blocking,
+                                              function, argument)
         finally:
             with self._lock:
                 self._pending -= 1

@@ -6,7 +6,8 @@ check the body again with `dynalab.lab.api.parse_request`, run it through
 `dynalab.simulate` (open loop) or `dynalab.control.scenario` (``control``),
 and return JSON-ready values (NaN and infinities as None) or a file's bytes.
 Files are made in a private temporary folder of the worker and read back:
-nothing the client sends names a path.
+nothing the client sends names a path. A job runs in the request's language
+(``job["lang"]``, `dynalab.i18n.language`): its messages, the check's verdict, the figure.
 """
 
 from __future__ import annotations
@@ -19,7 +20,11 @@ import zipfile
 
 import numpy as np
 
-from .api import ApiError, Catalog, Entry, parse_request
+from .. import i18n
+from ..i18n import N_
+from .api import ApiError, Catalog, Entry, field_error, parse_request
+
+_ = i18n._  # gettext's _, assigned: the lab's modules import no name `_x` (test_lab_api)
 
 __all__ = ["simulate_job", "export_job", "EXPORTS"]
 
@@ -27,6 +32,8 @@ __all__ = ["simulate_job", "export_job", "EXPORTS"]
 EXPORTS = {"csv": (".csv", "text/csv; charset=utf-8"), "mat": (".mat", "application/x-matlab-data"),
            "png": (".png", "image/png"), "m": ("_octave.zip", "application/zip")}
 _catalogs: dict = {}
+#: The budgets a solver's message may name (`_budget_error`), as the messages say them.
+BUDGET_NAMES = {"steps": N_("steps"), "rows": N_("rows")}
 
 
 def _catalog(entries) -> Catalog:
@@ -69,7 +76,7 @@ def _scenario(req):
         return scenario(req.entry.name, c["name"], track=c["track"], umax=c["umax"], Ts=c["Ts"],
                         x0=req.x0, params=req.params or None, tspan=req.tspan)
     except (TypeError, ValueError) as exc:
-        raise ApiError(f"control: {' '.join(str(exc).split())}", "control") from None
+        raise field_error("control", exc) from None
 
 
 def _run(req, budget):
@@ -89,18 +96,20 @@ def _run(req, budget):
         text = " ".join(str(exc).split())
         kind = _budget_error(text)
         if kind is not None:
-            raise ApiError(f"stopped before the start: the server's {kind} budget: {text}",
-                           None, budget=kind) from None
+            raise ApiError(_("stopped before the start: the server's {kind} budget: {why}")
+                           .format(kind=i18n._(BUDGET_NAMES[kind]), why=text),
+                           budget=kind) from None
         if isinstance(exc, ArithmeticError) or text.startswith("math "):
-            text = (f"the model's equations cannot be evaluated ({text}); check x0, u and "
-                    "params")
+            text = (_("the model's equations cannot be evaluated ({why}); check x0, u and "
+                      "params").format(why=text))
         raise ApiError(text, None) from None
     elapsed = time.perf_counter() - start
     if not res.success:
         kind = _budget_error(res.message)
         if kind is not None:
-            raise ApiError(f"the run was stopped: the server's {kind} budget: {res.message}",
-                           None, budget=kind)
+            raise ApiError(_("the run was stopped: the server's {kind} budget: {why}")
+                           .format(kind=i18n._(BUDGET_NAMES[kind]), why=res.message),
+                           budget=kind)
     return res, scn, elapsed
 
 
@@ -140,6 +149,11 @@ def _check(res):
 
 def simulate_job(job: dict) -> dict:
     """``POST /api/simulate``: the frames, stats, check, switches, reference and geometry."""
+    with i18n.language(job.get("lang")):
+        return _simulate(job)
+
+
+def _simulate(job: dict) -> dict:
     from ..control.scenarios import reference_rows
 
     req = parse_request(job["data"], _catalog(job["entries"]))
@@ -200,6 +214,11 @@ def _zip(folder) -> bytes:
 
 def export_job(job: dict) -> tuple[str, str, bytes]:
     """``POST /api/export/{fmt}``: ``(file name, media type, bytes)``."""
+    with i18n.language(job.get("lang")):
+        return _export(job)
+
+
+def _export(job: dict) -> tuple[str, str, bytes]:
     from ..cli_control import plot_extras, write_csv
     from ..export_m import ExportError
 
@@ -215,7 +234,7 @@ def export_job(job: dict) -> tuple[str, str, bytes]:
             except ExportError as exc:
                 raise ApiError(" ".join(str(exc).split()), None) from None
             return stem + suffix, media, _zip(folder)
-        res, scn, _ = _run(req, job["budget"])
+        res, scn, _elapsed = _run(req, job["budget"])
         if fmt == "csv":
             if scn is None:
                 res.to_csv(path)
