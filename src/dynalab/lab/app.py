@@ -114,6 +114,7 @@ def _handled(endpoint):
             lang = _language(request)
         except ApiError as exc:
             return _error(exc)
+        request.state.server_language = request.app.state.lang or current_language()
         with language(lang):
             try:
                 return await endpoint(request)
@@ -134,8 +135,9 @@ def _in_language(lang, function, *args):
 async def languages(request):
     from starlette.responses import JSONResponse
 
-    default = request.app.state.lang or current_language()
-    return JSONResponse({"languages": list(LANGUAGES), "default": default}, headers=_HEADERS)
+    # the server's own (the page chooses: the user's, else the browser's, else this one)
+    return JSONResponse({"languages": list(LANGUAGES), "default": request.state.server_language},
+                        headers=_HEADERS)
 
 
 @_handled

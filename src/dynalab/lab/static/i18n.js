@@ -1,151 +1,55 @@
-// Every text of the lab page, by id, in English and Spanish.
-// Kept in one table so it can move to dynalab's translation catalog (issue 17) as is.
-// Placeholders: {name} is replaced by lab.js (text only: never parsed as HTML).
+// The lab page's texts by id, from dynalab's translation catalog: GET /api/i18n/{lang}
+// answers {id: text} in that language (the English texts are src/dynalab/lab/page_texts.py,
+// their translations the catalog's .po files). The ids are the page's: data-i18n="..." in
+// index.html, t("...") in lab.js. Placeholders: {name} is replaced by t() (text only: the
+// page never parses a text as HTML).
 "use strict";
 
-window.LAB_I18N = {
-  en: {
-    "app.title": "dynalab lab",
-    "app.subtitle": "Simulate, plot and animate nonlinear dynamical systems",
-    "lang.label": "Language",
-    "model.label": "Model",
-    "model.loading": "Loading models…",
-    "model.states": "States",
-    "model.inputs": "Inputs",
-    "model.parameters": "Parameters",
-    "model.equations": "Equations",
-    "model.equations.text": "As text",
-    "col.name": "Name",
-    "col.unit": "Unit",
-    "col.value": "Value",
-    "col.description": "Description",
-    "setup.title": "Scenario",
-    "setup.params": "Parameters",
-    "setup.x0": "Initial state",
-    "setup.input": "Input",
-    "setup.input.default": "Model default",
-    "setup.input.default.hint": "The model's own input (as dynalab run without --u), see the equations.",
-    "setup.input.constant": "Constant",
-    "setup.input.expression": "Expression u(t, x)",
-    "setup.input.hint": "e.g. 0.02*sin(2*pi*t); one expression per input, separated by commas",
-    "setup.input.none": "This model has no inputs.",
-    "setup.control": "Controller",
-    "setup.control.none": "None (open loop)",
-    "setup.control.umax": "Input limit umax",
-    "setup.control.Ts": "Sample time Ts [s]",
-    "setup.control.track": "Track",
-    "setup.solver": "Solver",
-    "setup.reltol": "RelTol",
-    "setup.abstol": "AbsTol",
-    "setup.t0": "Start time t0 [s]",
-    "setup.tf": "Final time tf [s]",
-    "setup.check": "Convergence check (rerun 1000x tighter)",
-    "setup.live": "Live: re-simulate while moving sliders",
-    "run": "Run",
-    "running": "Running…",
-    "results.title": "Results",
-    "results.empty": "Choose a model and press Run.",
-    "results.curves": "Curves",
-    "results.input": "Input",
-    "results.reference": "reference",
-    "results.time": "t [s]",
-    "anim.title": "Mechanism",
-    "anim.play": "Play",
-    "anim.pause": "Pause",
-    "anim.speed": "Speed",
-    "anim.scrub": "Time cursor",
-    "anim.none": "This model has no drawing: follow the time cursor on the curves.",
-    "stats.title": "Run",
-    "stats.nsteps": "steps",
-    "stats.nfailed": "failed",
-    "stats.nfevals": "f-evals",
-    "stats.elapsed": "time",
-    "stats.switches": "controller switches",
-    "check.title": "Convergence",
-    "check.none": "not checked (tick the convergence check)",
-    "downloads.title": "Downloads",
-    "downloads.csv": "CSV",
-    "downloads.mat": ".mat",
-    "downloads.png": "PNG figure",
-    "downloads.m": "Octave .m (zip)",
-    "error.network": "The lab server did not answer ({detail}).",
-    "error.notnumber": "{field}: expected a number, got '{value}'",
-    "error.http": "Request failed with HTTP {status}.",
-    "error.busy": "The server is busy: try again in a moment.",
-    "error.toolarge": "The request is too large.",
-    "warn.unsuccessful": "The solver stopped early: {message}",
-    "live.slow": "Live update paused: the last run took {ms} ms (over 50 ms). Press Run.",
-  },
-  es: {
-    "app.title": "laboratorio dynalab",
-    "app.subtitle": "Simular, graficar y animar sistemas dinámicos no lineales",
-    "lang.label": "Idioma",
-    "model.label": "Modelo",
-    "model.loading": "Cargando modelos…",
-    "model.states": "Estados",
-    "model.inputs": "Entradas",
-    "model.parameters": "Parámetros",
-    "model.equations": "Ecuaciones",
-    "model.equations.text": "Como texto",
-    "col.name": "Nombre",
-    "col.unit": "Unidad",
-    "col.value": "Valor",
-    "col.description": "Descripción",
-    "setup.title": "Escenario",
-    "setup.params": "Parámetros",
-    "setup.x0": "Estado inicial",
-    "setup.input": "Entrada",
-    "setup.input.default": "Predeterminada",
-    "setup.input.default.hint": "La entrada propia del modelo (como dynalab run sin --u), ver las ecuaciones.",
-    "setup.input.constant": "Constante",
-    "setup.input.expression": "Expresión u(t, x)",
-    "setup.input.hint": "p. ej. 0.02*sin(2*pi*t); una expresión por entrada, separadas por comas",
-    "setup.input.none": "Este modelo no tiene entradas.",
-    "setup.control": "Controlador",
-    "setup.control.none": "Ninguno (lazo abierto)",
-    "setup.control.umax": "Límite de entrada umax",
-    "setup.control.Ts": "Periodo de muestreo Ts [s]",
-    "setup.control.track": "Seguir",
-    "setup.solver": "Integrador",
-    "setup.reltol": "RelTol",
-    "setup.abstol": "AbsTol",
-    "setup.t0": "Tiempo inicial t0 [s]",
-    "setup.tf": "Tiempo final tf [s]",
-    "setup.check": "Verificar convergencia (repetir 1000 veces más estricto)",
-    "setup.live": "En vivo: simular de nuevo al mover los deslizadores",
-    "run": "Simular",
-    "running": "Simulando…",
-    "results.title": "Resultados",
-    "results.empty": "Elija un modelo y pulse Simular.",
-    "results.curves": "Curvas",
-    "results.input": "Entrada",
-    "results.reference": "referencia",
-    "results.time": "t [s]",
-    "anim.title": "Mecanismo",
-    "anim.play": "Reproducir",
-    "anim.pause": "Pausa",
-    "anim.speed": "Velocidad",
-    "anim.scrub": "Cursor de tiempo",
-    "anim.none": "Este modelo no tiene dibujo: siga el cursor de tiempo en las curvas.",
-    "stats.title": "Ejecución",
-    "stats.nsteps": "pasos",
-    "stats.nfailed": "fallidos",
-    "stats.nfevals": "evaluaciones de f",
-    "stats.elapsed": "tiempo",
-    "stats.switches": "cambios de controlador",
-    "check.title": "Convergencia",
-    "check.none": "sin verificar (marque la verificación de convergencia)",
-    "downloads.title": "Descargas",
-    "downloads.csv": "CSV",
-    "downloads.mat": ".mat",
-    "downloads.png": "Figura PNG",
-    "downloads.m": "Octave .m (zip)",
-    "error.network": "El servidor del laboratorio no respondió ({detail}).",
-    "error.notnumber": "{field}: se esperaba un número, se recibió '{value}'",
-    "error.http": "La petición falló con HTTP {status}.",
-    "error.busy": "El servidor está ocupado: inténtelo de nuevo en un momento.",
-    "error.toolarge": "La petición es demasiado grande.",
-    "warn.unsuccessful": "El integrador se detuvo antes de tiempo: {message}",
-    "live.slow": "Actualización en vivo en pausa: la última ejecución tardó {ms} ms (más de 50 ms). Pulse Simular.",
-  },
-};
+window.dynalabI18n = (function () {
+  const tables = {};   // lang -> {id: text}, each fetched once
+  let current = null;  // the language t() speaks
+
+  /** The table of `lang`, fetched the first time. */
+  async function load(lang) {
+    if (!tables[lang]) {
+      const resp = await fetch("/api/i18n/" + encodeURIComponent(lang),
+                               { headers: { "Accept": "application/json" } });
+      if (!resp.ok) throw new Error("GET /api/i18n/" + lang + ": HTTP " + resp.status);
+      tables[lang] = await resp.json();
+    }
+    return tables[lang];
+  }
+
+  /** The server's languages and its own language: {languages: [...], default: "en"}. */
+  async function languages() {
+    const resp = await fetch("/api/i18n", { headers: { "Accept": "application/json" } });
+    if (!resp.ok) throw new Error("GET /api/i18n: HTTP " + resp.status);
+    return resp.json();
+  }
+
+  /** The page's language: the user's choice (`saved`), else the browser's first language
+   *  the server speaks (navigator.languages: "es-MX" -> "es"), else the server's. */
+  function choose(saved, browser, available, serverDefault) {
+    const code = (tag) => String(tag || "").trim().toLowerCase().split(/[-_]/)[0];
+    if (saved && available.includes(saved)) return saved;
+    for (const tag of browser || []) if (available.includes(code(tag))) return code(tag);
+    return available.includes(serverDefault) ? serverDefault : available[0];
+  }
+
+  function has(lang) { return Boolean(tables[lang]); }
+
+  /** t() speaks `lang` from now on (its table is loaded: see load()). */
+  function use(lang) { current = lang; }
+
+  /** The text `key` in the current language, its {name} placeholders replaced by `vars`. */
+  function t(key, vars) {
+    const table = tables[current] || {};
+    const other = tables.en || {};  // English, the source: it has every id
+    let text = table[key] !== undefined ? table[key] : other[key] !== undefined ? other[key] : key;
+    for (const [k, v] of Object.entries(vars || {})) text = text.split("{" + k + "}").join(String(v));
+    return text;
+  }
+
+  return { load: load, languages: languages, choose: choose, has: has, use: use, t: t,
+           get lang() { return current; } };
+})();

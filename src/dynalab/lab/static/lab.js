@@ -1,34 +1,69 @@
 // The dynalab lab page: builds the scenario form from GET /api/models/{name}, runs
 // POST /api/simulate, draws the curves (uPlot) and the mechanism (2-D canvas), and
-// downloads POST /api/export/{fmt}. Plain JS, no build step; all texts come from i18n.js.
+// downloads POST /api/export/{fmt}. Plain JS, no build step. Every text is by id from
+// dynalab's catalog (i18n.js: GET /api/i18n/{lang}); the API answers in the page's language
+// (each request says it in Accept-Language), so model texts and messages follow it.
 "use strict";
 
 (function () {
   const $ = (id) => document.getElementById(id);
   const LIVE_LIMIT_S = 0.05;   // sliders re-simulate while a run takes under this
   const DEBOUNCE_MS = 120;
+  const I18N = window.dynalabI18n;
   const state = {
-    lang: "en", model: null, result: null, plots: [], frame: 0,
+    lang: null, model: null, result: null, plots: [], frame: 0,
     playing: false, lastTick: 0, simTime: 0, lastElapsed: 0, seq: 0, equationsRendered: false,
     spanEdited: false,
   };
 
   // ---- texts ------------------------------------------------------------
-  function t(key, vars) {
-    const table = window.LAB_I18N[state.lang] || window.LAB_I18N.en;
-    let text = table[key] !== undefined ? table[key] : window.LAB_I18N.en[key] || key;
-    for (const [k, v] of Object.entries(vars || {})) text = text.split("{" + k + "}").join(String(v));
-    return text;
-  }
+  const t = (key, vars) => I18N.t(key, vars);
 
+  // The page's texts in `lang`, whose table is loaded (at once: no request on the way).
   function applyLanguage(lang) {
-    state.lang = window.LAB_I18N[lang] ? lang : "en";
-    document.documentElement.lang = state.lang;
-    try { localStorage.setItem("dynalab.lang", state.lang); } catch (e) { /* private mode */ }
-    $("lang").value = state.lang;
+    state.lang = lang;
+    I18N.use(lang);
+    document.documentElement.lang = lang;
+    $("lang").value = lang;
     for (const el of document.querySelectorAll("[data-i18n]")) el.textContent = t(el.dataset.i18n);
     $("play").textContent = t(state.playing ? "anim.pause" : "anim.play");
+    if ($("run").disabled) $("run").textContent = t("running");
     if (state.result) { renderSummary(); drawCurves(); }
+  }
+
+  // The user's choice: kept for the next visit; the model's texts asked again in `lang`.
+  async function changeLanguage(lang) {
+    try { localStorage.setItem("dynalab.lang", lang); } catch (e) { /* private mode */ }
+    if (!I18N.has(lang)) await I18N.load(lang);
+    applyLanguage(lang);
+    await refreshModelTexts(lang);
+  }
+
+  // The catalog's titles and the model's descriptions and notes in `lang`; the form keeps
+  // what the user typed (only texts change).
+  async function refreshModelTexts(lang) {
+    const data = await (await api("/api/models")).json();
+    if (lang !== state.lang) return;   // changed again meanwhile
+    const titles = new Map(data.models.map((m) => [m.name, m.title]));
+    for (const o of $("model").options)
+      if (titles.has(o.value)) o.textContent = o.value + " — " + titles.get(o.value);
+    const name = state.model && state.model.name;
+    if (!name) return;
+    const m = await (await api("/api/models/" + encodeURIComponent(name))).json();
+    if (lang !== state.lang || !state.model || state.model.name !== name) return;
+    for (const key of ["title", "description", "equations", "controls"]) state.model[key] = m[key];
+    $("model-description").textContent = m.description || m.title || "";
+    $("equations").textContent = m.equations || "";
+    for (const p of m.parameters) {
+      const wrap = document.querySelector('#params label[data-param-for="' + CSS.escape(p.name) + '"]');
+      if (!wrap) continue;
+      wrap.title = p.description || "";
+      const small = wrap.querySelector("small");
+      if (small) small.textContent = p.description || "";
+      else if (p.description) wrap.append(el("small", {}, p.description));
+    }
+    const c = (m.controls || []).find((k) => k.name === $("control").value);
+    $("control-description").textContent = c ? c.description || "" : "";
   }
 
   // ---- numbers and fields -------------------------------------------------
@@ -62,7 +97,7 @@
 
   // A parameter: a number box and a slider from 0 to 2x its default (log-free, classroom range).
   function paramField(p) {
-    const wrap = el("label", { class: "param", title: p.description || "" });
+    const wrap = el("label", { class: "param", title: p.description || "", "data-param-for": p.name });
     wrap.append(el("span", {}, labelled(p.name, p.unit)));
     const box = el("input", { type: "text", value: String(p.value),
       "data-param": p.name, "data-field": "params." + p.name });
@@ -87,9 +122,12 @@
   }
 
   // ---- models -------------------------------------------------------------
+  // The API answers in the page's language (dynalab.lab.language: Accept-Language).
   async function api(path, body) {
-    const init = body === undefined ? {} : {
-      method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) };
+    const headers = state.lang ? { "Accept-Language": state.lang } : {};
+    const init = body === undefined ? { headers: headers } : {
+      method: "POST", headers: Object.assign({ "Content-Type": "application/json" }, headers),
+      body: JSON.stringify(body) };
     let resp;
     try { resp = await fetch(path, init); } catch (e) {
       throw { error: t("error.network", { detail: e.message || e }), field: null };
@@ -455,7 +493,7 @@
 
   // ---- wiring ----------------------------------------------------------------------------
   function wire() {
-    $("lang").addEventListener("change", () => applyLanguage($("lang").value));
+    $("lang").addEventListener("change", () => changeLanguage($("lang").value).catch(showError));
     $("model").addEventListener("change", () => chooseModel($("model").value).catch(showError));
     $("run").addEventListener("click", () => run(false));
     $("control").addEventListener("change", controlChanged);
@@ -476,12 +514,23 @@
     });
   }
 
-  let saved = null;
-  try { saved = localStorage.getItem("dynalab.lang"); } catch (e) { /* private mode */ }
-  const browser = (navigator.language || "en").slice(0, 2);
+  // The page's language: the user's last choice, else the browser's, else the server's
+  // (dynalab serve --lang). Every language's table is fetched before the form is built, so
+  // that switching later is at once.
+  async function start() {
+    let saved = null;
+    try { saved = localStorage.getItem("dynalab.lang"); } catch (e) { /* private mode */ }
+    const info = await I18N.languages();
+    const lang = I18N.choose(saved, navigator.languages || [navigator.language], info.languages,
+                             info.default);
+    await I18N.load(lang);
+    await Promise.all(info.languages.map((l) => I18N.load(l).catch(() => null)));
+    applyLanguage(lang);
+    await loadModels();
+  }
+
   wire();
-  applyLanguage(saved || (window.LAB_I18N[browser] ? browser : "en"));
-  loadModels().catch(showError);
+  start().catch(showError);
   // For scripts and tests: the page's state, read-only by convention.
   window.dynalabLab = { state: state, run: run, setFrame: setFrame };
 })();
