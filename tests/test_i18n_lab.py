@@ -158,7 +158,7 @@ def test_api_error_in_the_request_language(client):
         "no existe la página: /api/nothing"
     big = _post(client, "/api/simulate", {"model": "furuta", "u": " " * (65 * 1024)}, SPANISH)
     assert big.status_code == 413
-    assert big.json()["error"] == "el cuerpo de la solicitud pasa de 64 KiB"
+    assert big.json()["error"] == "el cuerpo de la solicitud excede 64 KiB"
 
 
 def test_server_language_is_the_default():
@@ -206,8 +206,8 @@ def test_worker_answers_in_the_request_language(client):
     body = {"model": "scara", "options": {"MaxStep": 1e-9}}
     r = _post(client, "/api/simulate", body, SPANISH)
     assert r.status_code == 422 and r.json()["budget"] == "steps"
-    assert r.json()["error"].startswith("detenida antes de empezar: el límite de pasos del "
-                                        "servidor: ")
+    assert r.json()["error"].startswith("la ejecución se detuvo antes de iniciar: el límite "
+                                        "de pasos del servidor: ")
     r = _post(client, "/api/simulate", body)
     assert r.json()["error"].startswith("stopped before the start: the server's steps budget: ")
 

@@ -28,6 +28,7 @@
     for (const el of document.querySelectorAll("[data-i18n]")) el.textContent = t(el.dataset.i18n);
     $("play").textContent = t(state.playing ? "anim.pause" : "anim.play");
     if ($("run").disabled) $("run").textContent = t("running");
+    if (!$("live-note").hidden) showLiveNote();
     if (state.result) { renderSummary(); drawCurves(); }
   }
 
@@ -304,14 +305,15 @@
     }
   }
 
+  function showLiveNote() {
+    $("live-note").hidden = false;
+    $("live-note").textContent = t("live.slow", { ms: Math.round(state.lastElapsed * 1000) });
+  }
+
   let liveTimer = null;
   function liveRun() {
     if (!$("live").checked || !state.result) return;
-    if (state.lastElapsed >= LIVE_LIMIT_S) {
-      $("live-note").hidden = false;
-      $("live-note").textContent = t("live.slow", { ms: Math.round(state.lastElapsed * 1000) });
-      return;
-    }
+    if (state.lastElapsed >= LIVE_LIMIT_S) { showLiveNote(); return; }
     clearTimeout(liveTimer);
     liveTimer = setTimeout(() => run(true), DEBOUNCE_MS);
   }
