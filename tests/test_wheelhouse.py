@@ -11,9 +11,10 @@ manylinux_2_28_aarch64 --only-binary=:all: --python-version 3.11``, download onl
 
 ``pip download`` needs the network: the tests run with ``DYNALAB_REQUIRE_WHEELHOUSE=1``
 (CI sets it on the README stage; a failure is then a failure) and are skipped otherwise.
-Measured on the shared 2-core x86-64 machine, pip's cache warm: 35-70 s for the first test
-(wheel 4-9 s, download 7-11 s, venv 5-6 s, offline install 19-31 s), 6-15 s for the second;
-the wheelhouses: 20 files, 76 MiB (x86-64, lab), 22 files, 80 MiB (aarch64, lab and symbolic).
+Measured on the shared 2-core x86-64 machine, pip's cache warm, the whole module: 46 s
+(wheel 4 s, download 7 s, venv 5 s, offline install 19 s, aarch64 download 6 s; 38 s of CPU)
+with the machine quiet, up to 170 s with it loaded by other work (load average 15). The
+wheelhouses: 20 files, 76 MiB (x86-64, lab); 22 files, 80 MiB (aarch64, lab and symbolic).
 """
 
 from __future__ import annotations
@@ -113,8 +114,9 @@ def _spanish_env():
 def _dev_env(env):
     """The same environment for the development install (this test's interpreter)."""
     dev = dict(env)
-    if os.environ.get("PYTHONPATH"):
-        dev["PYTHONPATH"] = os.environ["PYTHONPATH"]
+    if os.environ.get("PYTHONPATH"):  # absolute: the commands run in another folder
+        dev["PYTHONPATH"] = os.pathsep.join(os.path.abspath(p) for p in
+                                            os.environ["PYTHONPATH"].split(os.pathsep) if p)
     return dev
 
 
@@ -173,6 +175,9 @@ def test_installed_from_the_wheelhouse_alone(installed):
 
 def test_same_numbers_as_the_development_install(installed):
     venv, work = installed
+    dev = _run([sys.executable, "-c", "import dynalab; print(dynalab.__file__)"],
+               env=_dev_env(_clean_env()), cwd=work).stdout.strip()
+    assert pathlib.Path(dev).resolve().is_relative_to(ROOT), f"not this repository's: {dev}"
     _run([str(venv / "bin" / "dynalab"), "run", "pendulum", "--format", "csv", "--out",
           str(work / "wheel")], env=_clean_env(), cwd=work)
     _run([sys.executable, "-m", "dynalab", "run", "pendulum", "--format", "csv", "--out",
