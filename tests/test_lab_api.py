@@ -473,8 +473,11 @@ def test_lab_modules_import_no_private_name():
     for path in sorted((ROOT / "src" / "dynalab" / "lab").glob("*.py")):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             if isinstance(node, ast.ImportFrom) and node.module != "__future__":
+                # gettext's _ and N_ from dynalab.i18n are public by convention
+                gettext_names = (node.module or "").endswith("i18n") and ("_", "N_")
                 found += [f"{path.name}: {a.name}" for a in node.names
-                          if a.name.startswith("_") and not a.name.startswith("__")]
+                          if a.name.startswith("_") and not a.name.startswith("__")
+                          and a.name not in (gettext_names or ())]
     assert found == []
 
 

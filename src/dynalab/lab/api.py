@@ -22,11 +22,9 @@ import threading
 from dataclasses import dataclass, field
 from typing import Any
 
-from .. import i18n
-from ..i18n import N_, ngettext
 from ..solvers.step_control import ABSTOL_DEFAULT, RELTOL_DEFAULT
+from ..i18n import _, N_, ngettext
 
-_ = i18n._  # gettext's _, assigned: the lab's modules import no name `_x` (test_lab_api)
 
 __all__ = ["ApiError", "Catalog", "Request", "parse_json", "parse_request",
            "ALLOWED_OPTIONS", "SOLVERS", "MAX_POINTS", "MAX_BODY"]
@@ -65,7 +63,7 @@ class ApiError(ValueError):
 def shown(text: str) -> str:
     """A text marked with ``N_`` where it is defined (a model's description, a parameter's,
     the ``equations`` notes), in the current language; ``""`` stays ``""``."""
-    return i18n._(text) if text else text
+    return _(text) if text else text
 
 
 def _one_line(exc: BaseException) -> str:
@@ -365,7 +363,7 @@ def _control(data, entry, u, solver, check):
     for bad, name, why in refused:
         if bad:
             raise ApiError(_("{name} cannot be used with control ({why}); remove it")
-                           .format(name=name, why=i18n._(why)), field=name)
+                           .format(name=name, why=_(why)), field=name)
     name = ctrl.get("name")
     if name not in SCENARIOS[entry.name]:
         raise ApiError(_("control: unknown control {name!r} for {model}; choose from {choices}")

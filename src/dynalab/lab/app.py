@@ -29,13 +29,11 @@ import contextlib
 import os
 import threading
 
-from .. import i18n
-from ..i18n import LANGUAGES, check_language, current_language, language
+from ..i18n import _, LANGUAGES, check_language, current_language, language
 from .api import MAX_BODY, ApiError, Catalog, describe, list_entry, parse_json, parse_request
 from .budget import Budget, BudgetExceeded, ServerBusy, WorkerError, WorkerPool
 from .language import request_language
 
-_ = i18n._  # gettext's _, assigned: the lab's modules import no name `_x` (test_lab_api)
 
 __all__ = ["create_app", "STATIC_DIR"]
 

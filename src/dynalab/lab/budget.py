@@ -25,9 +25,8 @@ from multiprocessing.connection import Connection
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
-from .. import i18n
+from ..i18n import _
 
-_ = i18n._  # gettext's _, assigned: the lab's modules import no name `_x` (test_lab_api)
 
 __all__ = ["Budget", "BudgetExceeded", "ServerBusy", "WorkerPool", "WorkerError", "serve_worker"]
 

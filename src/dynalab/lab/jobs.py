@@ -20,11 +20,9 @@ import zipfile
 
 import numpy as np
 
-from .. import i18n
-from ..i18n import N_
+from ..i18n import _, N_, language
 from .api import ApiError, Catalog, Entry, field_error, parse_request
 
-_ = i18n._  # gettext's _, assigned: the lab's modules import no name `_x` (test_lab_api)
 
 __all__ = ["simulate_job", "export_job", "EXPORTS"]
 
@@ -97,7 +95,7 @@ def _run(req, budget):
         kind = _budget_error(text)
         if kind is not None:
             raise ApiError(_("stopped before the start: the server's {kind} budget: {why}")
-                           .format(kind=i18n._(BUDGET_NAMES[kind]), why=text),
+                           .format(kind=_(BUDGET_NAMES[kind]), why=text),
                            budget=kind) from None
         if isinstance(exc, ArithmeticError) or text.startswith("math "):
             text = (_("the model's equations cannot be evaluated ({why}); check x0, u and "
@@ -108,7 +106,7 @@ def _run(req, budget):
         kind = _budget_error(res.message)
         if kind is not None:
             raise ApiError(_("the run was stopped: the server's {kind} budget: {why}")
-                           .format(kind=i18n._(BUDGET_NAMES[kind]), why=res.message),
+                           .format(kind=_(BUDGET_NAMES[kind]), why=res.message),
                            budget=kind)
     return res, scn, elapsed
 
@@ -149,7 +147,7 @@ def _check(res):
 
 def simulate_job(job: dict) -> dict:
     """``POST /api/simulate``: the frames, stats, check, switches, reference and geometry."""
-    with i18n.language(job.get("lang")):
+    with language(job.get("lang")):
         return _simulate(job)
 
 
@@ -214,7 +212,7 @@ def _zip(folder) -> bytes:
 
 def export_job(job: dict) -> tuple[str, str, bytes]:
     """``POST /api/export/{fmt}``: ``(file name, media type, bytes)``."""
-    with i18n.language(job.get("lang")):
+    with language(job.get("lang")):
         return _export(job)
 
 

@@ -16,10 +16,8 @@ requests keep their own); the jobs carry it to the worker processes.
 
 from __future__ import annotations
 
-from .. import i18n
-from ..i18n import LANGUAGES, check_language, current_language
+from ..i18n import _, LANGUAGES, check_language, current_language
 
-_ = i18n._  # gettext's _, assigned: the lab's modules import no name `_x` (test_lab_api)
 
 __all__ = ["request_language", "from_accept_language"]
 

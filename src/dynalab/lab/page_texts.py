@@ -8,8 +8,7 @@ page's (``data-i18n="setup.x0"`` in ``static/index.html``, ``t("run")`` in ``sta
 
 from __future__ import annotations
 
-from .. import i18n
-from ..i18n import N_
+from ..i18n import _, N_, language
 
 __all__ = ["TEXTS", "page_texts"]
 
@@ -96,6 +95,6 @@ UNTRANSLATED = frozenset(key for key, text in TEXTS.items() if text in
 
 def page_texts(lang: str) -> dict:
     """Every page text in ``lang`` (one of `dynalab.i18n.LANGUAGES`): id -> text."""
-    with i18n.language(lang):
-        return {key: text if key in UNTRANSLATED else i18n._(text)
+    with language(lang):
+        return {key: text if key in UNTRANSLATED else _(text)
                 for key, text in TEXTS.items()}
