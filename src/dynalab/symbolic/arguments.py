@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from .._text import count as _count
+from ..i18n import _, ngettext
 from ..models.base import Parameter
 from .printing import FUNCTION_NAMES
 
@@ -30,18 +30,28 @@ def name_of(sym) -> str:
         return sym.name
     if isinstance(sym, sp.core.function.AppliedUndef):
         return sym.func.__name__
-    raise TypeError(f"expected a sympy symbol or dynamicsymbol, got {sym!r}")
+    raise TypeError(_("expected a sympy symbol or dynamicsymbol, got {got!r}").format(got=sym))
 
 
 def check_name(name: str, what: str, model_class: type) -> None:
     """A plain identifier, not ``_``-prefixed, not a name of the generated code nor an
     attribute of `model_class` (a parameter ``rhs`` would be hidden by the method)."""
     if not name.isidentifier() or keyword.iskeyword(name):
-        raise ValueError(f"{what} name {name!r} is not a valid identifier")
+        raise ValueError(_("{what} name {name!r} is not a valid identifier")
+                         .format(what=kind_name(what), name=name))
     if name.startswith("_"):
-        raise ValueError(f"{what} name {name!r} must not start with '_'")
+        raise ValueError(_("{what} name {name!r} must not start with '_'")
+                         .format(what=kind_name(what), name=name))
     if name in FUNCTION_NAMES or hasattr(model_class, name) or name == "geometry":
-        raise ValueError(f"{what} name {name!r} is reserved; choose another name")
+        raise ValueError(_("{what} name {name!r} is reserved; choose another name")
+                         .format(what=kind_name(what), name=name))
+
+
+def kind_name(kind: str) -> str:
+    """The noun of a kind of name (``"parameter"``) in the current language."""
+    nouns = {"coordinate": _("coordinate"), "velocity": _("velocity"), "input": _("input"),
+             "parameter": _("parameter"), "state": _("state"), "output": _("output")}
+    return nouns.get(kind, kind)
 
 
 #: Most coordinates, inputs and parameters of one model (each table).
@@ -54,27 +64,30 @@ _CONTROL_CATEGORIES = frozenset({"Cc", "Cf", "Zl", "Zp", "Cs"})
 def expression(value, what: str):
     """`value` as a sympy expression; text is refused (sympify would evaluate it as Python)."""
     if isinstance(value, str):
-        raise TypeError(f"{what}: expected a sympy expression, got a string; build it from "
-                        "sympy symbols (a model written as text is a TOML model file: "
-                        "dynalab.symbolic.load_model)")
+        raise TypeError(_("{what}: expected a sympy expression, got a string; build it from "
+                          "sympy symbols (a model written as text is a TOML model file: "
+                          "dynalab.symbolic.load_model)").format(what=what))
     try:
         expr = sp.sympify(value, strict=True)
     except (sp.SympifyError, TypeError, ValueError):
-        raise TypeError(f"{what}: expected a sympy expression or a number, got "
-                        f"{type(value).__name__}") from None
+        raise TypeError(_("{what}: expected a sympy expression or a number, got {type}")
+                        .format(what=what, type=type(value).__name__)) from None
     if not isinstance(expr, sp.Expr):
-        raise TypeError(f"{what}: expected a scalar sympy expression, got {type(expr).__name__}")
+        raise TypeError(_("{what}: expected a scalar sympy expression, got {type}")
+                        .format(what=what, type=type(expr).__name__))
     return expr
 
 
 def one_line_text(value: Any, what: str) -> str:
     """A text field (description, unit): a string of one line without control characters."""
     if not isinstance(value, str):
-        raise TypeError(f"{what}: expected text (str), got {type(value).__name__}")
+        raise TypeError(_("{what}: expected text (str), got {type}")
+                        .format(what=what, type=type(value).__name__))
     for i, ch in enumerate(value):
         if unicodedata.category(ch) in _CONTROL_CATEGORIES:
-            raise ValueError(f"{what}: control character U+{ord(ch):04X} at position {i + 1}; "
-                             "text fields are one line without control characters")
+            raise ValueError(_("{what}: control character U+{code:04X} at position {position}; "
+                               "text fields are one line without control characters")
+                             .format(what=what, code=ord(ch), position=i + 1))
     return value
 
 
@@ -83,26 +96,30 @@ def parameter(sym_name: str, value: Any, domain: str) -> Parameter:
     `Parameter` of the same name."""
     if isinstance(value, Parameter):
         if value.name != sym_name:
-            raise ValueError(f"parameter {sym_name!r}: its Parameter is named {value.name!r}")
-        one_line_text(value.unit, f"parameter {sym_name!r}: unit")
-        one_line_text(value.description, f"parameter {sym_name!r}: description")
+            raise ValueError(_("parameter {name!r}: its Parameter is named {other!r}")
+                             .format(name=sym_name, other=value.name))
+        one_line_text(value.unit, _("parameter {name!r}: unit").format(name=sym_name))
+        one_line_text(value.description, _("parameter {name!r}: description").format(name=sym_name))
         return value
-    unit, description = "", f"parameter {sym_name}"
+    unit, description = "", _("parameter {name}").format(name=sym_name)
     if isinstance(value, (tuple, list)):
         if not 1 <= len(value) <= 3:
-            raise ValueError(f"parameter {sym_name!r}: expected value, (value, unit) or "
-                             f"(value, unit, description), got {value!r}")
+            raise ValueError(_("parameter {name!r}: expected value, (value, unit) or "
+                               "(value, unit, description), got {got!r}")
+                             .format(name=sym_name, got=value))
         value, *rest = value
         if rest:
-            unit = one_line_text(rest[0], f"parameter {sym_name!r}: unit")
+            unit = one_line_text(rest[0], _("parameter {name!r}: unit").format(name=sym_name))
         if len(rest) > 1:
-            description = one_line_text(rest[1], f"parameter {sym_name!r}: description")
+            description = one_line_text(rest[1], _("parameter {name!r}: description").format(name=sym_name))
     if isinstance(value, sp.Basic):
         if not value.is_number:
-            raise ValueError(f"parameter {sym_name!r}: value must be a number, got {value}")
+            raise ValueError(_("parameter {name!r}: value must be a number, got {got}")
+                             .format(name=sym_name, got=value))
         value = float(value)
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"parameter {sym_name!r}: value must be a real number, got {value!r}")
+        raise ValueError(_("parameter {name!r}: value must be a real number, got {got!r}")
+                         .format(name=sym_name, got=value))
     return Parameter(sym_name, float(value), unit, description, domain)
 
 
@@ -121,7 +138,9 @@ def units(values, count: int, what: str) -> tuple:
         return ("",) * count
     values = (values,) if isinstance(values, str) else tuple(values)
     if len(values) != count:
-        raise ValueError(f"{what}: expected {_count(count, 'unit')}, got {len(values)}")
+        raise ValueError(ngettext("{what}: expected {n} unit, got {got}",
+                                  "{what}: expected {n} units, got {got}", count)
+                         .format(what=what, n=count, got=len(values)))
     return tuple(one_line_text(v, f"{what}[{k}]") for k, v in enumerate(values))
 
 
@@ -143,7 +162,9 @@ def defaults(values, count, what) -> tuple:
         return ()
     values = tuple(float(v) for v in np.ravel(np.asarray(values, dtype=float)))
     if len(values) != count:
-        raise ValueError(f"{what}: expected {_count(count, 'value')}, got {len(values)}")
+        raise ValueError(ngettext("{what}: expected {n} value, got {got}",
+                                  "{what}: expected {n} values, got {got}", count)
+                         .format(what=what, n=count, got=len(values)))
     if not all(np.isfinite(values)):
-        raise ValueError(f"{what}: values must be finite")
+        raise ValueError(_("{what}: values must be finite").format(what=what))
     return values

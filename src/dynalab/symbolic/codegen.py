@@ -42,6 +42,7 @@ from typing import Callable
 
 import sympy as sp
 
+from ..i18n import _
 from .codegen_first_order import FirstOrderSpec, generate_first_order
 from .kernel_form import KERNEL_FUNCTIONS, kernel_source
 from .printing import (FUNCTION_NAMES, GENERATED_NAMES, NAMESPACE, Assignment, Constants,
@@ -313,7 +314,7 @@ def _safe_names(spec: Spec) -> Spec:
     (`printing.rename_unsafe`); stray symbols and undefined functions are refused."""
     rename, changes, known = rename_unsafe(
         {"params": spec.params, "q": spec.q, "dq": spec.dq, "u": spec.u}, spec.t,
-        "coordinates, velocities, inputs, parameters")
+        _("coordinates, velocities, inputs, parameters"))
     for key in ("M", "F", "energy", "potential", "gravity", "friction", "input_forces",
                 "coriolis"):
         value = getattr(spec, key)

@@ -13,6 +13,7 @@ from typing import Callable
 
 import sympy as sp
 
+from ..i18n import _
 from .kernel_form import kernel_source
 from .printing import (Assignment, Constants, GeneratedFunction, assignment_lines,
                        checked_expression, code, compile_factory, cse_assignments,
@@ -54,7 +55,8 @@ def _safe_first_order(spec: FirstOrderSpec) -> FirstOrderSpec:
     """`spec` with every symbol the code cannot print under its own name renamed
     (the rules of `dynalab.symbolic.codegen`); stray symbols and undefined functions are refused."""
     rename, changes, known = rename_unsafe(
-        {"params": spec.params, "x": spec.x, "u": spec.u}, spec.t, "states, inputs, parameters")
+        {"params": spec.params, "x": spec.x, "u": spec.u}, spec.t,
+        _("states, inputs, parameters"))
     for key in ("f", "outputs"):
         changes[key] = tuple(checked_expression(key, value, known, rename)
                              for value in getattr(spec, key))

@@ -37,6 +37,7 @@ import numpy as np
 import sympy as sp
 
 from ..models.geometry import Geometry, finish, state_rows
+from ..i18n import _
 from . import printing
 
 __all__ = ["DrawSpec", "DrawError", "Drawing", "read_draw", "expression_parser", "plain_drawing",
@@ -95,44 +96,50 @@ class DrawSpec:
 
 def _point_name(key, value) -> str:
     if not isinstance(value, str):
-        raise DrawError(key, f"expected a point name in quotes, got {value!r}")
+        raise DrawError(key, _("expected a point name in quotes, got {got!r}").format(got=value))
     return value
 
 
 def _known(key, name, names) -> str:
     if name not in names:
-        raise DrawError(key, f"no point {name!r} (points: {', '.join(names)})")
+        raise DrawError(key, _("no point {name!r} (points: {points})")
+                        .format(name=name, points=", ".join(names)))
     return name
 
 
 def _read_points(points, parse: Callable) -> tuple[tuple, tuple, int]:
     if not isinstance(points, Mapping) or not points:
-        raise DrawError("points", 'expected a table of named points, e.g. points = { pivot = '
-                        '["0", "0"], bob = ["l*sin(th)", "-l*cos(th)"] }')
+        raise DrawError(key="points", message=_(
+            'expected a table of named points, e.g. points = {{ pivot = ["0", "0"], '
+            'bob = ["l*sin(th)", "-l*cos(th)"] }}').format())
     if len(points) > MAX_POINTS:
-        raise DrawError("points", f"{len(points)} points, at most {MAX_POINTS}")
+        raise DrawError(key="points", message=_("{n} points, at most {limit}")
+                        .format(n=len(points), limit=MAX_POINTS))
     names, coords, dim = [], [], None
     for name, value in points.items():
         key = f"points.{name}"
         if not isinstance(name, str) or not _POINT_NAME.fullmatch(name):
-            raise DrawError("points", f"point names are letters, digits and '_', starting with "
-                            f"a letter (at most 64), got {name!r}")
+            raise DrawError(key="points", message=_(
+                "point names are letters, digits and '_', starting with a letter (at most 64), "
+                "got {got!r}").format(got=name))
         if isinstance(value, (np.ndarray, sp.MatrixBase)) and (
                 len(np.shape(value)) == 1 or 1 in np.shape(value)):
             value = list(np.ravel(np.array(value, dtype=object)))  # a column of sympy
         if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)) \
                 or len(value) not in (2, 3):
-            raise DrawError(key, "expected 2 coordinates [x, y] or 3 [x, y, z] (expressions "
-                            f"in quotes), got {value!r}"[:200])
+            raise DrawError(key, _("expected 2 coordinates [x, y] or 3 [x, y, z] (expressions "
+                                   "in quotes), got {got!r}").format(got=value)[:200])
         if dim is None:
             dim = len(value)
         elif len(value) != dim:
-            raise DrawError(key, f"has {len(value)} coordinates, the first point "
-                            f"{names[0]!r} has {dim}: all points are 2-D or all are 3-D")
+            raise DrawError(key, _("has {n} coordinates, the first point {first!r} has {dim}: "
+                                   "all points are 2-D or all are 3-D")
+                            .format(n=len(value), first=names[0], dim=dim))
         row = []
         for axis, item in zip("xyz", value):
             if isinstance(item, bool):
-                raise DrawError(f"{key}.{axis}", f"expected an expression, got {item!r}")
+                raise DrawError(f"{key}.{axis}", _("expected an expression, got {got!r}")
+                                .format(got=item))
             try:
                 row.append(parse(item))
             except ValueError as exc:
@@ -144,17 +151,19 @@ def _read_points(points, parse: Callable) -> tuple[tuple, tuple, int]:
 
 def _read_links(links, names) -> tuple:
     if isinstance(links, (str, bytes)) or not isinstance(links, (list, tuple)):
-        raise DrawError("links", 'expected a list of chains of points, e.g. links = '
-                        '[["pivot", "bob"]]')
+        raise DrawError(key="links", message=_('expected a list of chains of points, e.g. '
+                                               'links = [["pivot", "bob"]]'))
     out = []
     for item in links:
         if isinstance(item, (str, bytes)) or not isinstance(item, (list, tuple)) or len(item) < 2:
-            raise DrawError("links", f'each link is a list of two or more points, e.g. '
-                            f'["pivot", "bob"], got {item!r}'[:200])
+            raise DrawError(key="links", message=_(
+                'each link is a list of two or more points, e.g. ["pivot", "bob"], '
+                'got {got!r}').format(got=item)[:200])
         chain = [_known("links", _point_name("links", end), names) for end in item]
         out.extend(zip(chain[:-1], chain[1:]))
         if len(out) > MAX_LINKS:
-            raise DrawError("links", f"more than {MAX_LINKS} links")
+            raise DrawError(key="links", message=_("more than {limit} links")
+                            .format(limit=MAX_LINKS))
     return tuple(out)
 
 
@@ -164,12 +173,14 @@ def _read_view(view, dim):
     if dim == 2:
         if isinstance(view, str) and view.lower() == "2d":
             return None
-        raise DrawError("view", f'expected "2d" for 2-D points (or no view), got {view!r}'[:200])
+        raise DrawError(key="view", message=_('expected "2d" for 2-D points (or no view), '
+                                              'got {got!r}').format(got=view)[:200])
     ok = isinstance(view, (list, tuple)) and len(view) == 2 and all(
         isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in view)
     if not ok:
-        raise DrawError("view", "expected [elevation, azimuth] in degrees for 3-D points, e.g. "
-                        f"[30, -60], got {view!r}"[:200])
+        raise DrawError(key="view", message=_(
+            "expected [elevation, azimuth] in degrees for 3-D points, e.g. [30, -60], "
+            "got {got!r}").format(got=view)[:200])
     return float(view[0]), float(view[1])
 
 
@@ -196,18 +207,22 @@ def read_draw(table, parse: Callable) -> DrawSpec:
     if isinstance(table, DrawSpec):
         return table
     if not isinstance(table, Mapping):
-        raise DrawError("draw", "expected a table with points (and links, joints, trace, view)")
+        raise DrawError(key="draw", message=_("expected a table with points (and links, "
+                                              "joints, trace, view)"))
     for key in table:
         if key not in DRAW_KEYS:
-            raise DrawError(str(key), f"unknown key (keys: {', '.join(DRAW_KEYS)})")
+            raise DrawError(str(key), _("unknown key (keys: {keys})")
+                            .format(keys=", ".join(DRAW_KEYS)))
     if "points" not in table:
-        raise DrawError("points", 'give the points to draw, e.g. points = { pivot = ["0", "0"], '
-                        'bob = ["l*sin(th)", "-l*cos(th)"] }')
+        raise DrawError(key="points", message=_(
+            'give the points to draw, e.g. points = {{ pivot = ["0", "0"], '
+            'bob = ["l*sin(th)", "-l*cos(th)"] }}').format())
     names, coords, dim = _read_points(table["points"], parse)
     links = _read_links(table.get("links", ()), names)
     joints = table.get("joints", names)
     if isinstance(joints, (str, bytes)) or not isinstance(joints, (list, tuple)):
-        raise DrawError("joints", f"expected a list of point names, got {joints!r}"[:200])
+        raise DrawError(key="joints", message=_("expected a list of point names, got {got!r}")
+                        .format(got=joints)[:200])
     joints = tuple(_known("joints", _point_name("joints", j), names) for j in joints)
     trace = table.get("trace")
     if trace is not None:
@@ -237,9 +252,11 @@ def expression_parser(scope: Mapping, allow: str) -> Callable:
         try:
             expr = sp.sympify(value, strict=True)
         except (sp.SympifyError, TypeError, ValueError):
-            raise ValueError(f"expected an expression, got {type(value).__name__}") from None
+            raise ValueError(_("expected an expression, got {type}")
+                             .format(type=type(value).__name__)) from None
         if not isinstance(expr, sp.Expr):
-            raise ValueError(f"expected a scalar expression, got {type(expr).__name__}")
+            raise ValueError(_("expected a scalar expression, got {type}")
+                             .format(type=type(expr).__name__))
         return expr
 
     return parse
@@ -252,12 +269,14 @@ def _check_drawable(key: str, expr) -> None:
             continue
         if node.is_Number:
             if not (node.is_real and node.is_finite):
-                raise DrawError(key, f"{expr} is not a finite real expression")
+                raise DrawError(key, _("{expression} is not a finite real expression")
+                                .format(expression=expr))
             continue
         if type(node) in DRAWABLE:
             continue
-        names = ", ".join(name for name, _ in DRAWABLE.values())
-        raise DrawError(key, f"{node} cannot be drawn: use arithmetic and {names}, sqrt")
+        names = ", ".join(name for name, _fn in DRAWABLE.values())
+        raise DrawError(key, _("{part} cannot be drawn: use arithmetic and {functions}, sqrt")
+                        .format(part=node, functions=names))
 
 
 def plain_drawing(spec: DrawSpec, replace_map: dict, allowed: Mapping[str, sp.Symbol],
@@ -282,13 +301,15 @@ def plain_drawing(spec: DrawSpec, replace_map: dict, allowed: Mapping[str, sp.Sy
             key = f"points.{name}.{axis}"
             expr = sp.sympify(expr, strict=True).xreplace(replace_map)
             for fn in expr.atoms(sp.Derivative, sp.core.function.AppliedUndef):
-                raise DrawError(key, f"{fn} is not a state ({what})")
+                raise DrawError(key, _("{function} is not a state ({allowed})")
+                                .format(function=fn, allowed=what))
             mapping = {}
             for s in expr.free_symbols:
                 target = allowed.get(s.name)
                 if target is None:
-                    raise DrawError(key, f"{s.name!r} cannot be drawn: points are functions "
-                                    f"of the state ({what})")
+                    raise DrawError(key, _("{name!r} cannot be drawn: points are functions of "
+                                           "the state ({allowed})").format(name=s.name,
+                                                                           allowed=what))
                 mapping[s] = target
             expr = expr.xreplace(mapping)
             _check_drawable(key, expr)
@@ -353,7 +374,7 @@ def compile_drawing(spec: DrawSpec, states, params, title: str = "model") -> Dra
         The model's name, for the header comment.
     """
     rename, changes, known = printing.rename_unsafe(
-        {"params": tuple(params), "x": tuple(states)}, sp.Symbol("t"), "states, parameters")
+        {"params": tuple(params), "x": tuple(states)}, sp.Symbol("t"), _("states, parameters"))
     flat = [printing.checked_expression("draw", e, known, rename)
             for row in spec.coords for e in row]
     consts = printing.Constants(changes["params"])
@@ -371,7 +392,7 @@ def compile_drawing(spec: DrawSpec, states, params, title: str = "model") -> Dra
     code = compile(source, f"<dynalab drawing: {comment}>", "exec")
     unknown = _global_names(code) - set(_NAMESPACE) - {"make"}
     if unknown:  # a printer gap, never user text: the expressions were checked
-        raise ValueError(f"draw: cannot generate {', '.join(sorted(unknown))}")
+        raise ValueError(f"draw: cannot generate {', '.join(sorted(unknown))}")  # i18n: not translated (a printer gap)
     namespace = dict(_NAMESPACE)
     exec(code, namespace)  # our own generated text, checked above
     return Drawing(spec, source, namespace["make"])

@@ -34,10 +34,11 @@ from typing import Mapping
 import numpy as np
 import sympy as sp
 
+from ..i18n import _
 from ..models.base import Model
 from . import codegen, drawing
-from .arguments import (MAX_NAMES, check_name, class_name, defaults, domain, expression, one_line_text,
-                        parameter, sstr, units)
+from .arguments import (MAX_NAMES, check_name, class_name, defaults, domain, expression,
+                        kind_name, one_line_text, parameter, sstr, units)
 from .generated_model import GeneratedModel, kernel_constants_from
 
 __all__ = ["from_equations", "FirstOrderModel", "FirstOrderSystem"]
@@ -162,20 +163,22 @@ class FirstOrderModel(GeneratedModel, Model):
         X = X.reshape(1, -1) if single else X
         name = type(self).__name__
         if X.ndim != 2 or X.shape[1] != self.n_states:
-            raise ValueError(f"{name}.outputs: x must have shape ({self.n_states},) or "
-                             f"(n, {self.n_states}) ({', '.join(self.state_names)}), "
-                             f"got {np.shape(x)}")
+            raise ValueError(_("{model}.outputs: x must have shape ({n},) or (n, {n}) "
+                               "({states}), got {shape}")
+                             .format(model=name, n=self.n_states,
+                                     states=", ".join(self.state_names), shape=np.shape(x)))
         n = X.shape[0]
         U = np.asarray(self.default_u if u is None else u, dtype=float)
         U = np.broadcast_to(U.reshape(1, -1), (n, U.size)) if U.ndim <= 1 else U
         if U.shape != (n, self.n_inputs) and not (self.n_inputs == 0 and U.size == 0):
-            raise ValueError(f"{name}.outputs: u must have shape ({self.n_inputs},) or "
-                             f"({n}, {self.n_inputs}), got {np.shape(u)}")
+            raise ValueError(_("{model}.outputs: u must have shape ({m},) or ({n}, {m}), "
+                               "got {shape}").format(model=name, m=self.n_inputs, n=n,
+                                                     shape=np.shape(u)))
         T = np.broadcast_to(np.asarray(0.0 if t is None else t, dtype=float), (n,)) \
             if np.ndim(0.0 if t is None else t) == 0 else np.asarray(t, dtype=float)
         if T.shape != (n,):
-            raise ValueError(f"{name}.outputs: t must be a number or have shape ({n},), "
-                             f"got {np.shape(t)}")
+            raise ValueError(_("{model}.outputs: t must be a number or have shape ({n},), "
+                               "got {shape}").format(model=name, n=n, shape=np.shape(t)))
         fn = self._gen_outputs
         rows = [fn(ti, xi, ui) for ti, xi, ui in zip(T.tolist(), X.tolist(),
                                                       U.reshape(n, -1).tolist())]
@@ -196,24 +199,29 @@ def _symbol_name(key, what: str) -> str:
     if isinstance(key, sp.Symbol):
         return key.name
     if isinstance(key, sp.core.function.AppliedUndef):
-        raise TypeError(f"{what} {key}: use a plain symbol, sympy.Symbol({key.func.__name__!r}), "
-                        "not a dynamicsymbol (time is the symbol t)")
-    raise TypeError(f"{what}: expected a sympy symbol or a name, got {key!r}")
+        raise TypeError(_("{what} {key}: use a plain symbol, sympy.Symbol({name!r}), not a "
+                          "dynamicsymbol (time is the symbol t)")
+                        .format(what=kind_name(what), key=key, name=key.func.__name__))
+    raise TypeError(_("{what}: expected a sympy symbol or a name, got {got!r}")
+                    .format(what=kind_name(what), got=key))
 
 
 def _to_plain(expr, by_name: dict, what: str):
     """`expr` in the plain symbols of `by_name`; anything unknown is refused by name."""
     for d in expr.atoms(sp.Derivative):
-        raise ValueError(f"{what}: {d} is a derivative; give dx/dt as the state's own "
-                         "expression (states, inputs, parameters and t only)")
+        raise ValueError(_("{what}: {derivative} is a derivative; give dx/dt as the state's "
+                           "own expression (states, inputs, parameters and t only)")
+                         .format(what=what, derivative=d))
     for fn in expr.atoms(sp.core.function.AppliedUndef):
-        raise ValueError(f"{what}: {fn} is an undefined function; use plain symbols")
+        raise ValueError(_("{what}: {function} is an undefined function; use plain symbols")
+                         .format(what=what, function=fn))
     mapping = {}
     for s in expr.free_symbols:
         target = by_name.get(s.name)
         if target is None:
-            raise ValueError(f"{what}: symbol {s.name!r} is neither a state, an input, a "
-                             "parameter nor the time t (give its value in params)")
+            raise ValueError(_("{what}: symbol {name!r} is neither a state, an input, a "
+                               "parameter nor the time t (give its value in params)")
+                             .format(what=what, name=s.name))
         mapping[s] = target
     return expr.xreplace(mapping)
 
@@ -222,11 +230,14 @@ def _output_spec(value, name: str):
     """``(expression, unit, description)`` of one output given as expr or a tuple."""
     if isinstance(value, (tuple, list)):
         if not 1 <= len(value) <= 3:
-            raise ValueError(f"outputs[{name!r}]: expected expr, (expr, unit) or "
-                             f"(expr, unit, description), got {len(value)} items")
+            raise ValueError(_("outputs[{name!r}]: expected expr, (expr, unit) or "
+                               "(expr, unit, description), got {n} items")
+                             .format(name=name, n=len(value)))
         expr, *rest = value
-        unit = one_line_text(rest[0], f"outputs[{name!r}]: unit") if rest else ""
-        text = one_line_text(rest[1], f"outputs[{name!r}]: description") if len(rest) > 1 else ""
+        unit = one_line_text(rest[0], _("outputs[{name!r}]: unit").format(name=name)) \
+            if rest else ""
+        text = one_line_text(rest[1], _("outputs[{name!r}]: description").format(name=name)) \
+            if len(rest) > 1 else ""
         return expr, unit, text
     return value, "", ""
 
@@ -303,8 +314,9 @@ def from_equations(derivatives, *, params=None, inputs=(), outputs=None, name="e
     f = tuple(_to_plain(expression(v, f"derivatives[{k!r}]"), by_name, f"d{k}/dt")
               for k, v in zip(xnames, derivatives.values()))
     out_specs = [_output_spec(v, k) for k, v in zip(onames, outputs.values())]
-    y = tuple(_to_plain(expression(e, f"outputs[{k!r}]"), by_name, f"output {k}")
-              for k, (e, _, _) in zip(onames, out_specs))
+    y = tuple(_to_plain(expression(e, f"outputs[{k!r}]"), by_name,
+                        _("output {name}").format(name=k))
+              for k, (e, _u, _d) in zip(onames, out_specs))
     parameters = tuple(parameter(pn, value, domain(key) if isinstance(key, sp.Basic) else "real")
                        for pn, key, value in zip(pnames, params, params.values()))
     drawn = None if draw is None else _drawing(draw, xs, ps, name)
@@ -328,10 +340,11 @@ def _model_class(name, description, xnames, unames, onames, out_specs, f, y, par
                  source, system, make, kernel, drawn, x0, u0, sunits, iunits, sdesc,
                  idesc) -> type:
     """The new `FirstOrderModel` subclass: names, units, parameters, the generated code."""
-    description = description or f"first-order system ({', '.join(xnames)})"
+    description = description or _("first-order system ({states})").format(
+        states=", ".join(xnames))
     one_line_text(description, "description")
     if not description.strip():
-        raise ValueError("description must be one non-empty line")
+        raise ValueError(_("description must be one non-empty line"))
     ns = {
         "__doc__": f"First-order model made by dynalab.symbolic: {description}.",
         "__module__": __name__,
@@ -345,8 +358,8 @@ def _model_class(name, description, xnames, unames, onames, out_specs, f, y, par
         "input_units": iunits,
         "input_descriptions": idesc,
         "output_names": tuple(onames),
-        "output_units": tuple(u for _, u, _ in out_specs),
-        "output_descriptions": tuple(d for _, _, d in out_specs),
+        "output_units": tuple(u for _e, u, _d in out_specs),
+        "output_descriptions": tuple(d for _e, _u, d in out_specs),
         "parameters": parameters,
         "source": source,
         "system": system,
@@ -367,24 +380,29 @@ def _checked_arguments(derivatives, params, inputs, outputs, name):
     """``(params, inputs, outputs)`` as a mapping, a tuple and a mapping, each within its
     size; the derivatives a non-empty mapping and the name registry-style."""
     if not isinstance(derivatives, Mapping):
-        raise TypeError("derivatives: expected a mapping {state: dx/dt expression}")
+        raise TypeError(_("derivatives: expected a mapping {{state: dx/dt expression}}")
+                        .format())
     if not derivatives:
-        raise ValueError("derivatives: give at least one state")
+        raise ValueError(_("derivatives: give at least one state"))
     if len(derivatives) > MAX_NAMES:
-        raise ValueError(f"derivatives: {len(derivatives)} states, at most {MAX_NAMES}")
+        raise ValueError(_("derivatives: {n} states, at most {limit}")
+                         .format(n=len(derivatives), limit=MAX_NAMES))
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_\-]*", name):
-        raise ValueError(f"model name must be letters, digits, '_' or '-', got {name!r}")
+        raise ValueError(_("model name must be letters, digits, '_' or '-', got {got!r}")
+                         .format(got=name))
     params = {} if params is None else params
     if not isinstance(params, Mapping):
-        raise TypeError("params must be a mapping of parameter symbols to values")
+        raise TypeError(_("params must be a mapping of parameter symbols to values"))
     if len(params) > MAX_NAMES:
-        raise ValueError(f"params: {len(params)} parameters, at most {MAX_NAMES}")
+        raise ValueError(_("params: {n} parameters, at most {limit}")
+                         .format(n=len(params), limit=MAX_NAMES))
     inputs = tuple([inputs] if isinstance(inputs, (str, sp.Basic)) else inputs)
     if len(inputs) > MAX_NAMES:
-        raise ValueError(f"inputs: {len(inputs)} inputs, at most {MAX_NAMES}")
+        raise ValueError(_("inputs: {n} inputs, at most {limit}")
+                         .format(n=len(inputs), limit=MAX_NAMES))
     outputs = {} if outputs is None else outputs
     if not isinstance(outputs, Mapping):
-        raise TypeError("outputs: expected a mapping {name: expression}")
+        raise TypeError(_("outputs: expected a mapping {{name: expression}}").format())
     return params, inputs, outputs
 
 
@@ -401,16 +419,18 @@ def _checked_names(derivatives, inputs, params, outputs):
         for s in group:
             check_name(s, what, FirstOrderModel)
             if s in seen:
-                raise ValueError(f"the name {s!r} is used twice (states, inputs, parameters "
-                                 "and outputs need different names)")
+                raise ValueError(_("the name {name!r} is used twice (states, inputs, "
+                                   "parameters and outputs need different names)")
+                                 .format(name=s))
             seen.add(s)
     return xnames, unames, pnames, onames
 
 
 def _drawing(draw, xs, ps, name):
     """The compiled `draw=` of a first-order model (see `dynalab.symbolic.drawing`)."""
-    what = (f"states {', '.join(s.name for s in xs)}; "
-            f"parameters {', '.join(s.name for s in ps) or '(none)'}")
+    what = _("states {states}; parameters {parameters}").format(
+        states=", ".join(s.name for s in xs),
+        parameters=", ".join(s.name for s in ps) or _("(none)"))
     scope = {s.name: s for s in xs + ps}
     dspec = drawing.read_draw(draw, drawing.expression_parser(scope, what))
     dspec = drawing.plain_drawing(dspec, {}, scope, what)
@@ -419,15 +439,15 @@ def _drawing(draw, xs, ps, name):
 
 def _equations_text(xnames, units, descriptions, f, onames, out_specs, y) -> str:
     """The ``equations`` text of ``dynalab show``: one paragraph per state, then the outputs."""
-    parts = ["First-order system dx/dt = f(t, x, u), one equation per state:"]
+    parts = [_("First-order system dx/dt = f(t, x, u), one equation per state:")]
     for s, unit, text, e in zip(xnames, units, descriptions, f):
         about = s + (f" [{unit}]" if unit else "") + (f": {text}" if text else "")
         parts.append(f"d{s}/dt = {sstr(e)}" + (f"   ({about})" if about != s else ""))
     if onames:
         items = []
-        for k, (_, unit, text), e in zip(onames, out_specs, y):
+        for k, (_e, unit, text), e in zip(onames, out_specs, y):
             items.append(f"{k} = {sstr(e)}" + (f" [{unit}]" if unit else "")
                          + (f" ({text})" if text else ""))
-        parts.append("Outputs, computed after the run (model.outputs(res)): "
-                     + "; ".join(items) + ".")
+        parts.append(_("Outputs, computed after the run (model.outputs(res)): {outputs}.")
+                     .format(outputs="; ".join(items)))
     return "\n\n".join(parts)

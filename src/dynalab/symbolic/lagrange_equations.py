@@ -14,6 +14,7 @@ from typing import Any, Mapping
 import sympy as sp
 from sympy.physics.mechanics import LagrangesMethod, dynamicsymbols
 
+from ..i18n import _, ngettext
 from . import arguments, codegen
 
 __all__ = ["Symbols", "coordinates", "input_symbols", "check_model_name", "parameters_by_name",
@@ -58,12 +59,14 @@ def coordinates(q) -> tuple:
         q = [q]
     q = tuple(q)
     if not q:
-        raise ValueError("q: give at least one generalized coordinate")
+        raise ValueError(_("q: give at least one generalized coordinate"))
     if len(q) > arguments.MAX_NAMES:
-        raise ValueError(f"q: {len(q)} coordinates, at most {arguments.MAX_NAMES}")
+        raise ValueError(_("q: {n} coordinates, at most {limit}")
+                         .format(n=len(q), limit=arguments.MAX_NAMES))
     for qi in q:
         if not isinstance(qi, sp.core.function.AppliedUndef) or qi.args != (_T,):
-            raise ValueError(f"coordinate {qi!r} must be a dynamicsymbol, e.g. dynamicsymbols('q1')")
+            raise ValueError(_("coordinate {q!r} must be a dynamicsymbol, e.g. "
+                               "dynamicsymbols('q1')").format(q=qi))
     return q
 
 
@@ -71,28 +74,31 @@ def input_symbols(inputs) -> tuple:
     """The input symbols (one or a sequence), at most `arguments.MAX_NAMES`."""
     inputs = tuple([inputs] if isinstance(inputs, sp.Basic) else inputs)
     if len(inputs) > arguments.MAX_NAMES:
-        raise ValueError(f"inputs: {len(inputs)} inputs, at most {arguments.MAX_NAMES}")
+        raise ValueError(_("inputs: {n} inputs, at most {limit}")
+                         .format(n=len(inputs), limit=arguments.MAX_NAMES))
     return inputs
 
 
 def check_model_name(name) -> None:
     """A registry-style model name: letters, digits, ``_`` or ``-``."""
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_\-]*", name):
-        raise ValueError(f"model name must be letters, digits, '_' or '-', got {name!r}")
+        raise ValueError(_("model name must be letters, digits, '_' or '-', got {got!r}")
+                         .format(got=name))
 
 
 def parameters_by_name(params) -> tuple[dict, dict]:
     """``(symbols, values)``: each parameter's key (a symbol or its name) and value, by name."""
     if not isinstance(params, Mapping):
-        raise TypeError("params must be a mapping of parameter symbols to values")
+        raise TypeError(_("params must be a mapping of parameter symbols to values"))
     if len(params) > arguments.MAX_NAMES:
-        raise ValueError(f"params: {len(params)} parameters, at most {arguments.MAX_NAMES}")
+        raise ValueError(_("params: {n} parameters, at most {limit}")
+                         .format(n=len(params), limit=arguments.MAX_NAMES))
     psyms: dict[str, Any] = {}
     pvalues: dict[str, Any] = {}
     for key, value in params.items():
         pname = key if isinstance(key, str) else arguments.name_of(key)
         if pname in pvalues:
-            raise ValueError(f"parameter {pname!r} is given twice")
+            raise ValueError(_("parameter {name!r} is given twice").format(name=pname))
         psyms[pname] = key
         pvalues[pname] = value
     return psyms, pvalues
@@ -108,8 +114,8 @@ def check_names(syms: Symbols, pnames: list, model_class: type) -> None:
     seen: set = set()
     dup = sorted({s for s in names if s in seen or seen.add(s)})  # linear: a set, no count()
     if dup:
-        raise ValueError(f"names used twice (coordinates, velocities d<name>, inputs, parameters): "
-                         f"{', '.join(dup)}")
+        raise ValueError(_("names used twice (coordinates, velocities d<name>, inputs, "
+                           "parameters): {names}").format(names=", ".join(dup)))
 
 
 def plain_symbols(syms: Symbols) -> None:
@@ -136,7 +142,8 @@ def generalized_forces(forces, q: tuple, qnames: list) -> list:
     if isinstance(forces, Mapping):
         unknown = [k for k in forces if k not in q and k not in qnames]
         if unknown:
-            raise ValueError(f"forces: {unknown[0]!r} is not a coordinate ({', '.join(qnames)})")
+            raise ValueError(_("forces: {key!r} is not a coordinate ({coordinates})")
+                             .format(key=unknown[0], coordinates=", ".join(qnames)))
         return [arguments.expression(forces.get(qi, forces.get(s, 0)), f"forces[{s!r}]")
                 for qi, s in zip(q, qnames)]
     if isinstance(forces, (str, sp.Expr)):
@@ -144,8 +151,12 @@ def generalized_forces(forces, q: tuple, qnames: list) -> list:
     forces = [arguments.expression(f, f"forces[{k}]") for k, f in enumerate(
         forces if isinstance(forces, (list, tuple)) else list(forces))]
     if len(forces) != n:
-        raise ValueError(f"forces: expected {n} generalized forces ({', '.join(qnames)}), "
-                         f"got {len(forces)}")
+        # English keeps "forces" for n = 1 (the message tests match it); Spanish agrees.
+        raise ValueError(ngettext("forces: expected {n} generalized forces ({coordinates}), "
+                                  "got {got}",
+                                  "forces: expected {n} generalized forces ({coordinates}), "
+                                  "got {got}", n)
+                         .format(n=n, coordinates=", ".join(qnames), got=len(forces)))
     return forces
 
 
@@ -154,17 +165,20 @@ def _check_plain_symbol(label: str, s, syms: Symbols, pvalues: dict) -> bool:
     for a parameter; anything else is refused."""
     if s in syms.qp or s in syms.dqp or s in syms.up or s == syms.tp:
         if s in syms.up and label != "forces":
-            raise ValueError(f"{label}: the input {s} may appear only in the forces")
+            raise ValueError(_("{label}: the input {input} may appear only in the forces")
+                             .format(label=label, input=s))
         if s == syms.tp and label != "forces":
-            raise ValueError(f"{label}: must not depend on time explicitly "
-                             "(use an input or a time-dependent force)")
+            raise ValueError(_("{label}: must not depend on time explicitly (use an input or "
+                               "a time-dependent force)").format(label=label))
         return True
     if s.name in syms.qnames or s.name in syms.dqnames:
-        raise ValueError(f"{label}: {s.name!r} is a plain symbol; use the dynamicsymbol "
-                         f"of the coordinate (and its .diff(t)) instead")
+        raise ValueError(_("{label}: {name!r} is a plain symbol; use the dynamicsymbol of the "
+                           "coordinate (and its .diff(t)) instead").format(label=label,
+                                                                            name=s.name))
     if s.name not in pvalues:
-        raise ValueError(f"{label}: symbol {s.name!r} is neither a coordinate, a "
-                         f"velocity, an input nor a parameter (give its value in params)")
+        raise ValueError(_("{label}: symbol {name!r} is neither a coordinate, a velocity, an "
+                           "input nor a parameter (give its value in params)")
+                         .format(label=label, name=s.name))
     return False
 
 
@@ -178,20 +192,24 @@ def symbols_by_name(L, dissipation, forces: list, syms: Symbols, pvalues: dict) 
         for e in exprs:
             for d in e.atoms(sp.Derivative):
                 if d not in to_plain:
-                    raise ValueError(f"{label}: {d} is not a first derivative of a coordinate "
-                                     f"({', '.join(syms.qnames)})")
+                    raise ValueError(_("{label}: {derivative} is not a first derivative of a "
+                                       "coordinate ({coordinates})")
+                                     .format(label=label, derivative=d,
+                                             coordinates=", ".join(syms.qnames)))
             for fn in e.atoms(sp.core.function.AppliedUndef):
                 if fn not in to_plain:
-                    raise ValueError(f"{label}: {fn} is neither a coordinate nor an input")
+                    raise ValueError(_("{label}: {function} is neither a coordinate nor an "
+                                       "input").format(label=label, function=fn))
                 if fn in syms.inputs and label != "forces":
-                    raise ValueError(f"{label}: the input {fn} may appear only in the forces")
+                    raise ValueError(_("{label}: the input {input} may appear only in the "
+                                       "forces").format(label=label, input=fn))
             for s in e.xreplace(to_plain).free_symbols:
                 if _check_plain_symbol(label, s, syms, pvalues):
                     continue
                 other = by_name.setdefault(s.name, s)
                 if other != s:
-                    raise ValueError(f"two different symbols are named {s.name!r} "
-                                     "(different assumptions?)")
+                    raise ValueError(_("two different symbols are named {name!r} "
+                                       "(different assumptions?)").format(name=s.name))
     return by_name
 
 
@@ -200,9 +218,9 @@ def check_inputs_reach_forces(syms: Symbols, forces: list) -> None:
     moves the pendulum); model files come through here too."""
     for ui, uname in zip(syms.inputs, syms.unames):
         if not any(f.has(ui) for f in forces):
-            raise ValueError(f"input {uname} reaches no equation: give forces=[...] with "
-                             f"{uname} in the generalized force of a coordinate (in a model "
-                             f"file: a [forces] entry that uses {uname})")
+            raise ValueError(_("input {input} reaches no equation: give forces=[...] with "
+                               "{input} in the generalized force of a coordinate (in a model "
+                               "file: a [forces] entry that uses {input})").format(input=uname))
 
 
 def parameter_symbols(psyms: dict, pvalues: dict, by_name: dict, syms: Symbols):
@@ -242,10 +260,11 @@ def equations_of_motion(L, forces: list, dissipation, syms: Symbols, gen_p: tupl
     Fp = F.xreplace(syms.to_plain)
     bad = Mp.free_symbols - set(syms.qp) - set(gen_p)
     if bad or Mp.has(sp.Derivative):
-        raise ValueError("L must be at most quadratic in the velocities (its mass matrix depends "
-                         f"on {', '.join(sorted(str(s) for s in bad)) or 'accelerations'})")
+        raise ValueError(_("L must be at most quadratic in the velocities (its mass matrix "
+                           "depends on {symbols})").format(
+            symbols=", ".join(sorted(str(s) for s in bad)) or _("accelerations")))
     if Fp.has(sp.Derivative):
-        raise ValueError("the forcing depends on accelerations; check L and the forces")
+        raise ValueError(_("the forcing depends on accelerations; check L and the forces"))
     return Mp, Fp
 
 

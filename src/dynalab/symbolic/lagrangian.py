@@ -17,6 +17,7 @@ import numpy as np
 import sympy as sp
 from sympy.physics.mechanics import dynamicsymbols
 
+from ..i18n import _
 from ..models.base import MechanicalModel, check_state, rate_unit
 from . import arguments, codegen, drawing
 from . import lagrange_equations as steps
@@ -166,23 +167,25 @@ class LagrangianModel(GeneratedModel, MechanicalModel):
         """Coriolis matrix from the Christoffel symbols of ``M`` (``L`` quadratic in ``dq``)."""
         fn = self.__dict__.get("_gen_coriolis")
         if fn is None:
-            raise NotImplementedError(f"{type(self).__name__}: L has terms linear in the velocities; "
-                                      "no Coriolis matrix of the form M ddq + C dq + g.")
+            raise NotImplementedError(_("{model}: L has terms linear in the velocities; no "
+                                        "Coriolis matrix of the form M ddq + C dq + g.")
+                                      .format(model=type(self).__name__))
         return fn(q, dq)
 
     def friction(self, dq):
         """Generalized friction forces ``dR/ddq`` (when they depend on the velocities only)."""
         fn = self.__dict__.get("_gen_friction")
         if fn is None:
-            raise NotImplementedError(f"{type(self).__name__}: the dissipation depends on q.")
+            raise NotImplementedError(_("{model}: the dissipation depends on q.")
+                                      .format(model=type(self).__name__))
         return fn(dq)
 
     def input_forces(self, u):
         """Generalized forces of the inputs (when the forces depend on the inputs only)."""
         fn = self.__dict__.get("_gen_input_forces")
         if fn is None:
-            raise NotImplementedError(f"{type(self).__name__}: the generalized forces depend on "
-                                      "the state or on time.")
+            raise NotImplementedError(_("{model}: the generalized forces depend on the state "
+                                        "or on time.").format(model=type(self).__name__))
         return fn(u)
 
     def latex(self) -> str:
@@ -322,7 +325,8 @@ def _model_class(name, description, syms, parameters, source, derivation, equati
         "__doc__": f"Model derived from a Lagrangian by dynalab.symbolic: {description or name}.",
         "__module__": __name__,
         "name": name,
-        "description": description or f"model derived from a Lagrangian ({', '.join(qnames)})",
+        "description": description or _("model derived from a Lagrangian ({coordinates})")
+        .format(coordinates=", ".join(qnames)),
         "equations": equations,
         "coordinates": tuple(qnames),
         "coordinate_units": cunits,
@@ -343,7 +347,7 @@ def _model_class(name, description, syms, parameters, source, derivation, equati
         ns["geometry"] = drawing.geometry
     arguments.one_line_text(ns["description"], "description")
     if not ns["description"].strip():
-        raise ValueError("description must be one non-empty line")
+        raise ValueError(_("description must be one non-empty line"))
     cls = type(arguments.class_name(name), (LagrangianModel,), ns)
     cls.state_units = cunits + tuple(rate_unit(u) if u else "" for u in cunits)
     return cls
@@ -354,8 +358,9 @@ def _drawing(draw, q, qp, dqp, pplain, gen_p, to_plain, name):
     qnames = [s.name for s in qp]
     scope = {**{s: qi for s, qi in zip(qnames, q)},
              **{"d" + s: qi.diff(_T) for s, qi in zip(qnames, q)}, **pplain}
-    what = (f"coordinates {', '.join(qnames)}; velocities {', '.join(s.name for s in dqp)}; "
-            f"parameters {', '.join(pplain) or '(none)'}")
+    what = _("coordinates {coordinates}; velocities {velocities}; parameters {parameters}") \
+        .format(coordinates=", ".join(qnames), velocities=", ".join(s.name for s in dqp),
+                parameters=", ".join(pplain) or _("(none)"))
     spec = drawing.read_draw(draw, drawing.expression_parser(scope, what))
     allowed = {s.name: s for s in (*qp, *dqp, *gen_p)}
     spec = drawing.plain_drawing(spec, to_plain, allowed, what)
@@ -364,14 +369,18 @@ def _drawing(draw, q, qp, dqp, pplain, gen_p, to_plain, name):
 
 def _equations_text(qnames, L, R, Q, M, F) -> str:
     n = len(qnames)
-    parts = ["Derived with sympy's LagrangesMethod: M(q) ddq = F(q, dq, u), from the Lagrangian "
-             f"L = {arguments.sstr(L)}"]
+    parts = [_("Derived with sympy's LagrangesMethod: M(q) ddq = F(q, dq, u), from the "
+               "Lagrangian L = {L}").format(L=arguments.sstr(L))]
     if R != 0:
-        parts.append(f"Rayleigh dissipation R = {arguments.sstr(R)} (friction forces -dR/ddq).")
+        parts.append(_("Rayleigh dissipation R = {R} (friction forces -dR/ddq).")
+                     .format(R=arguments.sstr(R)))
     if any(f != 0 for f in Q):
-        parts.append("Generalized forces: " + "; ".join(f"Q_{s} = {arguments.sstr(f)}" for s, f in zip(qnames, Q)))
+        parts.append(_("Generalized forces: {forces}").format(forces="; ".join(
+            f"Q_{s} = {arguments.sstr(f)}" for s, f in zip(qnames, Q))))
     entries = [f"M{i + 1}{j + 1} = {arguments.sstr(M[i, j])}" for i in range(n) for j in range(i, n) if M[i, j] != 0]
-    parts.append("Mass matrix (symmetric, upper triangle): " + "; ".join(entries) + ".")
-    parts.append("Forcing: " + "; ".join(f"F{i + 1} = {arguments.sstr(F[i])}" for i in range(n)) + ".")
+    parts.append(_("Mass matrix (symmetric, upper triangle): {entries}.")
+                 .format(entries="; ".join(entries)))
+    parts.append(_("Forcing: {entries}.").format(
+        entries="; ".join(f"F{i + 1} = {arguments.sstr(F[i])}" for i in range(n))))
     return "\n\n".join(parts)
 

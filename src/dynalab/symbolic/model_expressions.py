@@ -18,6 +18,7 @@ from typing import Any
 import sympy as sp
 
 from .. import mathfunctions
+from ..i18n import _, ngettext
 
 __all__ = ["parse_expression", "FUNCTIONS", "CONSTANTS", "MAX_EXPRESSION", "MAX_NODES",
            "MAX_DEPTH", "MAX_EXPONENT", "MAX_NUMBER", "CONTROL_CATEGORIES",
@@ -63,56 +64,64 @@ def one_line(text: str) -> str:
 def _check_tree(node, names: dict, allow: str, depth: int = 0):
     """Raise ValueError for anything outside the whitelist."""
     if depth > MAX_DEPTH:
-        raise ValueError(f"expression is too deeply nested (at most {MAX_DEPTH} levels)")
+        raise ValueError(_("expression is too deeply nested (at most {limit} levels)")
+                         .format(limit=MAX_DEPTH))
     depth += 1
     if isinstance(node, ast.Expression):
         return _check_tree(node.body, names, allow, depth)
     if isinstance(node, ast.Constant):
         if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
-            raise ValueError(f"{node.value!r} is not allowed, only numbers")
+            raise ValueError(_("{value!r} is not allowed, only numbers").format(value=node.value))
         return
     if isinstance(node, ast.Name):
         if node.id in names or node.id in CONSTANTS:
             return
         if node.id in FUNCTIONS:
-            raise ValueError(f"'{node.id}' is a function, call it as {node.id}(...)")
-        raise ValueError(f"unknown name '{node.id}' ({allow})")
+            raise ValueError(_("'{name}' is a function, call it as {name}(...)")
+                             .format(name=node.id))
+        raise ValueError(_("unknown name '{name}' ({allowed})").format(name=node.id, allowed=allow))
     if isinstance(node, ast.BinOp):
         if not isinstance(node.op, (ast.Add, ast.Sub, ast.Mult, ast.Div, ast.Pow)):
-            raise ValueError(f"operator {type(node.op).__name__} is not allowed (use + - * / ^)")
+            raise ValueError(_("operator {operator} is not allowed (use + - * / ^)")
+                             .format(operator=type(node.op).__name__))
         _check_tree(node.left, names, allow, depth)
         _check_tree(node.right, names, allow, depth)
         return
     if isinstance(node, ast.UnaryOp):
         if not isinstance(node.op, (ast.USub, ast.UAdd)):
-            raise ValueError(f"operator {type(node.op).__name__} is not allowed")
+            raise ValueError(_("operator {operator} is not allowed")
+                             .format(operator=type(node.op).__name__))
         _check_tree(node.operand, names, allow, depth)
         return
     if isinstance(node, ast.Call):
         func = node.func
         if isinstance(func, ast.Attribute):
             _check_tree(func.value, names, allow, depth)  # report the innermost problem first
-            raise ValueError(f"attribute access '.{func.attr}' is not allowed")
+            raise ValueError(_("attribute access '.{attribute}' is not allowed")
+                             .format(attribute=func.attr))
         if not isinstance(func, ast.Name):
-            raise ValueError("only the named functions can be called, e.g. sin(th)")
+            raise ValueError(_("only the named functions can be called, e.g. sin(th)"))
         if func.id not in FUNCTIONS:
             if func.id in names:
-                raise ValueError(f"'{func.id}' is not a function")
-            raise ValueError(f"unknown function '{func.id}' (functions: {', '.join(FUNCTIONS)})")
+                raise ValueError(_("'{name}' is not a function").format(name=func.id))
+            raise ValueError(_("unknown function '{name}' (functions: {functions})")
+                             .format(name=func.id, functions=", ".join(FUNCTIONS)))
         if node.keywords or any(isinstance(a, ast.Starred) for a in node.args):
-            raise ValueError(f"{func.id}() takes plain arguments only")
+            raise ValueError(_("{name}() takes plain arguments only").format(name=func.id))
         arity = mathfunctions.get(func.id).arity[0]  # (model functions take a fixed number)
         if len(node.args) != arity:
-            raise ValueError(f"{func.id}() takes {arity} argument{'s' if arity > 1 else ''}, "
-                             f"got {len(node.args)}")
+            raise ValueError(ngettext("{name}() takes {n} argument, got {got}",
+                                      "{name}() takes {n} arguments, got {got}", arity)
+                             .format(name=func.id, n=arity, got=len(node.args)))
         for a in node.args:
             _check_tree(a, names, allow, depth)
         return
     if isinstance(node, ast.Attribute):
         _check_tree(node.value, names, allow, depth)
-        raise ValueError(f"attribute access '.{node.attr}' is not allowed")
+        raise ValueError(_("attribute access '.{attribute}' is not allowed")
+                         .format(attribute=node.attr))
     kind = type(node).__name__
-    raise ValueError(f"{kind} is not allowed in an expression")
+    raise ValueError(_("{kind} is not allowed in an expression").format(kind=kind))
 
 
 def _literal(node):
@@ -161,18 +170,21 @@ def _check_numbers(tree) -> None:
         if isinstance(node, ast.Constant):
             value = node.value
             if (abs(value) > 10 ** 300) if isinstance(value, int) else not abs(value) <= MAX_NUMBER:
-                raise ValueError(f"number too large (at most {MAX_NUMBER:g} in absolute value)")
+                raise ValueError(_("number too large (at most {limit:g} in absolute value)")
+                                 .format(limit=MAX_NUMBER))
         elif isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):
             exponent = _literal(node.right)
             if exponent is not None and not abs(exponent) <= MAX_EXPONENT:
-                raise ValueError(f"exponent {exponent:g} is too large (at most {MAX_EXPONENT} "
-                                 "in absolute value)")
+                raise ValueError(_("exponent {exponent:g} is too large (at most {limit} in "
+                                   "absolute value)").format(exponent=exponent,
+                                                             limit=MAX_EXPONENT))
             if _power_scale(node) > MAX_EXPONENT:
-                raise ValueError("nested powers with exponents multiplying to more than "
-                                 f"{MAX_EXPONENT}")
+                raise ValueError(_("nested powers with exponents multiplying to more than "
+                                   "{limit}").format(limit=MAX_EXPONENT))
             value = _literal(node)
             if value is not None and not abs(value) <= MAX_NUMBER and not math.isnan(value):
-                raise ValueError(f"number too large (at most {MAX_NUMBER:g} in absolute value)")
+                raise ValueError(_("number too large (at most {limit:g} in absolute value)")
+                                 .format(limit=MAX_NUMBER))
 
 
 _BINARY = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b,
@@ -201,7 +213,8 @@ def _build(node, source: str, scope: dict):
         return -operand if isinstance(node.op, ast.USub) else operand
     if isinstance(node, ast.Call):
         return FUNCTIONS[node.func.id](*[_build(a, source, scope) for a in node.args])
-    raise ValueError(f"{type(node).__name__} is not allowed in an expression")  # checked before
+    raise ValueError(_("{kind} is not allowed in an expression")  # checked before
+                     .format(kind=type(node).__name__))
 
 
 def parse_expression(text: Any, names: dict, allow: str):
@@ -231,27 +244,30 @@ def parse_expression(text: Any, names: dict, allow: str):
     if isinstance(text, (int, float)) and not isinstance(text, bool):
         text = repr(text)
     if not isinstance(text, str):
-        raise ValueError(f"expected an expression in quotes, got {type(text).__name__}")
+        raise ValueError(_("expected an expression in quotes, got {type}")
+                         .format(type=type(text).__name__))
     if len(text) > MAX_EXPRESSION:
-        raise ValueError(f"expression too long ({len(text)} characters, at most {MAX_EXPRESSION})")
+        raise ValueError(_("expression too long ({n} characters, at most {limit})")
+                         .format(n=len(text), limit=MAX_EXPRESSION))
     if not text.strip(" \t\r\n"):
-        raise ValueError("empty expression")
+        raise ValueError(_("empty expression"))
     for i, ch in enumerate(text):
         if not (" " <= ch <= "~") or ch in _FOREIGN:
-            what, why = ((repr(ch), " (no comments)" if ch == "#" else "") if " " < ch <= "~"
-                         else (f"U+{ord(ch):04X}", " (one line of ASCII text)"))
-            raise ValueError(f"character {what} at column {i + 1} is not allowed{why}")
+            raise ValueError(_character_error(ch, i + 1))
     source = text.strip().replace("^", "**")
     try:
         tree = ast.parse(source, mode="eval")
     except SyntaxError as exc:
-        col = f" at column {exc.offset}" if exc.offset else ""
-        raise ValueError(f"invalid syntax{col} in {text.strip()!r}") from None
+        if exc.offset:
+            raise ValueError(_("invalid syntax at column {column} in {text!r}")
+                             .format(column=exc.offset, text=text.strip())) from None
+        raise ValueError(_("invalid syntax in {text!r}").format(text=text.strip())) from None
     except (ValueError, RecursionError, MemoryError):
-        raise ValueError(f"cannot read {text.strip()[:40]!r}") from None
-    size = sum(1 for _ in ast.walk(tree))
+        raise ValueError(_("cannot read {text!r}").format(text=text.strip()[:40])) from None
+    size = sum(1 for _node in ast.walk(tree))
     if size > MAX_NODES:
-        raise ValueError(f"expression too large ({size} parts, at most {MAX_NODES})")
+        raise ValueError(_("expression too large ({n} parts, at most {limit})")
+                         .format(n=size, limit=MAX_NODES))
     _check_tree(tree, names, allow)
     _check_numbers(tree)
     # Only numbers, operators, declared names and whitelisted calls are left: the sympy
@@ -259,9 +275,22 @@ def parse_expression(text: Any, names: dict, allow: str):
     try:
         expr = _build(tree.body, source, {**CONSTANTS, **names})
     except (TypeError, ValueError, ZeroDivisionError, OverflowError, RecursionError) as exc:
-        raise ValueError(f"cannot read {text.strip()!r} ({one_line(str(exc))[:80]})") from None
+        raise ValueError(_("cannot read {text!r} ({error})")
+                         .format(text=text.strip(), error=one_line(str(exc))[:80])) from None
     if not isinstance(expr, sp.Expr):
-        raise ValueError(f"{text.strip()!r} is not a scalar expression")
+        raise ValueError(_("{text!r} is not a scalar expression").format(text=text.strip()))
     if expr.has(sp.zoo, sp.nan, sp.oo, -sp.oo) or expr.has(sp.I):
-        raise ValueError(f"{text.strip()!r} is not a finite real expression")
+        raise ValueError(_("{text!r} is not a finite real expression").format(text=text.strip()))
     return expr
+
+
+def _character_error(ch: str, column: int) -> str:
+    """The message for a character outside an expression's grammar at `column`."""
+    if ch == "#":
+        return _("character {char} at column {column} is not allowed (no comments)") \
+            .format(char=repr(ch), column=column)
+    if " " < ch <= "~":
+        return _("character {char} at column {column} is not allowed") \
+            .format(char=repr(ch), column=column)
+    return _("character U+{code:04X} at column {column} is not allowed (one line of ASCII "
+             "text)").format(code=ord(ch), column=column)

@@ -97,6 +97,7 @@ import re
 import sympy as sp
 from sympy.physics.mechanics import dynamicsymbols
 
+from ..i18n import _, current_language, ngettext
 from ..models.base import Parameter
 from . import drawing
 from .arguments import check_name
@@ -162,18 +163,19 @@ def parse_model_text(text: str, path: str = "<model file>", **params: float
     else:
         coords = entries(src, data, "coordinates", ("unit", "description"), "unit")
     if not coords and not first_order:
-        raise src.error(None, "coordinates", "declare at least one coordinate") if "coordinates" in data \
-            else ModelFileError(f"{src.path}: no [coordinates] or [states] table: declare the "
-                                "generalized coordinates (Lagrangian form) or the states with "
-                                "their derivatives (first-order form)")
+        raise src.error(None, "coordinates", _("declare at least one coordinate")) \
+            if "coordinates" in data else ModelFileError(
+                _("{path}: no [coordinates] or [states] table: declare the generalized "
+                  "coordinates (Lagrangian form) or the states with their derivatives "
+                  "(first-order form)").format(path=src.path))
     inputs = entries(src, data, "inputs", ("unit", "description", "default"), "unit")
     param_entries = entries(src, data, "parameters", ("value", "unit", "description", "domain"),
                             "value")
     decl = _Declarations(src, FirstOrderModel if first_order else LagrangianModel)
     q, units = _declare_coordinates(src, coords, decl)
     states = state_entries(src, data) if first_order else []
-    for key, _ in states:
-        decl.declare("states", key, sp.Symbol(key, real=True), "a state")
+    for key, _spec in states:
+        decl.declare("states", key, sp.Symbol(key, real=True), "state")
     u_syms, u_units, u_default = _declare_inputs(src, inputs, decl)
     pvalues = _declare_parameters(src, param_entries, decl)
     if first_order:
@@ -181,15 +183,21 @@ def parse_model_text(text: str, path: str = "<model file>", **params: float
                                  decl.names, decl.declare, u_syms, u_units, u_default, inputs,
                                  pvalues)
     qnames = [str(k) for k, _ in coords]
-    base_allow = (f"coordinates: {', '.join(qnames)}; velocities: {', '.join('d' + k for k in qnames)}; "
-                  f"parameters: {', '.join(k for k, _ in param_entries) or '(none)'}")
-    input_allow = f"; inputs: {', '.join(k for k, _ in inputs) or '(none)'}"
+    none = _("(none)")
+    base_allow = _("coordinates: {coordinates}; velocities: {velocities}; parameters: "
+                   "{parameters}").format(coordinates=", ".join(qnames),
+                                          velocities=", ".join("d" + k for k in qnames),
+                                          parameters=", ".join(k for k, _s in param_entries)
+                                          or none)
+    input_allow = _("; inputs: {inputs}").format(inputs=", ".join(k for k, _s in inputs) or none)
     T, V, R, forces = _lagrangian_expressions(src, data, decl, qnames, base_allow, input_allow)
     x0 = data.get("x0")
     if x0 is not None:
         if not isinstance(x0, list) or len(x0) != 2 * len(q):
             states = [*qnames, *("d" + k for k in qnames)]
-            raise src.error(None, "x0", f"expected {2 * len(q)} numbers ({', '.join(states)})")
+            raise src.error(None, "x0", ngettext("expected {n} number ({states})",
+                                                 "expected {n} numbers ({states})", 2 * len(q))
+                            .format(n=2 * len(q), states=", ".join(states)))
         x0 = [number(src, None, "x0", v, "x0") for v in x0]
     draw = read_draw(src, data, decl.without_inputs(), base_allow)
     try:
@@ -208,32 +216,38 @@ def _read_toml(text, path) -> tuple[Source, dict, bool]:
     """``(source, data, first_order)``: the text within its cap, read as TOML, its top-level
     keys known and of one form (``[states]``: first order; else Lagrangian)."""
     if not isinstance(text, str):
-        raise TypeError(f"text: expected the model file's text as str, got {type(text).__name__}")
+        raise TypeError(_("text: expected the model file's text as str, got {type}")
+                        .format(type=type(text).__name__))
     if len(text) > MAX_FILE_BYTES:
-        raise ModelFileError(f"{one_line(path)}: too large ({len(text)} characters, a model "
-                             f"file has at most {MAX_FILE_BYTES} bytes)")
+        raise ModelFileError(_("{path}: too large ({n} characters, a model file has at most "
+                               "{limit} bytes)").format(path=one_line(path), n=len(text),
+                                                        limit=MAX_FILE_BYTES))
     path = one_line(path)
     src = Source(text, path)
     try:
         data = _toml.loads(text)
     except _toml.TOMLDecodeError as exc:
-        raise ModelFileError(one_line(f"{path}: not valid TOML: {exc}")) from None
+        raise ModelFileError(one_line(_("{path}: not valid TOML: {error}")
+                                      .format(path=path, error=exc))) from None
     for key in data:
         if key not in _TOP_KEYS:
-            raise src.error(None, key, f"unknown key (keys: {', '.join(_TOP_KEYS)})")
+            raise src.error(None, key, _("unknown key (keys: {keys})")
+                            .format(keys=", ".join(_TOP_KEYS)))
     first_order = "states" in data
     _check_misplaced(src, data, first_order)
     if first_order:
         mixed = [k for k in _LAGRANGIAN_KEYS if k in data]
         if mixed:
-            raise _top_error(src, data, mixed[0], "a model file with [states] gives dx/dt of each "
-                            "state; kinetic, potential, dissipation, [coordinates] and [forces] "
-                            "belong to a Lagrangian model file: write one form or the other")
+            raise _top_error(src, data, mixed[0], _(
+                "a model file with [states] gives dx/dt of each state; kinetic, potential, "
+                "dissipation, [coordinates] and [forces] belong to a Lagrangian model file: "
+                "write one form or the other"))
     else:
         stray = [k for k in _FIRST_ORDER_KEYS if k in data]
         if stray:
-            raise _top_error(src, data, stray[0], "[outputs] belong to a first-order model file, one "
-                            "with a [states] table of derivatives")
+            raise _top_error(src, data, stray[0], _(
+                "[outputs] belong to a first-order model file, one with a [states] table of "
+                "derivatives"))
     return src, data, first_order
 
 
@@ -242,12 +256,13 @@ def _name_and_description(src: Source, data: dict) -> tuple[str, str]:
     stem = os.path.splitext(os.path.basename(src.path))[0]
     name = data.get("name", stem)
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_\-]*", name):
-        raise src.error(None, "name", f"must be letters, digits, '_' or '-', starting with a letter, "
-                        f"got {name!r}")
-    description = data.get("description", f"model file {os.path.basename(src.path)}")
+        raise src.error(None, "name", _("must be letters, digits, '_' or '-', starting with a "
+                                        "letter, got {got!r}").format(got=name))
+    description = data["description"] if "description" in data else \
+        _("model file {file}").format(file=os.path.basename(src.path))
     string(src, None, "description", description, "description")
     if "\n" in description.strip() or not description.strip():
-        raise src.error(None, "description", "must be one non-empty line")
+        raise src.error(None, "description", _("must be one non-empty line"))
     return name, description
 
 
@@ -260,28 +275,39 @@ class _Declarations:
         self.names: dict = {}
         self.declared: dict = {}
 
-    def declare(self, table, key, obj, what) -> None:
-        """Declare `key` of ``[table]`` as `obj` (`what`, e.g. "a parameter", for messages)."""
+    def declare(self, table, key, obj, kind, of=None) -> None:
+        """Declare `key` of ``[table]`` as `obj`, a `kind` (``"parameter"``; ``"velocity"``
+        `of` a coordinate), named so in the messages (`_what`)."""
         src = self.src
         if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", key):
-            raise src.error(table, key, f"{what} names are letters, digits and '_', "
-                            "starting with a letter")
+            raise src.error(table, key, _("{what} names are letters, digits and '_', starting "
+                                          "with a letter").format(what=_what(kind, of)))
         if key in self.declared:
-            raise src.error(table, key, f"the name {key!r} is already used ({self.declared[key]})")
+            raise src.error(table, key, _("the name {name!r} is already used ({what})")
+                            .format(name=key, what=_what(*self.declared[key])))
         if key in FUNCTIONS:
-            raise src.error(table, key, f"{key!r} is a function name")
+            raise src.error(table, key, _("{name!r} is a function name").format(name=key))
         if key == "t":
-            raise src.error(table, key, "'t' is the time; choose another name")
+            raise src.error(table, key, _("'t' is the time; choose another name"))
         try:
-            check_name(key, what.split()[-1], self.model_class)
+            check_name(key, kind, self.model_class)
         except ValueError as exc:
             raise src.error(table, key, str(exc)) from None
-        self.declared[key] = what
+        self.declared[key] = (kind, of)
         self.names[key] = obj
 
     def without_inputs(self) -> dict:
         """The declared names but the inputs (the scope of energies and drawings)."""
-        return {k: v for k, v in self.names.items() if self.declared[k] != "an input"}
+        return {k: v for k, v in self.names.items() if self.declared[k][0] != "input"}
+
+
+def _what(kind: str, of=None) -> str:
+    """A declared name's kind for the messages: "a parameter", "the velocity of th"."""
+    if kind == "velocity":
+        return _("the velocity of {coordinate}").format(coordinate=of)
+    texts = {"state": _("a state"), "coordinate": _("a coordinate"), "input": _("an input"),
+             "parameter": _("a parameter"), "output": _("an output")}
+    return texts[kind]
 
 
 def _declare_coordinates(src: Source, coords, decl: _Declarations):
@@ -290,8 +316,8 @@ def _declare_coordinates(src: Source, coords, decl: _Declarations):
     q, units = [], []
     for key, spec in coords:
         qi = dynamicsymbols(key)
-        decl.declare("coordinates", key, qi, "a coordinate")
-        decl.declare("coordinates", "d" + key, qi.diff(t), f"the velocity of {key}")
+        decl.declare("coordinates", key, qi, "coordinate")
+        decl.declare("coordinates", "d" + key, qi.diff(t), "velocity", key)
         q.append(qi)
         units.append(string(src, "coordinates", key, spec.get("unit", ""), "unit"))
         string(src, "coordinates", key, spec.get("description", ""), "description")
@@ -303,7 +329,7 @@ def _declare_inputs(src: Source, inputs, decl: _Declarations):
     u_syms, u_units, u_default = [], [], []
     for key, spec in inputs:
         ui = sp.Symbol(key, real=True)
-        decl.declare("inputs", key, ui, "an input")
+        decl.declare("inputs", key, ui, "input")
         u_syms.append(ui)
         u_units.append(string(src, "inputs", key, spec.get("unit", ""), "unit"))
         string(src, "inputs", key, spec.get("description", ""), "description")
@@ -316,18 +342,20 @@ def _declare_parameters(src: Source, param_entries, decl: _Declarations) -> dict
     pvalues = {}
     for key, spec in param_entries:
         if "value" not in spec:
-            raise src.error("parameters", key, "give its value, e.g. { value = 1.0, unit = \"kg\" }")
+            raise src.error("parameters", key, _('give its value, e.g. {{ value = 1.0, unit = '
+                                                 '"kg" }}').format())
         domain = spec.get("domain", "real")
         if domain not in _DOMAINS:
-            raise src.error("parameters", key, f"domain must be one of {', '.join(_DOMAINS)}")
+            raise src.error("parameters", key, _("domain must be one of {domains}")
+                            .format(domains=", ".join(_DOMAINS)))
         sym = sp.Symbol(key, real=True)
-        decl.declare("parameters", key, sym, "a parameter")
+        decl.declare("parameters", key, sym, "parameter")
         value = number(src, "parameters", key, spec["value"], "value")
         unit = string(src, "parameters", key, spec.get("unit", ""), "unit")
-        text_d = string(src, "parameters", key, spec.get("description", f"parameter {key}"),
-                        "description")
+        text_d = string(src, "parameters", key, spec["description"] if "description" in spec
+                        else _("parameter {name}").format(name=key), "description")
         param = Parameter(key, value, unit, text_d, domain)
-        _, problem = param.check(value)
+        _value, problem = param.check(value)
         if problem:
             raise src.error("parameters", key, problem)
         pvalues[sym] = param
@@ -352,17 +380,20 @@ def _lagrangian_expressions(src: Source, data: dict, decl: _Declarations, qnames
             raise src.error(table, key, str(exc)) from None
 
     if "kinetic" not in data:
-        raise ModelFileError(f"{src.path}: no kinetic energy: add kinetic = \"...\" (before any [table])")
+        raise ModelFileError(_('{path}: no kinetic energy: add kinetic = "..." (before any '
+                               '[table])').format(path=src.path))
     T = expr(None, "kinetic", data["kinetic"], False)
     V = expr(None, "potential", data["potential"], False) if "potential" in data else sp.S.Zero
     R = expr(None, "dissipation", data["dissipation"], False) if "dissipation" in data else sp.S.Zero
     forces = [sp.S.Zero] * len(qnames)
     table = data.get("forces", {})
     if not isinstance(table, dict):
-        raise src.error(None, "forces", "expected a table [forces] of coordinate = \"expression\"")
+        raise src.error(None, "forces", _('expected a table [forces] of coordinate = '
+                                          '"expression"'))
     for key, value in table.items():
         if key not in qnames:
-            raise src.error("forces", key, f"not a coordinate ({', '.join(qnames)})")
+            raise src.error("forces", key, _("not a coordinate ({coordinates})")
+                            .format(coordinates=", ".join(qnames)))
         forces[qnames.index(key)] = expr("forces", key, value, True)
     return T, V, R, forces
 
@@ -386,10 +417,11 @@ def _check_misplaced(src: Source, data: dict, first_order: bool) -> None:
             continue
         for key, item in value.items():
             if key in expected and isinstance(item, expected[key]):
-                where = f"[{first}]" if first else "the first [table]"
-                raise src.error(table, key, f"{key!r} is a top-level key: move it above {where}"
-                                f" (TOML reads a key written after a [table] line as part of "
-                                f"that table)")
+                where = f"[{first}]" if first else _("the first [table]")
+                raise src.error(table, key, _("{key!r} is a top-level key: move it above {where} "
+                                              "(TOML reads a key written after a [table] line "
+                                              "as part of that table)")
+                                .format(key=key, where=where))
 
 
 _CACHE: dict = {}
@@ -414,13 +446,15 @@ def read_model_text(path) -> str:
     with open(path, "rb") as handle:
         data = handle.read(MAX_FILE_BYTES + 1)
     if len(data) > MAX_FILE_BYTES:
-        raise ModelFileError(f"{shown}: too large (more than {MAX_FILE_BYTES} bytes; a model "
-                             "file is a page of text)")
+        raise ModelFileError(_("{path}: too large (more than {limit} bytes; a model file is a "
+                               "page of text)").format(path=shown, limit=MAX_FILE_BYTES))
     try:
         return data.decode("utf-8-sig")  # a byte-order mark (Windows editors) is dropped
     except UnicodeDecodeError as exc:
-        raise ModelFileError(f"{shown}: not UTF-8 text (byte {exc.start + 1} is "
-                             f"0x{data[exc.start]:02x}); save the model file as UTF-8") from None
+        raise ModelFileError(_("{path}: not UTF-8 text (byte {position} is 0x{byte:02x}); save "
+                               "the model file as UTF-8").format(
+                                   path=shown, position=exc.start + 1,
+                                   byte=data[exc.start])) from None
 
 
 def load_model(path, **params: float) -> LagrangianModel | FirstOrderModel:
@@ -457,7 +491,7 @@ def load_model(path, **params: float) -> LagrangianModel | FirstOrderModel:
     """
     path = os.fspath(path)
     text = read_model_text(path)
-    key = (os.path.abspath(path), text)
+    key = (os.path.abspath(path), text, current_language())  # its default texts translated
     cls = _CACHE.get(key)
     if cls is None:
         cls = type(parse_model_text(text, path))

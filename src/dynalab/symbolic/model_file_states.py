@@ -9,6 +9,7 @@ from __future__ import annotations
 import sympy as sp
 
 from . import drawing
+from ..i18n import _, ngettext
 from .first_order import from_equations
 from .model_expressions import parse_expression
 from .model_source import (Source, draw_error, entries, number, read_draw, string,
@@ -24,24 +25,26 @@ def state_entries(src: Source, data: dict):
     """The ``[states]`` table as ``[(name, {unit, derivative, description})]``."""
     value = data["states"]
     if not isinstance(value, dict):
-        raise src.error(None, "states", 'expected a table [states] of name = { derivative = '
-                        '"...", unit = "..." }')
+        raise src.error(None, "states", _('expected a table [states] of name = {{ derivative = '
+                                          '"...", unit = "..." }}').format())
     if len(value) > MAX_STATES:
-        raise src.error("states", None, f"{len(value)} entries, at most {MAX_STATES} states")
+        raise src.error("states", None, _("{n} entries, at most {limit} states")
+                        .format(n=len(value), limit=MAX_STATES))
     if not value:
-        raise src.error("states", None, "declare at least one state with its derivative")
+        raise src.error("states", None, _("declare at least one state with its derivative"))
     fields = ("derivative", "unit", "description")
     for key, spec in value.items():
         if not isinstance(spec, dict):
-            raise src.error("states", key, f'expected {{ derivative = "...", unit = "..." }}, '
-                            f"got {spec!r}")
+            raise src.error("states", key, _('expected {{ derivative = "...", unit = "..." }}, '
+                                             'got {got!r}').format(got=spec))
         unknown = [k for k in spec if k not in fields]
         if unknown:
-            raise src.error("states", key, f"unknown field {unknown[0]!r} (fields: "
-                            f"{', '.join(fields)})")
+            raise src.error("states", key, _("unknown field {field!r} (fields: {fields})")
+                            .format(field=unknown[0], fields=", ".join(fields)))
         if "derivative" not in spec:
-            raise src.error("states", key, f'give its derivative d{key}/dt, e.g. '
-                            f'{{ derivative = "-a*{key}", unit = "..." }}')
+            raise src.error("states", key, _('give its derivative d{state}/dt, e.g. '
+                                             '{{ derivative = "-a*{state}", unit = "..." }}')
+                            .format(state=key))
     return list(value.items())
 
 
@@ -50,13 +53,15 @@ def first_order_model(src, data, params, name, description, state_entries, names
     """The model of a file with ``[states]``, built by `from_equations`."""
     snames = [k for k, _ in state_entries]
     outputs = entries(src, data, "outputs", ("expression", "unit", "description"), "expression")
-    for key, _ in outputs:
-        declare("outputs", key, sp.Symbol(key, real=True), "an output")
+    for key, _spec in outputs:
+        declare("outputs", key, sp.Symbol(key, real=True), "output")
     scope = {k: v for k, v in names.items() if k not in dict(outputs)}
     if "t" not in scope:
         scope["t"] = sp.Symbol("t", real=True)
-    allow = (f"states: {', '.join(snames)}; inputs: {', '.join(k for k, _ in inputs) or '(none)'};"
-             f" parameters: {', '.join(p.name for p in pvalues.values()) or '(none)'}; time: t")
+    none = _("(none)")
+    allow = _("states: {states}; inputs: {inputs}; parameters: {parameters}; time: t").format(
+        states=", ".join(snames), inputs=", ".join(k for k, _s in inputs) or none,
+        parameters=", ".join(p.name for p in pvalues.values()) or none)
 
     def expr(table, key, value):
         try:
@@ -72,22 +77,24 @@ def first_order_model(src, data, params, name, description, state_entries, names
     out = {}
     for key, spec in outputs:
         if "expression" not in spec:
-            raise src.error("outputs", key, 'give its expression, e.g. { expression = "q/C", '
-                            'unit = "V" }')
+            raise src.error("outputs", key, _('give its expression, e.g. {{ expression = "q/C", '
+                                              'unit = "V" }}').format())
         unit = string(src, "outputs", key, spec.get("unit", ""), "unit")
         text = string(src, "outputs", key, spec.get("description", ""), "description")
         out[key] = (expr("outputs", key, spec["expression"]), unit, text)
     x0 = data.get("x0")
     if x0 is not None:
         if not isinstance(x0, list) or len(x0) != len(snames):
-            raise src.error(None, "x0", f"expected {len(snames)} numbers ({', '.join(snames)})")
+            raise src.error(None, "x0", ngettext("expected {n} number ({states})",
+                                                 "expected {n} numbers ({states})", len(snames))
+                            .format(n=len(snames), states=", ".join(snames)))
         x0 = [number(src, None, "x0", v, "x0") for v in x0]
     input_texts = [string(src, "inputs", k, spec.get("description", ""), "description")
                    for k, spec in inputs]
     draw_scope = {k: names[k] for k in snames}
     draw_scope.update({p.name: sym for sym, p in pvalues.items()})
-    draw = read_draw(src, data, draw_scope, f"states: {', '.join(snames)}; parameters: "
-                      f"{', '.join(p.name for p in pvalues.values()) or '(none)'}")
+    draw = read_draw(src, data, draw_scope, _("states: {states}; parameters: {parameters}").format(
+        states=", ".join(snames), parameters=", ".join(p.name for p in pvalues.values()) or none))
     try:
         model = from_equations(
             derivatives, params=pvalues, inputs=u_syms, outputs=out, name=name,

@@ -11,6 +11,7 @@ from __future__ import annotations
 import re
 
 from . import drawing
+from ..i18n import _
 from .model_expressions import control_character, one_line
 
 __all__ = ["ModelFileError", "Source", "find_line", "HEADER", "entries", "number", "string",
@@ -75,7 +76,7 @@ class Source:
 
     def error(self, table, key, message) -> ModelFileError:
         line = find_line(self.text, table, key)
-        where = f"{self.path}, line {line}" if line else self.path
+        where = _("{path}, line {line}").format(path=self.path, line=line) if line else self.path
         label = ".".join(k for k in (table, key) if k)
         text = f"{where}: {label}: {message}" if label else f"{where}: {message}"
         return ModelFileError(one_line(text))
@@ -86,50 +87,57 @@ def entries(src: Source, data: dict, table: str, field_names: tuple, short: str 
     value = data.get(table, {})
     limit = MAX_COORDINATES if table == "coordinates" else MAX_DECLARED
     if isinstance(value, (list, dict)) and len(value) > limit:
-        raise src.error(table, None, f"{len(value)} entries, at most {limit} {table}")
+        raise src.error(table, None, _("{n} entries, at most {limit} {table}")
+                        .format(n=len(value), limit=limit, table=table))
     if isinstance(value, list):
         out = []
         for item in value:
             if not isinstance(item, str):
-                raise src.error(None, table, f"expected names in quotes, got {item!r}")
+                raise src.error(None, table, _("expected names in quotes, got {item!r}")
+                                .format(item=item))
             out.append((item, {}))
         return out
     if not isinstance(value, dict):
-        raise src.error(None, table, "expected a table [" + table + "] or a list of names")
+        raise src.error(None, table, _("expected a table [{table}] or a list of names")
+                        .format(table=table))
     out = []
     for name, spec in value.items():
         if isinstance(spec, dict):
             unknown = [k for k in spec if k not in field_names]
             if unknown:
-                raise src.error(table, name, f"unknown field {unknown[0]!r} "
-                                f"(fields: {', '.join(field_names)})")
+                raise src.error(table, name, _("unknown field {field!r} (fields: {fields})")
+                                .format(field=unknown[0], fields=", ".join(field_names)))
             out.append((name, dict(spec)))
         elif short is not None and not isinstance(spec, (dict, list, bool)):
             out.append((name, {short: spec}))
         else:
-            raise src.error(table, name, f"expected a table of {', '.join(field_names)}, "
-                            f"got {spec!r}")
+            raise src.error(table, name, _("expected a table of {fields}, got {got!r}")
+                            .format(fields=", ".join(field_names), got=spec))
     return out
 
 
 def number(src, table, key, value, what):
     """A number field as a float (a bool or text is refused)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise src.error(table, key, f"{what} must be a number, got {value!r}")
+        raise src.error(table, key, _("{what} must be a number, got {got!r}")
+                        .format(what=what, got=value))
     return float(value)
 
 
 def string(src, table, key, value, what):
     """A text field: one line, no control characters (it is written into generated code)."""
     if not isinstance(value, str):
-        raise src.error(table, key, f"{what} must be text in quotes, got {value!r}")
+        raise src.error(table, key, _("{what} must be text in quotes, got {got!r}")
+                        .format(what=what, got=value))
     bad = control_character(value)
     if bad is not None:
-        raise src.error(table, key, f"{what} has the control character U+{ord(value[bad]):04X} "
-                        f"at position {bad + 1}; write it on one line without control characters")
+        raise src.error(table, key, _("{what} has the control character U+{code:04X} at "
+                                      "position {position}; write it on one line without "
+                                      "control characters")
+                        .format(what=what, code=ord(value[bad]), position=bad + 1))
     if len(value) > MAX_TEXT:
-        raise src.error(table, key, f"{what} is too long ({len(value)} characters, "
-                        f"at most {MAX_TEXT})")
+        raise src.error(table, key, _("{what} is too long ({n} characters, at most {limit})")
+                        .format(what=what, n=len(value), limit=MAX_TEXT))
     return value
 
 
@@ -140,7 +148,7 @@ def draw_error(src: Source, exc) -> ModelFileError:
     if parts[0] == "points" and len(parts) > 1 and find_line(src.text, "draw.points", None):
         line = find_line(src.text, "draw.points", parts[1])  # a [draw.points] table
     line = line or find_line(src.text, "draw", parts[0]) or find_line(src.text, "draw", None)
-    where = f"{src.path}, line {line}" if line else src.path
+    where = _("{path}, line {line}").format(path=src.path, line=line) if line else src.path
     return ModelFileError(one_line(f"{where}: draw.{exc.key}: {exc.detail}"))
 
 
@@ -153,8 +161,8 @@ def read_draw(src: Source, data: dict, scope: dict, allow: str):
     if "draw" not in data:
         return None
     if not isinstance(data["draw"], dict):
-        raise src.error(None, "draw", 'expected a table [draw] with points = { name = '
-                        '["x", "y"], ... }')
+        raise src.error(None, "draw", _('expected a table [draw] with points = {{ name = '
+                                        '["x", "y"], ... }}').format())
     try:
         return drawing.read_draw(data["draw"], drawing.expression_parser(scope, allow))
     except drawing.DrawError as exc:

@@ -31,6 +31,7 @@ import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
 from .. import mathfunctions
+from ..i18n import _
 from ..models.spd import not_spd_error, solve_spd
 
 __all__ = ["NAMESPACE", "FUNCTION_NAMES", "GENERATED_NAMES", "python_comment_text", "code",
@@ -116,7 +117,8 @@ class _Printer(PythonCodePrinter):
     def _print_Symbol(self, expr):
         # `generate` renamed every other symbol: a name reaching here is one token
         if not _PRINTABLE_NAME.fullmatch(expr.name) or keyword.iskeyword(expr.name):
-            raise ValueError(f"cannot print the symbol {expr.name!r} as Python code")
+            raise ValueError(_("cannot print the symbol {name!r} as Python code")
+                             .format(name=expr.name))
         return expr.name
 
 
@@ -254,11 +256,11 @@ def rename_unsafe(groups: dict, t, what: str):
     """
     symbols = [s for g in groups.values() for s in g]
     if len(set(symbols)) != len(symbols) or t in symbols:
-        raise ValueError(f"the {what} and time must be different symbols")
+        raise ValueError(_("the {symbols} and time must be different symbols").format(symbols=what))
     rename, k = {}, 0
     for s in symbols:
         if not isinstance(s, sp.Symbol):
-            raise TypeError(f"expected sympy symbols in the spec, got {s!r}")
+            raise TypeError(_("expected sympy symbols in the spec, got {got!r}").format(got=s))
         if not _code_name(s.name):
             rename[s] = sp.Symbol(f"_n{k}")
             k += 1
@@ -274,12 +276,13 @@ def checked_expression(key: str, value, known: set, rename: dict):
     value = sp.sympify(value, strict=True)
     stray = value.free_symbols - known
     if stray:
-        raise ValueError(f"{key}: symbols that are neither states, inputs, parameters nor "
-                         f"time: {', '.join(sorted(map(str, stray)))}")
+        raise ValueError(_("{key}: symbols that are neither states, inputs, parameters nor "
+                           "time: {symbols}").format(key=key,
+                                                     symbols=", ".join(sorted(map(str, stray)))))
     undefined = value.atoms(sp.core.function.AppliedUndef)
     if undefined:
-        raise ValueError(f"{key}: undefined functions cannot be generated: "
-                         f"{', '.join(sorted(map(str, undefined)))}")
+        raise ValueError(_("{key}: undefined functions cannot be generated: {functions}")
+                         .format(key=key, functions=", ".join(sorted(map(str, undefined)))))
     return value.xreplace(rename) if rename else value
 
 
@@ -295,7 +298,7 @@ def check_names(code) -> None:
         # co_names holds globals and attribute names; attributes are only .tolist/.__class__
         unknown = set(c.co_names) - allowed - {"tolist", "__class__", "dtype"}
         if unknown:
-            raise ValueError("the generated code needs unsupported functions: "
+            raise ValueError("the generated code needs unsupported functions: "  # i18n: not translated (a printer gap)
                              + ", ".join(sorted(unknown)))
 
 
