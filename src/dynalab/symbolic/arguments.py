@@ -20,7 +20,7 @@ from ..i18n import _, ngettext
 from ..models.base import Parameter
 from .printing import FUNCTION_NAMES
 
-__all__ = ["name_of", "check_name", "MAX_NAMES", "expression", "one_line_text", "parameter",
+__all__ = ["name_of", "check_name", "kind_name", "MAX_NAMES", "expression", "one_line_text", "parameter",
            "domain", "units", "class_name", "sstr", "defaults"]
 
 

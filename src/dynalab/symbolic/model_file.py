@@ -182,7 +182,7 @@ def parse_model_text(text: str, path: str = "<model file>", **params: float
         return first_order_model(src, data, params, name, description, states,
                                  decl.names, decl.declare, u_syms, u_units, u_default, inputs,
                                  pvalues)
-    qnames = [str(k) for k, _ in coords]
+    qnames = [str(k) for k, _spec in coords]
     none = _("(none)")
     base_allow = _("coordinates: {coordinates}; velocities: {velocities}; parameters: "
                    "{parameters}").format(coordinates=", ".join(qnames),

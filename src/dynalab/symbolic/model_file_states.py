@@ -51,7 +51,7 @@ def state_entries(src: Source, data: dict):
 def first_order_model(src, data, params, name, description, state_entries, names, declare,
                        u_syms, u_units, u_default, inputs, pvalues):
     """The model of a file with ``[states]``, built by `from_equations`."""
-    snames = [k for k, _ in state_entries]
+    snames = [k for k, _spec in state_entries]
     outputs = entries(src, data, "outputs", ("expression", "unit", "description"), "expression")
     for key, _spec in outputs:
         declare("outputs", key, sp.Symbol(key, real=True), "output")
