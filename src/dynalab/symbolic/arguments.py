@@ -37,6 +37,7 @@ def check_name(name: str, what: str, model_class: type) -> None:
     """A plain identifier, not ``_``-prefixed, not a name of the generated code nor an
     attribute of `model_class` (a parameter ``rhs`` would be hidden by the method)."""
     if not name.isidentifier() or keyword.iskeyword(name):
+        # Translators: {what} is a noun: "coordinate", "parameter", "state"...
         raise ValueError(_("{what} name {name!r} is not a valid identifier")
                          .format(what=kind_name(what), name=name))
     if name.startswith("_"):

@@ -183,6 +183,7 @@ def parse_model_text(text: str, path: str = "<model file>", **params: float
                                  decl.names, decl.declare, u_syms, u_units, u_default, inputs,
                                  pvalues)
     qnames = [str(k) for k, _spec in coords]
+    # Translators: an empty list of names (no inputs, no parameters).
     none = _("(none)")
     base_allow = _("coordinates: {coordinates}; velocities: {velocities}; parameters: "
                    "{parameters}").format(coordinates=", ".join(qnames),
@@ -280,6 +281,7 @@ class _Declarations:
         `of` a coordinate), named so in the messages (`_what`)."""
         src = self.src
         if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", key):
+            # Translators: {what} is "a parameter", "a state", "the velocity of th"...
             raise src.error(table, key, _("{what} names are letters, digits and '_', starting "
                                           "with a letter").format(what=_what(kind, of)))
         if key in self.declared:

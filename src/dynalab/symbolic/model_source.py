@@ -76,6 +76,7 @@ class Source:
 
     def error(self, table, key, message) -> ModelFileError:
         line = find_line(self.text, table, key)
+        # Translators: where a model file's error is: "pendulum.toml, line 12".
         where = _("{path}, line {line}").format(path=self.path, line=line) if line else self.path
         label = ".".join(k for k in (table, key) if k)
         text = f"{where}: {label}: {message}" if label else f"{where}: {message}"
