@@ -7,6 +7,10 @@ English is the default of the test processes (``tests/conftest.py``).
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import pytest
 import sympy as sp
 from sympy.physics.mechanics import dynamicsymbols
@@ -165,3 +169,17 @@ def test_from_lagrangian_and_from_equations_speak_spanish():
         first = from_equations({x: -a * x}, params={a: 1.0})
     assert first.description == "sistema de primer orden (x)"
     assert first.parameters[0].description == "parámetro a"
+
+
+def test_the_cli_names_the_line_in_spanish_from_the_environment(tmp_path):
+    bad = tmp_path / "pend.toml"
+    bad.write_text(GOOD.replace('"m*l^2*dth^2/2"', '"m*l^2*dth^2/2 + k"'), encoding="utf-8")
+    env = {k: v for k, v in os.environ.items() if k not in ("LANGUAGE", "LC_ALL", "LC_MESSAGES")}
+    env["LANG"] = "es_MX.UTF-8"
+    out = subprocess.run([sys.executable, "-m", "dynalab", "show", str(bad)], env=env,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2
+    err = out.stderr.strip()
+    assert len(err.splitlines()) == 1
+    assert f"{bad}, línea 2: kinetic: nombre desconocido 'k' (coordenadas: th;" in err
+
