@@ -9,7 +9,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .._text import count
+from ..i18n import _, ngettext
 from .shapes import Signal
 
 __all__ = ["Input", "as_input", "call_arity"]
@@ -57,16 +57,19 @@ def call_arity(func: Callable[..., Any], name: str) -> int:
     ]
     var = any(p.kind is inspect.Parameter.VAR_POSITIONAL for p in sig.parameters.values())
     if required_kw:
-        raise TypeError(f"`{name}` must be called as {name}(t) or {name}(t, x); it requires keyword {required_kw[0]!r}.")
+        raise TypeError(_("`{name}` must be called as {name}(t) or {name}(t, x); it requires keyword {kw!r}.")
+                        .format(name=name, kw=required_kw[0]))
     if len(required) > 2:
-        raise TypeError(f"`{name}` must take (t) or (t, x), but it requires {len(required)} arguments.")
+        raise TypeError(_("`{name}` must take (t) or (t, x), but it requires {n} arguments.")
+                        .format(name=name, n=len(required)))
     if required:
         return len(required)
     if len(positional) >= 2 or (var and not positional):
         return 2
     if len(positional) == 1:
         return 1
-    raise TypeError(f"`{name}` must take (t) or (t, x), but it takes no positional argument.")
+    raise TypeError(_("`{name}` must take (t) or (t, x), but it takes no positional argument.")
+                    .format(name=name))
 
 
 def _constant_vector(u: Any, n_inputs: int, name: str) -> np.ndarray:
@@ -74,15 +77,20 @@ def _constant_vector(u: Any, n_inputs: int, name: str) -> np.ndarray:
         arr = np.array(u, dtype=float)
     except (TypeError, ValueError):
         raise TypeError(
-            f"`{name}` must be None, a constant vector, {name}(t) or {name}(t, x), got {type(u).__name__}."
+            _("`{name}` must be None, a constant vector, {name}(t) or {name}(t, x), got {got}.")
+            .format(name=name, got=type(u).__name__)
         ) from None
     if arr.ndim > 1:
-        raise ValueError(f"`{name}` must be a 1-D vector of {count(n_inputs, 'value')}, got shape {arr.shape}.")
+        raise ValueError(ngettext("`{name}` must be a 1-D vector of {n} value, got shape {shape}.",
+                                  "`{name}` must be a 1-D vector of {n} values, got shape {shape}.",
+                                  n_inputs).format(name=name, n=n_inputs, shape=arr.shape))
     arr = arr.reshape(-1)
     if arr.size != n_inputs:
-        raise ValueError(f"`{name}` must have {count(n_inputs, 'value')} (one per input), got {arr.size}.")
+        raise ValueError(ngettext("`{name}` must have {n} value (one per input), got {got}.",
+                                  "`{name}` must have {n} values (one per input), got {got}.",
+                                  n_inputs).format(name=name, n=n_inputs, got=arr.size))
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"`{name}` must be finite, got {u!r}.")
+        raise ValueError(_("`{name}` must be finite, got {got!r}.").format(name=name, got=u))
     return arr
 
 
@@ -131,7 +139,7 @@ def as_input(u: Any, n_inputs: int, *, name: str = "u") -> Input:
     array([0., 0.])
     """
     if isinstance(n_inputs, (bool, np.bool_)) or not isinstance(n_inputs, numbers.Integral) or n_inputs < 0:
-        raise ValueError(f"`n_inputs` must be an integer >= 0, got {n_inputs!r}.")
+        raise ValueError(_("`n_inputs` must be an integer >= 0, got {got!r}.").format(got=n_inputs))
     n_inputs = int(n_inputs)
 
     if u is None:
@@ -143,14 +151,18 @@ def as_input(u: Any, n_inputs: int, *, name: str = "u") -> Input:
         arity = call_arity(u, name)
         size = getattr(u, "size", None) if isinstance(u, Signal) else None
         if size is not None and size != n_inputs:
-            raise ValueError(f"`{name}` gives {count(size, 'value')} but the model has {count(n_inputs, 'input')}.")
+            raise ValueError(_("`{name}` gives {values} but the model has {inputs}.").format(
+                name=name, values=ngettext("{n} value", "{n} values", size).format(n=size),
+                inputs=ngettext("{n} input", "{n} inputs", n_inputs).format(n=n_inputs)))
 
         def checked(out: Any, t: float) -> np.ndarray:
             arr = np.asarray(out, dtype=float)
             if arr.shape != (n_inputs,):
                 if arr.size == n_inputs and arr.ndim <= 1:
                     return arr.reshape(n_inputs)
-                raise ValueError(f"`{name}` must return {count(n_inputs, 'value')}, got shape {arr.shape} at t = {t!r}.")
+                raise ValueError(ngettext("`{name}` must return {n} value, got shape {shape} at t = {t!r}.",
+                                          "`{name}` must return {n} values, got shape {shape} at t = {t!r}.",
+                                          n_inputs).format(name=name, n=n_inputs, shape=arr.shape, t=t))
             return arr
 
         if arity == 1:

@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from ..i18n import _
+
 __all__ = ["Signal", "Constant", "Step", "Pulse", "Ramp", "Sine", "Chirp", "Sampled",
            "constant", "step", "pulse", "ramp", "sine", "chirp", "sampled"]
 
@@ -18,14 +20,14 @@ __all__ = ["Signal", "Constant", "Step", "Pulse", "Ramp", "Sine", "Chirp", "Samp
 
 def _real(value: Any, name: str, *, positive: bool = False, nonnegative: bool = False) -> float:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise TypeError(f"`{name}` must be a real number, got {value!r}.")
+        raise TypeError(_("`{name}` must be a real number, got {got!r}.").format(name=name, got=value))
     value = float(value)
     if not math.isfinite(value):
-        raise ValueError(f"`{name}` must be finite, got {value!r}.")
+        raise ValueError(_("`{name}` must be finite, got {got!r}.").format(name=name, got=value))
     if positive and not value > 0:
-        raise ValueError(f"`{name}` must be positive, got {value!r}.")
+        raise ValueError(_("`{name}` must be positive, got {got!r}.").format(name=name, got=value))
     if nonnegative and not value >= 0:
-        raise ValueError(f"`{name}` must be zero or positive, got {value!r}.")
+        raise ValueError(_("`{name}` must be zero or positive, got {got!r}.").format(name=name, got=value))
     return value
 
 
@@ -34,14 +36,16 @@ def _vector(value: Any, name: str) -> np.ndarray:
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise TypeError(f"`{name}` must be a number or a 1-D array of numbers, got {value!r}.") from None
+        raise TypeError(_("`{name}` must be a number or a 1-D array of numbers, got {got!r}.")
+                        .format(name=name, got=value)) from None
     if arr.ndim > 1:
-        raise ValueError(f"`{name}` must be a number or a 1-D array, got shape {arr.shape}.")
+        raise ValueError(_("`{name}` must be a number or a 1-D array, got shape {shape}.")
+                         .format(name=name, shape=arr.shape))
     arr = arr.reshape(-1)
     if arr.size == 0:
-        raise ValueError(f"`{name}` must not be empty.")
+        raise ValueError(_("`{name}` must not be empty.").format(name=name))
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"`{name}` must be finite, got {value!r}.")
+        raise ValueError(_("`{name}` must be finite, got {got!r}.").format(name=name, got=value))
     return arr
 
 
@@ -51,8 +55,9 @@ def _broadcast(**named: np.ndarray) -> list[np.ndarray]:
     n = max(sizes.values())
     bad = {k: s for k, s in sizes.items() if s not in (1, n)}
     if bad:
-        listed = ", ".join(f"`{k}` has {s}" for k, s in sizes.items())
-        raise ValueError(f"signal channels do not match: {listed} values (use 1 or {n}).")
+        listed = ", ".join(_("`{name}` has {n}").format(name=k, n=s) for k, s in sizes.items())
+        raise ValueError(_("signal channels do not match: {listed} values (use 1 or {n}).")
+                         .format(listed=listed, n=n))
     return [np.broadcast_to(v, (n,)).copy() for v in named.values()]
 
 
@@ -60,7 +65,7 @@ def _time(t: Any) -> float:
     try:
         return float(t)
     except (TypeError, ValueError):
-        raise TypeError(f"`t` must be a scalar time, got {t!r}.") from None
+        raise TypeError(_("`t` must be a scalar time, got {got!r}.").format(got=t)) from None
 
 
 class Signal:
@@ -130,7 +135,8 @@ class Pulse(Signal):
         self.width = _real(width, "width", positive=True)
         self.period = None if period is None else _real(period, "period", positive=True)
         if self.period is not None and self.width > self.period:
-            raise ValueError(f"`width` must not exceed `period`, got width={self.width!r}, period={self.period!r}.")
+            raise ValueError(_("`width` must not exceed `period`, got width={width!r}, period={period!r}.")
+                             .format(width=self.width, period=self.period))
         self.amplitude, self.offset = _broadcast(amplitude=_vector(amplitude, "amplitude"), offset=_vector(offset, "offset"))
         self.size = self.amplitude.size
 
@@ -176,7 +182,7 @@ class Sine(Signal):
         )
         self.amplitude, self.frequency, self.phase, self.offset = arrays
         if np.any(self.frequency < 0):
-            raise ValueError(f"`frequency` must be zero or positive (Hz), got {frequency!r}.")
+            raise ValueError(_("`frequency` must be zero or positive (Hz), got {got!r}.").format(got=frequency))
         self.omega = 2.0 * np.pi * self.frequency  # rad/s, what the export writes too
         self.size = self.amplitude.size
 
@@ -195,9 +201,9 @@ class Chirp(Signal):
         self.f1 = _real(f1, "f1", nonnegative=True)
         self.t1 = _real(t1, "t1", positive=True)
         if method not in ("linear", "logarithmic"):
-            raise ValueError(f"`method` must be 'linear' or 'logarithmic', got {method!r}.")
+            raise ValueError(_("`method` must be 'linear' or 'logarithmic', got {got!r}.").format(got=method))
         if method == "logarithmic" and (self.f0 == 0 or self.f1 == 0):
-            raise ValueError("`f0` and `f1` must be positive for method='logarithmic'.")
+            raise ValueError(_("`f0` and `f1` must be positive for method='logarithmic'."))
         self.method = method
         self.amplitude, self.phase, self.offset = _broadcast(
             amplitude=_vector(amplitude, "amplitude"), phase=_vector(phase, "phase"), offset=_vector(offset, "offset")
@@ -229,23 +235,25 @@ class Sampled(Signal):
             times = np.array(times, dtype=float)
             values = np.array(values, dtype=float)
         except (TypeError, ValueError):
-            raise TypeError("`times` and `values` must be arrays of numbers.") from None
+            raise TypeError(_("`times` and `values` must be arrays of numbers.")) from None
         if times.ndim != 1 or times.size == 0:
-            raise ValueError(f"`times` must be a non-empty 1-D array, got shape {times.shape}.")
+            raise ValueError(_("`times` must be a non-empty 1-D array, got shape {shape}.")
+                             .format(shape=times.shape))
         if not np.all(np.isfinite(times)):
-            raise ValueError("`times` must be finite.")
+            raise ValueError(_("`times` must be finite."))
         if np.any(np.diff(times) <= 0):
-            raise ValueError("`times` must be strictly increasing.")
+            raise ValueError(_("`times` must be strictly increasing."))
         if values.ndim == 1:
             values = values[:, None]
         if values.ndim != 2 or values.shape[0] != times.size:
             raise ValueError(
-                f"`values` must have one row per time: shape ({times.size},) or ({times.size}, n), got {values.shape}."
+                _("`values` must have one row per time: shape ({m},) or ({m}, n), got {shape}.")
+                .format(m=times.size, shape=values.shape)
             )
         if not np.all(np.isfinite(values)):
-            raise ValueError("`values` must be finite.")
+            raise ValueError(_("`values` must be finite."))
         if not isinstance(hold, (bool, np.bool_)):
-            raise TypeError(f"`hold` must be True or False, got {hold!r}.")
+            raise TypeError(_("`hold` must be True or False, got {got!r}.").format(got=hold))
         self.times, self.values, self.hold = times, values, bool(hold)
         self.size = values.shape[1]
 
