@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..i18n import _
+
 from .extras import ClosedLoopExtras
 from .figures import phase_figure, time_figure
 from .style import (PROJECTOR_STYLE, REFERENCE_COLOR, RUN_COLOR, axis_label, is_angle_unit,
@@ -111,8 +113,8 @@ def plot_simulation(result, states=None, title=None, figsize=None, dpi=None, *,
         extras = ClosedLoopExtras(result, references, input_limits, marks)
         if phase is not None:
             if extras.given:
-                raise ValueError("references, input_limits and marks are for time plots, "
-                                 "not with phase")
+                raise ValueError(_("references, input_limits and marks are for time plots, "
+                                   "not with phase"))
             return phase_figure(result, phase_pairs(result.model, phase), title, figsize,
                                 dpi, wrap, input_label)
         return time_figure(result, states, title, figsize, dpi, wrap, inputs, input_label,

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..i18n import _
+
 from .layout import figure_title, margin_grid, top_margin
 from .style import (NOT_CONVERGED_COLOR, PROJECTOR_STYLE, REFERENCE_COLOR, RUN_COLOR, angle_axis,
                     angle_branch, axis_label, broken_lines, is_angle_unit)
@@ -25,10 +27,10 @@ def _time_panels(model, states, inputs):
                                                else list(states))
         for name in chosen:
             if name not in names:
-                raise ValueError(f"states: {name!r} is not a state of {model.name}; "
-                                 f"valid: {', '.join(names)}")
+                raise ValueError(_("states: {name!r} is not a state of {model}; valid: {valid}")
+                                 .format(name=name, model=model.name, valid=", ".join(names)))
         if not chosen:
-            raise ValueError("states: expected at least one state name")
+            raise ValueError(_("states: expected at least one state name"))
         order = [names.index(name) for name in chosen]
         cols = 1 if len(order) <= 3 else 2
         panels = [("x", k, i // cols, i % cols, 1) for i, k in enumerate(order)]
@@ -39,6 +41,18 @@ def _time_panels(model, states, inputs):
         panels.append(("u", k, row, col, 1))
     rows = max(p[2] for p in panels) + 1
     return cols, rows, panels
+
+
+def _reference_label(check) -> str:
+    """The legend label of the convergence check's reference run."""
+    return _("reference ({tighten:g}x tighter)").format(tighten=check.tighten)
+
+
+def _panel_title(kind, name, angle) -> str:
+    """A time plot panel's title: the state (wrapped or not) or the input."""
+    if kind == "u":
+        return _("input {name}").format(name=name)
+    return _("{name} (wrapped)").format(name=name) if angle else name
 
 
 def _shared_legend(fig, grid, cells, rows, cols):
@@ -98,17 +112,16 @@ def time_figure(result, states, title, figsize, dpi, wrap, inputs, input_label, 
         if ref_y is not None:
             t_ref, y_ref = broken_lines([ref_y], [angle], time=reference.t)
             ax.plot(t_ref, y_ref, color=REFERENCE_COLOR, linewidth=0.8, alpha=0.8,
-                    label=f"reference ({check.tighten:g}x tighter)")
+                    label=_reference_label(check))
             if check.diverges_at is not None:
                 ax.axvspan(check.diverges_at, result.t[-1], color=NOT_CONVERGED_COLOR,
-                           alpha=0.12, label="not converged")
+                           alpha=0.12, label=_("not converged"))
         if extras is not None and extras.given:
             extras.draw(ax, kind, k, ax is first, angle, result.t)
         if angle:
             angle_axis(ax, "y")
         ax.set_ylabel(axis_label(name, unit))
-        what = "input " if kind == "u" else ""
-        ax.set_title(f"{what}{name}" + (" (wrapped)" if angle else ""), loc="left",
+        ax.set_title(_panel_title(kind, name, angle), loc="left",
                      fontsize=PROJECTOR_STYLE["axes.titlesize"])
         cells.append((ax, row, col, span))
     for ax, row, col, span in cells:
@@ -149,21 +162,21 @@ def phase_figure(result, pairs, title, figsize, dpi, wrap, input_label):
         if reference is not None:
             xr, yr = broken_lines([reference.x[:, i], reference.x[:, j]], angles)
             ax.plot(xr, yr, color=REFERENCE_COLOR, linewidth=0.8, alpha=0.8,
-                    label=f"reference ({check.tighten:g}x tighter)")
+                    label=_reference_label(check))
         # start and end points in the run's colour, told apart by their marker
         ends = broken_lines([result.x[[0, -1], i], result.x[[0, -1], j]], angles)
         ax.plot([ends[0][0]], [ends[1][0]], linestyle="none", marker="o", markersize=9,
-                color=RUN_COLOR, label=f"start (t = {t0:g} s)")
+                color=RUN_COLOR, label=_("start (t = {t0:g} s)").format(t0=t0))
         ax.plot([ends[0][-1]], [ends[1][-1]], linestyle="none", marker="s", markersize=8,
                 markerfacecolor="white", markeredgewidth=2, color=RUN_COLOR,
-                label=f"end (t = {tf:g} s)")
+                label=_("end (t = {tf:g} s)").format(tf=tf))
         if angles[0]:
             angle_axis(ax, "x")
         if angles[1]:
             angle_axis(ax, "y")
         ax.set_xlabel(axis_label(names[i], units[i]))
         ax.set_ylabel(axis_label(names[j], units[j]))
-        ax.set_title(f"{names[j]} against {names[i]}", loc="left",
+        ax.set_title(_("{y} against {x}").format(y=names[j], x=names[i]), loc="left",
                      fontsize=PROJECTOR_STYLE["axes.titlesize"])
         if index == 0:
             ax.legend(loc="best", framealpha=0.8)

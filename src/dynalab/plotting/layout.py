@@ -7,6 +7,8 @@ import textwrap
 
 import numpy as np
 
+from ..i18n import ngettext
+
 from .style import unit_suffix
 
 __all__ = ["figure_title", "margin_grid", "top_margin"]
@@ -39,8 +41,13 @@ def _input_text(result, input_label) -> str:
 def figure_title(result, title, width_in, kind, input_label) -> str:
     """The generic title (model, solver, steps, input) or `title`, then the check's verdict."""
     if title is None:
-        what = "phase portrait, " if kind == "phase" else ""
-        title = f"{result.model.name}: {what}{result.solver}, {result.stats.nsteps} steps"
+        n = result.stats.nsteps
+        if kind == "phase":
+            title = ngettext("{model}: phase portrait, {solver}, {n} step",
+                             "{model}: phase portrait, {solver}, {n} steps", n)
+        else:
+            title = ngettext("{model}: {solver}, {n} step", "{model}: {solver}, {n} steps", n)
+        title = title.format(model=result.model.name, solver=result.solver, n=n)
         inputs = _input_text(result, input_label)
         if inputs:
             title += f"; {inputs}"

@@ -3,6 +3,8 @@ panels and the phase pairs, each name checked against the model."""
 
 from __future__ import annotations
 
+from ..i18n import _
+
 __all__ = ["PLOT_VIEWS", "parse_plot_spec", "chosen_inputs", "phase_pairs"]
 
 #: Time-plot view and phase-portrait view names of :func:`parse_plot_spec`.
@@ -32,10 +34,10 @@ def parse_plot_spec(text: str, state_names) -> list[tuple[str, list]]:
         One line naming what is wrong and what was expected.
     """
     names = list(state_names)
-    expected = "expected time, phase:X,Y (states X and Y) or both, e.g. time,phase:th,dth"
+    expected = _("expected time, phase:X,Y (states X and Y) or both, e.g. time,phase:th,dth")
     tokens = [item.strip() for item in str(text).split(",")]
     if not text or not text.strip() or any(not item for item in tokens):
-        raise ValueError(f"{expected}; got {text!r}")
+        raise ValueError(_("{expected}; got {got!r}").format(expected=expected, got=text))
     views: list[tuple[str, list]] = []
     pending: list[str] | None = None  # the states of the phase view being read
     for token in tokens + [None]:
@@ -45,11 +47,12 @@ def parse_plot_spec(text: str, state_names) -> list[tuple[str, list]]:
             continue
         if pending is not None:  # the phase view ends here: check its pairs
             if len(pending) % 2:
-                raise ValueError(f"phase: expected pairs of states X,Y, got "
-                                 f"{','.join(pending)!r} (an odd number of names)")
+                raise ValueError(_("phase: expected pairs of states X,Y, got {got!r} (an odd "
+                                   "number of names)").format(got=",".join(pending)))
             for name in pending:
                 if name not in names:
-                    raise ValueError(f"phase: {name!r} is not a state; valid: {', '.join(names)}")
+                    raise ValueError(_("phase: {name!r} is not a state; valid: {valid}")
+                                     .format(name=name, valid=", ".join(names)))
             views.append(("phase", list(zip(pending[::2], pending[1::2]))))
             pending = None
         if token is None:
@@ -59,10 +62,12 @@ def parse_plot_spec(text: str, state_names) -> list[tuple[str, list]]:
         elif token.startswith("phase:") and token[len("phase:"):].strip():
             pending = [token[len("phase:"):].strip()]
         else:
-            raise ValueError(f"unknown view {token!r}; {expected}")
+            raise ValueError(_("unknown view {token!r}; {expected}")
+                             .format(token=token, expected=expected))
     kinds = [kind for kind, _ in views]
     if len(set(kinds)) != len(kinds):
-        raise ValueError(f"each view once (put all phase pairs after one phase:); got {text!r}")
+        raise ValueError(_("each view once (put all phase pairs after one phase:); got {got!r}")
+                         .format(got=text))
     return views
 
 
@@ -78,8 +83,9 @@ def chosen_inputs(model, states, inputs) -> list[int]:
     chosen = [inputs] if isinstance(inputs, str) else list(inputs)
     for name in chosen:
         if name not in names:
-            valid = ", ".join(names) if names else "none (the model has no inputs)"
-            raise ValueError(f"inputs: {name!r} is not an input of {model.name}; valid: {valid}")
+            valid = ", ".join(names) if names else _("none (the model has no inputs)")
+            raise ValueError(_("inputs: {name!r} is not an input of {model}; valid: {valid}")
+                             .format(name=name, model=model.name, valid=valid))
     return [names.index(name) for name in chosen]
 
 
@@ -93,13 +99,13 @@ def phase_pairs(model, phase) -> list[tuple[int, int]]:
     out = []
     for pair in pairs:
         if isinstance(pair, str) or len(pair) != 2:
-            raise ValueError(f"phase: expected a pair of state names (X, Y) or a list of "
-                             f"pairs, got {pair!r}")
+            raise ValueError(_("phase: expected a pair of state names (X, Y) or a list of "
+                               "pairs, got {got!r}").format(got=pair))
         for name in pair:
             if name not in names:
-                raise ValueError(f"phase: {name!r} is not a state of {model.name}; "
-                                 f"valid: {', '.join(names)}")
+                raise ValueError(_("phase: {name!r} is not a state of {model}; valid: {valid}")
+                                 .format(name=name, model=model.name, valid=", ".join(names)))
         out.append((names.index(pair[0]), names.index(pair[1])))
     if not out:
-        raise ValueError("phase: expected at least one pair of state names (X, Y)")
+        raise ValueError(_("phase: expected at least one pair of state names (X, Y)"))
     return out
