@@ -62,7 +62,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .._text import count
+from ..i18n import _, ngettext
 from ..models import Model
 from .builtin_models import GENERATORS, MECHANICAL_TERMS
 from .inputs import octave_input
@@ -105,20 +105,22 @@ class ExportedFiles:
 def check_exportable(model: Model, name: str | None) -> str:
     """`ExportError` unless `model` has an Octave form; the checked file stem (`name` or the default)."""
     if not isinstance(model, Model):
-        raise ExportError(f"expected a dynalab model, got {type(model).__name__}")
+        raise ExportError(_("expected a dynalab model, got {got}").format(got=type(model).__name__))
     lagrangian = is_lagrangian(model) or is_first_order(model)
     if type(model) not in GENERATORS and not lagrangian:
         raise ExportError(
-            f"cannot export the model {model.name or type(model).__name__!r} "
-            f"(class {type(model).__name__}): dynalab has no Octave form of its equations; "
-            f"the built-in models and those of dynalab.symbolic (from_lagrangian, from_equations, "
-            f"TOML model files) export: {', '.join(cls.name for cls in GENERATORS)}")
+            _("cannot export the model {model!r} (class {cls}): dynalab has no Octave form of "
+              "its equations; the built-in models and those of dynalab.symbolic "
+              "(from_lagrangian, from_equations, TOML model files) export: {exportable}")
+            .format(model=model.name or type(model).__name__, cls=type(model).__name__,
+                    exportable=", ".join(cls.name for cls in GENERATORS)))
     if name is None:
         name = model.name.replace("-", "_") if lagrangian else model.name
     if not (isinstance(name, str) and OCTAVE_NAME.fullmatch(name) and len(name) <= 50
             and name not in OCTAVE_KEYWORDS):
-        raise ExportError(f"name {one_line(name)!r} is not a valid Octave identifier (ASCII "
-                          "letters, digits and '_', starting with a letter, at most 50)")
+        raise ExportError(_("name {name!r} is not a valid Octave identifier (ASCII "
+                            "letters, digits and '_', starting with a letter, at most 50)")
+                          .format(name=one_line(name)))
     for state in model.state_names:  # the CSV header and the plot labels
         octave_name(state, "state name")
     return name
@@ -128,11 +130,14 @@ def check_scenario(model: Model, tspan: Any, x0: Any) -> tuple[np.ndarray, np.nd
     """`tspan` and `x0` (default ``model.default_x0``) as float arrays, or `ExportError`."""
     tspan = np.asarray((0.0, 10.0) if tspan is None else tspan, dtype=float).reshape(-1)
     if tspan.size < 2 or not np.all(np.isfinite(tspan)):
-        raise ExportError(f"tspan must be at least two finite times, got {tspan.tolist()}")
+        raise ExportError(_("tspan must be at least two finite times, got {got}")
+                          .format(got=tspan.tolist()))
     x0 = np.asarray(model.default_x0 if x0 is None else x0, dtype=float).reshape(-1)
     if x0.size != model.n_states or not np.all(np.isfinite(x0)):
-        raise ExportError(f"x0 needs {count(model.n_states, 'finite value')} "
-                          f"({', '.join(model.state_names)}), got {x0.size}")
+        n = model.n_states
+        raise ExportError(ngettext("x0 needs {n} finite value ({states}), got {got}",
+                                   "x0 needs {n} finite values ({states}), got {got}", n)
+                          .format(n=n, states=", ".join(model.state_names), got=x0.size))
     return tspan, x0
 
 
@@ -176,11 +181,12 @@ def export_m(model: Model, out_dir: str | os.PathLike, tspan: Sequence[float] = 
     """
     name = check_exportable(model, name)
     if solver not in EXPORT_SOLVERS:
-        raise ExportError(f"solver {solver!r} cannot be exported: use {' or '.join(EXPORT_SOLVERS)}, "
-                          "which Octave and MATLAB have with the same steps")
+        raise ExportError(_("solver {solver!r} cannot be exported: use {choices}, "
+                            "which Octave and MATLAB have with the same steps")
+                          .format(solver=solver, choices=_(" or ").join(EXPORT_SOLVERS)))
     tspan, x0 = check_scenario(model, tspan, x0)
     u_lines, u_what = octave_input(model, u)
-    odeset_text, _ = odeset_call(options, model.n_states)
+    odeset_text = odeset_call(options, model.n_states)[0]
 
     rhs_text = rhs_file(model, name, u_lines, u_what)  # both texts first: no half-written files
     run_text = run_file(model, name, tspan, x0, odeset_text, solver, u_what)

@@ -11,7 +11,7 @@ import numpy as np
 
 from .. import mathfunctions
 from .. import signals as _signals
-from .._text import count
+from ..i18n import _, ngettext
 from ..models import Model
 from .octave_text import ExportError, octave_atom, octave_comment_text, octave_number, octave_vector
 
@@ -68,7 +68,7 @@ def _expression_to_octave(node: ast.AST, state_names: Sequence[str]) -> str:
                 return f"double({args[0]} >= 0)"
             if name in ("sat", "clip"):
                 return f"min(max({args[0]}, {args[1]}), {args[2]})"
-        raise ExportError(f"cannot translate {ast.dump(n)[:40]} to Octave")
+        raise ExportError(_("cannot translate {node} to Octave").format(node=ast.dump(n)[:40]))
 
     return emit(node)
 
@@ -165,7 +165,8 @@ def _signal_input(sig: _signals.Signal, n: int) -> tuple[list[str], str]:
         if sig.values.shape[0] == 1:
             lines[-1] = "u = us(1, :).';"
         return lines, "sampled values, " + ("held" if sig.hold else "linearly interpolated")
-    raise ExportError(f"cannot export the input signal {kind}: it has no Octave form")
+    raise ExportError(_("cannot export the input signal {kind}: it has no Octave form")
+                      .format(kind=kind))
 
 
 def octave_input(model: Model, u: Any = None) -> tuple[list[str], str]:
@@ -199,22 +200,26 @@ def octave_input(model: Model, u: Any = None) -> tuple[list[str], str]:
     if n == 0:
         if u is None or np.size(u) == 0:
             return [], "none"
-        raise ExportError(f"{model.name} has no inputs, got u = {u!r}")
+        raise ExportError(_("{model} has no inputs, got u = {got!r}").format(model=model.name, got=u))
     if hasattr(u, "text") and callable(u):  # made by dynalab.expressions.compile_input
         return _expression_input(u.text, model)
     if isinstance(u, _signals.Signal):
         if u.size not in (1, n) or (u.size == 1 and n != 1):
-            raise ExportError(f"the input signal has {u.size} channels, {model.name} has {n} inputs")
+            raise ExportError(ngettext("the input signal has {size} channels, {model} has {n} input",
+                                       "the input signal has {size} channels, {model} has {n} inputs",
+                                       n).format(size=u.size, model=model.name, n=n))
         return _signal_input(u, n)
     if callable(u):
-        raise ExportError("a Python function input cannot be exported to Octave; use numbers, "
-                          "a dynalab signal or an input expression such as '0.02*sin(2*pi*t)'")
+        raise ExportError(_("a Python function input cannot be exported to Octave; use numbers, "
+                            "a dynalab signal or an input expression such as '0.02*sin(2*pi*t)'"))
     try:
         value = np.array(u, dtype=float).reshape(-1)
     except (TypeError, ValueError):
-        raise ExportError(f"cannot export the input {u!r}") from None
+        raise ExportError(_("cannot export the input {got!r}").format(got=u)) from None
     if value.size != n:
-        raise ExportError(f"u needs {count(n, 'value')} ({', '.join(model.input_names)}), got {value.size}")
+        raise ExportError(ngettext("u needs {n} value ({inputs}), got {got}",
+                                   "u needs {n} values ({inputs}), got {got}", n)
+                          .format(n=n, inputs=", ".join(model.input_names), got=value.size))
     if not np.all(np.isfinite(value)):
-        raise ExportError(f"u must be finite, got {u!r}")
+        raise ExportError(_("u must be finite, got {got!r}").format(got=u))
     return [f"u = {octave_vector(value)};"], "constant"

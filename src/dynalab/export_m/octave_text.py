@@ -14,6 +14,8 @@ import textwrap
 import unicodedata
 from typing import Any, Sequence
 
+from ..i18n import _
+
 __all__ = ["ExportError", "octave_number", "octave_vector", "octave_atom", "octave_comment_text",
            "octave_string", "octave_name", "check_generated", "comment_block", "unit_label",
            "one_line", "OCTAVE_NAME", "OCTAVE_KEYWORDS"]
@@ -94,14 +96,21 @@ def octave_string(text: Any) -> str:
     return "'" + one_line(text).replace("'", "''") + "'"
 
 
+#: What `octave_name` checks, in the current language (the callers pass the English key).
+_WHAT = {"name": lambda: _("name"), "state name": lambda: _("state name"),
+         "parameter name": lambda: _("parameter name"), "input name": lambda: _("input name")}
+
+
 def octave_name(name: Any, what: str = "name") -> str:
     """`name` when it is an Octave/MATLAB variable name, else `ExportError`.
 
     An ASCII letter, then letters, digits or ``_`` (63 at most), and no keyword.
     """
     if not isinstance(name, str) or not OCTAVE_NAME.fullmatch(name) or name in OCTAVE_KEYWORDS:
-        raise ExportError(f"{what} {one_line(name)!r} is not an Octave identifier (ASCII "
-                          "letters, digits and '_', starting with a letter, no keyword)")
+        what = _WHAT[what]() if what in _WHAT else what
+        raise ExportError(_("{what} {name!r} is not an Octave identifier (ASCII "
+                            "letters, digits and '_', starting with a letter, no keyword)")
+                          .format(what=what, name=one_line(name)))
     return name
 
 
@@ -110,8 +119,9 @@ def check_generated(text: str, file: str) -> None:
     for number, line in enumerate(text.split("\n"), start=1):
         for ch in line:
             if unicodedata.category(ch) in _UNSAFE_CATEGORIES:
-                raise ExportError(f"{file}, line {number}: unexpected character U+{ord(ch):04X} "
-                                  "(a dynalab bug: please report it)")
+                raise ExportError(_("{file}, line {number}: unexpected character U+{code:04X} "
+                                    "(a dynalab bug: please report it)")
+                                  .format(file=file, number=number, code=ord(ch)))
 
 
 def octave_atom(value: float) -> str:

@@ -8,6 +8,7 @@ import re
 from typing import Sequence
 
 from .. import mathfunctions
+from ..i18n import _
 from ..models import Model
 from .octave_text import OCTAVE_KEYWORDS, ExportError, octave_comment_text
 
@@ -68,10 +69,12 @@ def _octave_expression(printer, expr) -> str:
 
     for fn in expr.atoms(sp.Function):
         if type(fn).__name__ not in _SYMPY_FUNCTIONS:
-            raise ExportError(f"the function {type(fn).__name__} has no MATLAB/Octave form here")
+            raise ExportError(_("the function {function} has no MATLAB/Octave form here")
+                              .format(function=type(fn).__name__))
     text = printer.doprint(expr)
     if getattr(printer, "_not_supported", None):
-        raise ExportError(f"cannot print {sorted(map(str, printer._not_supported))[0]} in Octave")
+        raise ExportError(_("cannot print {expr} in Octave")
+                          .format(expr=sorted(map(str, printer._not_supported))[0]))
     # every operand is a scalar, so the element-wise operators are the scalar ones
     return text.replace(".*", "*").replace("./", "/").replace(".^", "^")
 
@@ -82,8 +85,9 @@ def _rename_for_octave(names: Sequence[str], reserved: set[str]) -> dict[str, st
     taken = set(reserved) | set(names)
     for name in names:
         if not re.fullmatch(_IDENTIFIER, name):
-            raise ExportError(f"the name {name!r} is not an Octave identifier (ASCII letters, "
-                              "digits and '_', starting with a letter); rename it to export")
+            raise ExportError(_("the name {name!r} is not an Octave identifier (ASCII letters, "
+                                "digits and '_', starting with a letter); rename it to export")
+                              .format(name=name))
         new = name
         if name in reserved:
             while new in taken:
@@ -180,8 +184,9 @@ def _lagrangian_matrices(model: Model, oct_name: dict[str, str]):
     known = set(plain.values())
     stray = (M.free_symbols | F.free_symbols) - known
     if stray or M.has(sp.Derivative) or F.has(sp.Derivative):
-        raise ExportError("the derivation has symbols that are neither states, inputs nor "
-                          f"parameters: {', '.join(sorted(map(str, stray))) or 'derivatives'}")
+        raise ExportError(_("the derivation has symbols that are neither states, inputs nor "
+                            "parameters: {symbols}")
+                          .format(symbols=", ".join(sorted(map(str, stray))) or _("derivatives")))
     return M, F
 
 
@@ -274,8 +279,8 @@ def first_order_equations(model: Model, u_lines: Sequence[str]
     f = [sp.sympify(e).xreplace(plain) for e in system.derivatives]
     stray = set().union(*(e.free_symbols for e in f)) - set(plain.values())
     if stray:
-        raise ExportError("the derivatives have symbols that are neither states, inputs nor "
-                          f"parameters: {', '.join(sorted(map(str, stray)))}")
+        raise ExportError(_("the derivatives have symbols that are neither states, inputs nor "
+                            "parameters: {symbols}").format(symbols=", ".join(sorted(map(str, stray)))))
     taken = reserved | set(oct_name.values())
     subs, reduced = _named_subexpressions(f, taken)
     printer = _octave_printer()

@@ -9,7 +9,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .._text import count
+from ..i18n import _, ngettext
 from ..models import Model
 from ..solvers.step_control import ABSTOL_DEFAULT, RELTOL_DEFAULT
 from .builtin_models import GENERATORS
@@ -82,8 +82,9 @@ def odeset_call(options, n_states: int) -> tuple[str, dict[str, Any]]:
     given = dict(options.items()) if options is not None else {}
     unsupported = [k for k in given if k not in _EXPORT_OPTIONS and k != "Stats"]
     if unsupported:
-        raise ExportError(f"the option {unsupported[0]} cannot be exported to Octave "
-                          f"(exportable: {', '.join(_EXPORT_OPTIONS)})")
+        raise ExportError(_("the option {option} cannot be exported to Octave "
+                            "(exportable: {exportable})")
+                          .format(option=unsupported[0], exportable=", ".join(_EXPORT_OPTIONS)))
     values = {**DEFAULT_TOLERANCES, **{k: v for k, v in given.items() if k != "Stats"}}
     args = []
     for key in _EXPORT_OPTIONS:
@@ -96,7 +97,10 @@ def odeset_call(options, n_states: int) -> tuple[str, dict[str, Any]]:
             text = "[" + " ".join(str(int(i) + 1) for i in value) + "]"  # 1-based in Octave
         elif key == "AbsTol" and np.ndim(value) > 0:
             if np.size(value) != n_states:
-                raise ExportError(f"AbsTol has {count(np.size(value), 'value')}, the model has {count(n_states, 'state')}")
+                size = int(np.size(value))
+                raise ExportError(_("AbsTol has {values}, the model has {states}").format(
+                    values=ngettext("{n} value", "{n} values", size).format(n=size),
+                    states=ngettext("{n} state", "{n} states", n_states).format(n=n_states)))
             text = octave_vector(value)
         else:
             text = octave_number(value)
