@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from ..export_m import effective_tolerances, export_m
+from ..i18n import _
 from ..models import Model
 from .closed_loop import compare_closed_loop
 from .comparison import Comparison, compare_result, write_comparison
@@ -63,8 +64,8 @@ def _simulate(model, tspan, x0, u, solver, options):
         return simulate(model, tspan, x0=x0, u=_simulation_input(model, u), solver=solver,
                         options=options)
     except ArithmeticError as exc:
-        raise CompareError(f"dynalab's run overflowed ({exc}); check the initial state, "
-                           "the input and the parameters") from None
+        raise CompareError(_("dynalab's run overflowed ({error}); check the initial state, "
+                             "the input and the parameters").format(error=exc)) from None
     except (TypeError, ValueError) as exc:
         raise CompareError(str(exc)) from None
 
@@ -105,9 +106,10 @@ def compare_with_octave(model: Model, out_dir: str | os.PathLike, tspan=(0.0, 10
     work = tempfile.mkdtemp(prefix=".dynalab-octave-", dir=out_dir)
     try:
         staged = export_m(model, work, tspan=tspan, x0=x0, u=u, options=options, solver=solver)
-        _, version = run_octave_script(work, f"{staged.name}_run", timeout=timeout)
+        version = run_octave_script(work, f"{staged.name}_run", timeout=timeout)[1]
         if not os.path.isfile(staged.csv):
-            raise CompareError(f"Octave ran but did not write {os.path.basename(staged.csv)}")
+            raise CompareError(_("Octave ran but did not write {file}")
+                               .format(file=os.path.basename(staged.csv)))
         t_ref, x_ref = read_results(staged.csv, model)
         result = _simulate(model, tspan, x0, u, solver, options)
         files, replaced = publish_files({"rhs": staged.rhs, "run": staged.run,
@@ -158,7 +160,8 @@ def compare_with_file(model: Model, path: str | os.PathLike, out_dir: str | os.P
     t_ref, x_ref = read_results(path, model)
     if tspan is None:
         if t_ref[-1] <= t_ref[0]:
-            raise CompareError(f"{path}: the times do not span an interval; give --t")
+            raise CompareError(_("{path}: the times do not span an interval; give --t")
+                               .format(path=path))
         check_sampling(t_ref, path)
         tspan = (float(t_ref[0]), float(t_ref[-1]))
     result = _simulate(model, tspan, x0, u, solver, options)

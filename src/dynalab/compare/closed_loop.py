@@ -10,6 +10,7 @@ import tempfile
 import numpy as np
 
 from ..export_m import effective_tolerances
+from ..i18n import _
 from ..models import Model
 from .comparison import Comparison, compare_result, write_comparison
 from .errors import CompareError
@@ -103,11 +104,12 @@ def _run_in_octave(model, controller, tspan, x0, work, options, name, timeout, s
     written = export_closed_loop(model, controller, tspan, x0, work, options=options, name=name)
     stem = os.path.basename(written[-1])[:-len("_run.m")]
     staged = closed_loop_files(work, stem)
-    _, version = run_octave_script(work, f"{stem}_run", timeout=timeout)
+    version = run_octave_script(work, f"{stem}_run", timeout=timeout)[1]
     keys = ("rhs", "ctrl", "run", "csv") + (("samples",) if sampled else ())
     for key in keys[3:]:
         if not os.path.isfile(staged[key]):
-            raise CompareError(f"Octave ran but did not write {os.path.basename(staged[key])}")
+            raise CompareError(_("Octave ran but did not write {file}")
+                               .format(file=os.path.basename(staged[key])))
     return {key: staged[key] for key in keys}, version
 
 
@@ -118,7 +120,7 @@ def _dynalab_run(model, tspan, x0, controller, options):
     try:
         return simulate_closed_loop(model, tspan, x0, controller, options=options)
     except ArithmeticError as exc:
-        raise CompareError(f"dynalab's run overflowed ({exc})") from None
+        raise CompareError(_("dynalab's run overflowed ({error})").format(error=exc)) from None
     except (TypeError, ValueError) as exc:
         raise CompareError(str(exc)) from None
 
@@ -127,7 +129,8 @@ def _sample_differences(ours, theirs, Ts: float) -> dict:
     """``info["samples"]``: dynalab's samples ``(t_k, x_k, u_k)`` against Octave's."""
     tk, xk, uk = ours
     if len(tk) != len(theirs[0]):
-        raise CompareError(f"Octave took {len(theirs[0])} samples, dynalab {len(tk)}")
+        raise CompareError(_("Octave took {octave} samples, dynalab {dynalab}")
+                           .format(octave=len(theirs[0]), dynalab=len(tk)))
     return {"n": int(len(tk)), "Ts": Ts,
             "max_abs_diff_t": float(np.max(np.abs(tk - theirs[0]))),
             "max_rel_diff_x": _relative(xk, theirs[1]),

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from .._files import atomic_open
+from ..i18n import _, ngettext
 from ..models import Model
 from .errors import CompareError
 
@@ -147,30 +148,41 @@ class Comparison:
 
     def table(self) -> str:
         """A plain-text table, one row per state, to paste into a lab sheet."""
-        ref = self.reference_name
-        lines = [f"{self.model.name}: dynalab {self.result.solver} vs {ref}, "
-                 f"{len(self.t)} points, at the reference's times"]
-        width = max(len(n) for n in self.model.state_names + ("state",))
-        uwidth = max(len(u) for u in self.model.state_units + ("unit",))
-        lines.append(f"  {'state':<{width}}  {'unit':<{uwidth}}  {'max |difference|':>16}  "
-                     f"{'range':>12}  {'of range':>9}  {'max |state|':>12}  {'relative':>9}")
+        n = len(self.t)
+        lines = [ngettext("{model}: dynalab {solver} vs {reference}, {n} point, at the "
+                          "reference's times",
+                          "{model}: dynalab {solver} vs {reference}, {n} points, at the "
+                          "reference's times", n)
+                 .format(model=self.model.name, solver=self.result.solver,
+                         reference=self.reference_name, n=n)]
+        state, unit_head = _("state"), _("unit")
+        width = max(len(name) for name in self.model.state_names + (state,))
+        uwidth = max(len(u) for u in self.model.state_units + (unit_head,))
+        # the numeric columns: heading, and the width it needs at least (English's widths)
+        heads = [(_("max |difference|"), 16), (_("range"), 12), (_("of range"), 9),
+                 (_("max |state|"), 12), (_("relative"), 9)]
+        w = [max(least, len(head)) for head, least in heads]
+        lines.append(f"  {state:<{width}}  {unit_head:<{uwidth}}  "
+                     + "  ".join(f"{head:>{wk}}" for (head, _least), wk in zip(heads, w)))
         scale, span, per_state = self.max_abs_state, self.state_range, self.per_state_rel_diff
         for name, unit in zip(self.model.state_names, self.model.state_units):
             d, s = self.max_abs_diff[name], scale[name]
-            rel = f"{d / s:9.2e}" if s > 0 else f"{'-':>9}"
-            lines.append(f"  {name:<{width}}  {unit:<{uwidth}}  {d:16.3e}  {span[name]:12.5g}  "
-                         f"{per_state[name]:9.2e}  {s:12.5g}  {rel}")
+            rel = f"{d / s:{w[4]}.2e}" if s > 0 else f"{'-':>{w[4]}}"
+            lines.append(f"  {name:<{width}}  {unit:<{uwidth}}  {d:{w[0]}.3e}  "
+                         f"{span[name]:{w[1]}.5g}  {per_state[name]:{w[2]}.2e}  {s:{w[3]}.5g}  {rel}")
         if per_state:
             worst = max(per_state, key=per_state.get)
-            lines.append(f"  per state: largest difference {per_state[worst]:.2e} of that "
-                         f"state's range ({worst}; range in the reference run)")
-        lines.append(f"  max_rel_diff = {self.max_rel_diff:.3e} "
-                     "(largest difference / largest |state|, over all states)")
+            lines.append(_("  per state: largest difference {value:.2e} of that state's range "
+                           "({state}; range in the reference run)")
+                         .format(value=per_state[worst], state=worst))
+        lines.append(_("  max_rel_diff = {value:.3e} (largest difference / largest |state|, "
+                       "over all states)").format(value=self.max_rel_diff))
         samples = self.info.get("samples")
         if samples:
-            lines.append(f"  samples: {samples['n']}, max |t_k difference| "
-                         f"{samples['max_abs_diff_t']:.3e} s, x_k {samples['max_rel_diff_x']:.3e}, "
-                         f"u_k {samples['max_rel_diff_u']:.3e} (of the largest |value|)")
+            lines.append(_("  samples: {n}, max |t_k difference| {dt:.3e} s, x_k {dx:.3e}, "
+                           "u_k {du:.3e} (of the largest |value|)")
+                         .format(n=samples["n"], dt=samples["max_abs_diff_t"],
+                                 dx=samples["max_rel_diff_x"], du=samples["max_rel_diff_u"]))
         return "\n".join(lines)
 
     def plot(self, path: str | os.PathLike | None = None, dpi: int = 120):
@@ -195,7 +207,7 @@ class Comparison:
                 top = fig.add_subplot(cell[0])
                 bottom = fig.add_subplot(cell[1], sharex=top)
                 label = f"{names[k]} [{units[k]}]" if units[k] else names[k]
-                top.plot(res.t, res.x[:, k], color="C0", label="dynalab")
+                top.plot(res.t, res.x[:, k], color="C0", label="dynalab")  # i18n: not translated (the program's name)
                 top.plot(self.t, self.reference[:, k], color="C3", linestyle="none",
                          marker=".", markersize=4, label=self.reference_name)
                 top.set_ylabel(label)
@@ -204,12 +216,13 @@ class Comparison:
                 if k == 0:
                     top.legend(loc="best")
                 bottom.plot(self.t, self.diff[:, k], color="C2")
-                bottom.set_ylabel("difference", fontsize=8)
+                bottom.set_ylabel(_("difference"), fontsize=8)
                 bottom.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3))
                 if k + cols >= m:
                     bottom.set_xlabel("t [s]")
-            fig.suptitle(f"{self.model.name}: dynalab vs {self.reference_name} "
-                         f"(max_rel_diff {self.max_rel_diff:.2e})")
+            fig.suptitle(_("{model}: dynalab vs {reference} (max_rel_diff {value:.2e})")
+                         .format(model=self.model.name, reference=self.reference_name,
+                                 value=self.max_rel_diff))
         if path is not None:
             from ..simulate import save_figure
 
@@ -236,13 +249,15 @@ def compare_result(result, t_ref, x_ref, reference_name: str, alignment: str | N
     outside = (t_ref < lo - slack) | (t_ref > hi + slack)
     if np.any(outside):
         bad = float(t_ref[outside][0])
-        raise CompareError(f"{reference_name}: time {bad:g} s is outside the simulated span "
-                           f"[{lo:g}, {hi:g}] s (set it with --t)")
+        raise CompareError(_("{reference}: time {t:g} s is outside the simulated span "
+                             "[{lo:g}, {hi:g}] s (set it with --t)")
+                           .format(reference=reference_name, t=bad, lo=lo, hi=hi))
     tq = np.clip(t_ref, lo, hi)
     try:
         x_dyn = np.asarray(result(tq), dtype=float).reshape(len(tq), -1)
     except ValueError as exc:
-        raise CompareError(f"cannot evaluate dynalab's solution at the reference times: {exc}") from None
+        raise CompareError(_("cannot evaluate dynalab's solution at the reference times: {error}")
+                           .format(error=exc)) from None
     if alignment is None:
         alignment = (f"dynalab's dense output ({result.solver} interpolant) evaluated at the "
                      f"reference's {len(tq)} times; dynalab returned {len(result.t)} rows")

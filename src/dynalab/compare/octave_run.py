@@ -7,6 +7,7 @@ import os
 import shutil
 import subprocess
 
+from ..i18n import _
 from .errors import CompareError
 
 __all__ = ["run_octave_script", "octave_executable", "publish_files", "OCTAVE_FLAGS"]
@@ -32,8 +33,9 @@ def run_octave_script(folder: str, script_name: str, timeout: float = 300.0,
     """
     exe = shutil.which(octave_executable())
     if exe is None:
-        raise CompareError(f"GNU Octave not found ({octave_executable()}); install it "
-                           "(e.g. sudo apt install octave) or compare with --with FILE")
+        raise CompareError(_("GNU Octave not found ({command}); install it "
+                             "(e.g. sudo apt install octave) or compare with --with FILE")
+                           .format(command=octave_executable()))
     prelude = "dynalab_no_plot = true; " if no_plot else ""
     code = (f"fprintf('dynalab-octave-version %s\\n', version()); {prelude}{script_name}")
     env = {k: v for k, v in os.environ.items() if k != "DISPLAY"} if no_plot else None
@@ -41,17 +43,21 @@ def run_octave_script(folder: str, script_name: str, timeout: float = 300.0,
         proc = subprocess.run([exe, *OCTAVE_FLAGS, "--eval", code], cwd=folder,
                               capture_output=True, text=True, timeout=timeout, env=env)
     except subprocess.TimeoutExpired:
-        raise CompareError(f"octave-cli did not finish within {timeout:g} s") from None
+        raise CompareError(_("octave-cli did not finish within {timeout:g} s")
+                           .format(timeout=timeout)) from None
     except OSError as exc:
-        raise CompareError(f"cannot start octave-cli: {exc.strerror or exc}") from None
+        raise CompareError(_("cannot start octave-cli: {error}")
+                           .format(error=exc.strerror or exc)) from None
     version = ""
     for line in proc.stdout.splitlines():
         if line.startswith("dynalab-octave-version "):
             version = line.split(" ", 1)[1].strip()
     if proc.returncode != 0:
         errors = [ln.strip() for ln in proc.stderr.splitlines() if ln.strip().startswith("error:")]
-        detail = errors[0] if errors else (proc.stderr.strip().splitlines() or ["no message"])[-1]
-        raise CompareError(f"octave-cli failed (exit code {proc.returncode}): {detail}")
+        detail = errors[0] if errors else (proc.stderr.strip().splitlines()
+                                           or [_("no message")])[-1]
+        raise CompareError(_("octave-cli failed (exit code {code}): {detail}")
+                           .format(code=proc.returncode, detail=detail))
     return proc.stdout, version
 
 

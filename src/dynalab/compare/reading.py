@@ -9,7 +9,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .._text import count
+from ..i18n import _, ngettext
 from ..models import Model
 from .errors import CompareError
 
@@ -22,15 +22,20 @@ def _finite_rows(rows: list[list[str]], first_line: int, path: str) -> np.ndarra
     for i, row in enumerate(rows):
         line = first_line + i
         if len(row) != width:
-            raise CompareError(f"{path}, line {line}: {count(len(row), 'value')}, expected {width}")
+            raise CompareError(ngettext("{path}, line {line}: {n} value, expected {width}",
+                                        "{path}, line {line}: {n} values, expected {width}",
+                                        len(row)).format(path=path, line=line, n=len(row),
+                                                         width=width))
         for j, item in enumerate(row):
             try:
                 data[i, j] = float(item)
             except ValueError:
-                raise CompareError(f"{path}, line {line}: not a number: {item.strip()[:30]!r}") from None
+                raise CompareError(_("{path}, line {line}: not a number: {item!r}")
+                                   .format(path=path, line=line, item=item.strip()[:30])) from None
     if not np.all(np.isfinite(data)):
         line = first_line + int(np.argmax(~np.all(np.isfinite(data), axis=1)))
-        raise CompareError(f"{path}, line {line}: value is not finite (NaN or Inf)")
+        raise CompareError(_("{path}, line {line}: value is not finite (NaN or Inf)")
+                           .format(path=path, line=line))
     return data
 
 
@@ -39,14 +44,15 @@ def _match_columns(names: Sequence[str], model: Model, path: str) -> list[int]:
     clean = [n.strip() for n in names]
     missing = [s for s in model.state_names if s not in clean]
     if missing:
-        raise CompareError(f"{path}: no column for the state(s) {', '.join(missing)} "
-                           f"(expected t,{','.join(model.state_names)})")
+        raise CompareError(_("{path}: no column for the state(s) {missing} (expected t,{states})")
+                           .format(path=path, missing=", ".join(missing),
+                                   states=",".join(model.state_names)))
     extra = [n for n in clean if n not in model.state_names and n not in model.input_names]
     if extra:
-        raise CompareError(f"{path}: unknown column {extra[0]!r} "
-                           f"(expected t,{','.join(model.state_names)})")
+        raise CompareError(_("{path}: unknown column {column!r} (expected t,{states})")
+                           .format(path=path, column=extra[0], states=",".join(model.state_names)))
     if len(set(clean)) != len(clean):
-        raise CompareError(f"{path}: duplicate column names")
+        raise CompareError(_("{path}: duplicate column names").format(path=path))
     return [clean.index(s) for s in model.state_names]
 
 
@@ -56,9 +62,9 @@ def read_csv(path: str, model: Model) -> tuple[np.ndarray, np.ndarray]:
         with open(path, newline="", encoding="utf-8-sig") as fh:
             rows = [row for row in csv.reader(fh) if any(cell.strip() for cell in row)]
     except UnicodeDecodeError:
-        raise CompareError(f"{path}: not a text CSV file") from None
+        raise CompareError(_("{path}: not a text CSV file").format(path=path)) from None
     if not rows:
-        raise CompareError(f"{path}: the file is empty")
+        raise CompareError(_("{path}: the file is empty").format(path=path))
     header = rows[0]
     try:
         [float(v) for v in header]
@@ -67,19 +73,23 @@ def read_csv(path: str, model: Model) -> tuple[np.ndarray, np.ndarray]:
         numeric_header = False
     if numeric_header:  # no header: t then the states in model order
         if len(header) != 1 + model.n_states:
-            raise CompareError(f"{path}: {len(header)} columns and no header; expected "
-                               f"{1 + model.n_states} (t,{','.join(model.state_names)})")
+            raise CompareError(_("{path}: {got} columns and no header; expected {n} (t,{states})")
+                               .format(path=path, got=len(header), n=1 + model.n_states,
+                                       states=",".join(model.state_names)))
         data = _finite_rows(rows, 1, path)
         return data[:, 0], data[:, 1:]
     if header[0].strip().lower() not in ("t", "time"):
-        raise CompareError(f"{path}: the first column must be t, got {header[0].strip()!r}")
+        raise CompareError(_("{path}: the first column must be t, got {got!r}")
+                           .format(path=path, got=header[0].strip()))
     index = _match_columns(header[1:], model, path)
     if len(rows) < 2:
-        raise CompareError(f"{path}: no data rows")
+        raise CompareError(_("{path}: no data rows").format(path=path))
     data = _finite_rows(rows[1:], 2, path)
     if data.shape[1] != len(header):
-        raise CompareError(f"{path}: {count(data.shape[1], 'value')} per row, "
-                           f"{count(len(header), 'header name')}")
+        width, names = data.shape[1], len(header)
+        raise CompareError(_("{path}: {values} per row, {names}").format(
+            path=path, values=ngettext("{n} value", "{n} values", width).format(n=width),
+            names=ngettext("{n} header name", "{n} header names", names).format(n=names)))
     return data[:, 0], data[:, [1 + k for k in index]]
 
 
@@ -89,24 +99,27 @@ def _read_mat(path: str, model: Model) -> tuple[np.ndarray, np.ndarray]:
     try:
         data = loadmat(path)
     except NotImplementedError:
-        raise CompareError(f"{path}: MATLAB v7.3 (HDF5) files are not supported; "
-                           "save with save(..., '-v7')") from None
+        raise CompareError(_("{path}: MATLAB v7.3 (HDF5) files are not supported; "
+                             "save with save(..., '-v7')").format(path=path)) from None
     except Exception as exc:  # scipy raises ValueError, TypeError, MatReadError ...
-        raise CompareError(f"{path}: not a MATLAB .mat file (in Octave: save -v7 ...): "
-                           f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
+        raise CompareError(_("{path}: not a MATLAB .mat file (in Octave: save -v7 ...): {error}")
+                           .format(path=path, error=str(exc).splitlines()[0] if str(exc)
+                                   else type(exc).__name__)) from None
 
     def numeric(name: str) -> np.ndarray:
         value = data[name]
         if not isinstance(value, np.ndarray) or value.dtype.kind not in "iuf":
-            raise CompareError(f"{path}: variable {name!r} is not a numeric array")
+            raise CompareError(_("{path}: variable {name!r} is not a numeric array")
+                               .format(path=path, name=name))
         return np.asarray(value, dtype=float)
 
     tname = "t" if "t" in data else "tout" if "tout" in data else None
     if tname is None:
-        raise CompareError(f"{path}: no variable t (the times)")
+        raise CompareError(_("{path}: no variable t (the times)").format(path=path))
     t = numeric(tname)
     if t.ndim != 2 or 1 not in t.shape:
-        raise CompareError(f"{path}: t must be a vector, got shape {t.shape}")
+        raise CompareError(_("{path}: t must be a vector, got shape {shape}")
+                           .format(path=path, shape=t.shape))
     t = t.reshape(-1)
     n = t.size
     if "x" in data:
@@ -114,23 +127,26 @@ def _read_mat(path: str, model: Model) -> tuple[np.ndarray, np.ndarray]:
         if x.shape == (model.n_states, n) and x.shape != (n, model.n_states):
             x = x.T
         if x.shape != (n, model.n_states):
-            raise CompareError(f"{path}: x must be {n} x {model.n_states} "
-                               f"({','.join(model.state_names)}), got "
-                               f"{' x '.join(str(k) for k in x.shape)}")
+            raise CompareError(_("{path}: x must be {n} x {n_states} ({states}), got {shape}")
+                               .format(path=path, n=n, n_states=model.n_states,
+                                       states=",".join(model.state_names),
+                                       shape=" x ".join(str(k) for k in x.shape)))
     else:
         missing = [s for s in model.state_names if s not in data]
         if missing:
-            raise CompareError(f"{path}: no variable x and none for the state(s) "
-                               f"{', '.join(missing)}")
+            raise CompareError(_("{path}: no variable x and none for the state(s) {missing}")
+                               .format(path=path, missing=", ".join(missing)))
         columns = []
         for s in model.state_names:
             v = numeric(s)
             if v.size != n:
-                raise CompareError(f"{path}: {s} has {count(v.size, 'value')}, t has {n}")
+                raise CompareError(ngettext("{path}: {state} has {size} value, t has {n}",
+                                            "{path}: {state} has {size} values, t has {n}",
+                                            v.size).format(path=path, state=s, size=v.size, n=n))
             columns.append(v.reshape(-1))
         x = np.column_stack(columns)
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(x))):
-        raise CompareError(f"{path}: values are not finite (NaN or Inf)")
+        raise CompareError(_("{path}: values are not finite (NaN or Inf)").format(path=path))
     return t, x
 
 
@@ -160,12 +176,12 @@ def read_results(path: str | os.PathLike, model: Model) -> tuple[np.ndarray, np.
     """
     path = os.fspath(path)
     if not os.path.isfile(path):
-        raise CompareError(f"no such file: {path}")
+        raise CompareError(_("no such file: {path}").format(path=path))
     t, x = (_read_mat if path.lower().endswith(".mat") else read_csv)(path, model)
     if t.size < 1:
-        raise CompareError(f"{path}: no data rows")
+        raise CompareError(_("{path}: no data rows").format(path=path))
     if np.any(np.diff(t) < 0):
-        raise CompareError(f"{path}: the times must not decrease")
+        raise CompareError(_("{path}: the times must not decrease").format(path=path))
     return t, x
 
 
@@ -175,7 +191,8 @@ def read_samples(path: str, model: Model) -> tuple[np.ndarray, np.ndarray, np.nd
         rows = [row for row in csv.reader(fh) if row]
     expected = ["t", *model.state_names, *model.input_names]
     if not rows or [c.strip() for c in rows[0]] != expected:
-        raise CompareError(f"{path}: expected the header {','.join(expected)}")
+        raise CompareError(_("{path}: expected the header {header}")
+                           .format(path=path, header=",".join(expected)))
     data = _finite_rows(rows[1:], 2, path) if len(rows) > 1 else np.empty((0, len(expected)))
     n = model.n_states
     return data[:, 0], data[:, 1:1 + n], data[:, 1 + n:]
@@ -196,6 +213,8 @@ def check_sampling(t_ref: np.ndarray, path: str) -> None:
     widest = int(np.argmax(gaps))
     if typical > 0 and gaps[widest] > MAX_GAP_RATIO * typical:
         raise CompareError(
-            f"{path}: the times jump from {t_ref[widest]:g} to {t_ref[widest + 1]:g} s, "
-            f"{gaps[widest] / typical:.3g} times the file's usual spacing of {typical:.3g} s; "
-            "check the file (a row from another run?) or give the span with --t")
+            _("{path}: the times jump from {t1:g} to {t2:g} s, {ratio:.3g} times the file's "
+              "usual spacing of {typical:.3g} s; check the file (a row from another run?) or "
+              "give the span with --t")
+            .format(path=path, t1=t_ref[widest], t2=t_ref[widest + 1],
+                    ratio=gaps[widest] / typical, typical=typical))
