@@ -58,12 +58,12 @@ def _panel_title(kind, name, angle) -> str:
 def _shared_legend(fig, grid, cells, rows, cols):
     """One legend for every panel, in an empty cell of the grid when there is one."""
     handles, labels = [], []
-    for ax, _, _, _ in cells:  # every label once (limits live in the input panels only)
+    for ax, *_place in cells:  # every label once (limits live in the input panels only)
         for handle, label in zip(*ax.get_legend_handles_labels()):
             if label not in labels:
                 handles.append(handle)
                 labels.append(label)
-    used = {(row, c) for _, row, col, span in cells for c in range(col, col + span)}
+    used = {(row, c) for _ax, row, col, span in cells for c in range(col, col + span)}
     free = [(r, c) for r in range(rows) for c in range(cols) if (r, c) not in used]
     if free:  # an empty cell of the grid holds the legend, off the curves
         box = grid[free[-1]].get_position(fig)

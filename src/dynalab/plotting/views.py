@@ -64,7 +64,7 @@ def parse_plot_spec(text: str, state_names) -> list[tuple[str, list]]:
         else:
             raise ValueError(_("unknown view {token!r}; {expected}")
                              .format(token=token, expected=expected))
-    kinds = [kind for kind, _ in views]
+    kinds = [kind for kind, _pairs in views]
     if len(set(kinds)) != len(kinds):
         raise ValueError(_("each view once (put all phase pairs after one phase:); got {got!r}")
                          .format(got=text))
