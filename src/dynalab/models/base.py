@@ -30,65 +30,18 @@ References
 
 from __future__ import annotations
 
-import math
-import numbers
-from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
+from ..i18n import _, ngettext
+from .parameter import Parameter
 from .spd import MassMatrixError, not_spd_error, solve_spd
+from .texts import class_or_instance_method, translated
 
 __all__ = ["Parameter", "Model", "MechanicalModel", "MassMatrixError", "solve_spd",
            "not_spd_error", "check_state", "rate_unit"]
-
-_DOMAINS = ("real", "positive", "nonnegative")
-
-
-@dataclass(frozen=True)
-class Parameter:
-    """A named model parameter with a default value and a unit.
-
-    Parameters
-    ----------
-    name : str
-        Keyword used to override the value, e.g. ``"m1"``.
-    default : float
-        Default value, in `unit`.
-    unit : str
-        SI unit as plain text, e.g. ``"kg"``, ``"N m s/rad"``; ``"1"`` for a
-        dimensionless parameter.
-    description : str
-        Short English description, e.g. ``"mass of link 1"``.
-    domain : {"real", "positive", "nonnegative"}, optional
-        Allowed values. Masses and lengths are ``"positive"``, friction
-        coefficients ``"nonnegative"``.
-    """
-
-    name: str
-    default: float
-    unit: str
-    description: str
-    domain: str = "real"
-
-    def __post_init__(self) -> None:
-        if self.domain not in _DOMAINS:
-            raise ValueError(f"Parameter {self.name!r}: domain must be one of {_DOMAINS}, got {self.domain!r}.")
-
-    def check(self, value: Any) -> tuple[float | None, str | None]:
-        """Return ``(clean_value, None)`` or ``(None, problem)`` for `value`."""
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-            return None, f"{self.name} must be a real number, got {value!r}"
-        value = float(value)
-        if not math.isfinite(value):
-            return None, f"{self.name} must be finite, got {value!r}"
-        if self.domain == "positive" and not value > 0:
-            return None, f"{self.name} must be positive, got {value!r}"
-        if self.domain == "nonnegative" and not value >= 0:
-            return None, f"{self.name} must be zero or positive, got {value!r}"
-        return value, None
-
 
 class Model:
     """Base class of every dynalab model: ``dx/dt = rhs(t, x, u)``.
@@ -109,11 +62,14 @@ class Model:
     name : str
         Registry name, e.g. ``"scara"`` (see `dynalab.models.get_model`).
     description : str
-        One-line description.
+        One-line description, the English source (marked ``N_("...")`` where
+        written); `describe` gives it in the current language.
     equations : str
         Notes for ``dynalab show`` and the lab: what the symbols mean, options,
         the default scenario. A model with a symbolic source has its equations
         derived (`dynalab.symbolic.equations_text`); any other writes them here.
+        The English source, marked ``N_("...")``; `notes` gives them in the
+        current language.
     parameters : tuple of Parameter
         Parameter definitions, with defaults and units.
     state_names, state_units : tuple of str
@@ -145,6 +101,22 @@ class Model:
         object.__setattr__(self, "_params", MappingProxyType(self._clean_params(params)))
         self._setup()
 
+    # -- texts in the current language (dynalab.i18n) ----------------------------
+
+    @class_or_instance_method
+    def describe(self) -> str:
+        """The one-line `description` in the current language (class or instance).
+
+        ``Scara.describe()`` or ``Scara().describe()``; ``with language("es"):`` gives
+        the Spanish. A text the catalog does not hold (a model file's) comes back as is.
+        """
+        return translated(self.description)
+
+    @class_or_instance_method
+    def notes(self) -> str:
+        """The `equations` notes in the current language (class or instance)."""
+        return translated(self.equations)
+
     # -- parameters -------------------------------------------------------------
 
     @classmethod
@@ -154,8 +126,13 @@ class Model:
         unknown = [key for key in overrides if key not in known]
         if unknown:
             names = ", ".join(repr(k) for k in unknown)
-            valid = ", ".join(known) if known else "(none)"
-            raise TypeError(f"{cls.__name__}: unknown parameter {names}. Valid parameters: {valid}.")
+            valid = ", ".join(known) if known else _("(none)")
+            # Translators: the English keeps one wording for one name or several.
+            raise TypeError(ngettext("{model}: unknown parameter {names}. Valid parameters: "
+                                     "{valid}.",
+                                     "{model}: unknown parameter {names}. Valid parameters: "
+                                     "{valid}.", len(unknown))
+                            .format(model=cls.__name__, names=names, valid=valid))
         values: dict[str, float] = {}
         problems = []
         for p in cls.parameters:
@@ -180,13 +157,13 @@ class Model:
         params = self.__dict__.get("_params")
         if params is not None and key in params:
             return params[key]
-        raise AttributeError(f"{type(self).__name__!r} object has no attribute {key!r}")
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {key!r}")  # i18n: not translated (Python's own wording; hasattr() relies on it)
 
     def __setattr__(self, key: str, value: Any) -> None:
         if key in self.__dict__.get("_params", {}):
             raise AttributeError(
-                f"{type(self).__name__}: parameters are read-only; use with_params({key}=...) for a modified copy."
-            )
+                _("{model}: parameters are read-only; use with_params({key}=...) for a "
+                  "modified copy.").format(model=type(self).__name__, key=key))
         object.__setattr__(self, key, value)
 
     def _options(self) -> dict[str, Any]:
@@ -261,7 +238,8 @@ class Model:
         ndarray, shape (n_states,)
             The derivative ``dx/dt``.
         """
-        raise NotImplementedError(f"{type(self).__name__} does not define rhs().")
+        raise NotImplementedError(_("{model} does not define rhs().")
+                                  .format(model=type(self).__name__))
 
     # -- scalar kernel (fast path and sweeps) ---------------------------------------
     #
@@ -356,29 +334,33 @@ class Model:
         -------
         float or ndarray, shape (n_points,)
         """
-        raise NotImplementedError(f"{type(self).__name__} has no energy function.")
+        raise NotImplementedError(_("{model} has no energy function.")
+                                  .format(model=type(self).__name__))
 
 
 def _check_model_class(cls: type) -> None:
     """Check a concrete model class when it is defined (contract of `Model`)."""
     problems = []
     if len(cls.state_names) != len(cls.state_units):
-        problems.append(f"{len(cls.state_names)} state_names but {len(cls.state_units)} state_units")
+        problems.append(_("{names} state_names but {units} state_units").format(
+            names=len(cls.state_names), units=len(cls.state_units)))
     if len(cls.input_names) != len(cls.input_units):
-        problems.append(f"{len(cls.input_names)} input_names but {len(cls.input_units)} input_units")
+        problems.append(_("{names} input_names but {units} input_units").format(
+            names=len(cls.input_names), units=len(cls.input_units)))
     if not cls.state_names:
-        problems.append("no state_names")
+        problems.append(_("no state_names"))
     if not cls.name:
-        problems.append("no registry name")
+        problems.append(_("no registry name"))
     if not cls.description or "\n" in cls.description:
-        problems.append("description must be one non-empty line")
+        problems.append(_("description must be one non-empty line"))
     if not cls.equations:
-        problems.append("no equations text")
+        problems.append(_("no equations text"))
     names = [p.name for p in cls.parameters]
     if len(set(names)) != len(names):
-        problems.append("duplicate parameter names")
+        problems.append(_("duplicate parameter names"))
     if problems:
-        raise TypeError(f"model class {cls.__name__}: " + "; ".join(problems) + ".")
+        raise TypeError(_("model class {model}: {problems}.").format(
+            model=cls.__name__, problems="; ".join(problems)))
 
 
 class MechanicalModel(Model):
@@ -497,9 +479,9 @@ def check_state(model: Model, x: np.ndarray) -> None:
     """Refuse a state `x` whose shape is not ``(model.n_states,)``, naming the states."""
     if x.shape != (model.n_states,):
         raise ValueError(
-            f"{type(model).__name__}: x must have shape ({model.n_states},) "
-            f"({', '.join(model.state_names)}), got {x.shape}."
-        )
+            _("{model}: x must have shape ({n},) ({names}), got {shape}.").format(
+                model=type(model).__name__, n=model.n_states,
+                names=", ".join(model.state_names), shape=x.shape))
 
 
 def rate_unit(unit: str) -> str:

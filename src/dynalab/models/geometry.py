@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..i18n import _, ngettext
+
 __all__ = ["Geometry", "state_rows", "zigzag"]
 
 
@@ -63,18 +65,20 @@ class Geometry:
 
     def __post_init__(self):
         if self.dim not in (2, 3):
-            raise ValueError(f"Geometry: dim must be 2 or 3, got {self.dim!r}")
+            raise ValueError(_("Geometry: dim must be 2 or 3, got {dim!r}").format(dim=self.dim))
         for name, value in self.points.items():
             if np.shape(value)[-1] != self.dim:
-                raise ValueError(f"Geometry: point {name!r} must have {self.dim} coordinates, "
-                                 f"got shape {np.shape(value)}")
+                raise ValueError(_("Geometry: point {name!r} must have {dim} coordinates, "
+                                   "got shape {shape}").format(
+                                       name=name, dim=self.dim, shape=np.shape(value)))
         for a, b in self.links:
             for end in (a, b):
                 if end not in self.points:
-                    raise ValueError(f"Geometry: link ({a!r}, {b!r}) names no point {end!r}")
+                    raise ValueError(_("Geometry: link ({a!r}, {b!r}) names no point {end!r}")
+                                     .format(a=a, b=b, end=end))
         for end in (*self.joints, *(() if self.trace is None else (self.trace,))):
             if end not in self.points:
-                raise ValueError(f"Geometry: no point {end!r} to mark or trace")
+                raise ValueError(_("Geometry: no point {end!r} to mark or trace").format(end=end))
 
     def projected(self, axes: tuple) -> "Geometry":
         """This 3-D drawing seen flat along one axis: the 2-D `Geometry` of coordinates `axes`.
@@ -83,10 +87,12 @@ class Geometry:
         looking along +y (x, z). Heights keep their own scale when `equal` is False.
         """
         if self.dim != 3:
-            raise ValueError(f"Geometry.projected: the drawing is {self.dim}-D, not 3-D")
+            raise ValueError(_("Geometry.projected: the drawing is {dim}-D, not 3-D")
+                             .format(dim=self.dim))
         axes = tuple(int(a) for a in axes)
         if len(axes) != 2 or len(set(axes)) != 2 or not set(axes) <= {0, 1, 2}:
-            raise ValueError(f"Geometry.projected: axes must be two of 0, 1, 2, got {axes!r}")
+            raise ValueError(_("Geometry.projected: axes must be two of 0, 1, 2, got {axes!r}")
+                             .format(axes=axes))
         keep = list(axes)
         return Geometry(points={k: np.asarray(v)[..., keep] for k, v in self.points.items()},
                         links=self.links, joints=self.joints, trace=self.trace, dim=2,
@@ -129,8 +135,12 @@ def state_rows(model, x) -> tuple[np.ndarray, bool]:
         return arr[None, :], True
     if arr.ndim == 2 and arr.shape[1] == n:
         return arr, False
-    raise ValueError(f"x must be one state of {model.name} ({n} values: "
-                     f"{', '.join(model.state_names)}) or rows of them, got shape {arr.shape}")
+    raise ValueError(ngettext("x must be one state of {model} ({n} value: {names}) or rows "
+                              "of them, got shape {shape}",
+                              "x must be one state of {model} ({n} values: {names}) or rows "
+                              "of them, got shape {shape}", n).format(
+                                  model=model.name, n=n, names=", ".join(model.state_names),
+                                  shape=arr.shape))
 
 
 def finish(single: bool, points: dict, **kwargs) -> Geometry:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 from typing import Any
 
+from ..i18n import _
 from .base import Model
 from .dc_motor import DCMotor
 from .furuta import FurutaPendulum
@@ -70,12 +71,13 @@ def get_model(name: str, **params: Any) -> Model:
     if isinstance(name, os.PathLike):
         name = os.fspath(name)
     if not isinstance(name, str):
-        raise TypeError(f"model name must be a string, got {name!r}.")
+        raise TypeError(_("model name must be a string, got {name!r}.").format(name=name))
     if name.strip().lower().endswith(".toml"):
         return _load_model_file(name.strip(), params)
     cls = MODELS.get(_key(name))
     if cls is None:
-        raise ValueError(f"unknown model {name!r}. Valid models: {', '.join(MODELS)}.")
+        raise ValueError(_("unknown model {name!r}. Valid models: {valid}.").format(
+            name=name, valid=", ".join(MODELS)))
     return cls(**params)
 
 
@@ -85,22 +87,24 @@ def _load_model_file(path: str, params: dict) -> Model:
         from ..symbolic.model_file import load_model
     except ImportError as exc:
         missing = getattr(exc, "name", None) or "sympy"
-        raise ValueError(f"{path}: model files need the package {missing!r} "
-                         "(pip install 'dynalab[symbolic]').") from None
+        raise ValueError(_("{path}: model files need the package {missing!r} "
+                           "(pip install 'dynalab[symbolic]').").format(
+                               path=path, missing=missing)) from None
     return load_model(path, **params)
 
 
 def list_models() -> list[tuple[str, str]]:
-    """Registry names and one-line descriptions of every model.
+    """Registry names and one-line descriptions of every model (`Model.describe`).
 
     Returns
     -------
     list of (str, str)
-        ``(name, description)`` pairs.
+        ``(name, description)`` pairs, the descriptions in the current language
+        (`dynalab.i18n.language`).
 
     Examples
     --------
     >>> list_models()[0]
     ('scara', "SCARA robot, 4 DOF (3 revolute + 1 prismatic), the paper's case 1")
     """
-    return [(name, cls.description) for name, cls in MODELS.items()]
+    return [(name, cls.describe()) for name, cls in MODELS.items()]

@@ -12,6 +12,8 @@ import math
 
 import numpy as np
 
+from ..i18n import _
+
 __all__ = ["MassMatrixError", "not_spd_error", "solve_spd"]
 
 
@@ -22,7 +24,7 @@ class MassMatrixError(np.linalg.LinAlgError, ValueError):
 
 def not_spd_error() -> MassMatrixError:
     """The error of a mass matrix that is not positive definite (raised by its caller)."""
-    return MassMatrixError("the mass matrix is not positive definite; check the parameters.")
+    return MassMatrixError(_("the mass matrix is not positive definite; check the parameters."))
 
 
 def solve_spd(M: np.ndarray, b: np.ndarray) -> np.ndarray:
