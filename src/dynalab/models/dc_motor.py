@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..i18n import N_
 from .base import Model, Parameter, check_state
 from .geometry import Geometry, finish, state_rows
 
@@ -38,21 +39,21 @@ class DCMotor(Model):
     """
 
     name = "dc_motor"
-    description = "armature-controlled DC motor (voltage in, angle and speed out)"
+    description = N_("armature-controlled DC motor (voltage in, angle and speed out)")
     equations = (
-        "th angle (rad), w speed (rad/s), i armature current (A), V armature voltage (V), "
-        "tau_load load torque (N m).\n\nDefault: 1 V step from rest, no load."
+        N_("th angle (rad), w speed (rad/s), i armature current (A), V armature voltage (V), "
+           "tau_load load torque (N m).\n\nDefault: 1 V step from rest, no load.")
     )
     state_names = ("th", "w", "i")
     state_units = ("rad", "rad/s", "A")
     input_names = ("V", "tau_load")
     input_units = ("V", "N m")
     parameters = (
-        Parameter("J", 0.01, "kg m^2", "rotor inertia", "positive"),
-        Parameter("b", 0.1, "N m s/rad", "viscous friction", "nonnegative"),
-        Parameter("K", 0.01, "N m/A", "torque and back-emf constant", "nonnegative"),
-        Parameter("R", 1.0, "ohm", "armature resistance", "nonnegative"),
-        Parameter("L", 0.5, "H", "armature inductance", "positive"),
+        Parameter("J", 0.01, "kg m^2", N_("rotor inertia"), "positive"),
+        Parameter("b", 0.1, "N m s/rad", N_("viscous friction"), "nonnegative"),
+        Parameter("K", 0.01, "N m/A", N_("torque and back-emf constant"), "nonnegative"),
+        Parameter("R", 1.0, "ohm", N_("armature resistance"), "nonnegative"),
+        Parameter("L", 0.5, "H", N_("armature inductance"), "positive"),
     )
 
     def _setup(self) -> None:

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from .. import signals
+from ..i18n import N_, _
 from .base import MechanicalModel, Parameter
 from .geometry import Geometry, finish, state_rows
 
@@ -82,33 +83,34 @@ class FurutaPendulum(MechanicalModel):
     """
 
     name = "furuta"
-    description = "rotary inverted (Furuta) pendulum, the paper's case 2"
+    description = N_("rotary inverted (Furuta) pendulum, the paper's case 2")
     equations = (
-        "th0 arm angle (rad), th1 pendulum angle (rad, 0 = upright), tau motor torque on the arm.\n\n"
-        "full=True keeps the pendulum inertia about its other axes: l1^2 m1 becomes l1^2 m1 + I1 "
-        "in the sin^2 th1 and sin th1 cos th1 terms.\n\n"
-        "Default: from the paper's zero state, a torque pulse of 0.01 N m during 0.1 s tips the "
-        "pendulum (with zero torque the upright rest state never moves)."
+        N_("th0 arm angle (rad), th1 pendulum angle (rad, 0 = upright), tau motor torque on the arm.\n\n"
+           "full=True keeps the pendulum inertia about its other axes: l1^2 m1 becomes l1^2 m1 + I1 "
+           "in the sin^2 th1 and sin th1 cos th1 terms.\n\n"
+           "Default: from the paper's zero state, a torque pulse of 0.01 N m during 0.1 s tips the "
+           "pendulum (with zero torque the upright rest state never moves).")
     )
     coordinates = ("th0", "th1")
     coordinate_units = ("rad", "rad")
     input_names = ("tau",)
     input_units = ("N m",)
     parameters = (
-        Parameter("m1", 0.2866, "kg", "mass of the pendulum", "positive"),
-        Parameter("L0", 0.201, "m", "length of the arm (motor axis to pendulum pivot)", "positive"),
-        Parameter("L1", 0.30997, "m", "length of the pendulum (not used by the equations)", "positive"),
-        Parameter("l1", 0.15498, "m", "pivot to centre of mass of the pendulum", "positive"),
-        Parameter("I0", 0.0052, "kg m^2", "inertia of the arm about the motor axis", "positive"),
-        Parameter("I1", 0.0023, "kg m^2", "inertia of the pendulum about its centre of mass", "positive"),
-        Parameter("g", 9.81, "m/s^2", "gravitational acceleration", "nonnegative"),
-        Parameter("b0", 0.0, "N m s/rad", "viscous friction of the arm joint", "nonnegative"),
-        Parameter("b1", 0.0, "N m s/rad", "viscous friction of the pendulum joint", "nonnegative"),
+        Parameter("m1", 0.2866, "kg", N_("mass of the pendulum"), "positive"),
+        Parameter("L0", 0.201, "m", N_("length of the arm (motor axis to pendulum pivot)"), "positive"),
+        Parameter("L1", 0.30997, "m", N_("length of the pendulum (not used by the equations)"), "positive"),
+        Parameter("l1", 0.15498, "m", N_("pivot to centre of mass of the pendulum"), "positive"),
+        Parameter("I0", 0.0052, "kg m^2", N_("inertia of the arm about the motor axis"), "positive"),
+        Parameter("I1", 0.0023, "kg m^2", N_("inertia of the pendulum about its centre of mass"), "positive"),
+        Parameter("g", 9.81, "m/s^2", N_("gravitational acceleration"), "nonnegative"),
+        Parameter("b0", 0.0, "N m s/rad", N_("viscous friction of the arm joint"), "nonnegative"),
+        Parameter("b1", 0.0, "N m s/rad", N_("viscous friction of the pendulum joint"), "nonnegative"),
     )
 
     def __init__(self, *, full: bool = False, **params: float) -> None:
         if not isinstance(full, (bool, np.bool_)):
-            raise TypeError(f"FurutaPendulum: full must be True or False, got {full!r}.")
+            raise TypeError(_("FurutaPendulum: full must be True or False, got {full!r}.")
+                            .format(full=full))
         object.__setattr__(self, "full", bool(full))
         super().__init__(**params)
 

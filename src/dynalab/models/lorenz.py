@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..i18n import N_
 from .base import Model, Parameter
 from .geometry import Geometry, finish, state_rows
 
@@ -38,17 +39,17 @@ class Lorenz(Model):
     """
 
     name = "lorenz"
-    description = "Lorenz system (chaotic convection model)"
+    description = N_("Lorenz system (chaotic convection model)")
     equations = (
-        "x, y, z dimensionless (Lorenz's three-mode model of convection).\n\n"
-        "Default: sigma = 10, rho = 28, beta = 8/3 from (1, 1, 1)."
+        N_("x, y, z dimensionless (Lorenz's three-mode model of convection).\n\n"
+           "Default: sigma = 10, rho = 28, beta = 8/3 from (1, 1, 1).")
     )
     state_names = ("x", "y", "z")
     state_units = ("1", "1", "1")
     parameters = (
-        Parameter("sigma", 10.0, "1", "Prandtl number"),
-        Parameter("rho", 28.0, "1", "Rayleigh number (relative)"),
-        Parameter("beta", 8.0 / 3.0, "1", "aspect-ratio parameter"),
+        Parameter("sigma", 10.0, "1", N_("Prandtl number")),
+        Parameter("rho", 28.0, "1", N_("Rayleigh number (relative)")),
+        Parameter("beta", 8.0 / 3.0, "1", N_("aspect-ratio parameter")),
     )
 
     def _setup(self) -> None:

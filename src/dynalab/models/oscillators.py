@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from .. import signals
+from ..i18n import N_
 from .base import MechanicalModel, Model, Parameter, check_state
 from .geometry import Geometry, finish, state_rows
 
@@ -33,19 +34,19 @@ class MassSpringDamper(MechanicalModel):
     """
 
     name = "mass_spring_damper"
-    description = "mass-spring-damper driven by a force"
+    description = N_("mass-spring-damper driven by a force")
     equations = (
-        "x displacement from the spring's rest length (m), F force (N).\n\n"
-        "Default: step response to F = 1 N from rest."
+        N_("x displacement from the spring's rest length (m), F force (N).\n\n"
+           "Default: step response to F = 1 N from rest.")
     )
     coordinates = ("x",)
     coordinate_units = ("m",)
     input_names = ("F",)
     input_units = ("N",)
     parameters = (
-        Parameter("m", 1.0, "kg", "mass", "positive"),
-        Parameter("c", 1.0, "N s/m", "viscous damping coefficient", "nonnegative"),
-        Parameter("k", 20.0, "N/m", "spring stiffness", "nonnegative"),
+        Parameter("m", 1.0, "kg", N_("mass"), "positive"),
+        Parameter("c", 1.0, "N s/m", N_("viscous damping coefficient"), "nonnegative"),
+        Parameter("k", 20.0, "N/m", N_("spring stiffness"), "nonnegative"),
     )
 
     def _setup(self) -> None:
@@ -155,20 +156,20 @@ class Duffing(Model):
     """
 
     name = "duffing"
-    description = "Duffing oscillator (forced, cubic stiffness; double well by default)"
+    description = N_("Duffing oscillator (forced, cubic stiffness; double well by default)")
     equations = (
-        "Per unit mass: x position (m), dx velocity (m/s), F acceleration (m/s^2).\n\n"
-        "Default: chaotic double well, alpha = -1, beta = 1, delta = 0.3, F = 0.5 cos(1.2 t), "
-        "from rest at x = 1."
+        N_("Per unit mass: x position (m), dx velocity (m/s), F acceleration (m/s^2).\n\n"
+           "Default: chaotic double well, alpha = -1, beta = 1, delta = 0.3, F = 0.5 cos(1.2 t), "
+           "from rest at x = 1.")
     )
     state_names = ("x", "dx")
     state_units = ("m", "m/s")
     input_names = ("F",)
     input_units = ("m/s^2",)
     parameters = (
-        Parameter("delta", 0.3, "1/s", "damping coefficient", "nonnegative"),
-        Parameter("alpha", -1.0, "1/s^2", "linear stiffness (negative: double well)"),
-        Parameter("beta", 1.0, "1/(m^2 s^2)", "cubic stiffness"),
+        Parameter("delta", 0.3, "1/s", N_("damping coefficient"), "nonnegative"),
+        Parameter("alpha", -1.0, "1/s^2", N_("linear stiffness (negative: double well)")),
+        Parameter("beta", 1.0, "1/(m^2 s^2)", N_("cubic stiffness")),
     )
 
     def _setup(self) -> None:
@@ -257,15 +258,15 @@ class VanDerPol(Model):
     """
 
     name = "vanderpol"
-    description = "Van der Pol oscillator (self-excited, limit cycle)"
+    description = N_("Van der Pol oscillator (self-excited, limit cycle)")
     equations = (
-        "The second-order van der Pol oscillator as two states: x and its derivative y "
-        "(dimensionless).\n\n"
-        "Default: mu = 1 from x = 2, y = 0."
+        N_("The second-order van der Pol oscillator as two states: x and its derivative y "
+           "(dimensionless).\n\n"
+           "Default: mu = 1 from x = 2, y = 0.")
     )
     state_names = ("x", "y")
     state_units = ("1", "1")
-    parameters = (Parameter("mu", 1.0, "1", "nonlinear damping strength"),)
+    parameters = (Parameter("mu", 1.0, "1", N_("nonlinear damping strength")),)
 
     def _setup(self) -> None:
         self._mu = self.params["mu"]

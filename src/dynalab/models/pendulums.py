@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from .. import signals
+from ..i18n import N_
 from .base import MechanicalModel, Parameter
 from .geometry import Geometry, finish, state_rows
 
@@ -41,20 +42,20 @@ class DrivenPendulum(MechanicalModel):
     """
 
     name = "pendulum"
-    description = "damped driven pendulum (point mass on a massless rod)"
+    description = N_("damped driven pendulum (point mass on a massless rod)")
     equations = (
-        "th from the downward vertical (rad), tau torque at the pivot.\n\nDefault: the chaotic drive of Baker and Gollub, "
-        "tau = 1.5 m g l cos((2/3) w0 t) with w0 = sqrt(g/l), from rest."
+        N_("th from the downward vertical (rad), tau torque at the pivot.\n\nDefault: the chaotic drive of Baker and Gollub, "
+           "tau = 1.5 m g l cos((2/3) w0 t) with w0 = sqrt(g/l), from rest.")
     )
     coordinates = ("th",)
     coordinate_units = ("rad",)
     input_names = ("tau",)
     input_units = ("N m",)
     parameters = (
-        Parameter("m", 1.0, "kg", "mass of the bob", "positive"),
-        Parameter("l", 1.0, "m", "length of the rod", "positive"),
-        Parameter("g", 9.81, "m/s^2", "gravitational acceleration", "nonnegative"),
-        Parameter("b", 1.566, "N m s/rad", "viscous friction at the pivot", "nonnegative"),
+        Parameter("m", 1.0, "kg", N_("mass of the bob"), "positive"),
+        Parameter("l", 1.0, "m", N_("length of the rod"), "positive"),
+        Parameter("g", 9.81, "m/s^2", N_("gravitational acceleration"), "nonnegative"),
+        Parameter("b", 1.566, "N m s/rad", N_("viscous friction at the pivot"), "nonnegative"),
     )
 
     def _setup(self) -> None:
@@ -156,24 +157,24 @@ class DoublePendulum(MechanicalModel):
     """
 
     name = "double_pendulum"
-    description = "planar double pendulum (point masses, absolute angles)"
+    description = N_("planar double pendulum (point masses, absolute angles)")
     equations = (
-        "Angles from the downward vertical (rad); tau1 acts at the pivot and tau2 at the "
-        "elbow (the elbow torque reacts on the upper rod), b2 damps the relative angle.\n\n"
-        "Default: both rods horizontal, released from rest."
+        N_("Angles from the downward vertical (rad); tau1 acts at the pivot and tau2 at the "
+           "elbow (the elbow torque reacts on the upper rod), b2 damps the relative angle.\n\n"
+           "Default: both rods horizontal, released from rest.")
     )
     coordinates = ("th1", "th2")
     coordinate_units = ("rad", "rad")
     input_names = ("tau1", "tau2")
     input_units = ("N m", "N m")
     parameters = (
-        Parameter("m1", 1.0, "kg", "mass at the end of rod 1", "positive"),
-        Parameter("m2", 1.0, "kg", "mass at the end of rod 2", "positive"),
-        Parameter("l1", 1.0, "m", "length of rod 1", "positive"),
-        Parameter("l2", 1.0, "m", "length of rod 2", "positive"),
-        Parameter("g", 9.81, "m/s^2", "gravitational acceleration", "nonnegative"),
-        Parameter("b1", 0.0, "N m s/rad", "viscous friction at the pivot", "nonnegative"),
-        Parameter("b2", 0.0, "N m s/rad", "viscous friction at the elbow", "nonnegative"),
+        Parameter("m1", 1.0, "kg", N_("mass at the end of rod 1"), "positive"),
+        Parameter("m2", 1.0, "kg", N_("mass at the end of rod 2"), "positive"),
+        Parameter("l1", 1.0, "m", N_("length of rod 1"), "positive"),
+        Parameter("l2", 1.0, "m", N_("length of rod 2"), "positive"),
+        Parameter("g", 9.81, "m/s^2", N_("gravitational acceleration"), "nonnegative"),
+        Parameter("b1", 0.0, "N m s/rad", N_("viscous friction at the pivot"), "nonnegative"),
+        Parameter("b2", 0.0, "N m s/rad", N_("viscous friction at the elbow"), "nonnegative"),
     )
 
     def _setup(self) -> None:
@@ -300,23 +301,23 @@ class CartPole(MechanicalModel):
     """
 
     name = "cartpole"
-    description = "cart-pole: inverted pendulum on a cart pushed by a force"
+    description = N_("cart-pole: inverted pendulum on a cart pushed by a force")
     equations = (
-        "x cart position (m), th pole angle from upright (rad), F force on the cart (N). "
-        "\n\nDefault: released 0.1 rad off upright, F = 0."
+        N_("x cart position (m), th pole angle from upright (rad), F force on the cart (N). "
+           "\n\nDefault: released 0.1 rad off upright, F = 0.")
     )
     coordinates = ("x", "th")
     coordinate_units = ("m", "rad")
     input_names = ("F",)
     input_units = ("N",)
     parameters = (
-        Parameter("mc", 1.0, "kg", "mass of the cart", "positive"),
-        Parameter("mp", 0.1, "kg", "mass of the pole", "positive"),
-        Parameter("l", 0.5, "m", "pivot to centre of mass of the pole", "positive"),
-        Parameter("J", 0.1 * 1.0**2 / 12.0, "kg m^2", "inertia of the pole about its centre of mass", "nonnegative"),
-        Parameter("g", 9.81, "m/s^2", "gravitational acceleration", "nonnegative"),
-        Parameter("bc", 0.0, "N s/m", "viscous friction of the cart", "nonnegative"),
-        Parameter("bp", 0.0, "N m s/rad", "viscous friction at the pivot", "nonnegative"),
+        Parameter("mc", 1.0, "kg", N_("mass of the cart"), "positive"),
+        Parameter("mp", 0.1, "kg", N_("mass of the pole"), "positive"),
+        Parameter("l", 0.5, "m", N_("pivot to centre of mass of the pole"), "positive"),
+        Parameter("J", 0.1 * 1.0**2 / 12.0, "kg m^2", N_("inertia of the pole about its centre of mass"), "nonnegative"),
+        Parameter("g", 9.81, "m/s^2", N_("gravitational acceleration"), "nonnegative"),
+        Parameter("bc", 0.0, "N s/m", N_("viscous friction of the cart"), "nonnegative"),
+        Parameter("bp", 0.0, "N m s/rad", N_("viscous friction at the pivot"), "nonnegative"),
     )
 
     def _setup(self) -> None:

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from ..i18n import N_
 from .base import MechanicalModel, Parameter
 from .spd import solve_spd
 from .geometry import Geometry, finish, state_rows
@@ -75,35 +76,35 @@ class Scara(MechanicalModel):
     """
 
     name = "scara"
-    description = "SCARA robot, 4 DOF (3 revolute + 1 prismatic), the paper's case 1"
+    description = N_("SCARA robot, 4 DOF (3 revolute + 1 prismatic), the paper's case 1")
     equations = (
-        "q1, q2, q3 revolute joints in the horizontal plane (rad), q4 the vertical "
-        "displacement of the end effector (m, up); gravity acts on q4 only, B1..B4 are the "
-        "joints' viscous friction, tau1..tau4 the joint torques and force.\n\n"
-        "Default: the paper's run, tau = [3, 2, 0, 30] from rest."
+        N_("q1, q2, q3 revolute joints in the horizontal plane (rad), q4 the vertical "
+           "displacement of the end effector (m, up); gravity acts on q4 only, B1..B4 are the "
+           "joints' viscous friction, tau1..tau4 the joint torques and force.\n\n"
+           "Default: the paper's run, tau = [3, 2, 0, 30] from rest.")
     )
     coordinates = ("q1", "q2", "q3", "q4")
     coordinate_units = ("rad", "rad", "rad", "m")
     input_names = ("tau1", "tau2", "tau3", "tau4")
     input_units = ("N m", "N m", "N m", "N")
     parameters = (
-        Parameter("m1", 15.0, "kg", "mass of link 1", "positive"),
-        Parameter("m2", 12.0, "kg", "mass of link 2", "positive"),
-        Parameter("m3", 3.0, "kg", "mass of link 3", "positive"),
-        Parameter("m4", 3.0, "kg", "mass of link 4 (moves vertically)", "positive"),
-        Parameter("l1", 0.50, "m", "length of link 1", "positive"),
-        Parameter("l2", 0.40, "m", "length of link 2", "positive"),
-        Parameter("lc1", 0.25, "m", "joint 1 to centre of mass of link 1", "nonnegative"),
-        Parameter("lc2", 0.20, "m", "joint 2 to centre of mass of link 2", "nonnegative"),
-        Parameter("I1", 0.02 * 15.0, "kg m^2", "inertia of link 1 about its centre of mass (0.02 m1)", "positive"),
-        Parameter("I2", 0.08 * 12.0, "kg m^2", "inertia of link 2 about its centre of mass (0.08 m2)", "positive"),
-        Parameter("I3", 0.05 * 3.0, "kg m^2", "inertia of link 3 about the joint 3 axis (0.05 m3)", "positive"),
-        Parameter("I4", 0.02 * 3.0, "kg m^2", "inertia of link 4 about the joint 3 axis (0.02 m4)", "positive"),
-        Parameter("g", 9.81, "m/s^2", "gravitational acceleration", "nonnegative"),
-        Parameter("B1", 0.5, "N m s/rad", "viscous friction of joint 1", "nonnegative"),
-        Parameter("B2", 0.5, "N m s/rad", "viscous friction of joint 2", "nonnegative"),
-        Parameter("B3", 0.5, "N m s/rad", "viscous friction of joint 3", "nonnegative"),
-        Parameter("B4", 0.5, "N s/m", "viscous friction of joint 4 (prismatic)", "nonnegative"),
+        Parameter("m1", 15.0, "kg", N_("mass of link 1"), "positive"),
+        Parameter("m2", 12.0, "kg", N_("mass of link 2"), "positive"),
+        Parameter("m3", 3.0, "kg", N_("mass of link 3"), "positive"),
+        Parameter("m4", 3.0, "kg", N_("mass of link 4 (moves vertically)"), "positive"),
+        Parameter("l1", 0.50, "m", N_("length of link 1"), "positive"),
+        Parameter("l2", 0.40, "m", N_("length of link 2"), "positive"),
+        Parameter("lc1", 0.25, "m", N_("joint 1 to centre of mass of link 1"), "nonnegative"),
+        Parameter("lc2", 0.20, "m", N_("joint 2 to centre of mass of link 2"), "nonnegative"),
+        Parameter("I1", 0.02 * 15.0, "kg m^2", N_("inertia of link 1 about its centre of mass (0.02 m1)"), "positive"),
+        Parameter("I2", 0.08 * 12.0, "kg m^2", N_("inertia of link 2 about its centre of mass (0.08 m2)"), "positive"),
+        Parameter("I3", 0.05 * 3.0, "kg m^2", N_("inertia of link 3 about the joint 3 axis (0.05 m3)"), "positive"),
+        Parameter("I4", 0.02 * 3.0, "kg m^2", N_("inertia of link 4 about the joint 3 axis (0.02 m4)"), "positive"),
+        Parameter("g", 9.81, "m/s^2", N_("gravitational acceleration"), "nonnegative"),
+        Parameter("B1", 0.5, "N m s/rad", N_("viscous friction of joint 1"), "nonnegative"),
+        Parameter("B2", 0.5, "N m s/rad", N_("viscous friction of joint 2"), "nonnegative"),
+        Parameter("B3", 0.5, "N m s/rad", N_("viscous friction of joint 3"), "nonnegative"),
+        Parameter("B4", 0.5, "N s/m", N_("viscous friction of joint 4 (prismatic)"), "nonnegative"),
     )
 
     def _setup(self) -> None:
