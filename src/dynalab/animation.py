@@ -28,14 +28,14 @@ import numpy as np
 
 from . import animation_overlays as overlays
 from ._files import atomic_open, atomic_path
+from .animation_writers import MP4_MESSAGE, require_ffmpeg
+from .i18n import _
 
 __all__ = ["Animation", "animate", "frame_times", "require_ffmpeg", "ANIMATION_FORMATS",
            "MP4_MESSAGE"]
 
 #: File suffixes `Animation.save` writes.
 ANIMATION_FORMATS = ("gif", "mp4", "html")
-#: What a user without ffmpeg is told (one line).
-MP4_MESSAGE = "mp4 needs ffmpeg (apt install ffmpeg); use gif or html"
 #: Most frames one animation may have (a 10 s run at 30 fps is 301).
 MAX_FRAMES = 20000
 #: Trace samples per frame: a fast point (Lorenz) still leaves a smooth path.
@@ -53,11 +53,14 @@ def _positive(value, name, upper=None):
     try:
         number = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a positive number, got {value!r}") from None
+        raise ValueError(_("{name} must be a positive number, got {value!r}")
+                         .format(name=name, value=value)) from None
     if isinstance(value, bool) or not math.isfinite(number) or number <= 0.0:
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+        raise ValueError(_("{name} must be a positive finite number, got {value!r}")
+                         .format(name=name, value=value))
     if upper is not None and number > upper:
-        raise ValueError(f"{name} must be at most {upper:g}, got {value!r}")
+        raise ValueError(_("{name} must be at most {upper:g}, got {value!r}")
+                         .format(name=name, upper=upper, value=value))
     return number
 
 
@@ -83,8 +86,8 @@ def frame_times(t0: float, tf: float, fps: float, speed: float = 1.0) -> np.ndar
     # the tiny slack keeps a last frame that lands on tf up to round-off
     n = int(math.floor(span * fps / speed * (1.0 + 1e-12) + 1e-9)) + 1
     if n > MAX_FRAMES:
-        raise ValueError(f"fps: {n} frames is too many (at most {MAX_FRAMES}); lower fps "
-                         "or raise speed")
+        raise ValueError(_("fps: {n} frames is too many (at most {most}); lower fps "
+                           "or raise speed").format(n=n, most=MAX_FRAMES))
     return float(t0) + np.arange(n) * speed / fps
 
 
@@ -95,23 +98,6 @@ def _states_at(result, times):
     except ValueError:  # a solver without dense output (fixed-step rows are evenly spaced)
         x = np.column_stack([np.interp(times, result.t, col) for col in result.x.T])
     return x.reshape(len(times), -1)
-
-
-def require_ffmpeg() -> str:
-    """The ffmpeg executable (matplotlib's ``animation.ffmpeg_path``).
-
-    Raises
-    ------
-    FigureError
-        `MP4_MESSAGE`, when ffmpeg is not installed.
-    """
-    from .animation_writers import ffmpeg_path
-    from .simulate import FigureError
-
-    path = ffmpeg_path()
-    if path is None:
-        raise FigureError(MP4_MESSAGE)
-    return path
 
 
 def _line(ax, dim, fmt, **style):
@@ -168,7 +154,7 @@ class Animation:
         self.dpi = _positive(dpi, "dpi", upper=1200.0)
         t = np.asarray(result.t, dtype=float)
         if t.size < 2 or not t[-1] > t[0]:
-            raise ValueError("animate: the run must span a positive time (tf > t0)")
+            raise ValueError(_("animate: the run must span a positive time (tf > t0)"))
         self.times = frame_times(t[0], t[-1], self.fps, self.speed)
         self.states = _states_at(result, self.times)
         model = result.model
@@ -198,16 +184,19 @@ class Animation:
     def _check_view(view):
         if isinstance(view, str):
             if view not in VIEWS:
-                raise ValueError(f"view must be (elevation, azimuth) in degrees, "
-                                 f"{', '.join(map(repr, VIEWS))} or 'time', got {view!r}")
+                raise ValueError(_("view must be (elevation, azimuth) in degrees, {names} or "
+                                   "'time', got {view!r}").format(
+                                       names=", ".join(map(repr, VIEWS)), view=view))
             return view
         try:
             elev, azim = (float(v) for v in view)
         except (TypeError, ValueError):
-            raise ValueError(f"view must be (elevation, azimuth) in degrees, "
-                             f"{', '.join(map(repr, VIEWS))} or 'time', got {view!r}") from None
+            raise ValueError(_("view must be (elevation, azimuth) in degrees, {names} or "
+                               "'time', got {view!r}").format(
+                                   names=", ".join(map(repr, VIEWS)), view=view)) from None
         if not (math.isfinite(elev) and math.isfinite(azim)):
-            raise ValueError(f"view must be finite angles in degrees, got {view!r}")
+            raise ValueError(_("view must be finite angles in degrees, got {view!r}")
+                             .format(view=view))
         return elev, azim
 
     def _draw(self, x):
@@ -216,8 +205,9 @@ class Animation:
         geo = model.geometry(x)
         if self._view is not None or self._flat is not None:
             if geo.dim != 3:
-                raise ValueError(f"view: {self._flat or self._view!r} is for 3-D drawings; "
-                                 f"{model.name} is drawn in 2-D")
+                raise ValueError(_("view: {view!r} is for 3-D drawings; {model} is drawn in "
+                                   "2-D").format(view=self._flat or self._view,
+                                                 model=model.name))
             if self._flat is not None:
                 geo = geo.projected(VIEWS[self._flat])
         return geo
@@ -237,7 +227,7 @@ class Animation:
         if reference is not None:
             self.reference_states, n_given = overlays.reference_states(
                 model, reference, self.times)
-            fine, _ = overlays.reference_states(model, reference, self._fine)
+            fine, _given = overlays.reference_states(model, reference, self._fine)
             self._ref_fine = (self._fine, fine, n_given)
         if target is not None:
             self._target = overlays.target_state(model, target)
@@ -245,8 +235,8 @@ class Animation:
         if plots is None:
             plots = bool(reference is not None or target is not None or self.switches.size)
         elif not isinstance(plots, (bool, str, list, tuple)):
-            raise TypeError(f"plots must be True, False or a list of state and input names, "
-                            f"got {type(plots).__name__}")
+            raise TypeError(_("plots must be True, False or a list of state and input names, "
+                              "got {got}").format(got=type(plots).__name__))
         want = self.geometry is not None and plots is not False
         self._channels = overlays.plot_channels(model, plots) if want else []
 
@@ -458,7 +448,8 @@ class Animation:
         from .simulate import save_figure
 
         if not -self.n_frames <= int(k) < self.n_frames:
-            raise ValueError(f"k must be a frame number from 0 to {self.n_frames - 1}, got {k!r}")
+            raise ValueError(_("k must be a frame number from 0 to {last}, got {k!r}")
+                             .format(last=self.n_frames - 1, k=k))
         self.update(int(k) % self.n_frames)
         return save_figure(self.figure, path, dpi=self.dpi)
 
@@ -478,8 +469,10 @@ class Animation:
         path = os.fspath(path)
         fmt = os.path.splitext(path)[1].lstrip(".").lower()
         if fmt not in ANIMATION_FORMATS:
-            raise FigureError(f"cannot write the animation {path}: unknown format {fmt!r} "
-                              f"(use {', '.join('.' + f for f in ANIMATION_FORMATS)})")
+            raise FigureError(_("cannot write the animation {path}: unknown format {fmt!r} "
+                                "(use {formats})").format(
+                                    path=path, fmt=fmt,
+                                    formats=", ".join("." + f for f in ANIMATION_FORMATS)))
         if fmt == "html":
             page = ("<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\">"
                     f"<title>{_html_text(self.result.model.name)}</title></head><body>\n"
@@ -493,7 +486,8 @@ class Animation:
                 try:
                     write_mp4(self.frames_rgba(), tmp, self.fps, ffmpeg)
                 except RuntimeError as exc:
-                    raise FigureError(f"cannot write the animation {path}: {exc}") from None
+                    raise FigureError(_("cannot write the animation {path}: {reason}")
+                                      .format(path=path, reason=exc)) from None
             return path
         with atomic_path(path, ".gif") as tmp:
             write_gif(self.frames_rgba(), tmp, self.fps)

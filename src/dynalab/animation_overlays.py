@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .i18n import _, ngettext
 from .plotting import axis_label, is_angle_unit
 
 __all__ = ["reference_states", "target_state", "switch_times", "handover_text",
@@ -41,10 +42,12 @@ def _widths(model):
 
 
 def _what(model, widths):
-    text = f"{model.n_states} values: {', '.join(model.state_names)}"
-    if len(widths) == 2:
-        text += f"; or its {widths[1]} positions"
-    return text
+    names = ", ".join(model.state_names)
+    if len(widths) == 2:  # n = 2 k: the plural whatever k
+        return _("{n} values: {names}; or its {k} positions").format(
+            n=model.n_states, names=names, k=widths[1])
+    return ngettext("{n} value: {names}", "{n} values: {names}", model.n_states).format(
+        n=model.n_states, names=names)
 
 
 def _full(model, rows):
@@ -68,13 +71,14 @@ def target_state(model, target):
     try:
         arr = np.asarray(target, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"target must be one state of {model.name} ({_what(model, widths)}), "
-                         f"got {target!r}") from None
+        raise ValueError(_("target must be one state of {model} ({what}), got {got!r}")
+                         .format(model=model.name, what=_what(model, widths),
+                                 got=target)) from None
     if arr.ndim != 1 or arr.size not in widths:
-        raise ValueError(f"target must be one state of {model.name} ({_what(model, widths)}), "
-                         f"got shape {arr.shape}")
+        raise ValueError(_("target must be one state of {model} ({what}), got shape {shape}")
+                         .format(model=model.name, what=_what(model, widths), shape=arr.shape))
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"target must be finite, got {arr.tolist()}")
+        raise ValueError(_("target must be finite, got {got}").format(got=arr.tolist()))
     return _full(model, arr[None, :])[0], arr.size
 
 
@@ -82,8 +86,8 @@ def _call(reference, t):
     try:
         return np.asarray(reference(t), dtype=float)
     except (TypeError, ValueError, ArithmeticError, IndexError) as exc:
-        raise ValueError(f"reference: calling it at t = {float(np.min(t)):g} s failed: "
-                         f"{exc}") from None
+        raise ValueError(_("reference: calling it at t = {t:g} s failed: {reason}")
+                         .format(t=float(np.min(t)), reason=exc)) from None
 
 
 def reference_states(model, reference, times):
@@ -100,14 +104,15 @@ def reference_states(model, reference, times):
         It fails, or returns something other than one state (or the positions) of `model`.
     """
     if not callable(reference):
-        raise TypeError(f"reference must be a callable t -> state of {model.name}, got "
-                        f"{type(reference).__name__}")
+        raise TypeError(_("reference must be a callable t -> state of {model}, got {got}")
+                        .format(model=model.name, got=type(reference).__name__))
     widths = _widths(model)
     times = np.asarray(times, dtype=float)
     first = _call(reference, float(times[0]))
     if first.ndim != 1 or first.size not in widths:
-        raise ValueError(f"reference(t) must return one state of {model.name} "
-                         f"({_what(model, widths)}), got shape {first.shape}")
+        raise ValueError(_("reference(t) must return one state of {model} ({what}), got "
+                           "shape {shape}").format(model=model.name, what=_what(model, widths),
+                                                   shape=first.shape))
     rows = None
     try:
         together = np.asarray(reference(times), dtype=float)
@@ -123,12 +128,16 @@ def reference_states(model, reference, times):
         for i, t in enumerate(times):
             value = _call(reference, float(t))
             if value.shape != first.shape:
-                raise ValueError(f"reference(t) must always return {first.size} values; at "
-                                 f"t = {t:g} s it returned shape {value.shape}")
+                raise ValueError(ngettext(
+                    "reference(t) must always return {n} value; at t = {t:g} s it returned "
+                    "shape {shape}",
+                    "reference(t) must always return {n} values; at t = {t:g} s it returned "
+                    "shape {shape}", first.size).format(n=first.size, t=t, shape=value.shape))
             rows[i] = value
     bad = ~np.all(np.isfinite(rows), axis=1)
     if bad.any():
-        raise ValueError(f"reference(t) is not finite at t = {times[bad][0]:g} s")
+        raise ValueError(_("reference(t) is not finite at t = {t:g} s")
+                         .format(t=times[bad][0]))
     return _full(model, rows), first.size
 
 
@@ -139,9 +148,12 @@ def switch_times(result) -> np.ndarray:
 
 
 def handover_text(switches: np.ndarray, t: float) -> str:
-    """``"hand-over t = 2.31 s"`` for the latest switch at or before `t`; "" before the first."""
+    """``"hand-over t = 2.31 s"`` for the latest switch at or before `t`; "" before the first.
+
+    In the current language (one lookup per frame: a dictionary's).
+    """
     done = switches[switches <= t]
-    return f"hand-over t = {done[-1]:.2f} s" if done.size else ""
+    return _("hand-over t = {t:.2f} s").format(t=done[-1]) if done.size else ""
 
 
 def plot_channels(model, plots):
@@ -163,7 +175,7 @@ def plot_channels(model, plots):
     else:
         names = [plots] if isinstance(plots, str) else list(plots)
         if not names:
-            raise ValueError("plots: expected True, False or names of states and inputs")
+            raise ValueError(_("plots: expected True, False or names of states and inputs"))
     out = []
     for name in names:
         if name in states:
@@ -173,8 +185,9 @@ def plot_channels(model, plots):
             k = inputs.index(name)
             out.append(("u", k, name, model.input_units[k]))
         else:
-            raise ValueError(f"plots: {name!r} is not a state or input of {model.name}; valid: "
-                             f"{', '.join(states + inputs)}")
+            raise ValueError(_("plots: {name!r} is not a state or input of {model}; valid: "
+                               "{valid}").format(name=name, model=model.name,
+                                                 valid=", ".join(states + inputs)))
     return out
 
 
@@ -197,13 +210,13 @@ def mark_time_axes(ax, channel, switches, reference=None, target=None, end=None)
     kind, k = channel[0], channel[1]
     if reference is not None and kind == "x" and k < reference[2]:
         ax.plot(reference[0], reference[1][:, k], "--", color=REFERENCE_COLOR, lw=1.2,
-                label="reference")
+                label=_("reference"))
     if target is not None and kind == "x" and k < target[1]:
         goal = float(target[0][k])
         if end is not None and is_angle_unit(channel[3]) and np.isfinite(end):
             # upright is upright after any number of turns
             goal += 2.0 * np.pi * np.round((end - goal) / (2.0 * np.pi))
-        ax.axhline(goal, ls=":", color=TARGET_COLOR, lw=1.4, label="target")
+        ax.axhline(goal, ls=":", color=TARGET_COLOR, lw=1.4, label=_("target"))
     for ts in switches:
         ax.axvline(ts, ls="-.", color=HANDOVER_COLOR, lw=1.2)
 

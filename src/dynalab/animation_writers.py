@@ -28,7 +28,14 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-__all__ = ["write_gif", "write_mp4", "html_player", "ffmpeg_path", "PNG_LEVEL"]
+from .i18n import N_, _
+
+__all__ = ["write_gif", "write_mp4", "html_player", "player_texts", "ffmpeg_path", "require_ffmpeg",
+           "MP4_MESSAGE", "PNG_LEVEL"]
+
+#: What a user without ffmpeg is told (one line). The English source, marked for the
+#: catalog; `require_ffmpeg` raises it in the current language.
+MP4_MESSAGE = N_("mp4 needs ffmpeg (apt install ffmpeg); use gif or html")
 
 #: zlib level of the HTML frames (1: fastest; the frames are flat colours and lines).
 PNG_LEVEL = 1
@@ -43,6 +50,22 @@ def ffmpeg_path() -> str | None:
     return shutil.which(matplotlib.rcParams["animation.ffmpeg_path"])
 
 
+def require_ffmpeg() -> str:
+    """The ffmpeg executable (matplotlib's ``animation.ffmpeg_path``).
+
+    Raises
+    ------
+    FigureError
+        `MP4_MESSAGE` in the current language, when ffmpeg is not installed.
+    """
+    from .simulate import FigureError
+
+    path = ffmpeg_path()
+    if path is None:
+        raise FigureError(_("mp4 needs ffmpeg (apt install ffmpeg); use gif or html"))
+    return path
+
+
 def _rgb(rgba: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(rgba[..., :3])
 
@@ -53,7 +76,7 @@ def write_gif(frames, filename: str, fps: float) -> int:
 
     images = [Image.fromarray(rgba, "RGBA") for rgba in frames]
     if not images:
-        raise ValueError("write_gif: no frames")
+        raise ValueError(_("write_gif: no frames"))
     # what matplotlib's PillowWriter does, without redrawing the figure per frame
     images[0].save(filename, format="gif", save_all=True, append_images=images[1:],
                    duration=int(1000 / fps), loop=0)
@@ -92,12 +115,12 @@ def write_mp4(frames, filename: str, fps: float, ffmpeg: str) -> int:
             proc.wait()
         raise
     if proc is None:
-        raise ValueError("write_mp4: no frames")
-    _, err = proc.communicate()
+        raise ValueError(_("write_mp4: no frames"))
+    _output, err = proc.communicate()
     if proc.returncode != 0:
         lines = err.decode("utf-8", "replace").strip().splitlines() or [
-            f"exit code {proc.returncode}"]
-        raise RuntimeError(f"ffmpeg failed: {lines[-1]}")
+            _("exit code {code}").format(code=proc.returncode)]
+        raise RuntimeError(_("ffmpeg failed: {reason}").format(reason=lines[-1]))
     return count
 
 
@@ -123,16 +146,17 @@ def _encode_all(frames) -> list:
 
 
 #: The player: a picture, buttons (text glyphs: no icon font), a slider and the time.
+#: Its words (``{first_frame}`` ...) are filled in the current language (`player_texts`).
 _PLAYER = """<div class="dynalab-player" id="{uid}" style="display:inline-block;font-family:sans-serif">
 <img id="{uid}-img" alt="{title}" style="max-width:100%;display:block">
 <div style="margin-top:4px">
-<button type="button" data-go="first" title="first frame">&#x23EE;</button>
-<button type="button" data-go="back" title="previous frame">&#x25C0;&#x2759;</button>
-<button type="button" data-go="play" title="play / pause">&#x25B6;</button>
-<button type="button" data-go="next" title="next frame">&#x2759;&#x25B6;</button>
-<button type="button" data-go="last" title="last frame">&#x23ED;</button>
-<input type="range" min="0" max="{last}" value="0" aria-label="frame" style="width:40%;vertical-align:middle">
-<label><input type="checkbox" data-go="loop"> loop</label>
+<button type="button" data-go="first" title="{first_frame}">&#x23EE;</button>
+<button type="button" data-go="back" title="{previous_frame}">&#x25C0;&#x2759;</button>
+<button type="button" data-go="play" title="{play_pause}">&#x25B6;</button>
+<button type="button" data-go="next" title="{next_frame}">&#x2759;&#x25B6;</button>
+<button type="button" data-go="last" title="{last_frame}">&#x23ED;</button>
+<input type="range" min="0" max="{last}" value="0" aria-label="{frame}" style="width:40%;vertical-align:middle">
+<label><input type="checkbox" data-go="loop"> {loop}</label>
 <span id="{uid}-time" style="font-variant-numeric:tabular-nums"></span>
 </div>
 <script>
@@ -176,6 +200,14 @@ _PLAYER = """<div class="dynalab-player" id="{uid}" style="display:inline-block;
 </div>"""
 
 
+def player_texts() -> dict:
+    """The player's words in the current language, HTML-escaped, by template field."""
+    texts = {"first_frame": _("first frame"), "previous_frame": _("previous frame"),
+             "play_pause": _("play / pause"), "next_frame": _("next frame"),
+             "last_frame": _("last frame"), "frame": _("frame"), "loop": _("loop")}
+    return {key: html.escape(text) for key, text in texts.items()}
+
+
 def html_player(frames, times, fps: float, title: str = "") -> str:
     """An HTML fragment playing `frames` (RGBA arrays) at `fps`, every frame embedded.
 
@@ -191,8 +223,9 @@ def html_player(frames, times, fps: float, title: str = "") -> str:
     """
     uris = _encode_all(frames)
     if not uris:
-        raise ValueError("html_player: no frames")
+        raise ValueError(_("html_player: no frames"))
     times = [float(t) for t in times]
     return _PLAYER.format(uid="dlp-" + uuid.uuid4().hex[:12], title=html.escape(str(title)),
                           last=len(uris) - 1, frames=json.dumps(uris),
-                          times=json.dumps(times), interval=max(1, int(round(1000.0 / fps))))
+                          times=json.dumps(times), interval=max(1, int(round(1000.0 / fps))),
+                          **player_texts())
