@@ -4,6 +4,11 @@ Every model has named states, inputs and parameters with units, and a
 right-hand side ``rhs(t, x, u)``; mechanical models also give their mass
 matrix, Coriolis matrix, gravity and energies (see `dynalab.models.base`).
 
+A model's texts are English attributes (``description``, ``equations``, each
+``Parameter.description``); what is shown asks for them in the current language
+(`dynalab.i18n.language`): ``model.describe()``, ``model.notes()``,
+``parameter.describe()`` (see `dynalab.models.texts`).
+
 Examples
 --------
 >>> from dynalab.models import Scara, get_model

@@ -157,7 +157,9 @@ class Model:
         params = self.__dict__.get("_params")
         if params is not None and key in params:
             return params[key]
-        raise AttributeError(f"{type(self).__name__!r} object has no attribute {key!r}")  # i18n: not translated (Python's own wording; hasattr() relies on it)
+        # Python's own wording, as for any object (hasattr() and getattr() rely on this error)
+        raise AttributeError(
+            f"{type(self).__name__!r} object has no attribute {key!r}")  # i18n: not translated (Python's)
 
     def __setattr__(self, key: str, value: Any) -> None:
         if key in self.__dict__.get("_params", {}):
