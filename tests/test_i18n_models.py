@@ -136,7 +136,7 @@ def test_an_animation_frame_in_spanish(switched_run):
 def test_animation_messages_in_spanish():
     res = simulate("pendulum", (0, 1))
     cases = [
-        (dict(fps=-1), ValueError, "fps debe ser un número positivo finito, se recibió -1"),
+        (dict(fps=-1), ValueError, "fps debe ser un número positivo y finito; se recibió -1"),
         (dict(plots=["zz"]), ValueError,
          r"plots: 'zz' no es un estado ni una entrada de pendulum; válidos: th, dth, tau"),
         (dict(view="top"), ValueError, "view: 'top' es para dibujos 3-D; pendulum se dibuja"),

@@ -137,7 +137,12 @@ def _translation(lang: str) -> gettext.NullTranslations:
 
 
 def _(message: str) -> str:
-    """``message`` in the current language (the English text where no translation exists)."""
+    """``message`` in the current language (the English text where no translation exists).
+
+    ``""`` stays ``""`` (gettext would give the catalog's header).
+    """
+    if not message:
+        return message
     return _translation(current_language()).gettext(message)
 
 

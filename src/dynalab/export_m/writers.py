@@ -9,7 +9,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ..i18n import _, ngettext
+from ..i18n import _, language, ngettext
 from ..models import Model
 from ..solvers.step_control import ABSTOL_DEFAULT, RELTOL_DEFAULT
 from .builtin_models import GENERATORS
@@ -237,9 +237,13 @@ def effective_tolerances(options) -> dict[str, Any]:
 
 
 def _equation_paragraphs(model) -> list[str]:
-    """The derived equations, then the model's notes; without sympy, the notes alone."""
+    """The derived equations, then the model's notes; without sympy, the notes alone.
+
+    In English whatever the user's language: an exported file is the same file for all.
+    """
     try:
         from ..symbolic import equations_paragraphs
     except ImportError:
         return [model.equations]
-    return equations_paragraphs(model)
+    with language("en"):
+        return equations_paragraphs(model)

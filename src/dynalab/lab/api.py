@@ -60,12 +60,6 @@ class ApiError(ValueError):
         return out
 
 
-def shown(text: str) -> str:
-    """A text marked with ``N_`` where it is defined (a model's description, a parameter's,
-    the ``equations`` notes), in the current language; ``""`` stays ``""``."""
-    return _(text) if text else text
-
-
 def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
@@ -201,7 +195,7 @@ class Catalog:
                     rows = equations_text(self.model(name)) or []
                 self._text[name] = list(rows)
             rows = self._text[name]
-        notes = shown(self.model(name).equations or "").strip().split("\n\n")
+        notes = (self.model(name).notes() or "").strip().split("\n\n")
         paragraphs = [*rows, *(" ".join(p.split()) for p in notes if p.strip())]
         return "\n\n".join(paragraphs)
 
@@ -424,7 +418,7 @@ def _controls(entry) -> list[dict]:
     out = []
     for name in SCENARIOS[entry.name]:
         scn = scenario(entry.name, name)
-        out.append({"name": name, "description": scn.description,
+        out.append({"name": name, "description": _(scn.description),
                     "tracks": list(TRACKS) if entry.name == "scara" else [],
                     "umax": SWING_UP_UMAX if name == "swing-up" else None,
                     "tspan": [float(v) for v in scn.tspan]})
@@ -437,7 +431,7 @@ def list_entry(catalog: Catalog, name: str) -> dict:
 
     entry, model = catalog.entries[name], catalog.model(name)
     controls = list(SCENARIOS.get(name, ())) if entry.kind == "builtin" else []
-    return {"name": name, "title": shown(model.description), "kind": entry.kind,
+    return {"name": name, "title": model.describe(), "kind": entry.kind,
             "n_states": model.n_states, "has_geometry": callable(getattr(model, "geometry", None)),
             "controls": controls}
 
@@ -454,14 +448,14 @@ def describe(catalog: Catalog, name: str) -> dict:
     u0 = (np.ravel(as_input(model.default_u, model.n_inputs)(0.0, x0)) if model.n_inputs
           else [])
     return {
-        "name": entry.name, "title": shown(model.description),
-        "description": shown(model.description),
+        "name": entry.name, "title": model.describe(),
+        "description": model.describe(),
         "states": [{"name": n, "unit": u, "x0": float(v)}
                    for n, u, v in zip(model.state_names, model.state_units, x0)],
         "inputs": [{"name": n, "unit": u, "u0": float(v)}
                    for n, u, v in zip(model.input_names, model.input_units, u0)],
         "parameters": [{"name": p.name, "value": float(model.params[p.name]), "unit": p.unit,
-                        "description": shown(p.description)} for p in model.parameters],
+                        "description": p.describe()} for p in model.parameters],
         "equations": catalog.equations_text(entry.name),
         "equations_latex": catalog.equations_latex(entry.name),
         "controls": _controls(entry),

@@ -207,7 +207,7 @@ def equations_text(model) -> list[str] | None:
 
 
 def equations_paragraphs(model, derived=None) -> list[str]:
-    """What ``dynalab show`` and the lab's text print: the derived equations, then the notes.
+    """What ``dynalab show`` prints: the derived equations, then the notes (current language).
 
     Parameters
     ----------
@@ -224,7 +224,7 @@ def equations_paragraphs(model, derived=None) -> list[str]:
         One paragraph per entry, each on one line (whitespace collapsed).
     """
     rows = equations_text(model) if derived is None else derived
-    notes = [" ".join(p.split()) for p in (model.equations or "").strip().split("\n\n")]
+    notes = [" ".join(p.split()) for p in (model.notes() or "").strip().split("\n\n")]
     return [*(rows or []), *(p for p in notes if p)]
 
 
