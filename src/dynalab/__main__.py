@@ -5,7 +5,9 @@ import sys
 try:
     from .cli import EXIT_INTERRUPTED, main
 except KeyboardInterrupt:  # Ctrl-C while the modules load: as inside main, one line
-    print("dynalab: interrupted", file=sys.stderr)
+    from .i18n import _
+
+    print(_("dynalab: interrupted"), file=sys.stderr)
     sys.exit(130)
 
 sys.exit(main())

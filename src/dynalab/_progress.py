@@ -5,6 +5,8 @@ from __future__ import annotations
 import sys
 import time
 
+from .i18n import _
+
 __all__ = ["Progress"]
 
 
@@ -21,7 +23,8 @@ class Progress:
         now = time.monotonic()
         if now - self.last > 0.2 or done == self.total:
             self.last = now
-            sys.stderr.write(f"\rsweep: {done}/{self.total} variants done")
+            sys.stderr.write("\r" + _("sweep: {done}/{total} variants done")
+                             .format(done=done, total=self.total))
             sys.stderr.flush()
 
     def close(self):

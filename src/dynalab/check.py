@@ -15,6 +15,7 @@ from typing import Optional
 
 import numpy as np
 
+from .i18n import _
 from .solvers.step_control import ABSTOL_DEFAULT, RELTOL_DEFAULT
 
 __all__ = ["ConvergenceCheck", "compare_runs", "reference_options", "cannot_check"]
@@ -81,16 +82,28 @@ class ConvergenceCheck:
     #: :func:`reference_options`): then ``converged`` is False and nothing was compared.
     checked: bool = True
     limit_reason: str = ""
+    #: The run's RelTol when no check could be made (`limit_reason` says it in English).
+    limit_rtol: Optional[float] = None
 
     def verdict(self) -> str:
         """One line for a student: "converged", from when it is not, or why no check."""
         if not self.checked:
-            return f"cannot check: tolerances already at the limit ({self.limit_reason})"
+            return (_("cannot check: tolerances already at the limit ({reason})")
+                    .format(reason=self.limit_text()))
         if self.converged:
-            return (f"converged: every state within {100 * self.band:g}% of its range of a run "
-                    f"{self.tighten:g}x tighter")
-        return (f"not converged after t = {self.diverges_at:.3g} s ({self.first_state} leaves "
-                f"the {100 * self.band:g}% band): tighten RelTol")
+            return (_("converged: every state within {band:g}% of its range of a run "
+                      "{tighten:g}x tighter").format(band=100 * self.band, tighten=self.tighten))
+        return (_("not converged after t = {t:.3g} s ({state} leaves the {band:g}% band): "
+                  "tighten RelTol").format(t=self.diverges_at, state=self.first_state,
+                                           band=100 * self.band))
+
+    def limit_text(self) -> str:
+        """Why no check could be made (`limit_reason`), in the current language."""
+        if self.limit_rtol is None:
+            return self.limit_reason
+        return (_("RelTol = {rtol:g}; a reference {tighten:g}x tighter would be below "
+                  "100*eps = {floor:.2g}")
+                .format(rtol=self.limit_rtol, tighten=self.tighten, floor=RTOL_FLOOR))
 
 
 def reference_options(options, tighten=TIGHTEN):
@@ -122,7 +135,8 @@ def cannot_check(result, options, band=BAND, tighten=TIGHTEN) -> ConvergenceChec
               f"100*eps = {RTOL_FLOOR:.2g}")
     return ConvergenceCheck(converged=False, diverges_at=None, first_state=None,
                             max_deviation={}, band=band, band_abs={}, tighten=tighten,
-                            reference=None, checked=False, limit_reason=reason)
+                            reference=None, checked=False, limit_reason=reason,
+                            limit_rtol=float(rtol))
 
 
 def _conservative_part(model, result):
@@ -159,7 +173,8 @@ def _energy_scale(model, x):
 def compare_runs(result, reference, band=BAND, tighten=TIGHTEN) -> ConvergenceCheck:
     """Compare ``result`` with ``reference`` (a tighter run) at ``result``'s times."""
     if not 0 < band < 1:
-        raise ValueError(f"band must be a fraction between 0 and 1, got {band!r}")
+        raise ValueError(_("band must be a fraction between 0 and 1, got {band!r}")
+                         .format(band=band))
     names = list(result.model.state_names)
     ref_x = np.asarray(reference(result.t), dtype=float)
     deviation = np.abs(result.x - ref_x)

@@ -10,7 +10,8 @@ import os
 
 import numpy as np
 
-from ._text import count
+from . import i18n
+from .i18n import N_, _, ngettext
 from .solvers.step_control import ABSTOL_DEFAULT, RELTOL_DEFAULT
 
 FORMATS = ("csv", "mat", "png", "svg", "pdf", "gif", "html", "mp4")
@@ -30,12 +31,18 @@ MAX_OUT_DEPTH = 256
 #: Largest --refine accepted: more output points per step than this only fills the disk
 #: (1e5 made a 1 s pendulum run take over 20 s, writing the CSV).
 MAX_REFINE = 1000
-MODEL_HELP = ("a model name (see: dynalab list), e.g. scara, or the path of a model file "
-              "ending in .toml, e.g. examples/models/damped_pendulum.toml")
+MODEL_HELP = N_("a model name (see: dynalab list), e.g. scara, or the path of a model file "
+                "ending in .toml, e.g. examples/models/damped_pendulum.toml")
 
 
 class CliError(Exception):
     """A user error: printed as one line, exit code 2."""
+
+
+def shown(text):
+    """A text marked with ``N_()`` where it is defined (a model's description, a parameter's,
+    a scenario's), in the current language; empty texts and None as they are."""
+    return i18n._(text) if isinstance(text, str) and text else text
 
 
 def one_line(exc: BaseException) -> str:
@@ -50,9 +57,11 @@ def parse_numbers(text: str, what: str) -> list[float]:
     try:
         values = [float(item) for item in items]
     except ValueError:
-        raise CliError(f"{what}: expected numbers separated by commas, got {text!r}") from None
+        raise CliError(_("{what}: expected numbers separated by commas, got {text!r}")
+                       .format(what=what, text=text)) from None
     if not values or not all(np.isfinite(values)):
-        raise CliError(f"{what}: expected finite numbers separated by commas, got {text!r}")
+        raise CliError(_("{what}: expected finite numbers separated by commas, got {text!r}")
+                       .format(what=what, text=text))
     return values
 
 
@@ -62,11 +71,13 @@ def finite_float(minimum: float, strict: bool):
         try:
             value = float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+            raise argparse.ArgumentTypeError(_("expected a number, got {text!r}")
+                                             .format(text=text)) from None
         ok = math.isfinite(value) and (value > minimum if strict else value >= minimum)
         if not ok:
             bound = f"{'>' if strict else '>='} {minimum:g}"
-            raise argparse.ArgumentTypeError(f"expected a finite number {bound}, got {text!r}")
+            raise argparse.ArgumentTypeError(_("expected a finite number {bound}, got {text!r}")
+                                             .format(bound=bound, text=text))
         return value
     parse.__name__ = "number"
     return parse
@@ -75,7 +86,7 @@ def finite_float(minimum: float, strict: bool):
 def check_out_folder(text: str) -> str:
     """Check an ``--out`` folder before anything runs: a clear line, not an OS error later."""
     if not text.strip() or "\0" in text:
-        raise CliError(f"--out: expected a folder name, got {text!r}")
+        raise CliError(_("--out: expected a folder name, got {text!r}").format(text=text))
     full = os.path.abspath(text)
     try:
         path_max = os.pathconf(os.path.dirname(full) if os.path.isdir(os.path.dirname(full))
@@ -85,24 +96,27 @@ def check_out_folder(text: str) -> str:
         path_max, name_max = 4096, 255
     depth = full.count(os.sep)
     if depth > MAX_OUT_DEPTH:
-        raise CliError(f"--out: the folder is {depth} levels deep; use one at most "
-                       f"{MAX_OUT_DEPTH} levels deep")
+        raise CliError(_("--out: the folder is {depth} levels deep; use one at most "
+                         "{most} levels deep").format(depth=depth, most=MAX_OUT_DEPTH))
     longest = max(len(os.fsencode(part)) for part in full.split(os.sep))
     if longest > name_max:
-        raise CliError(f"--out: a folder name is {longest} bytes long; the system allows "
-                       f"{name_max}")
+        raise CliError(_("--out: a folder name is {longest} bytes long; the system allows "
+                         "{most}").format(longest=longest, most=name_max))
     # 64 bytes of room for the file names written inside (e.g. double_pendulum_octave.csv)
     if len(os.fsencode(full)) + 64 > path_max:
-        raise CliError(f"--out: the folder path is {len(os.fsencode(full))} bytes long; "
-                       f"the system allows {path_max} with the file names (use a shorter path)")
+        raise CliError(_("--out: the folder path is {length} bytes long; the system allows "
+                         "{most} with the file names (use a shorter path)")
+                       .format(length=len(os.fsencode(full)), most=path_max))
     if os.path.exists(full) and not os.path.isdir(full):
-        raise CliError(f"--out {text}: this is a file, not a folder")
+        raise CliError(_("--out {text}: this is a file, not a folder").format(text=text))
     return text
 
 
 def wrote_line(path: str, existed: bool) -> str:
     """``  wrote <path>``, with ``(replaced)`` when the file existed before."""
-    return f"  wrote {path}{' (replaced)' if existed else ''}"
+    if existed:
+        return _("  wrote {path} (replaced)").format(path=path)
+    return _("  wrote {path}").format(path=path)
 
 
 def parse_settings(settings) -> dict:
@@ -111,11 +125,12 @@ def parse_settings(settings) -> dict:
     for item in settings or []:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
-            raise CliError(f"--set: expected NAME=VALUE, got {item!r}")
+            raise CliError(_("--set: expected NAME=VALUE, got {item!r}").format(item=item))
         try:
             params[key.strip()] = float(value)
         except ValueError:
-            raise CliError(f"--set {key.strip()}: expected a number, got {value!r}") from None
+            raise CliError(_("--set {name}: expected a number, got {value!r}")
+                           .format(name=key.strip(), value=value)) from None
     return params
 
 
@@ -155,8 +170,8 @@ def options_from_args(args):
     from . import odeset
 
     if args.refine is not None and not 1 <= args.refine <= MAX_REFINE:
-        raise CliError(f"--refine: expected an integer from 1 to {MAX_REFINE} (output points "
-                       f"per step), got {args.refine}")
+        raise CliError(_("--refine: expected an integer from 1 to {most} (output points "
+                         "per step), got {got}").format(most=MAX_REFINE, got=args.refine))
     values = {"RelTol": args.reltol, "AbsTol": args.abstol, "Refine": args.refine,
               "MaxStep": args.maxstep, "InitialStep": args.initialstep,
               "MaxSteps": args.maxsteps, "MaxRows": args.maxrows}
@@ -172,18 +187,22 @@ def add_option_flags(p):
         return format(value, ".0e").replace("e-0", "e-")
 
     p.add_argument("--reltol", type=float,
-                   help=f"relative tolerance RelTol (default {short(RELTOL_DEFAULT)})")
+                   help=_("relative tolerance RelTol (default {default})")
+                   .format(default=short(RELTOL_DEFAULT)))
     p.add_argument("--abstol", type=float,
-                   help=f"absolute tolerance AbsTol (default {short(ABSTOL_DEFAULT)})")
+                   help=_("absolute tolerance AbsTol (default {default})")
+                   .format(default=short(ABSTOL_DEFAULT)))
     p.add_argument("--refine", type=int,
-                   help="output rows per step, Refine (default 4 for ode45, 1 for ode23)")
-    p.add_argument("--maxstep", type=float, help="largest step MaxStep in s (default |tf-t0|/10)")
+                   help=_("output rows per step, Refine (default 4 for ode45, 1 for ode23)"))
+    p.add_argument("--maxstep", type=float,
+                   help=_("largest step MaxStep in s (default |tf-t0|/10)"))
     p.add_argument("--initialstep", type=float,
-                   help="first step InitialStep in s (default: chosen automatically)")
+                   help=_("first step InitialStep in s (default: chosen automatically)"))
     p.add_argument("--maxsteps", type=int,
-                   help="stop after this many step attempts, MaxSteps (default 1000000)")
+                   help=_("stop after this many step attempts, MaxSteps (default 1000000)"))
     p.add_argument("--maxrows", type=int,
-                   help="stop when the output reaches this many rows, MaxRows (default 5000000)")
+                   help=_("stop when the output reaches this many rows, MaxRows "
+                          "(default 5000000)"))
 
 
 def time_and_state(args, model):
@@ -192,11 +211,11 @@ def time_and_state(args, model):
     if args.t is not None:
         tspan = parse_numbers(args.t, "--t")
         if len(tspan) < 2:
-            raise CliError(f"--t: expected at least two times t0,tf, got {args.t!r}")
+            raise CliError(_("--t: expected at least two times t0,tf, got {got!r}")
+                           .format(got=args.t))
     x0 = None if args.x0 is None else parse_numbers(args.x0, "--x0")
     if x0 is not None and len(x0) != model.n_states:
-        raise CliError(f"--x0 needs {count(model.n_states, 'value')} "
-                       f"({', '.join(model.state_names)}), got {len(x0)}")
+        raise CliError(x0_count_error(model, len(x0)))
     return tspan, x0
 
 
@@ -208,10 +227,12 @@ def parse_formats(text: str) -> list[str]:
         if fmt and fmt not in formats:
             formats.append(fmt)
     if not formats:
-        raise CliError(f"--format: expected one or more of {', '.join(FORMATS)}, got {text!r}")
+        raise CliError(_("--format: expected one or more of {formats}, got {text!r}")
+                       .format(formats=", ".join(FORMATS), text=text))
     unknown = [f for f in formats if f not in FORMATS]
     if unknown:
-        raise CliError(f"--format: unknown format {unknown[0]!r}; choose from {', '.join(FORMATS)}")
+        raise CliError(_("--format: unknown format {name!r}; choose from {formats}")
+                       .format(name=unknown[0], formats=", ".join(FORMATS)))
     return formats
 
 
@@ -221,16 +242,31 @@ def check_solver_flags(args) -> None:
     h = getattr(args, "h", None)
     if args.solver in FIXED_STEP:
         if given:
-            raise CliError(f"{given[0]} is not used by the fixed-step solver {args.solver}, "
-                           "which takes only --h (the step size); remove it or choose "
-                           "--solver ode45")
+            raise CliError(_("{flag} is not used by the fixed-step solver {solver}, which "
+                             "takes only --h (the step size); remove it or choose "
+                             "--solver ode45").format(flag=given[0], solver=args.solver))
         if h is None:
-            raise CliError(f"--solver {args.solver} is fixed-step: give the step size h "
-                           "with --h (s), e.g. --h 0.01")
+            raise CliError(_("--solver {solver} is fixed-step: give the step size h with "
+                             "--h (s), e.g. --h 0.01").format(solver=args.solver))
         return
     if h is not None:
-        raise CliError(f"--h is only for the fixed-step solvers ({', '.join(FIXED_STEP)}); "
-                       f"{args.solver} chooses its own steps (use --reltol, --abstol, --maxstep)")
+        raise CliError(_("--h is only for the fixed-step solvers ({fixed}); {solver} chooses "
+                         "its own steps (use --reltol, --abstol, --maxstep)")
+                       .format(fixed=", ".join(FIXED_STEP), solver=args.solver))
     if args.solver in STIFF and args.refine is not None:
-        raise CliError(f"--refine is not used by {args.solver} (scipy's solver returns its "
-                       "own steps); remove it or choose --solver ode45")
+        raise CliError(_("--refine is not used by {solver} (scipy's solver returns its own "
+                         "steps); remove it or choose --solver ode45").format(solver=args.solver))
+
+
+def x0_count_error(model, got: int) -> str:
+    """``--x0 needs 4 values (th1, th2, dth1, dth2), got 3``."""
+    return ngettext("--x0 needs {n} value ({names}), got {got}",
+                    "--x0 needs {n} values ({names}), got {got}", model.n_states).format(
+        n=model.n_states, names=", ".join(model.state_names), got=got)
+
+
+def u_count_error(model, got: int) -> str:
+    """``--u needs 4 values (tau1, ...), got 3``."""
+    return ngettext("--u needs {n} value ({names}), got {got}",
+                    "--u needs {n} values ({names}), got {got}", model.n_inputs).format(
+        n=model.n_inputs, names=", ".join(model.input_names), got=got)

@@ -21,11 +21,11 @@ import time
 
 import numpy as np
 
-from ._text import count
 from .cli_common import (ANIMATION_FORMATS, DATA_FORMATS, CliError, check_out_folder,
                          check_solver_flags, finite_float, model_from_args, one_line,
-                         options_from_args, parse_numbers, parse_settings, time_and_state,
-                         wrote_line)
+                         options_from_args, parse_numbers, parse_settings, shown,
+                         time_and_state, wrote_line, x0_count_error)
+from .i18n import _
 from .cli_outputs import finish_outputs, plot_figures
 from .cli_text import numbers_text, run_summary, scenario_line
 
@@ -44,18 +44,19 @@ def add_control_flags(p) -> None:
 
     positive = finite_float(0.0, strict=True)
     listing = "; ".join(f"{m}: {', '.join(c)}" for m, c in SCENARIOS.items())
-    p.add_argument("--control", metavar="NAME",
-                   help=f"run a ready closed-loop scenario instead of an input --u ({listing}); "
-                        "default: none (open loop)")
-    p.add_argument("--track", metavar="NAME",
-                   help=f"reference of a SCARA tracking control: {', '.join(TRACKS)} "
-                        f"(default {TRACKS[0]}, three via points in 4 s)")
+    p.add_argument("--control", metavar=_("NAME"),
+                   help=_("run a ready closed-loop scenario instead of an input --u "
+                          "({listing}); default: none (open loop)").format(listing=listing))
+    p.add_argument("--track", metavar=_("NAME"),
+                   help=_("reference of a SCARA tracking control: {tracks} (default "
+                          "{default}, three via points in 4 s)")
+                   .format(tracks=", ".join(TRACKS), default=TRACKS[0]))
     p.add_argument("--umax", type=positive,
-                   help=f"input limit |u| <= UMAX (N m; N for the SCARA's q4), default "
-                        f"{SWING_UP_UMAX:g} for swing-up, unlimited otherwise")
+                   help=_("input limit |u| <= UMAX (N m; N for the SCARA's q4), default "
+                          "{umax:g} for swing-up, unlimited otherwise").format(umax=SWING_UP_UMAX))
     p.add_argument("--Ts", type=positive,
-                   help="sample period (s) of a zero-order-hold loop (not with swing-up), "
-                        "default continuous")
+                   help=_("sample period (s) of a zero-order-hold loop (not with swing-up), "
+                          "default continuous"))
 
 
 def check_control_flags(args) -> None:
@@ -63,19 +64,21 @@ def check_control_flags(args) -> None:
     if args.control is None:
         for name in CONTROL_FLAGS:
             if getattr(args, name, None) is not None:
-                raise CliError(f"--{name} needs --control (e.g. --control lqr)")
+                raise CliError(_("--{name} needs --control (e.g. --control lqr)")
+                               .format(name=name))
         return
-    refused = (("u", "--u", "the controller computes the input"),
-               ("h", "--h", "closed loops run on ode45"))
-    for name, flag, why in refused:
-        if getattr(args, name, None) is not None:
-            raise CliError(f"{flag} cannot be used with --control ({why}); remove it")
+    if getattr(args, "u", None) is not None:
+        raise CliError(_("--u cannot be used with --control (the controller computes the "
+                         "input); remove it"))
+    if getattr(args, "h", None) is not None:
+        raise CliError(_("--h cannot be used with --control (closed loops run on ode45); "
+                         "remove it"))
     if args.solver != "ode45":
-        raise CliError(f"--solver {args.solver} cannot be used with --control (closed loops "
-                           "run on ode45, segment by segment); remove it")
+        raise CliError(_("--solver {solver} cannot be used with --control (closed loops run "
+                         "on ode45, segment by segment); remove it").format(solver=args.solver))
     if getattr(args, "check", False):
-        raise CliError("--check cannot be used with --control (a closed loop is not rerun "
-                           "tighter); remove it, or tighten with --reltol")
+        raise CliError(_("--check cannot be used with --control (a closed loop is not rerun "
+                         "tighter); remove it, or tighten with --reltol"))
 
 
 def _build(args):
@@ -83,12 +86,14 @@ def _build(args):
     from .control.scenarios import SCENARIOS, scenario
 
     if args.model not in SCENARIOS:
-        raise CliError(f"--control: no ready scenario for {args.model!r}; scenarios exist "
-                           f"for {', '.join(SCENARIOS)} (see: dynalab run --help)")
+        raise CliError(_("--control: no ready scenario for {model!r}; scenarios exist for "
+                         "{models} (see: dynalab run --help)")
+                       .format(model=args.model, models=", ".join(SCENARIOS)))
     model = model_from_args(args.model, args.set)
     tspan, x0 = time_and_state(args, model)
     if tspan is not None and len(tspan) != 2:
-        raise CliError(f"--t: with --control give t0,tf (two times), got {args.t!r}")
+        raise CliError(_("--t: with --control give t0,tf (two times), got {got!r}")
+                       .format(got=args.t))
     try:
         return scenario(args.model, args.control, track=args.track, umax=args.umax, Ts=args.Ts,
                         x0=x0, params=parse_settings(args.set), tspan=tspan)
@@ -98,10 +103,12 @@ def _build(args):
 
 def plot_extras(scn, res) -> dict:
     """The keywords of ``plot_simulation`` that draw the scenario."""
-    marks = [(t, f"hand-over t = {t:.3f} s") for t, _, _ in getattr(res, "switches", ())]
+    marks = [(switch[0], _("hand-over t = {t:.3f} s").format(t=switch[0]))
+             for switch in getattr(res, "switches", ())]
     refs = scn.reference if scn.reference is not None else scn.target
-    title = "\n".join(textwrap.wrap(f"{scn.description}; {res.solver}, {res.stats.nsteps} steps",
-                                    width=100))
+    title = "\n".join(textwrap.wrap(_("{description}; {solver}, {steps} steps").format(
+        description=shown(scn.description), solver=res.solver, steps=res.stats.nsteps),
+        width=100))
     return {"references": refs, "input_limits": scn.input_limits, "marks": marks, "title": title}
 
 
@@ -173,9 +180,9 @@ def run_control(args, formats) -> int:
     scn = _build(args)
     options = options_from_args(args)
     figures = plot_figures(args, scn.model, formats)
-    print(scenario_line(scn.model, f"{scn.control} controller", "ode45", options, None,
-                             scn.tspan, scn.x0), flush=True)
-    print(f"  {scn.description}", flush=True)
+    print(scenario_line(scn.model, _("{control} controller").format(control=scn.control),
+                        "ode45", options, None, scn.tspan, scn.x0), flush=True)
+    print(f"  {shown(scn.description)}", flush=True)
     start = time.perf_counter()
     try:
         with reporting():
@@ -230,7 +237,7 @@ def _operating_point(model, x0):
     u0 = np.zeros(model.n_inputs)
     r = float(np.max(np.abs(np.asarray(model.rhs(0.0, x0, u0), dtype=float))))
     if r <= EQUILIBRIUM_TOL:
-        return u0, f"an equilibrium: max |dx/dt| = {r:.3g} with u = 0"
+        return u0, _("an equilibrium: max |dx/dt| = {r:.3g} with u = 0").format(r=r)
     point_text = numbers_text(x0)
     if model.n_inputs:
         try:  # a trim point: the same state, held by a constant input
@@ -238,11 +245,15 @@ def _operating_point(model, x0):
         except ValueError:
             point = None
         if point is not None:
-            return point.u, f"a trim point: held by u = {numbers_text(point.u)}"
-    raise CliError(f"--x0 {point_text} is not an equilibrium of {model.name}: max |dx/dt| = "
-                       f"{r:.3g} > {EQUILIBRIUM_TOL:g} with u = 0"
-                       + (", and no constant input holds it" if model.n_inputs else "")
-                       + "; give one with --x0")
+            return point.u, _("a trim point: held by u = {u}").format(u=numbers_text(point.u))
+    if model.n_inputs:
+        raise CliError(_("--x0 {point} is not an equilibrium of {model}: max |dx/dt| = "
+                         "{r:.3g} > {tol:g} with u = 0, and no constant input holds it; give "
+                         "one with --x0").format(point=point_text, model=model.name, r=r,
+                                                 tol=EQUILIBRIUM_TOL))
+    raise CliError(_("--x0 {point} is not an equilibrium of {model}: max |dx/dt| = {r:.3g} > "
+                     "{tol:g} with u = 0; give one with --x0")
+                   .format(point=point_text, model=model.name, r=r, tol=EQUILIBRIUM_TOL))
 
 
 def show_linear(args) -> int:
@@ -254,37 +265,40 @@ def show_linear(args) -> int:
     x0 = (np.zeros(model.n_states) if args.x0 is None
           else np.array(parse_numbers(args.x0, "--x0")))
     if x0.size != model.n_states:
-        raise CliError(f"--x0 needs {count(model.n_states, 'value')} "
-                           f"({', '.join(model.state_names)}), got {x0.size}")
+        raise CliError(x0_count_error(model, x0.size))
     u0, note = _operating_point(model, x0)
     try:
         sys = linearize(model, x0, u0)
     except (ValueError, ArithmeticError) as exc:
-        raise CliError(f"--linear: {one_line(exc)}") from None
+        raise CliError(f"--linear: {one_line(exc)}") from None  # i18n: not translated (a name; the message is)
     names = list(model.state_names)
-    print(f"{model.name}: linearized about x0 = {numbers_text(x0)} ({note}); "
-          f"dx/dt = A dx + B du, deviations from x0, u0 ({sys.method})")
-    print("\nA (row: d/dt of the state, column: per unit of the state):")
+    print(_("{model}: linearized about x0 = {x0} ({note}); dx/dt = A dx + B du, deviations "
+            "from x0, u0 ({method})").format(model=model.name, x0=numbers_text(x0), note=note,
+                                             method=sys.method))
+    print("\n" + _("A (row: d/dt of the state, column: per unit of the state):"))
     print("\n".join(_matrix_text(sys.A, names, names)))
     if model.n_inputs:
-        print("B (column: per unit of the input):")
+        print(_("B (column: per unit of the input):"))
         print("\n".join(_matrix_text(sys.B, names, list(model.input_names))))
-    print(f"poles, eig(A): {_values_text(np.sort_complex(np.linalg.eigvals(sys.A)))}")
+    print(_("poles, eig(A): {poles}").format(
+        poles=_values_text(np.sort_complex(np.linalg.eigvals(sys.A)))))
     if not model.n_inputs:
-        print("LQR: the model has no input")
+        print(_("LQR: the model has no input"))
         return 0
     Q, R = lqr_weights(model)
     if not sys.is_stabilizable():
-        print("LQR: (A, B) is not stabilizable (an unstable pole no input reaches)")
+        print(_("LQR: (A, B) is not stabilizable (an unstable pole no input reaches)"))
         return 0
     try:
-        K, _, _ = lqr(sys, Q, R)
+        K = lqr(sys, Q, R)[0]
     except ValueError as exc:
-        print(f"LQR: {one_line(exc)}")
+        print(f"LQR: {one_line(exc)}")  # i18n: not translated (a name; the message is)
         return 0
-    print(f"LQR, u = u0 - K (x - x0), Q = {_weight_text(Q)}, R = {_weight_text(R)}:")
+    print(_("LQR, u = u0 - K (x - x0), Q = {Q}, R = {R}:").format(Q=_weight_text(Q),
+                                                                  R=_weight_text(R)))
     print("\n".join(_matrix_text(K, list(model.input_names), names)))
-    print(f"closed-loop poles, eig(A - B K): {_values_text(np.sort_complex(np.linalg.eigvals(sys.A - sys.B @ K)))}")
+    poles = _values_text(np.sort_complex(np.linalg.eigvals(sys.A - sys.B @ K)))
+    print(_("closed-loop poles, eig(A - B K): {poles}").format(poles=poles))
     return 0
 
 
@@ -312,12 +326,14 @@ def export_control(args) -> int:
                                    options=options, name=name)
     except ExportError as exc:
         raise CliError(one_line(exc)) from None
-    print(f"{scn.model.name}: {scn.control} closed loop exported for GNU Octave and MATLAB")
-    print(f"  {scn.description}")
+    print(_("{model}: {control} closed loop exported for GNU Octave and MATLAB")
+          .format(model=scn.model.name, control=scn.control))
+    print(f"  {shown(scn.description)}")
     for path in files:
         print(wrote_line(path, path in existed))
     run = next(p for p in files if p.endswith("_run.m"))
-    print(f"  run it: cd {args.out} && octave-cli {os.path.basename(run)}")
+    print(_("  run it: cd {out} && octave-cli {file}").format(out=args.out,
+                                                          file=os.path.basename(run)))
     return 0
 
 
@@ -327,7 +343,7 @@ def compare_control(args):
     from .export_m import ExportError
 
     if not args.octave:
-        raise CliError("--control compares with GNU Octave: use --octave instead of --with")
+        raise CliError(_("--control compares with GNU Octave: use --octave instead of --with"))
     scn, options = _scenario_for_octave(args)
     name = f"{scn.model.name}_{scn.control.replace('-', '_')}"
     try:

@@ -9,27 +9,29 @@ import sys
 
 import numpy as np
 
-from ._text import count
 from .cli_common import (MODEL_HELP, CliError, add_option_flags, check_out_folder, model_from_args,
-                         one_line, options_from_args, parse_numbers, time_and_state, wrote_line)
+                         one_line, options_from_args, parse_numbers, shown, time_and_state,
+                         u_count_error, wrote_line)
+from .i18n import _
 
 
 def add_scenario_flags(p, t_default="0,10", t_help=None):
     """The scenario flags of ``run`` (model, span, state, input, parameters, solver options)."""
-    p.add_argument("model", help=MODEL_HELP)
+    p.add_argument("model", help=shown(MODEL_HELP))
+    default = t_help or t_default or _("the file's first and last time (with --octave: 0,10; "
+                                       "with --control: the scenario's span)")
     p.add_argument("--t", default=t_default,
-                   help="time span t0,tf or output times (s), default "
-                        + (t_help or t_default or "the file's first and last time (with "
-                           "--octave: 0,10; with --control: the scenario's span)"))
-    p.add_argument("--x0", help="initial state, comma-separated, in state order")
-    p.add_argument("--u", help="input: numbers '3,2,0,30' or expressions of t and the "
-                               "states, e.g. '0.02*sin(2*pi*t)'")
-    p.add_argument("--set", action="append", metavar="NAME=VALUE",
-                   help="change a parameter (repeatable), e.g. --set m1=10")
+                   help=_("time span t0,tf or output times (s), default {default}")
+                   .format(default=default))
+    p.add_argument("--x0", help=_("initial state, comma-separated, in state order"))
+    p.add_argument("--u", help=_("input: numbers '3,2,0,30' or expressions of t and the "
+                                 "states, e.g. '0.02*sin(2*pi*t)'"))
+    p.add_argument("--set", action="append", metavar=_("NAME=VALUE"),
+                   help=_("change a parameter (repeatable), e.g. --set m1=10"))
     p.add_argument("--solver", default="ode45", choices=("ode45", "ode23"),
-                   help="ode45 (default) or ode23, run the same way in Octave")
+                   help=_("ode45 (default) or ode23, run the same way in Octave"))
     add_option_flags(p)
-    p.add_argument("--out", default="out", help="output folder, default ./out")
+    p.add_argument("--out", default="out", help=_("output folder, default ./out"))
 
 
 def scenario_from_args(args):
@@ -43,8 +45,7 @@ def scenario_from_args(args):
         except CliError:
             u = args.u  # an input expression, checked by the export or the simulation
         if isinstance(u, np.ndarray) and u.size != model.n_inputs:
-            raise CliError(f"--u needs {count(model.n_inputs, 'value')} "
-                           f"({', '.join(model.input_names)}), got {u.size}")
+            raise CliError(u_count_error(model, u.size))
     return model, tspan, x0, u, options_from_args(args)
 
 
@@ -67,11 +68,11 @@ def cmd_export_m(args) -> int:
                          solver=args.solver)
     except ExportError as exc:
         raise CliError(one_line(exc)) from None
-    print(f"{model.name}: exported for GNU Octave and MATLAB")
+    print(_("{model}: exported for GNU Octave and MATLAB").format(model=model.name))
     print(wrote_line(files.rhs, files.rhs in existed))
     print(wrote_line(files.run, files.run in existed))
-    print(f"  run it: cd {args.out} && octave-cli {files.name}_run.m  "
-          f"(writes {os.path.basename(files.csv)})")
+    print(_("  run it: cd {out} && octave-cli {name}_run.m  (writes {csv})")
+          .format(out=args.out, name=files.name, csv=os.path.basename(files.csv)))
     return 0
 
 
@@ -103,13 +104,14 @@ def _report_comparison(args, cmp) -> int:
     """Print a comparison's table and files; exit 1 when ``--tol`` is exceeded."""
     print(cmp.table())
     if not cmp.result.success:
-        print(f"  warning: {cmp.result.message}")
+        print(_("  warning: {message}").format(message=cmp.result.message))
     for path in cmp.info["files"].values():
         print(wrote_line(path, path in cmp.replaced))
     if cmp.figure_error is not None:
         sys.stdout.flush()
-        raise CliError(f"{cmp.figure_error} (compare.json was written)")
+        raise CliError(_("{error} (compare.json was written)").format(error=cmp.figure_error))
     if args.tol is not None and cmp.max_rel_diff > args.tol:
-        print(f"  max_rel_diff {cmp.max_rel_diff:.3e} exceeds --tol {args.tol:g}")
+        print(_("  max_rel_diff {diff:.3e} exceeds --tol {tol:g}")
+              .format(diff=cmp.max_rel_diff, tol=args.tol))
         return 1
     return 0

@@ -8,6 +8,7 @@ import sys
 
 from .cli_common import ANIMATION_FORMATS, DATA_FORMATS, CliError, one_line, wrote_line
 from .cli_text import describe_input
+from .i18n import _
 
 
 def write_outputs(result, out_dir, stem, formats, figures=(("", {}),)):
@@ -56,21 +57,21 @@ def finish_outputs(summary_first, wrote_lines, figure_error) -> int:
     print(summary_first)
     if figure_error is not None:
         sys.stdout.flush()
-        raise CliError(f"{figure_error} (the data files were written)"
+        raise CliError(_("{error} (the data files were written)").format(error=figure_error)
                        if wrote_lines else figure_error)
     return 0
 
 
 def add_plot_flags(p):
     """The figure flags of ``run``: ``--plot`` (which figures) and ``--wrap`` (angles)."""
-    p.add_argument("--plot", metavar="VIEWS",
-                   help="figures, comma-separated: 'time' (states and inputs against t, "
-                        "the default: <model>.png) and/or 'phase:X,Y' (phase portrait, state "
-                        "Y against state X: <model>_phase.png; more pairs: phase:X,Y,X2,Y2). "
-                        "Both: time,phase:th,dth (two files, as two MATLAB figures)")
+    p.add_argument("--plot", metavar=_("VIEWS"),
+                   help=_("figures, comma-separated: 'time' (states and inputs against t, "
+                          "the default: <model>.png) and/or 'phase:X,Y' (phase portrait, state "
+                          "Y against state X: <model>_phase.png; more pairs: phase:X,Y,X2,Y2). "
+                          "Both: time,phase:th,dth (two files, as two MATLAB figures)"))
     p.add_argument("--wrap", action="store_true",
-                   help="show angles (states in rad) in (-pi, pi], the line broken at each "
-                        "wrap; velocities (rad/s) are never wrapped")
+                   help=_("show angles (states in rad) in (-pi, pi], the line broken at each "
+                          "wrap; velocities (rad/s) are never wrapped"))
 
 
 def plot_figures(args, model, formats):
@@ -80,11 +81,12 @@ def plot_figures(args, model, formats):
     if (args.plot is not None or args.wrap) and all(f in DATA_FORMATS + ANIMATION_FORMATS
                                                     for f in formats):
         flag = "--plot" if args.plot is not None else "--wrap"
-        raise CliError(f"{flag} is for figures: add png, svg or pdf to --format")
+        raise CliError(_("{flag} is for figures: add png, svg or pdf to --format")
+                       .format(flag=flag))
     try:
         views = parse_plot_spec("time" if args.plot is None else args.plot, model.state_names)
     except ValueError as exc:
-        raise CliError(f"--plot: {one_line(exc)}") from None
+        raise CliError(f"--plot: {one_line(exc)}") from None  # i18n: not translated (a name; the message is)
     # for the title: what was typed, or the model's default in short form
     label = args.u
     if label is None and model.n_inputs:

@@ -7,12 +7,12 @@ import time
 
 import numpy as np
 
-from ._text import count
 from .cli_common import (FIXED_STEP, CliError, check_out_folder, check_solver_flags,
                          input_from_args, model_from_args, one_line, options_from_args,
-                         parse_formats, time_and_state)
+                         parse_formats, shown, time_and_state, u_count_error)
 from .cli_outputs import finish_outputs, plot_figures, write_outputs
 from .cli_text import numbers_text, run_summary, scenario_line
+from .i18n import _
 
 
 #: The paper's two runs (section III): model, time span (s), input. The Furuta
@@ -48,9 +48,7 @@ def cmd_run(args) -> int:
     tspan, x0 = time_and_state(args, model)
     u = input_from_args(model, args.u)
     if isinstance(u, np.ndarray) and u.size != model.n_inputs:
-        raise CliError(f"--u needs {count(model.n_inputs, 'value')} "
-                       f"({', '.join(model.input_names)}), "
-                       f"got {u.size}")
+        raise CliError(u_count_error(model, u.size))
     options = options_from_args(args)
     figures = plot_figures(args, model, formats)
     start = time.perf_counter()
@@ -67,8 +65,8 @@ def cmd_run(args) -> int:
         if (isinstance(exc, ArithmeticError) or str(exc).startswith("math ")
                 or "cannot be evaluated: no finite value" in str(exc)):
             # math.sin(inf), x**3 of 1e308: the state or input is out of any sensible range
-            raise CliError(f"the model's equations cannot be evaluated ({one_line(exc)}); "
-                           "check --x0, --u and --set") from None
+            raise CliError(_("the model's equations cannot be evaluated ({error}); check "
+                             "--x0, --u and --set").format(error=one_line(exc))) from None
         raise CliError(one_line(exc)) from None
     except TypeError as exc:
         raise CliError(one_line(exc)) from None
@@ -90,7 +88,9 @@ def cmd_paper(args) -> int:
         result = simulate(model, tspan, u=u, check=True)
         elapsed = time.perf_counter() - start
         # the paper's own title (the model's description names the paper's case)
-        title = f"{model.description} ({result.solver}, {result.stats.nsteps} steps)"
+        title = _("{description} ({solver}, {steps} steps)").format(
+            description=shown(model.description), solver=result.solver,
+            steps=result.stats.nsteps)
         formats = ("csv", "png", "gif") if args.animate else ("csv", "png")
         wrote_lines, figure_error = write_outputs(result, args.out, name, formats,
                                                    (("", {"title": title}),))
@@ -109,12 +109,13 @@ def cmd_demo(args) -> int:
     """Solve the Van der Pol oscillator with ode45 and ode23 and print what happened."""
     from . import ode23, ode45, odeset
 
-    print("Van der Pol oscillator, mu = 1, y(0) = [2, 0], t in [0, 20]")
+    print(_("Van der Pol oscillator, mu = 1, y(0) = [2, 0], t in [0, 20]"))
     for solver in (ode45, ode23):
         for rtol in (1e-3, 1e-6):
             sol = solver(_van_der_pol, [0, 20], [2.0, 0.0], odeset(RelTol=rtol, AbsTol=rtol * 1e-3))
             y_end = sol.y[-1]
-            print(f"  {sol.solver:6s} RelTol={rtol:<6g} steps={sol.stats.nsteps:<5d} "
-                  f"failed={sol.stats.nfailed:<4d} f-evals={sol.stats.nfevals:<6d} "
-                  f"y(20) = [{y_end[0]: .8f}, {y_end[1]: .8f}]")
+            print(_("  {solver:6s} RelTol={rtol:<6g} steps={steps:<5d} failed={failed:<4d} "
+                    "f-evals={fevals:<6d} y(20) = [{y1: .8f}, {y2: .8f}]").format(
+                solver=sol.solver, rtol=rtol, steps=sol.stats.nsteps, failed=sol.stats.nfailed,
+                fevals=sol.stats.nfevals, y1=y_end[0], y2=y_end[1]))
     return 0

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import os
 
-from .cli_common import CliError, model_from_args
+from .cli_common import CliError, model_from_args, shown
 from .cli_text import input_with_units
+from .i18n import _
 
 
 def cmd_list(args) -> int:
@@ -13,9 +14,9 @@ def cmd_list(args) -> int:
     from .models import list_models
 
     entries = list_models()
-    width = max(len(name) for name, _ in entries)
+    width = max(len(entry[0]) for entry in entries)
     for name, description in entries:
-        print(f"{name:<{width}}  {description}")
+        print(f"{name:<{width}}  {shown(description)}")
     return 0
 
 
@@ -55,7 +56,7 @@ def _descriptions(model, path: str, kind: str, names) -> list[str]:
     """
     texts = getattr(model, f"{kind}_descriptions", None)
     if isinstance(texts, (tuple, list)) and len(texts) == len(names):
-        return [str(x) for x in texts]
+        return [shown(str(x)) for x in texts]
     if kind == "state":
         coordinates = getattr(model, "coordinates", ())
         by_coordinate = dict(zip(coordinates, _descriptions(model, path, "coordinate",
@@ -72,29 +73,29 @@ def cmd_show(args) -> int:
 
         return show_linear(args)
     if args.x0 is not None:
-        raise CliError("--x0 is for --linear (the point to linearize about); add --linear")
+        raise CliError(_("--x0 is for --linear (the point to linearize about); add --linear"))
     model = model_from_args(args.model, None)
-    print(f"{model.name}: {model.description}")
-    print("\nstates:")
+    print(f"{model.name}: {shown(model.description)}")
+    print("\n" + _("states:"))
     texts = _descriptions(model, args.model, "state", model.state_names)
     width = max((len(u) for u in model.state_units + model.input_units), default=0) + 2
-    starts = [f"initial {x0:g}" for x0 in model.default_x0]
+    starts = [_("initial {x0:g}").format(x0=x0) for x0 in model.default_x0]
     swidth = max(len(x) for x in starts)
     for name, unit, start, text in zip(model.state_names, model.state_units, starts, texts):
         print(f"  {name:<8} {f'[{unit}]':<{width}}  {start:<{swidth}}  {text}".rstrip())
     if model.n_inputs:
-        print("inputs:")
+        print(_("inputs:"))
         texts = _descriptions(model, args.model, "input", model.input_names)
         for name, unit, text in zip(model.input_names, model.input_units, texts):
             print(f"  {name:<8} {f'[{unit}]':<{width}}  {text}".rstrip())
-        print(f"  default: {input_with_units(model, model.default_u)}")
-    print("parameters:")
+        print(_("  default: {u}").format(u=input_with_units(model, model.default_u)))
+    print(_("parameters:"))
     for p in model.parameters:
         unit = f" [{p.unit}]" if p.unit else ""
-        print(f"  {p.name:<8} = {model.params[p.name]:g}{unit}  {p.description}")
+        print(f"  {p.name:<8} = {model.params[p.name]:g}{unit}  {shown(p.description)}")
     rows, paragraphs = _equations_paragraphs(model)
     if paragraphs:
-        print("\nequations:")
+        print("\n" + _("equations:"))
         import textwrap
 
         for k, paragraph in enumerate(paragraphs):
@@ -110,7 +111,7 @@ def _equations_paragraphs(model) -> tuple[int, list[str]]:
     try:
         from .symbolic import equations_paragraphs, equations_text
     except ImportError:
-        text = (model.equations or "").strip()
+        text = (shown(model.equations) or "").strip()
         return 0, [" ".join(p.split()) for p in text.split("\n\n")] if text else []
     rows = equations_text(model) or []
     return len(rows), equations_paragraphs(model, rows)

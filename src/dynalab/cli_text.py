@@ -9,6 +9,7 @@ import math
 import numpy as np
 
 from .cli_common import FIXED_STEP
+from .i18n import _, ngettext
 
 
 def number_text(value) -> str:
@@ -66,12 +67,18 @@ def describe_input(u, n_inputs: int) -> list[str] | str:
     if isinstance(u, signals.Constant):
         u = u.value
     if isinstance(u, signals.Step):
-        return [(f"{number_text(a)} from t = {number_text(t0)} s, 0 before" if o == 0 else
-                 f"{number_text(o)}, {number_text(o + a)} from t = {number_text(t0)} s")
+        return [(_("{a} from t = {t0} s, 0 before").format(a=number_text(a), t0=number_text(t0))
+                 if o == 0 else
+                 _("{o}, {total} from t = {t0} s").format(o=number_text(o),
+                                                          total=number_text(o + a),
+                                                          t0=number_text(t0)))
                 for a, o, t0 in each(u.amplitude, u.offset, u.t0)]
     if isinstance(u, signals.Pulse):
-        every = "" if u.period is None else f", repeated every {number_text(u.period)} s"
-        return [f"{number_text(o + a)} for {number_text(u.t0)} <= t < {number_text(u.t0 + u.width)} s, else {number_text(o)}{every}"
+        every = ("" if u.period is None else
+                 _(", repeated every {period} s").format(period=number_text(u.period)))
+        return [_("{high} for {t0} <= t < {t1} s, else {low}").format(
+                    high=number_text(o + a), t0=number_text(u.t0),
+                    t1=number_text(u.t0 + u.width), low=number_text(o)) + every
                 for a, o in each(u.amplitude, u.offset)]
     if isinstance(u, signals.Ramp):
         return [(f"{number_text(o)} + " if o else "") + f"{number_text(k)}*"
@@ -80,15 +87,17 @@ def describe_input(u, n_inputs: int) -> list[str] | str:
     if isinstance(u, signals.Sine):
         return [_sine_text(*v) for v in each(u.amplitude, u.frequency, u.phase, u.offset)]
     if isinstance(u, signals.Chirp):
-        return [(f"{number_text(o)} + " if o else "") + f"{number_text(a)}*sin(...) sweeping {number_text(u.f0)} to "
-                f"{number_text(u.f1)} Hz over {number_text(u.t1)} s ({u.method})"
+        return [(f"{number_text(o)} + " if o else "")
+                + _("{a}*sin(...) sweeping {f0} to {f1} Hz over {t1} s ({method})").format(
+                    a=number_text(a), f0=number_text(u.f0), f1=number_text(u.f1),
+                    t1=number_text(u.t1), method=u.method)
                 for a, o in each(u.amplitude, u.offset)]
     if isinstance(u, signals.Sampled):
-        return (f"sampled at {u.times.size} times from {number_text(u.times[0])} to "
-                f"{number_text(u.times[-1])} s ({'held' if u.hold else 'interpolated'} between samples)")
+        return _sampled_text(u)
     if callable(u):
         name = getattr(u, "__name__", "") or type(u).__name__
-        return "a Python function" if name == "<lambda>" else f"the Python function {name}"
+        return (_("a Python function") if name == "<lambda>" else
+                _("the Python function {name}").format(name=name))
     try:
         values = np.ravel(np.asarray(u, dtype=float))
     except (TypeError, ValueError):
@@ -98,10 +107,19 @@ def describe_input(u, n_inputs: int) -> list[str] | str:
     return [number_text(v) for v in values] if values.size == n_inputs else numbers_text(values)
 
 
+def _sampled_text(u) -> str:
+    if u.hold:
+        text = _("sampled at {n} times from {t0} to {t1} s (held between samples)")
+    else:
+        text = _("sampled at {n} times from {t0} to {t1} s (interpolated between samples)")
+    return text.format(n=u.times.size, t0=number_text(u.times[0]),
+                       t1=number_text(u.times[-1]))
+
+
 def input_with_units(model, u) -> str:
     """``tau = 14.715*cos(2.08806*t) [N m]``, per input; ``no input`` for none."""
     if not model.n_inputs:
-        return "no input"
+        return _("no input")
     text = describe_input(u, model.n_inputs)
     if isinstance(text, str):
         return text
@@ -115,13 +133,13 @@ def scenario_line(model, u_text, solver, options, h, tspan, x0) -> str:
     `u_text` is what the user typed (``--u``), or None for the model's default.
     """
     if not model.n_inputs:
-        inp = "no input"
+        inp = _("no input")
     elif u_text is None:
-        inp = f"u = model default: {input_with_units(model, model.default_u)}"
+        inp = _("u = model default: {u}").format(u=input_with_units(model, model.default_u))
     else:
         inp = f"u = {u_text.strip()}"
     if solver in FIXED_STEP:
-        how = f"{solver}, fixed step h = {number_text(h)} s"
+        how = _("{solver}, fixed step h = {h} s").format(solver=solver, h=number_text(h))
     else:
         from .export_m import effective_tolerances
 
@@ -132,7 +150,8 @@ def scenario_line(model, u_text, solver, options, h, tspan, x0) -> str:
         how = f"{solver}, {', '.join(parts)}"
     span = ("t = 0 .. 10 s" if tspan is None else
             f"t = {number_text(tspan[0])} .. {number_text(tspan[-1])} s" if len(tspan) == 2 else
-            f"t = {number_text(tspan[0])} .. {number_text(tspan[-1])} s ({len(tspan)} output times)")
+            f"t = {number_text(tspan[0])} .. {number_text(tspan[-1])} s "
+            + _("({n} output times)").format(n=len(tspan)))
     start = "" if x0 is None else f", x0 = {numbers_text(x0)}"
     return f"{model.name}: {inp}; {how}; {span}{start}"
 
@@ -143,20 +162,22 @@ def run_summary(result, elapsed, wrote_lines):
 
     names = result.model.state_names
     units = result.model.state_units
-    lines = [f"{result.model.name}: {result.solver}, t = {result.t[0]:g} .. {result.t[-1]:g} s, "
-             f"{result.stats.nsteps} steps, {result.stats.nfailed} failed, "
-             f"{result.stats.nfevals} f-evals, {len(result.t)} rows, {elapsed * 1e3:.0f} ms"]
+    lines = [_("{model}: {solver}, t = {t0:g} .. {tf:g} s, {steps} steps, {failed} failed, "
+               "{fevals} f-evals, {rows} rows, {ms:.0f} ms").format(
+                   model=result.model.name, solver=result.solver, t0=result.t[0],
+                   tf=result.t[-1], steps=result.stats.nsteps, failed=result.stats.nfailed,
+                   fevals=result.stats.nfevals, rows=len(result.t), ms=elapsed * 1e3)]
     if not result.success:
-        lines.append(f"  warning: {result.message}")
+        lines.append(_("  warning: {message}").format(message=result.message))
     final = ", ".join(f"{n}={v:.6g}{unit_suffix(u)}"
                       for n, u, v in zip(names, units, result.x[-1]))
-    lines.append(f"  final state: {final}")
+    lines.append(_("  final state: {final}").format(final=final))
     check = getattr(result, "check", None)
     if check is not None:
-        lines.append(f"  check: {check.verdict()}")
+        lines.append(_("  check: {verdict}").format(verdict=check.verdict()))
         if check.energy_drift is not None:
-            lines.append(f"  energy drift of the reference run (from t = "
-                         f"{check.energy_drift_from:g} s, no input, no friction): "
-                         f"{check.energy_drift:.2g} of the energy exchanged")
+            lines.append(_("  energy drift of the reference run (from t = {t0:g} s, no input, "
+                           "no friction): {drift:.2g} of the energy exchanged")
+                         .format(t0=check.energy_drift_from, drift=check.energy_drift))
     lines.extend(wrote_lines)
     return "\n".join(lines)
