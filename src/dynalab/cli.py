@@ -6,6 +6,11 @@ Every failure ends in one clear line on stderr and exit code 2, never a tracebac
 warning (stopped early, or ``compare --tol`` exceeded). Every output file is written
 atomically: a failed write leaves the old file as it was.
 
+The messages and the help are in the user's language (`dynalab.i18n`): ``--lang es|en``
+on any command, read before the parser is built, else the environment (``LANGUAGE``,
+``LC_ALL``, ``LC_MESSAGES``, ``LANG``). argparse's own texts come from our catalog too
+(`HelpFormatter`, `Parser`). Numbers and the files written never change with the language.
+
 This module is the parser and `main`; the commands live beside it: `cli_show`
 (``list``, ``show``), `cli_run` (``run``, ``animate``, ``paper``, ``demo``),
 `cli_octave` (``export-m``, ``compare``), `cli_serve` (``serve``), `cli_control`

@@ -270,7 +270,7 @@ def show_linear(args) -> int:
     try:
         sys = linearize(model, x0, u0)
     except (ValueError, ArithmeticError) as exc:
-        raise CliError(f"--linear: {one_line(exc)}") from None  # i18n: not translated (a name; the message is)
+        raise CliError(f"--linear: {one_line(exc)}") from None  # i18n: not translated (names)
     names = list(model.state_names)
     print(_("{model}: linearized about x0 = {x0} ({note}); dx/dt = A dx + B du, deviations "
             "from x0, u0 ({method})").format(model=model.name, x0=numbers_text(x0), note=note,
@@ -292,7 +292,7 @@ def show_linear(args) -> int:
     try:
         K = lqr(sys, Q, R)[0]
     except ValueError as exc:
-        print(f"LQR: {one_line(exc)}")  # i18n: not translated (a name; the message is)
+        print(f"LQR: {one_line(exc)}")  # i18n: not translated (names)
         return 0
     print(_("LQR, u = u0 - K (x - x0), Q = {Q}, R = {R}:").format(Q=_weight_text(Q),
                                                                   R=_weight_text(R)))

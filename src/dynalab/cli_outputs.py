@@ -86,7 +86,7 @@ def plot_figures(args, model, formats):
     try:
         views = parse_plot_spec("time" if args.plot is None else args.plot, model.state_names)
     except ValueError as exc:
-        raise CliError(f"--plot: {one_line(exc)}") from None  # i18n: not translated (a name; the message is)
+        raise CliError(f"--plot: {one_line(exc)}") from None  # i18n: not translated (names)
     # for the title: what was typed, or the model's default in short form
     label = args.u
     if label is None and model.n_inputs:

@@ -62,8 +62,7 @@ def cmd_run(args) -> int:
                               options=None if args.solver in FIXED_STEP else options,
                               h=args.h, check=args.check)
     except (ArithmeticError, ValueError) as exc:
-        if (isinstance(exc, ArithmeticError) or str(exc).startswith("math ")
-                or "cannot be evaluated: no finite value" in str(exc)):
+        if _cannot_evaluate(exc):
             # math.sin(inf), x**3 of 1e308: the state or input is out of any sensible range
             raise CliError(_("the model's equations cannot be evaluated ({error}); check "
                              "--x0, --u and --set").format(error=one_line(exc))) from None
@@ -74,6 +73,19 @@ def cmd_run(args) -> int:
     wrote_lines, figure_error = write_outputs(result, args.out, model.name, formats, figures)
     finish_outputs(run_summary(result, elapsed, wrote_lines), wrote_lines, figure_error)
     return 0 if result.success else 1
+
+
+def _cannot_evaluate(exc) -> bool:
+    """True if the model's equations gave no finite value (Python's floats raised), whatever
+    the language of the message: the solvers' "cannot be evaluated: no finite value" is
+    raised ``from None`` inside the ``except`` of the failed evaluation (its context)."""
+    from ._validation import is_failed_evaluation
+
+    if isinstance(exc, ArithmeticError) or str(exc).startswith("math "):
+        return True
+    context = exc.__context__
+    return (exc.__suppress_context__ and context is not None and is_failed_evaluation(context)
+            or "cannot be evaluated: no finite value" in str(exc))
 
 
 def cmd_paper(args) -> int:
