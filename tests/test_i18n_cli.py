@@ -147,7 +147,7 @@ def test_run_summary_and_show_in_spanish(capsys, tmp_path):
     code, out, _ = run(capsys, "--lang", "es", "run", "pendulum", "--t", "0,1", "--format", "csv",
                        "--out", str(tmp_path), "--check")
     assert code == 0
-    assert "u = por omisión del modelo: tau = 14.715*cos(2.08806*t) [N m]" in out
+    assert "u = entrada por omisión del modelo: tau = 14.715*cos(2.08806*t) [N m]" in out
     assert " pasos, " in out and "  estado final: th=" in out
     assert "  verificación: convergida: cada estado" in out
     assert "  se escribió " in out and "wrote" not in out and "steps" not in out
