@@ -278,7 +278,9 @@ def _format_problems(node, where) -> list[str]:
     marked = node.func.value
     texts = [a.value for a in marked.args[:2 if _callee(marked) == "ngettext" else 1]
              if isinstance(a, ast.Constant) and isinstance(a.value, str)]
-    if node.args or any(k.arg is None for k in node.keywords) or not texts:
+    if not texts:
+        return []  # _(name): a text marked elsewhere, its fields checked there
+    if node.args or any(k.arg is None for k in node.keywords):
         return [f"{where}:{node.lineno}: .format() of a marked text takes name=value "
                 "arguments only (a translation may reorder the fields)"]
     wanted = set()

@@ -27,7 +27,7 @@ import sys
 import warnings
 
 from .cli_common import (FORMATS, MODEL_HELP, CliError, add_option_flags, finite_float,
-                         one_line, shown)
+                         one_line)
 from .i18n import LANGUAGES, N_, _, check_language, ngettext, set_language
 from .cli_octave import add_scenario_flags, cmd_compare, cmd_export_m
 from .cli_outputs import add_plot_flags
@@ -180,13 +180,13 @@ def language_of_argv(argv):
 def _add_run_parser(sub, command, default_format):
     """``run`` and ``animate``: the same flags; ``animate`` writes a GIF by default."""
     help_text, first = RUN_HELP[command]
-    p = sub.add_parser(command, help=shown(help_text),
-                       description=shown(first) + " " + _(
+    p = sub.add_parser(command, help=_(help_text),
+                       description=_(first) + " " + _(
                            "Exit code 0: done; 1: the run stopped early (warning printed); "
                            "2: an error (one line on stderr; files already written are kept, "
                            "none is left half-written); 130: interrupted; 141: stdout was "
                            "closed (| head)."))
-    p.add_argument("model", help=shown(MODEL_HELP))
+    p.add_argument("model", help=_(MODEL_HELP))
     p.add_argument("--t", help=_("time span t0,tf or output times (s), default 0,10 (with "
                                  "--control: the scenario's span)"))
     p.add_argument("--x0", help=_("initial state, comma-separated, in state order (default: "
@@ -203,7 +203,7 @@ def _add_run_parser(sub, command, default_format):
                    help=_("step size for euler/heun/rk4 (s); refused for the other solvers"))
     add_option_flags(p)
     p.add_argument("--format", default=default_format,
-                   help=shown(FORMAT_HELP).format(formats=",".join(FORMATS),
+                   help=_(FORMAT_HELP).format(formats=",".join(FORMATS),
                                                   default=default_format))
     p.add_argument("--out", default="out", help=_("output folder, default ./out"))
     p.add_argument("--check", action="store_true",
@@ -225,7 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_list)
 
     p = sub.add_parser("show", help=_("states, inputs, parameters and equations of a model"))
-    p.add_argument("model", help=shown(MODEL_HELP))
+    p.add_argument("model", help=_(MODEL_HELP))
     p.add_argument("--linear", action="store_true",
                    help=_("print the linearization about --x0 instead: A, B (named rows and "
                           "columns), the poles, the LQR gain with its Q, R and the closed-loop "

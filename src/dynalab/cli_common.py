@@ -10,7 +10,6 @@ import os
 
 import numpy as np
 
-from . import i18n
 from .i18n import N_, _, ngettext
 from .solvers.step_control import ABSTOL_DEFAULT, RELTOL_DEFAULT
 
@@ -37,12 +36,6 @@ MODEL_HELP = N_("a model name (see: dynalab list), e.g. scara, or the path of a 
 
 class CliError(Exception):
     """A user error: printed as one line, exit code 2."""
-
-
-def shown(text):
-    """A text marked with ``N_()`` where it is defined (a model's description, a parameter's,
-    a scenario's), in the current language; empty texts and None as they are."""
-    return i18n._(text) if isinstance(text, str) and text else text
 
 
 def one_line(exc: BaseException) -> str:

@@ -23,7 +23,7 @@ import numpy as np
 
 from .cli_common import (ANIMATION_FORMATS, DATA_FORMATS, CliError, check_out_folder,
                          check_solver_flags, finite_float, model_from_args, one_line,
-                         options_from_args, parse_numbers, parse_settings, shown,
+                         options_from_args, parse_numbers, parse_settings,
                          time_and_state, wrote_line, x0_count_error)
 from .i18n import _
 from .cli_outputs import finish_outputs, plot_figures
@@ -107,7 +107,7 @@ def plot_extras(scn, res) -> dict:
              for switch in getattr(res, "switches", ())]
     refs = scn.reference if scn.reference is not None else scn.target
     title = "\n".join(textwrap.wrap(_("{description}; {solver}, {steps} steps").format(
-        description=shown(scn.description), solver=res.solver, steps=res.stats.nsteps),
+        description=_(scn.description), solver=res.solver, steps=res.stats.nsteps),
         width=100))
     return {"references": refs, "input_limits": scn.input_limits, "marks": marks, "title": title}
 
@@ -182,7 +182,7 @@ def run_control(args, formats) -> int:
     figures = plot_figures(args, scn.model, formats)
     print(scenario_line(scn.model, _("{control} controller").format(control=scn.control),
                         "ode45", options, None, scn.tspan, scn.x0), flush=True)
-    print(f"  {shown(scn.description)}", flush=True)
+    print(f"  {_(scn.description)}", flush=True)
     start = time.perf_counter()
     try:
         with reporting():
@@ -328,7 +328,7 @@ def export_control(args) -> int:
         raise CliError(one_line(exc)) from None
     print(_("{model}: {control} closed loop exported for GNU Octave and MATLAB")
           .format(model=scn.model.name, control=scn.control))
-    print(f"  {shown(scn.description)}")
+    print(f"  {_(scn.description)}")
     for path in files:
         print(wrote_line(path, path in existed))
     run = next(p for p in files if p.endswith("_run.m"))

@@ -10,14 +10,14 @@ import sys
 import numpy as np
 
 from .cli_common import (MODEL_HELP, CliError, add_option_flags, check_out_folder, model_from_args,
-                         one_line, options_from_args, parse_numbers, shown, time_and_state,
+                         one_line, options_from_args, parse_numbers, time_and_state,
                          u_count_error, wrote_line)
 from .i18n import _
 
 
 def add_scenario_flags(p, t_default="0,10", t_help=None):
     """The scenario flags of ``run`` (model, span, state, input, parameters, solver options)."""
-    p.add_argument("model", help=shown(MODEL_HELP))
+    p.add_argument("model", help=_(MODEL_HELP))
     default = t_help or t_default or _("the file's first and last time (with --octave: 0,10; "
                                        "with --control: the scenario's span)")
     p.add_argument("--t", default=t_default,

@@ -9,7 +9,7 @@ import numpy as np
 
 from .cli_common import (FIXED_STEP, CliError, check_out_folder, check_solver_flags,
                          input_from_args, model_from_args, one_line, options_from_args,
-                         parse_formats, shown, time_and_state, u_count_error)
+                         parse_formats, time_and_state, u_count_error)
 from .cli_outputs import finish_outputs, plot_figures, write_outputs
 from .cli_text import numbers_text, run_summary, scenario_line
 from .i18n import _
@@ -101,7 +101,7 @@ def cmd_paper(args) -> int:
         elapsed = time.perf_counter() - start
         # the paper's own title (the model's description names the paper's case)
         title = _("{description} ({solver}, {steps} steps)").format(
-            description=shown(model.description), solver=result.solver,
+            description=model.describe(), solver=result.solver,
             steps=result.stats.nsteps)
         formats = ("csv", "png", "gif") if args.animate else ("csv", "png")
         wrote_lines, figure_error = write_outputs(result, args.out, name, formats,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from .cli_common import CliError, model_from_args, shown
+from .cli_common import CliError, model_from_args
 from .cli_text import input_with_units
 from .i18n import _
 
@@ -16,7 +16,7 @@ def cmd_list(args) -> int:
     entries = list_models()
     width = max(len(entry[0]) for entry in entries)
     for name, description in entries:
-        print(f"{name:<{width}}  {shown(description)}")
+        print(f"{name:<{width}}  {description}")
     return 0
 
 
@@ -56,7 +56,7 @@ def _descriptions(model, path: str, kind: str, names) -> list[str]:
     """
     texts = getattr(model, f"{kind}_descriptions", None)
     if isinstance(texts, (tuple, list)) and len(texts) == len(names):
-        return [shown(str(x)) for x in texts]
+        return [_(str(x)) for x in texts]
     if kind == "state":
         coordinates = getattr(model, "coordinates", ())
         by_coordinate = dict(zip(coordinates, _descriptions(model, path, "coordinate",
@@ -75,7 +75,7 @@ def cmd_show(args) -> int:
     if args.x0 is not None:
         raise CliError(_("--x0 is for --linear (the point to linearize about); add --linear"))
     model = model_from_args(args.model, None)
-    print(f"{model.name}: {shown(model.description)}")
+    print(f"{model.name}: {model.describe()}")
     print("\n" + _("states:"))
     texts = _descriptions(model, args.model, "state", model.state_names)
     width = max((len(u) for u in model.state_units + model.input_units), default=0) + 2
@@ -92,7 +92,7 @@ def cmd_show(args) -> int:
     print(_("parameters:"))
     for p in model.parameters:
         unit = f" [{p.unit}]" if p.unit else ""
-        print(f"  {p.name:<8} = {model.params[p.name]:g}{unit}  {shown(p.description)}")
+        print(f"  {p.name:<8} = {model.params[p.name]:g}{unit}  {p.describe()}")
     rows, paragraphs = _equations_paragraphs(model)
     if paragraphs:
         print("\n" + _("equations:"))
@@ -111,7 +111,7 @@ def _equations_paragraphs(model) -> tuple[int, list[str]]:
     try:
         from .symbolic import equations_paragraphs, equations_text
     except ImportError:
-        text = (shown(model.equations) or "").strip()
+        text = (model.notes() or "").strip()
         return 0, [" ".join(p.split()) for p in text.split("\n\n")] if text else []
     rows = equations_text(model) or []
     return len(rows), equations_paragraphs(model, rows)

@@ -9,7 +9,7 @@ import math
 import numpy as np
 
 from .cli_common import FIXED_STEP
-from .i18n import _, ngettext
+from .i18n import _
 
 
 def number_text(value) -> str:
