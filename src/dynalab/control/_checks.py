@@ -8,6 +8,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..i18n import _, ngettext
+
 
 def matrix(value: Any, name: str, *, rows: int | None = None, cols: int | None = None,
            allow_empty: bool = False) -> np.ndarray:
@@ -18,30 +20,36 @@ def matrix(value: Any, name: str, *, rows: int | None = None, cols: int | None =
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise TypeError(f"`{name}` must be a real matrix, got {type(value).__name__}.") from None
+        raise TypeError(_("`{name}` must be a real matrix, got {got}.")
+                        .format(name=name, got=type(value).__name__)) from None
     if arr.ndim == 0:
         arr = arr.reshape(1, 1)
     elif arr.ndim == 1:
         arr = arr.reshape(1, -1)
     elif arr.ndim > 2:
-        raise ValueError(f"`{name}` must be a matrix (2-D), got shape {arr.shape}.")
+        raise ValueError(_("`{name}` must be a matrix (2-D), got shape {shape}.")
+                         .format(name=name, shape=arr.shape))
     want = (rows if rows is not None else arr.shape[0], cols if cols is not None else arr.shape[1])
     if arr.shape != want:
         if arr.size == 0 and 0 in want and allow_empty:
             return np.zeros(want)
-        raise ValueError(f"`{name}` must have shape {want[0]} x {want[1]}, got "
-                         f"{arr.shape[0]} x {arr.shape[1]}.")
+        raise ValueError(_("`{name}` must have shape {rows} x {cols}, got {got_rows} x {got_cols}.")
+                         .format(name=name, rows=want[0], cols=want[1], got_rows=arr.shape[0],
+                                 got_cols=arr.shape[1]))
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"`{name}` must be finite (no inf or nan).")
+        raise ValueError(_("`{name}` must be finite (no inf or nan).").format(name=name))
     return arr
 
 
 def square(value: Any, name: str, n: int | None = None) -> np.ndarray:
     arr = matrix(value, name)
     if arr.shape[0] != arr.shape[1]:
-        raise ValueError(f"`{name}` must be square, got {arr.shape[0]} x {arr.shape[1]}.")
+        raise ValueError(_("`{name}` must be square, got {got_rows} x {got_cols}.")
+                         .format(name=name, got_rows=arr.shape[0], got_cols=arr.shape[1]))
     if n is not None and arr.shape[0] != n:
-        raise ValueError(f"`{name}` must have shape {n} x {n}, got {arr.shape[0]} x {arr.shape[1]}.")
+        raise ValueError(_("`{name}` must have shape {rows} x {cols}, got {got_rows} x {got_cols}.")
+                         .format(name=name, rows=n, cols=n, got_rows=arr.shape[0],
+                                 got_cols=arr.shape[1]))
     return arr
 
 
@@ -49,7 +57,7 @@ def symmetric(value: Any, name: str, n: int) -> np.ndarray:
     arr = square(value, name, n)
     scale = max(1.0, float(np.max(np.abs(arr))))
     if not np.allclose(arr, arr.T, rtol=0.0, atol=1e-10 * scale):
-        raise ValueError(f"`{name}` must be symmetric.")
+        raise ValueError(_("`{name}` must be symmetric.").format(name=name))
     return 0.5 * (arr + arr.T)  # exactly symmetric for the Riccati solvers
 
 
@@ -58,15 +66,19 @@ def vector(value: Any, name: str, n: int) -> np.ndarray:
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise TypeError(f"`{name}` must be a number or a vector of {n} numbers, got "
-                        f"{type(value).__name__}.") from None
+        # the English text stays plural for n = 1 (its tests read it so); Spanish picks the form
+        raise TypeError(ngettext("`{name}` must be a number or a vector of {n} numbers, got {got}.",
+                                 "`{name}` must be a number or a vector of {n} numbers, got {got}.",
+                                 n).format(name=name, n=n, got=type(value).__name__)) from None
     if arr.ndim == 0:
         arr = np.full(n, float(arr))
     arr = arr.reshape(-1) if arr.ndim == 2 and 1 in arr.shape else arr
     if arr.ndim != 1 or arr.size != n:
-        raise ValueError(f"`{name}` must have {n} values, got shape {np.shape(value)}.")
+        raise ValueError(ngettext("`{name}` must have {n} values, got shape {shape}.",
+                                  "`{name}` must have {n} values, got shape {shape}.", n)
+                         .format(name=name, n=n, shape=np.shape(value)))
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"`{name}` must be finite (no inf or nan).")
+        raise ValueError(_("`{name}` must be finite (no inf or nan).").format(name=name))
     return arr
 
 
@@ -80,18 +92,27 @@ def indices(value: Any, names: Sequence[str], name: str, what: str) -> tuple[int
     for item in value:
         if isinstance(item, str):
             if item not in names:
-                valid = ", ".join(names) if names else "(none)"
-                raise ValueError(f"`{name}`: {item!r} is not a {what} name; valid: {valid}.")
+                valid = ", ".join(names) if names else _("(none)")
+                text = (_("`{name}`: {item!r} is not a input name; valid: {valid}.")
+                        if what == "input" else
+                        _("`{name}`: {item!r} is not a state name; valid: {valid}."))
+                raise ValueError(text.format(name=name, item=item, valid=valid))
             out.append(list(names).index(item))
         elif isinstance(item, numbers.Integral) and not isinstance(item, bool):
             k = int(item)
             if not 0 <= k < len(names):
-                raise ValueError(f"`{name}`: {what} index {k} out of range 0..{len(names) - 1}.")
+                text = (_("`{name}`: input index {k} out of range 0..{last}.") if what == "input"
+                        else _("`{name}`: state index {k} out of range 0..{last}."))
+                raise ValueError(text.format(name=name, k=k, last=len(names) - 1))
             out.append(k)
         else:
-            raise TypeError(f"`{name}` must hold {what} names or 0-based indices, got {item!r}.")
+            text = (_("`{name}` must hold input names or 0-based indices, got {item!r}.")
+                    if what == "input" else
+                    _("`{name}` must hold state names or 0-based indices, got {item!r}."))
+            raise TypeError(text.format(name=name, item=item))
     if len(set(out)) != len(out):
-        raise ValueError(f"`{name}` names a {what} twice.")
+        raise ValueError((_("`{name}` names a input twice.") if what == "input" else
+                          _("`{name}` names a state twice.")).format(name=name))
     return tuple(sorted(out))
 
 
@@ -100,18 +121,18 @@ def span(tspan: Any) -> tuple[float, float]:
     try:
         t0, tf = (float(v) for v in tspan)
     except (TypeError, ValueError):
-        raise ValueError(f"`tspan` must be (t0, tf) in s, got {tspan!r}.") from None
+        raise ValueError(_("`tspan` must be (t0, tf) in s, got {tspan!r}.").format(tspan=tspan)) from None
     if not (math.isfinite(t0) and math.isfinite(tf) and tf > t0):
-        raise ValueError(f"`tspan` must be finite with tf > t0, got {tspan!r}.")
+        raise ValueError(_("`tspan` must be finite with tf > t0, got {tspan!r}.").format(tspan=tspan))
     return t0, tf
 
 
 def number(value: Any, name: str, *, positive: bool = False) -> float:
     """`value` as a float: finite (and > 0 with `positive`), else one line naming `name`."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-        raise ValueError(f"`{name}` must be a finite number, got {value!r}.")
+        raise ValueError(_("`{name}` must be a finite number, got {value!r}.").format(name=name, value=value))
     if positive and value <= 0:
-        raise ValueError(f"`{name}` must be > 0, got {value!r}.")
+        raise ValueError(_("`{name}` must be > 0, got {value!r}.").format(name=name, value=value))
     return float(value)
 
 
@@ -119,5 +140,5 @@ def state_names(state_names: Any) -> tuple[str, ...]:
     """The state names of `state_names` (a sequence, or a model's ``state_names``)."""
     names = getattr(state_names, "state_names", state_names)  # a model gives its names
     if names is None:
-        raise ValueError("`state_names` is needed (e.g. model.state_names, or the model).")
+        raise ValueError(_("`state_names` is needed (e.g. model.state_names, or the model)."))
     return tuple(names)

@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from .. import i18n
+from ..i18n import _, ngettext
 from ..models.base import Model
 from .controllers import is_dynamic
 
@@ -46,23 +48,26 @@ class ControlledModel(Model):
 
     def __init__(self, plant: Model, controller: Any):
         if not isinstance(plant, Model):
-            raise TypeError(f"`plant` must be a dynalab model, got {type(plant).__name__}.")
+            raise TypeError(_("`plant` must be a dynalab model, got {got}.")
+                            .format(got=type(plant).__name__))
         if not is_dynamic(controller):
-            raise TypeError(f"`controller` must have states of its own (a DynamicController, "
-                            f"e.g. a continuous PID), got {type(controller).__name__}.")
+            raise TypeError(_("`controller` must have states of its own (a DynamicController, "
+                              "e.g. a continuous PID), got {got}.")
+                            .format(got=type(controller).__name__))
         names = tuple(controller.controller_state_names)
         units = tuple(controller.controller_state_units)
         if not names or len(units) != len(names) or not all(isinstance(n, str) for n in names):
-            raise ValueError("`controller`: controller_state_names must be non-empty strings, "
-                             "with one unit each (controller_state_units).")
+            raise ValueError(_("`controller`: controller_state_names must be non-empty strings, "
+                               "with one unit each (controller_state_units)."))
         clash = sorted(set(names) & set(plant.state_names))
         if clash or len(set(names)) != len(names):
-            raise ValueError(f"`controller`: state name {(clash or list(names))[0]!r} is used twice "
-                             f"(plant states: {', '.join(plant.state_names)}).")
+            raise ValueError(_("`controller`: state name {state!r} is used twice "
+                               "(plant states: {states}).")
+                             .format(state=(clash or list(names))[0],
+                                     states=", ".join(plant.state_names)))
         object.__setattr__(self, "_params", plant.params)
         self.plant, self.controller = plant, controller
         self.name = plant.name
-        self.description = f"{plant.description}, in closed loop with {controller!r}"
         self.equations = plant.equations
         self.parameters = plant.parameters
         self.state_names = tuple(plant.state_names) + names
@@ -71,12 +76,22 @@ class ControlledModel(Model):
         self._n = plant.n_states
         xi0 = np.asarray(controller.initial_state, dtype=float).reshape(-1)
         if xi0.size != len(names) or not np.all(np.isfinite(xi0)):
-            raise ValueError(f"`controller`: initial_state must be {len(names)} finite values.")
+            raise ValueError(ngettext("`controller`: initial_state must be {n} finite values.",
+                                      "`controller`: initial_state must be {n} finite values.",
+                                      len(names)).format(n=len(names)))
         self._xi0 = xi0
         u = np.asarray(controller.output(0.0, plant.default_x0, xi0), dtype=float).reshape(-1)
         if u.size != plant.n_inputs:
-            raise ValueError(f"`controller` gives {u.size} input value(s) but {plant.name} has "
-                             f"{plant.n_inputs} ({', '.join(plant.input_names)}).")
+            raise ValueError(_("`controller` gives {got} input value(s) but {model} has "
+                               "{n} ({inputs}).")
+                             .format(got=u.size, model=plant.name, n=plant.n_inputs,
+                                     inputs=", ".join(plant.input_names)))
+
+    @property
+    def description(self) -> str:
+        """The plant's description (in the current language), in closed loop with the controller."""
+        return _("{description}, in closed loop with {controller}").format(
+            description=i18n._(self.plant.description), controller=repr(self.controller))
 
     def with_params(self, **changes: float):
         return type(self)(self.plant.with_params(**changes), self.controller)
@@ -104,9 +119,11 @@ class ControlledModel(Model):
         if z0.size == self._n:
             return np.concatenate([z0, self._xi0])
         if z0.size != self.n_states:
-            raise ValueError(f"x0 must have {self._n} values ({', '.join(self.plant.state_names)}) "
-                             f"or {self.n_states} (and {', '.join(self.state_names[self._n:])}), "
-                             f"got {z0.size}")
+            raise ValueError(_("x0 must have {n} values ({states}) or {n_all} (and {extra}), "
+                               "got {got}")
+                             .format(n=self._n, states=", ".join(self.plant.state_names),
+                                     n_all=self.n_states,
+                                     extra=", ".join(self.state_names[self._n:]), got=z0.size))
         return z0
 
     def rhs(self, t, z, u):
@@ -128,7 +145,8 @@ class ControlledModel(Model):
     def geometry(self):
         draw = getattr(self.plant, "geometry", None)
         if draw is None:
-            raise AttributeError("geometry")  # hasattr(model, "geometry") is False, as for the plant
+            # hasattr(model, "geometry") is False, as for the plant
+            raise AttributeError("geometry")  # i18n: not translated (the attribute's name)
         n = self._n
         return lambda z: draw(np.asarray(z, dtype=float)[..., :n])
 
@@ -165,10 +183,12 @@ def simulate_controlled(model, tspan, x0, u, **simulate_args):
     solver = simulate_args.pop("solver", "ode45")
     options = simulate_args.pop("options", None)
     if not (isinstance(solver, str) and solver.lower() == "ode45"):
-        raise ValueError(f"u: a {type(u).__name__} controller runs ode45 segments (simulate_closed_loop); "
-                         f"solver={solver!r} is not available with it")
+        raise ValueError(_("u: a {kind} controller runs ode45 segments (simulate_closed_loop); "
+                           "solver={solver!r} is not available with it")
+                         .format(kind=type(u).__name__, solver=solver))
     extra = [k for k, v in simulate_args.items() if v is not None and v is not False]
     if extra:
-        raise ValueError(f"u: a {type(u).__name__} controller runs ode45 segments (simulate_closed_loop); "
-                         f"it takes options=odeset(...) but not {extra[0]}=")
+        raise ValueError(_("u: a {kind} controller runs ode45 segments (simulate_closed_loop); "
+                           "it takes options=odeset(...) but not {option}=")
+                         .format(kind=type(u).__name__, option=extra[0]))
     return simulate_closed_loop(model, tspan, x0, u, options=options)

@@ -38,6 +38,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from ..i18n import _, ngettext
 from . import _checks
 from .controllers import is_dynamic, wrap_angle
 
@@ -78,7 +79,7 @@ class Region:
     def __init__(self, state_names: Any, bounds: dict, center: dict | None = None, wrap: Sequence[str] = ()):
         names = _checks.state_names(state_names)
         if not isinstance(bounds, dict) or not bounds:
-            raise ValueError("`bounds` must be a non-empty dict of half-widths by state name.")
+            raise ValueError(_("`bounds` must be a non-empty dict of half-widths by state name."))
         self.state_names = names
         self.index = _checks.indices(list(bounds), names, "bounds", "state")
         self.bounds = np.array([_checks.number(bounds[names[i]], f"bounds[{names[i]!r}]", positive=True)
@@ -89,7 +90,7 @@ class Region:
                                 for i in self.index])
         wrapped = set(_checks.indices(list(wrap), names, "wrap", "state"))
         if not wrapped <= set(self.index):
-            raise ValueError("`wrap` names a state that has no bound.")
+            raise ValueError(_("`wrap` names a state that has no bound."))
         self._wrap = np.array([i in wrapped for i in self.index])
 
     def __call__(self, t, x) -> float:
@@ -136,23 +137,26 @@ class Switched:
                  names: Sequence[str] = ("first", "second")):
         for arg, name in ((first, "first"), (second, "second"), (when, "when")):
             if getattr(arg, "_dynalab_loop", None):
-                raise TypeError(f"`{name}` must be a plain u(t, x), not {arg!r} (a switched, sampled "
-                                "or stateful controller: the modes share the plant's state only).")
+                raise TypeError(_("`{name}` must be a plain u(t, x), not {controller} (a switched, "
+                                  "sampled or stateful controller: the modes share the plant's "
+                                  "state only).").format(name=name, controller=repr(arg)))
             if not callable(arg):
-                raise TypeError(f"`{name}` must be callable, got {type(arg).__name__}.")
+                raise TypeError(_("`{name}` must be callable, got {got}.")
+                                .format(name=name, got=type(arg).__name__))
         if back is not None and not callable(back):
-            raise TypeError(f"`back` must be callable or None, got {type(back).__name__}.")
+            raise TypeError(_("`back` must be callable or None, got {got}.").format(got=type(back).__name__))
         names = tuple(names)
         if len(names) != 2 or not all(isinstance(n, str) for n in names):
-            raise ValueError(f"`names` must be two strings, got {names!r}.")
+            raise ValueError(_("`names` must be two strings, got {names!r}.").format(names=names))
         self.controllers = (first, second)
         self.when, self.back, self.names = when, back, names
 
     def __call__(self, t, x):
         # plain u(t, x) callers (Saturation, a user's loop) get one clear line; dynalab.simulate
         # and dynalab.sweep (one variant at a time) route it to simulate_closed_loop first
-        raise TypeError(f"{self!r} is a switched controller: run it with dynalab.simulate or "
-                        "simulate_closed_loop, not as a plain u(t, x).")
+        raise TypeError(_("{controller} is a switched controller: run it with dynalab.simulate "
+                          "or simulate_closed_loop, not as a plain u(t, x).")
+                        .format(controller=repr(self)))
 
     def __repr__(self) -> str:
         return f"Switched({self.names[0]} -> {self.names[1]}, when={self.when!r}, back={self.back!r})"
@@ -182,10 +186,11 @@ class Sampled:
 
     def __init__(self, controller: Callable, Ts: float):
         if getattr(controller, "_dynalab_loop", None):
-            raise TypeError("`controller` must be a plain u(t, x), not a Switched, Sampled or stateful "
-                            "controller (for a sampled PID give PID its Ts).")
+            raise TypeError(_("`controller` must be a plain u(t, x), not a Switched, Sampled or "
+                              "stateful controller (for a sampled PID give PID its Ts)."))
         if not callable(controller):
-            raise TypeError(f"`controller` must be callable as u(t, x), got {type(controller).__name__}.")
+            raise TypeError(_("`controller` must be callable as u(t, x), got {got}.")
+                            .format(got=type(controller).__name__))
         self.controller = controller
         self.Ts = _checks.number(Ts, "Ts", positive=True)
 
@@ -197,8 +202,9 @@ class Sampled:
     def __call__(self, t, x):
         # plain u(t, x) callers (Saturation, a user's loop) get one clear line; dynalab.simulate
         # and dynalab.sweep (one variant at a time) route it to simulate_closed_loop first
-        raise TypeError(f"{self!r} is a sampled controller: run it with dynalab.simulate or "
-                        "simulate_closed_loop, not as a plain u(t, x).")
+        raise TypeError(_("{controller} is a sampled controller: run it with dynalab.simulate "
+                          "or simulate_closed_loop, not as a plain u(t, x).")
+                        .format(controller=repr(self)))
 
     def __repr__(self) -> str:
         return f"Sampled({self.controller!r}, Ts={self.Ts:g})"
@@ -334,9 +340,11 @@ def _segment_options(options, events=None):
     if options is None:
         return None if events is None else odeset(Events=events)
     if not isinstance(options, OdeOptions):
-        raise TypeError(f"`options` must be made by dynalab.odeset(...), got {type(options).__name__}.")
+        raise TypeError(_("`options` must be made by dynalab.odeset(...), got {got}.")
+                        .format(got=type(options).__name__))
     if options.Events is not None:
-        raise ValueError("`options`: Events is set by simulate_closed_loop (the switching condition).")
+        raise ValueError(_("`options`: Events is set by simulate_closed_loop (the switching "
+                           "condition)."))
     return options if events is None else odeset(options, Events=events)
 
 
@@ -383,7 +391,8 @@ def simulate_closed_loop(model, tspan, x0=None, controller=None, *, options=None
     if isinstance(model, str):
         model = get_model(model)
     if not isinstance(model, Model):
-        raise TypeError(f"`model` must be a dynalab model or a model name, got {type(model).__name__}.")
+        raise TypeError(_("`model` must be a dynalab model or a model name, got {got}.")
+                        .format(got=type(model).__name__))
     t0, tf = _checks.span(tspan)
     if is_dynamic(controller):  # integrate [x; xi]: the loop is one augmented model
         from .augmented import ControlledModel
@@ -392,15 +401,19 @@ def simulate_closed_loop(model, tspan, x0=None, controller=None, *, options=None
         x0, controller = model.x0(x0), model.default_u
     x0 = check_y0(model.default_x0 if x0 is None else x0)
     if x0.size != model.n_states:
-        raise ValueError(f"`x0` must have {model.n_states} values ({', '.join(model.state_names)}), got {x0.size}.")
+        raise ValueError(ngettext("`x0` must have {n} values ({states}), got {got}.",
+                                  "`x0` must have {n} values ({states}), got {got}.", model.n_states)
+                         .format(n=model.n_states, states=", ".join(model.state_names), got=x0.size))
     if isinstance(max_switches, bool) or not isinstance(max_switches, numbers.Integral) or max_switches < 0:
-        raise ValueError(f"`max_switches` must be an integer >= 0, got {max_switches!r}.")
+        raise ValueError(_("`max_switches` must be an integer >= 0, got {got!r}.")
+                         .format(got=max_switches))
     if isinstance(controller, Sampled):
         return _run_sampled(model, t0, tf, x0, controller, options)
     if isinstance(controller, Switched):
         return _run_switched(model, t0, tf, x0, controller, options, int(max_switches))
     if not callable(controller):
-        raise TypeError(f"`controller` must be a Switched, Sampled or callable u(t, x), got {type(controller).__name__}.")
+        raise TypeError(_("`controller` must be a Switched, Sampled or callable u(t, x), got {got}.")
+                        .format(got=type(controller).__name__))
     from ..simulate import simulate
 
     seg = simulate(model, (t0, tf), x0, u=controller, options=_segment_options(options))
@@ -433,7 +446,9 @@ def _run_switched(model, t0, tf, x0, sw, options, max_switches):
         switches.append((t, sw.names[mode], sw.names[1 - mode]))
         mode = 1 - mode
         if len(switches) >= max_switches:
-            message = f"stopped after {len(switches)} switches at t = {t:.17g} (max_switches)"
+            message = ngettext("stopped after {n} switches at t = {t:.17g} (max_switches)",
+                               "stopped after {n} switches at t = {t:.17g} (max_switches)",
+                               len(switches)).format(n=len(switches), t=t)
             break
     res = _result(model, solutions, u_rows, "ode45", switches, message=message)
     if message is not None:
@@ -457,7 +472,11 @@ def _run_sampled(model, t0, tf, x0, sampled, options):
             break
         u = _call(sampled.controller, ta, x.copy())
         if u.shape != (model.n_inputs,):
-            raise ValueError(f"`controller` must return {model.n_inputs} values, got shape {u.shape} at t = {ta!r}.")
+            raise ValueError(ngettext("`controller` must return {n} values, got shape {shape} at "
+                                      "t = {t!r}.",
+                                      "`controller` must return {n} values, got shape {shape} at "
+                                      "t = {t!r}.", model.n_inputs)
+                             .format(n=model.n_inputs, shape=u.shape, t=ta))
         u.flags.writeable = False
 
         def rhs(t, y, u=u):

@@ -22,6 +22,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..i18n import _, ngettext
 from . import _checks
 
 __all__ = ["StateFeedback", "Saturation", "DynamicController", "is_dynamic", "wrap_angle"]
@@ -66,16 +67,19 @@ class DynamicController:
 
     def derivative(self, t: float, x: np.ndarray, xi: np.ndarray) -> np.ndarray:
         """``dxi/dt`` (controller-state units per s), shape ``(k,)``."""
-        raise NotImplementedError(f"{type(self).__name__} does not define derivative().")
+        raise NotImplementedError(_("{kind} does not define derivative().")
+                                  .format(kind=type(self).__name__))
 
     def output(self, t: float, x: np.ndarray, xi: np.ndarray) -> np.ndarray:
         """The plant input ``u``, shape ``(m,)``."""
-        raise NotImplementedError(f"{type(self).__name__} does not define output().")
+        raise NotImplementedError(_("{kind} does not define output().")
+                                  .format(kind=type(self).__name__))
 
     def __call__(self, t, x):
         # a plain u(t, x) caller (dynalab.sweep, Switched, a user's loop) gets one clear line
-        raise TypeError(f"{self!r} has states of its own ({', '.join(self.controller_state_names)}): "
-                        "run it with dynalab.simulate or simulate_closed_loop, not as a plain u(t, x).")
+        raise TypeError(_("{controller} has states of its own ({states}): run it with "
+                          "dynalab.simulate or simulate_closed_loop, not as a plain u(t, x).")
+                        .format(controller=repr(self), states=", ".join(self.controller_state_names)))
 
 
 def is_dynamic(controller: Any) -> bool:
@@ -113,16 +117,18 @@ class StateFeedback:
         K = _checks.matrix(K, "K")
         m, n = K.shape
         if m == 0 or n == 0:
-            raise ValueError(f"`K` must not be empty, got shape {m} x {n}.")
+            raise ValueError(_("`K` must not be empty, got shape {rows} x {cols}.").format(rows=m, cols=n))
         self.K = K
         self.x_ref = np.zeros(n) if x_ref is None else _checks.vector(x_ref, "x_ref", n)
         self.u_ref = np.zeros(m) if u_ref is None else _checks.vector(u_ref, "u_ref", m)
         state_names = getattr(state_names, "state_names", state_names)  # a model gives its names
         names = tuple(state_names) if state_names is not None else None
         if names is not None and len(names) != n:
-            raise ValueError(f"`state_names` must have {n} names (columns of K), got {len(names)}.")
+            raise ValueError(ngettext("`state_names` must have {n} names (columns of K), got {got}.",
+                                      "`state_names` must have {n} names (columns of K), got {got}.",
+                                      n).format(n=n, got=len(names)))
         if wrap is not None and names is None and any(isinstance(w, str) for w in np.atleast_1d(wrap)):
-            raise ValueError("`wrap` gives state names: pass state_names=model.state_names too.")
+            raise ValueError(_("`wrap` gives state names: pass state_names=model.state_names too."))
         self.wrap = _checks.indices(wrap, names or tuple(str(k) for k in range(n)), "wrap", "state")
         self._wrap = list(self.wrap)
         self.state_names = names
@@ -146,8 +152,11 @@ class StateFeedback:
         """The input ``u(t, x) = -K e + u_ref``, shape ``(m,)``."""
         x = np.asarray(x, dtype=float)
         if x.shape != (self.n_states,):
-            raise ValueError(f"StateFeedback: x must have {self.n_states} values (columns of K), "
-                             f"got shape {x.shape}.")
+            raise ValueError(ngettext("StateFeedback: x must have {n} values (columns of K), "
+                                      "got shape {shape}.",
+                                      "StateFeedback: x must have {n} values (columns of K), "
+                                      "got shape {shape}.", self.n_states)
+                             .format(n=self.n_states, shape=x.shape))
         return self.u_ref - self.K @ self.error(x)
 
     def __repr__(self) -> str:
@@ -174,7 +183,8 @@ class Saturation:
         if is_dynamic(controller):
             self._arity = None
         elif not callable(controller):
-            raise TypeError(f"`controller` must be callable as u(t, x) or u(t), got {type(controller).__name__}.")
+            raise TypeError(_("`controller` must be callable as u(t, x) or u(t), got {got}.")
+                            .format(got=type(controller).__name__))
         else:
             from ..signals import call_arity as _arity
 
@@ -182,15 +192,16 @@ class Saturation:
         lo = np.atleast_1d(np.asarray(umin, dtype=float))
         hi = np.atleast_1d(np.asarray(umax, dtype=float))
         if lo.ndim != 1 or hi.ndim != 1:
-            raise ValueError("`umin` and `umax` must be numbers or 1-D vectors.")
+            raise ValueError(_("`umin` and `umax` must be numbers or 1-D vectors."))
         if np.isnan(lo).any() or np.isnan(hi).any():
-            raise ValueError("`umin` and `umax` must not be nan.")
+            raise ValueError(_("`umin` and `umax` must not be nan."))
         try:
             lo, hi = np.broadcast_arrays(lo, hi)
         except ValueError:
-            raise ValueError(f"`umin` ({lo.size} values) and `umax` ({hi.size} values) differ in length.") from None
+            raise ValueError(_("`umin` ({n_min} values) and `umax` ({n_max} values) differ in length.")
+                             .format(n_min=lo.size, n_max=hi.size)) from None
         if np.any(lo > hi):
-            raise ValueError("`umin` must not exceed `umax`.")
+            raise ValueError(_("`umin` must not exceed `umax`."))
         self.umin, self.umax = lo.copy(), hi.copy()
 
     # -- a DynamicController when `controller` is one --------------------------------
@@ -221,15 +232,16 @@ class Saturation:
     def __call__(self, t, x):
         """The controller's output clipped to ``[umin, umax]``."""
         if self._arity is None:
-            raise TypeError(f"{self.controller!r} has states of its own: run it with dynalab.simulate "
-                            "(or simulate_closed_loop), not as a plain u(t, x).")
+            raise TypeError(_("{controller} has states of its own: run it with dynalab.simulate "
+                              "(or simulate_closed_loop), not as a plain u(t, x).")
+                            .format(controller=repr(self.controller)))
         return self._clip(self.controller(t, x) if self._arity == 2 else self.controller(t))
 
     def _clip(self, u):
         u = np.atleast_1d(np.asarray(u, dtype=float))
         if self.umin.size != 1 and u.shape != self.umin.shape:
-            raise ValueError(f"Saturation: the controller gives {u.size} values but the limits "
-                             f"have {self.umin.size}.")
+            raise ValueError(_("Saturation: the controller gives {got} values but the limits "
+                               "have {n}.").format(got=u.size, n=self.umin.size))
         return np.minimum(np.maximum(u, self.umin), self.umax)
 
     def __repr__(self) -> str:
