@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..i18n import _, ngettext
 from . import _checks
 from .linear import LinearSystem, pbh_test, sorted_by_real_part
 
@@ -44,18 +45,18 @@ def _system_args(name: str, args: tuple, want: int) -> tuple:
         A, B, dt = sys.A, sys.B, sys.dt
     else:
         if len(args) < 2:
-            raise TypeError(f"{name}: give (A, B, ...) or (sys, ...).")
+            raise TypeError(_("{name}: give (A, B, ...) or (sys, ...).").format(name=name))
         A, B, rest, dt = args[0], args[1], args[2:], None
     if not want[0] <= len(rest) <= want[1]:
-        raise TypeError(f"{name}: expected {want[0]} to {want[1]} arguments after A, B (or sys), "
-                        f"got {len(rest)}.")
+        raise TypeError(_("{name}: expected {low} to {high} arguments after A, B (or sys), "
+                          "got {got}.").format(name=name, low=want[0], high=want[1], got=len(rest)))
     A = _checks.square(A, "A")
     n = A.shape[0]
     if n == 0:
-        raise ValueError(f"{name}: `A` is empty.")
+        raise ValueError(_("{name}: `A` is empty.").format(name=name))
     B = _checks.matrix(B, "B", rows=n)
     if B.shape[1] == 0:
-        raise ValueError(f"{name}: `B` has no columns (the system has no input).")
+        raise ValueError(_("{name}: `B` has no columns (the system has no input).").format(name=name))
     return (A, B, *rest), dt
 
 
@@ -67,12 +68,13 @@ def _weights(name, A, B, Q, R, N):
     try:
         np.linalg.cholesky(R)
     except np.linalg.LinAlgError:
-        raise ValueError(f"{name}: `R` must be positive definite.") from None
+        raise ValueError(_("{name}: `R` must be positive definite.").format(name=name)) from None
     # the cost must be nonnegative: [[Q, N], [N', R]] >= 0, i.e. Q - N R^-1 N' >= 0
     Qs = Q - N @ np.linalg.solve(R, N.T)
     scale = max(1.0, float(np.max(np.abs(Q))))
     if np.min(np.linalg.eigvalsh(0.5 * (Qs + Qs.T))) < -1e-10 * scale:
-        raise ValueError(f"{name}: `Q` (less N R^-1 N') must be positive semidefinite.")
+        raise ValueError(_("{name}: `Q` (less N R^-1 N') must be positive semidefinite.")
+                         .format(name=name))
     return Q, R, N
 
 
@@ -118,19 +120,21 @@ def lqr(*args):
 
     (A, B, Q, R, *N), dt = _system_args("lqr", args, (2, 3))
     if dt is not None:
-        raise ValueError("lqr: the system is discrete-time; use dlqr.")
+        raise ValueError(_("lqr: the system is discrete-time; use dlqr."))
     Q, R, N = _weights("lqr", A, B, Q, R, N[0] if N else None)
     if not pbh_test(A, B, lambda lam: lam.real >= -1e-10 * max(1.0, np.max(np.abs(A)))):
-        raise ValueError("lqr: (A, B) is not stabilizable (an unstable mode cannot be moved by the inputs).")
+        raise ValueError(_("lqr: (A, B) is not stabilizable (an unstable mode cannot be moved by "
+                           "the inputs)."))
     try:
         S = solve_continuous_are(A, B, Q, R, s=N)
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise ValueError(f"lqr: no stabilizing Riccati solution ({_first_line(exc)}); check that "
-                         "Q weights every undamped mode.") from None
+        raise ValueError(_("lqr: no stabilizing Riccati solution ({reason}); check that "
+                           "Q weights every undamped mode.").format(reason=_first_line(exc))) from None
     K = np.linalg.solve(R, B.T @ S + N.T)
     E = np.linalg.eigvals(A - B @ K)
     if not np.all(np.isfinite(K)) or np.max(E.real) >= 0:
-        raise ValueError("lqr: no stabilizing Riccati solution; check that Q weights every undamped mode.")
+        raise ValueError(_("lqr: no stabilizing Riccati solution; check that Q weights every "
+                           "undamped mode."))
     return K, 0.5 * (S + S.T), sorted_by_real_part(E)
 
 
@@ -158,18 +162,22 @@ def dlqr(*args):
 
     (A, B, Q, R, *N), dt = _system_args("dlqr", args, (2, 3))
     if args and isinstance(args[0], LinearSystem) and dt is None:
-        raise ValueError("dlqr: the system is continuous-time; discretize it with sys.c2d(Ts) or use lqr.")
+        raise ValueError(_("dlqr: the system is continuous-time; discretize it with sys.c2d(Ts) "
+                           "or use lqr."))
     Q, R, N = _weights("dlqr", A, B, Q, R, N[0] if N else None)
     if not pbh_test(A, B, lambda lam: abs(lam) >= 1.0 - 1e-10):
-        raise ValueError("dlqr: (A, B) is not stabilizable (an unstable mode cannot be moved by the inputs).")
+        raise ValueError(_("dlqr: (A, B) is not stabilizable (an unstable mode cannot be moved by "
+                           "the inputs)."))
     try:
         S = solve_discrete_are(A, B, Q, R, s=N)
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise ValueError(f"dlqr: no stabilizing Riccati solution ({_first_line(exc)}).") from None
+        raise ValueError(_("dlqr: no stabilizing Riccati solution ({reason}).")
+                         .format(reason=_first_line(exc))) from None
     K = np.linalg.solve(B.T @ S @ B + R, B.T @ S @ A + N.T)
     E = np.linalg.eigvals(A - B @ K)
     if not np.all(np.isfinite(K)) or np.max(np.abs(E)) >= 1:
-        raise ValueError("dlqr: no stabilizing Riccati solution; check that Q weights every mode on the unit circle.")
+        raise ValueError(_("dlqr: no stabilizing Riccati solution; check that Q weights every mode "
+                           "on the unit circle."))
     return K, 0.5 * (S + S.T), sorted_by_real_part(E)
 
 
@@ -192,28 +200,33 @@ def place(*args):
     """
     from scipy.signal import place_poles
 
-    (A, B, poles), _ = _system_args("place", args, (1, 1))
+    (A, B, poles), _dt = _system_args("place", args, (1, 1))
     n, m = B.shape
     p = np.atleast_1d(np.asarray(poles, dtype=complex))
     if p.ndim != 1 or p.size != n:
-        raise ValueError(f"place: `poles` must have {n} values (one per state), got shape {np.shape(poles)}.")
+        raise ValueError(ngettext("place: `poles` must have {n} values (one per state), got shape "
+                                  "{shape}.",
+                                  "place: `poles` must have {n} values (one per state), got shape "
+                                  "{shape}.", n).format(n=n, shape=np.shape(poles)))
     if not np.all(np.isfinite(p)):
-        raise ValueError("place: `poles` must be finite.")
+        raise ValueError(_("place: `poles` must be finite."))
     if not np.allclose(np.sort_complex(p), np.sort_complex(p.conj()), rtol=1e-12, atol=0):
-        raise ValueError("place: complex `poles` must come in conjugate pairs.")
+        raise ValueError(_("place: complex `poles` must come in conjugate pairs."))
     rank = np.linalg.matrix_rank(B)
     for value in p:
         if np.sum(np.isclose(p, value, rtol=1e-12, atol=0)) > rank:
-            raise ValueError(f"place: pole {value:g} is repeated more than rank(B) = {rank} times.")
+            raise ValueError(ngettext("place: pole {pole:g} is repeated more than rank(B) = {rank} times.",
+                                      "place: pole {pole:g} is repeated more than rank(B) = {rank} times.",
+                                      rank).format(pole=value, rank=rank))
     if not pbh_test(A, B, lambda lam: True):
-        raise ValueError("place: (A, B) is not controllable, so its poles cannot all be placed.")
+        raise ValueError(_("place: (A, B) is not controllable, so its poles cannot all be placed."))
     # conjugate pairs as scipy wants them: exact conjugates
     if np.all(p.imag == 0):
         p = p.real
     try:
         res = place_poles(A, B, p, method="YT")
     except ValueError as exc:
-        raise ValueError(f"place: {_first_line(exc)}") from None
+        raise ValueError(_("place: {reason}").format(reason=_first_line(exc))) from None
     return np.asarray(res.gain_matrix, dtype=float)
 
 

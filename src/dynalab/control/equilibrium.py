@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..i18n import _
 from . import _checks
 
 __all__ = ["OperatingPoint", "equilibrium"]
@@ -117,7 +118,7 @@ def equilibrium(model, x_guess, u=None, free_inputs=False, *, free_states=None, 
         us = _checks.indices(free_inputs, model.input_names, "free_inputs", "input")
     k = len(xs) + len(us)
     if k == 0:
-        raise ValueError("equilibrium: nothing to solve for (no free state or input).")
+        raise ValueError(_("equilibrium: nothing to solve for (no free state or input)."))
     t = float(t)
     nfev = [0]
 
@@ -140,13 +141,17 @@ def equilibrium(model, x_guess, u=None, free_inputs=False, *, free_states=None, 
         z = least_squares(residual, z0, method="lm" if n >= k else "trf", xtol=1e-15, ftol=1e-15,
                           gtol=1e-15, max_nfev=max_nfev).x
     except (ArithmeticError, np.linalg.LinAlgError) as exc:
-        raise ValueError(f"equilibrium: the root finder failed near x_guess ({exc}).") from None
+        raise ValueError(_("equilibrium: the root finder failed near x_guess ({reason}).")
+                         .format(reason=exc)) from None
     r = float(np.max(np.abs(residual(z))))
     if not r <= tol:
-        what = "trim point" if us else "equilibrium"
-        hint = "free an input, or try another x_guess" if not us else "try another x_guess or u"
-        raise ValueError(f"equilibrium: no {what} found near x_guess (max |dx/dt| = {r:.3g} after "
-                         f"{nfev[0]} evaluations of rhs); {hint}.")
+        if us:
+            text = _("equilibrium: no trim point found near x_guess (max |dx/dt| = {residual:.3g} "
+                     "after {nfev} evaluations of rhs); try another x_guess or u.")
+        else:
+            text = _("equilibrium: no equilibrium found near x_guess (max |dx/dt| = {residual:.3g} "
+                     "after {nfev} evaluations of rhs); free an input, or try another x_guess.")
+        raise ValueError(text.format(residual=r, nfev=nfev[0]))
     x, uu = split(z)
     return OperatingPoint(x, uu, r, tuple(model.state_names[i] for i in xs),
                           tuple(model.input_names[i] for i in us), nfev[0])

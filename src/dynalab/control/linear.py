@@ -48,6 +48,7 @@ import numpy as np
 # (numpy.exceptions exists from NumPy 1.25; Debian 12 has 1.24, where it is numpy's own)
 _ComplexWarning = getattr(getattr(np, "exceptions", np), "ComplexWarning")
 
+from ..i18n import _, ngettext
 from . import _checks
 
 __all__ = ["LinearSystem", "linearize", "METHODS"]
@@ -108,7 +109,7 @@ class LinearSystem:
         if dt is not None:
             dt = float(dt)
             if not (math.isfinite(dt) and dt > 0):
-                raise ValueError(f"`dt` must be a positive sample time in s, got {dt!r}.")
+                raise ValueError(_("`dt` must be a positive sample time in s, got {dt!r}.").format(dt=dt))
         self.A, self.B, self.C, self.D, self.dt = A, B, C, D, dt
         self.state_names = _names(state_names, n, "x", "state_names")
         self.input_names = _names(input_names, m, "u", "input_names")
@@ -151,14 +152,14 @@ class LinearSystem:
     def ctrb(self) -> np.ndarray:
         """Controllability (reachability) matrix ``[B, AB, ..., A^(n-1) B]``, shape (n, n m)."""
         blocks = [self.B]
-        for _ in range(self.n_states - 1):
+        for _power in range(self.n_states - 1):
             blocks.append(self.A @ blocks[-1])
         return np.hstack(blocks)
 
     def obsv(self) -> np.ndarray:
         """Observability matrix ``[C; CA; ...; C A^(n-1)]``, shape (n p, n)."""
         blocks = [self.C]
-        for _ in range(self.n_states - 1):
+        for _power in range(self.n_states - 1):
             blocks.append(blocks[-1] @ self.A)
         return np.vstack(blocks)
 
@@ -203,10 +204,10 @@ class LinearSystem:
         from scipy.linalg import expm
 
         if self.dt is not None:
-            raise ValueError("c2d: the system is already discrete-time.")
+            raise ValueError(_("c2d: the system is already discrete-time."))
         if isinstance(Ts, bool) or not isinstance(Ts, (int, float, np.integer, np.floating)) \
                 or not (math.isfinite(Ts) and Ts > 0):
-            raise ValueError(f"c2d: `Ts` must be a positive sample time in s, got {Ts!r}.")
+            raise ValueError(_("c2d: `Ts` must be a positive sample time in s, got {Ts!r}.").format(Ts=Ts))
         n, m = self.n_states, self.n_inputs
         aug = np.zeros((n + m, n + m))
         aug[:n, :n] = self.A
@@ -219,7 +220,7 @@ class LinearSystem:
         try:
             import control
         except ImportError:
-            raise ImportError("to_control needs the python-control package: pip install control") from None
+            raise ImportError(_("to_control needs the python-control package: pip install control")) from None
         kwargs = {} if self.dt is None else {"dt": self.dt}
         return control.ss(self.A, self.B, self.C, self.D, states=list(self.state_names),
                           inputs=list(self.input_names), outputs=list(self.output_names), **kwargs)
@@ -238,7 +239,9 @@ def _names(names, n, prefix, what) -> tuple:
         return tuple(f"{prefix}{k + 1}" for k in range(n))
     names = tuple(str(s) for s in names)
     if len(names) != n:
-        raise ValueError(f"`{what}` must have {n} names, got {len(names)}.")
+        raise ValueError(ngettext("`{what}` must have {n} names, got {got}.",
+                                  "`{what}` must have {n} names, got {got}.", n)
+                         .format(what=what, n=n, got=len(names)))
     return names
 
 
@@ -305,7 +308,8 @@ def linearize(model, x0, u0=None, t: float = 0.0, *, method: str = "auto") -> Li
     ('complex-step', True)
     """
     if method not in METHODS:
-        raise ValueError(f"`method` must be one of {', '.join(METHODS)}, got {method!r}.")
+        raise ValueError(_("`method` must be one of {choices}, got {method!r}.")
+                         .format(choices=", ".join(METHODS), method=method))
     n, m = model.n_states, model.n_inputs
     x0 = _checks.vector(x0, "x0", n) if np.ndim(x0) else _checks.vector(np.atleast_1d(x0), "x0", n)
     u0 = np.zeros(m) if u0 is None else _checks.vector(np.atleast_1d(u0) if np.ndim(u0) == 0 and m == 1
@@ -317,8 +321,9 @@ def linearize(model, x0, u0=None, t: float = 0.0, *, method: str = "auto") -> Li
     if method in ("auto", "symbolic"):
         jac = _symbolic_jacobian(model, x0, u0, t)
         if jac is None and method == "symbolic":
-            raise ValueError(f"linearize: {type(model).__name__} has no symbolic equations "
-                             "(only models made by from_lagrangian or from_equations have them).")
+            raise ValueError(_("linearize: {kind} has no symbolic equations (only models made "
+                               "by from_lagrangian or from_equations have them).")
+                             .format(kind=type(model).__name__))
         used = "symbolic"
     z0 = np.concatenate([x0, u0])
     if jac is None:
@@ -333,13 +338,15 @@ def linearize(model, x0, u0=None, t: float = 0.0, *, method: str = "auto") -> Li
                     jac, used = cs, "complex-step"
                     err = 4 * _EPS * max(1.0, float(np.max(np.abs(cs[:n]), initial=0.0)))
                 elif method == "complex-step":
-                    raise ValueError("linearize: the complex step disagrees with finite differences "
-                                     f"(by {np.max(np.abs(cs - fd)):.3g}); the model is not analytic "
-                                     "at x0 (abs, min/max or a branch?); use method='finite-difference'.")
+                    raise ValueError(_("linearize: the complex step disagrees with finite "
+                                       "differences (by {difference:.3g}); the model is not "
+                                       "analytic at x0 (abs, min/max or a branch?); use "
+                                       "method='finite-difference'.")
+                                     .format(difference=np.max(np.abs(cs - fd))))
             elif method == "complex-step":
-                raise ValueError(f"linearize: {type(model).__name__} does not accept complex states "
-                                 "(its rhs calls math functions or casts to float); use "
-                                 "method='finite-difference'.")
+                raise ValueError(_("linearize: {kind} does not accept complex states (its rhs "
+                                   "calls math functions or casts to float); use "
+                                   "method='finite-difference'.").format(kind=type(model).__name__))
         if jac is None:
             jac, used, err = fd, "finite-difference", fd_err
     else:
@@ -500,4 +507,5 @@ def _evaluate(J, point) -> np.ndarray:
     try:
         return np.array(out.tolist(), dtype=float).reshape(J.shape)
     except TypeError:
-        raise ValueError("linearize: the Jacobian is not finite and real at x0 (a singularity?).") from None
+        raise ValueError(_("linearize: the Jacobian is not finite and real at x0 "
+                           "(a singularity?).")) from None
