@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from ..i18n import _
+
 __all__ = ["forward_kinematics", "inverse_kinematics", "tip_height"]
 
 _TWO_PI = 2.0 * math.pi
@@ -42,8 +44,8 @@ def _scara(model: Any, who: str):
     from ..models.scara import Scara
 
     if not isinstance(model, Scara):
-        raise TypeError(f"{who}: `model` must be a SCARA robot (dynalab.models.Scara), got "
-                        f"{type(model).__name__}.")
+        raise TypeError(_("{who}: `model` must be a SCARA robot (dynalab.models.Scara), got "
+                          "{got}.").format(who=who, got=type(model).__name__))
     return model.params["l1"], model.params["l2"]
 
 
@@ -86,8 +88,8 @@ def forward_kinematics(model: Any, q: Any, z0: float | None = None) -> np.ndarra
     single = arr.ndim == 1
     rows = arr[None, :] if single else arr
     if rows.ndim != 2 or rows.shape[1] not in (4, 8):
-        raise ValueError(f"forward_kinematics: `q` must have 4 joint values (q1, q2, q3, q4) "
-                         f"or rows of them, got shape {arr.shape}.")
+        raise ValueError(_("forward_kinematics: `q` must have 4 joint values (q1, q2, q3, q4) "
+                           "or rows of them, got shape {shape}.").format(shape=arr.shape))
     z0 = tip_height(model) if z0 is None else float(z0)
     q1, q2, q3, q4 = rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3]
     a12 = q1 + q2
@@ -131,15 +133,16 @@ def inverse_kinematics(model: Any, p: Any, phi: Any = 0.0, elbow: str = "down",
     """
     l1, l2 = _scara(model, "inverse_kinematics")
     if elbow not in ("down", "up"):
-        raise ValueError(f"inverse_kinematics: `elbow` must be 'down' or 'up', got {elbow!r}.")
+        raise ValueError(_("inverse_kinematics: `elbow` must be 'down' or 'up', got {elbow!r}.")
+                         .format(elbow=elbow))
     arr = np.asarray(p, dtype=float)
     single = arr.ndim == 1
     rows = arr[None, :] if single else arr
     if rows.ndim != 2 or rows.shape[1] != 3:
-        raise ValueError(f"inverse_kinematics: `p` must be a point (x, y, z) or rows of them, "
-                         f"got shape {arr.shape}.")
+        raise ValueError(_("inverse_kinematics: `p` must be a point (x, y, z) or rows of them, "
+                           "got shape {shape}.").format(shape=arr.shape))
     if not np.all(np.isfinite(rows)):
-        raise ValueError("inverse_kinematics: `p` must be finite (no inf or nan).")
+        raise ValueError(_("inverse_kinematics: `p` must be finite (no inf or nan)."))
     phi = np.broadcast_to(np.asarray(phi, dtype=float), (rows.shape[0],))
     z0 = tip_height(model) if z0 is None else float(z0)
     x, y, z = rows[:, 0], rows[:, 1], rows[:, 2]
@@ -148,9 +151,11 @@ def inverse_kinematics(model: Any, p: Any, phi: Any = 0.0, elbow: str = "down",
     bad = np.abs(c2) > 1.0 + _REACH_SLACK
     if np.any(bad):
         k = int(np.argmax(bad))
-        raise ValueError(f"inverse_kinematics: `p` row {k} ({x[k]:g}, {y[k]:g}) m is out of reach: "
-                         f"distance {math.sqrt(r2[k]):g} m from joint 1, the arm reaches "
-                         f"{abs(l1 - l2):g} to {l1 + l2:g} m.")
+        raise ValueError(_("inverse_kinematics: `p` row {row} ({x:g}, {y:g}) m is out of reach: "
+                           "distance {distance:g} m from joint 1, the arm reaches "
+                           "{low:g} to {high:g} m.")
+                         .format(row=k, x=x[k], y=y[k], distance=math.sqrt(r2[k]),
+                                 low=abs(l1 - l2), high=l1 + l2))
     c2 = np.clip(c2, -1.0, 1.0)
     # (1 - c)(1 + c) rather than 1 - c^2: no cancellation near the folded arm.
     s2 = np.sqrt((1.0 - c2) * (1.0 + c2))

@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from ..i18n import _
 from . import _checks
 from .closed_loop import Sampled
 from .controllers import DynamicController, wrap_angle
@@ -53,7 +54,7 @@ ANTIWINDUP = ("clamp", "back-calculation", "none")
 
 def _limit(value: Any, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real) or math.isnan(value):
-        raise ValueError(f"`{name}` must be a number, got {value!r}.")
+        raise ValueError(_("`{name}` must be a number, got {value!r}.").format(name=name, value=value))
     return float(value)
 
 
@@ -128,9 +129,10 @@ class PID(DynamicController):
         self.wrap = bool(wrap)
         self.umin, self.umax = _limit(umin, "umin"), _limit(umax, "umax")
         if self.umin > self.umax:
-            raise ValueError("`umin` must not exceed `umax`.")
+            raise ValueError(_("`umin` must not exceed `umax`."))
         if antiwindup not in ANTIWINDUP:
-            raise ValueError(f"`antiwindup` must be one of {', '.join(ANTIWINDUP)}, got {antiwindup!r}.")
+            raise ValueError(_("`antiwindup` must be one of {choices}, got {got!r}.")
+                             .format(choices=", ".join(ANTIWINDUP), got=antiwindup))
         self.antiwindup = antiwindup
         self._bind_states(state, rate, state_names)
         self._bind_output(u0, input, state_names)
@@ -148,13 +150,13 @@ class PID(DynamicController):
             try:
                 names = tuple(str(k) for k in range(max(int(state), int(rate or 0)) + 1))
             except (TypeError, ValueError):
-                raise TypeError("`state` and `rate` must be state names or 0-based indices.") from None
+                raise TypeError(_("`state` and `rate` must be state names or 0-based indices.")) from None
         (self.state,) = _checks.indices(state, names, "state", "state")
         self._state_name = names[self.state]
         if rate is None:
             if self.kd != 0.0:
-                raise ValueError("`rate` is needed for the derivative term (kd != 0): the state that "
-                                 "is the rate of `state`.")
+                raise ValueError(_("`rate` is needed for the derivative term (kd != 0): the state "
+                                   "that is the rate of `state`."))
             self.rate = None
         else:
             (self.rate,) = _checks.indices(rate, names, "rate", "state")
@@ -162,11 +164,12 @@ class PID(DynamicController):
     def _bind_output(self, u0, input, state_names):
         base = np.atleast_1d(np.array(u0, dtype=float)) if not isinstance(u0, (str, bool)) else None
         if base is None or base.ndim != 1 or not np.all(np.isfinite(base)):
-            raise ValueError(f"`u0` must be a finite number or vector (one value per input), got {u0!r}.")
+            raise ValueError(_("`u0` must be a finite number or vector (one value per input), "
+                               "got {u0!r}.").format(u0=u0))
         input_names = tuple(getattr(state_names, "input_names", ()) or (str(k) for k in range(base.size)))
         if len(input_names) != base.size:
-            raise ValueError(f"`u0` must have one value per input ({', '.join(input_names)}), "
-                             f"got {base.size}.")
+            raise ValueError(_("`u0` must have one value per input ({inputs}), got {got}.")
+                             .format(inputs=", ".join(input_names), got=base.size))
         (self.input,) = _checks.indices(input, input_names, "input", "input")
         base.flags.writeable = False
         self.u0 = base
@@ -175,8 +178,8 @@ class PID(DynamicController):
         if Tt is not None:
             return _checks.number(Tt, "Tt", positive=True)
         if self.ki == 0.0 or self.kp <= 0.0 or self.ki * self.kp < 0.0:
-            raise ValueError("`Tt` is needed for back-calculation here (the default sqrt(Ti Td) "
-                             "needs kp > 0 and ki of its sign).")
+            raise ValueError(_("`Tt` is needed for back-calculation here (the default sqrt(Ti Td) "
+                               "needs kp > 0 and ki of its sign)."))
         Ti = self.kp / self.ki
         Td = self.kd / self.kp
         return math.sqrt(Ti * Td) if Td > 0.0 else Ti
@@ -233,16 +236,17 @@ class _SampledPID(PID, Sampled):
 
     def __init__(self, *args: Any, Ts: float, **kwargs: Any):
         if kwargs.get("antiwindup", "clamp") != "clamp":
-            raise ValueError("`antiwindup`: the sampled PID (Ts given) clamps its integral; "
-                             "back-calculation is for the continuous PID (Ts=None).")
+            raise ValueError(_("`antiwindup`: the sampled PID (Ts given) clamps its integral; "
+                               "back-calculation is for the continuous PID (Ts=None)."))
         PID.__init__(self, *args, **kwargs)
         self.controller_state_names = self.controller_state_units = ()  # its state is self.integral
         self.integral = self.xi0
         Sampled.__init__(self, self._law, Ts)
 
     def __call__(self, t, x):
-        raise TypeError(f"{self!r} is a sampled controller: run it with dynalab.simulate or "
-                        "simulate_closed_loop, not as a plain u(t, x).")
+        raise TypeError(_("{controller} is a sampled controller: run it with dynalab.simulate "
+                          "or simulate_closed_loop, not as a plain u(t, x).")
+                        .format(controller=repr(self)))
 
     def reset(self) -> None:
         """Set the integral back to `xi0` (called at the start of each run)."""

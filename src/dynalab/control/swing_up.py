@@ -31,12 +31,15 @@ from typing import Any
 
 import numpy as np
 
+from ..i18n import _
+
 __all__ = ["EnergySwingUp"]
 
 
 def _positive(value: Any, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) or value <= 0:
-        raise ValueError(f"`{name}` must be a finite number > 0, got {value!r}.")
+        raise ValueError(_("`{name}` must be a finite number > 0, got {value!r}.")
+                         .format(name=name, value=value))
     return float(value)
 
 
@@ -92,14 +95,15 @@ class EnergySwingUp:
             self._J = p["J"] + p["mp"] * p["l"] ** 2
             self._mgl = p["mp"] * p["g"] * p["l"]
         else:
-            raise TypeError(f"`model` must be a FurutaPendulum or a CartPole, got {type(model).__name__}.")
+            raise TypeError(_("`model` must be a FurutaPendulum or a CartPole, got {got}.")
+                            .format(got=type(model).__name__))
         # both models: x = [base, pendulum angle from upright, base rate, pendulum rate]
         self.model = model
         self.umax = _positive(umax, "umax")
         self.k = _positive(k, "k")
         self.amax = _positive(amax, "amax")
         if isinstance(E0, bool) or not isinstance(E0, numbers.Real) or not math.isfinite(E0):
-            raise ValueError(f"`E0` must be a finite number (J), got {E0!r}.")
+            raise ValueError(_("`E0` must be a finite number (J), got {E0!r}.").format(E0=E0))
         self.E0 = float(E0)
 
     def energy(self, x: Any) -> np.ndarray | float:

@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from ..i18n import _, ngettext
+
 __all__ = ["PD", "ComputedTorque", "TrackingReport", "tracking_report"]
 
 
@@ -39,17 +41,19 @@ def _gain(value: Any, name: str, n: int, who: str) -> np.ndarray:
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise TypeError(f"{who}: `{name}` must be a number, {n} numbers or an {n} x {n} matrix, "
-                        f"got {type(value).__name__}.") from None
+        raise TypeError(_("{who}: `{name}` must be a number, {n} numbers or an {n} x {n} matrix, "
+                          "got {got}.")
+                        .format(who=who, name=name, n=n, got=type(value).__name__)) from None
     if arr.ndim == 0:
         arr = np.full(n, float(arr))
     if arr.ndim == 1 and arr.size == n:
         arr = np.diag(arr)
     if arr.shape != (n, n):
-        raise ValueError(f"{who}: `{name}` must be a number, {n} values or {n} x {n}, "
-                         f"got shape {np.shape(value)}.")
+        raise ValueError(_("{who}: `{name}` must be a number, {n} values or {n} x {n}, "
+                           "got shape {shape}.").format(who=who, name=name, n=n,
+                                                        shape=np.shape(value)))
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{who}: `{name}` must be finite (no inf or nan).")
+        raise ValueError(_("{who}: `{name}` must be finite (no inf or nan).").format(who=who, name=name))
     return arr
 
 
@@ -57,8 +61,8 @@ def _mechanical(model: Any, who: str):
     from ..models.base import MechanicalModel
 
     if not isinstance(model, MechanicalModel):
-        raise TypeError(f"{who}: `model` must be a mechanical model (M, C, g: e.g. "
-                        f"dynalab.models.Scara), got {type(model).__name__}.")
+        raise TypeError(_("{who}: `model` must be a mechanical model (M, C, g: e.g. "
+                          "dynalab.models.Scara), got {got}.").format(who=who, got=type(model).__name__))
     return model
 
 
@@ -76,8 +80,11 @@ def input_map_inverse(model: Any, who: str):
     B = np.column_stack([np.asarray(model.input_forces(e), dtype=float) - tau0
                          for e in np.eye(m)]) if m else np.zeros((n, 0))
     if np.linalg.matrix_rank(B) < n:
-        raise ValueError(f"{who}: {model.name} is underactuated ({m} inputs cannot produce "
-                         f"all {n} generalized forces): tracking needs full actuation.")
+        raise ValueError(ngettext("{who}: {model} is underactuated ({m} inputs cannot produce "
+                                  "all {n} generalized forces): tracking needs full actuation.",
+                                  "{who}: {model} is underactuated ({m} inputs cannot produce "
+                                  "all {n} generalized forces): tracking needs full actuation.", m)
+                         .format(who=who, model=model.name, m=m, n=n))
     if m == n and np.array_equal(B, np.eye(n)) and not np.any(tau0):
         return None                                  # the inputs are the generalized forces
     return np.linalg.pinv(B), tau0
@@ -99,11 +106,11 @@ class _Tracker:
         from ..trajectories import Trajectory
 
         if not isinstance(trajectory, Trajectory):
-            raise TypeError(f"{self.who}: `trajectory` must be a dynalab.trajectories.Trajectory, "
-                            f"got {type(trajectory).__name__}.")
+            raise TypeError(_("{who}: `trajectory` must be a dynalab.trajectories.Trajectory, "
+                              "got {got}.").format(who=self.who, got=type(trajectory).__name__))
         if trajectory.n != n:
-            raise ValueError(f"{self.who}: `trajectory` has {trajectory.n} coordinates, the model "
-                             f"has {n} joints.")
+            raise ValueError(_("{who}: `trajectory` has {got} coordinates, the model has {n} "
+                               "joints.").format(who=self.who, got=trajectory.n, n=n))
         self.Kp = _gain(Kp, "Kp", n, self.who)
         self.Kd = _gain(Kd, "Kd", n, self.who)
         self.trajectory = trajectory
@@ -114,7 +121,8 @@ class _Tracker:
         x = np.asarray(x, dtype=float)
         n = self._n
         if x.shape != (2 * n,):
-            raise ValueError(f"{self.who}: x must have {2 * n} values ([q, dq]), got shape {x.shape}.")
+            raise ValueError(_("{who}: x must have {n} values ([q, dq]), got shape {shape}.")
+                             .format(who=self.who, n=2 * n, shape=x.shape))
         return x[:n], x[n:]
 
     def errors(self, t, x):
@@ -149,8 +157,8 @@ class PD(_Tracker):
             self._to_u = _input_map(model, self.who)
             n = model.n_dof
         elif gravity_compensation:
-            raise ValueError("PD: gravity_compensation=True needs `model` (or pass "
-                             "gravity_compensation=False).")
+            raise ValueError(_("PD: gravity_compensation=True needs `model` (or pass "
+                               "gravity_compensation=False)."))
         else:
             self._to_u = lambda tau: tau
             n = getattr(trajectory, "n", 0)
@@ -245,9 +253,9 @@ class TrackingReport:
     input_units: tuple
 
     def __str__(self) -> str:
-        lines = ["max |error|: " + ", ".join(f"{n} {e:.3g} {u}" for n, e, u in
+        lines = [_("max |error|: ") + ", ".join(f"{n} {e:.3g} {u}" for n, e, u in
                                               zip(self.joint_names, self.max_error, self.joint_units))]
-        lines.append("effort RMS / max: " + ", ".join(
+        lines.append(_("effort RMS / max: ") + ", ".join(
             f"{n} {r:.3g} / {mx:.3g} {u}" for n, r, mx, u in
             zip(self.input_names, self.effort_rms, self.effort_max, self.input_units)))
         return "\n".join(lines)
@@ -266,8 +274,8 @@ def tracking_report(res: Any, trajectory: Any) -> TrackingReport:
     model = _mechanical(getattr(res, "model", None), "tracking_report")
     n = model.n_dof
     if getattr(trajectory, "n", None) != n:
-        raise ValueError(f"tracking_report: `trajectory` must have {n} coordinates (the joints of "
-                         f"{model.name}).")
+        raise ValueError(_("tracking_report: `trajectory` must have {n} coordinates (the joints of "
+                           "{model}).").format(n=n, model=model.name))
     t = np.asarray(res.t, dtype=float)
     ref = trajectory.position(t).reshape(len(t), n)
     err = ref - np.asarray(res.x)[:, :n]
