@@ -35,6 +35,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ..i18n import _
+
 __all__ = ["Scenario", "scenario", "SCENARIOS", "TRACKS", "lqr_weights", "settle_time"]
 
 #: The scenarios: model name -> its controls.
@@ -87,7 +89,7 @@ class Scenario:
         The design: ``K``, ``Q``, ``R`` (LQR), ``Kp``, ``Kd`` (tracking),
         ``k``, ``amax``, ``E0`` (swing-up), ``Ts`` (sampled), ``catch`` (region).
     description : str
-        One line.
+        One line, in the language of the moment it was built (`scenario`).
     options : OdeOptions or None
         Solver options of every segment (None: ode45's defaults).
     linear : LinearSystem or None
@@ -144,16 +146,19 @@ class Scenario:
         """Short lines after a run: hand-over time, settle time, tracking max errors (with units)."""
         lines = []
         for t, frm, to in getattr(res, "switches", ()):
-            lines.append(f"  hand-over {frm} -> {to} at t = {t:.4f} s")
+            lines.append("  " + _("hand-over {source} -> {target} at t = {t:.4f} s")
+                         .format(source=frm, target=to, t=t))
         if self.settle is not None:
             state, band = self.settle
             ts = settle_time(res, state, band, self.target)
             unit = self.model.state_units[self.model.state_names.index(state)]
-            lines.append(f"  settle time ({state} within {band:g} {unit} of the target to the end): "
-                         + ("not settled" if ts is None else f"{ts:.3f} s"))
+            lines.append("  " + _("settle time ({state} within {band:g} {unit} of the target to "
+                                  "the end): ").format(state=state, band=band, unit=unit)
+                         + (_("not settled") if ts is None else f"{ts:.3f} s"))
         if self.input_limits is not None:
             umax = float(np.max(np.abs(res.u))) if res.u.size else 0.0
-            lines.append(f"  max |u| = {umax:.4g} (limits {_limits_text(self)})")
+            lines.append("  " + _("max |u| = {umax:.4g} (limits {limits})")
+                         .format(umax=umax, limits=_limits_text(self)))
         if self.trajectory is not None:
             from .tracking import tracking_report
 
@@ -163,9 +168,10 @@ class Scenario:
                 by_unit.setdefault(unit, []).append((name, err))
             for unit, items in by_unit.items():
                 worst = max(items, key=lambda item: item[1])
-                lines.append(f"  tracking max |error| [{unit}]: "
-                             + ", ".join(f"{n} {e:.3g}" for n, e in items)
-                             + f" (worst {worst[0]} {worst[1]:.3g} {unit})")
+                lines.append("  " + _("tracking max |error| [{unit}]: {errors} (worst {joint} "
+                                      "{error:.3g} {unit})")
+                             .format(unit=unit, errors=", ".join(f"{n} {e:.3g}" for n, e in items),
+                                     joint=worst[0], error=worst[1]))
         return lines
 
 
@@ -208,7 +214,8 @@ def settle_time(res, state: str, band: float, target=None) -> float | None:
 
     names = tuple(res.model.state_names)
     if state not in names:
-        raise ValueError(f"`state`: {state!r} is not a state; valid: {', '.join(names)}.")
+        raise ValueError(_("`state`: {state!r} is not a state; valid: {valid}.")
+                         .format(state=state, valid=", ".join(names)))
     k = names.index(state)
     goal = 0.0 if target is None else float(np.asarray(target, dtype=float)[k])
     e = np.asarray(res.x[:, k], dtype=float) - goal
@@ -239,7 +246,8 @@ def _positive(value, name):
         return None
     if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) \
             or value <= 0:
-        raise ValueError(f"`{name}` must be a finite number > 0, got {value!r}.")
+        raise ValueError(_("`{name}` must be a finite number > 0, got {value!r}.")
+                         .format(name=name, value=value))
     return float(value)
 
 
@@ -254,8 +262,8 @@ def _state(x0, default, model):
         return np.array(default, dtype=float)
     x = np.asarray(x0, dtype=float).reshape(-1) if np.ndim(x0) else np.array([])
     if x.size != model.n_states or not np.all(np.isfinite(x)):
-        raise ValueError(f"`x0` must be {model.n_states} finite values "
-                         f"({', '.join(model.state_names)}), got {x0!r}.")
+        raise ValueError(_("`x0` must be {n} finite values ({states}), got {x0!r}.")
+                         .format(n=model.n_states, states=", ".join(model.state_names), x0=x0))
     return x
 
 
@@ -303,26 +311,30 @@ def scenario(model_name: str, control: str, *, track: str | None = None, umax: f
     from ..models import get_model
 
     if not isinstance(model_name, str) or model_name not in SCENARIOS:
-        raise ValueError(f"scenario: unknown model {model_name!r}; choose from "
-                         f"{', '.join(SCENARIOS)}.")
+        raise ValueError(_("scenario: unknown model {model!r}; choose from {choices}.")
+                         .format(model=model_name, choices=", ".join(SCENARIOS)))
     controls = SCENARIOS[model_name]
     if control not in controls:
-        raise ValueError(f"scenario: unknown control {control!r} for {model_name}; choose from "
-                         f"{', '.join(controls)}.")
+        raise ValueError(_("scenario: unknown control {control!r} for {model}; choose from "
+                           "{choices}.").format(control=control, model=model_name,
+                                                choices=", ".join(controls)))
     umax, Ts = _positive(umax, "umax"), _positive(Ts, "Ts")
     if params is not None and not isinstance(params, dict):
-        raise TypeError(f"`params` must be a dict of parameter values, got {type(params).__name__}.")
+        raise TypeError(_("`params` must be a dict of parameter values, got {got}.")
+                        .format(got=type(params).__name__))
     model = get_model(model_name, **(params or {}))
     if model_name == "furuta":
         if track is not None:
-            raise ValueError(f"`track` is for the SCARA's tracking controls; {model_name} "
-                             f"{control} has no reference to follow (got {track!r}).")
+            raise ValueError(_("`track` is for the SCARA's tracking controls; {model} {control} "
+                               "has no reference to follow (got {track!r}).")
+                             .format(model=model_name, control=control, track=track))
         if control == "lqr":
             return _furuta_lqr(model, umax, Ts, x0, tspan)
         return _furuta_swing_up(model, SWING_UP_UMAX if umax is None else umax, Ts, x0, tspan)
     track = "pick-place" if track is None else track
     if track not in TRACKS:
-        raise ValueError(f"`track`: unknown reference {track!r}; choose from {', '.join(TRACKS)}.")
+        raise ValueError(_("`track`: unknown reference {track!r}; choose from {choices}.")
+                         .format(track=track, choices=", ".join(TRACKS)))
     return _scara_tracking(model, control, track, umax, Ts, x0, tspan)
 
 
@@ -335,7 +347,7 @@ def _upright_lqr(model):
     x_eq, u_eq = equilibrium(model, np.zeros(model.n_states))
     sys = linearize(model, x_eq, u_eq)
     Q, R = lqr_weights(model)
-    K, _, poles = lqr(sys, Q, R)
+    K, _riccati, poles = lqr(sys, Q, R)
     return x_eq, u_eq, sys, Q, R, K, poles
 
 
@@ -361,12 +373,12 @@ def _furuta_lqr(model, umax, Ts, x0, tspan):
     law = ctrl if umax is None else Saturation(ctrl, -umax, umax)
     controller = law if Ts is None else Sampled(law, Ts)
     how = "" if umax is None else f", |tau| <= {umax:g} N m"
-    how += "" if Ts is None else f", sampled every {Ts:g} s (zero-order hold)"
+    how += "" if Ts is None else _(", sampled every {Ts:g} s (zero-order hold)").format(Ts=Ts)
     gains = {"K": K, "Q": Q, "R": R, "poles": poles, "x_eq": x_eq, "u_eq": u_eq,
              "umax": umax, "Ts": Ts}
     return Scenario("furuta lqr", model, "lqr", controller, _span(tspan, (0.0, 5.0)),
                     x0, None, x_eq.copy(),
-                    _limits(umax, 1), gains, f"Furuta pendulum balanced upright by LQR{how}",
+                    _limits(umax, 1), gains, _("Furuta pendulum balanced upright by LQR") + how,
                     linear=sys, settle=("th1", _two_percent(x0, x_eq)))
 
 
@@ -376,8 +388,8 @@ def _furuta_swing_up(model, umax, Ts, x0, tspan):
     from .swing_up import EnergySwingUp
 
     if Ts is not None:
-        raise ValueError("`Ts`: the swing-up hands over by events and runs continuous; "
-                         "sampled control is for lqr, pd and computed-torque.")
+        raise ValueError(_("`Ts`: the swing-up hands over by events and runs continuous; "
+                           "sampled control is for lqr, pd and computed-torque."))
     x_eq, u_eq, sys, Q, R, K, poles = _upright_lqr(model)
     catch = Saturation(StateFeedback(K, x_eq, u_eq, wrap=["th0", "th1"],
                                      state_names=model.state_names), -umax, umax)
@@ -389,9 +401,9 @@ def _furuta_swing_up(model, umax, Ts, x0, tspan):
     return Scenario("furuta swing-up", model, "swing-up", controller, _span(tspan, (0.0, 15.0)),
                     _state(x0, [0.0, math.pi - 0.1, 0.0, 0.0], model), None, x_eq.copy(),
                     _limits(umax, 1), gains,
-                    f"Furuta pendulum swung up by energy control (|tau| <= {umax:g} N m), "
-                    f"caught by LQR in |th1| <= {CATCH_REGION['th1']:g} rad, "
-                    f"|dth1| <= {CATCH_REGION['dth1']:g} rad/s",
+                    _("Furuta pendulum swung up by energy control (|tau| <= {umax:g} N m), "
+                      "caught by LQR in |th1| <= {th1:g} rad, |dth1| <= {dth1:g} rad/s")
+                    .format(umax=umax, th1=CATCH_REGION["th1"], dth1=CATCH_REGION["dth1"]),
                     linear=sys, settle=("th1", UPRIGHT_BAND), switch_names=controller.names)
 
 
@@ -404,19 +416,21 @@ def _scara_tracking(model, control, track, umax, Ts, x0, tspan):
     ref = pick_place(model)
     if control == "computed-torque":
         law = ComputedTorque(model, TRACK_KP, TRACK_KD, ref)
-        what = "computed torque"
+        what = _("SCARA tracking the {track} reference (three via points in {duration:g} s) by "
+                 "computed torque, Kp {kp:g}, Kd {kd:g}")
     else:
         law = PD(TRACK_KP, TRACK_KD, ref, model)
-        what = "PD with gravity compensation"
+        what = _("SCARA tracking the {track} reference (three via points in {duration:g} s) by "
+                 "PD with gravity compensation, Kp {kp:g}, Kd {kd:g}")
     m = model.n_inputs
     if umax is not None:
         law = Saturation(law, -umax, umax)
     controller = law if Ts is None else Sampled(law, Ts)
     how = "" if umax is None else f", |u| <= {umax:g}"
-    how += "" if Ts is None else f", sampled every {Ts:g} s"
+    how += "" if Ts is None else _(", sampled every {Ts:g} s").format(Ts=Ts)
     gains = {"Kp": TRACK_KP, "Kd": TRACK_KD, "umax": umax, "Ts": Ts}
     return Scenario(f"scara {control}", model, control, controller, _span(tspan, (ref.t0, ref.tf)),
                     _state(x0, ref.state(ref.t0), model), ref.state, None, _limits(umax, m),
-                    gains, f"SCARA tracking the {track} reference (three via points in "
-                           f"{ref.tf - ref.t0:g} s) by {what}, Kp {TRACK_KP:g}, Kd {TRACK_KD:g}{how}",
+                    gains, what.format(track=track, duration=ref.tf - ref.t0, kp=TRACK_KP,
+                                       kd=TRACK_KD) + how,
                     trajectory=ref)
