@@ -48,12 +48,13 @@ import numpy as np
 from .export_m import (MECHANICAL_TERMS, ExportError, check_exportable, check_generated,
                        check_scenario, octave_comment_text, octave_name, octave_number,
                        odeset_call, rhs_file, run_file)
+from .i18n import N_, _
 
 __all__ = ["export_closed_loop", "closed_loop_files", "sample_count", "SUPPORTED"]
 
 #: The controllers `export_closed_loop` writes in Octave.
 SUPPORTED = ("StateFeedback", "Saturation", "StatePD", "PD", "ComputedTorque", "EnergySwingUp",
-             "Sampled (of one of these)")
+             N_("Sampled (of one of these)"))
 
 
 def _matrix(a: Any) -> str:
@@ -66,9 +67,14 @@ def _matrix(a: Any) -> str:
 
 
 def _refuse(ctrl: Any, why: str = "") -> ExportError:
+    """The error for an unsupported controller; `why` a translated reason, or empty."""
     kind = type(ctrl).__name__
-    return ExportError(f"cannot export the controller {kind}{why} to Octave: supported are "
-                       f"{', '.join(SUPPORTED)}")
+    supported = ", ".join(SUPPORTED[:-1] + (_("Sampled (of one of these)"),))
+    if why:
+        return ExportError(_("cannot export the controller {kind} ({why}) to Octave: supported are "
+                             "{supported}").format(kind=kind, why=why, supported=supported))
+    return ExportError(_("cannot export the controller {kind} to Octave: supported are {supported}")
+                       .format(kind=kind, supported=supported))
 
 
 def sample_count(t0: float, tf: float, Ts: float) -> int:
@@ -101,7 +107,7 @@ class _Law:
             # Measured: Octave 7.3's ode45 ends a terminal-event run at the last step before
             # the event, not at the located event, so the hand-over would not fall where
             # dynalab (and MATLAB) put it.
-            raise _refuse(ctrl, " (a hand-over: Octave 7.3 does not stop at the located event)")
+            raise _refuse(ctrl, _("a hand-over: Octave 7.3 does not stop at the located event"))
         if writer is None:
             raise _refuse(ctrl)
         name = f"law{len(self.functions) + 1}"
@@ -122,8 +128,8 @@ class _Law:
 
     def _state_feedback(self, c) -> tuple[list[str], int]:
         if c.n_states != self.model.n_states:
-            raise ExportError(f"StateFeedback: K has {c.n_states} columns, the model has "
-                              f"{self.model.n_states} states")
+            raise ExportError(_("StateFeedback: K has {columns} columns, the model has {n} states")
+                              .format(columns=c.n_states, n=self.model.n_states))
         lines = ["% State feedback u = u_ref - K (x - x_ref) (MATLAB's sign)",
                  f"K = {_matrix(c.K)};",
                  f"x_ref = {_matrix(c.x_ref)};",
@@ -136,7 +142,8 @@ class _Law:
     def _saturation(self, c) -> tuple[list[str], int]:
         inner, outputs = self.add(c.controller)
         if c.umin.size not in (1, outputs):
-            raise ExportError(f"Saturation: {c.umin.size} limits for {outputs} inputs")
+            raise ExportError(_("Saturation: {limits} limits for {n} inputs")
+                              .format(limits=c.umin.size, n=outputs))
         lines = [f"% Saturation: the output of {inner} clipped to [umin, umax] (actuator limits)",
                  f"v = {inner}(t, x);",
                  f"umin = {_matrix(c.umin)};",
@@ -147,8 +154,8 @@ class _Law:
     def _state_pd(self, c) -> tuple[list[str], int]:
         names = self.model.state_names
         if max(c.state, c.rate) >= self.model.n_states:
-            raise ExportError(f"StatePD: state index {max(c.state, c.rate)} out of range for "
-                              f"{self.model.n_states} states")
+            raise ExportError(_("StatePD: state index {index} out of range for {n} states")
+                              .format(index=max(c.state, c.rate), n=self.model.n_states))
         lines = [f"% PD on {octave_comment_text(names[c.state])} with the measured rate "
                  f"{octave_comment_text(names[c.rate])}: u = kp e - kd rate + u0",
                  f"e = {octave_number(c.setpoint)} - x({c.state + 1});"]
@@ -187,9 +194,11 @@ class _Law:
         """The parameters of `model` and its M, C, G, Fr statements (of q, dq)."""
         writer = MECHANICAL_TERMS.get(type(model))
         if writer is None:
-            raise ExportError(f"{who}: no Octave form of M, C, g for the model "
-                              f"{octave_comment_text(model.name)!r} (class {type(model).__name__}); "
-                              f"supported: {', '.join(cls.name for cls in MECHANICAL_TERMS)}")
+            raise ExportError(_("{who}: no Octave form of M, C, g for the model {model!r} "
+                                "(class {kind}); supported: {supported}")
+                              .format(who=who, model=octave_comment_text(model.name),
+                                      kind=type(model).__name__,
+                                      supported=", ".join(cls.name for cls in MECHANICAL_TERMS)))
         names = [octave_name(p.name, "parameter name") for p in model.parameters]
         lines = [f"% The controller's model: {octave_comment_text(repr(model))}"]
         for p, var in zip(model.parameters, names):
@@ -215,7 +224,8 @@ class _Law:
     def _tracking_head(self, c, who: str) -> list[str]:
         n = c._n
         if 2 * n != self.model.n_states:
-            raise ExportError(f"{who}: {n} joints, the model has {self.model.n_states} states")
+            raise ExportError(_("{who}: {joints} joints, the model has {n} states")
+                              .format(who=who, joints=n, n=self.model.n_states))
         self.helpers = True
         return [*self._reference(c.trajectory),
                 f"q = x(1:{n});",
@@ -246,8 +256,8 @@ class _Law:
 
     def _swing_up(self, c) -> tuple[list[str], int]:
         if type(c.model) is not type(self.model):
-            raise ExportError(f"EnergySwingUp: made for a {type(c.model).__name__}, the model is "
-                              f"a {type(self.model).__name__}")
+            raise ExportError(_("EnergySwingUp: made for a {made_for}, the model is a {kind}")
+                              .format(made_for=type(c.model).__name__, kind=type(self.model).__name__))
         n = octave_number
         return [
             "% Energy swing-up (Astrom and Furuta 2000): the pivot acceleration",
@@ -403,19 +413,22 @@ def export_closed_loop(model, controller, tspan, x0, folder: str | os.PathLike, 
     name = check_exportable(model, name)
     tspan, x0 = check_scenario(model, tspan, x0)
     if tspan.size != 2 or not tspan[1] > tspan[0]:
-        raise ExportError(f"tspan must be (t0, tf) with tf > t0 for a closed loop, got {tspan.tolist()}")
+        raise ExportError(_("tspan must be (t0, tf) with tf > t0 for a closed loop, got {tspan}")
+                          .format(tspan=tspan.tolist()))
     for inp in model.input_names:  # CSV header
         octave_name(inp, "input name")
     if model.n_inputs == 0:
-        raise ExportError(f"{model.name} has no inputs: there is nothing to control")
+        raise ExportError(_("{model} has no inputs: there is nothing to control")
+                          .format(model=model.name))
     if isinstance(controller, PID):
-        raise _refuse(controller, " (its integral is a controller state)")
+        raise _refuse(controller, _("its integral is a controller state"))
     law = controller.controller if isinstance(controller, Sampled) else controller
     ctrl_text, outputs = _ctrl_file(model, law, name)
     if outputs != model.n_inputs:
-        raise ExportError(f"the controller gives {outputs} inputs, {model.name} has "
-                          f"{model.n_inputs} ({', '.join(model.input_names)})")
-    odeset_text, _ = odeset_call(options, model.n_states)
+        raise ExportError(_("the controller gives {got} inputs, {model} has {n} ({inputs})")
+                          .format(got=outputs, model=model.name, n=model.n_inputs,
+                                  inputs=", ".join(model.input_names)))
+    odeset_text = odeset_call(options, model.n_states)[0]
     what = f"the output of the controller in {name}_ctrl.m"
     if isinstance(controller, Sampled):
         solve = _sampled_solve(model, name, tspan, controller.Ts)
