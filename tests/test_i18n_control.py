@@ -8,6 +8,10 @@ languages.
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -140,3 +144,24 @@ def test_exported_closed_loop_is_the_same_in_both_languages(tmp_path, which):
     for name, text in files["en"].items():
         assert files["es"][name] == text, name
     assert "ó".encode() not in b"".join(files["es"].values())
+
+
+def test_cli_export_in_spanish_writes_the_same_files(tmp_path):
+    """``LANG=es_MX.UTF-8 dynalab export-m furuta --control lqr``: Spanish description, same files."""
+    src = os.path.join(os.path.dirname(__file__), os.pardir, "src")
+    written = {}
+    for lang in ("en", "es"):
+        env = {k: v for k, v in os.environ.items() if k not in ("LANGUAGE", "LC_ALL", "LC_MESSAGES")}
+        env["PYTHONPATH"] = os.path.abspath(src) + os.pathsep + env.get("PYTHONPATH", "")
+        env["LANG"] = "es_MX.UTF-8" if lang == "es" else "en_US.UTF-8"
+        out = tmp_path / lang
+        proc = subprocess.run([sys.executable, "-m", "dynalab", "export-m", "furuta", "--control",
+                               "lqr", "--Ts", "0.01", "--out", str(out)], env=env,
+                              capture_output=True, text=True, encoding="utf-8", timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        description = {"en": "Furuta pendulum balanced upright by LQR, sampled every 0.01 s",
+                       "es": "Péndulo de Furuta en equilibrio vertical hacia arriba con LQR, "
+                             "muestreado cada 0.01 s"}[lang]
+        assert description in proc.stdout
+        written[lang] = {p.name: p.read_bytes() for p in sorted(out.glob("*.m"))}
+    assert len(written["en"]) == 3 and written["en"] == written["es"]
