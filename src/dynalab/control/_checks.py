@@ -69,13 +69,13 @@ def vector(value: Any, name: str, n: int) -> np.ndarray:
         # the English text stays plural for n = 1 (its tests read it so); Spanish picks the form
         raise TypeError(ngettext("`{name}` must be a number or a vector of {n} numbers, got {got}.",
                                  "`{name}` must be a number or a vector of {n} numbers, got {got}.",
-                                 n).format(name=name, n=n, got=type(value).__name__)) from None
+                                 int(n)).format(name=name, n=n, got=type(value).__name__)) from None
     if arr.ndim == 0:
         arr = np.full(n, float(arr))
     arr = arr.reshape(-1) if arr.ndim == 2 and 1 in arr.shape else arr
     if arr.ndim != 1 or arr.size != n:
         raise ValueError(ngettext("`{name}` must have {n} values, got shape {shape}.",
-                                  "`{name}` must have {n} values, got shape {shape}.", n)
+                                  "`{name}` must have {n} values, got shape {shape}.", int(n))
                          .format(name=name, n=n, shape=np.shape(value)))
     if not np.all(np.isfinite(arr)):
         raise ValueError(_("`{name}` must be finite (no inf or nan).").format(name=name))

@@ -402,7 +402,7 @@ def simulate_closed_loop(model, tspan, x0=None, controller=None, *, options=None
     x0 = check_y0(model.default_x0 if x0 is None else x0)
     if x0.size != model.n_states:
         raise ValueError(ngettext("`x0` must have {n} values ({states}), got {got}.",
-                                  "`x0` must have {n} values ({states}), got {got}.", model.n_states)
+                                  "`x0` must have {n} values ({states}), got {got}.", int(model.n_states))
                          .format(n=model.n_states, states=", ".join(model.state_names), got=x0.size))
     if isinstance(max_switches, bool) or not isinstance(max_switches, numbers.Integral) or max_switches < 0:
         raise ValueError(_("`max_switches` must be an integer >= 0, got {got!r}.")
@@ -475,7 +475,7 @@ def _run_sampled(model, t0, tf, x0, sampled, options):
             raise ValueError(ngettext("`controller` must return {n} values, got shape {shape} at "
                                       "t = {t!r}.",
                                       "`controller` must return {n} values, got shape {shape} at "
-                                      "t = {t!r}.", model.n_inputs)
+                                      "t = {t!r}.", int(model.n_inputs))
                              .format(n=model.n_inputs, shape=u.shape, t=ta))
         u.flags.writeable = False
 

@@ -126,7 +126,7 @@ class StateFeedback:
         if names is not None and len(names) != n:
             raise ValueError(ngettext("`state_names` must have {n} names (columns of K), got {got}.",
                                       "`state_names` must have {n} names (columns of K), got {got}.",
-                                      n).format(n=n, got=len(names)))
+                                      int(n)).format(n=n, got=len(names)))
         if wrap is not None and names is None and any(isinstance(w, str) for w in np.atleast_1d(wrap)):
             raise ValueError(_("`wrap` gives state names: pass state_names=model.state_names too."))
         self.wrap = _checks.indices(wrap, names or tuple(str(k) for k in range(n)), "wrap", "state")
@@ -155,7 +155,7 @@ class StateFeedback:
             raise ValueError(ngettext("StateFeedback: x must have {n} values (columns of K), "
                                       "got shape {shape}.",
                                       "StateFeedback: x must have {n} values (columns of K), "
-                                      "got shape {shape}.", self.n_states)
+                                      "got shape {shape}.", int(self.n_states))
                              .format(n=self.n_states, shape=x.shape))
         return self.u_ref - self.K @ self.error(x)
 

@@ -207,7 +207,7 @@ def place(*args):
         raise ValueError(ngettext("place: `poles` must have {n} values (one per state), got shape "
                                   "{shape}.",
                                   "place: `poles` must have {n} values (one per state), got shape "
-                                  "{shape}.", n).format(n=n, shape=np.shape(poles)))
+                                  "{shape}.", int(n)).format(n=n, shape=np.shape(poles)))
     if not np.all(np.isfinite(p)):
         raise ValueError(_("place: `poles` must be finite."))
     if not np.allclose(np.sort_complex(p), np.sort_complex(p.conj()), rtol=1e-12, atol=0):
@@ -217,7 +217,7 @@ def place(*args):
         if np.sum(np.isclose(p, value, rtol=1e-12, atol=0)) > rank:
             raise ValueError(ngettext("place: pole {pole:g} is repeated more than rank(B) = {rank} times.",
                                       "place: pole {pole:g} is repeated more than rank(B) = {rank} times.",
-                                      rank).format(pole=value, rank=rank))
+                                      int(rank)).format(pole=value, rank=rank))
     if not pbh_test(A, B, lambda lam: True):
         raise ValueError(_("place: (A, B) is not controllable, so its poles cannot all be placed."))
     # conjugate pairs as scipy wants them: exact conjugates

@@ -240,7 +240,7 @@ def _names(names, n, prefix, what) -> tuple:
     names = tuple(str(s) for s in names)
     if len(names) != n:
         raise ValueError(ngettext("`{what}` must have {n} names, got {got}.",
-                                  "`{what}` must have {n} names, got {got}.", n)
+                                  "`{what}` must have {n} names, got {got}.", int(n))
                          .format(what=what, n=n, got=len(names)))
     return names
 

@@ -83,7 +83,7 @@ def input_map_inverse(model: Any, who: str):
         raise ValueError(ngettext("{who}: {model} is underactuated ({m} inputs cannot produce "
                                   "all {n} generalized forces): tracking needs full actuation.",
                                   "{who}: {model} is underactuated ({m} inputs cannot produce "
-                                  "all {n} generalized forces): tracking needs full actuation.", m)
+                                  "all {n} generalized forces): tracking needs full actuation.", int(m))
                          .format(who=who, model=model.name, m=m, n=n))
     if m == n and np.array_equal(B, np.eye(n)) and not np.any(tau0):
         return None                                  # the inputs are the generalized forces
