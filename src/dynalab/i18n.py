@@ -31,6 +31,7 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import gettext
+import operator
 import os
 from pathlib import Path
 
@@ -147,8 +148,11 @@ def _(message: str) -> str:
 
 
 def ngettext(singular: str, plural: str, n: int) -> str:
-    """``singular`` or ``plural`` for ``n``, in the current language."""
-    return _translation(current_language()).ngettext(singular, plural, n)
+    """``singular`` or ``plural`` for ``n``, in the current language.
+
+    ``n`` may be a NumPy integer (gettext itself warns on anything but an int).
+    """
+    return _translation(current_language()).ngettext(singular, plural, operator.index(n))
 
 
 def N_(message: str) -> str:

@@ -21,7 +21,6 @@ from typing import Any
 
 import numpy as np
 
-from .. import i18n
 from ..i18n import _, ngettext
 from ..models.base import Model
 from .controllers import is_dynamic
@@ -91,7 +90,7 @@ class ControlledModel(Model):
     def description(self) -> str:
         """The plant's description (in the current language), in closed loop with the controller."""
         return _("{description}, in closed loop with {controller}").format(
-            description=i18n._(self.plant.description), controller=repr(self.controller))
+            description=self.plant.describe(), controller=repr(self.controller))
 
     def with_params(self, **changes: float):
         return type(self)(self.plant.with_params(**changes), self.controller)
