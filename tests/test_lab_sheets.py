@@ -261,6 +261,10 @@ def test_sheet_runs_and_its_numbers_hold(name, tmp_path, request, monkeypatch):
     # the sheet's folder is the working directory of its commands and its Python alike
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("MPLBACKEND", "Agg")
+    # a Spanish sheet is run as a Spanish-speaking student runs it: in Spanish (its checks
+    # read numbers, never words, so they hold in every language)
+    monkeypatch.delenv("LANGUAGE", raising=False)
+    monkeypatch.setenv("LANG", "es_MX.UTF-8")
     namespace = {"__name__": f"sheet_{name[:2]}"}
     for block in sheet.blocks:
         if block.tag == "sh":
