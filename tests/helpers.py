@@ -254,3 +254,15 @@ def assert_plain_matlab(path, also_forbidden=""):
     for line in _code_lines(text):
         assert "#" not in line and "!" not in line and '"' not in line, line
         assert not re.search(pattern, line), line
+
+
+def switched_pendulum_run():
+    """A hanging pendulum pushed up by +5 N m, then (once |th - 1| < 0.5) pushed back by
+    -5 N m: a closed loop with one hand-over (the animation tests' switched run)."""
+    from dynalab.control import Region, Switched, simulate_closed_loop
+    from dynalab.models import DrivenPendulum
+
+    m = DrivenPendulum()
+    ctrl = Switched(lambda t, x: [5.0], lambda t, x: [-5.0],
+                    Region(m, {"th": 0.5}, center={"th": 1.0}), names=("push", "hold"))
+    return simulate_closed_loop(m, (0, 3), [0.0, 0.0], ctrl)

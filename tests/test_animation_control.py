@@ -15,8 +15,10 @@ import pytest
 
 from dynalab import simulate, trajectories
 from dynalab.animation import CURSOR_COLOR
-from dynalab.control import (ComputedTorque, Region, Switched, simulate_closed_loop)
-from dynalab.models import DrivenPendulum, get_model
+from dynalab.control import ComputedTorque
+from dynalab.models import get_model
+
+from helpers import switched_pendulum_run
 
 pytest.importorskip("PIL")
 from PIL import Image  # noqa: E402
@@ -34,10 +36,7 @@ def pick_place():
 @pytest.fixture(scope="module")
 def switched_run():
     """A hanging pendulum pushed up by +5 N m, then (once |th - 1| < 0.5) pushed back by -5 N m."""
-    m = DrivenPendulum()
-    ctrl = Switched(lambda t, x: [5.0], lambda t, x: [-5.0],
-                    Region(m, {"th": 0.5}, center={"th": 1.0}), names=("push", "hold"))
-    return simulate_closed_loop(m, (0, 3), [0.0, 0.0], ctrl)
+    return switched_pendulum_run()
 
 
 def _fk(robot, q):

@@ -20,10 +20,12 @@ import pytest
 
 from dynalab import simulate
 from dynalab.i18n import language
-from dynalab.models import DrivenPendulum, Scara, get_model, list_models
+from dynalab.models import Scara, get_model, list_models
 from dynalab.models.registry import MODELS
 from dynalab.models.spd import not_spd_error
 from dynalab.models.texts import translated
+
+from helpers import switched_pendulum_run
 
 SRC = Path(__file__).resolve().parent.parent / "src"
 
@@ -105,12 +107,7 @@ def test_a_bad_parameter_on_the_command_line_in_a_spanish_locale():
 @pytest.fixture(scope="module")
 def switched_run():
     """A hanging pendulum pushed up, then (once |th - 1| < 0.5) pushed back: one hand-over."""
-    from dynalab.control import Region, Switched, simulate_closed_loop
-
-    m = DrivenPendulum()
-    ctrl = Switched(lambda t, x: [5.0], lambda t, x: [-5.0],
-                    Region(m, {"th": 0.5}, center={"th": 1.0}), names=("push", "hold"))
-    return simulate_closed_loop(m, (0, 3), [0.0, 0.0], ctrl)
+    return switched_pendulum_run()
 
 
 def test_an_animation_frame_in_spanish(switched_run):
