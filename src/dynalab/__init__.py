@@ -26,6 +26,12 @@ def __getattr__(name):
         module = importlib.import_module(".batch", __name__)
         globals().update(sweep=module.sweep, SweepResult=module.SweepResult)
         return globals()[name]
+    if name in ("dist", "grid"):  # the sampling of sweeps (dynalab.ensembles)
+        import importlib
+
+        module = importlib.import_module(".ensembles.sampling", __name__)
+        globals().update(dist=module.dist, grid=module.grid)
+        return globals()[name]
     if name == "control":  # scipy and friends load only when control design is used
         import importlib
 
@@ -36,4 +42,5 @@ def __getattr__(name):
 
 __all__ = ["odeset", "odeget", "OdeOptions", "OdeResult", "OdeStats", "SolverWarning",
            "ode45", "ode23", "euler", "heun", "rk4", "ode15s", "ode23s", "simulate",
-           "SimulationResult", "sweep", "SweepResult", "models", "signals", "__version__"]
+           "SimulationResult", "sweep", "SweepResult", "dist", "grid", "models", "signals",
+           "__version__"]

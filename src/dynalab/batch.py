@@ -9,6 +9,10 @@ accept/reject decisions and its own statistics. Each variant therefore takes
 the steps its own single run takes (``simulate`` on that variant), with values
 equal to round-off. Other models, and options the vectorised loop does not
 handle (Events, OutputFcn, Mass, NonNegative), run the variants one by one.
+
+A parameter, an entry of ``x0`` or of a constant ``u`` may be a distribution
+(``dynalab.dist``): ``n=`` variants are drawn from ``seed=``
+(:mod:`dynalab.ensembles.sampling`), the same values whatever the chunking.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import numpy as np
 from ._progress import Progress
 from .i18n import _, check_language, language, ngettext
 from ._validation import check_options, check_tspan
+from .ensembles.sampling import check_seed, draw_all, fresh_seed, split_random
 from .result import OdeResult
 from .signals import as_input
 from .simulate import SimulationResult, options_from_keywords, resolve_model, simulate
@@ -61,6 +66,12 @@ class SweepResult:
     lang : str or None
         The language of ``sweep(..., lang=)`` (None: not given): ``batch[i]`` is made
         in it (its messages) and keeps it (its figures).
+    seed : int or None
+        The seed the random values were drawn from (``sweep(..., seed=)``, or the fresh
+        one drawn for ``seed=None``): give it back to repeat the run. None: nothing random.
+    samples : dict
+        The drawn values, stream name (``"params.m1"``, ``"x0[1]"``, ``"u[0]"``) ->
+        ndarray (size,); only the random ones.
     """
 
     def __init__(self, model, size, x0, u, params, builder, stats, success, vectorised,
@@ -77,6 +88,8 @@ class SweepResult:
         self.vectorised = vectorised
         self._final_states = final_states  # (size, n_states), or None: read from batch[i]
         self.lang = None  # sweep(..., lang=)
+        self.seed = None  # sweep(..., seed=), or the fresh one
+        self.samples: dict = {}
 
     @property
     def stats(self) -> list:
@@ -125,9 +138,12 @@ def _batch_size(name, value, current):
     return value
 
 
-def _prepare(model, x0, u, params):
-    """Batch the arguments: returns size, X0 (B, n), U (B, m) or signal, params arrays."""
-    size = None
+def _prepare(model, x0, u, params, n=None):
+    """Batch the arguments: returns size, X0 (B, n), U (B, m) or signal, params arrays.
+
+    Distributions are left to :func:`_draw` (zeros in X0 / U, absent from params)."""
+    x0, u, params, randoms = split_random(x0, u, params)
+    size = None if n is None else _check_n(n)
     n, m = model.n_states, model.n_inputs
     x0 = model.default_x0 if x0 is None else x0
     try:
@@ -180,13 +196,49 @@ def _prepare(model, x0, u, params):
                 raise ValueError(_("params[{name!r}]: {problem}").format(name=name,
                                                                          problem=problem))
         swept[name] = arr
+    if size is None and randoms:
+        raise ValueError(_("a distribution needs n= (the number of variants), as "
+                           "sweep(..., params={{'m1': dist.normal(1, 0.1)}}, n=100)"))
     size = 1 if size is None else size
     if size == 0:
         raise ValueError(_("the sweep has no variants (a batch axis of length 0)"))
     X0 = np.broadcast_to(x0_arr, (size, n)).astype(float)
     U = None if u_arr is None else np.broadcast_to(u_arr, (size, m)).astype(float)
     P = {name: np.broadcast_to(arr, (size,)).astype(float) for name, arr in swept.items()}
-    return size, X0, U, signal, P
+    for _stream, where, key, _dist in randoms:
+        if where == "params" and key not in valid:
+            raise TypeError(_("params: {model} has no parameter {name!r}; valid: {valid}")
+                            .format(model=type(model).__name__, name=key,
+                                    valid=", ".join(valid)))
+    return size, X0, U, signal, P, randoms
+
+
+def _check_n(n) -> int:
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(_("n must be an integer >= 1 (the number of variants), got {got!r}")
+                         .format(got=n))
+    return int(n)
+
+
+def _draw(model, randoms, seed, X0, U, P) -> dict:
+    """Fill X0, U and P with the draws of ``randoms`` (in place); the drawn values."""
+    samples = draw_all(randoms, seed, 0, len(X0))
+    params = {p.name: p for p in model.parameters}
+    for stream, where, key, _dist in randoms:
+        values = samples[stream]
+        if where == "x0":
+            X0[:, key] = values
+        elif where == "u":
+            U[:, key] = values
+        else:
+            for i, value in enumerate(values.tolist()):
+                _value, problem = params[key].check(value)
+                if problem:
+                    raise ValueError(_("variant {i}: the sampled params[{name!r}] = {value!r} "
+                                       "is outside its domain: {problem}")
+                                     .format(i=i, name=key, value=value, problem=problem))
+            P[key] = values
+    return samples
 
 
 def _variant_model(model, P, i):
@@ -199,7 +251,7 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
           options=None, solver="ode45", progress=None, *, reltol=None, abstol=None,
           refine=None, max_step=None, initial_step=None, max_steps=None,
           max_rows=None, scalar_tail=SCALAR_TAIL, stage_sums="auto",
-          lang=None) -> SweepResult:
+          lang=None, n=None, seed=None) -> SweepResult:
     """Simulate many variants of ``model`` at once.
 
     Parameters
@@ -208,12 +260,15 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
     tspan : array_like
         Shared by all variants (s).
     x0 : array_like, optional
-        Shape ``(n_states,)`` (shared) or ``(variants, n_states)``.
+        Shape ``(n_states,)`` (shared) or ``(variants, n_states)``; or a sequence of
+        ``n_states`` entries, each a number or a distribution (``dynalab.dist``).
     u : array_like or callable, optional
         Constant input, shape ``(n_inputs,)`` (shared) or ``(variants, n_inputs)``,
-        or one signal ``u(t)`` shared by all variants.
+        or a sequence of numbers and distributions, or one signal ``u(t)`` shared by
+        all variants.
     params : dict, optional
-        Parameter name -> a number (shared) or a 1-D array (one value per variant).
+        Parameter name -> a number (shared), a 1-D array (one value per variant, e.g.
+        from :func:`dynalab.grid`) or a distribution (``dist.normal(0.2866, 0.02)``).
     options : OdeOptions, optional
     solver : {"ode45", "ode23"} or any name :func:`simulate` takes
         The vectorised loop serves ode45 and ode23; other solvers run one by one.
@@ -232,6 +287,15 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
         The language of the messages, warnings and progress (keyword only; None: the
         current one). The result keeps it (``batch.lang``); each ``batch[i]`` is made
         in it and draws in it. The numbers do not depend on it.
+    n : int, optional
+        The number of variants (keyword only): needed with distributions when no array
+        gives it; must agree with the arrays' batch axis.
+    seed : int, optional
+        The seed of the random values (keyword only, an integer >= 0); None: fresh
+        entropy, recorded in ``batch.seed``. Variant ``i`` draws the same values whatever
+        ``n`` or the chunking (``docs/ensembles-design.md``). A sampled value outside a
+        parameter's domain (a negative mass) stops the sweep with one line naming the
+        variant (for now; a per-variant failure comes with the chunked outputs).
 
     Returns
     -------
@@ -256,26 +320,46 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
     >>> alone = dynalab.simulate(Scara(), (0, 1), u=torques[4], reltol=1e-6)
     >>> tight[4].stats.nsteps == alone.stats.nsteps, bool(abs(tight[4].x - alone.x).max() < 1e-12)
     (True, True)
+
+    Random masses, repeatable by their seed:
+
+    >>> from dynalab import dist
+    >>> mc = dynalab.sweep(Scara(), (0, 1), u=torques[0], n=20, seed=1,
+    ...                    params={"m1": dist.normal(15.0, 0.5)})
+    >>> mc.seed, mc.samples["params.m1"].shape
+    (1, (20,))
     """
     lang = None if lang is None else check_language(lang, "lang")
     with language(lang):
         result = _sweep(model, tspan, x0, u, params, options, solver, progress,
                         scalar_tail, stage_sums, reltol=reltol, abstol=abstol, refine=refine,
                         max_step=max_step, initial_step=initial_step, max_steps=max_steps,
-                        max_rows=max_rows)
+                        max_rows=max_rows, n=n, seed=seed)
     result.lang = lang
     return result
 
 
 def _sweep(model, tspan, x0, u, params, options, solver, progress, scalar_tail, stage_sums,
-           **keywords):
+           n=None, seed=None, **keywords):
     """:func:`sweep` in the language chosen (``keywords``: the option shortcuts)."""
+    seed = None if seed is None else check_seed(seed)
     model = resolve_model(model)
     options = options_from_keywords(options, solver, **keywords)
     tuning = _vectorised_tuning(scalar_tail, stage_sums)
     tspan_arr = check_tspan(tspan)
     opts = check_options(options)
-    size, X0, U, signal, P = _prepare(model, x0, u, params)
+    size, X0, U, signal, P, randoms = _prepare(model, x0, u, params, n)
+    samples = {}
+    if randoms:
+        seed = fresh_seed() if seed is None else seed
+        samples = _draw(model, randoms, seed, X0, U, P)
+    result = _run(model, solver, tspan_arr, opts, size, X0, U, signal, P, progress, tuning)
+    result.seed, result.samples = seed, samples
+    return result
+
+
+def _run(model, solver, tspan_arr, opts, size, X0, U, signal, P, progress, tuning):
+    """The variants run, together where their own runs take the vectorised loop."""
     if progress is None:
         progress = size >= 100 and hasattr(sys.stderr, "isatty") and sys.stderr.isatty()
     # Together exactly where each variant's own run takes the scalar loop with the kernel:
