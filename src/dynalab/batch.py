@@ -138,12 +138,13 @@ def _batch_size(name, value, current):
     return value
 
 
-def _prepare(model, x0, u, params, n=None):
+def _prepare(model, x0, u, params, count=None):
     """Batch the arguments: returns size, X0 (B, n), U (B, m) or signal, params arrays.
 
     Distributions are left to :func:`_draw` (zeros in X0 / U, absent from params)."""
     x0, u, params, randoms = split_random(x0, u, params)
-    size = None if n is None else _check_n(n)
+    count = None if count is None else _check_n(count)  # sweep(n=)
+    size = None
     n, m = model.n_states, model.n_inputs
     x0 = model.default_x0 if x0 is None else x0
     try:
@@ -196,6 +197,8 @@ def _prepare(model, x0, u, params, n=None):
                 raise ValueError(_("params[{name!r}]: {problem}").format(name=name,
                                                                          problem=problem))
         swept[name] = arr
+    if count is not None:
+        size = _batch_size("n", count, size)
     if size is None and randoms:
         raise ValueError(_("a distribution needs n= (the number of variants), as "
                            "sweep(..., params={{'m1': dist.normal(1, 0.1)}}, n=100)"))
@@ -234,9 +237,9 @@ def _draw(model, randoms, seed, X0, U, P) -> dict:
             for i, value in enumerate(values.tolist()):
                 _value, problem = params[key].check(value)
                 if problem:
-                    raise ValueError(_("variant {i}: the sampled params[{name!r}] = {value!r} "
-                                       "is outside its domain: {problem}")
-                                     .format(i=i, name=key, value=value, problem=problem))
+                    raise ValueError(_("variant {i}: the sampled value of params[{name!r}] is "
+                                       "outside its domain: {problem}")
+                                     .format(i=i, name=key, problem=problem))
             P[key] = values
     return samples
 
