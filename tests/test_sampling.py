@@ -256,3 +256,17 @@ def test_messages_are_spanish_under_language_es_and_english_without():
 def test_dynalab_exposes_dist_and_grid_lazily():
     assert dynalab.dist is dist and dynalab.grid is grid
     assert "dist" in dynalab.__all__ and "grid" in dynalab.__all__
+
+
+def test_a_single_state_or_input_may_be_one_distribution():
+    from dynalab.ensembles.sampling import split_random
+    x0, u, params, randoms = split_random(dist.normal(0, 1), dist.uniform(0, 1), None)
+    assert x0 == [0.0] and u == [0.0] and [r[0] for r in randoms] == ["x0[0]", "u[0]"]
+
+
+def test_the_docstring_examples_of_sampling_run():
+    import doctest
+    from dynalab.ensembles import sampling
+
+    result = doctest.testmod(sampling, optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted >= 1 and result.failed == 0

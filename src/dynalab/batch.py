@@ -26,7 +26,7 @@ import numpy as np
 from ._progress import Progress
 from .i18n import _, check_language, language, ngettext
 from ._validation import check_options, check_tspan
-from .ensembles.sampling import check_seed, draw_all, fresh_seed, split_random
+from .ensembles.sampling import check_n, check_seed, draw_variants, fresh_seed, split_random
 from .result import OdeResult
 from .signals import as_input
 from .simulate import SimulationResult, options_from_keywords, resolve_model, simulate
@@ -141,9 +141,9 @@ def _batch_size(name, value, current):
 def _prepare(model, x0, u, params, count=None):
     """Batch the arguments: returns size, X0 (B, n), U (B, m) or signal, params arrays.
 
-    Distributions are left to :func:`_draw` (zeros in X0 / U, absent from params)."""
+    Distributions are left to :func:`draw_variants` (zeros in X0 / U, absent from params)."""
     x0, u, params, randoms = split_random(x0, u, params)
-    count = None if count is None else _check_n(count)  # sweep(n=)
+    count = None if count is None else check_n(count)  # sweep(n=)
     size = None
     n, m = model.n_states, model.n_inputs
     x0 = model.default_x0 if x0 is None else x0
@@ -214,34 +214,6 @@ def _prepare(model, x0, u, params, count=None):
                             .format(model=type(model).__name__, name=key,
                                     valid=", ".join(valid)))
     return size, X0, U, signal, P, randoms
-
-
-def _check_n(n) -> int:
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(_("n must be an integer >= 1 (the number of variants), got {got!r}")
-                         .format(got=n))
-    return int(n)
-
-
-def _draw(model, randoms, seed, X0, U, P) -> dict:
-    """Fill X0, U and P with the draws of ``randoms`` (in place); the drawn values."""
-    samples = draw_all(randoms, seed, 0, len(X0))
-    params = {p.name: p for p in model.parameters}
-    for stream, where, key, _dist in randoms:
-        values = samples[stream]
-        if where == "x0":
-            X0[:, key] = values
-        elif where == "u":
-            U[:, key] = values
-        else:
-            for i, value in enumerate(values.tolist()):
-                _value, problem = params[key].check(value)
-                if problem:
-                    raise ValueError(_("variant {i}: the sampled value of params[{name!r}] is "
-                                       "outside its domain: {problem}")
-                                     .format(i=i, name=key, problem=problem))
-            P[key] = values
-    return samples
 
 
 def _variant_model(model, P, i):
@@ -355,7 +327,7 @@ def _sweep(model, tspan, x0, u, params, options, solver, progress, scalar_tail, 
     samples = {}
     if randoms:
         seed = fresh_seed() if seed is None else seed
-        samples = _draw(model, randoms, seed, X0, U, P)
+        samples = draw_variants(model.parameters, randoms, seed, X0, U, P)
     result = _run(model, solver, tspan_arr, opts, size, X0, U, signal, P, progress, tuning)
     result.seed, result.samples = seed, samples
     return result

@@ -26,7 +26,7 @@ import numpy as np
 from ..i18n import _
 
 __all__ = ["Distribution", "Normal", "Uniform", "LogNormal", "dist", "grid", "BLOCK",
-           "check_seed", "fresh_seed", "split_random", "draw_all"]
+           "check_seed", "check_n", "fresh_seed", "split_random", "draw_all", "draw_variants"]
 
 #: Variants per block of a stream (the draws do not depend on any other chunking).
 BLOCK = 1024
@@ -274,6 +274,8 @@ def grid(**axes) -> dict:
 
 def _entries(value):
     """``value`` with its Distribution entries replaced by 0.0, and {k: Distribution}."""
+    if isinstance(value, Distribution):  # one state or one input: a scalar
+        return [0.0], {0: value}
     if callable(value) or isinstance(value, (str, bytes, np.ndarray)) \
             or not isinstance(value, (list, tuple)):
         return value, {}
@@ -310,3 +312,36 @@ def split_random(x0, u, params):
 def draw_all(randoms, seed: int, start: int, stop: int) -> dict:
     """Stream name -> the values of variants ``[start, stop)`` for each of ``randoms``."""
     return {stream: d.sample(seed, stream, start, stop) for stream, _where, _key, d in randoms}
+
+
+def check_n(n) -> int:
+    """``sweep(n=)`` as an int >= 1, or one line naming n."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(_("n must be an integer >= 1 (the number of variants), got {got!r}")
+                         .format(got=n))
+    return int(n)
+
+
+def draw_variants(parameters, randoms, seed: int, X0, U, P) -> dict:
+    """Fill X0, U and P with the draws of ``randoms`` (in place); the drawn values.
+
+    ``parameters``: the model's :class:`Parameter` list; a drawn value outside a
+    parameter's domain raises one line naming the variant (for now: the chunked outputs
+    will mark that variant failed instead, ``docs/ensembles-design.md``)."""
+    samples = draw_all(randoms, seed, 0, len(X0))
+    params = {p.name: p for p in parameters}
+    for stream, where, key, _dist in randoms:
+        values = samples[stream]
+        if where == "x0":
+            X0[:, key] = values
+        elif where == "u":
+            U[:, key] = values
+        else:
+            for i, value in enumerate(values.tolist()):
+                _value, problem = params[key].check(value)
+                if problem:
+                    raise ValueError(_("variant {i}: the sampled value of params[{name!r}] is "
+                                       "outside its domain: {problem}")
+                                     .format(i=i, name=key, problem=problem))
+            P[key] = values
+    return samples
