@@ -343,5 +343,5 @@ def draw_variants(parameters, randoms, seed: int, X0, U, P) -> dict:
                     raise ValueError(_("variant {i}: the sampled value of params[{name!r}] is "
                                        "outside its domain: {problem}")
                                      .format(i=i, name=key, problem=problem))
-            P[key] = values
+            P[key] = values.copy()  # res.samples stays what was drawn
     return samples
