@@ -337,7 +337,7 @@ def test_state_feedback_wraps_angles():
     (lambda s: control.linearize(FURUTA, np.zeros(4), [1, 2]), "`u0` must have 1 values"),
     (lambda s: control.linearize(FURUTA, np.zeros(4), method="exact"), "`method` must be one of"),
     (lambda s: control.equilibrium(DrivenPendulum(), [0.3, 0.0], u=[100.0]), "no equilibrium found"),
-    (lambda s: control.equilibrium(FURUTA, np.zeros(4), free_inputs=["F"]), "'F' is not a input name"),
+    (lambda s: control.equilibrium(FURUTA, np.zeros(4), free_inputs=["F"]), "'F' is not an input name"),
     (lambda s: control.equilibrium(FURUTA, np.zeros(4), free_states=[]), "nothing to solve for"),
     (lambda s: s.c2d(-1.0), "positive sample time"),
     (lambda s: control.Saturation(lambda t, x: x, 1.0, 0.0), "`umin` must not exceed"),

@@ -72,7 +72,7 @@ def test_names_and_plurals_of_the_checks():
     call = lambda: control.linearize(FURUTA, [0, 0])  # noqa: E731
     assert _message(call, "es") == "`x0` debe tener 4 valores; se recibió la forma (2,)."
     call = lambda: control.equilibrium(FURUTA, np.zeros(4), free_inputs=["F"])  # noqa: E731
-    assert "'F' is not a input name; valid: tau." in _message(call, "en")
+    assert "'F' is not an input name; valid: tau." in _message(call, "en")
     assert "`free_inputs`: 'F' no es un nombre de entrada; válidos: tau." == _message(call, "es")
 
 

@@ -93,7 +93,7 @@ def indices(value: Any, names: Sequence[str], name: str, what: str) -> tuple[int
         if isinstance(item, str):
             if item not in names:
                 valid = ", ".join(names) if names else _("(none)")
-                text = (_("`{name}`: {item!r} is not a input name; valid: {valid}.")
+                text = (_("`{name}`: {item!r} is not an input name; valid: {valid}.")
                         if what == "input" else
                         _("`{name}`: {item!r} is not a state name; valid: {valid}."))
                 raise ValueError(text.format(name=name, item=item, valid=valid))
@@ -111,7 +111,7 @@ def indices(value: Any, names: Sequence[str], name: str, what: str) -> tuple[int
                     _("`{name}` must hold state names or 0-based indices, got {item!r}."))
             raise TypeError(text.format(name=name, item=item))
     if len(set(out)) != len(out):
-        raise ValueError((_("`{name}` names a input twice.") if what == "input" else
+        raise ValueError((_("`{name}` names an input twice.") if what == "input" else
                           _("`{name}` names a state twice.")).format(name=name))
     return tuple(sorted(out))
 
