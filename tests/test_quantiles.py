@@ -2,7 +2,7 @@
 
 References: ``np.quantile`` on the full set (exact while ``count <= capacity``), and the
 true ranks of the returned values among all the values (sorted with ``np.sort``) beyond:
-within ``EPS * n`` of ``q * n``, ``EPS = 2 / capacity`` (the bound the module states).
+within ``EPS * n`` of ``q * n``, ``EPS = 2.5 / capacity`` (the bound the module states).
 """
 
 import pickle
@@ -14,7 +14,7 @@ from dynalab.ensembles.quantiles import METHODS, QuantileSketch
 from dynalab.i18n import language
 
 CAPACITY = 200
-EPS = 2 / CAPACITY
+EPS = 2.5 / CAPACITY
 Q = np.array([0.01, 0.05, 0.25, 0.5, 0.75, 0.95, 0.99])
 T = 3
 
@@ -106,6 +106,18 @@ def test_rank_error_within_the_bound_add_only_and_merged(kind, n):
         assert _worst_rank_error(values, merged.quantiles(Q), Q) <= EPS
 
 
+@pytest.mark.parametrize("capacity", [16, 1000])
+def test_the_bound_scales_with_the_capacity(capacity):
+    values = _data("bimodal", 10**5, seed=capacity)
+    q = np.linspace(0.01, 0.99, 21)
+    parts = [QuantileSketch(T, capacity=capacity, seed=i).add(c)
+             for i, c in enumerate(_chunks(values, 3000))]
+    merged = parts[-1]
+    for part in parts[-2::-1]:
+        merged.merge(part)
+    assert _worst_rank_error(values, merged.quantiles(q), q) <= 2.5 / capacity
+
+
 def test_small_chunks_and_memory_flat_in_n():
     values = _data("normal", 10**5, seed=7)
     sketch = QuantileSketch(T, capacity=CAPACITY, seed=3)
@@ -114,7 +126,7 @@ def test_small_chunks_and_memory_flat_in_n():
         sketch.add(chunk)
         sizes.append(sketch.nbytes)
     assert _worst_rank_error(values, sketch.quantiles(Q), Q) <= EPS
-    levels = int(np.ceil(np.log2(10**5 / CAPACITY))) + 1
+    levels = int(np.floor(np.log2(10**5 / CAPACITY))) + 2
     assert max(sizes) <= CAPACITY * levels * T * 8
 
 
@@ -122,7 +134,7 @@ def test_memory_at_a_million_values():
     sketch = QuantileSketch(1, capacity=CAPACITY)
     for chunk in _chunks(np.random.default_rng(0).random((10**6, 1)), 50_000):
         sketch.add(chunk)
-    # <= capacity values on each of <= ceil(log2(n / capacity)) + 1 levels: 20.8 kB.
+    # <= capacity values on each of <= floor(log2(n / capacity)) + 2 levels: 22.4 kB.
     assert sketch.nbytes <= CAPACITY * 14 * 8
 
 

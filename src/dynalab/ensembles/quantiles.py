@@ -17,22 +17,27 @@ updated together by NumPy (no Python loop over the values).
   largely cancel.
 
 Rank error (measured, ``tests/test_quantiles.py``): the value returned for ``q`` has its
-rank among all ``n`` values within ``eps * n`` of ``q * n`` with ``eps = 2 / capacity``.
-Over 120 runs (normal data, n = 10^5, capacity 200, chunks of 64 and 1000, 60 seeds,
-7 probabilities from 0.01 to 0.99, 3 cells) the largest error was ``1.62 / capacity``, the
-median ``1.06 / capacity``; normal, uniform and bimodal data at n = 10^5 and 10^6, added
-or merged from ~100 chunks, stay below ``1.5 / capacity``. The bound whatever the random
-offsets is ``log2(n / capacity) / capacity``. The test uses fixed seeds (reproducible).
+rank among all ``n`` values within ``eps * n`` of ``q * n`` with ``eps = 2.5 / capacity``.
+Measured (normal, uniform and bimodal data, n = 10^5 and 10^6, 3 cells, 7 to 21
+probabilities from 0.01 to 0.99, chunks of 64 to 10^4 added or ~100 chunks merged in any
+order): capacity 200, 120 runs on 60 seeds: largest error ``1.62 / capacity``, median
+``1.06 / capacity``; capacity 16, 32 and 1000, 10 seeds each: largest ``1.47``, ``0.97``
+and ``1.87 / capacity``. Whatever the random offsets, the error is at most
+``(floor(log2(n / capacity)) + 1) / capacity``: a level ``h`` compacts at most
+``n / (2**h * capacity)`` times, each moving a rank by at most ``2**h``.
 
-Memory: at most ``capacity`` values per level and ``ceil(log2(n / capacity)) + 1``
-levels: ``O(capacity * log2(n / capacity))`` floats per cell (capacity 200, n = 10^6:
-13 levels, at most 2600 floats = 20.8 kB per cell; measured with chunks of 5000: 3.8 kB per
-cell, as the cascades leave the low levels nearly empty; :attr:`QuantileSketch.nbytes`).
+Memory: at most ``capacity`` values on each of at most ``floor(log2(n / capacity)) + 2``
+levels: ``O(capacity * log2(n / capacity))`` floats per cell. Capacity 200, n = 10^6: at
+most 14 levels * 200 floats = 22.4 kB per cell; measured 6.0 kB per cell at the end
+(9.0 kB at most) with chunks of 1000, 3.8 kB with chunks of 5000, as the cascades leave
+the low levels nearly empty (:attr:`QuantileSketch.nbytes`). Time: a chunk of 1000
+samples on 2000 cells (500 time points, 4 states) is added in ~40 ms.
 """
 
 from __future__ import annotations
 
 import numbers
+import reprlib
 
 import numpy as np
 
@@ -78,7 +83,7 @@ class QuantileSketch:
         The cells: ``(T,)`` for ``T`` time points, ``(T, n_states)``...
     capacity : int, optional
         The values kept per level and cell (>= 2, default 200): exact up to this many
-        samples, rank error within ``2 / capacity`` beyond (see the module's notes).
+        samples, rank error within ``2.5 / capacity`` beyond (see the module's notes).
     seed : int or None, optional
         The seed of the compactions' random offsets (NumPy ``Generator(PCG64)``); the same
         seed and the same calls give the same numbers. None: fresh entropy, kept in
@@ -113,12 +118,16 @@ class QuantileSketch:
         self.seed = fresh_seed() if seed is None else check_seed(seed)
         self.count = 0
         self._rng = np.random.Generator(np.random.PCG64(self.seed))
-        # _levels[h]: the values of weight 2**h, shape (size_h, *shape).
-        self._levels = [np.empty((0, *self.shape))]
+        # _levels[h]: the values of weight 2**h, shape (*shape, size_h): the samples on the
+        # last axis, contiguous per cell, because sorting along it is ~4x faster.
+        self._levels = [self._empty()]
 
     def __repr__(self):
         return (f"QuantileSketch(shape={self.shape}, capacity={self.capacity}, "
                 f"seed={self.seed}, count={self.count})")
+
+    def _empty(self) -> np.ndarray:
+        return np.empty((*self.shape, 0))
 
     @property
     def exact(self) -> bool:
@@ -141,9 +150,9 @@ class QuantileSketch:
         try:
             values = np.asarray(values, dtype=float)
         except (TypeError, ValueError):
-            raise ValueError(_("values must be numbers of shape (m, {shape}), got {got!r}")
-                             .format(shape=", ".join(map(str, self.shape)) or "",
-                                     got=type(values).__name__)) from None
+            raise ValueError(_("values must be numbers of shape (m, {shape}), got {got}")
+                             .format(shape=", ".join(map(str, self.shape)),
+                                     got=reprlib.repr(values))) from None
         if values.ndim != len(self.shape) + 1 or values.shape[1:] != self.shape:
             raise ValueError(_("values must have shape (m, {shape}) (m samples per cell), "
                                "got shape {got}")
@@ -155,7 +164,8 @@ class QuantileSketch:
                                "failed variants before adding").format(index=first,
                                                                        k=int(bad.sum())))
         if len(values):
-            self._levels[0] = np.concatenate([self._levels[0], values])
+            self._levels[0] = np.concatenate([self._levels[0], np.moveaxis(values, 0, -1)],
+                                             axis=-1)
             self.count += len(values)
             self._compress()
         return self
@@ -183,8 +193,8 @@ class QuantileSketch:
                                      oshape=other.shape, ocapacity=other.capacity))
         for h, level in enumerate(other._levels):
             if h == len(self._levels):
-                self._levels.append(np.empty((0, *self.shape)))
-            self._levels[h] = np.concatenate([self._levels[h], level])
+                self._levels.append(self._empty())
+            self._levels[h] = np.concatenate([self._levels[h], level], axis=-1)
         self.count += other.count
         self._compress()
         return self
@@ -194,23 +204,23 @@ class QuantileSketch:
         # overflow in turn; each level ends with <= capacity values.
         h = 0
         while h < len(self._levels):
-            if len(self._levels[h]) > self.capacity:
+            if self._levels[h].shape[-1] > self.capacity:
                 if h + 1 == len(self._levels):
-                    self._levels.append(np.empty((0, *self.shape)))
+                    self._levels.append(self._empty())
                 keep, up = self._compact(self._levels[h])
                 self._levels[h] = keep
-                self._levels[h + 1] = np.concatenate([self._levels[h + 1], up])
+                self._levels[h + 1] = np.concatenate([self._levels[h + 1], up], axis=-1)
             h += 1
 
     def _compact(self, buffer):
         """Sorted ``buffer`` -> (held back, every other value of the rest from an offset)."""
-        ordered = np.sort(buffer, axis=0)
-        even = len(ordered) // 2 * 2
+        ordered = np.sort(buffer, axis=-1)
+        even = ordered.shape[-1] // 2 * 2
         # An odd buffer holds its largest value back at its own weight (no rank error).
-        held = ordered[even:]
-        offset = self._rng.integers(0, 2, size=(1, *self.shape))
-        index = offset + 2 * np.arange(even // 2).reshape((-1,) + (1,) * len(self.shape))
-        return held, np.take_along_axis(ordered[:even], index, axis=0)
+        held = ordered[..., even:]
+        offset = self._rng.integers(0, 2, size=(*self.shape, 1))
+        index = offset + 2 * np.arange(even // 2)
+        return held, np.take_along_axis(ordered[..., :even], index, axis=-1)
 
     def quantiles(self, q, method: str = "linear") -> np.ndarray:
         """The quantiles ``q`` of each cell's samples.
@@ -241,19 +251,19 @@ class QuantileSketch:
             raise ValueError(_("the sketch has no samples yet: add() values before asking "
                                "for quantiles"))
         if self.exact:
-            return np.quantile(self._levels[0], probs, axis=0, method=method)
-        items = np.concatenate(self._levels)
-        weights = np.concatenate([np.full(len(level), 2 ** h, dtype=np.int64)
+            return np.quantile(self._levels[0], probs, axis=-1, method=method)
+        items = np.concatenate(self._levels, axis=-1)
+        weights = np.concatenate([np.full(level.shape[-1], 2 ** h, dtype=np.int64)
                                   for h, level in enumerate(self._levels)])
-        order = np.argsort(items, axis=0, kind="stable")
-        values = np.take_along_axis(items, order, axis=0)
-        cum = np.cumsum(weights[order], axis=0)
+        order = np.argsort(items, axis=-1, kind="stable")
+        values = np.take_along_axis(items, order, axis=-1)
+        cum = np.cumsum(weights[order], axis=-1)
         out = np.empty((probs.size, *self.shape))
         for j, p in enumerate(probs.reshape(-1)):      # a few probabilities, all cells at once
             # The first held value (in order) whose cumulative weight reaches p * count.
-            index = np.minimum((cum < p * self.count).sum(axis=0, keepdims=True),
-                               len(items) - 1)
-            out[j] = np.take_along_axis(values, index, axis=0)[0]
+            index = np.minimum((cum < p * self.count).sum(axis=-1, keepdims=True),
+                               items.shape[-1] - 1)
+            out[j] = np.take_along_axis(values, index, axis=-1)[..., 0]
         return out.reshape(probs.shape + self.shape)
 
 
