@@ -13,6 +13,9 @@ handle (Events, OutputFcn, Mass, NonNegative), run the variants one by one.
 A parameter, an entry of ``x0`` or of a constant ``u`` may be a distribution
 (``dynalab.dist``): ``n=`` variants are drawn from ``seed=``
 (:mod:`dynalab.ensembles.sampling`), the same values whatever the chunking.
+``chunk=`` and ``output=`` run the variants in chunks (:mod:`dynalab.ensembles.chunks`)
+and keep the whole runs or only the final states or numbers of each
+(:mod:`dynalab.ensembles.outputs`).
 """
 
 from __future__ import annotations
@@ -26,6 +29,8 @@ import numpy as np
 from ._progress import Progress
 from .i18n import _, check_language, language, ngettext
 from ._validation import check_options, check_tspan
+from .ensembles.chunks import ChunkSpec, check_chunk, run_chunks
+from .ensembles.outputs import check_output
 from .ensembles.sampling import check_n, check_seed, draw_variants, fresh_seed, split_random
 from .result import OdeResult
 from .signals import as_input
@@ -226,7 +231,7 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
           options=None, solver="ode45", progress=None, *, reltol=None, abstol=None,
           refine=None, max_step=None, initial_step=None, max_steps=None,
           max_rows=None, scalar_tail=SCALAR_TAIL, stage_sums="auto",
-          lang=None, n=None, seed=None) -> SweepResult:
+          lang=None, n=None, seed=None, chunk=None, output="full"):
     """Simulate many variants of ``model`` at once.
 
     Parameters
@@ -269,12 +274,22 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
         The seed of the random values (keyword only, an integer >= 0); None: fresh
         entropy, recorded in ``batch.seed``. Variant ``i`` draws the same values whatever
         ``n`` or the chunking (``docs/ensembles-design.md``). A sampled value outside a
-        parameter's domain (a negative mass) stops the sweep with one line naming the
-        variant (for now; a per-variant failure comes with the chunked outputs).
+        parameter's domain (a negative mass) stops a "full" sweep with one line naming
+        the variant; with the other outputs it marks that variant failed.
+    chunk : int, optional
+        Variants per chunk (keyword only, >= 1): each chunk draws and runs its variants
+        on its own, the same numbers bit for bit. None: one chunk for output "full",
+        chunks of ``DEFAULT_CHUNK`` (4096) variants for the other outputs.
+    output : {"full", "final"} or callable, optional
+        What is kept (keyword only): "full" the runs (a SweepResult); "final" an
+        `EnsembleFinal` (``t_final``, ``x_final``, ``success``, ``messages``, ``to_csv``);
+        ``f(res_i)`` returning a number or a 1-D sequence of numbers per variant, an
+        `EnsembleValues` (``values``). With these two a failing variant (its run stops
+        early, ``f`` raises) is marked failed with its message and the others go on.
 
     Returns
     -------
-    SweepResult
+    SweepResult, EnsembleFinal or EnsembleValues
         ``batch[i]`` equals ``simulate`` of variant ``i`` (same steps and
         statistics, values to round-off).
 
@@ -309,15 +324,16 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
         result = _sweep(model, tspan, x0, u, params, options, solver, progress,
                         scalar_tail, stage_sums, reltol=reltol, abstol=abstol, refine=refine,
                         max_step=max_step, initial_step=initial_step, max_steps=max_steps,
-                        max_rows=max_rows, n=n, seed=seed)
+                        max_rows=max_rows, n=n, seed=seed, chunk=chunk, output=output)
     result.lang = lang
     return result
 
 
 def _sweep(model, tspan, x0, u, params, options, solver, progress, scalar_tail, stage_sums,
-           n=None, seed=None, **keywords):
+           n=None, seed=None, chunk=None, output="full", **keywords):
     """:func:`sweep` in the language chosen (``keywords``: the option shortcuts)."""
     seed = None if seed is None else check_seed(seed)
+    chunk, output = check_chunk(chunk), check_output(output)
     model = resolve_model(model)
     options = options_from_keywords(options, solver, **keywords)
     tuning = _vectorised_tuning(scalar_tail, stage_sums)
@@ -327,6 +343,11 @@ def _sweep(model, tspan, x0, u, params, options, solver, progress, scalar_tail, 
     samples = {}
     if randoms:
         seed = fresh_seed() if seed is None else seed
+    if chunk is not None or not (isinstance(output, str) and output == "full"):
+        spec = ChunkSpec(model, solver, tspan_arr, opts, X0, U, signal, P, randoms, seed,
+                         tuning, _run, output)
+        return run_chunks(spec, chunk, progress)
+    if randoms:
         samples = draw_variants(model.parameters, randoms, seed, X0, U, P)
     result = _run(model, solver, tspan_arr, opts, size, X0, U, signal, P, progress, tuning)
     result.seed, result.samples = seed, samples

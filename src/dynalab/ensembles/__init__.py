@@ -1,9 +1,15 @@
 """Ensembles (issue 18): many variants of a model, sampled or gridded (``docs/ensembles-design.md``).
 
-Slice 1 (here): :mod:`.sampling` (``dist.normal/uniform/lognormal``, ``grid``, the
-per-variant draws that :func:`dynalab.sweep` takes with ``n=`` and ``seed=``).
+Slice 1: :mod:`.sampling` (``dist.normal/uniform/lognormal``, ``grid``, the per-variant
+draws that :func:`dynalab.sweep` takes with ``n=`` and ``seed=``). Slice 2:
+:mod:`.chunks` (``sweep(chunk=)``, the chunk's task :func:`run_chunk`) and
+:mod:`.outputs` (``sweep(output="final")`` -> :class:`EnsembleFinal`, ``output=f`` ->
+:class:`EnsembleValues`).
 """
 
+from .chunks import DEFAULT_CHUNK, ChunkSpec, run_chunk
+from .outputs import EnsembleFinal, EnsembleValues
 from .sampling import Distribution, LogNormal, Normal, Uniform, dist, grid
 
-__all__ = ["Distribution", "Normal", "Uniform", "LogNormal", "dist", "grid"]
+__all__ = ["Distribution", "Normal", "Uniform", "LogNormal", "dist", "grid",
+           "EnsembleFinal", "EnsembleValues", "ChunkSpec", "run_chunk", "DEFAULT_CHUNK"]

@@ -1,0 +1,232 @@
+"""The outputs of a chunked sweep: each chunk's part, and the parts merged.
+
+* ``"full"``: today's :class:`dynalab.SweepResult` (every variant's run, ``batch[i]``);
+* ``"final"``: :class:`EnsembleFinal`, the end time, final state, success and message of
+  each variant, nothing more per variant;
+* a callable ``f(res_i)``: :class:`EnsembleValues`, the number(s) ``f`` returns for each
+  variant's :class:`dynalab.SimulationResult`.
+
+For "final" and callables a variant that fails (its run stops early, a sampled parameter
+outside its domain, ``f`` raising) is marked failed with its message; the others go on.
+"""
+
+from __future__ import annotations
+
+import bisect
+import warnings
+
+import numpy as np
+
+from .._files import atomic_open
+from ..i18n import _, ngettext
+from ..solvers.step_control import SolverWarning
+
+__all__ = ["EnsembleFinal", "EnsembleValues", "check_output", "chunk_output", "merge_outputs"]
+
+
+def check_output(output):
+    """``sweep(output=)``: "full", "final" or a callable, or one line naming output."""
+    if callable(output) or (isinstance(output, str) and output in ("full", "final")):
+        return output
+    raise ValueError(_("output must be \"full\", \"final\" or a function f(result) returning "
+                       "numbers, got {got!r}").format(got=output))
+
+
+class _Rows:
+    """What the "final" and callable outputs share: success, messages, seed, samples, CSV."""
+
+    def __init__(self, success, messages, seed, samples, params):
+        self.success = success
+        self.messages = messages
+        self.seed = seed
+        self.samples = samples
+        self.params = params
+        self.lang = None  # sweep(..., lang=)
+
+    def __len__(self) -> int:
+        return len(self.success)
+
+    def _columns(self):  # (names, 2-D array), a subclass's
+        raise NotImplementedError  # i18n: not translated (a subclass's duty)
+
+    def to_csv(self, path) -> None:
+        """Write one row per variant: index, the swept parameters, the output, success.
+
+        Numbers with full (``repr``) precision and a decimal point whatever the language;
+        ``success`` is 1 or 0; a missing value (a failed variant) is ``nan``. The file is
+        written atomically (:func:`dynalab._files.atomic_open`)."""
+        names, values = self._columns()
+        header = ["index", *self.params, *names, "success"]
+        with atomic_open(path, "w", newline="", encoding="utf-8") as fh:
+            fh.write(",".join(header) + "\n")
+            for i in range(len(self)):
+                row = [str(i)]
+                row += [repr(float(self.params[p][i])) for p in self.params]
+                row += [repr(float(v)) for v in values[i]]
+                row.append("1" if self.success[i] else "0")
+                fh.write(",".join(row) + "\n")
+
+
+class EnsembleFinal(_Rows):
+    """The end of each variant's run (``sweep(..., output="final")``).
+
+    Attributes
+    ----------
+    t_final : ndarray, shape (n,)
+        The time each run ended (``batch[i].t[-1]``; nan where it did not run).
+    x_final : ndarray, shape (n, n_states)
+        The state at that time (``batch[i].x[-1]``; nan where it did not run).
+    success : ndarray of bool, shape (n,)
+    messages : ndarray of str, shape (n,)
+        Why a variant failed ("" where it did not).
+    state_names : list of str
+    seed, samples, params
+        As in :class:`dynalab.SweepResult`.
+    """
+
+    def __init__(self, t_final, x_final, success, messages, seed, samples, params,
+                 state_names):
+        super().__init__(success, messages, seed, samples, params)
+        self.t_final = t_final
+        self.x_final = x_final
+        self.state_names = list(state_names)
+
+    def _columns(self):
+        return [*self.state_names, "t_final"], np.column_stack([self.x_final, self.t_final])
+
+    def __repr__(self) -> str:
+        return f"EnsembleFinal(size={len(self)}, failed={int(np.sum(~self.success))})"
+
+
+class EnsembleValues(_Rows):
+    """What ``f(res_i)`` returned for each variant (``sweep(..., output=f)``).
+
+    Attributes
+    ----------
+    values : ndarray, shape (n,) or (n, k)
+        Float; nan where the variant failed (its run, or ``f``).
+    success : ndarray of bool, shape (n,)
+    messages : ndarray of str, shape (n,)
+    seed, samples, params
+        As in :class:`dynalab.SweepResult`.
+    """
+
+    def __init__(self, values, success, messages, seed, samples, params):
+        super().__init__(success, messages, seed, samples, params)
+        self.values = values
+
+    def _columns(self):
+        values = self.values.reshape(len(self), -1)
+        return [f"value{j}" for j in range(values.shape[1])], values
+
+    def __repr__(self) -> str:
+        return f"EnsembleValues(size={len(self)}, failed={int(np.sum(~self.success))})"
+
+
+def _call(f, res, i):
+    """``f(res)`` as a 1-D float array (0-D kept), or an error message naming variant i."""
+    try:
+        value = np.asarray(f(res), dtype=float)
+    except Exception as exc:  # the user's function: its failure is its variant's
+        return None, _("variant {i}: the output function raised {error}: {message}").format(
+            i=i, error=type(exc).__name__, message=str(exc).splitlines()[0] if str(exc) else "")
+    if value.ndim > 1:
+        return None, _("variant {i}: the output function must return a number or a 1-D "
+                       "sequence of numbers, got shape {shape}").format(i=i, shape=value.shape)
+    return value, ""
+
+
+def chunk_output(spec, start, stop, batch, good, problems, X0, U, P, samples) -> dict:
+    """The part of variants [start, stop): ``batch`` ran the ``good`` ones (in order)."""
+    part = {"start": start, "stop": stop, "X0": X0, "U": U, "P": P, "samples": samples}
+    if isinstance(spec.output, str) and spec.output == "full":
+        part["batch"] = batch
+        return part
+    m, n = stop - start, spec.model.n_states
+    success = np.zeros(m, dtype=bool)
+    messages = [problems.get(j, "") for j in range(m)]
+    final = isinstance(spec.output, str)
+    t_final, x_final = np.full(m, np.nan), np.full((m, n), np.nan)
+    values = [None] * m
+    for k, j in enumerate(np.flatnonzero(good).tolist()):
+        res = batch[k]
+        success[j] = bool(res.success)
+        if not res.success:
+            messages[j] = _("variant {i}: {message}").format(i=start + j, message=res.message)
+        if final:
+            t_final[j], x_final[j] = res.t[-1], res.x[-1]
+        elif res.success:
+            values[j], messages[j] = _call(spec.output, res, start + j)
+            success[j] = values[j] is not None
+    part.update(success=success, messages=messages, t_final=t_final, x_final=x_final,
+                values=values)
+    return part
+
+
+def _concat(parts, key):
+    if parts[0][key] is None:
+        return None
+    if isinstance(parts[0][key], dict):
+        return {name: np.concatenate([p[key][name] for p in parts]) for name in parts[0][key]}
+    return np.concatenate([p[key] for p in parts])
+
+
+def _merge_full(parts):
+    """One SweepResult from the chunks' SweepResults (``batch[i]`` from its chunk)."""
+    batches = [p["batch"] for p in parts]
+    starts = [p["start"] for p in parts]
+
+    def build(i):
+        c = bisect.bisect_right(starts, i) - 1
+        return batches[c][i - starts[c]]
+
+    def stats():
+        return [s for b in batches for s in b.stats]
+    final = np.concatenate([b.final_states() for b in batches])
+    return type(batches[0])(batches[0].model, parts[-1]["stop"], _concat(parts, "X0"),
+                            _concat(parts, "U"), _concat(parts, "P"), build, stats,
+                            np.concatenate([b.success for b in batches]),
+                            all(b.vectorised for b in batches), final_states=final)
+
+
+def _values(parts, success, messages):
+    """The callable's values as one float array; a variant of another length fails."""
+    rows = [v for p in parts for v in p["values"]]
+    shape = next((v.shape for v in rows if v is not None), ())
+    for i, v in enumerate(rows):
+        if v is not None and v.shape != shape:
+            success[i], rows[i] = False, None
+            messages[i] = _("variant {i}: the output function returned {got} values, the "
+                            "other variants {k}").format(i=i, got=v.size,
+                                                         k=int(np.prod(shape)))
+    out = np.full((len(rows), *shape), np.nan)
+    for i, v in enumerate(rows):
+        if v is not None:
+            out[i] = v
+    return out
+
+
+def merge_outputs(spec, parts):
+    """The chunks' parts (in variant order) as the sweep's result."""
+    samples = _concat(parts, "samples")
+    if isinstance(spec.output, str) and spec.output == "full":
+        result = _merge_full(parts)
+        result.seed, result.samples = spec.seed, samples
+        return result
+    success = np.concatenate([p["success"] for p in parts])
+    messages = np.array([msg for p in parts for msg in p["messages"]], dtype=object)
+    params = _concat(parts, "P")
+    if spec.output == "final":
+        result = EnsembleFinal(_concat(parts, "t_final"), _concat(parts, "x_final"), success,
+                               messages, spec.seed, samples, params, spec.model.state_names)
+    else:
+        values = _values(parts, success, messages)
+        result = EnsembleValues(values, success, messages, spec.seed, samples, params)
+    failed = int(np.sum(~success))
+    if failed:
+        warnings.warn(ngettext("sweep: {failed} variant of {size} failed (see res.success "
+                               "and res.messages)",
+                               "sweep: {failed} variants of {size} failed (see res.success "
+                               "and res.messages)", failed)
+                      .format(failed=failed, size=len(success)), SolverWarning, stacklevel=4)
+    return result
