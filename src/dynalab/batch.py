@@ -13,9 +13,8 @@ handle (Events, OutputFcn, Mass, NonNegative), run the variants one by one.
 A parameter, an entry of ``x0`` or of a constant ``u`` may be a distribution
 (``dynalab.dist``): ``n=`` variants are drawn from ``seed=``
 (:mod:`dynalab.ensembles.sampling`), the same values whatever the chunking.
-``chunk=`` and ``output=`` run the variants in chunks (:mod:`dynalab.ensembles.chunks`)
-and keep the whole runs or only the final states or numbers of each
-(:mod:`dynalab.ensembles.outputs`).
+``chunk=`` and ``output=`` run them in chunks and keep whole runs, final states or
+numbers (:mod:`dynalab.ensembles.chunks`, :mod:`dynalab.ensembles.outputs`).
 """
 
 from __future__ import annotations
@@ -318,6 +317,12 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
     ...                    params={"m1": dist.normal(15.0, 0.5)})
     >>> mc.seed, mc.samples["params.m1"].shape
     (1, (20,))
+
+    Only the final states, in chunks of 8 variants (the same numbers):
+
+    >>> end = dynalab.sweep(Scara(), (0, 10), u=torques, output="final", chunk=8)
+    >>> end.x_final.shape, bool((end.x_final == batch.final_states()).all())
+    ((50, 8), True)
     """
     lang = None if lang is None else check_language(lang, "lang")
     with language(lang):
