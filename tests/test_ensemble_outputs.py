@@ -273,3 +273,13 @@ def _raise_twice(res):
     if res.u[0, 0] > 3.5:
         raise ValueError("no")
     return 0.0
+
+
+def test_the_callables_own_warnings_go_through():
+    def f(res):
+        warnings.warn("mine", RuntimeWarning)
+        return 0.0
+    with pytest.warns(RuntimeWarning, match="mine"):
+        res = dynalab.sweep(Scara(), (0, 0.1), u=U0, n=3, seed=0,
+                            params={"m1": dist.normal(15.0, 0.1)}, output=f)
+    assert res.success.all()

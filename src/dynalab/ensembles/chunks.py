@@ -17,6 +17,7 @@ import numpy as np
 
 from ..i18n import _
 from .._progress import Progress
+from ..solvers.step_control import SolverWarning
 from .outputs import chunk_output, merge_outputs
 from .sampling import draw_all
 
@@ -109,7 +110,7 @@ def run_chunk(spec: ChunkSpec, start: int, stop: int):
         sub = (X0[good], None if U is None else U[good], {k: v[good] for k, v in P.items()})
         with warnings.catch_warnings():
             if not full:  # the failures are in the output, one warning for the sweep
-                warnings.simplefilter("ignore")
+                warnings.simplefilter("ignore", SolverWarning)
             batch = spec.runner(spec.model, spec.solver, spec.tspan, spec.opts, int(good.sum()),
                                 sub[0], sub[1], spec.signal, sub[2], False, spec.tuning)
     return chunk_output(spec, start, stop, batch, good, problems, X0, U, P, samples)
