@@ -4,12 +4,14 @@ Slice 1: :mod:`.sampling` (``dist.normal/uniform/lognormal``, ``grid``, the per-
 draws that :func:`dynalab.sweep` takes with ``n=`` and ``seed=``). Slice 2:
 :mod:`.chunks` (``sweep(chunk=)``, the chunk's task :func:`run_chunk`) and
 :mod:`.outputs` (``sweep(output="final")`` -> :class:`EnsembleFinal`, ``output=f`` ->
-:class:`EnsembleValues`).
+:class:`EnsembleValues`). For the summaries to come: :mod:`.quantiles`
+(:class:`QuantileSketch`, mergeable, exact up to its capacity).
 """
 
 from .chunks import DEFAULT_CHUNK, ChunkSpec, run_chunk
 from .outputs import EnsembleFinal, EnsembleValues
+from .quantiles import QuantileSketch
 from .sampling import Distribution, LogNormal, Normal, Uniform, dist, grid
 
 __all__ = ["Distribution", "Normal", "Uniform", "LogNormal", "dist", "grid",
-           "EnsembleFinal", "EnsembleValues", "ChunkSpec", "run_chunk", "DEFAULT_CHUNK"]
+           "EnsembleFinal", "EnsembleValues", "ChunkSpec", "run_chunk", "DEFAULT_CHUNK", "QuantileSketch"]
