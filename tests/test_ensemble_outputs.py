@@ -113,8 +113,6 @@ def test_the_chunk_task_is_pure(full):
     assert part["start"] == 5 and part["stop"] == 9
 
 
-@pytest.mark.xfail(reason="Model keeps its parameters in a mappingproxy, which does not "
-                          "pickle (needs Model.__reduce__ in models/base.py, for Dask)")
 def test_the_whole_chunk_spec_pickles():
     spec = pickle.loads(pickle.dumps(_spec_of_final()))
     assert len(run_chunk(spec, 0, 2)["success"]) == 2

@@ -276,3 +276,30 @@ def test_doctests(module):
     """The examples in the docstrings run."""
     result = doctest.testmod(module, optionflags=doctest.NORMALIZE_WHITESPACE)
     assert result.failed == 0
+
+
+@pytest.mark.parametrize("name", [n for n, _ in list_models()])
+def test_a_model_pickles_to_the_same_model(name):
+    # What a worker process receives (a process pool, Dask): the same class, options and
+    # parameters, and the same right-hand side to the last bit.
+    import pickle
+
+    model = get_model(name)
+    changed = model.with_params(**{model.parameters[0].name: 1.5 * model.parameters[0].default
+                                   + 0.25})
+    for original in (model, changed):
+        copy = pickle.loads(pickle.dumps(original))
+        assert type(copy) is type(original) and repr(copy) == repr(original)
+        assert dict(copy.params) == dict(original.params)
+        x = np.linspace(0.1, 0.9, original.n_states)
+        u = np.full(original.n_inputs, 0.3)
+        np.testing.assert_array_equal(copy.rhs(0.2, x, u), original.rhs(0.2, x, u))
+
+
+def test_a_furuta_with_full_inertia_pickles_with_its_option():
+    import pickle
+
+    from dynalab.models import FurutaPendulum
+
+    copy = pickle.loads(pickle.dumps(FurutaPendulum(full=True, m1=0.3)))
+    assert copy.full is True and copy.m1 == 0.3

@@ -71,3 +71,17 @@ def test_odd_pairs_and_bad_options_argument():
         odeset("RelTol")
     with pytest.raises(TypeError, match="odeset"):
         dynalab.ode45(lambda t, y: -y, [0, 1], [1.0], {"RelTol": 1e-6})
+
+
+def test_options_pickle_to_equal_options():
+    # what a worker process receives with a sweep's chunk
+    import pickle
+
+    import numpy as np
+
+    from dynalab import odeset
+
+    opts = odeset(RelTol=1e-6, AbsTol=np.array([1e-8, 1e-7]), Refine=1, MaxStep=0.1)
+    copy = pickle.loads(pickle.dumps(opts))
+    assert copy == opts and copy.items().__len__() == 4
+    assert copy.AbsTol.tolist() == [1e-8, 1e-7]

@@ -177,6 +177,11 @@ class OdeOptions:
     def copy(self) -> "OdeOptions":
         return OdeOptions(**dict(self.items()))
 
+    def __reduce__(self):
+        # Pickled as the options that are set (the slots' state would go through the
+        # case-insensitive __setattr__): for process pools and Dask workers.
+        return _options_from, (dict(self.items()),)
+
     def __repr__(self) -> str:
         inner = ", ".join(f"{k}={v!r}" for k, v in self.items())
         return f"odeset({inner})"
@@ -234,3 +239,8 @@ def odeget(options: OdeOptions | None, name: str, default: Any = None) -> Any:
                         .format(got=type(options).__name__))
     value = options._values[canonical]
     return default if value is None else value
+
+
+def _options_from(values: dict) -> OdeOptions:
+    """The options ``values`` (name -> value) as an OdeOptions (for pickle)."""
+    return OdeOptions(**values)

@@ -43,6 +43,11 @@ from .texts import class_or_instance_method, translated
 __all__ = ["Parameter", "Model", "MechanicalModel", "MassMatrixError", "solve_spd",
            "not_spd_error", "check_state", "rate_unit"]
 
+def _rebuilt_model(cls, options, params):
+    """The model of class ``cls`` with these options and parameters (for pickle)."""
+    return cls(**options, **params)
+
+
 class Model:
     """Base class of every dynalab model: ``dx/dt = rhs(t, x, u)``.
 
@@ -186,6 +191,12 @@ class Model:
             A new model of the same class; this one is unchanged.
         """
         return type(self)(**self._options(), **{**self._params, **changes})
+
+    def __reduce__(self):
+        # Pickled as "the class, called with its options and parameters" (the parameters
+        # live in a read-only mappingproxy, which does not pickle): what a Dask worker or
+        # a process pool receives is built again by __init__, derived constants included.
+        return _rebuilt_model, (type(self), self._options(), dict(self._params))
 
     def __repr__(self) -> str:
         parts = [f"{k}={v!r}" for k, v in self._options().items()]
