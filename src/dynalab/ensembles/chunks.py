@@ -19,7 +19,7 @@ from ..i18n import _
 from .._progress import Progress
 from ..solvers.step_control import SolverWarning
 from .outputs import chunk_output, merge_outputs
-from .sampling import draw_all
+from .sampling import draw_all, place_draws
 
 __all__ = ["ChunkSpec", "DEFAULT_CHUNK", "check_chunk", "chunk_bounds", "run_chunk",
            "run_chunks"]
@@ -76,22 +76,7 @@ def _chunk_values(spec: ChunkSpec, start: int, stop: int):
     U = None if spec.U is None else spec.U[start:stop].copy()
     P = {name: arr[start:stop].copy() for name, arr in spec.P.items()}
     samples = draw_all(spec.randoms, spec.seed, start, stop) if spec.randoms else {}
-    domain = {p.name: p for p in spec.model.parameters}
-    problems: dict[int, str] = {}
-    for stream, where, key, _dist in spec.randoms:
-        values = samples[stream]
-        if where == "x0":
-            X0[:, key] = values
-        elif where == "u":
-            U[:, key] = values
-        else:
-            for j, value in enumerate(values.tolist()):
-                _value, problem = domain[key].check(value)
-                if problem and j not in problems:
-                    problems[j] = _("variant {i}: the sampled value of params[{name!r}] is "
-                                    "outside its domain: {problem}").format(
-                                        i=start + j, name=key, problem=problem)
-            P[key] = values.copy()
+    problems = place_draws(spec.model.parameters, spec.randoms, samples, X0, U, P, start)
     return X0, U, P, samples, problems
 
 

@@ -26,7 +26,8 @@ import numpy as np
 from ..i18n import _
 
 __all__ = ["Distribution", "Normal", "Uniform", "LogNormal", "dist", "grid", "BLOCK",
-           "check_seed", "check_n", "fresh_seed", "split_random", "draw_all", "draw_variants"]
+           "check_seed", "check_n", "fresh_seed", "split_random", "draw_all", "draw_variants",
+           "place_draws"]
 
 #: Variants per block of a stream (the draws do not depend on any other chunking).
 BLOCK = 1024
@@ -326,10 +327,26 @@ def draw_variants(parameters, randoms, seed: int, X0, U, P) -> dict:
     """Fill X0, U and P with the draws of ``randoms`` (in place); the drawn values.
 
     ``parameters``: the model's :class:`Parameter` list; a drawn value outside a
-    parameter's domain raises one line naming the variant (for now: the chunked outputs
-    will mark that variant failed instead, ``docs/ensembles-design.md``)."""
+    parameter's domain raises one line naming the variant (the chunked outputs mark that
+    variant failed instead: `place_draws`, `dynalab.ensembles.chunks`)."""
     samples = draw_all(randoms, seed, 0, len(X0))
+    problems = place_draws(parameters, randoms, samples, X0, U, P)
+    if problems:
+        raise ValueError(problems[min(problems)])
+    return samples
+
+
+def place_draws(parameters, randoms, samples, X0, U, P, start: int = 0) -> dict:
+    """Write the drawn ``samples`` of variants ``start, start + 1, ...`` into X0, U and P.
+
+    Returns
+    -------
+    dict
+        Row (0-based in X0) -> the one-line message of its first sampled parameter value
+        outside the parameter's domain; empty when every value is valid.
+    """
     params = {p.name: p for p in parameters}
+    problems: dict[int, str] = {}
     for stream, where, key, _dist in randoms:
         values = samples[stream]
         if where == "x0":
@@ -337,11 +354,11 @@ def draw_variants(parameters, randoms, seed: int, X0, U, P) -> dict:
         elif where == "u":
             U[:, key] = values
         else:
-            for i, value in enumerate(values.tolist()):
+            for j, value in enumerate(values.tolist()):
                 _value, problem = params[key].check(value)
-                if problem:
-                    raise ValueError(_("variant {i}: the sampled value of params[{name!r}] is "
-                                       "outside its domain: {problem}")
-                                     .format(i=i, name=key, problem=problem))
+                if problem and j not in problems:
+                    problems[j] = _("variant {i}: the sampled value of params[{name!r}] is "
+                                    "outside its domain: {problem}").format(
+                                        i=start + j, name=key, problem=problem)
             P[key] = values.copy()  # res.samples stays what was drawn
-    return samples
+    return problems
