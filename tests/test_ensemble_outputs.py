@@ -281,3 +281,18 @@ def test_the_callables_own_warnings_go_through():
         res = dynalab.sweep(Scara(), (0, 0.1), u=U0, n=3, seed=0,
                             params={"m1": dist.normal(15.0, 0.1)}, output=f)
     assert res.success.all()
+
+
+def test_a_spec_of_a_million_variants_pickles_in_a_few_kilobytes():
+    """Values shared by all variants travel as one row (what a Dask worker receives)."""
+    spec = _spec_of_final()
+    big = dataclasses.replace(spec, X0=np.broadcast_to(spec.X0[0], (10 ** 6, spec.X0.shape[1])),
+                              U=np.broadcast_to(spec.U[0], (10 ** 6, spec.U.shape[1])),
+                              P={name: np.broadcast_to(arr[0], (10 ** 6,))
+                                 for name, arr in spec.P.items()})
+    data = pickle.dumps(big)
+    assert len(data) < 20_000
+    back = pickle.loads(data)
+    assert back.size == 10 ** 6
+    np.testing.assert_array_equal(back.X0[123_456], spec.X0[0])
+    np.testing.assert_array_equal(back.U[-1], spec.U[0])

@@ -28,7 +28,7 @@ import numpy as np
 from ._progress import Progress
 from .i18n import _, check_language, language, ngettext
 from ._validation import check_options, check_tspan
-from .ensembles.chunks import ChunkSpec, check_chunk, run_chunks
+from .ensembles.chunks import ChunkSpec, check_chunk, run_ensemble
 from .ensembles.outputs import check_output
 from .ensembles.sampling import check_n, check_seed, draw_variants, fresh_seed, split_random
 from .result import OdeResult
@@ -41,6 +41,7 @@ from .solvers.loop_choice import choose_loop
 from .solvers.step_control import STOP_CODES, SolverWarning, step_stats, stop_message
 from .solvers.store import assemble_output
 from .solvers.vectorised import SCALAR_TAIL, integrate_columns
+from .sweep_result import SweepResult
 
 __all__ = ["sweep", "SweepResult", "STAGE_SUMS"]
 
@@ -48,91 +49,6 @@ __all__ = ["sweep", "SweepResult", "STAGE_SUMS"]
 #: einsum where it rounds each product as the scalar loop does, else multiply and add;
 #: "multiply-add" always (what builds whose einsum fuses take, NumPy's aarch64 wheels).
 STAGE_SUMS = ("auto", "multiply-add")
-
-
-class SweepResult:
-    """The variants of a sweep: ``len(batch)``, ``batch[i]`` (a SimulationResult).
-
-    Attributes
-    ----------
-    model : Model
-        The base model (each variant's own model has its parameters).
-    size : int
-        Number of variants.
-    x0 : ndarray, shape (size, n_states)
-    u : ndarray, shape (size, n_inputs), or None for a shared signal
-    params : dict
-        Parameter values per variant, name -> ndarray (size,), for the swept ones.
-    stats : list of OdeStats
-    success : ndarray of bool, shape (size,)
-    vectorised : bool
-        True if the variants were integrated together.
-    lang : str or None
-        The language of ``sweep(..., lang=)`` (None: not given): ``batch[i]`` is made
-        in it (its messages) and keeps it (its figures).
-    seed : int or None
-        The seed the random values were drawn from (``sweep(..., seed=)``, or the fresh
-        one drawn for ``seed=None``): give it back to repeat the run. None: nothing random.
-    samples : dict
-        The drawn values, stream name (``"params.m1"``, ``"x0[1]"``, ``"u[0]"``) ->
-        ndarray (size,); only the random ones.
-    """
-
-    def __init__(self, model, size, x0, u, params, builder, stats, success, vectorised,
-                 final_states=None):
-        self.model = model
-        self.size = size
-        self.x0 = x0
-        self.u = u
-        self.params = params
-        self._builder = builder
-        self._cache: dict = {}
-        self._stats = stats  # a list, or a function making it (on first use)
-        self.success = success
-        self.vectorised = vectorised
-        self._final_states = final_states  # (size, n_states), or None: read from batch[i]
-        self.lang = None  # sweep(..., lang=)
-        self.seed = None  # sweep(..., seed=), or the fresh one
-        self.samples: dict = {}
-
-    @property
-    def stats(self) -> list:
-        """Each variant's `OdeStats` (steps, failed attempts, evaluations)."""
-        if callable(self._stats):
-            self._stats = self._stats()
-        return self._stats
-
-    def __len__(self) -> int:
-        return self.size
-
-    def __getitem__(self, i: int) -> SimulationResult:
-        if not isinstance(i, (int, np.integer)) or isinstance(i, bool):
-            raise TypeError(_("batch index must be an integer, got {got}")
-                            .format(got=type(i).__name__))
-        if not -self.size <= i < self.size:
-            raise IndexError(_("variant {i} out of range (the sweep has {size})")
-                             .format(i=i, size=self.size))
-        i = int(i) % self.size
-        if i not in self._cache:
-            with language(self.lang):  # its message in the sweep's language
-                variant = self._builder(i)
-            if variant.lang is None:
-                variant.lang = self.lang
-            self._cache[i] = variant
-        return self._cache[i]
-
-    def __iter__(self):
-        return (self[i] for i in range(self.size))
-
-    def final_states(self) -> np.ndarray:
-        """The state at the end of each variant's run, shape (size, n_states)."""
-        if self._final_states is not None:
-            return self._final_states.copy()
-        return np.array([self[i].x[-1] for i in range(self.size)])
-
-    def __repr__(self) -> str:
-        return (f"SweepResult(model={self.model.name!r}, size={self.size}, "
-                f"vectorised={self.vectorised}, failed={int(np.sum(~self.success))})")
 
 
 def _batch_size(name, value, current):
@@ -209,9 +125,10 @@ def _prepare(model, x0, u, params, count=None):
     size = 1 if size is None else size
     if size == 0:
         raise ValueError(_("the sweep has no variants (a batch axis of length 0)"))
-    X0 = np.broadcast_to(x0_arr, (size, n)).astype(float)
-    U = None if u_arr is None else np.broadcast_to(u_arr, (size, m)).astype(float)
-    P = {name: np.broadcast_to(arr, (size,)).astype(float) for name, arr in swept.items()}
+    # Read-only views: a shared value stays one row (memory flat in the number of variants)
+    X0 = np.broadcast_to(x0_arr, (size, n))
+    U = None if u_arr is None else np.broadcast_to(u_arr, (size, m))
+    P = {name: np.broadcast_to(arr, (size,)) for name, arr in swept.items()}
     for _stream, where, key, _dist in randoms:
         if where == "params" and key not in valid:
             raise TypeError(_("params: {model} has no parameter {name!r}; valid: {valid}")
@@ -230,7 +147,8 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
           options=None, solver="ode45", progress=None, *, reltol=None, abstol=None,
           refine=None, max_step=None, initial_step=None, max_steps=None,
           max_rows=None, scalar_tail=SCALAR_TAIL, stage_sums="auto",
-          lang=None, n=None, seed=None, chunk=None, output="full"):
+          lang=None, n=None, seed=None, chunk=None, output="full", client=None,
+          store=None):
     """Simulate many variants of ``model`` at once.
 
     Parameters
@@ -285,6 +203,14 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
         ``f(res_i)`` returning a number or a 1-D sequence of numbers per variant, an
         `EnsembleValues` (``values``). With these two a failing variant (its run stops
         early, ``f`` raises) is marked failed with its message and the others go on.
+    client : None, "local", distributed.Client or str, optional
+        Where the chunks run (keyword only): None, here in this process; "local", a
+        ``distributed.LocalCluster`` sized to the machine, started and closed by the call;
+        a ``distributed.Client``; or a scheduler's address (``"tcp://HOST:8786"``). Needs
+        the extra ``dynalab[cluster]``. The same numbers as here, variant by variant.
+    store : str or path-like, optional
+        A folder that receives every variant's run, chunk by chunk as the chunks complete
+        (keyword only), whatever the `output`.
 
     Returns
     -------
@@ -329,13 +255,15 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
         result = _sweep(model, tspan, x0, u, params, options, solver, progress,
                         scalar_tail, stage_sums, reltol=reltol, abstol=abstol, refine=refine,
                         max_step=max_step, initial_step=initial_step, max_steps=max_steps,
-                        max_rows=max_rows, n=n, seed=seed, chunk=chunk, output=output)
+                        max_rows=max_rows, n=n, seed=seed, chunk=chunk, output=output,
+                        client=client, store=store)
     result.lang = lang
     return result
 
 
 def _sweep(model, tspan, x0, u, params, options, solver, progress, scalar_tail, stage_sums,
-           n=None, seed=None, chunk=None, output="full", **keywords):
+           n=None, seed=None, chunk=None, output="full", client=None, store=None,
+           **keywords):
     """:func:`sweep` in the language chosen (``keywords``: the option shortcuts)."""
     seed = None if seed is None else check_seed(seed)
     chunk, output = check_chunk(chunk), check_output(output)
@@ -348,10 +276,14 @@ def _sweep(model, tspan, x0, u, params, options, solver, progress, scalar_tail, 
     samples = {}
     if randoms:
         seed = fresh_seed() if seed is None else seed
-    if chunk is not None or not (isinstance(output, str) and output == "full"):
+    if chunk is not None or client is not None or store is not None \
+            or not (isinstance(output, str) and output == "full"):
         spec = ChunkSpec(model, solver, tspan_arr, opts, X0, U, signal, P, randoms, seed,
-                         tuning, _run, output)
-        return run_chunks(spec, chunk, progress)
+                         tuning, _run, output, store=store)
+        return run_ensemble(spec, chunk, progress, client)
+    # one run of all the variants: arrays of their own (X0, U, P are broadcast views)
+    X0, U = X0.copy(), None if U is None else U.copy()
+    P = {name: arr.copy() for name, arr in P.items()}
     if randoms:
         samples = draw_variants(model.parameters, randoms, seed, X0, U, P)
     result = _run(model, solver, tspan_arr, opts, size, X0, U, signal, P, progress, tuning)

@@ -18,11 +18,11 @@ import numpy as np
 from ..i18n import _
 from .._progress import Progress
 from ..solvers.step_control import SolverWarning
-from .outputs import chunk_output, merge_outputs
+from .outputs import chunk_output, output_fold
 from .sampling import draw_all, place_draws
 
-__all__ = ["ChunkSpec", "DEFAULT_CHUNK", "check_chunk", "chunk_bounds", "run_chunk",
-           "run_chunks"]
+__all__ = ["ChunkSpec", "DEFAULT_CHUNK", "OrderedFold", "check_chunk", "chunk_bounds",
+           "run_chunk", "run_ensemble"]
 
 #: Variants per chunk when ``chunk=None`` and the output is not "full" (memory stays flat).
 DEFAULT_CHUNK = 4096
@@ -68,6 +68,38 @@ class ChunkSpec:
     runner: Callable
     output: Any = "full"
     params: list = field(default_factory=list)  # the swept parameters' names, in order
+    store: Any = None  # sweep(store=): where each chunk's runs are written
+
+    @property
+    def size(self) -> int:
+        """The number of variants."""
+        return len(self.X0)
+
+    def __getstate__(self):
+        # A value shared by all variants is a broadcast view (one row): pickled as that row,
+        # so a spec sent to a worker does not grow with the number of variants.
+        state = dict(self.__dict__)
+        state["X0"], state["U"] = _compact(self.X0), _compact(self.U)
+        state["P"] = {name: _compact(arr) for name, arr in self.P.items()}
+        return state
+
+    def __setstate__(self, state):
+        state["X0"], state["U"] = _expand(state["X0"]), _expand(state["U"])
+        state["P"] = {name: _expand(arr) for name, arr in state["P"].items()}
+        self.__dict__.update(state)
+
+
+def _compact(arr):
+    """A broadcast view as ("broadcast", its first row, its shape); other arrays as they are."""
+    if isinstance(arr, np.ndarray) and arr.ndim and arr.shape[0] > 1 and arr.strides[0] == 0:
+        return ("broadcast", np.array(arr[0]), arr.shape)
+    return arr
+
+
+def _expand(value):
+    if isinstance(value, tuple) and value and value[0] == "broadcast":
+        return np.broadcast_to(value[1], value[2])
+    return value
 
 
 def _chunk_values(spec: ChunkSpec, start: int, stop: int):
@@ -98,19 +130,60 @@ def run_chunk(spec: ChunkSpec, start: int, stop: int):
                 warnings.simplefilter("ignore", SolverWarning)
             batch = spec.runner(spec.model, spec.solver, spec.tspan, spec.opts, int(good.sum()),
                                 sub[0], sub[1], spec.signal, sub[2], False, spec.tuning)
-    return chunk_output(spec, start, stop, batch, good, problems, X0, U, P, samples)
+    part = chunk_output(spec, start, stop, batch, good, problems, X0, U, P, samples)
+    if spec.store is not None:  # the runs to write, taken off the part by OrderedFold.add
+        from .store import store_part
+
+        part["store"] = store_part(spec, start, stop, batch, good)
+    return part
 
 
-def run_chunks(spec: ChunkSpec, chunk, progress):
-    """All the chunks, here, one after the other; their outputs merged."""
-    size = len(spec.X0)
+class OrderedFold:
+    """The chunks' parts taken in any order, folded into the output in variant order.
+
+    So the result does not depend on the order the chunks complete in (a summary's sums
+    are added in one order: the same bits for any number of workers). A part's runs for
+    ``sweep(store=)`` are written as it arrives."""
+
+    def __init__(self, spec: ChunkSpec, bounds):
+        self.spec = spec
+        self.fold = output_fold(spec)
+        self.starts = [start for start, _stop in bounds]
+        self.next = 0
+        self.pending: dict = {}
+
+    def add(self, part: dict) -> None:
+        stored = part.pop("store", None)
+        if stored is not None:
+            from .store import write_part
+
+            write_part(self.spec.store, part["start"], part["stop"], stored)
+        self.pending[part["start"]] = part
+        while self.next < len(self.starts) and self.starts[self.next] in self.pending:
+            self.fold.add(self.pending.pop(self.starts[self.next]))
+            self.next += 1
+
+    def result(self):
+        """The output, once every part has been added."""
+        return self.fold.result()
+
+
+def run_ensemble(spec: ChunkSpec, chunk, progress, client=None):
+    """All the chunks of ``spec``: here one after the other (``client`` None), or on a
+    Dask cluster (:mod:`.distributed`); their parts folded into the sweep's result."""
+    size = spec.size
     bounds = chunk_bounds(size, chunk, spec.output)
     if progress is None:  # as the unchunked sweep
         progress = size >= 100 and hasattr(sys.stderr, "isatty") and sys.stderr.isatty()
     bar = Progress(size, progress)
-    parts = []
-    for start, stop in bounds:
-        parts.append(run_chunk(spec, start, stop))
-        bar.update(stop)
+    fold = OrderedFold(spec, bounds)
+    if client is None:
+        for start, stop in bounds:
+            fold.add(run_chunk(spec, start, stop))
+            bar.update(stop)
+    else:
+        from .distributed import run_on_cluster
+
+        run_on_cluster(spec, bounds, client, fold, bar)
     bar.close()
-    return merge_outputs(spec, parts)
+    return fold.result()

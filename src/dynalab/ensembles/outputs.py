@@ -21,7 +21,8 @@ from .._files import atomic_open
 from ..i18n import _, ngettext
 from ..solvers.step_control import SolverWarning
 
-__all__ = ["EnsembleFinal", "EnsembleValues", "check_output", "chunk_output", "merge_outputs"]
+__all__ = ["EnsembleFinal", "EnsembleValues", "PartsFold", "check_output", "chunk_output",
+           "merge_outputs", "output_fold"]
 
 
 def check_output(output):
@@ -228,5 +229,24 @@ def merge_outputs(spec, parts):
                                "and res.messages)",
                                "sweep: {failed} variants of {size} failed (see res.success "
                                "and res.messages)", failed)
-                      .format(failed=failed, size=len(success)), SolverWarning, stacklevel=4)
+                      .format(failed=failed, size=len(success)), SolverWarning, stacklevel=7)
     return result
+
+
+class PartsFold:
+    """The parts of "full", "final" and callable outputs: kept, merged at the end."""
+
+    def __init__(self, spec):
+        self.spec = spec
+        self.parts: list = []
+
+    def add(self, part: dict) -> None:
+        self.parts.append(part)
+
+    def result(self):
+        return merge_outputs(self.spec, self.parts)
+
+
+def output_fold(spec):
+    """The fold of ``spec.output``: ``add(part)`` in variant order, then ``result()``."""
+    return PartsFold(spec)

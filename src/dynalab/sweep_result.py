@@ -1,0 +1,95 @@
+"""The result of :func:`dynalab.sweep` with ``output="full"``: every variant's run."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .i18n import _, language
+from .simulation_result import SimulationResult
+
+__all__ = ["SweepResult"]
+
+
+class SweepResult:
+    """The variants of a sweep: ``len(batch)``, ``batch[i]`` (a SimulationResult).
+
+    Attributes
+    ----------
+    model : Model
+        The base model (each variant's own model has its parameters).
+    size : int
+        Number of variants.
+    x0 : ndarray, shape (size, n_states)
+    u : ndarray, shape (size, n_inputs), or None for a shared signal
+    params : dict
+        Parameter values per variant, name -> ndarray (size,), for the swept ones.
+    stats : list of OdeStats
+    success : ndarray of bool, shape (size,)
+    vectorised : bool
+        True if the variants were integrated together.
+    lang : str or None
+        The language of ``sweep(..., lang=)`` (None: not given): ``batch[i]`` is made
+        in it (its messages) and keeps it (its figures).
+    seed : int or None
+        The seed the random values were drawn from (``sweep(..., seed=)``, or the fresh
+        one drawn for ``seed=None``): give it back to repeat the run. None: nothing random.
+    samples : dict
+        The drawn values, stream name (``"params.m1"``, ``"x0[1]"``, ``"u[0]"``) ->
+        ndarray (size,); only the random ones.
+    """
+
+    def __init__(self, model, size, x0, u, params, builder, stats, success, vectorised,
+                 final_states=None):
+        self.model = model
+        self.size = size
+        self.x0 = x0
+        self.u = u
+        self.params = params
+        self._builder = builder
+        self._cache: dict = {}
+        self._stats = stats  # a list, or a function making it (on first use)
+        self.success = success
+        self.vectorised = vectorised
+        self._final_states = final_states  # (size, n_states), or None: read from batch[i]
+        self.lang = None  # sweep(..., lang=)
+        self.seed = None  # sweep(..., seed=), or the fresh one
+        self.samples: dict = {}
+
+    @property
+    def stats(self) -> list:
+        """Each variant's `OdeStats` (steps, failed attempts, evaluations)."""
+        if callable(self._stats):
+            self._stats = self._stats()
+        return self._stats
+
+    def __len__(self) -> int:
+        return self.size
+
+    def __getitem__(self, i: int) -> SimulationResult:
+        if not isinstance(i, (int, np.integer)) or isinstance(i, bool):
+            raise TypeError(_("batch index must be an integer, got {got}")
+                            .format(got=type(i).__name__))
+        if not -self.size <= i < self.size:
+            raise IndexError(_("variant {i} out of range (the sweep has {size})")
+                             .format(i=i, size=self.size))
+        i = int(i) % self.size
+        if i not in self._cache:
+            with language(self.lang):  # its message in the sweep's language
+                variant = self._builder(i)
+            if variant.lang is None:
+                variant.lang = self.lang
+            self._cache[i] = variant
+        return self._cache[i]
+
+    def __iter__(self):
+        return (self[i] for i in range(self.size))
+
+    def final_states(self) -> np.ndarray:
+        """The state at the end of each variant's run, shape (size, n_states)."""
+        if self._final_states is not None:
+            return self._final_states.copy()
+        return np.array([self[i].x[-1] for i in range(self.size)])
+
+    def __repr__(self) -> str:
+        return (f"SweepResult(model={self.model.name!r}, size={self.size}, "
+                f"vectorised={self.vectorised}, failed={int(np.sum(~self.success))})")
