@@ -45,7 +45,8 @@ logs=$(mktemp -d)
 
 apt=()
 [ "$with_octave" = 1 ] && apt+=(octave octave-control)
-[ "$with_debian" = 1 ] && apt+=(python3-numpy python3-scipy python3-matplotlib python3-sympy python3-pytest)
+[ "$with_debian" = 1 ] && apt+=(python3-numpy python3-scipy python3-matplotlib python3-sympy python3-pytest
+                                python3-dask python3-distributed python3-tqdm)
 
 times=()
 failed=()
