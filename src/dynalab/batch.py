@@ -208,9 +208,16 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
         ``distributed.LocalCluster`` sized to the machine, started and closed by the call;
         a ``distributed.Client``; or a scheduler's address (``"tcp://HOST:8786"``). Needs
         the extra ``dynalab[cluster]``. The same numbers as here, variant by variant.
-    store : str or path-like, optional
+    store : str, path-like or dynalab.ensembles.store.Store, optional
         A folder that receives every variant's run, chunk by chunk as the chunks complete
-        (keyword only), whatever the `output`.
+        (keyword only), whatever the `output` (:mod:`dynalab.ensembles.store`): one file
+        per chunk (``variants-000000-004095.npz``), the long table of columns ``variant``,
+        ``t``, the states and the inputs by name, written atomically, and a
+        ``manifest.json`` of the run and the chunks done. A name ending in ``.parquet``
+        (or ``Store(path, format="parquet")``) writes Parquet (``dynalab[parquet]``;
+        MATLAB: ``parquetread``). The folder must be new or empty. Read it back with
+        ``dynalab.ensembles.store.load_store(path)`` (``variant(i)``, ``table()``,
+        ``to_csv(i, path)`` for Octave).
 
     Returns
     -------
