@@ -1,5 +1,5 @@
-"""The ``dynalab`` command line: ``list``, ``show``, ``run``, ``animate``, ``paper``, ``demo``,
-``export-m``, ``compare``, ``serve``.
+"""The ``dynalab`` command line: ``list``, ``show``, ``run``, ``animate``, ``sweep``,
+``paper``, ``demo``, ``export-m``, ``compare``, ``serve``.
 
 Every failure ends in one clear line on stderr and exit code 2, never a traceback
 (Ctrl-C: one line and exit code 130). Exit code 1 means the run finished but with a
@@ -12,7 +12,8 @@ on any command, read before the parser is built, else the environment (``LANGUAG
 (`HelpFormatter`, `Parser`). Numbers and the files written never change with the language.
 
 This module is the parser and `main`; the commands live beside it: `cli_show`
-(``list``, ``show``), `cli_run` (``run``, ``animate``, ``paper``, ``demo``),
+(``list``, ``show``), `cli_run` (``run``, ``animate``, ``paper``, ``demo``), `cli_sweep`
+(``sweep``),
 `cli_octave` (``export-m``, ``compare``), `cli_serve` (``serve``), `cli_control`
 (``--control``, ``show --linear``), on the shared `cli_common` (errors, argument
 checks), `cli_text` (what is printed) and `cli_outputs` (the files written).
@@ -236,7 +237,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     for command, default_format in (("run", "csv,png"), ("animate", "gif")):
         _add_run_parser(sub, command, default_format)
+    from .cli_sweep import add_sweep_parser
 
+    add_sweep_parser(sub)
     _add_other_parsers(sub)
     return parser
 
