@@ -86,6 +86,20 @@ def test_vary_and_sample_give_n_samples_per_grid_point(tmp_path, capsys):
     np.testing.assert_array_equal(data[:, 2], dist.uniform(0, 0.2).sample(9, "params.B1", 0, 12))
 
 
+def test_model_file_with_sampled_state_and_input_equals_sweep(tmp_path, capsys):
+    pendulum = os.path.join(os.path.dirname(SRC), "examples", "models", "damped_pendulum.toml")
+    code, out, _err = _run(capsys, "sweep", pendulum, "--t", "0,1", "--vary", "b=0:0.4:3",
+                           "--sample", "x0[0]=normal(1,0.1)", "--sample", "u[0]=uniform(0,0.1)",
+                           "-n", "2", "--seed", "1", "--output", "final", "--out", str(tmp_path))
+    assert code == 0 and "6 variants, 0 failed" in out
+    ref = dynalab.sweep(pendulum, (0, 1), x0=[dist.normal(1, 0.1), 0.0],
+                        u=[dist.uniform(0, 0.1)], n=6, seed=1, output="final",
+                        params={"b": np.repeat(np.linspace(0, 0.4, 3), 2)})
+    header, data = _csv(tmp_path / "final.csv")
+    assert header == ["index", "b", "th", "dth", "t_final", "success"]
+    np.testing.assert_array_equal(data[:, 2:-1], _final_columns(ref))
+
+
 GOOD = [("m1=normal(15,1.5)", ("params", "m1", dist.normal(15, 1.5))),
         ("  x0[2] = uniform( -0.1 , 0.1 ) ", ("x0", 2, dist.uniform(-0.1, 0.1))),
         ("u[0]=lognormal(0,0.25)", ("u", 0, dist.lognormal(0, 0.25))),

@@ -161,3 +161,21 @@ def test_to_csv_of_one_variant_for_octave(tmp_path):
 def test_load_store_of_a_plain_folder_says_so(tmp_path):
     with pytest.raises(ValueError, match="not a dynalab store"):
         load_store(tmp_path)
+
+
+def test_an_interrupted_store_is_not_mixed_with_other_chunk_sizes(tmp_path):
+    folder = tmp_path / "runs"
+
+    calls = []
+
+    def stop_in_second_chunk(res):  # Ctrl-C while chunk [4, 8) runs
+        calls.append(1)
+        if len(calls) == 6:
+            raise KeyboardInterrupt
+        return 0.0
+
+    with pytest.raises(KeyboardInterrupt):
+        _sweep(str(folder), output=stop_in_second_chunk)
+    with pytest.raises(ValueError, match="the folder is not empty"):
+        _sweep(str(folder), chunk=3)
+    assert load_store(folder).manifest["chunks"] == [[0, 4]]

@@ -156,6 +156,8 @@ def _randoms(args, model, x0, u):
             continue
         values, size, flag = (x0, model.n_states, "x0") if where == "x0" else (u, model.n_inputs,
                                                                                "u")
+        if where == "u" and values is None and not callable(model.default_u):
+            u = values = [float(v) for v in np.ravel(model.default_u)]
         if values is None or callable(values):
             raise CliError(_("--sample {text!r}: u[i] needs constant numbers in --u")
                            .format(text=text))

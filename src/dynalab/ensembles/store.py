@@ -213,6 +213,10 @@ def write_part(store, start: int, stop: int, stored: dict) -> str:
     folder = os.path.abspath(store.path)
     _open_record(store, stored["run"])
     record, table = _OPEN[folder], stored["table"]
+    if any(a < stop and start < b and [a, b] != [start, stop] for a, b in record["chunks"]):
+        # an interrupted run of other chunk sizes: its files are not this run's
+        raise ValueError(_("store {path}: the folder is not empty (it holds another run's "
+                           "files); give a new or empty folder").format(path=store.path))
     path = os.path.join(folder, chunk_file(start, stop, store.format))
     if store.format == "npz":
         with atomic_open(path, "wb") as fh:
