@@ -63,6 +63,17 @@ def test_stored_rows_equal_simulate_bit_for_bit(tmp_path, fmt):
         np.testing.assert_array_equal(arrow.column("q1").to_numpy(), table["q1"])
 
 
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_two_runs_write_the_same_bytes(tmp_path, fmt):
+    ext = ".parquet" if fmt == "parquet" else ""
+    _sweep(str(tmp_path / f"a{ext}"), chunk=4)
+    _sweep(str(tmp_path / f"b{ext}"), chunk=4, output="full")
+    names = sorted(os.listdir(tmp_path / f"a{ext}"))
+    assert names == sorted(os.listdir(tmp_path / f"b{ext}")) and len(names) == 4
+    for name in names:
+        assert (tmp_path / f"a{ext}" / name).read_bytes() == (tmp_path / f"b{ext}" / name).read_bytes()
+
+
 def test_store_object_chooses_parquet_and_npz_by_name(tmp_path):
     assert Store(str(tmp_path / "a.parquet")).format == "parquet"
     assert Store(str(tmp_path / "a")).format == "npz"

@@ -36,6 +36,7 @@ DEFAULT_TIMES = 101
 def add_sweep_parser(sub) -> None:
     """The ``sweep`` sub-command and its flags (registered by :mod:`dynalab.cli`)."""
     from .cli_common import MODEL_HELP
+    from .ensembles.chunks import DEFAULT_CHUNK
 
     p = sub.add_parser("sweep", help=_("run many variants of a model (grid and/or Monte "
                                        "Carlo) and write a summary or the final states"),
@@ -67,7 +68,8 @@ def add_sweep_parser(sub) -> None:
                               "(needs dynalab[cluster])"))
     where.add_argument("--local", action="store_true",
                        help=_("run on a Dask cluster of this computer's cores"))
-    p.add_argument("--chunk", type=int, help=_("variants per chunk (default 4096)"))
+    p.add_argument("--chunk", type=int, help=_("variants per chunk (default {n})")
+                   .format(n=DEFAULT_CHUNK))
     p.add_argument("--solver", default="ode45", choices=("ode45", "ode23"),
                    help=_("ode45 (default) or ode23"))
     add_option_flags(p)

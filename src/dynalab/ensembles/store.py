@@ -16,6 +16,11 @@ The folder holds one file per chunk, named by its variant range
   (workers need no shared disk), to a temporary name and moved with ``os.replace``: a crash
   or Ctrl-C leaves only whole chunk files, and the manifest (also replaced whole) lists the
   chunks done. The same chunk bounds give the same bytes, whatever order the chunks came in;
+* reading it elsewhere: MATLAB (R2019a and later) reads a Parquet chunk with
+  ``T = parquetread("runs.parquet/variants-000000-004095.parquet");`` and one variant with
+  ``v = T(T.variant == 7, :);``; Python reads either format with :func:`load_store`; GNU
+  Octave (no Parquet, no ``.npz``) reads ``load_store(path).to_csv(7, "v7.csv")`` with
+  ``data = dlmread("v7.csv", ",", 1, 0);``;
 * the manifest records the run (model, n, seed, states, inputs, format, time span). A folder
   that holds anything else (another run's files) is refused with one line: a store starts
   empty or absent. Memory: one chunk's rows at a time.
