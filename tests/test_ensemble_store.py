@@ -115,6 +115,16 @@ def test_a_non_empty_foreign_folder_is_refused(tmp_path):
     assert os.listdir(folder) == ["notes.txt"]
 
 
+def test_a_foreign_folder_is_refused_before_any_variant_runs(tmp_path):
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    (folder / "notes.txt").write_text("my thesis")
+    calls = []
+    with pytest.raises(ValueError, match="the folder is not empty"):
+        _sweep(str(folder), output=lambda r: calls.append(1) or 0.0)
+    assert calls == []
+
+
 def test_a_finished_store_is_not_overwritten_by_a_new_run(tmp_path):
     folder = tmp_path / "runs"
     _sweep(str(folder))

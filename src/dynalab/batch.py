@@ -287,6 +287,10 @@ def _sweep(model, tspan, x0, u, params, options, solver, progress, scalar_tail, 
             or not (isinstance(output, str) and output == "full"):
         spec = ChunkSpec(model, solver, tspan_arr, opts, X0, U, signal, P, randoms, seed,
                          tuning, _run, output, store=store)
+        if store is not None:  # a folder of another run is refused before any work
+            from .ensembles.store import open_store
+
+            spec.store = open_store(store, spec)
         return run_ensemble(spec, chunk, progress, client)
     # one run of all the variants: arrays of their own (X0, U, P are broadcast views)
     X0, U = X0.copy(), None if U is None else U.copy()
