@@ -30,6 +30,7 @@ from .i18n import _, check_language, language, ngettext
 from ._validation import check_options, check_tspan
 from .ensembles.chunks import ChunkSpec, check_chunk, run_ensemble
 from .ensembles.outputs import check_output
+from .ensembles.summary import Summary
 from .ensembles.sampling import check_n, check_seed, draw_variants, fresh_seed, split_random
 from .result import OdeResult
 from .signals import as_input
@@ -197,12 +198,16 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
         Variants per chunk (keyword only, >= 1): each chunk draws and runs its variants
         on its own, the same numbers bit for bit. None: one chunk for output "full",
         chunks of ``DEFAULT_CHUNK`` (4096) variants for the other outputs.
-    output : {"full", "final"} or callable, optional
+    output : {"full", "final", "summary"}, callable or Summary, optional
         What is kept (keyword only): "full" the runs (a SweepResult); "final" an
         `EnsembleFinal` (``t_final``, ``x_final``, ``success``, ``messages``, ``to_csv``);
         ``f(res_i)`` returning a number or a 1-D sequence of numbers per variant, an
-        `EnsembleValues` (``values``). With these two a failing variant (its run stops
-        early, ``f`` raises) is marked failed with its message and the others go on.
+        `EnsembleValues` (``values``); "summary" (or ``dynalab.ensembles.Summary(times,
+        quantiles, capacity)``) an `EnsembleSummary` on a common time grid (default: the
+        tspan's times if it lists more than 2, else 101 times): ``mean``, ``std``, ``min``,
+        ``max``, ``quantiles`` (5/50/95 %), ``count`` per time, ``to_csv``, ``plot`` (the
+        bands), in memory flat in n. With these a failing variant (its run stops early,
+        ``f`` raises) is marked failed with its message and the others go on.
     client : None, "local", distributed.Client or str, optional
         Where the chunks run (keyword only): None, here in this process; "local", a
         ``distributed.LocalCluster`` sized to the machine, started and closed by the call;
@@ -272,6 +277,9 @@ def _sweep(model, tspan, x0, u, params, options, solver, progress, scalar_tail, 
     tuning = _vectorised_tuning(scalar_tail, stage_sums)
     tspan_arr = check_tspan(tspan)
     opts = check_options(options)
+    if isinstance(output, Summary):  # its time grid, where the chunks' runs give output
+        output = output.on(tspan_arr)
+        tspan_arr = output.run_tspan
     size, X0, U, signal, P, randoms = _prepare(model, x0, u, params, n)
     samples = {}
     if randoms:

@@ -5,13 +5,17 @@ draws that :func:`dynalab.sweep` takes with ``n=`` and ``seed=``). Slice 2:
 :mod:`.chunks` (``sweep(chunk=)``, the chunk's task :func:`run_chunk`) and
 :mod:`.outputs` (``sweep(output="final")`` -> :class:`EnsembleFinal`, ``output=f`` ->
 :class:`EnsembleValues`). For the summaries to come: :mod:`.quantiles`
-(:class:`QuantileSketch`, mergeable, exact up to its capacity).
+(:class:`QuantileSketch`, mergeable, exact up to its capacity) and :mod:`.summary`
+(``sweep(output="summary")`` -> :class:`EnsembleSummary`, :class:`Summary` for its times,
+levels and capacity).
 """
 
 from .chunks import DEFAULT_CHUNK, ChunkSpec, run_chunk
 from .outputs import EnsembleFinal, EnsembleValues
 from .quantiles import QuantileSketch
+from .summary import EnsembleSummary, Summary
 from .sampling import Distribution, LogNormal, Normal, Uniform, dist, grid
 
 __all__ = ["Distribution", "Normal", "Uniform", "LogNormal", "dist", "grid",
-           "EnsembleFinal", "EnsembleValues", "ChunkSpec", "run_chunk", "DEFAULT_CHUNK", "QuantileSketch"]
+           "EnsembleFinal", "EnsembleValues", "ChunkSpec", "run_chunk", "DEFAULT_CHUNK", "QuantileSketch",
+           "Summary", "EnsembleSummary"]

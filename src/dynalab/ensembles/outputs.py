@@ -4,7 +4,9 @@
 * ``"final"``: :class:`EnsembleFinal`, the end time, final state, success and message of
   each variant, nothing more per variant;
 * a callable ``f(res_i)``: :class:`EnsembleValues`, the number(s) ``f`` returns for each
-  variant's :class:`dynalab.SimulationResult`.
+  variant's :class:`dynalab.SimulationResult`;
+* ``"summary"`` or a :class:`.summary.Summary`: an :class:`.summary.EnsembleSummary`,
+  mean, std, min, max and quantiles on a common time grid, folded chunk by chunk.
 
 For "final" and callables a variant that fails (its run stops early, a sampled parameter
 outside its domain, ``f`` raising) is marked failed with its message; the others go on.
@@ -20,17 +22,23 @@ import numpy as np
 from .._files import atomic_open
 from ..i18n import _, ngettext
 from ..solvers.step_control import SolverWarning
+from .summary import Summary, SummaryFold, summary_part
 
 __all__ = ["EnsembleFinal", "EnsembleValues", "PartsFold", "check_output", "chunk_output",
            "merge_outputs", "output_fold"]
 
 
 def check_output(output):
-    """``sweep(output=)``: "full", "final" or a callable, or one line naming output."""
-    if callable(output) or (isinstance(output, str) and output in ("full", "final")):
+    """``sweep(output=)``: "full", "final", a callable or a Summary ("summary": the
+    default one), or one line naming output."""
+    if isinstance(output, str) and output == "summary":
+        return Summary()
+    if isinstance(output, Summary) or callable(output) or (
+            isinstance(output, str) and output in ("full", "final")):
         return output
     raise ValueError(_("output must be \"full\", \"final\" or a function f(result) returning "
-                       "numbers, got {got!r}").format(got=output))
+                       "numbers, or \"summary\" (a dynalab.ensembles.Summary), got {got!r}")
+                     .format(got=output))
 
 
 class _Rows:
@@ -139,6 +147,8 @@ def _call(f, res, i):
 
 def chunk_output(spec, start, stop, batch, good, problems, X0, U, P, samples) -> dict:
     """The part of variants [start, stop): ``batch`` ran the ``good`` ones (in order)."""
+    if isinstance(spec.output, Summary):  # nothing per variant: the chunk's statistics
+        return summary_part(spec, start, stop, batch, good, problems)
     part = {"start": start, "stop": stop, "X0": X0, "U": U, "P": P, "samples": samples}
     if isinstance(spec.output, str) and spec.output == "full":
         part["batch"] = batch
@@ -249,4 +259,6 @@ class PartsFold:
 
 def output_fold(spec):
     """The fold of ``spec.output``: ``add(part)`` in variant order, then ``result()``."""
+    if isinstance(spec.output, Summary):
+        return SummaryFold(spec)
     return PartsFold(spec)

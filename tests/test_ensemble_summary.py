@@ -1,0 +1,198 @@
+"""``sweep(output="summary")`` (issue 18): statistics on a common time grid, chunk by chunk.
+
+The references are independent of the summary's code: the unchunked ``output="full"``
+sweep run with ``tspan=times`` (tested against ``simulate`` in test_sweep*.py), its
+states stacked and reduced by NumPy (``np.quantile``, ``np.mean``, ``np.std(ddof=1)``,
+``np.min``/``np.max``), and ranks counted in that full set. The mean and std are summed
+by Chan's parallel update chunk by chunk, NumPy's by a pairwise sum: they agree to
+round-off (1e-13 relative to the largest value), not bit for bit.
+"""
+
+from __future__ import annotations
+
+import csv
+import random
+import warnings
+
+import numpy as np
+import pytest
+
+import dynalab
+from dynalab import dist
+from dynalab.ensembles import EnsembleSummary, Summary, run_chunk
+from dynalab.ensembles.chunks import ChunkSpec, OrderedFold, chunk_bounds
+from dynalab.i18n import language
+from dynalab.models import MassSpringDamper
+from dynalab.solvers.step_control import SolverWarning
+
+TSPAN = (0.0, 1.0)
+TIMES = np.linspace(0.0, 1.0, 21)
+LEVELS = (0.05, 0.25, 0.5, 0.75, 0.95)
+SAMPLED = {"k": dist.normal(20.0, 3.0), "c": dist.uniform(0.5, 1.5)}
+X0 = [dist.uniform(0.5, 1.5), 0.0]
+N = 150
+
+
+def _sweep(n=N, tspan=TIMES, **kw):
+    kw.setdefault("params", SAMPLED)
+    return dynalab.sweep(MassSpringDamper(), tspan, x0=X0, n=n, seed=5, **kw)
+
+
+def _stacked(full, times=TIMES):
+    """The states of every variant at ``times`` (n, T, n_states), from the full sweep."""
+    out = []
+    for i in range(len(full)):
+        res = full[i]
+        assert np.array_equal(res.t, times)
+        out.append(res.x)
+    return np.stack(out)
+
+
+@pytest.fixture(scope="module")
+def full():
+    return _sweep()
+
+
+@pytest.fixture(scope="module")
+def stacked(full):
+    return _stacked(full)
+
+
+def _close(got, want):
+    """Within 1e-13 of the largest magnitude (Chan's sums against NumPy's pairwise)."""
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-13 * np.abs(want).max())
+
+
+def test_explicit_output_times_do_not_change_the_steps():
+    """Octave's rule, which the summary relies on: output at given times is interpolated,
+    the steps (their number and the final state) are those of the 2-point tspan."""
+    model = MassSpringDamper(k=25.0)
+    two = dynalab.simulate(model, TSPAN, x0=[1.0, 0.0])
+    grid = dynalab.simulate(model, TIMES, x0=[1.0, 0.0])
+    assert grid.stats.nsteps == two.stats.nsteps and grid.stats.nfevals == two.stats.nfevals
+    np.testing.assert_array_equal(grid.x[-1], two.x[-1])
+    a, b = _sweep(n=30, tspan=TSPAN), _sweep(n=30, tspan=TIMES)
+    np.testing.assert_array_equal(a.final_states(), b.final_states())
+    assert [s.nsteps for s in a.stats] == [s.nsteps for s in b.stats]
+
+
+@pytest.mark.parametrize("chunk", [None, 1, 7, 64])
+def test_exact_summary_equals_numpy_on_the_full_set(stacked, chunk):
+    res = _sweep(output=Summary(TIMES, LEVELS), chunk=chunk)
+    assert isinstance(res, EnsembleSummary) and res.exact and res.rank_error == 0.0
+    assert res.size == N and res.failed == 0 and res.messages == [] and res.seed == 5
+    np.testing.assert_array_equal(res.t, TIMES)
+    np.testing.assert_array_equal(res.count, np.full(len(TIMES), N))
+    np.testing.assert_array_equal(res.quantiles,
+                                  np.quantile(stacked, LEVELS, axis=0, method="linear"))
+    np.testing.assert_array_equal(res.quantile(0.25), np.quantile(stacked, 0.25, axis=0))
+    np.testing.assert_array_equal(res.min, stacked.min(axis=0))
+    np.testing.assert_array_equal(res.max, stacked.max(axis=0))
+    _close(res.mean, np.mean(stacked, axis=0))
+    _close(res.std, np.std(stacked, axis=0, ddof=1))
+    assert res.state_names == ["x", "dx"] and res.units == ["m", "m/s"]
+
+
+def test_beyond_capacity_each_quantile_within_the_stated_rank_error():
+    n = 2000
+    full = _sweep(n=n)
+    X = _stacked(full)
+    res = _sweep(n=n, output=Summary(TIMES, LEVELS, capacity=50), chunk=300)
+    assert not res.exact and res.rank_error == pytest.approx(2.5 / 50)
+    ordered = np.sort(X, axis=0)
+    for j, q in enumerate(LEVELS):
+        value = res.quantiles[j]
+        # the ranks the returned value holds in the full set: [below, below + equal]
+        below = (ordered < value).sum(axis=0)
+        upto = (ordered <= value).sum(axis=0)
+        assert (upto >= 1).all()          # a value of the set, not an interpolation
+        target = q * n
+        error = np.maximum(0, np.maximum(below - target, target - upto))
+        assert error.max() <= res.rank_error * n, (q, error.max())
+    np.testing.assert_array_equal(res.min, X.min(axis=0))
+    np.testing.assert_array_equal(res.max, X.max(axis=0))
+    _close(res.mean, X.mean(axis=0))
+    _close(res.std, X.std(axis=0, ddof=1))
+
+
+def _spec(**kw):
+    """The ChunkSpec the sweep builds, caught at run_chunk."""
+    from dynalab.ensembles import chunks
+    caught = {}
+    original = chunks.run_chunk
+
+    def spy(spec, start, stop):
+        caught.setdefault("spec", spec)
+        return original(spec, start, stop)
+    chunks.run_chunk = spy
+    try:
+        _sweep(**kw)
+    finally:
+        chunks.run_chunk = original
+    assert isinstance(caught["spec"], ChunkSpec)
+    return caught["spec"]
+
+
+@pytest.mark.parametrize("capacity", [200, 20])
+def test_parts_folded_in_any_completion_order_give_the_same_bits(capacity):
+    """What a cluster does: the parts arrive in any order, OrderedFold folds them in
+    variant order, so the summary is the same bits."""
+    spec = _spec(n=120, output=Summary(TIMES, capacity=capacity), chunk=17)
+    bounds = chunk_bounds(120, 17, spec.output)
+    parts = [run_chunk(spec, a, b) for a, b in bounds]
+    results = []
+    for order in (list(range(len(parts))), random.Random(3).sample(range(len(parts)),
+                                                                   len(parts))):
+        fold = OrderedFold(spec, bounds)
+        for k in order:
+            fold.add(dict(parts[k]) if k else parts[k])
+        results.append(fold.result())
+        parts = [run_chunk(spec, a, b) for a, b in bounds]  # the sketches merged are fresh
+    a, b = results
+    assert a.exact == (capacity == 200)
+    for name in ("mean", "std", "min", "max", "quantiles", "count"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    direct = _sweep(n=120, output=Summary(TIMES, capacity=capacity), chunk=17)
+    np.testing.assert_array_equal(direct.quantiles, a.quantiles)
+
+
+def test_failing_variants_counted_and_reported_the_others_summarised():
+    """A sampled mass below zero (no run) and a stiff spring that hits MaxSteps (a run that
+    stops early: its values count at the times it reached)."""
+    n = 40
+    stiff = np.where(np.arange(n) == 7, 1e6, 20.0)
+    kw = dict(params={"m": dist.normal(0.3, 0.2), "k": stiff}, max_steps=600)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SolverWarning)
+        drawn = _sweep(n=n, output=lambda r: 0.0, **kw)  # only for its draws
+    masses, x0s = drawn.samples["params.m"], drawn.samples["x0[0]"]
+    bad = np.flatnonzero(masses <= 0).tolist()
+    assert bad and 7 not in bad
+    # the reference: each variant alone (simulate), at the times it reached
+    rows, stopped = np.full((n, len(TIMES), 2), np.nan), []
+    for i in sorted(set(range(n)) - set(bad)):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SolverWarning)
+            run = dynalab.simulate(MassSpringDamper(m=masses[i], k=stiff[i]), TIMES,
+                                   x0=[x0s[i], 0.0], max_steps=600)
+        if not run.success:
+            stopped.append(i)
+        rows[i, np.isin(TIMES, run.t)] = run.x[np.isin(run.t, TIMES)]
+    assert stopped == [7]
+    with pytest.warns(SolverWarning) as caught:
+        res = _sweep(n=n, output=Summary(TIMES, LEVELS), chunk=9, **kw)
+    assert len(caught) == 1
+    assert str(caught[0].message).startswith(f"sweep: {res.failed} variants of {n} failed")
+    assert res.failed == len(bad) + 1 and res.size == n
+    assert [i for i, _msg in res.messages] == sorted(bad + [7])[:10]
+    assert "MaxSteps" in dict(res.messages)[7]
+    assert "outside its domain" in dict(res.messages)[bad[0]]
+    count = (~np.isnan(rows[:, :, 0])).sum(axis=0)
+    np.testing.assert_array_equal(res.count, count)
+    assert count[0] == n - len(bad) and count[-1] == n - len(bad) - 1
+    np.testing.assert_array_equal(res.min, np.nanmin(rows, axis=0))
+    np.testing.assert_array_equal(res.max, np.nanmax(rows, axis=0))
+    _close(res.mean, np.nanmean(rows, axis=0))
+    for t in (0, len(TIMES) - 1):
+        values = rows[~np.isnan(rows[:, t, 0]), t]
+        np.testing.assert_array_equal(res.quantiles[:, t], np.quantile(values, LEVELS, axis=0))
