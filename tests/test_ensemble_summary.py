@@ -10,6 +10,7 @@ round-off (1e-13 relative to the largest value), not bit for bit.
 
 from __future__ import annotations
 
+import copy
 import csv
 import random
 import warnings
@@ -144,10 +145,10 @@ def test_parts_folded_in_any_completion_order_give_the_same_bits(capacity):
     for order in (list(range(len(parts))), random.Random(3).sample(range(len(parts)),
                                                                    len(parts))):
         fold = OrderedFold(spec, bounds)
+        fresh = copy.deepcopy(parts)  # the fold merges into the first part's sketches
         for k in order:
-            fold.add(dict(parts[k]) if k else parts[k])
+            fold.add(fresh[k])
         results.append(fold.result())
-        parts = [run_chunk(spec, a, b) for a, b in bounds]  # the sketches merged are fresh
     a, b = results
     assert a.exact == (capacity == 200)
     for name in ("mean", "std", "min", "max", "quantiles", "count"):
@@ -196,3 +197,133 @@ def test_failing_variants_counted_and_reported_the_others_summarised():
     for t in (0, len(TIMES) - 1):
         values = rows[~np.isnan(rows[:, t, 0]), t]
         np.testing.assert_array_equal(res.quantiles[:, t], np.quantile(values, LEVELS, axis=0))
+
+
+def test_times_inside_tspan_take_the_runs_rows_there():
+    """Times that skip t0 and tf: the runs start at t0 all the same (the reference: the
+    full sweep with tspan = [t0, times, tf], its inner rows)."""
+    inner = np.linspace(0.1, 0.9, 9)
+    full = _sweep(n=20, tspan=np.concatenate([[0.0], inner, [1.0]]))
+    X = np.stack([full[i].x[1:-1] for i in range(20)])
+    res = _sweep(n=20, tspan=TSPAN, output=Summary(inner), chunk=6)
+    np.testing.assert_array_equal(res.t, inner)
+    np.testing.assert_array_equal(res.quantiles, np.quantile(X, (0.05, 0.5, 0.95), axis=0))
+
+
+def test_default_times_from_tspan():
+    res = _sweep(n=5, tspan=TSPAN, output="summary")
+    np.testing.assert_array_equal(res.t, np.linspace(0.0, 1.0, 101))
+    assert res.quantile_levels.tolist() == [0.05, 0.5, 0.95] and res.exact
+    listed = _sweep(n=5, tspan=[0.0, 0.25, 0.5, 1.0], output="summary")
+    np.testing.assert_array_equal(listed.t, [0.0, 0.25, 0.5, 1.0])
+    full = _sweep(n=5, tspan=np.linspace(0.0, 1.0, 101))
+    X = np.stack([full[i].x for i in range(5)])
+    np.testing.assert_array_equal(res.quantiles, np.quantile(X, (0.05, 0.5, 0.95), axis=0))
+
+
+def test_a_gridded_sweep_summarised():
+    grid = dynalab.grid(k=np.linspace(10.0, 30.0, 6), c=[0.5, 1.0, 2.0])
+    full = dynalab.sweep(MassSpringDamper(), TIMES, x0=[1.0, 0.0], params=grid)
+    X = _stacked(full)
+    res = dynalab.sweep(MassSpringDamper(), TIMES, x0=[1.0, 0.0], params=grid,
+                        output="summary", chunk=4)
+    assert res.size == 18 and res.seed is None
+    np.testing.assert_array_equal(res.quantiles, np.quantile(X, (0.05, 0.5, 0.95), axis=0))
+    np.testing.assert_array_equal(res.max, X.max(axis=0))
+
+
+@pytest.mark.parametrize("kw, message", [
+    (dict(times=[0.0, 0.5, 0.5]), r"^times must be a non-empty 1-D sequence of increasing "),
+    (dict(times="abc"), r"^times must be a non-empty 1-D"),
+    (dict(times=[0.0, np.nan]), r"^times must be a non-empty 1-D"),
+    (dict(quantiles=[0.5, 1.2]), r"^quantiles must be levels in \[0, 1\], got \[0.5, 1.2\]$"),
+    (dict(quantiles=[0.9, 0.1]), r"^quantiles must be a non-empty 1-D sequence of increasing"),
+    (dict(quantiles=[]), r"^quantiles must be a non-empty"),
+    (dict(capacity=1), r"^capacity must be an integer >= 2 \(the values kept per time "
+                       r"point\), got 1$"),
+    (dict(capacity=True), r"^capacity must be an integer >= 2"),
+    (dict(capacity=20.0), r"^capacity must be an integer >= 2"),
+])
+def test_bad_summary_arguments_one_line(kw, message):
+    with pytest.raises(ValueError, match=message) as info:
+        Summary(**kw)
+    assert "\n" not in str(info.value)
+
+
+def test_bad_times_for_the_tspan_and_bad_outputs():
+    with pytest.raises(ValueError, match=r"^times must lie within tspan \[0.0, 1.0\] s, "
+                                         r"got 0.5 to 2.0$"):
+        _sweep(n=3, tspan=TSPAN, output=Summary([0.5, 2.0]))
+    with pytest.raises(ValueError, match=r"^output=\"summary\" needs an increasing tspan"):
+        _sweep(n=3, tspan=(1.0, 0.0), output="summary")
+    with pytest.raises(ValueError, match=r"^output must be .*\"summary\".*got 'summ'$"):
+        _sweep(n=3, output="summ")
+    res = _sweep(n=3, output="summary")
+    with pytest.raises(ValueError, match=r"^q must be one of the summary's levels 0.05, 0.5, "
+                                         r"0.95, got 0.3$"):
+        res.quantile(0.3)
+    with pytest.raises(ValueError, match=r"^states: 'th' is not a state of "
+                                         r"mass_spring_damper; valid: x, dx$"):
+        res.plot(states=["th"])
+
+
+def test_csv_reads_back_equal_and_the_same_in_spanish(tmp_path):
+    res = _sweep(n=30, output=Summary(TIMES, (0.025, 0.5, 0.975)), chunk=8)
+    paths = []
+    for lang in ("en", "es"):
+        with language(lang):
+            paths.append(tmp_path / f"summary_{lang}.csv")
+            res.to_csv(paths[-1])
+    assert paths[0].read_bytes() == paths[1].read_bytes()
+    with open(paths[0], encoding="utf-8") as fh:
+        header = next(csv.reader(fh))
+    stats = ["mean", "std", "min", "max", "q2.5", "q50", "q97.5"]
+    assert header == ["t", *[f"{s}_{k}" for s in ("x", "dx") for k in stats], "count"]
+    data = np.loadtxt(paths[0], delimiter=",", skiprows=1, ndmin=2)
+    assert data.shape == (len(TIMES), len(header))
+    np.testing.assert_array_equal(data[:, 0], TIMES)
+    for k, state in enumerate(("x", "dx")):
+        col = 1 + 7 * k
+        np.testing.assert_array_equal(data[:, col], res.mean[:, k])
+        np.testing.assert_array_equal(data[:, col + 1], res.std[:, k])
+        np.testing.assert_array_equal(data[:, col + 2], res.min[:, k])
+        np.testing.assert_array_equal(data[:, col + 3], res.max[:, k])
+        np.testing.assert_array_equal(data[:, col + 4:col + 7].T, res.quantiles[:, :, k])
+    np.testing.assert_array_equal(data[:, -1], res.count)
+    assert ";" not in paths[0].read_text(encoding="utf-8")
+
+
+def _texts(fig):
+    axes = fig.axes
+    return ([ax.get_ylabel() for ax in axes], [ax.get_xlabel() for ax in axes],
+            [t.get_text() for t in axes[0].get_legend().get_texts()], fig._suptitle.get_text())
+
+
+def test_band_figure_in_english_and_spanish_and_its_vertices_are_the_quantiles(tmp_path):
+    res = _sweep(n=30, output=Summary(TIMES, LEVELS), chunk=8)
+    fig = res.plot()
+    ylabels, xlabels, legend, title = _texts(fig)
+    assert ylabels == ["x [m]", "dx [m/s]"] and xlabels == ["", "t [s]"]
+    assert legend == ["5-95 % band", "25-75 % band", "median", "mean"]
+    assert title == "mass_spring_damper: summary of 30 variants (0 failed)"
+    ylabels, xlabels, legend, title = _texts(res.plot(lang="es"))
+    assert ylabels == ["x [m]", "dx [m/s]"] and xlabels == ["", "t [s]"]
+    assert legend == ["banda 5-95 %", "banda 25-75 %", "mediana", "media"]
+    assert title == "mass_spring_damper: resumen de 30 variantes (fallidas: 0)"
+    with language("es"):
+        spanish = res.plot()
+    assert _texts(spanish)[2][0] == "banda 5-95 %"
+    for k, ax in enumerate(fig.axes):
+        outer, inner = ax.collections[:2]
+        for band, (lo, hi) in zip((outer, inner), [(0, 4), (1, 3)]):
+            vertices = band.get_paths()[0].vertices
+            # fill_between's polygon: the lower curve forward, the upper one back
+            for q in (lo, hi):
+                curve = np.column_stack([TIMES, res.quantiles[q, :, k]])
+                assert all((vertices == point).all(axis=1).any() for point in curve)
+        median, mean = ax.lines[:2]
+        np.testing.assert_array_equal(median.get_ydata(), res.quantiles[2, :, k])
+        np.testing.assert_array_equal(mean.get_ydata(), res.mean[:, k])
+        assert mean.get_linestyle() == "--"
+    path = res.save_figure(tmp_path / "bands.svg")
+    assert path.endswith("bands.svg") and (tmp_path / "bands.svg").stat().st_size > 0

@@ -54,17 +54,14 @@ def level_name(q: float) -> str:
     return "q" + ("0" + text if pct < 10 and pct == int(pct) else text)
 
 
-def _float_vector(value, name, hint):
-    """``value`` as a 1-D float array of finite, strictly increasing numbers, or one line."""
+def _increasing(value):
+    """``value`` as a 1-D float array of finite, strictly increasing numbers, or None."""
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        arr = None
-    if arr is None or arr.ndim != 1 or arr.size == 0 or not np.isfinite(arr).all() \
-            or np.any(np.diff(arr) <= 0):
-        raise ValueError(_("{name} must be a non-empty 1-D sequence of increasing finite "
-                           "numbers ({hint}), got {got!r}").format(name=name, hint=hint,
-                                                                  got=value))
+        return None
+    if arr.ndim != 1 or arr.size == 0 or not np.isfinite(arr).all() or np.any(np.diff(arr) <= 0):
+        return None
     return arr
 
 
@@ -91,8 +88,14 @@ class Summary:
     """
 
     def __init__(self, times=None, quantiles=(0.05, 0.5, 0.95), capacity: int = 200):
-        self.times = None if times is None else _float_vector(times, "times", "s")
-        levels = _float_vector(quantiles, "quantiles", "levels in [0, 1]")
+        self.times = None if times is None else _increasing(times)
+        if times is not None and self.times is None:
+            raise ValueError(_("times must be a non-empty 1-D sequence of increasing finite "
+                               "numbers (s), got {got!r}").format(got=times))
+        levels = _increasing(quantiles)
+        if levels is None:
+            raise ValueError(_("quantiles must be a non-empty 1-D sequence of increasing "
+                               "levels in [0, 1], got {got!r}").format(got=quantiles))
         if levels.min() < 0 or levels.max() > 1:
             raise ValueError(_("quantiles must be levels in [0, 1], got {got!r}")
                              .format(got=quantiles))
