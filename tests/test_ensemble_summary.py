@@ -327,3 +327,18 @@ def test_band_figure_in_english_and_spanish_and_its_vertices_are_the_quantiles(t
         assert mean.get_linestyle() == "--"
     path = res.save_figure(tmp_path / "bands.svg")
     assert path.endswith("bands.svg") and (tmp_path / "bands.svg").stat().st_size > 0
+
+
+def test_spanish_messages_and_warning():
+    with language("es"):
+        with pytest.raises(ValueError, match=r"^capacity debe ser un entero >= 2 \(los valores "
+                                             r"que se guardan por punto de tiempo\); se "
+                                             r"recibió 1$"):
+            Summary(capacity=1)
+        with pytest.raises(ValueError, match=r"^times debe estar dentro de tspan \[0.0, 1.0\] "
+                                             r"s; se recibió de 0.5 a 2.0$"):
+            _sweep(n=3, tspan=TSPAN, output=Summary([0.5, 2.0]))
+        with pytest.warns(SolverWarning, match=r"^barrido: fallaron \d+ variantes de 40 \(vea "
+                                               r"res.failed y res.messages\)$"):
+            res = _sweep(n=40, params={"m": dist.normal(0.3, 0.2)}, output="summary")
+    assert res.messages[0][1].startswith(f"variante {res.messages[0][0]}: ")
