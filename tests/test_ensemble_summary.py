@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import csv
+import pickle
 import random
 import warnings
 
@@ -342,3 +343,31 @@ def test_spanish_messages_and_warning():
                                                r"res.failed y res.messages\)$"):
             res = _sweep(n=40, params={"m": dist.normal(0.3, 0.2)}, output="summary")
     assert res.messages[0][1].startswith(f"variante {res.messages[0][0]}: ")
+
+
+def test_many_failures_keep_ten_messages_and_the_fold_stays_flat_in_n():
+    """Half the masses below zero: all counted, the first 10 messages kept; the fold holds
+    per-time arrays and sketches only (nothing of size n), for any n."""
+    with pytest.warns(SolverWarning):
+        res = _sweep(n=60, params={"m": dist.normal(0.0, 1.0)}, output="summary", chunk=7)
+    assert res.failed > 10 and len(res.messages) == 10
+    assert res.count[0] == 60 - res.failed
+    indices = [i for i, _msg in res.messages]
+    assert indices == sorted(indices)
+    sizes = {}
+    for n in (400, 1600):
+        spec = _spec(n=n, output=Summary(TIMES, capacity=20), chunk=50)
+        bounds = chunk_bounds(n, 50, spec.output)
+        fold = OrderedFold(spec, bounds)
+        for a, b in bounds:
+            part = run_chunk(spec, a, b)
+            fold.add(pickle.loads(pickle.dumps(part)))  # what comes back from a worker
+        state = fold.fold.acc
+        for key in ("count", "mean", "M2", "min", "max"):
+            assert state[key].shape[0] == len(TIMES) and state[key].size <= 2 * len(TIMES)
+        # per time and state: <= capacity values on each of floor(log2(n / capacity)) + 2
+        levels = np.floor(np.log2(n / 20)) + 2
+        assert all(s.nbytes <= 20 * levels * 2 * 8 for s in state["sketches"])
+        sizes[n] = len(pickle.dumps(state))
+        assert fold.result().count[-1] == n
+    assert sizes[1600] < 1.5 * sizes[400]
