@@ -19,10 +19,18 @@ from .style import PROJECTOR_STYLE, RUN_COLOR, axis_label
 
 __all__ = ["band_figure", "band_pairs"]
 
-#: The shading of the outer band; each inner band adds a lighter one on top.
-OUTER_ALPHA = 0.25
-INNER_ALPHA = 0.15
+#: The share of the run's colour (on white) in the outer band and in the inner ones:
+#: opaque, so each band shows (and its legend swatch is) exactly its colour.
+OUTER_SHADE = 0.35
+INNER_SHADE = 0.18
 MEAN_COLOR = "C1"
+
+
+def _shade(share: float):
+    """The run's colour mixed with white: ``share`` of the colour."""
+    from matplotlib.colors import to_rgb
+
+    return tuple(share * c + (1 - share) for c in to_rgb(RUN_COLOR))
 
 
 def _percent(q: float) -> str:
@@ -66,9 +74,8 @@ def _panel(ax, summary, k, pairs, middle) -> None:
     for rank, (lo, hi) in enumerate(pairs):
         label = _("{low}-{high} % band").format(low=_percent(levels[lo]),
                                                 high=_percent(levels[hi]))
-        ax.fill_between(t, quantiles[lo, :, k], quantiles[hi, :, k], color=RUN_COLOR,
-                        alpha=OUTER_ALPHA if rank == 0 else INNER_ALPHA, linewidth=0,
-                        label=label)
+        ax.fill_between(t, quantiles[lo, :, k], quantiles[hi, :, k], linewidth=0,
+                        color=_shade(OUTER_SHADE if rank == 0 else INNER_SHADE), label=label)
     if middle is not None:
         q = levels[middle]
         label = _("median") if q == 0.5 else _("{level} % quantile").format(level=_percent(q))
