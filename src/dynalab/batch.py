@@ -30,8 +30,8 @@ from .i18n import _, check_language, language, ngettext
 from ._validation import check_options, check_tspan
 from .ensembles.chunks import ChunkSpec, check_chunk, run_ensemble
 from .ensembles.outputs import check_output
-from .ensembles.summary import Summary
 from .ensembles.sampling import check_n, check_seed, draw_variants, fresh_seed, split_random
+from .ensembles.summary import Summary
 from .result import OdeResult
 from .signals import as_input
 from .simulate import SimulationResult, options_from_keywords, resolve_model, simulate
