@@ -370,4 +370,6 @@ def test_many_failures_keep_ten_messages_and_the_fold_stays_flat_in_n():
         assert all(s.nbytes <= 20 * levels * 2 * 8 for s in state["sketches"])
         sizes[n] = len(pickle.dumps(state))
         assert fold.result().count[-1] == n
-    assert sizes[1600] < 1.5 * sizes[400]
+    # 4x the variants: the sketches' levels grow as log2(n / capacity) (a store of the
+    # variants would grow 4x); measured 1.46x (NumPy 2.4) and 1.51x (Debian's NumPy 1.24)
+    assert sizes[1600] < 2 * sizes[400]
