@@ -266,7 +266,6 @@ def test_local_cluster_equals_the_local_run(tmp_path, capsys):
             == (tmp_path / "cluster" / "final.csv").read_bytes())
 
 
-@pytest.mark.xfail(reason="summary output not merged yet", strict=False)
 def test_summary_csv_and_band_figure_equal_the_library(tmp_path, capsys):
     from dynalab.ensembles import Summary
 

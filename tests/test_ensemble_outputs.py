@@ -242,7 +242,7 @@ def test_bad_chunk_is_one_line_naming_it(chunk):
     assert "\n" not in str(info.value)
 
 
-@pytest.mark.parametrize("output", ["summary", "Final", 3, None])
+@pytest.mark.parametrize("output", ["summaries", "Final", 3, None])
 def test_bad_output_is_one_line_naming_it(output):
     with pytest.raises(ValueError, match=r"^output must be \"full\", \"final\" or a function"):
         _sweep(output=output)
@@ -253,7 +253,7 @@ def test_spanish_messages():
         with pytest.raises(ValueError, match=r"^chunk debe ser un entero >= 1"):
             _sweep(chunk=0)
         with pytest.raises(ValueError, match=r"^output debe ser"):
-            _sweep(output="summary")
+            _sweep(output="summaries")
         with pytest.warns(SolverWarning, match="barrido: falló 1 variante de 5"):
             res = dynalab.sweep(Scara(), (0, 1), u=_torques(), output="final", max_steps=40)
         with pytest.warns(SolverWarning):
