@@ -466,6 +466,10 @@ def _collect(model, method, tspan, X0, U, P, run, opts):
     final_states = X0.copy()
     if last_rows is not None:
         final_states[last_rows >= 0] = XN[:, last_rows[last_rows >= 0]].T
+    # The last output row is the last step's end unless output times were asked for
+    ends = None if explicit else (final_t.astype(float), final_states)
     return SweepResult(model, size, X0, U, P, build, all_stats, success, vectorised=True,
-                       final_states=final_states)
+                       final_states=final_states, ends=ends,
+                       message_of=lambda i: stop_message(STOP_CODES[stop[i]], final_t[i], tf,
+                                                         opts))
 

@@ -39,7 +39,7 @@ class SweepResult:
     """
 
     def __init__(self, model, size, x0, u, params, builder, stats, success, vectorised,
-                 final_states=None):
+                 final_states=None, ends=None, message_of=None):
         self.model = model
         self.size = size
         self.x0 = x0
@@ -51,6 +51,8 @@ class SweepResult:
         self.success = success
         self.vectorised = vectorised
         self._final_states = final_states  # (size, n_states), or None: read from batch[i]
+        self._ends = ends  # (t (size,), x (size, n)) of the output's last rows, or None
+        self._message_of = message_of  # i -> batch[i].message without building it, or None
         self.lang = None  # sweep(..., lang=)
         self.seed = None  # sweep(..., seed=), or the fresh one
         self.samples: dict = {}
@@ -89,6 +91,21 @@ class SweepResult:
         if self._final_states is not None:
             return self._final_states.copy()
         return np.array([self[i].x[-1] for i in range(self.size)])
+
+    def ends(self) -> tuple:
+        """``(t_final, x_final)``: each variant's last output row, ``batch[i].t[-1]`` (size,)
+        and ``batch[i].x[-1]`` (size, n_states), without building the runs where it can."""
+        if self._ends is not None:
+            return self._ends[0].copy(), self._ends[1].copy()
+        return (np.array([self[i].t[-1] for i in range(self.size)]),
+                np.array([self[i].x[-1] for i in range(self.size)]))
+
+    def message(self, i: int) -> str:
+        """``batch[i].message`` (why variant i stopped), without building its run where it can."""
+        if self._message_of is not None and i not in self._cache:
+            with language(self.lang):
+                return self._message_of(int(i) % self.size)
+        return self[i].message
 
     def __repr__(self) -> str:
         return (f"SweepResult(model={self.model.name!r}, size={self.size}, "

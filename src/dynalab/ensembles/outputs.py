@@ -159,15 +159,16 @@ def chunk_output(spec, start, stop, batch, good, problems, X0, U, P, samples) ->
     final = isinstance(spec.output, str)
     t_final, x_final = np.full(m, np.nan), np.full((m, n), np.nan)
     values = [None] * m
-    for k, j in enumerate(np.flatnonzero(good).tolist()):
-        res = batch[k]
-        success[j] = bool(res.success)
-        if not res.success:
-            messages[j] = _("variant {i}: {message}").format(i=start + j, message=res.message)
-        if final:
-            t_final[j], x_final[j] = res.t[-1], res.x[-1]
-        elif res.success:
-            values[j], messages[j] = _call(spec.output, res, start + j)
+    rows = np.flatnonzero(good)
+    if final and len(rows):  # from the sweep's arrays: no run is built
+        t_final[rows], x_final[rows] = batch.ends()
+    for k, j in enumerate(rows.tolist()):
+        success[j] = bool(batch.success[k])
+        if not success[j]:
+            messages[j] = _("variant {i}: {message}").format(i=start + j,
+                                                             message=batch.message(k))
+        elif not final:
+            values[j], messages[j] = _call(spec.output, batch[k], start + j)
             success[j] = values[j] is not None
     part.update(success=success, messages=messages, t_final=t_final, x_final=x_final,
                 values=values)
