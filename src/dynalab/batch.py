@@ -36,6 +36,7 @@ from .result import OdeResult
 from .signals import as_input
 from .simulate import SimulationResult, options_from_keywords, resolve_model, simulate
 from .solvers.array_kernel import ArrayKernel, NotCompilable
+from .solvers.column_output import states_at_times
 from .solvers.dense import PiecewiseInterpolant
 from .solvers.libm_arrays import array_lib
 from .solvers.loop_choice import choose_loop
@@ -468,8 +469,11 @@ def _collect(model, method, tspan, X0, U, P, run, opts):
         final_states[last_rows >= 0] = XN[:, last_rows[last_rows >= 0]].T
     # The last output row is the last step's end unless output times were asked for
     ends = None if explicit else (final_t.astype(float), final_states)
+    at_times = None if not explicit else lambda: states_at_times(  # all variants at once
+        method.kernel, tspan, X0, order, bounds, T_OLD, H, XN, KS, kept, stages, k_final,
+        direction)
     return SweepResult(model, size, X0, U, P, build, all_stats, success, vectorised=True,
-                       final_states=final_states, ends=ends,
+                       final_states=final_states, ends=ends, at_times=at_times,
                        message_of=lambda i: stop_message(STOP_CODES[stop[i]], final_t[i], tf,
                                                          opts))
 

@@ -6,6 +6,7 @@ import numpy as np
 
 from .i18n import _, language
 from .simulation_result import SimulationResult
+from .solvers.column_output import rows_at
 
 __all__ = ["SweepResult"]
 
@@ -39,7 +40,7 @@ class SweepResult:
     """
 
     def __init__(self, model, size, x0, u, params, builder, stats, success, vectorised,
-                 final_states=None, ends=None, message_of=None):
+                 final_states=None, ends=None, message_of=None, at_times=None):
         self.model = model
         self.size = size
         self.x0 = x0
@@ -53,6 +54,7 @@ class SweepResult:
         self._final_states = final_states  # (size, n_states), or None: read from batch[i]
         self._ends = ends  # (t (size,), x (size, n)) of the output's last rows, or None
         self._message_of = message_of  # i -> batch[i].message without building it, or None
+        self._at_times = at_times  # () -> the states at the explicit tspan (size, T, n), or None
         self.lang = None  # sweep(..., lang=)
         self.seed = None  # sweep(..., seed=), or the fresh one
         self.samples: dict = {}
@@ -99,6 +101,30 @@ class SweepResult:
             return self._ends[0].copy(), self._ends[1].copy()
         return (np.array([self[i].t[-1] for i in range(self.size)]),
                 np.array([self[i].x[-1] for i in range(self.size)]))
+
+    def at_times(self, tspan=None) -> np.ndarray:
+        """Each variant's states at the sweep's explicit output times, shape (size, T,
+        n_states): ``batch[i].x`` at those times bit for bit, NaN at the times variant i
+        did not reach (it stopped early).
+
+        Gathered in one pass over the sweep's steps, without building the runs, where the
+        variants ran together at an explicit tspan (`tspan` is then not used). Otherwise
+        the runs are built and their rows at `tspan` (the sweep's, T times) are picked;
+        None: at the times of the longest run's output (the whole explicit tspan unless
+        every variant stopped early).
+        """
+        if self._at_times is not None:
+            return self._at_times()
+        if tspan is None:
+            times = max((self[i].t for i in range(self.size)), key=len)
+        else:
+            times = np.asarray(tspan, dtype=float)
+        n = self.model.n_states
+        out = np.empty((self.size, len(times), n))
+        for i in range(self.size):
+            res = self[i]
+            out[i] = rows_at(res.t, res.x, times, n)
+        return out
 
     def message(self, i: int) -> str:
         """``batch[i].message`` (why variant i stopped), without building its run where it can."""

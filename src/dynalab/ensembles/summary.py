@@ -142,15 +142,6 @@ class Summary:
         return bound
 
 
-def _states_at(res, times, n):
-    """``res``'s states at ``times`` (rows of its output), NaN where the run did not reach."""
-    out = np.full((len(times), n), np.nan)
-    rows = np.minimum(np.searchsorted(res.t, times), len(res.t) - 1)
-    hit = res.t[rows] == times
-    out[hit] = res.x[rows[hit]]
-    return out
-
-
 def _moments(X):
     """count (T,), mean, M2, min, max (T, n) of ``X`` (m, T, n), NaN rows not counted."""
     reached = ~np.isnan(X).any(axis=2)                     # (m, T)
@@ -171,13 +162,15 @@ def summary_part(spec, start, stop, batch, good, problems) -> dict:
     summary, n = spec.output, spec.model.n_states
     times = summary.times
     messages = [(start + j, problems[j]) for j in sorted(problems)]
-    X = np.empty((int(np.sum(good)), len(times), n))
-    for k, j in enumerate(np.flatnonzero(good).tolist()):
-        res = batch[k]
-        X[k] = _states_at(res, times, n)
-        if not res.success:
+    rows = np.flatnonzero(good)
+    X = np.empty((0, len(times), n))
+    if len(rows):  # the runs' rows at the grid, among those at run_tspan (t0, grid, tf)
+        run_tspan = summary.run_tspan
+        X = batch.at_times(run_tspan)[:, np.searchsorted(run_tspan, times)]
+    for k, j in enumerate(rows.tolist()):
+        if not batch.success[k]:
             messages.append((start + j, _("variant {i}: {message}").format(
-                i=start + j, message=res.message)))
+                i=start + j, message=batch.message(k))))
     messages.sort()
     reached, count, mean, M2, lo, hi = _moments(X)
     sketches = []
