@@ -86,15 +86,20 @@ def test_at_times_is_each_built_run_and_each_single_run_bit_for_bit(name, tail):
         assert np.array_equal(X[i], alone.x)
 
 
-def test_blocks_of_pairs_do_not_change_a_bit(monkeypatch):
-    """The interpolant's matmul products, on fewer or more pairs at a time: the same bits."""
-    model, tspan, kw, solver, _single = CASES["scara-ode45-grid"]
-    batch = dynalab.sweep(model, tspan, solver=solver, **kw)
+@pytest.mark.parametrize("name", ["scara-ode45-grid", "pendulum-ode23", "stopping"])
+def test_blocks_of_pairs_do_not_change_a_bit(monkeypatch, name):
+    """The pairs taken a few at a time (blocks that end inside a variant, or hold variants
+    without steps): the interpolant's matmul products give the same bits."""
+    if name == "stopping":
+        batch, times, _k = _stopping_sweep(600)
+    else:
+        model, times, kw, solver, _single = CASES[name]
+        batch = dynalab.sweep(model, times, solver=solver, **kw)
     whole = batch.at_times()
-    for pairs in (1, 3, 50):
-        monkeypatch.setattr(column_output, "PAIRS_PER_BLOCK",
-                            pairs * model.n_states * 7)
-        assert np.array_equal(batch.at_times(), whole)
+    assert np.array_equal(whole, _padded(batch, len(times)), equal_nan=True)
+    for floats in (1, 100, 200, 3000):  # blocks of 1 pair, a few pairs, ~50 pairs
+        monkeypatch.setattr(column_output, "BLOCK_FLOATS", floats)
+        assert np.array_equal(batch.at_times(), whole, equal_nan=True)
 
 
 def _stopping_sweep(max_steps, **kw):

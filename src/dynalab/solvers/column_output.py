@@ -6,18 +6,21 @@ column store (:class:`.store.StepColumns`). :func:`states_at_times` gives the sa
 for all variants at once, without building the runs: for every (variant, time) pair it
 finds the step that holds the time, gathers that step's data from the store as
 ``batch.py``'s ``build`` does, and calls the step interpolant on all the pairs together.
-The interpolants act on each pair on its own (element by element ufuncs, and per-step
-``matmul`` products on arrays of the same layout), so the values are the same bits.
+The interpolants act on each pair on its own: element by element ufuncs, and ``matmul``
+products that NumPy makes one per pair (a stacked product loops over its leading axis),
+here on arrays of the same shapes and layout as ``build``'s (``(pairs, stages, n)``
+contiguous), so the values are the same bits whatever the number of pairs in a call
+(tested with blocks of 1 to 18724 pairs, ``tests/test_sweep_at_times.py``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["states_at_times", "rows_at", "PAIRS_PER_BLOCK"]
+__all__ = ["states_at_times", "rows_at", "BLOCK_FLOATS"]
 
 #: Stage values (floats) gathered per block of pairs: ~8 MB, whatever the chunk.
-PAIRS_PER_BLOCK = 2 ** 20
+BLOCK_FLOATS = 2 ** 20
 
 
 def rows_at(t, x, times, n):
@@ -108,7 +111,7 @@ def states_at_times(kernel, times, x0, order, bounds, t_old, h, x_new, stage_row
     ends = direction * (t_old[order] + h[order])
     p = _first_not_below(ends, lo[vi], hi[vi], direction * times[tj])
     p = np.minimum(p, hi[vi] - 1)
-    block = max(1, PAIRS_PER_BLOCK // (stages * n))
+    block = max(1, BLOCK_FLOATS // (stages * n))
     with np.errstate(over="ignore", invalid="ignore"):  # as assemble_output
         for start in range(0, len(vi), block):
             part = slice(start, start + block)
@@ -123,21 +126,30 @@ def _interpolate(kernel, tq, vi, p, lo, hi, x0, order, t_old, h, x_new, stage_ro
     """The interpolant at ``tq`` in the step at position ``p`` of variant ``vi``, pair by
     pair, from the same numbers and array layouts as ``build``'s ``assemble_output``."""
     n = x0.shape[1]
-    rows = order[p]
-    top = len(order) - 1
-    t_old_a, h_a = t_old[rows], h[rows]
-    x_new_a = np.ascontiguousarray(x_new[:, rows].T)
-    # A step starts where the previous one ended (the first one at x0).
+    # The block's steps (positions a .. b - 1 of ``order``, in variant order) read once
+    # from the store: the pairs (a few per step) then gather from these small arrays.
+    a, b = int(p[0]), int(p[-1]) + 1
+    steps, here = order[a:b], p - a
+    before = order[max(a - 1, 0):b]  # and the step before the first: the x_old
+    x_steps = x_new[:, before].T
+    here_new = here + (a > 0)
+    x_new_a = np.ascontiguousarray(x_steps[here_new])
+    # A step starts where the previous one ended (a variant's first one at x0).
     first = (p == lo[vi])[:, None]
-    x_old_a = np.where(first, x0[vi], x_new[:, order[np.maximum(p - 1, 0)]].T)
-    # (pairs, stages, n) contiguous, as build's ks[idx]: matmul then takes the same path.
-    ks = np.zeros((len(p), stages, n))
+    x_old_a = np.where(first, x0[vi], x_steps[np.maximum(here_new - 1, 0)])
+    # (steps, stages, n) as build's ks: then ks[here] contiguous, the same matmul path.
+    ks = np.zeros((b - a, stages, n))
     for slot, j in enumerate(kept):
-        ks[:, j] = stage_rows[slot][:, rows].T
-    # First same as last: the next step's first stage, the run's k_final after the last.
-    following = (np.zeros((len(p), n)) if 0 not in kept
-                 else stage_rows[kept.index(0)][:, order[np.minimum(p + 1, top)]].T)
-    ks[:, -1] = np.where((p == hi[vi] - 1)[:, None], k_final[vi], following)
+        ks[:, j] = stage_rows[slot][:, steps].T
+    # First same as last: the next step's first stage, k_final after a variant's last.
+    ks[:-1, -1] = ks[1:, 0]
+    if b < len(order) and 0 in kept:
+        ks[-1, -1] = stage_rows[kept.index(0)][:, order[b]]
+    inside = np.arange(vi[0], vi[-1] + 1)
+    inside = inside[(hi[inside] > lo[inside]) & (hi[inside] - 1 < b)]
+    ks[hi[inside] - 1 - a, -1] = k_final[inside]
+    ks = ks[here]
+    t_old_a, h_a = t_old[steps][here], h[steps][here]
     s = ((tq - t_old_a) / h_a)[:, None]
     y = kernel(x_old_a, x_new_a, ks, h_a, s)[:, 0]
     at_end = tq == t_old_a + h_a
