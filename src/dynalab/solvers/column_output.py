@@ -10,7 +10,7 @@ The interpolants act on each pair on its own: element by element ufuncs, and ``m
 products that NumPy makes one per pair (a stacked product loops over its leading axis),
 here on arrays of the same shapes and layout as ``build``'s (``(pairs, stages, n)``
 contiguous), so the values are the same bits whatever the number of pairs in a call
-(tested with blocks of 1 to 18724 pairs, ``tests/test_sweep_at_times.py``).
+(tested from blocks of one pair to whole sweeps: ``tests/test_sweep_at_times.py``).
 """
 
 from __future__ import annotations
