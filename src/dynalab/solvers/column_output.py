@@ -131,12 +131,14 @@ def _interpolate(kernel, tq, vi, p, lo, hi, x0, order, t_old, h, x_new, stage_ro
     a, b = int(p[0]), int(p[-1]) + 1
     steps, here = order[a:b], p - a
     before = order[max(a - 1, 0):b]  # and the step before the first: the x_old
-    x_steps = x_new[:, before].T
+    x_steps = np.ascontiguousarray(x_new[:, before].T)
     here_new = here + (a > 0)
-    x_new_a = np.ascontiguousarray(x_steps[here_new])
+    # np.take along axis 0: the same copies as fancy indexing, a few times faster here.
+    x_new_a = np.take(x_steps, here_new, axis=0)
     # A step starts where the previous one ended (a variant's first one at x0).
-    first = (p == lo[vi])[:, None]
-    x_old_a = np.where(first, x0[vi], x_steps[np.maximum(here_new - 1, 0)])
+    x_old_a = np.take(x_steps, np.maximum(here_new - 1, 0), axis=0)
+    first = p == lo[vi]
+    x_old_a[first] = x0[vi[first]]
     # (steps, stages, n) as build's ks: then ks[here] contiguous, the same matmul path.
     ks = np.zeros((b - a, stages, n))
     for slot, j in enumerate(kept):
@@ -148,7 +150,7 @@ def _interpolate(kernel, tq, vi, p, lo, hi, x0, order, t_old, h, x_new, stage_ro
     inside = np.arange(vi[0], vi[-1] + 1)
     inside = inside[(hi[inside] > lo[inside]) & (hi[inside] - 1 < b)]
     ks[hi[inside] - 1 - a, -1] = k_final[inside]
-    ks = ks[here]
+    ks = np.take(ks, here, axis=0)
     t_old_a, h_a = t_old[steps][here], h[steps][here]
     s = ((tq - t_old_a) / h_a)[:, None]
     y = kernel(x_old_a, x_new_a, ks, h_a, s)[:, 0]
