@@ -29,6 +29,7 @@ from ._progress import Progress
 from .i18n import _, check_language, language, ngettext
 from ._validation import check_options, check_tspan
 from .ensembles.chunks import ChunkSpec, check_chunk, run_ensemble
+from .ensembles.distributed import check_client
 from .ensembles.outputs import check_output
 from .ensembles.sampling import check_n, check_seed, draw_variants, fresh_seed, split_random
 from .result import OdeResult
@@ -205,9 +206,15 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
         early, ``f`` raises) is marked failed with its message and the others go on.
     client : None, "local", distributed.Client or str, optional
         Where the chunks run (keyword only): None, here in this process; "local", a
-        ``distributed.LocalCluster`` sized to the machine, started and closed by the call;
-        a ``distributed.Client``; or a scheduler's address (``"tcp://HOST:8786"``). Needs
-        the extra ``dynalab[cluster]``. The same numbers as here, variant by variant.
+        ``distributed.LocalCluster`` of one single-threaded worker process per core
+        (no dashboard), started and closed by the call; a ``distributed.Client``, used
+        as it is (its dashboard's address is shown with the progress); or a scheduler's
+        address (``"tcp://HOST:8786"``, ``docs/cluster.md``), connected within
+        ``CONNECT_TIMEOUT`` (10) s. The same numbers as here, variant by variant, bit for
+        bit. With output "full" and ``chunk=None`` the variants go in 16 chunks (at least
+        256 variants each). A worker lost mid-sweep has its chunks run again; a chunk
+        that keeps failing stops the sweep with one line naming it. Needs
+        ``pip install "dynalab[cluster]"``.
     store : str or path-like, optional
         A folder that receives every variant's run, chunk by chunk as the chunks complete
         (keyword only), whatever the `output`.
@@ -267,6 +274,7 @@ def _sweep(model, tspan, x0, u, params, options, solver, progress, scalar_tail, 
     """:func:`sweep` in the language chosen (``keywords``: the option shortcuts)."""
     seed = None if seed is None else check_seed(seed)
     chunk, output = check_chunk(chunk), check_output(output)
+    client = check_client(client)
     model = resolve_model(model)
     options = options_from_keywords(options, solver, **keywords)
     tuning = _vectorised_tuning(scalar_tail, stage_sums)

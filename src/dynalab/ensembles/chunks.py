@@ -26,6 +26,9 @@ __all__ = ["ChunkSpec", "DEFAULT_CHUNK", "OrderedFold", "check_chunk", "chunk_bo
 
 #: Variants per chunk when ``chunk=None`` and the output is not "full" (memory stays flat).
 DEFAULT_CHUNK = 4096
+#: With a cluster, output "full" and ``chunk=None``: this many chunks (about 4 per worker
+#: of a few machines), of at least FULL_CHUNK_MIN variants (not many tiny tasks).
+FULL_CHUNKS, FULL_CHUNK_MIN = 16, 256
 
 
 def check_chunk(chunk):
@@ -38,10 +41,17 @@ def check_chunk(chunk):
     return int(chunk)
 
 
-def chunk_bounds(n: int, chunk: int | None, output="full") -> list:
-    """The ``(start, stop)`` of each chunk of ``n`` variants (see :data:`DEFAULT_CHUNK`)."""
+def chunk_bounds(n: int, chunk: int | None, output="full", distributed=False) -> list:
+    """The ``(start, stop)`` of each chunk of ``n`` variants (see :data:`DEFAULT_CHUNK`;
+    ``distributed``: output "full" in :data:`FULL_CHUNKS` chunks too)."""
     if chunk is None:
-        chunk = n if isinstance(output, str) and output == "full" else min(n, DEFAULT_CHUNK)
+        if not (isinstance(output, str) and output == "full"):
+            chunk = min(n, DEFAULT_CHUNK)
+        elif distributed:  # the runs come back anyway: chunked only to share the work
+            chunk = min(n, max(FULL_CHUNK_MIN, -(-n // FULL_CHUNKS)))
+        else:
+            chunk = n
+        chunk = max(chunk, 1)
     return [(start, min(start + chunk, n)) for start in range(0, n, chunk)]
 
 
@@ -172,7 +182,7 @@ def run_ensemble(spec: ChunkSpec, chunk, progress, client=None):
     """All the chunks of ``spec``: here one after the other (``client`` None), or on a
     Dask cluster (:mod:`.distributed`); their parts folded into the sweep's result."""
     size = spec.size
-    bounds = chunk_bounds(size, chunk, spec.output)
+    bounds = chunk_bounds(size, chunk, spec.output, distributed=client is not None)
     if progress is None:  # as the unchunked sweep
         progress = size >= 100 and hasattr(sys.stderr, "isatty") and sys.stderr.isatty()
     bar = Progress(size, progress)

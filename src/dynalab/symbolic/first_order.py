@@ -39,7 +39,7 @@ from ..models.base import Model
 from . import codegen, drawing
 from .arguments import (MAX_NAMES, check_name, class_name, defaults, domain, expression,
                         kind_name, one_line_text, parameter, sstr, units)
-from .generated_model import GeneratedModel, kernel_constants_from
+from .generated_model import GeneratedModel, kernel_constants_from, rebuildable
 
 __all__ = ["from_equations", "FirstOrderModel", "FirstOrderSystem"]
 
@@ -242,6 +242,7 @@ def _output_spec(value, name: str):
     return value, "", ""
 
 
+@rebuildable
 def from_equations(derivatives, *, params=None, inputs=(), outputs=None, name="equations",
                    description=None, state_units=None, input_units=None, x0=None, u0=None,
                    state_descriptions=None, input_descriptions=None,

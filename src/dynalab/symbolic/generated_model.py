@@ -7,11 +7,17 @@
 
 from __future__ import annotations
 
+import functools
+import pickle
 from typing import Any
 
 import numpy as np
 
-__all__ = ["GeneratedModel", "kernel_constants_from"]
+__all__ = ["GeneratedModel", "kernel_constants_from", "rebuildable", "rebuilt_model"]
+
+# The classes rebuilt in this process, by their pickled definition (a Dask worker
+# receives the model once per task: the derivation runs once per worker).
+_REBUILT: dict = {}
 
 
 class GeneratedModel:
@@ -31,6 +37,15 @@ class GeneratedModel:
     #: with one also has the method ``geometry(x)`` (a class without has none: animations
     #: then draw the time plot).
     _drawing: Any = None
+    #: How another process makes this class again: ``(factory, args, kwargs)``, the call
+    #: that made it (`rebuildable`). A class made at run time cannot be imported there.
+    _definition: Any = None
+
+    def __reduce__(self):
+        definition = type(self)._definition
+        if definition is None:
+            return super().__reduce__()
+        return rebuilt_model, (definition, self._options(), dict(self._params))
 
     def _setup(self) -> None:
         values = [self.params[p.name] for p in self.parameters]
@@ -70,3 +85,28 @@ def kernel_constants_from(constants, names):
         return tuple(np.array(column).reshape(arrays[0].shape) for column in zip(*rows))
 
     return kernel_constants
+
+
+def rebuildable(factory):
+    """Decorate a model factory (`from_lagrangian`, `from_equations`) so that its models
+    pickle as the call that made them: what a worker process receives is derived again
+    there (once per process), since the generated class exists only where it was made."""
+
+    @functools.wraps(factory)
+    def make(*args, **kwargs):
+        model = factory(*args, **kwargs)
+        type(model)._definition = (make, args, kwargs)
+        return model
+
+    return make
+
+
+def rebuilt_model(definition, options, params):
+    """The model of ``definition`` (``(factory, args, kwargs)``) with these options and
+    parameters (for pickle); the class is made once per process and definition."""
+    key = pickle.dumps(definition)
+    cls = _REBUILT.get(key)
+    if cls is None:
+        factory, args, kwargs = definition
+        cls = _REBUILT[key] = type(factory(*args, **kwargs))
+    return cls(**options, **params)

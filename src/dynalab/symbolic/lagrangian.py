@@ -21,7 +21,7 @@ from ..i18n import _
 from ..models.base import MechanicalModel, check_state, rate_unit
 from . import arguments, codegen, drawing
 from . import lagrange_equations as steps
-from .generated_model import GeneratedModel, kernel_constants_from
+from .generated_model import GeneratedModel, kernel_constants_from, rebuildable
 
 __all__ = ["from_lagrangian", "LagrangianModel", "Derivation"]
 
@@ -199,6 +199,7 @@ class LagrangianModel(GeneratedModel, MechanicalModel):
 # -- main entry point ------------------------------------------------------------------------
 
 
+@rebuildable
 def from_lagrangian(L, q, *, params, inputs=(), forces=None, dissipation=0, name="lagrangian",
                     description=None, coordinate_units=None, input_units=None, x0=None, u0=None,
                     simplify=True, draw=None) -> LagrangianModel:

@@ -1,0 +1,198 @@
+"""A sweep's chunks on a Dask cluster: ``sweep(..., client=)``.
+
+``client`` is ``"local"`` (a ``distributed.LocalCluster`` on this machine, one
+single-threaded worker process per core this process may use, no dashboard; started and
+closed by the call), a ``distributed.Client`` (used as it is, not closed) or a scheduler's
+address ``"tcp://HOST:PORT"`` (connected within :data:`CONNECT_TIMEOUT` seconds, closed
+at the end). The chunk spec is sent once to every worker (``scatter(broadcast=True)``),
+each chunk is a task ``run_chunk(spec, start, stop)`` (``pure=False``, :data:`RETRIES`
+retries) and the parts are folded as they complete (the fold keeps variant order, so the
+result does not depend on the order). A worker that dies has its tasks run again by Dask;
+a variant that fails for its own reason is marked failed by its chunk.
+
+Needs ``pip install "dynalab[cluster]"`` (dask[distributed], tqdm); Debian 12's
+python3-distributed 2022.12 works (only ``Client.map``, ``scatter``, ``as_completed`` and
+``LocalCluster`` are used).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+
+from ..i18n import _
+from .chunks import run_chunk
+
+__all__ = ["CONNECT_TIMEOUT", "RETRIES", "check_client", "local_workers", "run_on_cluster"]
+
+#: Seconds to wait for a scheduler given by its address before giving up (one line).
+CONNECT_TIMEOUT = 10.0
+#: Times a chunk that raises (not for a variant's own reason) is run again before the
+#: sweep stops. A lost worker's chunks are recomputed by Dask apart from these.
+RETRIES = 2
+
+# What Dask's comms accept as a scheduler address (the CLI's --client): scheme://host:port.
+_ADDRESS = re.compile(r"^(tcp|tls)://[^\s/:]+(:\d+)?$|^(tcp|tls)://\[[0-9a-fA-F:]+\](:\d+)?$")
+
+
+def _distributed():
+    """The distributed package, or ImportError with the install hint (one line)."""
+    try:
+        import distributed
+    except ImportError:
+        raise ImportError(_("client= needs Dask's distributed package: pip install "
+                            "\"dynalab[cluster]\" (on Debian: apt install "
+                            "python3-distributed)")) from None
+    return distributed
+
+
+def check_client(client):
+    """``sweep(client=)`` checked before any work: None, "local", an address or a Client.
+
+    Raises
+    ------
+    ImportError
+        ``client`` given and distributed not installed (what to install).
+    ValueError, TypeError
+        Anything else: one line naming ``client`` and what was expected.
+    """
+    if client is None:
+        return None
+    if isinstance(client, str):
+        if client == "local" or _ADDRESS.match(client):
+            _distributed()
+            return client
+        raise ValueError(_("client must be \"local\" or a scheduler address "
+                           "\"tcp://HOST:PORT\", got {got!r}").format(got=client))
+    try:
+        import distributed
+    except ImportError:  # then it cannot be a Client either
+        distributed = None
+    if distributed is not None and isinstance(client, distributed.Client):
+        return client
+    raise TypeError(_("client must be None, \"local\", a distributed.Client or a scheduler "
+                      "address \"tcp://HOST:PORT\", got {got}").format(
+                          got=type(client).__name__))
+
+
+def local_workers() -> int:
+    """The cores this process may use (``os.sched_getaffinity``): the workers of "local"."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+class _Connection:
+    """The client of ``client`` for the sweep, and what to close afterwards (``with``)."""
+
+    def __init__(self, client):
+        self.given, self.cluster, self.client = client, None, None
+
+    def __enter__(self):
+        distributed = _distributed()
+        given = self.given
+        if isinstance(given, distributed.Client):
+            self.client = given
+        elif given == "local":
+            # One single-threaded process per core: the loop holds the GIL, threads would
+            # not run chunks side by side. No dashboard; everything on 127.0.0.1 only.
+            self.cluster = distributed.LocalCluster(
+                n_workers=local_workers(), threads_per_worker=1, processes=True,
+                host="127.0.0.1", dashboard_address="127.0.0.1:0",  # any free port
+                scheduler_kwargs={"dashboard": False})
+            self.client = distributed.Client(self.cluster)
+        else:
+            self.client = _connect(distributed, given)
+        return self.client
+
+    def __exit__(self, *exc):
+        # Also on an error and on KeyboardInterrupt: what the sweep opened, it closes.
+        if self.client is not None and self.client is not self.given:
+            self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+        return False
+
+
+def _connect(distributed, address):
+    """A Client of the scheduler at ``address``, or OSError in one line."""
+    try:
+        return distributed.Client(address, timeout=CONNECT_TIMEOUT)
+    except (OSError, TimeoutError) as exc:
+        raise OSError(_("client: no Dask scheduler answered at {address} within {seconds} s "
+                        "(is \"dask scheduler\" running there and its port open?): {error}")
+                      .format(address=address, seconds=CONNECT_TIMEOUT,
+                              error=_first_line(exc))) from None
+
+
+def _first_line(exc) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__
+
+
+def _dashboard(client):
+    """The dashboard's address of ``client``'s scheduler, or None."""
+    try:
+        return client.dashboard_link or None
+    except Exception:  # an informative extra: never stops the sweep
+        return None
+
+
+def run_on_cluster(spec, bounds, client, fold, bar) -> None:
+    """Run the chunks ``bounds`` of ``spec`` on ``client``, each part into ``fold`` as it
+    completes; ``bar`` advances by each part's variants.
+
+    Raises
+    ------
+    RuntimeError
+        A chunk kept failing (after :data:`RETRIES` retries, or its workers kept dying):
+        one line naming the chunk's variants and the reason.
+    ValueError
+        What the same chunk raises here (a sampled value outside its domain, output "full").
+    """
+    check_client(client)
+    distributed = _distributed()
+    with _Connection(client) as dask_client:
+        # "local" has no dashboard (its HTTP server answers health checks only)
+        link = None if isinstance(client, str) and client == "local" else _dashboard(dask_client)
+        if link:
+            bar.note(_("Dask dashboard: {link}").format(link=link))
+        # a key of its own (hash=False): an equal spec of an earlier sweep may be released
+        shared = dask_client.scatter(spec, broadcast=True, hash=False)
+        starts = [start for start, _stop in bounds]
+        stops = [stop for _start, stop in bounds]
+        futures = dask_client.map(run_chunk, [shared] * len(bounds), starts, stops,
+                                  pure=False, retries=RETRIES)
+        try:
+            _gather(distributed, futures, bounds, fold, bar)
+        except BaseException:
+            bar.close()  # the error's line starts on a line of its own
+            raise
+        finally:
+            # what is left of a sweep that stops (an error, Ctrl-C) does not run on
+            dask_client.cancel(futures)
+            dask_client.cancel([shared])
+
+
+def _gather(distributed, futures, bounds, fold, bar) -> None:
+    """Each part into ``fold`` as its task completes; a failed task stops the sweep."""
+    chunk_of = {future.key: bound for future, bound in zip(futures, bounds)}
+    done = 0
+    for future in distributed.as_completed(futures):
+        start, stop = chunk_of[future.key]
+        if future.status != "finished":
+            try:
+                exc = future.exception()
+            except Exception as lost:  # cancelled: its data is gone
+                exc = lost
+            exc = exc if exc is not None else future.status
+            if isinstance(exc, ValueError) and not isinstance(exc, OSError):
+                raise exc  # the chunk's own one line, as the local sweep gives it
+            raise RuntimeError(_("chunk of variants [{start}, {stop}) failed on the "
+                                 "cluster: {error}").format(start=start, stop=stop,
+                                                            error=_first_line(exc))) from None
+        fold.add(future.result())
+        future.release()  # the part is folded: the worker may forget it
+        done += stop - start
+        bar.update(done)
