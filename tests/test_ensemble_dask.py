@@ -273,10 +273,12 @@ def test_bad_client_in_spanish():
 
 @pytest.mark.parametrize("which", ["lagrangian", "damped_pendulum.toml", "predator_prey.toml"])
 def test_generated_models_pickle_into_a_fresh_interpreter(which, tmp_path):
-    """Plain pickle, read by a new Python (what a worker process is): the model is made
-    again from its definition and runs the same steps."""
-    import pickle
+    """Pickled as Dask sends it (cloudpickle), read by a new Python (what a worker process
+    is): the model is made again from its definition and runs the same steps."""
     import subprocess
+
+    _require_distributed()
+    import cloudpickle  # distributed's own dependency
 
     from dynalab.symbolic import load_model
 
@@ -284,7 +286,7 @@ def test_generated_models_pickle_into_a_fresh_interpreter(which, tmp_path):
         load_model(EXAMPLES / which)
     model = model.with_params(**{model.parameters[0].name: 1.25})
     path = tmp_path / "model.pkl"
-    path.write_bytes(pickle.dumps(model))
+    path.write_bytes(cloudpickle.dumps(model))
     ref = dynalab.simulate(model, (0, 0.5))
     code = ("import pickle, sys, numpy as np, dynalab\n"
             "m = pickle.load(open(sys.argv[1], 'rb'))\n"

@@ -8,15 +8,14 @@
 from __future__ import annotations
 
 import functools
-import pickle
 from typing import Any
 
 import numpy as np
 
 __all__ = ["GeneratedModel", "kernel_constants_from", "rebuildable", "rebuilt_model"]
 
-# The classes rebuilt in this process, by their pickled definition (a Dask worker
-# receives the model once per task: the derivation runs once per worker).
+# The classes rebuilt in this process, by name, generated code and description (a Dask
+# worker may receive the model once per task: the derivation runs once per worker).
 _REBUILT: dict = {}
 
 
@@ -45,7 +44,9 @@ class GeneratedModel:
         definition = type(self)._definition
         if definition is None:
             return super().__reduce__()
-        return rebuilt_model, (definition, self._options(), dict(self._params))
+        cls = type(self)
+        key = (cls.__qualname__, getattr(cls, "source", None), cls.description)
+        return rebuilt_model, (definition, key, self._options(), dict(self._params))
 
     def _setup(self) -> None:
         values = [self.params[p.name] for p in self.parameters]
@@ -101,10 +102,12 @@ def rebuildable(factory):
     return make
 
 
-def rebuilt_model(definition, options, params):
+def rebuilt_model(definition, key, options, params):
     """The model of ``definition`` (``(factory, args, kwargs)``) with these options and
-    parameters (for pickle); the class is made once per process and definition."""
-    key = pickle.dumps(definition)
+    parameters (for pickle); the class is made once per process and ``key``.
+
+    (sympy's ``dynamicsymbols`` pickle by cloudpickle, what Dask sends with; sympy 1.11,
+    Debian 12's, does not pickle them with plain pickle.)"""
     cls = _REBUILT.get(key)
     if cls is None:
         factory, args, kwargs = definition
