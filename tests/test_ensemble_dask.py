@@ -296,3 +296,24 @@ def test_generated_models_pickle_into_a_fresh_interpreter(which, tmp_path):
     subprocess.run([sys.executable, "-c", code, str(path), str(out)], check=True,
                    env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
     np.testing.assert_array_equal(np.load(out), ref.x)
+
+
+# ------------------------------------------------------------------------------- progress
+
+
+@pytest.mark.parametrize("tqdm_installed", [True, False])
+def test_progress_here_with_and_without_tqdm(monkeypatch, capsys, tqdm_installed):
+    if tqdm_installed:
+        pytest.importorskip("tqdm")
+    else:
+        monkeypatch.setitem(sys.modules, "tqdm", None)  # import tqdm fails: the plain line
+    _scara(n=9, output="final", chunk=4, progress=True)
+    err = capsys.readouterr().err
+    assert "sweep: 9/9 variants done" in err
+    assert ("variant/s" in err) is tqdm_installed  # tqdm's speed, in variants
+
+
+def test_progress_in_spanish(capsys):
+    with language("es"):
+        _scara(n=5, output="final", progress=True)
+    assert "barrido: 5/5 variantes terminadas" in capsys.readouterr().err
