@@ -317,3 +317,20 @@ def test_progress_in_spanish(capsys):
     with language("es"):
         _scara(n=5, output="final", progress=True)
     assert "barrido: 5/5 variantes terminadas" in capsys.readouterr().err
+
+
+def _always_killing(res):
+    os._exit(14)  # every worker that runs it dies: not the variant's fault
+
+
+def test_chunk_that_keeps_failing_stops_with_one_line():
+    distributed = _require_distributed()
+    import dask
+
+    # the scheduler gives up on a task after one death (the default is 3)
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), \
+            _local_cluster(distributed, 1) as one, distributed.Client(one) as alone:
+        with pytest.raises(RuntimeError, match=r"^chunk of variants \[0, 8\) failed on the "
+                                               r"cluster: ") as err:
+            _scara(n=8, output=_always_killing, chunk=8, client=alone)
+    assert "\n" not in str(err.value)

@@ -187,7 +187,7 @@ def _gather(distributed, futures, bounds, fold, bar) -> None:
             except Exception as lost:  # cancelled: its data is gone
                 exc = lost
             exc = exc if exc is not None else future.status
-            if isinstance(exc, ValueError) and not isinstance(exc, OSError):
+            if isinstance(exc, ValueError):
                 raise exc  # the chunk's own one line, as the local sweep gives it
             raise RuntimeError(_("chunk of variants [{start}, {stop}) failed on the "
                                  "cluster: {error}").format(start=start, stop=stop,
