@@ -76,6 +76,12 @@ def _sweep(n, tspan, **kw):
                          progress=False, **kw)
 
 
+def _cpu_seconds():
+    """User + system CPU time of this process (s)."""
+    t = os.times()
+    return t.user + t.system
+
+
 def _median_time(run, repeat):
     times, result = [], None
     for _ in range(repeat):
@@ -90,19 +96,29 @@ def throughput(n, tspan, repeat):
     import distributed
 
     _sweep(64, tspan, output="final")  # warm-up here (kernels compiled)
+    cpu = _cpu_seconds()
     local, local_all, here = _median_time(lambda: _sweep(n, tspan, output="final"), repeat)
+    local_cpu = (_cpu_seconds() - cpu) / repeat
     with distributed.LocalCluster(n_workers=WORKERS, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster, \
             distributed.Client(cluster) as client:
         _sweep(2 * 4096, tspan, output="final", client=client)  # warm-up on every worker
+        # the workers' CPU time tells a busy machine (other processes took the cores)
+        # from overhead of the cluster's own
+        before = client.run(_cpu_seconds)
         there_t, there_all, there = _median_time(
             lambda: _sweep(n, tspan, output="final", client=client), repeat)
+        after = client.run(_cpu_seconds)
+    workers_cpu = sum(after[w] - before[w] for w in after) / repeat
     equal = bool(np.array_equal(here.x_final, there.x_final, equal_nan=True)
                  and np.array_equal(here.success, there.success))
     return {"n": n, "tspan": tspan, "repeat": repeat, "local_s": local, "local_all": local_all,
             "cluster_s": there_t, "cluster_all": there_all, "workers": WORKERS,
             "local_variants_per_s": n / local, "cluster_variants_per_s": n / there_t,
-            "efficiency": local / (WORKERS * there_t), "equal": equal}
+            "efficiency": local / (WORKERS * there_t), "equal": equal,
+            "local_cpu_s": local_cpu, "workers_cpu_s": workers_cpu,
+            "workers_cpu_share": workers_cpu / (WORKERS * statistics.mean(there_all)),
+            "loadavg_after": list(os.getloadavg())}
 
 
 def _summary_available() -> bool:
@@ -158,6 +174,9 @@ def table(res):
              f"parallel efficiency local/(2 x cluster): {100 * t['efficiency']:.0f} % "
              f"(target >= 80 %: {'PASS' if t['efficiency'] >= 0.8 else 'MISS'}); "
              f"results equal bit for bit: {t['equal']}",
+             f"CPU per run: here {t['local_cpu_s']:.2f} s, workers {t['workers_cpu_s']:.2f} s; "
+             f"the workers had {100 * t['workers_cpu_share']:.0f} % of {WORKERS} cores "
+             f"(load average after: {t['loadavg_after'][0]:.1f})",
              "",
              f"{'peak memory':<12}{'n':>10}{'seconds':>10}{'maxrss before':>15}"
              f"{'maxrss MiB':>12}{'tracemalloc MiB':>17}"]
