@@ -4,14 +4,15 @@
 single-threaded worker process per core this process may use, no dashboard; started and
 closed by the call), a ``distributed.Client`` (used as it is, not closed) or a scheduler's
 address ``"tcp://HOST:PORT"`` (connected within :data:`CONNECT_TIMEOUT` seconds, closed
-at the end). The chunk spec is sent once to every worker (``scatter(broadcast=True)``),
-each chunk is a task ``run_chunk(spec, start, stop)`` (``pure=False``, :data:`RETRIES`
-retries) and the parts are folded as they complete (the fold keeps variant order, so the
-result does not depend on the order). A worker that dies has its tasks run again by Dask;
-a variant that fails for its own reason is marked failed by its chunk.
+at the end). The chunk spec is sent once, as a task whose result each worker fetches
+(made again if its worker dies, unlike scattered data); each chunk is a task
+``run_chunk(spec, start, stop)`` (``pure=False``, :data:`RETRIES` retries) and the parts
+are folded as they complete (the fold keeps variant order, so the result does not depend
+on the order). A worker that dies has its tasks run again by Dask; a variant that fails
+for its own reason is marked failed by its chunk.
 
 Needs ``pip install "dynalab[cluster]"`` (dask[distributed], tqdm); Debian 12's
-python3-distributed 2022.12 works (only ``Client.map``, ``scatter``, ``as_completed`` and
+python3-distributed 2022.12 works (only ``Client.submit``, ``Client.map``, ``as_completed`` and
 ``LocalCluster`` are used).
 """
 
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import os
 import re
+import warnings
 
 from ..i18n import _
 from .chunks import run_chunk
@@ -139,6 +141,20 @@ def _dashboard(client):
         return None
 
 
+def _the_spec(spec):
+    return spec
+
+
+def _send_once(client, spec):
+    """``spec`` on the cluster once, as a task of its own (each worker fetches it once).
+
+    Not ``scatter``: scattered data that dies with its worker cannot be made again (Dask
+    2022.12 then cancels the chunks that need it); a task's result is recomputed."""
+    with warnings.catch_warnings():  # a large grid's spec, sent once on purpose
+        warnings.filterwarnings("ignore", message=".*[Ll]arge object", category=UserWarning)
+        return client.submit(_the_spec, spec, pure=False)
+
+
 def run_on_cluster(spec, bounds, client, fold, bar) -> None:
     """Run the chunks ``bounds`` of ``spec`` on ``client``, each part into ``fold`` as it
     completes; ``bar`` advances by each part's variants.
@@ -158,8 +174,7 @@ def run_on_cluster(spec, bounds, client, fold, bar) -> None:
         link = None if isinstance(client, str) and client == "local" else _dashboard(dask_client)
         if link:
             bar.note(_("Dask dashboard: {link}").format(link=link))
-        # a key of its own (hash=False): an equal spec of an earlier sweep may be released
-        shared = dask_client.scatter(spec, broadcast=True, hash=False)
+        shared = _send_once(dask_client, spec)
         starts = [start for start, _stop in bounds]
         stops = [stop for _start, stop in bounds]
         futures = dask_client.map(run_chunk, [shared] * len(bounds), starts, stops,
