@@ -151,7 +151,8 @@ def _send_once(client, spec):
     Not ``scatter``: scattered data that dies with its worker cannot be made again (Dask
     2022.12 then cancels the chunks that need it); a task's result is recomputed."""
     with warnings.catch_warnings():  # a large grid's spec, sent once on purpose
-        warnings.filterwarnings("ignore", message=".*[Ll]arge object", category=UserWarning)
+        large = ".*[Ll]arge object"  # i18n: not translated (Dask's warning, matched)
+        warnings.filterwarnings("ignore", message=large, category=UserWarning)
         return client.submit(_the_spec, spec, pure=False)
 
 
