@@ -252,13 +252,12 @@ def test_spanish_from_the_environment(tmp_path):
     assert "-n es el número de muestras: úselo con --sample" in run.stderr
 
 
-_CLUSTER = importlib.util.find_spec("distributed") is not None
-_ON_CLUSTER = importlib.util.find_spec("dynalab.ensembles.distributed") is not None
-
-
-@pytest.mark.skipif(not _CLUSTER, reason="distributed not installed")
-@pytest.mark.xfail(not _ON_CLUSTER, reason="distributed sweeps not merged yet", strict=False)
 def test_local_cluster_equals_the_local_run(tmp_path, capsys):
+    if importlib.util.find_spec("distributed") is None:
+        if os.environ.get("DYNALAB_REQUIRE_DASK", "").strip() not in ("", "0"):
+            pytest.fail("distributed (Dask) is not installed but DYNALAB_REQUIRE_DASK=1",
+                        pytrace=False)
+        pytest.skip("distributed (Dask) is not installed")
     flags = [*BASE, "--sample", "m1=normal(15,1)", "-n", "6", "--seed", "5", "--chunk", "3"]
     assert _run(capsys, *flags, "--out", str(tmp_path / "here"))[0] == 0
     assert _run(capsys, *flags, "--local", "--out", str(tmp_path / "cluster"))[0] == 0
