@@ -340,3 +340,26 @@ def test_chunk_that_keeps_failing_stops_with_one_line():
                                                r"cluster: ") as err:
             _scara(n=8, output=_always_killing, chunk=8, client=alone)
     assert "\n" not in str(err.value)
+
+
+# ------------------------------------------------------------------ summaries on the cluster
+
+
+def test_summary_on_the_cluster_equals_numpy_on_the_full_set(client):
+    """The issue's test: a summary made by 2 workers, its quantiles equal NumPy's on the full
+    set (exact: N <= capacity) and every number equal to the same chunks folded here."""
+    from dynalab.ensembles import Summary
+
+    times = np.linspace(0.0, 0.3, 7)
+    out = Summary(times=times, quantiles=(0.05, 0.5, 0.95))
+    got = _scara(output=out, chunk=6, client=client)
+    here = _scara(output=out, chunk=6)
+    for name in ("mean", "std", "min", "max", "quantiles", "count"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(here, name))
+    full = dynalab.sweep(Scara(), times, u=U_SCARA, seed=5, params=SAMPLED, n=N)
+    X = np.stack([full[i].x for i in range(N)])            # (N, T, n): the full set
+    assert got.exact
+    np.testing.assert_array_equal(got.quantiles,
+                                  np.quantile(X, [0.05, 0.5, 0.95], axis=0, method="linear"))
+    np.testing.assert_allclose(got.mean, X.mean(axis=0), rtol=1e-13, atol=1e-15)
+    np.testing.assert_array_equal(got.min, X.min(axis=0))

@@ -296,3 +296,23 @@ def test_a_spec_of_a_million_variants_pickles_in_a_few_kilobytes():
     assert back.size == 10 ** 6
     np.testing.assert_array_equal(back.X0[123_456], spec.X0[0])
     np.testing.assert_array_equal(back.U[-1], spec.U[0])
+
+
+@pytest.mark.parametrize("chunk", [1, 3, 4, N])
+def test_a_variant_returning_another_length_fails_alone(full, chunk):
+    """The first variant's shape rules (a scalar here): variants 5 and 9 return 2 numbers and
+    fail with that message, whatever the chunking; the others keep their value."""
+    odd = {5, 9}
+
+    def f(res):
+        i = int(np.flatnonzero(full.final_states()[:, 0] == res.x[-1, 0])[0])
+        return [res.x[-1, 0], 1.0] if i in odd else res.x[-1, 0]
+    with pytest.warns(SolverWarning, match="2 variants of"):
+        got = _sweep(output=f, chunk=chunk)
+    expected = full.final_states()[:, 0].copy()
+    expected[sorted(odd)] = np.nan
+    np.testing.assert_array_equal(got.values, expected)
+    assert [i for i in range(N) if not got.success[i]] == sorted(odd)
+    for i in odd:
+        assert got.messages[i] == (f"variant {i}: the output function returned 2 values, "
+                                   "the other variants 1")

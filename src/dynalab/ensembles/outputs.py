@@ -149,19 +149,21 @@ def chunk_output(spec, start, stop, batch, good, problems, X0, U, P, samples) ->
     """The part of variants [start, stop): ``batch`` ran the ``good`` ones (in order)."""
     if isinstance(spec.output, Summary):  # nothing per variant: the chunk's statistics
         return summary_part(spec, start, stop, batch, good, problems)
-    part = {"start": start, "stop": stop, "X0": X0, "U": U, "P": P, "samples": samples}
+    part = {"start": start, "stop": stop, "P": P, "samples": samples}
     if isinstance(spec.output, str) and spec.output == "full":
-        part["batch"] = batch
+        part.update(batch=batch, X0=X0, U=U)
         return part
+    # Only each variant's row of the output is kept (memory flat in the number of variants)
     m, n = stop - start, spec.model.n_states
     success = np.zeros(m, dtype=bool)
     messages = [problems.get(j, "") for j in range(m)]
     final = isinstance(spec.output, str)
-    t_final, x_final = np.full(m, np.nan), np.full((m, n), np.nan)
     values = [None] * m
     rows = np.flatnonzero(good)
-    if final and len(rows):  # from the sweep's arrays: no run is built
-        t_final[rows], x_final[rows] = batch.ends()
+    if final:  # from the sweep's arrays: no run is built
+        part["t_final"], part["x_final"] = np.full(m, np.nan), np.full((m, n), np.nan)
+        if len(rows):
+            part["t_final"][rows], part["x_final"][rows] = batch.ends()
     for k, j in enumerate(rows.tolist()):
         success[j] = bool(batch.success[k])
         if not success[j]:
@@ -170,9 +172,24 @@ def chunk_output(spec, start, stop, batch, good, problems, X0, U, P, samples) ->
         elif not final:
             values[j], messages[j] = _call(spec.output, batch[k], start + j)
             success[j] = values[j] is not None
-    part.update(success=success, messages=messages, t_final=t_final, x_final=x_final,
-                values=values)
+    part.update(success=success, messages=messages)
+    if not final:
+        part["values"] = _packed(values)
     return part
+
+
+def _packed(values):
+    """A chunk's values as (array (m, *shape) with nan rows, the shape), when they share a
+    shape; else the list as it is (the merge then fails the odd ones)."""
+    shapes = {v.shape for v in values if v is not None}
+    if len(shapes) != 1:
+        return values
+    shape = shapes.pop()
+    out = np.full((len(values), *shape), np.nan)
+    for j, v in enumerate(values):
+        if v is not None:
+            out[j] = v
+    return out, shape
 
 
 def _concat(parts, key):
@@ -203,18 +220,33 @@ def _merge_full(parts):
 
 def _values(parts, success, messages):
     """The callable's values as one float array; a variant of another length fails."""
-    rows = [v for p in parts for v in p["values"]]
-    shape = next((v.shape for v in rows if v is not None), ())
-    for i, v in enumerate(rows):
-        if v is not None and v.shape != shape:
-            success[i], rows[i] = False, None
-            messages[i] = _("variant {i}: the output function returned {got} values, the "
-                            "other variants {k}").format(i=i, got=v.size,
-                                                         k=int(np.prod(shape)))
-    out = np.full((len(rows), *shape), np.nan)
-    for i, v in enumerate(rows):
-        if v is not None:
-            out[i] = v
+    shape = None
+    for p in parts:  # the first variant that returned something sets the shape
+        v = p["values"]
+        shape = v[1] if isinstance(v, tuple) else next(
+            (x.shape for x in v if x is not None), None)
+        if shape is not None:
+            break
+    shape = () if shape is None else shape
+    out = np.full((len(success), *shape), np.nan)
+    for p in parts:
+        v, start = p["values"], p["start"]
+        if isinstance(v, tuple) and v[1] == shape:
+            out[start:p["stop"]] = v[0]
+            continue
+        rows = list(v[0]) if isinstance(v, tuple) else v
+        ok = success[start:p["stop"]] if isinstance(v, tuple) else [x is not None for x in v]
+        for j, x in enumerate(rows):
+            i = start + j
+            if not ok[j]:
+                continue
+            if x.shape != shape:
+                success[i] = False
+                messages[i] = _("variant {i}: the output function returned {got} values, the "
+                                "other variants {k}").format(i=i, got=x.size,
+                                                             k=int(np.prod(shape)))
+            else:
+                out[i] = x
     return out
 
 
