@@ -108,7 +108,7 @@ run_pytest() {
 
 suite() {
     local env=(env MPLBACKEND=Agg DYNALAB_CACHE_DIR=/tmp/dynalab-ci-cache
-               DYNALAB_TEST_TIME_FACTOR="${ARM64_TIME_FACTOR:-30}")
+               DYNALAB_TEST_TIME_FACTOR="${ARM64_TIME_FACTOR:-30}" DYNALAB_REQUIRE_DASK=1)
     [ "$with_octave" = 1 ] && env+=(DYNALAB_REQUIRE_OCTAVE=1)
     inside rm -rf /tmp/dynalab-ci-cache
     run_pytest "$logs/suite.log" "${env[@]}" python -m pytest -q -p no:cacheprovider "${pytest_args[@]}"
@@ -116,7 +116,7 @@ suite() {
 
 suite_debian() {
     local env=(env MPLBACKEND=Agg DYNALAB_CACHE_DIR=/tmp/dynalab-ci-cache-deb PYTHON=/usr/bin/python3
-               DYNALAB_TEST_TIME_FACTOR="${ARM64_TIME_FACTOR:-30}"
+               DYNALAB_TEST_TIME_FACTOR="${ARM64_TIME_FACTOR:-30}" DYNALAB_REQUIRE_DASK=1
                DYNALAB_VENV=/opt/dynalab-ci-debvenv DYNALAB_VENV_FLAGS=--system-site-packages)
     [ "$with_octave" = 1 ] && env+=(DYNALAB_REQUIRE_OCTAVE=1)
     inside rm -rf /opt/dynalab-ci-debvenv /tmp/dynalab-ci-cache-deb
