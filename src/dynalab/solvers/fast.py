@@ -30,6 +30,7 @@ from .._validation import check_options, check_tspan, check_y0, is_failed_evalua
 from ..result import OdeResult
 from . import step_control
 from .dense import PiecewiseInterpolant
+from .loop_dialect import PYTHON, Dialect
 from .monitor import RunMonitor, boundary_of
 from .step_control import (AdaptiveMethod, SolverWarning, initial_step_scalar, run_settings,
                            step_law, step_stats, stop_message)
@@ -88,13 +89,15 @@ def _unpack(prefix: str, n: int, value: str) -> str:
 
 
 def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explicit: bool,
-                      inliner=None, time_varying_u: bool = False) -> str:
+                      inliner=None, time_varying_u: bool = False, dialect: Dialect = PYTHON) -> str:
     """Python source of the adaptive loop for ``method`` on ``n`` states.
 
     ``explicit``: output at given times (``times``, direction-aware), which only
     changes ``t_last``, the last output time used by the step-collapse test.
     ``inliner``: a :class:`~dynalab.solvers.inline.KernelInliner` whose kernel body
     is pasted into each stage instead of calling ``f``.
+    ``dialect``: :data:`~dynalab.solvers.loop_dialect.PYTHON` (this module's loop) or
+    ``NUMBA`` (the compiled loop of :mod:`dynalab.solvers.compiled`): the lines that differ.
     """
     def call(t_expr, inputs, outputs):
         """A stage: ``f`` called, or the kernel's body pasted in."""
@@ -103,32 +106,22 @@ def integrator_source(method: AdaptiveMethod, n: int, normcontrol: bool, explici
             return [f"{lhs} = f({t_expr}, [{', '.join(inputs)}])"]
         return inliner.stage_lines(t_expr, inputs, outputs, time_varying_u)
 
-    out = _prologue_source(method, n, normcontrol, inliner, time_varying_u)
+    out = _prologue_source(method, n, normcontrol, inliner, time_varying_u, dialect)
     out.append("    while direction * t_old < direction * tf:")
     out.append("        y_ = dt - comp; t_new = t_old + y_; comp = (t_new - t_old) - y_")
     out += _coefficients_source(method.pair)
-    # The stages and the error norm run in a try block (free in CPython >= 3.11 unless it
-    # raises): where Python's floats raise (overflow, 1/0, math domain) IEEE arithmetic
-    # gives inf or nan, and the step fails and shrinks, as in the NumPy loop and Octave.
-    out.append("        try:")
-    out += ["            " + line for line in _stages_source(method.pair, n, call)]
-    out += ["            " + line for line in _error_source(n, normcontrol)]
-    out.append("        except Exception as exc:")
-    out.append("            if not __failed(exc): raise")
-    out.append("            err = __nan")
+    out += dialect.guarded(_stages_source(method.pair, n, call) + _error_source(n, normcontrol))
     out.append("        attempts += 1")
-    out += _decision_source(method, n, normcontrol, explicit)
-    out += _step_size_source(n)
+    out += _decision_source(method, n, normcontrol, explicit, dialect)
+    out += _step_size_source(n, dialect)
     return "\n".join(out) + "\n"
 
 
-def _prologue_source(method, n, normcontrol, inliner, time_varying_u) -> list:
+def _prologue_source(method, n, normcontrol, inliner, time_varying_u, dialect) -> list:
     """The loop's signature and what it sets up before the first attempt."""
     # comp, rejected, next_out: to resume a run (dynalab.sweep hands over its last variants).
     # max_attempts, max_accepted: the work limits (step_control.work_limits), counted per call.
-    out = ["def integrate(f, t0, tf, x, k0, dt, direction, rtol, atol, maxstep, spacing, times,"
-           " __c=None, __u=None, ufun=None, comp=0.0, rejected=0, next_out=1,"
-           " max_attempts=1000000, max_accepted=1000000, monitor=None, checkpoint=0):",
+    out = [dialect.signature(),
            "    " + _unpack("x", n, "x"), "    " + _unpack("k0_", n, "k0"),
            "    " + _unpack("at", n, "atol")]
     if not normcontrol:
@@ -136,11 +129,11 @@ def _prologue_source(method, n, normcontrol, inliner, time_varying_u) -> list:
     out.append("    t_old = t0; t_last = times[next_out - 1]; n_times = len(times)")
     if normcontrol:
         out.append("    atmax = max(atol)")
-    out.append("    attempts = 0; accepted = 0; stop = None")
+    out.append("    " + dialect.counters())
     # Each accepted step is packed to bytes at once: list.append of a struct is some
     # 5x cheaper than array.extend of a tuple, which converts the floats one by one.
     width = 1 + n + len(stored_stages(method)) * n
-    out.append(f"    steps = []; append = steps.append; pack = Struct('{width}d').pack")
+    out.append("    " + dialect.steps_setup(width))
     # (the step law's constants are read from step_control at generation time: the cache
     # key holds their values, so a changed constant makes a new loop)
     exponent, fac = step_law(method.pair.order)
@@ -205,7 +198,7 @@ def _error_source(n, normcontrol) -> list:
     return out
 
 
-def _decision_source(method, n, normcontrol, explicit) -> list:
+def _decision_source(method, n, normcontrol, explicit, dialect) -> list:
     """Accept (store the step, move on) or reject the attempt."""
     comps = range(n)
     last = method.pair.stages - 1
@@ -215,7 +208,7 @@ def _decision_source(method, n, normcontrol, explicit) -> list:
     # previous row's; see store.unpack_steps.
     flat = ["t_new"] + [f"n{m}" for m in comps] \
         + [f"k{j}_{m}" for j in stored_stages(method) for m in comps]
-    out.append(f"            append(pack({', '.join(flat)}))")
+    out += dialect.store_step(flat, "            ")
     if explicit:
         out.append("            while next_out < n_times and direction * times[next_out] <= direction * t_new:")
         out.append("                next_out += 1")
@@ -227,33 +220,31 @@ def _decision_source(method, n, normcontrol, explicit) -> list:
         out.append("            " + _names("ax", n) + " = " + _names("an", n))
     out.append("            " + _names("k0_", n) + " = " + _names(f"k{last}_", n))
     out.append("            if accepted >= max_accepted and direction * t_old < direction * tf:")
-    out.append("                stop = 'maxrows'; break")
+    out.append(f"                stop = {dialect.stop('maxrows')}; break")
     out.append("        else:")
     out.append("            rejected += 1")
     out.append(f"            if rejected >= {step_control.MAX_CONSECUTIVE_REJECTIONS}:")
-    out.append("                stop = 'rejections'; break")
+    out.append(f"                stop = {dialect.stop('rejections')}; break")
     return out
 
 
-def _step_size_source(n) -> list:
+def _step_size_source(n, dialect) -> list:
     """The work limits, the monitor, the next step size and the loop's return."""
     # One test per attempt serves both the step cap and the monitor (solvers/monitor.py).
     out = ["        if attempts >= checkpoint:",
            "            if attempts >= max_attempts and direction * t_old < direction * tf:",
-           "                stop = 'maxsteps'; break",
-           "            checkpoint = max_attempts if monitor is None else "
-           "monitor(t_old, accepted, attempts, dt, (" + _names("x", n) + ",))"]
-    out += step_control.step_factor_source("        ")
+           f"                stop = {dialect.stop('maxsteps')}; break",
+           dialect.checkpoint(n)]
+    out += step_control.step_factor_source("        ", dialect.power())
     out += ["        dt = dt * factor",
             "        adt = abs(dt)",
             "        if adt > maxstep: adt = maxstep",
             "        dt = direction * adt",
-            "        if not adt > spacing(abs(t_last)):",
-            "            stop = 'small'; break",
+            f"        if not adt > {dialect.spacing()}(abs(t_last)):",
+            f"            stop = {dialect.stop('small')}; break",
             "        rest = abs(tf - t_old)",
-            "        if adt > rest: dt = direction * rest",
-            "    return steps, attempts, accepted, stop, t_old, (" + _names("k0_", n) + ",)"]
-    return out
+            "        if adt > rest: dt = direction * rest"]
+    return out + dialect.end_of_attempt() + [dialect.returned(n)]
 
 
 def kernel_function(spec):
@@ -349,7 +340,7 @@ def _generation_inputs(method, n, normcontrol, explicit, kernel, time_varying_u)
 
 
 def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
-                     kernel=None) -> OdeResult:
+                     kernel=None, loop_for=None) -> OdeResult:
     """Solve ``y' = f(t, y)`` with ``f`` in scalar form (lists of floats in and out).
 
     Same rules, result and messages as :func:`dynalab.solvers.adaptive.integrate_adaptive`
@@ -361,6 +352,9 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
     is the constant input tuple, or None with ``ufun(t, x) -> list`` for a
     time-varying one. Falls back to calling ``f`` if the kernel cannot be inlined.
     The result's ``loop`` says which: "scalar-kernel" (pasted in) or "scalar".
+    ``loop_for``: ``(method, n, normcontrol, explicit, kernel) -> (integrate, extra)`` or
+    None, another loop with this one's signature (:func:`dynalab.solvers.compiled.loop_for`:
+    the compiled loop, then ``loop`` is "compiled").
     """
     opts = check_options(options)
     tspan = check_tspan(tspan)
@@ -388,7 +382,9 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
     else:
         h = values["InitialStep"]
     dt = direction * min(abs(h), maxstep)
-    integrate, extra = _loop_for(method, n, normcontrol, explicit_times, kernel)
+    chosen = None if loop_for is None else loop_for(method, n, normcontrol, explicit_times,
+                                                     kernel)
+    integrate, extra = chosen or _loop_for(method, n, normcontrol, explicit_times, kernel)
     times = tspan.tolist() if explicit_times else [t0]
     monitor = RunMonitor(method.name, t0, tf, max_attempts, f, boundary_of(method))
     try:
@@ -410,7 +406,7 @@ def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
     result = _scalar_result(method, steps, k_last, t0, x0, t_old, refine,
                             tspan if explicit_times else None, direction,
                             step_stats(method.pair.stages, accepted, attempts))
-    result.loop = "scalar-kernel" if extra else "scalar"
+    result.loop = "compiled" if chosen else "scalar-kernel" if extra else "scalar"
     result.success = stop is None
     result.message = stop_message(stop, t_old, tf, opts)
     if stop is not None:

@@ -146,11 +146,13 @@ def step_factor(err, exponent: float, fac: float):
     return factor
 
 
-def step_factor_source(indent: str) -> list:
+def step_factor_source(indent: str, power: str | None = None) -> list:
     """:func:`step_factor` as lines of the generated loop (``err`` in, ``factor`` out;
-    ``exponent`` and ``fac`` are the loop's locals)."""
+    ``exponent`` and ``fac`` are the loop's locals). ``power``: the name of a function
+    ``power(a, b)`` to write instead of ``a ** b`` (the compiled loop's libm ``pow``)."""
+    law = "(1.0 / err) ** exponent" if power is None else f"{power}(1.0 / err, exponent)"
     return [f"{indent}err += {EPS!r}",
-            f"{indent}factor = fac * (1.0 / err) ** exponent",
+            f"{indent}factor = fac * {law}",
             f"{indent}if not factor > {float(FACMIN)!r}: factor = {float(FACMIN)!r}",
             f"{indent}if factor > {float(FACMAX)!r}: factor = {float(FACMAX)!r}"]
 

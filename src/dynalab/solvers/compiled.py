@@ -1,0 +1,193 @@
+"""The compiled backend: the scalar loop of :mod:`.fast` under ``numba.njit``.
+
+The loop is :func:`dynalab.solvers.fast.integrator_source` in the numba dialect
+(:mod:`.loop_dialect`) with the model's kernel pasted in by :mod:`.numba_kernel`: the same
+coefficients, stages, error norm, decision and step law as the Python loop, and the same
+numbers bit for bit (``tests/test_compiled_parity.py``). It is compiled once per process
+and configuration and kept in memory (``cache=False``: numba's pickled cache is never read;
+the verified disk cache is a later slice, see ``docs/compiled-loop-design.md``).
+
+Backends (``backend=`` of ``simulate``, ``ode45``, ``ode23``), :data:`BACKENDS`:
+
+* "python": the Python loops of today;
+* "numba": the compiled loop (compiles it if needed, 2-15 s); one clear error when the
+  run cannot take it (no kernel, a time-varying input, an option the scalar loop does not
+  take) or numba is not installed;
+* "auto" (default): the compiled loop only if ``numba`` is already imported in the process
+  and this loop is already compiled in memory; else the Python loop. So nothing a user did
+  not ask for imports numba or waits for a compile.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+
+from ..i18n import _
+from . import fast
+from .kernel_ir import NotCompilable
+from .loop_dialect import CHECK, NUMBA
+from .numba_kernel import NumbaInliner, module_globals
+from .step_control import STOP_CODES
+
+__all__ = ["BACKENDS", "numba_installed", "numba_imported", "check_backend", "compiled_loop",
+           "loop_ready", "make_driver", "loop_for", "refuse", "clear_loops", "INSTALL",
+           "check_numba_run", "loop_source"]
+
+#: The ``backend=`` values.
+BACKENDS = ("auto", "numba", "python")
+#: How to get numba (said when ``backend="numba"`` finds it missing).
+INSTALL = 'pip install "dynalab[fast]"'
+#: Rows of the step buffer the compiled loop starts with (it doubles when full).
+FIRST_ROWS = 256
+
+_LOOPS: dict = {}
+
+
+def numba_installed() -> bool:
+    """Whether numba can be imported (looked up, never imported)."""
+    if "numba" in sys.modules:
+        return sys.modules["numba"] is not None
+    try:
+        return importlib.util.find_spec("numba") is not None
+    except (ImportError, ValueError):
+        return False
+
+
+def numba_imported() -> bool:
+    """Whether numba is already imported in this process (what "auto" asks first)."""
+    return sys.modules.get("numba") is not None
+
+
+def check_backend(backend) -> str:
+    """``backend`` checked against :data:`BACKENDS` (a ValueError naming them)."""
+    if not isinstance(backend, str) or backend not in BACKENDS:
+        raise ValueError(_("backend must be one of {choices}, got {backend!r}")
+                         .format(choices=", ".join(map(repr, BACKENDS)), backend=backend))
+    return backend
+
+
+def refuse(why: str):
+    """The one-line error of ``backend="numba"`` for a run the compiled loop does not take."""
+    return ValueError(_("backend='numba' cannot run this: {why}; use backend='auto' or "
+                        "'python'").format(why=why))
+
+
+def _require_numba():
+    if not numba_installed():
+        raise ImportError(_("backend='numba' needs numba, which is not installed: {pip} "
+                            "(or apt install python3-numba)").format(pip=INSTALL))
+
+
+def _key(method, n, normcontrol, explicit, kernel_fn) -> tuple:
+    return (method.name, n, bool(normcontrol), bool(explicit), kernel_fn)
+
+
+def loop_ready(method, n, normcontrol, explicit, kernel_fn) -> bool:
+    """Whether this compiled loop is in memory already (no compile would be needed)."""
+    return _key(method, n, normcontrol, explicit, kernel_fn) in _LOOPS
+
+
+def clear_loops() -> None:
+    """Forget the compiled loops (as a new process would start)."""
+    _LOOPS.clear()
+
+
+def loop_source(method, n, normcontrol, explicit, kernel_fn) -> str:
+    """The compiled loop's Python source (numba dialect, kernel pasted in)."""
+    inliner = NumbaInliner(kernel_fn, n)
+    return fast.integrator_source(method, n, normcontrol, explicit, inliner, False, NUMBA)
+
+
+def compiled_loop(method, n, normcontrol, explicit, kernel_fn):
+    """The ``numba.njit`` loop for this configuration, compiled once per process.
+
+    Raises ``NotCompilable`` for a kernel the compiled loop does not take. The compile
+    itself happens at the first call (numba compiles for the argument types it sees).
+    """
+    key = _key(method, n, normcontrol, explicit, kernel_fn)
+    if key in _LOOPS:
+        return _LOOPS[key]
+    import numba
+
+    source = loop_source(method, n, normcontrol, explicit, kernel_fn)
+    namespace = module_globals()
+    exec(compile(source, f"<dynalab numba {method.name} n={n}>", "exec"), namespace)
+    # error_model="numpy": 1/0 gives inf (as IEEE), no exception; never fastmath.
+    jit = numba.njit(namespace["integrate"], error_model="numpy", cache=False)
+    _LOOPS[key] = jit
+    return jit
+
+
+def make_driver(jit):
+    """A callable with the Python loop's signature and return value (``fast``'s
+    ``integrate``) that runs ``jit`` and calls the monitor in Python at each checkpoint."""
+    import numpy as np
+
+    def integrate(f, t0, tf, x, k0, dt, direction, rtol, atol, maxstep, spacing, times,
+                  __c=None, __u=None, ufun=None, comp=0.0, rejected=0, next_out=1,
+                  max_attempts=1000000, max_accepted=1000000, monitor=None, checkpoint=0):
+        chunks, attempts, accepted = [], 0, 0
+        times_a = np.asarray(times, dtype=float)
+        x, k0, atol = tuple(map(float, x)), tuple(map(float, k0)), tuple(map(float, atol))
+        t0, dt, direction = float(t0), float(dt), float(direction)
+        while True:
+            (steps, m, att, acc, stop, t0, dt, comp, rejected, next_out, h_seen, x,
+             k0) = jit(t0, float(tf), x, k0, dt, direction, float(rtol), atol, float(maxstep),
+                       times_a, __c, __u, comp, rejected, next_out, max_attempts - attempts,
+                       max_accepted - accepted, checkpoint - attempts, FIRST_ROWS)
+            chunks.append(steps[:m].tobytes())
+            attempts += att
+            accepted += acc
+            if stop != CHECK:
+                return chunks, attempts, accepted, STOP_CODES[stop], t0, k0
+            checkpoint = (max_attempts if monitor is None
+                          else monitor(t0, accepted, attempts, h_seen, x))
+
+    return integrate
+
+
+def _why_not(kernel, n) -> str | None:
+    """Why the compiled loop cannot run this (None: it can)."""
+    if kernel is None:
+        return _("the model has no kernel (the compiled loop runs a model's kernel)")
+    if kernel[2] is None:
+        return _("a time-varying input (compiled inputs come in a later version)")
+    try:
+        NumbaInliner(kernel[0], n)
+    except NotCompilable as exc:
+        return _("its kernel cannot be compiled ({reason})").format(reason=exc)
+    return None
+
+
+def loop_for(backend: str):
+    """What ``fast.integrate_scalar`` takes as ``loop_for``: ``(method, n, normcontrol,
+    explicit, kernel) -> (integrate, extra)`` or None for the Python loop."""
+    def choose(method, n, normcontrol, explicit, kernel):
+        if backend == "python":
+            return None
+        if backend == "auto":
+            if not (numba_imported() and kernel is not None and kernel[2] is not None
+                    and loop_ready(method, n, normcontrol, explicit, kernel[0])):
+                return None
+        else:
+            _require_numba()
+            why = _why_not(kernel, n)
+            if why is not None:
+                raise refuse(why)
+        jit = compiled_loop(method, n, normcontrol, explicit, kernel[0])
+        extra = {"__c": tuple(map(float, kernel[1])), "__u": tuple(map(float, kernel[2]))}
+        return make_driver(jit), extra
+
+    return choose
+
+
+def check_numba_run(kernel, n, fits: bool) -> None:
+    """Raise the one-line reason why ``backend="numba"`` cannot take a run (before it runs)."""
+    _require_numba()
+    if not fits:
+        raise refuse(fast.scalar_loop_refused())
+    why = _why_not(kernel, n)
+    if why is not None:
+        raise refuse(why)
+

@@ -1,0 +1,135 @@
+"""A model's kernel for compiled (numba) code: the inliner's lines, with libm's pow.
+
+:class:`NumbaInliner` gives the lines of :class:`dynalab.solvers.inline.KernelInliner`
+(the kernel's own statements, in its order, pasted into each stage) with the rewrites
+numba needs to give the numbers of Python's floats bit for bit
+(``docs/compiled-loop-design.md``, "libm, not LLVM"):
+
+* ``a ** b`` -> ``__libm_pow(float(a), float(b))`` and ``lib.pow`` -> ``__libm_pow``:
+  libm's ``pow`` called through a ``ctypes`` pointer, which LLVM cannot see into (numba's
+  own ``**`` multiplies for integer exponents and LLVM folds ``x ** 2.0`` to ``x * x`` and
+  ``x ** 0.5`` to ``sqrt``: up to 4 ulp away from Python);
+* ``lib.hypot`` -> ``__libm_hypot`` (numba has its own algorithm);
+* every other ``lib.f`` stays ``__lib_f``, bound to ``math.f``: numba calls the same libm.
+
+A kernel that could turn a failed evaluation back into a finite number (a comparison,
+``min``, ``max``, ``a if b else c``, ``and``/``or``) is refused (``NotCompilable``): Python
+fails such an attempt by its exception, compiled code would see only IEEE values (the
+design's ``__bad`` flag for those kernels is left to a later slice).
+"""
+
+from __future__ import annotations
+
+import ast
+import ctypes
+import ctypes.util
+import math
+
+from .inline import KernelInliner
+from .kernel_ir import NotCompilable
+
+__all__ = ["NumbaInliner", "module_globals", "libm_pow", "libm_hypot", "libm_function"]
+
+_LIBM: list = []
+
+
+def libm_function(name: str, nargs: int):
+    """libm's ``name`` as a ctypes function of ``nargs`` doubles (numba calls its pointer)."""
+    if not _LIBM:
+        _LIBM.append(ctypes.CDLL(ctypes.util.find_library("m") or "libm.so.6"))
+    fn = getattr(_LIBM[0], name)
+    fn.restype = ctypes.c_double
+    fn.argtypes = [ctypes.c_double] * nargs
+    return fn
+
+
+def libm_pow():
+    """libm's ``pow(a, b)`` through ctypes."""
+    return libm_function("pow", 2)
+
+
+def libm_hypot():
+    """libm's ``hypot(a, b)`` through ctypes."""
+    return libm_function("hypot", 2)
+
+
+def module_globals() -> dict:
+    """The names the compiled loop's module reads: ``np``, ``sqrt``, ``__nan``, the
+    kernel's ``__lib_f`` (``math.f``) and libm's ``__libm_pow``, ``__libm_hypot``."""
+    import numpy as np
+
+    names = {f"__lib_{name}": getattr(math, name) for name in dir(math)
+             if not name.startswith("_")}
+    names.update({"np": np, "sqrt": math.sqrt, "__nan": math.nan,
+                  "__libm_pow": libm_pow(), "__libm_hypot": libm_hypot()})
+    return names
+
+
+#: Forms that can turn an IEEE inf or nan into a finite value (Python raised before them).
+_SWALLOWING = (ast.Compare, ast.IfExp, ast.BoolOp)
+
+
+class _ToLibm(ast.NodeTransformer):
+    """``a ** b`` -> ``__libm_pow(float(a), float(b))``; ``__lib_pow``/``__lib_hypot`` ->
+    libm's through ctypes."""
+
+    def visit_BinOp(self, node):
+        self.generic_visit(node)
+        if not isinstance(node.op, ast.Pow):
+            return node
+        args = [ast.Call(func=ast.Name(id="float", ctx=ast.Load()), args=[side], keywords=[])
+                for side in (node.left, node.right)]
+        return ast.copy_location(ast.Call(func=ast.Name(id="__libm_pow", ctx=ast.Load()),
+                                          args=args, keywords=[]), node)
+
+    def visit_Name(self, node):
+        if node.id in ("__lib_pow", "__lib_hypot"):
+            return ast.copy_location(ast.Name(id="__libm_" + node.id[6:], ctx=node.ctx), node)
+        if node.id in ("min", "max"):
+            raise NotCompilable(f"{node.id}() can hide a failed evaluation from compiled "
+                                "code")  # i18n: not translated (the caller's message says why)
+        return node
+
+    def generic_visit(self, node):
+        if isinstance(node, _SWALLOWING):
+            raise NotCompilable("a comparison or conditional can hide a failed evaluation "
+                                "from compiled code")  # i18n: not translated (as above)
+        return super().generic_visit(node)
+
+
+def _rewrite(lines: list) -> list:
+    out = []
+    for line in lines:
+        tree = ast.parse(line)
+        tree = _ToLibm().visit(tree)
+        ast.fix_missing_locations(tree)
+        out.append(ast.unparse(tree))
+    return out
+
+
+class NumbaInliner:
+    """:class:`~dynalab.solvers.inline.KernelInliner`'s lines for the compiled loop.
+
+    Raises ``NotCompilable`` (with one line saying why) for a kernel compiled code
+    cannot run with Python's numbers.
+    """
+
+    def __init__(self, kernel, n: int):
+        self._inliner = KernelInliner(kernel, n)
+        self.n = n
+        # (the rewrite checked once here, on the setup and one stage: all stages are alike)
+        self.setup_lines(False)
+        self.stage_lines("t", [f"__i{m}" for m in range(n)], [f"__o{m}" for m in range(n)],
+                         False)
+
+    def setup_lines(self, time_varying_u: bool) -> list:
+        """The kernel's constant unpacking, run once before the loop."""
+        if time_varying_u:
+            raise NotCompilable("a time-varying input")  # i18n: not translated (internal)
+        return _rewrite(self._inliner.setup_lines(False))
+
+    def stage_lines(self, t_expr, inputs, outputs, time_varying_u: bool) -> list:
+        """The kernel's body for one stage (see ``KernelInliner.stage_lines``)."""
+        if time_varying_u:
+            raise NotCompilable("a time-varying input")  # i18n: not translated (internal)
+        return _rewrite(self._inliner.stage_lines(t_expr, inputs, outputs, False))
