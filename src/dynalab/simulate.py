@@ -31,7 +31,7 @@ from typing import Callable
 import numpy as np
 
 from . import solvers as _solvers
-from .solvers import fast
+from .solvers import compiled, fast
 from .solvers.loop_choice import choose_loop
 from ._validation import check_y0
 from .i18n import _, check_language, language, ngettext
@@ -154,7 +154,7 @@ def options_from_keywords(options, solver, **keywords):
 def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None,
              check=False, check_band=None, check_tighten=None, *, reltol=None, abstol=None,
              refine=None, max_step=None, initial_step=None, max_steps=None, max_rows=None,
-             loop="auto", lang=None):
+             loop="auto", backend="auto", lang=None):
     """Simulate ``model`` over ``tspan`` with input ``u``.
 
     Parameters
@@ -195,6 +195,14 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
         Which loop takes ode45's or ode23's steps, as in :func:`dynalab.ode45`
         (keyword only; :func:`choose_loop` decides "auto"). ``res.solution.loop`` says
         which ran.
+    backend : {"auto", "numba", "python"}, optional
+        Who runs the scalar loop (keyword only; :mod:`dynalab.solvers.compiled`): "python",
+        the generated Python loop; "numba", the loop compiled by numba (``pip install
+        "dynalab[fast]"``; the same numbers bit for bit; compiled once per process, 2-15
+        s; one clear error when the run cannot take it: no kernel, a time-varying input,
+        options the scalar loop does not take); "auto" (default), the compiled loop only
+        if numba is already imported and this loop already compiled in the process.
+        ``res.solution.loop`` is "compiled" when it ran.
     lang : {"en", "es"} or None, optional
         The language of the messages raised and warned while it runs (keyword only;
         None: the current one, ``--lang`` or the environment's). The result keeps it
@@ -228,7 +236,8 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
     lang = None if lang is None else check_language(lang, "lang")
     with language(lang):
         result = _simulate(model, tspan, x0, u, solver, options, h, check, check_band,
-                           check_tighten, loop, reltol=reltol, abstol=abstol, refine=refine,
+                           check_tighten, (loop, backend), reltol=reltol, abstol=abstol,
+                           refine=refine,
                            max_step=max_step, initial_step=initial_step,
                            max_steps=max_steps, max_rows=max_rows)
     result.lang = lang
@@ -237,7 +246,8 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
 
 def _simulate(model, tspan, x0, u, solver, options, h, check, check_band, check_tighten,
               loop, **keywords):
-    """:func:`simulate` in the language chosen (``keywords``: the option shortcuts)."""
+    """:func:`simulate` in the language chosen (``keywords``: the option shortcuts;
+    ``loop``: the pair ``(loop, backend)``)."""
     model = resolve_model(model)
     options = options_from_keywords(options, solver, **keywords)
     name, solve = _resolve_solver(solver)
@@ -259,8 +269,11 @@ def _controlled(model, tspan, x0, u, solver, options, h, check, check_band, chec
     """A run with a controller of dynalab.control (its own runs choose their loops)."""
     from .control.augmented import simulate_controlled
 
-    if loop != "auto":
+    if loop[0] != "auto":
         raise ValueError(_("loop= is not taken with a dynalab.control controller (its runs "
+                           "choose their loops)"))
+    if loop[1] != "auto":
+        raise ValueError(_("backend= is not taken with a dynalab.control controller (its runs "
                            "choose their loops)"))
     return simulate_controlled(model, tspan, x0, u, solver=solver, options=options, h=h,
                                check=check, check_band=check_band, check_tighten=check_tighten)
@@ -296,7 +309,7 @@ def _convergence_check(result, model, tspan, x0, u_fun, name, solve, options, ch
     band = BAND if check_band is None else check_band
     tighten = TIGHTEN if check_tighten is None else check_tighten
     if name in FIXED_STEP:
-        ref_name, ref_solve, ref_loop = "ode45", SOLVERS["ode45"], "auto"
+        ref_name, ref_solve, ref_loop = "ode45", SOLVERS["ode45"], ("auto", "auto")
         ref_options, ref_h = _solvers_odeset(RelTol=1e-9, AbsTol=1e-12), None
     else:
         ref_name, ref_solve, ref_h, ref_loop = name, solve, None, loop
@@ -315,12 +328,13 @@ def _solvers_odeset(**kw):
     return odeset(**kw)
 
 
-def _run(model, tspan, x0, u_fun, name, solve, options, h, loop="auto"):
+def _run(model, tspan, x0, u_fun, name, solve, options, h, loop=("auto", "auto")):
     choice = choose_loop(model, name if solve is SOLVERS.get(name) else None, options, u_fun,
-                         loop)
+                         *loop)
     if choice.f is not None:
         solution = fast.integrate_scalar(choice.method, choice.f, tspan, x0, options,
-                                         kernel=choice.kernel)
+                                         kernel=choice.kernel,
+                                         loop_for=compiled.loop_for(choice.backend))
         return SimulationResult(model, solution, _input_history(model, u_fun, solution), name)
     rhs_model = model.rhs
     if u_fun.kind == "constant":

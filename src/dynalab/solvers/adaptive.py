@@ -22,7 +22,7 @@ import numpy as np
 from ..i18n import _
 from .._validation import check_options, check_tspan, check_y0, is_failed_evaluation, wrap_rhs
 from ..result import OdeResult
-from . import fast
+from . import compiled, fast
 from .dense import PiecewiseInterpolant
 from .events import EventTracker
 from .monitor import RunMonitor, boundary_of
@@ -41,15 +41,19 @@ LOOPS = ("auto", "numpy", "scalar")
 
 
 def integrate_adaptive(method: AdaptiveMethod, fun, tspan, y0, options, extra,
-                       loop: str = "auto"):
+                       loop: str = "auto", backend: str = "auto"):
     """Solve ``y' = fun(t, y, *extra)`` with ``method``; see :func:`dynalab.ode45`.
 
     ``loop``: one of :data:`LOOPS`; both loops take Octave's steps (the same numbers to
-    round-off, checked against Octave by the parity tests).
+    round-off, checked against Octave by the parity tests). ``backend``: one of
+    :data:`dynalab.solvers.compiled.BACKENDS`; a Python function ``fun`` always runs the
+    Python loops ("numba" says so: the compiled loop runs a model's kernel, ``simulate``).
     """
     if not isinstance(loop, str) or loop not in LOOPS:
         raise ValueError(_("loop must be one of {choices}, got {loop!r}")
                          .format(choices=", ".join(map(repr, LOOPS)), loop=loop))
+    if compiled.check_backend(backend) == "numba":
+        compiled.refuse_function(method.name)
     opts = check_options(options)
     tspan = check_tspan(tspan)
     x0 = check_y0(y0)

@@ -32,7 +32,7 @@ from .step_control import STOP_CODES
 
 __all__ = ["BACKENDS", "numba_installed", "numba_imported", "check_backend", "compiled_loop",
            "loop_ready", "make_driver", "loop_for", "refuse", "clear_loops", "INSTALL",
-           "check_numba_run", "loop_source"]
+           "check_numba_run", "loop_source", "refuse_function"]
 
 #: The ``backend=`` values.
 BACKENDS = ("auto", "numba", "python")
@@ -182,11 +182,25 @@ def loop_for(backend: str):
     return choose
 
 
-def check_numba_run(kernel, n, fits: bool) -> None:
-    """Raise the one-line reason why ``backend="numba"`` cannot take a run (before it runs)."""
+def refuse_function(solver: str) -> None:
+    """``backend="numba"`` for ``ode45``/``ode23`` of a Python function: one line why not."""
     _require_numba()
+    raise refuse(_("{solver} of a Python function runs the Python loop (the compiled loop "
+                   "runs a model's kernel: dynalab.simulate(model, ..., backend='numba'))")
+                 .format(solver=solver))
+
+
+def check_numba_run(kernel, n, fits: bool, solver_fits: bool = True) -> None:
+    """Raise the one-line reason why ``backend="numba"`` cannot take a run (before it runs):
+    numba missing, not ode45/ode23 (``solver_fits``), options or a size the scalar loop
+    does not take (``fits``), no kernel, a time-varying input, a kernel it cannot compile."""
+    _require_numba()
+    if not solver_fits:
+        raise refuse(_("the compiled loop runs ode45 and ode23"))
     if not fits:
-        raise refuse(fast.scalar_loop_refused())
+        raise refuse(_("the compiled loop takes at most {n} states and no Events, OutputFcn, "
+                       "Mass or NonNegative, with loop='auto' or 'scalar'")
+                     .format(n=fast.MAX_FAST_STATES))
     why = _why_not(kernel, n)
     if why is not None:
         raise refuse(why)

@@ -21,8 +21,6 @@ design's ``__bad`` flag for those kernels is left to a later slice).
 from __future__ import annotations
 
 import ast
-import ctypes
-import ctypes.util
 import math
 
 from .inline import KernelInliner
@@ -35,6 +33,9 @@ _LIBM: list = []
 
 def libm_function(name: str, nargs: int):
     """libm's ``name`` as a ctypes function of ``nargs`` doubles (numba calls its pointer)."""
+    import ctypes
+    import ctypes.util
+
     if not _LIBM:
         _LIBM.append(ctypes.CDLL(ctypes.util.find_library("m") or "libm.so.6"))
     fn = getattr(_LIBM[0], name)

@@ -12,7 +12,7 @@ __all__ = ["ode23"]
 ODE23 = AdaptiveMethod("ode23", BOGACKI_SHAMPINE_32, hermite_cubic, refine_default=1)
 
 
-def ode23(f, tspan, y0, options=None, *extra, loop="auto"):
+def ode23(f, tspan, y0, options=None, *extra, loop="auto", backend="auto"):
     """Solve a non-stiff ODE ``y' = f(t, y)`` as GNU Octave's and MATLAB's ``ode23``.
 
     Bogacki–Shampine 3(2) pair [1]_ (the 3rd-order solution is propagated,
@@ -22,11 +22,11 @@ def ode23(f, tspan, y0, options=None, *extra, loop="auto"):
     (explicit ``tspan`` times and ``sol(tq)``) uses the cubic Hermite
     interpolant from the step's end values and slopes.
 
-    Parameters (``loop`` too) and result are those of :func:`dynalab.ode45`.
+    Parameters (``loop`` and ``backend`` too) and result are those of :func:`dynalab.ode45`.
 
     References
     ----------
     .. [1] P. Bogacki, L. F. Shampine, "A 3(2) pair of Runge-Kutta formulas",
        Appl. Math. Lett. 2 (1989) 321-325.
     """
-    return integrate_adaptive(ODE23, f, tspan, y0, options, extra, loop)
+    return integrate_adaptive(ODE23, f, tspan, y0, options, extra, loop, backend)

@@ -12,7 +12,7 @@ __all__ = ["ode45"]
 ODE45 = AdaptiveMethod("ode45", DORMAND_PRINCE_54, dp5_quartic, refine_default=4)
 
 
-def ode45(f, tspan, y0, options=None, *extra, loop="auto"):
+def ode45(f, tspan, y0, options=None, *extra, loop="auto", backend="auto"):
     """Solve a non-stiff ODE ``y' = f(t, y)`` as GNU Octave's and MATLAB's ``ode45``.
 
     Dormand–Prince 5(4) pair [1]_ with local extrapolation (the 5th-order
@@ -45,6 +45,11 @@ def ode45(f, tspan, y0, options=None, *extra, loop="auto"):
         times less overhead per step), "numpy", the NumPy loop (every option), or
         "auto" (default), the scalar loop where it fits. Both take Octave's steps
         and give the same numbers to round-off.
+    backend : {"auto", "numba", "python"}, optional
+        Who runs the loop (keyword only; :mod:`dynalab.solvers.compiled`). A Python
+        function ``f`` runs the Python loops: "numba" raises one line saying so (the
+        compiled loop runs a model's kernel: ``dynalab.simulate(model, ...,
+        backend="numba")``); "auto" and "python" are today's loops.
 
     Returns
     -------
@@ -72,4 +77,4 @@ def ode45(f, tspan, y0, options=None, *extra, loop="auto"):
     >>> round(float(y[-1, 0]), 4)
     0.3679
     """
-    return integrate_adaptive(ODE45, f, tspan, y0, options, extra, loop)
+    return integrate_adaptive(ODE45, f, tspan, y0, options, extra, loop, backend)
