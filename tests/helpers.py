@@ -8,7 +8,10 @@ from one another or from ``conftest.py``.
 * kernels the inliner treats apart (:func:`edge_kernel`, :func:`kernel_writing_x`) and
   the kernels of derived models, made at test time (:class:`DerivedKernelCase`);
 * Octave/MATLAB export: :func:`export_and_run`, :func:`assert_plain_matlab`,
-  :func:`dynalab_run`.
+  :func:`dynalab_run`;
+* the paper's SCARA in Octave (:func:`scara_octave_rhs`, :data:`SCARA_TAU`);
+* the compiled backend's tests: :func:`require_numba` (skip, or fail under
+  ``DYNALAB_REQUIRE_NUMBA=1``).
 """
 
 from __future__ import annotations
@@ -266,3 +269,52 @@ def switched_pendulum_run():
     ctrl = Switched(lambda t, x: [5.0], lambda t, x: [-5.0],
                     Region(m, {"th": 0.5}, center={"th": 1.0}), names=("push", "hold"))
     return simulate_closed_loop(m, (0, 3), [0.0, 0.0], ctrl)
+
+
+# --------------------------------------------------------------------- the paper's SCARA, Octave
+
+
+#: The paper's SCARA input (N m, N m, N m, N).
+SCARA_TAU = [3.0, 2.0, 0.0, 30.0]
+
+
+def scara_octave_rhs(p):
+    """An Octave anonymous function for the SCARA model with parameters ``p``, written from
+    the paper's equation 2 (with the errata in shared/paper), independently of dynalab's
+    model: Octave's backslash solves M(q) ddq = tau - C(q, dq) dq - B dq - g."""
+    v = {k: f"{float(x):.17g}" for k, x in p.items()}
+    m34 = f"({v['m3']}+{v['m4']})"
+    i234 = f"({v['I2']}+{v['I3']}+{v['I4']})"
+    i34 = f"({v['I3']}+{v['I4']})"
+    m11 = (f"({v['I1']}+{i234}+{v['m1']}*{v['lc1']}^2+{v['m2']}*{v['l1']}^2"
+           f"+{v['m2']}*({v['lc2']}^2+2*{v['l1']}*{v['lc2']}*cos(x(2)))"
+           f"+{m34}*({v['l1']}^2+{v['l2']}^2+2*{v['l1']}*{v['l2']}*cos(x(2))))")
+    m12 = (f"({i234}+{v['m2']}*({v['lc2']}^2+{v['l1']}*{v['lc2']}*cos(x(2)))"
+           f"+{m34}*({v['l2']}^2+{v['l1']}*{v['l2']}*cos(x(2))))")
+    m22 = f"({i234}+{v['m2']}*{v['lc2']}^2+{m34}*{v['l2']}^2)"
+    h = f"(({v['m2']}*{v['lc2']}+{m34}*{v['l2']})*{v['l1']}*sin(x(2)))"
+    mass = (f"[{m11} {m12} {i34} 0; {m12} {m22} {i34} 0; {i34} {i34} {i34} 0; "
+            f"0 0 0 {v['m4']}]")
+    coriolis = f"[-{h}*x(6) -{h}*(x(5)+x(6)) 0 0; {h}*x(5) 0 0 0; 0 0 0 0; 0 0 0 0]"
+    friction = f"[{v['B1']}; {v['B2']}; {v['B3']}; {v['B4']}].*x(5:8)"
+    gravity = f"[0; 0; 0; {v['m4']}*{v['g']}]"
+    tau = "[" + "; ".join(f"{x:.17g}" for x in SCARA_TAU) + "]"
+    return (f"@(t,x) [x(5:8); {mass} \\ ({tau} - {coriolis}*x(5:8) - {friction} "
+            f"- {gravity})]")
+
+
+# --------------------------------------------------------------------- the compiled backend
+
+
+def require_numba():
+    """numba, imported; the test skips when it is not installed, and fails instead when
+    ``DYNALAB_REQUIRE_NUMBA=1`` (CI's numba jobs: a missing numba must not pass as a skip)."""
+    import pytest
+
+    try:
+        import numba
+    except ImportError:
+        if os.environ.get("DYNALAB_REQUIRE_NUMBA") == "1":
+            pytest.fail("DYNALAB_REQUIRE_NUMBA=1 but numba cannot be imported")
+        pytest.skip("numba is not installed (pip install \"dynalab[fast]\")")
+    return numba

@@ -1,7 +1,8 @@
 """The paper's SCARA run against GNU Octave's ode45 on the same equations, at test time.
 
-The Octave right-hand side is written here from the paper's equation 2 (with the errata
-in shared/paper), independently of dynalab's Python model; Octave's backslash solves
+The Octave right-hand side is written from the paper's equation 2 (with the errata in
+shared/paper), independently of dynalab's Python model (``helpers.scara_octave_rhs``, shared
+with ``test_compiled_parity.py``); Octave's backslash solves
 M(q) ddq = tau - C(q, dq) dq - B dq - g.
 """
 
@@ -11,35 +12,12 @@ import pytest
 import dynalab
 from dynalab.models import Scara
 from dynalab.simulate import simulate
+from helpers import SCARA_TAU, scara_octave_rhs
 from octave import OdeCase
 
 pytestmark = pytest.mark.requires_octave
 
-TAU = [3.0, 2.0, 0.0, 30.0]
-
-
-def scara_octave_rhs(p):
-    """An Octave anonymous function for the SCARA model with parameters ``p``."""
-    v = {k: f"{float(x):.17g}" for k, x in p.items()}
-    m34 = f"({v['m3']}+{v['m4']})"
-    i234 = f"({v['I2']}+{v['I3']}+{v['I4']})"
-    i34 = f"({v['I3']}+{v['I4']})"
-    m11 = (f"({v['I1']}+{i234}+{v['m1']}*{v['lc1']}^2+{v['m2']}*{v['l1']}^2"
-           f"+{v['m2']}*({v['lc2']}^2+2*{v['l1']}*{v['lc2']}*cos(x(2)))"
-           f"+{m34}*({v['l1']}^2+{v['l2']}^2+2*{v['l1']}*{v['l2']}*cos(x(2))))")
-    m12 = (f"({i234}+{v['m2']}*({v['lc2']}^2+{v['l1']}*{v['lc2']}*cos(x(2)))"
-           f"+{m34}*({v['l2']}^2+{v['l1']}*{v['l2']}*cos(x(2))))")
-    m22 = f"({i234}+{v['m2']}*{v['lc2']}^2+{m34}*{v['l2']}^2)"
-    h = f"(({v['m2']}*{v['lc2']}+{m34}*{v['l2']})*{v['l1']}*sin(x(2)))"
-    mass = (f"[{m11} {m12} {i34} 0; {m12} {m22} {i34} 0; {i34} {i34} {i34} 0; "
-            f"0 0 0 {v['m4']}]")
-    coriolis = f"[-{h}*x(6) -{h}*(x(5)+x(6)) 0 0; {h}*x(5) 0 0 0; 0 0 0 0; 0 0 0 0]"
-    friction = f"[{v['B1']}; {v['B2']}; {v['B3']}; {v['B4']}].*x(5:8)"
-    gravity = f"[0; 0; 0; {v['m4']}*{v['g']}]"
-    tau = "[" + "; ".join(f"{x:.17g}" for x in TAU) + "]"
-    return (f"@(t,x) [x(5:8); {mass} \\ ({tau} - {coriolis}*x(5:8) - {friction} "
-            f"- {gravity})]")
-
+TAU = SCARA_TAU
 
 CASES = {
     "scara_paper": {"Refine": 1},
