@@ -9,8 +9,10 @@ numba needs to give the numbers of Python's floats bit for bit
   libm's ``pow`` called through a ``ctypes`` pointer, which LLVM cannot see into (numba's
   own ``**`` multiplies for integer exponents and LLVM folds ``x ** 2.0`` to ``x * x`` and
   ``x ** 0.5`` to ``sqrt``: up to 4 ulp away from Python);
-* ``lib.hypot`` -> ``__libm_hypot`` (numba has its own algorithm);
-* every other ``lib.f`` stays ``__lib_f``, bound to ``math.f``: numba calls the same libm.
+* every other ``lib.f`` stays ``__lib_f``, bound to ``math.f``: numba calls the same libm,
+  except ``lib.hypot``, which is refused: CPython's ``math.hypot`` is its own algorithm
+  (not libm's; numba has a third), and libm's differs from it (16 of 4000 samples,
+  ``tests/test_compiled_libm.py``).
 
 A kernel that could turn a failed evaluation back into a finite number (a comparison,
 ``min``, ``max``, ``a if b else c``, ``and``/``or``) is refused (``NotCompilable``): Python
@@ -26,7 +28,11 @@ import math
 from .inline import KernelInliner
 from .kernel_ir import NotCompilable
 
-__all__ = ["NumbaInliner", "module_globals", "libm_pow", "libm_hypot", "libm_function"]
+__all__ = ["NumbaInliner", "module_globals", "libm_pow", "libm_function",
+           "NOT_AS_PYTHON"]
+
+#: The kernel functions compiled code cannot compute as Python does (refused).
+NOT_AS_PYTHON = frozenset({"hypot"})
 
 _LIBM: list = []
 
@@ -49,20 +55,15 @@ def libm_pow():
     return libm_function("pow", 2)
 
 
-def libm_hypot():
-    """libm's ``hypot(a, b)`` through ctypes."""
-    return libm_function("hypot", 2)
-
-
 def module_globals() -> dict:
     """The names the compiled loop's module reads: ``np``, ``sqrt``, ``__nan``, the
-    kernel's ``__lib_f`` (``math.f``) and libm's ``__libm_pow``, ``__libm_hypot``."""
+    kernel's ``__lib_f`` (``math.f``) and libm's ``__libm_pow``."""
     import numpy as np
 
     names = {f"__lib_{name}": getattr(math, name) for name in dir(math)
              if not name.startswith("_")}
     names.update({"np": np, "sqrt": math.sqrt, "__nan": math.nan,
-                  "__libm_pow": libm_pow(), "__libm_hypot": libm_hypot()})
+                  "__libm_pow": libm_pow()})
     return names
 
 
@@ -71,8 +72,8 @@ _SWALLOWING = (ast.Compare, ast.IfExp, ast.BoolOp)
 
 
 class _ToLibm(ast.NodeTransformer):
-    """``a ** b`` -> ``__libm_pow(float(a), float(b))``; ``__lib_pow``/``__lib_hypot`` ->
-    libm's through ctypes."""
+    """``a ** b`` -> ``__libm_pow(float(a), float(b))``; ``__lib_pow`` -> libm's through
+    ctypes; ``lib.hypot`` and the forms that could hide a failed evaluation refused."""
 
     def visit_BinOp(self, node):
         self.generic_visit(node)
@@ -84,8 +85,11 @@ class _ToLibm(ast.NodeTransformer):
                                           args=args, keywords=[]), node)
 
     def visit_Name(self, node):
-        if node.id in ("__lib_pow", "__lib_hypot"):
-            return ast.copy_location(ast.Name(id="__libm_" + node.id[6:], ctx=node.ctx), node)
+        if node.id == "__lib_pow":
+            return ast.copy_location(ast.Name(id="__libm_pow", ctx=node.ctx), node)
+        if node.id.startswith("__lib_") and node.id[6:] in NOT_AS_PYTHON:
+            raise NotCompilable(f"lib.{node.id[6:]}: compiled code cannot compute it as Python "
+                                "does")  # i18n: not translated (the caller's message says why)
         if node.id in ("min", "max"):
             raise NotCompilable(f"{node.id}() can hide a failed evaluation from compiled "
                                 "code")  # i18n: not translated (the caller's message says why)
