@@ -23,6 +23,9 @@ table quotes medians of many repeats and ratios; read those, never one time):
 4. Optional, when ``dynalab.sweep`` exists: 1000 SCARA variants with different
    ``u`` in one call, per-variant cost against one-by-one ``simulate``. Target
    >= 10x cheaper per variant, each variant equal to its own run.
+5. When numba is installed: the compiled loop (``backend="numba"``) against the Python
+   loop, ``simulate`` and the loop alone, and the C limit (``c_limit.c``, built with
+   ``cc -O2 -ffp-contract=off``, timed inside C): see ``compiled_rows.py``.
 
 It prints a table with the target of each line and PASS/MISS and writes the
 results with a description of the machine to ``benchmarks/results/speed-<date>.json``
@@ -49,6 +52,7 @@ import types
 
 import numpy as np
 
+import compiled_rows
 import dynalab
 from dynalab.export_m import export_m
 from dynalab.models import FurutaPendulum, Scara
@@ -580,6 +584,8 @@ def verdicts(res):
                     sw["same_steps"] and sw["max_abs_diff"] <= 1e-9))
     else:
         out.append(("sweep (issue 6 target 4): dynalab.sweep not available", "skipped", ">= 10x", None))
+    if res.get("compiled") is not None:
+        out += compiled_rows.verdict_rows(res["compiled"], _ratio, _fmt_t, _fmt_x)
     return out
 
 
@@ -624,6 +630,9 @@ def main(argv=None):
         if _sweep_function() is not None:
             print("[4] sweep ...", file=sys.stderr, flush=True)
             res["sweep"] = sweep_bench(1000, rep["one_by_one"], rep["sweep"])
+        print("[5] compiled loop ...", file=sys.stderr, flush=True)
+        res["compiled"] = compiled_rows.compiled_bench(3 if quick else 9, 20 if quick else 100,
+                                                       tmp)
     res["verdicts"] = verdicts(res)
     text = table(res)
     res["table"] = text

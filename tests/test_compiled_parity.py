@@ -26,7 +26,7 @@ import dynalab
 from dynalab.models import FurutaPendulum, Scara
 from dynalab.models.registry import MODELS
 from dynalab.signals import as_input
-from dynalab.solvers import fast, monitor
+from dynalab.solvers import compiled, fast, monitor
 from dynalab.solvers.inline import KernelInliner
 from dynalab.solvers.ode23 import ODE23
 from dynalab.solvers.ode45 import ODE45
@@ -124,9 +124,18 @@ def _constant_u(name):
 KERNEL_MODELS = [name for name, cls in MODELS.items() if cls().has_kernel]
 
 
+#: This module's compiled loops while other modules run (restored, not compiled again).
+_KEPT: dict = {}
+
+
 @pytest.fixture(scope="module", autouse=True)
 def _numba():
-    return require_numba()
+    numba = require_numba()
+    compiled.restore_loops(_KEPT)
+    yield numba
+    # (backend="auto" runs a loop in memory: the other modules of this process must not
+    # find this module's loops, so that their runs take the Python loop they test)
+    _KEPT.update(compiled.clear_loops())
 
 
 @pytest.mark.parametrize("solver", ["ode45", "ode23"])

@@ -27,6 +27,13 @@ from helpers import require_numba
 SRC = str(Path(__file__).resolve().parent.parent / "src")
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _forget_loops():
+    yield
+    # (as in test_compiled_parity.py: no loop left for "auto"; compiled again if needed)
+    compiled.clear_loops()
+
+
 def _python(code: str, cwd=None) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=SRC + os.pathsep + os.environ.get("PYTHONPATH", ""),
                MPLBACKEND="Agg")

@@ -31,7 +31,7 @@ from .numba_kernel import NumbaInliner, module_globals
 from .step_control import STOP_CODES
 
 __all__ = ["BACKENDS", "numba_installed", "numba_imported", "check_backend", "compiled_loop",
-           "loop_ready", "make_driver", "loop_for", "refuse", "clear_loops", "INSTALL",
+           "loop_ready", "make_driver", "loop_for", "refuse", "clear_loops", "restore_loops", "INSTALL",
            "check_numba_run", "loop_source", "refuse_function"]
 
 #: The ``backend=`` values.
@@ -42,6 +42,7 @@ INSTALL = 'pip install "dynalab[fast]"'
 FIRST_ROWS = 256
 
 _LOOPS: dict = {}
+_REFUSED: dict = {}  # (kernel, n) -> why it cannot be compiled, or None
 
 
 def numba_installed() -> bool:
@@ -88,9 +89,17 @@ def loop_ready(method, n, normcontrol, explicit, kernel_fn) -> bool:
     return _key(method, n, normcontrol, explicit, kernel_fn) in _LOOPS
 
 
-def clear_loops() -> None:
-    """Forget the compiled loops (as a new process would start)."""
+def clear_loops() -> dict:
+    """Forget the compiled loops (as a new process would start); returns them, for
+    :func:`restore_loops` (tests that must not leave a loop to "auto")."""
+    forgotten = dict(_LOOPS)
     _LOOPS.clear()
+    return forgotten
+
+
+def restore_loops(loops: dict) -> None:
+    """Keep again loops :func:`clear_loops` returned (no new compile)."""
+    _LOOPS.update(loops)
 
 
 def loop_source(method, n, normcontrol, explicit, kernel_fn) -> str:
@@ -153,10 +162,15 @@ def _why_not(kernel, n) -> str | None:
         return _("the model has no kernel (the compiled loop runs a model's kernel)")
     if kernel[2] is None:
         return _("a time-varying input (compiled inputs come in a later version)")
-    try:
-        NumbaInliner(kernel[0], n)
-    except NotCompilable as exc:
-        return _("its kernel cannot be compiled ({reason})").format(reason=exc)
+    key = (kernel[0], n)
+    if key not in _REFUSED:  # (reading a kernel costs milliseconds: once per process)
+        try:
+            NumbaInliner(kernel[0], n)
+            _REFUSED[key] = None
+        except NotCompilable as exc:
+            _REFUSED[key] = str(exc)
+    if _REFUSED[key] is not None:
+        return _("its kernel cannot be compiled ({reason})").format(reason=_REFUSED[key])
     return None
 
 
