@@ -213,3 +213,48 @@ def test_scara_paper_run_matches_octave(octave_references):
     np.testing.assert_allclose(res.t, ref.t, rtol=1e-12, atol=0)
     scale = np.max(np.abs(ref.y), axis=0)
     assert np.max(np.abs(res.x - ref.y) / scale) < 1e-9
+
+
+# ------------------------------------------------------------------ failed evaluations
+
+
+def sqrt_kernel(x, u, c, lib):
+    # y' = -sqrt(y) + u: y reaches 0 and trial stages go below it (Python: a math domain
+    # error fails the attempt; compiled: sqrt gives nan, which fails it through the norm)
+    return [-lib.sqrt(x[0]) * c[0] + u[0]]
+
+
+def pole_kernel(x, u, c, lib):
+    # a pole at x0 = 0 (Python: ZeroDivisionError when hit exactly; compiled: inf)
+    return [x[1], -c[0] / x[0]]
+
+
+def exp_kernel(x, u, c, lib):
+    # a blow-up through exp (Python: OverflowError; compiled: inf)
+    return [lib.exp(x[0]) * c[0] + u[0]]
+
+
+FAILING = {"sqrt": (sqrt_kernel, [1.0], (0, 3)), "pole": (pole_kernel, [1.0, -1.0], (0, 3)),
+           "exp": (exp_kernel, [1.0], (0, 2))}
+
+
+@pytest.mark.parametrize("case", FAILING)
+def test_failed_evaluations(case):
+    import warnings
+
+    kernel, x0, tspan = FAILING[case]
+    spec = (kernel, (1.0,), (0.0,), None)
+    runs = []
+    for backend in ("python", "numba"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            runs.append(fast.integrate_scalar(ODE45, None, tspan, x0, None, kernel=spec,
+                                              loop_for=compiled.loop_for(backend)))
+    a, b = runs
+    assert b.loop == "compiled" and a.loop == "scalar-kernel"
+    assert (a.stats.nsteps, a.stats.nfailed, a.stats.nfevals) == \
+        (b.stats.nsteps, b.stats.nfailed, b.stats.nfevals)
+    assert a.stats.nfailed > 0
+    assert np.array_equal(a.t, b.t) and np.array_equal(a.y, b.y, equal_nan=True)
+    assert (a.success, a.message) == (b.success, b.message)
+    print(f"failed evaluations, {case}: {a.stats.nsteps}/{a.stats.nfailed}, {a.message!r}")
