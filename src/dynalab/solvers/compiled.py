@@ -149,6 +149,10 @@ def make_driver(jit):
             attempts += att
             accepted += acc
             if stop != CHECK:
+                if h_seen != 0.0 and monitor is not None:
+                    # (the last attempt reached a checkpoint, then the loop stopped: the
+                    # Python loop called the monitor there before stopping)
+                    monitor(t0, accepted, attempts, h_seen, x)
                 return chunks, attempts, accepted, STOP_CODES[stop], t0, k0
             checkpoint = (max_attempts if monitor is None
                           else monitor(t0, accepted, attempts, h_seen, x))
