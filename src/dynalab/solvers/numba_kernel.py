@@ -64,6 +64,8 @@ def module_globals() -> dict:
              if not name.startswith("_")}
     names.update({"np": np, "sqrt": math.sqrt, "__nan": math.nan,
                   "__libm_pow": libm_pow()})
+    # numba 0.56 (Debian 12's) does not compile math.log2: libm's, the one CPython calls
+    names["__lib_log2"] = libm_function("log2", 1)
     return names
 
 
