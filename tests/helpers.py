@@ -318,3 +318,14 @@ def require_numba():
             pytest.fail("DYNALAB_REQUIRE_NUMBA=1 but numba cannot be imported")
         pytest.skip("numba is not installed (pip install \"dynalab[fast]\")")
     return numba
+
+
+def pyarrow_usable() -> bool:
+    """pyarrow imports (it may be installed yet broken: PyPI's builds for NumPy 2 under
+    Debian 12's NumPy 1.24)."""
+    try:
+        import pyarrow  # noqa: F401
+        import pyarrow.parquet  # noqa: F401
+    except ImportError:
+        return False
+    return True

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 import dynalab
+from helpers import pyarrow_usable
 from dynalab import cli, dist
 from dynalab.cli_sweep import parse_quantiles, parse_times
 from dynalab.ensembles.sample_text import parse_sample
@@ -211,7 +212,7 @@ def test_store_keeps_every_run_and_refuses_a_second_one(tmp_path, capsys):
     assert code == 2 and "runs is not empty" in err
 
 
-@pytest.mark.skipif(importlib.util.find_spec("pyarrow") is None, reason="pyarrow not installed")
+@pytest.mark.skipif(not pyarrow_usable(), reason="pyarrow not installed or not working")
 def test_parquet_table_has_the_csv_numbers(tmp_path, capsys):
     import pyarrow.parquet as pq
 

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import dynalab
+from helpers import pyarrow_usable
 from dynalab import dist
 from dynalab.ensembles.store import MANIFEST, Store, load_store
 from dynalab.models import Scara
@@ -38,7 +39,7 @@ def _alone(res, i):
 
 
 FORMATS = ["npz", pytest.param("parquet", marks=pytest.mark.skipif(
-    __import__("importlib").util.find_spec("pyarrow") is None, reason="pyarrow not installed"))]
+    not pyarrow_usable(), reason="pyarrow not installed or not working"))]
 
 
 @pytest.mark.parametrize("fmt", FORMATS)

@@ -92,9 +92,11 @@ def _require_pyarrow():
     try:
         import pyarrow  # noqa: F401
         import pyarrow.parquet  # noqa: F401
-    except ImportError:
-        raise ImportError(_("the Parquet store needs pyarrow: pip install \"dynalab[parquet]\""
-                            " (or use a store folder not ending in .parquet, for .npz files)")
+    except ImportError as exc:  # absent, or installed but broken (built for another NumPy)
+        raise ImportError(_("the Parquet store needs a working pyarrow ({reason}): pip install "
+                            "\"dynalab[parquet]\" (or use a store folder not ending in "
+                            ".parquet, for .npz files)").format(
+                                reason=str(exc).splitlines()[0] if str(exc) else "")
                           ) from None
     return pyarrow
 
