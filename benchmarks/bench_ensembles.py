@@ -9,10 +9,15 @@ quotes medians of ``--repeat`` runs and the ratio of those medians; read those):
    with ``m1 ~ normal(15, 1.5)`` kg and ``B1 ~ uniform(0.4, 0.6)`` N m s/rad (the paper's
    values +-10 %), ``tspan = (0, --tspan)``, ``output="final"``:
    * in this process (``client=None``, chunks of 4096 variants);
+   * on two plain processes (a ``ProcessPoolExecutor``, half the variants each): the
+     peer, what this machine's two cores give now without Dask;
    * on a ``LocalCluster`` of 2 single-threaded worker processes (started once, not
      timed; one warm-up sweep), the same call with ``client=``.
-   Variants per second of each and the parallel efficiency ``local / (2 x cluster)``
-   (target >= 80 % on a 2-core machine); the two results must be equal bit for bit.
+   The three are taken in turn, ``--repeat`` times. Variants per second of each, the
+   parallel efficiency ``local / (2 x cluster)`` (target >= 80 % on a 2-core machine),
+   the machine's own ``local / (2 x plain)``, and the CPU seconds of each (the workers',
+   and this process's: the scheduler and the fold); the local and cluster results must
+   be equal bit for bit.
 2. Peak memory of a summary run at each ``--mem-n`` (10^5 and 10^6), each in a fresh
    subprocess: ``ru_maxrss`` and the ``tracemalloc`` peak. Must stay flat in n. Until
    ``output="summary"`` exists, the same with ``output=lambda r: float(r.x[-1, 0])``
@@ -82,42 +87,68 @@ def _cpu_seconds():
     return t.user + t.system
 
 
-def _median_time(run, repeat):
-    times, result = [], None
-    for _ in range(repeat):
-        start = time.perf_counter()
-        result = run()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), times, result
+def _half_sweep(n, tspan):
+    """A plain process's share of the peer: ``n`` variants, its wall and CPU seconds."""
+    cpu, start = _cpu_seconds(), time.perf_counter()
+    _sweep(n, tspan, output="final")
+    return time.perf_counter() - start, _cpu_seconds() - cpu
+
+
+def _timed(run):
+    start = time.perf_counter()
+    result = run()
+    return time.perf_counter() - start, result
 
 
 def throughput(n, tspan, repeat):
-    """Local and 2-worker medians of the same sweep, and whether they are equal."""
+    """The same sweep here, on two plain processes (the machine's peer) and on a
+    LocalCluster of 2 workers, the three taken in turn ``repeat`` times; medians."""
+    import concurrent.futures
     import distributed
 
     _sweep(64, tspan, output="final")  # warm-up here (kernels compiled)
-    cpu = _cpu_seconds()
-    local, local_all, here = _median_time(lambda: _sweep(n, tspan, output="final"), repeat)
-    local_cpu = (_cpu_seconds() - cpu) / repeat
-    with distributed.LocalCluster(n_workers=WORKERS, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster, \
+    local_all, pair_all, there_all = [], [], []
+    local_cpu, pair_cpu, workers_cpu, client_cpu = [], [], [], []
+    with concurrent.futures.ProcessPoolExecutor(WORKERS) as pool, \
+            distributed.LocalCluster(n_workers=WORKERS, threads_per_worker=1, processes=True,
+                                     dashboard_address=None) as cluster, \
             distributed.Client(cluster) as client:
+        list(pool.map(_half_sweep, [64] * WORKERS, [tspan] * WORKERS))  # warm-up
         _sweep(2 * 4096, tspan, output="final", client=client)  # warm-up on every worker
-        # the workers' CPU time tells a busy machine (other processes took the cores)
-        # from overhead of the cluster's own
-        before = client.run(_cpu_seconds)
-        there_t, there_all, there = _median_time(
-            lambda: _sweep(n, tspan, output="final", client=client), repeat)
-        after = client.run(_cpu_seconds)
-    workers_cpu = sum(after[w] - before[w] for w in after) / repeat
+        for _ in range(repeat):
+            cpu = _cpu_seconds()
+            seconds, here = _timed(lambda: _sweep(n, tspan, output="final"))
+            local_all.append(seconds)
+            local_cpu.append(_cpu_seconds() - cpu)
+            # the peer: what two processes give on this machine now, without Dask
+            seconds, halves = _timed(lambda: list(pool.map(
+                _half_sweep, [n // WORKERS] * WORKERS, [tspan] * WORKERS)))
+            pair_all.append(seconds)
+            pair_cpu.append(sum(c for _wall, c in halves))
+            # the workers' CPU time tells a busy machine (other processes took the cores)
+            # from overhead of the cluster's own; this process runs the scheduler and folds
+            before, cpu = client.run(_cpu_seconds), _cpu_seconds()
+            seconds, there = _timed(lambda: _sweep(n, tspan, output="final", client=client))
+            after = client.run(_cpu_seconds)
+            there_all.append(seconds)
+            client_cpu.append(_cpu_seconds() - cpu)
+            workers_cpu.append(sum(after[w] - before[w] for w in after))
+    local, pair, there_t = (statistics.median(v) for v in (local_all, pair_all, there_all))
     equal = bool(np.array_equal(here.x_final, there.x_final, equal_nan=True)
                  and np.array_equal(here.success, there.success))
     return {"n": n, "tspan": tspan, "repeat": repeat, "local_s": local, "local_all": local_all,
+            "pair_s": pair, "pair_all": pair_all,
             "cluster_s": there_t, "cluster_all": there_all, "workers": WORKERS,
-            "local_variants_per_s": n / local, "cluster_variants_per_s": n / there_t,
-            "efficiency": local / (WORKERS * there_t), "equal": equal,
-            "local_cpu_s": local_cpu, "workers_cpu_s": workers_cpu,
-            "workers_cpu_share": workers_cpu / (WORKERS * statistics.mean(there_all)),
+            "local_variants_per_s": n / local, "pair_variants_per_s": n / pair,
+            "cluster_variants_per_s": n / there_t,
+            "efficiency": local / (WORKERS * there_t),
+            "pair_efficiency": local / (WORKERS * pair), "cluster_vs_pair": pair / there_t,
+            "equal": equal, "local_cpu_s": statistics.median(local_cpu),
+            "pair_cpu_s": statistics.median(pair_cpu),
+            "workers_cpu_s": statistics.median(workers_cpu),
+            "client_cpu_s": statistics.median(client_cpu),
+            "workers_cpu_share": statistics.median(
+                [c / (WORKERS * s) for c, s in zip(workers_cpu, there_all)]),
             "loadavg_after": list(os.getloadavg())}
 
 
@@ -169,13 +200,18 @@ def table(res):
              f"median of {t['repeat']}",
              f"{'where':<24}{'time (s)':>10}{'variants/s':>14}",
              f"{'this process':<24}{t['local_s']:>10.2f}{t['local_variants_per_s']:>14.0f}",
+             f"{'2 plain processes':<24}{t['pair_s']:>10.2f}{t['pair_variants_per_s']:>14.0f}",
              f"{'LocalCluster, 2 workers':<24}{t['cluster_s']:>10.2f}"
              f"{t['cluster_variants_per_s']:>14.0f}",
              f"parallel efficiency local/(2 x cluster): {100 * t['efficiency']:.0f} % "
              f"(target >= 80 %: {'PASS' if t['efficiency'] >= 0.8 else 'MISS'}); "
              f"results equal bit for bit: {t['equal']}",
-             f"CPU per run: here {t['local_cpu_s']:.2f} s, workers {t['workers_cpu_s']:.2f} s; "
-             f"the workers had {100 * t['workers_cpu_share']:.0f} % of {WORKERS} cores "
+             f"the machine's own, local/(2 x plain processes): {100 * t['pair_efficiency']:.0f} %;"
+             f" the cluster reaches {100 * t['cluster_vs_pair']:.0f} % of the plain processes",
+             f"CPU per run: here {t['local_cpu_s']:.2f} s, plain processes "
+             f"{t['pair_cpu_s']:.2f} s, workers {t['workers_cpu_s']:.2f} s (+ scheduler and "
+             f"fold here {t['client_cpu_s']:.2f} s); the workers had "
+             f"{100 * t['workers_cpu_share']:.0f} % of {WORKERS} cores "
              f"(load average after: {t['loadavg_after'][0]:.1f})",
              "",
              f"{'peak memory':<12}{'n':>10}{'seconds':>10}{'maxrss before':>15}"

@@ -239,6 +239,16 @@ def test_a_sampled_value_outside_the_domain_names_variant_parameter_and_value():
         f"m1 must be positive, got {float(values[i])!r}")
 
 
+@pytest.mark.parametrize("domain", ["real", "positive", "nonnegative"])
+def test_the_array_domain_check_accepts_what_the_one_value_check_accepts(domain):
+    # Parameter.valid (a sweep's sampled values at once) against Parameter.check (one value)
+    p = dynalab.models.Parameter("m", 1.0, "kg", "mass", domain=domain)
+    values = np.array([-np.inf, -1.0, -5e-324, -0.0, 0.0, 5e-324, 1.0, 1e308, np.inf, np.nan])
+    expected = [p.check(float(v))[1] is None for v in values]
+    assert p.valid(values).tolist() == expected
+    assert sum(expected) == {"real": 7, "positive": 3, "nonnegative": 5}[domain]  # by hand
+
+
 def test_messages_are_spanish_under_language_es_and_english_without():
     with pytest.raises(ValueError, match=r"^dist\.normal: std must be >= 0, got -1\.0$"):
         dist.normal(0, -1)

@@ -86,6 +86,31 @@ def test_sweep_options_equal_single_runs_bit_for_bit(solver, tspan, opts):
         np.testing.assert_array_equal(result[i].x, single.x)
 
 
+@pytest.mark.parametrize("tail", [vectorised.SCALAR_TAIL, 0], ids=["with-scalar-tail", "all-vectorised"])
+@pytest.mark.parametrize("name", ["builtin-scara", "toml-damped-pendulum"])
+@pytest.mark.filterwarnings("ignore:.*(stopped|failed):dynalab.solvers.step_control.SolverWarning")
+def test_final_output_equals_each_single_runs_end_bit_for_bit(name, tail):
+    """output="final" keeps no steps (only each variant's end): its end times and states
+    are each variant's own run's last row, also where MaxSteps stops some runs early."""
+    factory, tspan, kwargs, single_args = CASES[name]
+    model = factory()
+    full = dynalab.sweep(model, tspan, **kwargs, scalar_tail=tail)
+    # a MaxSteps between the fewest and the most steps any variant takes: some stop early
+    steps = sorted(full[i].stats.nsteps + full[i].stats.nfailed for i in range(B))
+    options = dynalab.odeset(MaxSteps=steps[B // 2])
+    ends = dynalab.sweep(model, tspan, **kwargs, scalar_tail=tail, options=options,
+                         output="final", chunk=B // 2)
+    stopped = 0
+    for i in range(B):
+        args = single_args(model, i)
+        single = dynalab.simulate(args.pop("model"), tspan, options=options, **args)
+        stopped += not single.success
+        assert ends.success[i] == single.success, (name, i)
+        assert ends.t_final[i] == single.t[-1], (name, i)
+        np.testing.assert_array_equal(ends.x_final[i], single.x[-1], err_msg=f"{name} {i}")
+    assert 0 < stopped < B
+
+
 def _check_sweep(name, tail, stage_sums="auto"):
     factory, tspan, kwargs, single_args = CASES[name]
     model = factory()

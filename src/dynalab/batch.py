@@ -413,18 +413,17 @@ def _collect(model, method, tspan, X0, U, P, run, opts):
     attempts, accepted = run.attempts, run.accepted
     refine, direction, explicit = run.refine, run.direction, run.explicit
     stages = method.pair.stages
-    var, data = run.store.columns()
+    if run.store is None:  # only the ends were kept (keep_steps=False)
+        var, data = np.empty(0, dtype=np.intp), np.empty((2 + n * (1 + len(kept)), 0))
+    else:
+        var, data = run.store.columns()
     # per variant, in time order (rejected, -1, first); 16-bit keys sort by radix
     order = np.argsort(var.astype(np.int16) if size < 2 ** 15 else var, kind="stable")
     bounds = np.searchsorted(var[order], np.arange(size + 1))
     T_OLD, H, XN = data[0], data[1], data[2:2 + n]
     KS = [data[2 + n * (1 + j):2 + n * (2 + j)] for j in kept]
     # Each variant's rows are gathered when batch[i] is asked for (most sweeps only need
-    # a few runs, or the final states, which come straight from the arrays below).
-    last_rows = None
-    if len(order):
-        has_steps = bounds[1:] > bounds[:-1]
-        last_rows = np.where(has_steps, order[np.maximum(bounds[1:] - 1, 0)], -1)
+    # a few runs, or the final states, which come straight from the loop's ends).
     def all_stats():
         return [step_stats(stages, a, t) for a, t in zip(accepted.tolist(), attempts.tolist())]
 
@@ -441,6 +440,8 @@ def _collect(model, method, tspan, X0, U, P, run, opts):
     t0, tf = float(tspan[0]), float(tspan[-1])
 
     def build(i):
+        if run.store is None:
+            raise RuntimeError("this sweep kept no steps (keep_steps=False): only its ends")
         lo, hi = bounds[i], bounds[i + 1]
         rows = order[lo:hi]
         t_olds, hs, x_news = T_OLD[rows], H[rows], XN[:, rows].T
@@ -472,9 +473,7 @@ def _collect(model, method, tspan, X0, U, P, run, opts):
             u_hist = np.empty((len(t_out), 0))
         return SimulationResult(variant, solution, u_hist, method.name)
 
-    final_states = X0.copy()
-    if last_rows is not None:
-        final_states[last_rows >= 0] = XN[:, last_rows[last_rows >= 0]].T
+    final_states = run.x_final
     # The last output row is the last step's end unless output times were asked for
     ends = None if explicit else (final_t.astype(float), final_states)
     at_times = None if not explicit else lambda: states_at_times(  # all variants at once

@@ -133,19 +133,30 @@ def run_chunk(spec: ChunkSpec, start: int, stop: int):
         raise ValueError(problems[min(problems)])
     good = np.array([j not in problems for j in range(stop - start)], dtype=bool)
     batch = None
+    tuning = spec.tuning
+    if _only_ends(spec):
+        tuning = dict(tuning, keep_steps=False)
     if good.any():
         sub = (X0[good], None if U is None else U[good], {k: v[good] for k, v in P.items()})
         with warnings.catch_warnings():
             if not full:  # the failures are in the output, one warning for the sweep
                 warnings.simplefilter("ignore", SolverWarning)
             batch = spec.runner(spec.model, spec.solver, spec.tspan, spec.opts, int(good.sum()),
-                                sub[0], sub[1], spec.signal, sub[2], False, spec.tuning)
+                                sub[0], sub[1], spec.signal, sub[2], False, tuning)
     part = chunk_output(spec, start, stop, batch, good, problems, X0, U, P, samples)
     if spec.store is not None:  # the runs to write, taken off the part by OrderedFold.add
         from .store import store_part
 
         part["store"] = store_part(spec, start, stop, batch, good)
     return part
+
+
+def _only_ends(spec: ChunkSpec) -> bool:
+    """Whether the chunk's output needs each run's end only: "final", no store, and no
+    output times (with times, a run that stops early ends its output at the last time it
+    reached, an interpolated row)."""
+    return (isinstance(spec.output, str) and spec.output == "final" and spec.store is None
+            and len(spec.tspan) == 2)
 
 
 class OrderedFold:

@@ -354,8 +354,8 @@ def place_draws(parameters, randoms, samples, X0, U, P, start: int = 0) -> dict:
         elif where == "u":
             U[:, key] = values
         else:
-            for j, value in enumerate(values.tolist()):
-                _value, problem = params[key].check(value)
+            for j in np.flatnonzero(~params[key].valid(values)).tolist():
+                _value, problem = params[key].check(float(values[j]))
                 if problem and j not in problems:
                     problems[j] = _("variant {i}: the sampled value of params[{name!r}] is "
                                     "outside its domain: {problem}").format(

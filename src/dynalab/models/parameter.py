@@ -76,3 +76,15 @@ class Parameter:
             return None, _("{name} must be zero or positive, got {value!r}").format(
                 name=self.name, value=value)
         return value, None
+
+    def valid(self, values: np.ndarray) -> np.ndarray:
+        """Which of the float ``values`` :meth:`check` accepts (a boolean mask, same shape).
+
+        The same rule on a whole array at once (a sweep checks each sampled value)."""
+        values = np.asarray(values, dtype=float)
+        with np.errstate(invalid="ignore"):
+            if self.domain == "positive":
+                return (values > 0) & np.isfinite(values)
+            if self.domain == "nonnegative":
+                return (values >= 0) & np.isfinite(values)
+        return np.isfinite(values)

@@ -36,15 +36,18 @@ SCALAR_TAIL = 24
 class ColumnsRun:
     """What the vectorised loop leaves: the steps and, per variant, how its run ended.
 
-    ``attempts``, ``accepted`` (int arrays), ``final_t`` (s), ``k_final`` (the first stage
-    after the last step, shape (size, n)), ``stop`` (an index into ``STOP_CODES``).
+    ``attempts``, ``accepted`` (int arrays), ``final_t`` (s), ``x_final`` (the state at
+    ``final_t``, shape (size, n)), ``k_final`` (the first stage after the last step, shape
+    (size, n)), ``stop`` (an index into ``STOP_CODES``); ``store`` None when the loop was
+    asked to keep no steps (``keep_steps=False``: only the ends are wanted).
     """
 
-    store: StepColumns
+    store: StepColumns | None
     kept: tuple
     attempts: np.ndarray
     accepted: np.ndarray
     final_t: np.ndarray
+    x_final: np.ndarray
     k_final: np.ndarray
     stop: np.ndarray
     refine: int
@@ -105,7 +108,8 @@ def _scalar_loop(method, n, normcontrol, explicit, kernel):
 
 
 def integrate_columns(method, kernel, f, X0, C, Uc, tspan, opts, bar, *,
-                      scalar_tail: int = SCALAR_TAIL, multiply_add: bool = False) -> ColumnsRun:
+                      scalar_tail: int = SCALAR_TAIL, multiply_add: bool = False,
+                      keep_steps: bool = True) -> ColumnsRun:
     """Integrate every variant of a sweep together.
 
     Parameters
@@ -126,16 +130,20 @@ def integrate_columns(method, kernel, f, X0, C, Uc, tspan, opts, bar, *,
     multiply_add : bool
         Stage sums by multiply and add even where einsum rounds as the scalar loop
         (:func:`~.libm_arrays.combine`). Neither changes a number.
+    keep_steps : bool
+        False: no step is stored, only each variant's end (``x_final``, ``final_t``, the
+        statistics): what a sweep's "final" output needs, without the memory and the
+        copies of every step.
     """
     size, n = X0.shape
     settings = run_settings(method, opts, tspan, n, stacklevel=4)
     kept = stored_stages(method)
     # Stages the interpolant needs, but the last (it is the next step's first): 0..depth-1.
     depth = max(kept) + 1
-    run = ColumnsRun(store=StepColumns(n, depth, size * 64),  # (64 steps each at first)
-                     kept=kept, attempts=np.zeros(size, dtype=np.int64),
+    store = StepColumns(n, depth, size * 64) if keep_steps else None  # 64 steps each at first
+    run = ColumnsRun(store=store, kept=kept, attempts=np.zeros(size, dtype=np.int64),
                      accepted=np.zeros(size, dtype=np.int64), final_t=np.full(size, settings.t0),
-                     k_final=np.zeros((size, n)), stop=np.zeros(size, dtype=np.int8),
+                     x_final=np.array(X0, dtype=float), k_final=np.zeros((size, n)), stop=np.zeros(size, dtype=np.int8),
                      refine=settings.refine, direction=settings.direction,
                      explicit=settings.explicit)
     with np.errstate(all="ignore"):
@@ -194,7 +202,7 @@ class _ColumnStep:
         # AbsTol as a full (n, size) array: a broadcast column would send NumPy's ufunc
         # down its buffered path. Its columns are all alike, so the first k serve k variants.
         self.atol_full = np.repeat(self.atol[:, None], size, axis=1)
-        self.scratch: dict = {}
+        self.work = _WorkArrays(size)
 
     def take(self, act, store):
         """One attempt: the stages, the error, accepted steps stored and taken, the next
@@ -212,16 +220,15 @@ class _ColumnStep:
         y_ = act.dt - act.comp
         t_new = act.t_old + y_
         act.comp = (t_new - act.t_old) - y_
-        # x_new and the stages side by side, so that a step is stored by one copy.
-        W = np.empty((1 + s,) + x.shape)
+        # x_new and the stages side by side, so that a step is stored by one copy; not
+        # where the state is (x_new and the last stage become the state when accepted).
+        k = act.idx.size
+        work = self.work
+        W = work.away_from("stages", (1 + s, n, k), act.x, act.k0)
         K = W[1:]
         K[0] = act.k0
-        k = act.idx.size
-        if k not in self.scratch:  # work arrays for k variants, reused while k stays
-            self.scratch.clear()
-            self.scratch[k] = (np.empty((len(self.weights), k)), np.empty((n, k)),
-                               np.empty((n, k)))
-        coefs, stage_x, x_est = self.scratch[k]
+        coefs = work.get("coefs", (len(self.weights), k))
+        stage_x, x_est = work.get("stage_x", (n, k)), work.get("x_est", (n, k))
         np.multiply.outer(self.weights, act.dt, out=coefs)  # every dt*a_ij, dt*b_j, dt*b*_j
         C, Uc, fused = act.C, act.Uc, self.multiply_add
         for i in range(1, s - 1):
@@ -232,15 +239,16 @@ class _ColumnStep:
         combine(x, K, coefs[rows[s - 1]], s, out=x_est, multiply_add=fused)
         act.attempts += 1
         err, an = _error_columns(x_new, x_est, x, act.ax, self.settings, self.atol,
-                                 self.atol_full[:, :k])
+                                 self.atol_full[:, :k], work)
         return t_new, W, K, x_new, err, an
 
     def accept(self, act, store, ok, t_new, W, K, x_new, an):
         """Store the accepted attempts; they become those variants' state."""
         explicit = self.settings.explicit
         all_ok = ok.all()
-        store.add(act.idx if all_ok else np.where(ok, act.idx, -1), act.t_old,
-                  t_new - act.t_old, W[:1 + self.depth])
+        if store is not None:
+            store.add(act.idx if all_ok else np.where(ok, act.idx, -1), act.t_old,
+                      t_new - act.t_old, W[:1 + self.depth])
         if explicit:
             direction, times = self.settings.direction, self.times
             reached = np.searchsorted(direction * times, direction * t_new, side="right")
@@ -295,9 +303,43 @@ class _ColumnStep:
         return None
 
 
-def _error_columns(x_new, x_est, x, ax, settings, atol, atol_full):
+class _WorkArrays:
+    """The loop's work arrays, allocated once for the chunk's size and taken as
+    contiguous views of their first elements for the k variants still active.
+
+    Not for speed alone: an allocator that gives memory back to the system eagerly (what
+    Dask sets in its workers, ``MALLOC_TRIM_THRESHOLD_=65536``, which also fixes glibc's
+    mmap threshold at 128 KiB) would map and fault fresh pages for every attempt's arrays
+    (measured: twice the CPU time per variant)."""
+
+    def __init__(self, size: int):
+        self.size = size
+        self.arrays: dict = {}
+
+    def _flat(self, name, count, shape):
+        flat = self.arrays.get(name)
+        if flat is None or flat.size < count:
+            # capacity for the chunk's size (k only shrinks), what a shape asks at least
+            full = count * self.size // shape[-1] if shape[-1] else count
+            flat = self.arrays[name] = np.empty(max(full, count))
+        return flat
+
+    def get(self, name, shape):
+        """A work array of ``shape`` (its values left over from earlier attempts)."""
+        count = math.prod(shape)
+        return self._flat(name, count, shape)[:count].reshape(shape)
+
+    def away_from(self, name, shape, *held):
+        """Like :meth:`get`, from one of two arrays: the one none of ``held`` is in."""
+        first = self.get(name + "/0", shape)
+        if not any(np.may_share_memory(first, h) for h in held):
+            return first
+        return self.get(name + "/1", shape)
+
+
+def _error_columns(x_new, x_est, x, ax, settings, atol, atol_full, work):
     """Octave's error of each variant's attempt and ``|x_new|`` (None with NormControl);
-    overwrites ``x_est``."""
+    overwrites ``x_est``; ``|x_new|`` and the scale in ``work`` (:class:`_WorkArrays`)."""
     rtol = settings.rtol
     if settings.normcontrol:
         d = x_new - x_est
@@ -306,8 +348,8 @@ def _error_columns(x_new, x_est, x, ax, settings, atol, atol_full):
         no = np.sqrt(np.sum(x * x, axis=0))
         err = dn / np.maximum(rtol * np.maximum(nn, no), np.max(atol))
         return np.where(np.all(np.isfinite(x_new), axis=0), err, np.nan), None
-    an = np.abs(x_new)
-    sc = np.maximum(an, ax)
+    an = np.abs(x_new, out=work.away_from("abs", x_new.shape, ax))
+    sc = np.maximum(an, ax, out=work.get("scale", x_new.shape))
     sc *= rtol
     np.maximum(sc, atol_full, out=sc)
     d = np.subtract(x_new, x_est, out=x_est)
@@ -324,6 +366,7 @@ def _retire(run, act, finished, small, over, limit, too_many, going) -> int:
     run.attempts[g] = act.attempts[gone]
     run.accepted[g] = act.accepted[gone]
     run.final_t[g] = act.t_old[gone]
+    run.x_final[g] = act.x[:, gone].T
     run.k_final[g] = act.k0[:, gone].T
     # In the scalar loop's order: tf reached, rejections, limits, collapse.
     reason = np.where(small[gone], 1, 0)
@@ -352,7 +395,11 @@ def _hand_over(run, tail, kernel, act, settings, times):
         rows, more_attempts, more_accepted, why, t_end, k_last = outcome
         var = idx[pos]
         if rows:
-            run.store.add_rows(var, t_old[pos], rows, run.kept)
+            if run.store is not None:
+                run.store.add_rows(var, t_old[pos], rows, run.kept)
+            run.x_final[var] = np.frombuffer(rows[-1], dtype=float)[1:1 + n]  # t_new, x_new, ..
+        else:
+            run.x_final[var] = act.x[:, pos]
         run.attempts[var] = attempts[pos] + more_attempts
         run.accepted[var] = accepted[pos] + more_accepted
         run.final_t[var] = t_end
