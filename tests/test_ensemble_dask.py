@@ -20,7 +20,7 @@ import dynalab
 from dynalab.solvers.step_control import SolverWarning
 from dynalab import dist
 from dynalab.ensembles import distributed as ens_distributed
-from dynalab.ensembles.chunks import chunk_bounds
+from dynalab.ensembles.chunks import PILOT, chunk_bounds, sized_chunk
 from dynalab.i18n import language
 from dynalab.models import Scara
 
@@ -116,6 +116,40 @@ def test_full_is_chunked_on_a_cluster_and_equal(client):
     assert chunk_bounds(n, None, "full") == [(0, n)]
     ref = _scara(n=n)
     _assert_runs_equal(_scara(n=n, client=client), ref)
+
+
+def test_chunks_sized_from_the_pilot_by_hand():
+    # 0.25 s of work at 13 us a variant: 19230, but 4 chunks per worker of 98976 on 2
+    # workers is at most ceil(98976 / 8) = 12372; outputs that keep steps: 4096 at most
+    assert sized_chunk(98_976, 13e-6, 2, keeps_steps=False) == 12_372
+    assert sized_chunk(98_976, 13e-6, 2, keeps_steps=True) == 4096
+    assert sized_chunk(10**7, 13e-6, 2, keeps_steps=False) == 19_230
+    assert sized_chunk(10**6, 1e-3, 8, keeps_steps=True) == 250  # a slow model: 0.25 s
+    assert sized_chunk(5, 1.0, 4, keeps_steps=False) == 1
+
+
+@pytest.mark.parametrize("output", ["final", "callable", "summary"])
+def test_pilot_sized_chunks_equal_the_local_sweep(client, output, capsys):
+    # chunk=None on a cluster: for "final" and callables PILOT variants run here and the
+    # rest in chunks sized from them; a summary keeps its fixed chunks (its sums depend on
+    # the chunks in the last bits), so it equals the local chunk=None sweep bit for bit
+    n = PILOT + 700
+    out = _max_th1 if output == "callable" else output
+    local = _scara(n=n, output=out, chunk=n if output != "summary" else None)
+    there = _scara(n=n, output=out, client=client, progress=True)
+    assert f"{n}/{n}" in capsys.readouterr().err  # the pilot's variants counted too
+    if output == "final":
+        np.testing.assert_array_equal(there.x_final, local.x_final)
+        np.testing.assert_array_equal(there.t_final, local.t_final)
+    elif output == "callable":
+        np.testing.assert_array_equal(there.values, local.values)
+    else:
+        np.testing.assert_array_equal(there.mean, local.mean)
+        np.testing.assert_array_equal(there.std, local.std)
+        np.testing.assert_array_equal(there.quantiles, local.quantiles)
+        assert there.count.tolist() == local.count.tolist()
+    if output != "summary":
+        np.testing.assert_array_equal(there.success, local.success)
 
 
 def test_lagrangian_model_on_workers(client):

@@ -62,6 +62,16 @@ def test_sweep_equals_single_runs_bit_for_bit(name, tail):
     _check_sweep(name, tail)
 
 
+@pytest.mark.parametrize("block", [1, 7, 16])
+@pytest.mark.parametrize("name", ["builtin-scara", "toml-damped-pendulum"])
+def test_variants_that_come_in_as_others_finish_equal_single_runs(name, block, monkeypatch):
+    """At most `block` variants in the loop's arrays; the others come in as variants
+    finish (with different step counts each, so they come in mid-run of the others)."""
+    monkeypatch.setattr(vectorised, "BLOCK", block)
+    _check_sweep(name, 0)
+    _check_sweep(name, vectorised.SCALAR_TAIL)
+
+
 def test_sweep_with_multiply_add_stage_sums_equals_single_runs():
     """The stage sums aarch64 takes (multiply, then add), checked on every platform."""
     _check_sweep("lagrangian-scara", 0, stage_sums="multiply-add")
@@ -89,9 +99,11 @@ def test_sweep_options_equal_single_runs_bit_for_bit(solver, tspan, opts):
 @pytest.mark.parametrize("tail", [vectorised.SCALAR_TAIL, 0], ids=["with-scalar-tail", "all-vectorised"])
 @pytest.mark.parametrize("name", ["builtin-scara", "toml-damped-pendulum"])
 @pytest.mark.filterwarnings("ignore:.*(stopped|failed):dynalab.solvers.step_control.SolverWarning")
-def test_final_output_equals_each_single_runs_end_bit_for_bit(name, tail):
+@pytest.mark.parametrize("block", [vectorised.BLOCK, 7])
+def test_final_output_equals_each_single_runs_end_bit_for_bit(name, tail, block, monkeypatch):
     """output="final" keeps no steps (only each variant's end): its end times and states
     are each variant's own run's last row, also where MaxSteps stops some runs early."""
+    monkeypatch.setattr(vectorised, "BLOCK", block)
     factory, tspan, kwargs, single_args = CASES[name]
     model = factory()
     full = dynalab.sweep(model, tspan, **kwargs, scalar_tail=tail)

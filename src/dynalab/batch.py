@@ -217,8 +217,9 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
         as it is (its dashboard's address is shown with the progress); or a scheduler's
         address (``"tcp://HOST:8786"``, ``docs/cluster.md``), connected within
         ``CONNECT_TIMEOUT`` (10) s. The same numbers as here, variant by variant, bit for
-        bit. With output "full" and ``chunk=None`` the variants go in 16 chunks (at least
-        256 variants each). A worker lost mid-sweep has its chunks run again; a chunk
+        bit. With ``chunk=None``: output "full" in 16 chunks (at least 256 variants
+        each); "final" and callables in chunks sized for about 0.25 s of work each (timed
+        on the first 512 variants, run here), at least 4 per worker. A worker lost mid-sweep has its chunks run again; a chunk
         that keeps failing stops the sweep with one line naming it. Needs
         ``pip install "dynalab[cluster]"``.
     store : str, path-like or dynalab.ensembles.store.Store, optional
@@ -441,7 +442,7 @@ def _collect(model, method, tspan, X0, U, P, run, opts):
 
     def build(i):
         if run.store is None:
-            raise RuntimeError("this sweep kept no steps (keep_steps=False): only its ends")
+            raise RuntimeError("no steps kept (keep_steps=False)")  # i18n: not translated (internal)
         lo, hi = bounds[i], bounds[i + 1]
         rows = order[lo:hi]
         t_olds, hs, x_news = T_OLD[rows], H[rows], XN[:, rows].T

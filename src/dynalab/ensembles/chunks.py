@@ -9,6 +9,7 @@ of picklable arguments (a :class:`ChunkSpec` and the bounds): what a Dask worker
 from __future__ import annotations
 
 import sys
+import time
 import warnings
 from dataclasses import dataclass, field
 from typing import Any, Callable
@@ -21,14 +22,20 @@ from ..solvers.step_control import SolverWarning
 from .outputs import chunk_output, output_fold
 from .sampling import draw_all, place_draws
 
-__all__ = ["ChunkSpec", "DEFAULT_CHUNK", "OrderedFold", "check_chunk", "chunk_bounds",
-           "run_chunk", "run_ensemble"]
+__all__ = ["CHUNK_SECONDS", "ChunkSpec", "DEFAULT_CHUNK", "OrderedFold", "PILOT",
+           "check_chunk", "chunk_bounds", "run_chunk", "run_ensemble", "sized_chunk"]
 
 #: Variants per chunk when ``chunk=None`` and the output is not "full" (memory stays flat).
 DEFAULT_CHUNK = 4096
 #: With a cluster, output "full" and ``chunk=None``: this many chunks (about 4 per worker
 #: of a few machines), of at least FULL_CHUNK_MIN variants (not many tiny tasks).
 FULL_CHUNKS, FULL_CHUNK_MIN = 16, 256
+#: On a cluster, ``chunk=None`` and output "final" or a callable: chunks sized for this
+#: many seconds of work each (a Dask task costs milliseconds: many tiny tasks are Dask's
+#: known anti-pattern), from the time of a first chunk of PILOT variants run here.
+CHUNK_SECONDS, PILOT = 0.25, 512
+#: ... and at least this many chunks per worker (the last ones even out the workers).
+CHUNKS_PER_WORKER = 4
 
 
 def check_chunk(chunk):
@@ -159,19 +166,37 @@ def _only_ends(spec: ChunkSpec) -> bool:
             and len(spec.tspan) == 2)
 
 
+def sized_chunk(rest: int, per_variant: float, workers: int, keeps_steps: bool) -> int:
+    """Variants per chunk on a cluster of ``workers`` for ``rest`` variants that take
+    ``per_variant`` seconds each: :data:`CHUNK_SECONDS` of work, at most a
+    :data:`CHUNKS_PER_WORKER`-th of each worker's share, and at most
+    :data:`DEFAULT_CHUNK` for outputs whose chunks keep every step (memory)."""
+    chunk = CHUNK_SECONDS / max(per_variant, 1e-9)
+    chunk = min(chunk, -(-rest // (CHUNKS_PER_WORKER * max(workers, 1))))
+    if keeps_steps:
+        chunk = min(chunk, DEFAULT_CHUNK)
+    return max(1, int(chunk))
+
+
 class OrderedFold:
     """The chunks' parts taken in any order, folded into the output in variant order.
 
     So the result does not depend on the order the chunks complete in (a summary's sums
     are added in one order: the same bits for any number of workers). A part's runs for
-    ``sweep(store=)`` are written as it arrives."""
+    ``sweep(store=)`` are written as it arrives. ``bounds``: the chunks, in variant order
+    (more with :meth:`expect`)."""
 
-    def __init__(self, spec: ChunkSpec, bounds):
+    def __init__(self, spec: ChunkSpec, bounds=()):
         self.spec = spec
         self.fold = output_fold(spec)
-        self.starts = [start for start, _stop in bounds]
+        self.starts: list = []
         self.next = 0
         self.pending: dict = {}
+        self.expect(bounds)
+
+    def expect(self, bounds) -> None:
+        """The chunks ``bounds`` follow those expected so far."""
+        self.starts.extend(start for start, _stop in bounds)
 
     def add(self, part: dict) -> None:
         stored = part.pop("store", None)
@@ -193,11 +218,20 @@ def run_ensemble(spec: ChunkSpec, chunk, progress, client=None):
     """All the chunks of ``spec``: here one after the other (``client`` None), or on a
     Dask cluster (:mod:`.distributed`); their parts folded into the sweep's result."""
     size = spec.size
-    bounds = chunk_bounds(size, chunk, spec.output, distributed=client is not None)
     if progress is None:  # as the unchunked sweep
         progress = size >= 100 and hasattr(sys.stderr, "isatty") and sys.stderr.isatty()
     bar = Progress(size, progress)
-    fold = OrderedFold(spec, bounds)
+    fold = OrderedFold(spec)
+    # Sized by a pilot where each variant's row does not depend on the chunks ("final",
+    # callables); a summary's sums do, in their last bits: fixed chunks, the same bits
+    # in every run.
+    per_variant = callable(spec.output) or (isinstance(spec.output, str)
+                                            and spec.output == "final")
+    if client is None or chunk is not None or not per_variant or size <= PILOT:
+        bounds = chunk_bounds(size, chunk, spec.output, distributed=client is not None)
+        fold.expect(bounds)
+    else:  # sized on the cluster, once its workers are known
+        bounds = _Pilot(spec, fold, bar).plan
     if client is None:
         for start, stop in bounds:
             fold.add(run_chunk(spec, start, stop))
@@ -208,3 +242,24 @@ def run_ensemble(spec: ChunkSpec, chunk, progress, client=None):
         run_on_cluster(spec, bounds, client, fold, bar)
     bar.close()
     return fold.result()
+
+
+class _Pilot:
+    """The first :data:`PILOT` variants run here and timed; the other chunks sized from
+    that time (:func:`sized_chunk`) for the cluster's workers."""
+
+    def __init__(self, spec, fold, bar):
+        self.spec, self.fold, self.bar = spec, fold, bar
+
+    def plan(self, workers: int) -> list:
+        """Run the pilot chunk into the fold; the bounds of the chunks left."""
+        spec, size = self.spec, self.spec.size
+        self.fold.expect([(0, PILOT)])
+        start = time.perf_counter()
+        self.fold.add(run_chunk(spec, 0, PILOT))
+        per_variant = (time.perf_counter() - start) / PILOT
+        self.bar.update(PILOT)
+        chunk = sized_chunk(size - PILOT, per_variant, workers, not _only_ends(spec))
+        bounds = [(lo, min(lo + chunk, size)) for lo in range(PILOT, size, chunk)]
+        self.fold.expect(bounds)
+        return bounds

@@ -158,7 +158,8 @@ def _send_once(client, spec):
 
 def run_on_cluster(spec, bounds, client, fold, bar) -> None:
     """Run the chunks ``bounds`` of ``spec`` on ``client``, each part into ``fold`` as it
-    completes; ``bar`` advances by each part's variants.
+    completes; ``bar`` advances by each part's variants. ``bounds`` may also be a
+    function of the number of workers that returns them (called once connected).
 
     Raises
     ------
@@ -175,13 +176,16 @@ def run_on_cluster(spec, bounds, client, fold, bar) -> None:
         link = None if isinstance(client, str) and client == "local" else _dashboard(dask_client)
         if link:
             bar.note(_("Dask dashboard: {link}").format(link=link))
-        shared = _send_once(dask_client, spec)
+        shared = _send_once(dask_client, spec)  # (on its way while a pilot runs here)
+        if callable(bounds):
+            bounds = bounds(_worker_count(dask_client))
+        done = spec.size - sum(stop - start for start, stop in bounds)  # (a pilot's, here)
         starts = [start for start, _stop in bounds]
         stops = [stop for _start, stop in bounds]
         futures = dask_client.map(run_chunk, [shared] * len(bounds), starts, stops,
                                   pure=False, retries=RETRIES)
         try:
-            _gather(distributed, futures, bounds, fold, bar)
+            _gather(distributed, futures, bounds, fold, bar, done)
         except BaseException:
             bar.close()  # the error's line starts on a line of its own
             raise
@@ -191,10 +195,17 @@ def run_on_cluster(spec, bounds, client, fold, bar) -> None:
             dask_client.cancel([shared])
 
 
-def _gather(distributed, futures, bounds, fold, bar) -> None:
+def _worker_count(client) -> int:
+    """The workers the scheduler knows now (at least 1)."""
+    try:
+        return max(1, len(client.scheduler_info().get("workers", {})))
+    except Exception:  # only sizes the chunks: never stops the sweep
+        return 1
+
+
+def _gather(distributed, futures, bounds, fold, bar, done=0) -> None:
     """Each part into ``fold`` as its task completes; a failed task stops the sweep."""
     chunk_of = {future.key: bound for future, bound in zip(futures, bounds)}
-    done = 0
     for future in distributed.as_completed(futures):
         start, stop = chunk_of[future.key]
         if future.status != "finished":

@@ -24,12 +24,15 @@ from .step_control import (EPS, MAX_CONSECUTIVE_REJECTIONS, STOP_CODES, initial_
                            run_settings, step_factor_columns, step_law)
 from .store import StepColumns, stored_stages
 
-__all__ = ["integrate_columns", "ColumnsRun", "SCALAR_TAIL"]
+__all__ = ["BLOCK", "integrate_columns", "ColumnsRun", "SCALAR_TAIL"]
 
 #: When this few variants are left, each one finishes in the scalar loop of
 #: :mod:`dynalab.solvers.fast` (the arithmetic of the vectorised loop, operation for
 #: operation: the same steps and values). 0: the vectorised loop to the end.
 SCALAR_TAIL = 24
+#: The most variants in the loop's arrays at once: more wait and come in as others
+#: finish (arrays that fit the cores' caches; per variant, 2048-4096 ran fastest here).
+BLOCK = 4096
 
 
 @dataclass
@@ -73,9 +76,9 @@ class _Active:
     __slots__ = ("idx", "t_old", "t_last", "comp", "dt", "attempts", "accepted", "rejected",
                  "x", "ax", "k0", "C", "Uc")
 
-    def __init__(self, x, k0, dt, t0, C, Uc):
+    def __init__(self, x, k0, dt, t0, C, Uc, first=0):
         size = x.shape[1]
-        self.idx = np.arange(size)
+        self.idx = np.arange(first, first + size)
         self.t_old = np.full(size, t0)
         self.t_last = self.t_old.copy()
         self.comp = np.zeros(size)
@@ -96,6 +99,17 @@ class _Active:
         self.C = [a[positions] for a in self.C]
         self.Uc = [a[positions] for a in self.Uc]
 
+    def extend(self, other: "_Active") -> None:
+        """The variants of ``other`` join (after these)."""
+        for name in ("idx", "t_old", "t_last", "comp", "dt", "attempts", "accepted",
+                     "rejected"):
+            setattr(self, name, np.concatenate((getattr(self, name), getattr(other, name))))
+        for name in ("x", "ax", "k0"):
+            setattr(self, name, np.concatenate((getattr(self, name), getattr(other, name)),
+                                               axis=1))
+        self.C = [np.concatenate(pair) for pair in zip(self.C, other.C)]
+        self.Uc = [np.concatenate(pair) for pair in zip(self.Uc, other.Uc)]
+
 
 def _scalar_loop(method, n, normcontrol, explicit, kernel):
     """The scalar loop for the tail: ``(integrate, inlined)``."""
@@ -109,7 +123,7 @@ def _scalar_loop(method, n, normcontrol, explicit, kernel):
 
 def integrate_columns(method, kernel, f, X0, C, Uc, tspan, opts, bar, *,
                       scalar_tail: int = SCALAR_TAIL, multiply_add: bool = False,
-                      keep_steps: bool = True) -> ColumnsRun:
+                      keep_steps: bool = True, block: int | None = None) -> ColumnsRun:
     """Integrate every variant of a sweep together.
 
     Parameters
@@ -134,6 +148,9 @@ def integrate_columns(method, kernel, f, X0, C, Uc, tspan, opts, bar, *,
         False: no step is stored, only each variant's end (``x_final``, ``final_t``, the
         statistics): what a sweep's "final" output needs, without the memory and the
         copies of every step.
+    block : int, optional
+        The most variants in the arrays at once (None: :data:`BLOCK`); the others wait and
+        come in as variants finish. No number depends on it.
     """
     size, n = X0.shape
     settings = run_settings(method, opts, tspan, n, stacklevel=4)
@@ -143,17 +160,25 @@ def integrate_columns(method, kernel, f, X0, C, Uc, tspan, opts, bar, *,
     store = StepColumns(n, depth, size * 64) if keep_steps else None  # 64 steps each at first
     run = ColumnsRun(store=store, kept=kept, attempts=np.zeros(size, dtype=np.int64),
                      accepted=np.zeros(size, dtype=np.int64), final_t=np.full(size, settings.t0),
-                     x_final=np.array(X0, dtype=float), k_final=np.zeros((size, n)), stop=np.zeros(size, dtype=np.int8),
+                     x_final=np.array(X0, dtype=float), k_final=np.zeros((size, n)),
+                     stop=np.zeros(size, dtype=np.int8),
                      refine=settings.refine, direction=settings.direction,
                      explicit=settings.explicit)
+    block = max(1, min(BLOCK if block is None else block, size))
     with np.errstate(all="ignore"):
-        act = _first_columns(method, f, X0, C, Uc, opts, settings)
-        step = _ColumnStep(method, f, settings, tspan, n, size, depth, multiply_add)
+        act = _first_columns(method, f, X0, C, Uc, opts, settings, 0, block)
+        waiting = block  # the first variant not yet in the arrays
+        step = _ColumnStep(method, f, settings, tspan, n, block, depth, multiply_add)
         tail = (_scalar_loop(method, n, settings.normcontrol, settings.explicit, kernel)
                 if scalar_tail else None)
         done_count = 0
-        while act.idx.size:
-            if tail is not None and act.idx.size <= scalar_tail:
+        while act.idx.size or waiting < size:
+            if waiting < size and act.idx.size <= block // 2:  # more come in
+                more = min(size - waiting, block - act.idx.size)
+                act.extend(_first_columns(method, f, X0, C, Uc, opts, settings, waiting,
+                                          waiting + more))
+                waiting += more
+            if tail is not None and waiting == size and act.idx.size <= scalar_tail:
                 left = _hand_over(run, tail, kernel, act, settings, step.times)
                 done_count += act.idx.size - left.size
                 bar.update(done_count)
@@ -168,9 +193,11 @@ def integrate_columns(method, kernel, f, X0, C, Uc, tspan, opts, bar, *,
     return run
 
 
-def _first_columns(method, f, X0, C, Uc, opts, settings) -> _Active:
-    """The first slopes and steps of every variant (a right-hand side that is not finite
-    at t0 is one ValueError naming the first such variant)."""
+def _first_columns(method, f, X0, C, Uc, opts, settings, first, stop) -> _Active:
+    """The first slopes and steps of variants ``first .. stop - 1`` (a right-hand side
+    that is not finite at t0 is one ValueError naming the first such variant)."""
+    X0 = X0[first:stop]
+    C, Uc = [c[first:stop] for c in C], [u[first:stop] for u in Uc]
     size, n = X0.shape
     atol = np.broadcast_to(np.asarray(settings.atol, dtype=float), (n,)).copy()
     x = X0.T.copy()                      # (n, k): one column per variant
@@ -178,14 +205,14 @@ def _first_columns(method, f, X0, C, Uc, opts, settings) -> _Active:
     bad = ~np.all(np.isfinite(k0), axis=0)
     if bad.any():
         raise ValueError(_("the right-hand side is not finite at t0 for variant {i}")
-                         .format(i=int(np.argmax(bad))))
+                         .format(i=first + int(np.argmax(bad))))
     if opts.InitialStep is None:
         h = initial_step_columns(lambda xx: f(xx, C, Uc), x, k0, method.pair.order,
                                  settings.rtol, atol, settings.normcontrol)
     else:
         h = np.full(size, float(opts.InitialStep))
     dt = settings.direction * np.minimum(np.abs(h), settings.maxstep)
-    return _Active(x, k0, dt, settings.t0, C, Uc)
+    return _Active(x, k0, dt, settings.t0, C, Uc, first)
 
 
 class _ColumnStep:
