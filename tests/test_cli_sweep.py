@@ -57,10 +57,11 @@ def test_final_csv_equals_sweep_bit_for_bit(tmp_path, capsys):
                         x0=[dist.uniform(-0.1, 0.1), 0, 0, 0, 0, 0, 0, 0],
                         params={"m1": dist.normal(15, 1)})
     header, data = _csv(tmp_path / "final.csv")
-    assert header == ["index", "m1", *Scara().state_names, "t_final", "success"]
+    assert header == ["index", "m1", "x0[0]", *Scara().state_names, "t_final", "success"]
     np.testing.assert_array_equal(data[:, 0], np.arange(9))
     np.testing.assert_array_equal(data[:, 1], dist.normal(15, 1).sample(4, "params.m1", 0, 9))
-    np.testing.assert_array_equal(data[:, 2:-1], _final_columns(ref))
+    np.testing.assert_array_equal(data[:, 2], dist.uniform(-0.1, 0.1).sample(4, "x0[0]", 0, 9))
+    np.testing.assert_array_equal(data[:, 3:-1], _final_columns(ref))
     np.testing.assert_array_equal(data[:, -1], 1)
 
 
@@ -97,8 +98,10 @@ def test_model_file_with_sampled_state_and_input_equals_sweep(tmp_path, capsys):
                         u=[dist.uniform(0, 0.1)], n=6, seed=1, output="final",
                         params={"b": np.repeat(np.linspace(0, 0.4, 3), 2)})
     header, data = _csv(tmp_path / "final.csv")
-    assert header == ["index", "b", "th", "dth", "t_final", "success"]
-    np.testing.assert_array_equal(data[:, 2:-1], _final_columns(ref))
+    assert header == ["index", "b", "x0[0]", "u[0]", "th", "dth", "t_final", "success"]
+    np.testing.assert_array_equal(data[:, 2], dist.normal(1, 0.1).sample(1, "x0[0]", 0, 6))
+    np.testing.assert_array_equal(data[:, 3], dist.uniform(0, 0.1).sample(1, "u[0]", 0, 6))
+    np.testing.assert_array_equal(data[:, 4:-1], _final_columns(ref))
 
 
 GOOD = [("m1=normal(15,1.5)", ("params", "m1", dist.normal(15, 1.5))),

@@ -150,14 +150,18 @@ def test_csv_reads_back_equal_with_a_decimal_point(tmp_path, lang):
         res.to_csv(path)
     header, data = _read_csv(path)
     state_names = Scara().state_names
-    assert header == ["index", "m1", "B1", *state_names, "t_final", "success"]
+    assert header == ["index", "m1", "B1", "x0[0]", "u[0]", *state_names, "t_final",
+                      "success"]
     assert data.shape == (N, len(header))
     np.testing.assert_array_equal(data[:, 0], np.arange(N))
     np.testing.assert_array_equal(data[:, 1], res.params["m1"])
     np.testing.assert_array_equal(data[:, 2], res.params["B1"])
-    np.testing.assert_array_equal(data[:, 3:11], res.x_final)
-    np.testing.assert_array_equal(data[:, 11], res.t_final)
-    np.testing.assert_array_equal(data[:, 12], res.success)
+    # the sampled initial angle and torque: the seed's own streams, drawn here again
+    np.testing.assert_array_equal(data[:, 3], dist.uniform(-0.1, 0.1).sample(11, "x0[0]", 0, N))
+    np.testing.assert_array_equal(data[:, 4], dist.normal(3.0, 0.2).sample(11, "u[0]", 0, N))
+    np.testing.assert_array_equal(data[:, 5:13], res.x_final)
+    np.testing.assert_array_equal(data[:, 13], res.t_final)
+    np.testing.assert_array_equal(data[:, 14], res.success)
     text = path.read_text(encoding="utf-8")
     assert "." in text.splitlines()[1] and ";" not in text
 
@@ -166,8 +170,8 @@ def test_values_csv(tmp_path):
     res = _sweep(output=lambda r: (r.x[-1, 0], r.t[-1]))
     res.to_csv(tmp_path / "v.csv")
     header, data = _read_csv(tmp_path / "v.csv")
-    assert header == ["index", "m1", "B1", "value0", "value1", "success"]
-    np.testing.assert_array_equal(data[:, 3:5], res.values)
+    assert header == ["index", "m1", "B1", "x0[0]", "u[0]", "value0", "value1", "success"]
+    np.testing.assert_array_equal(data[:, 5:7], res.values)
 
 
 def _torques():

@@ -59,18 +59,21 @@ class _Rows:
         raise NotImplementedError  # i18n: not translated (a subclass's duty)
 
     def to_csv(self, path) -> None:
-        """Write one row per variant: index, the swept parameters, the output, success.
+        """Write one row per variant: index, the swept parameters, the sampled initial
+        states and inputs (columns ``x0[i]``, ``u[i]``), the output, success.
 
         Numbers with full (``repr``) precision and a decimal point whatever the language;
         ``success`` is 1 or 0; a missing value (a failed variant) is ``nan``. The file is
         written atomically (:func:`dynalab._files.atomic_open`)."""
         names, values = self._columns()
-        header = ["index", *self.params, *names, "success"]
+        drawn = [name for name in (self.samples or {}) if not name.startswith("params.")]
+        header = ["index", *self.params, *drawn, *names, "success"]
         with atomic_open(path, "w", newline="", encoding="utf-8") as fh:
             fh.write(",".join(header) + "\n")
             for i in range(len(self)):
                 row = [str(i)]
                 row += [repr(float(self.params[p][i])) for p in self.params]
+                row += [repr(float(self.samples[name][i])) for name in drawn]
                 row += [repr(float(v)) for v in values[i]]
                 row.append("1" if self.success[i] else "0")
                 fh.write(",".join(row) + "\n")
