@@ -28,7 +28,8 @@ try:  # the C module behind hashlib.blake2b, without hashlib's ~10 ms of OpenSSL
 except ImportError:  # pragma: no cover - every CPython build we know has it
     from hashlib import blake2b
 
-__all__ = ["cache_folder", "entry_name", "load", "store"]
+__all__ = ["cache_folder", "entry_name", "digest", "load", "store", "private_folder",
+           "read_own_file", "tag", "verify"]
 
 _TAG = 32      # bytes of the tag in front of each entry
 _SECRET = 32   # bytes of the folder's secret
@@ -45,13 +46,18 @@ def cache_folder() -> str:
     return os.path.join(home_cache, "dynalab")
 
 
+def digest(parts) -> str:
+    """A hash (hex) of ``parts`` (a sequence of bytes), all of them and their split."""
+    hashed = blake2b(digest_size=20)
+    for part in parts:
+        hashed.update(len(part).to_bytes(8, "little"))  # (lengths: no two splits collide)
+        hashed.update(part)
+    return hashed.hexdigest()
+
+
 def entry_name(parts) -> str:
     """File name of the entry for ``parts`` (a sequence of bytes): a hash of all of them."""
-    digest = blake2b(digest_size=20)
-    for part in parts:
-        digest.update(len(part).to_bytes(8, "little"))  # (lengths: no two splits collide)
-        digest.update(part)
-    return f"loop-{digest.hexdigest()}.marshal"
+    return f"loop-{digest(parts)}.marshal"
 
 
 def _private_folder(create: bool):
@@ -122,6 +128,35 @@ def _secret(folder: str, create: bool):
 
 def _tag(secret: bytes, name: str, payload: bytes) -> bytes:
     return blake2b(name.encode() + b"\0" + payload, key=secret, digest_size=_TAG).digest()
+
+
+def private_folder(create: bool = False):
+    """The cache folder if it is safe to use (a real folder of this user, mode 0700; made
+    if ``create``), else None. Other caches (:mod:`.compiled_cache`) live inside it."""
+    return _private_folder(create)
+
+
+def read_own_file(path: str, limit: int):
+    """The bytes of ``path`` if it is a regular file of this user (not a link, not writable
+    by others, at most ``limit`` bytes), else None."""
+    return _read_own_file(path, limit)
+
+
+def tag(name: str, payload: bytes):
+    """The keyed tag (hex) of ``payload`` stored as ``name``, made with the folder's secret
+    (made if needed); None when the folder cannot be used."""
+    folder = _private_folder(create=True)
+    secret = None if folder is None else _secret(folder, create=True)
+    return None if secret is None else _tag(secret, name, payload).hex()
+
+
+def verify(name: str, payload: bytes, tag_hex: str) -> bool:
+    """Whether ``tag_hex`` is the folder secret's tag of ``payload`` as ``name``."""
+    folder = _private_folder(create=False)
+    secret = None if folder is None else _secret(folder, create=False)
+    if secret is None or not isinstance(tag_hex, str):
+        return False
+    return _tag(secret, name, payload).hex() == tag_hex
 
 
 def load(name: str):

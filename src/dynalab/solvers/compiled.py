@@ -4,8 +4,9 @@ The loop is :func:`dynalab.solvers.fast.integrator_source` in the numba dialect
 (:mod:`.loop_dialect`) with the model's kernel pasted in by :mod:`.numba_kernel`: the same
 coefficients, stages, error norm, decision and step law as the Python loop, and the same
 numbers bit for bit (``tests/test_compiled_parity.py``). It is compiled once per process
-and configuration and kept in memory (``cache=False``: numba's pickled cache is never read;
-the verified disk cache is a later slice, see ``docs/compiled-loop-design.md``).
+and configuration and kept in memory, and on disk by numba's cache under dynalab's rule
+(:mod:`.compiled_cache`: every file checked against its keyed tag before numba reads it;
+any problem there means a compile in memory).
 
 Backends (``backend=`` of ``simulate``, ``ode45``, ``ode23``), :data:`BACKENDS`:
 
@@ -14,8 +15,8 @@ Backends (``backend=`` of ``simulate``, ``ode45``, ``ode23``), :data:`BACKENDS`:
   run cannot take it (no kernel, a time-varying input, an option the scalar loop does not
   take) or numba is not installed;
 * "auto" (default): the compiled loop only if ``numba`` is already imported in the process
-  and this loop is already compiled in memory; else the Python loop. So nothing a user did
-  not ask for imports numba or waits for a compile.
+  and this loop is in memory or verified in the disk cache (:func:`compiled_ready`); else
+  the Python loop. So nothing a user did not ask for imports numba or waits for a compile.
 """
 
 from __future__ import annotations
@@ -24,14 +25,14 @@ import importlib.util
 import sys
 
 from ..i18n import _
-from . import fast
+from . import compiled_cache, fast
 from .kernel_ir import NotCompilable
 from .loop_dialect import CHECK, NUMBA
 from .numba_kernel import NumbaInliner, module_globals
 from .step_control import STOP_CODES
 
 __all__ = ["BACKENDS", "numba_installed", "numba_imported", "check_backend", "compiled_loop",
-           "loop_ready", "make_driver", "loop_for", "refuse", "clear_loops", "restore_loops", "INSTALL",
+           "loop_ready", "compiled_ready", "make_driver", "loop_for", "refuse", "clear_loops", "restore_loops", "INSTALL",
            "check_numba_run", "loop_source", "refuse_function"]
 
 #: The ``backend=`` values.
@@ -89,6 +90,18 @@ def loop_ready(method, n, normcontrol, explicit, kernel_fn) -> bool:
     return _key(method, n, normcontrol, explicit, kernel_fn) in _LOOPS
 
 
+def compiled_ready(method, n, normcontrol, explicit, kernel_fn) -> bool:
+    """Whether this loop runs without a compile: in memory, or verified in the disk cache
+    (reads the cache's files; imports numba: call it only when numba is imported)."""
+    if loop_ready(method, n, normcontrol, explicit, kernel_fn):
+        return True
+    try:
+        return compiled_cache.verified(compiled_cache.entry_for(method, n, normcontrol,
+                                                                explicit, kernel_fn))
+    except (OSError, ValueError):
+        return False
+
+
 def clear_loops() -> dict:
     """Forget the compiled loops (as a new process would start); returns them, for
     :func:`restore_loops` (tests that must not leave a loop to "auto")."""
@@ -109,10 +122,13 @@ def loop_source(method, n, normcontrol, explicit, kernel_fn) -> str:
 
 
 def compiled_loop(method, n, normcontrol, explicit, kernel_fn):
-    """The ``numba.njit`` loop for this configuration, compiled once per process.
+    """The ``numba.njit`` loop for this configuration, once per process: from the verified
+    disk cache (:mod:`.compiled_cache`), else compiled (and cached; in memory only when the
+    cache cannot be used).
 
-    Raises ``NotCompilable`` for a kernel the compiled loop does not take. The compile
-    itself happens at the first call (numba compiles for the argument types it sees).
+    Raises ``NotCompilable`` for a kernel the compiled loop does not take. The compile (or
+    the load from the cache) happens at the first call (numba compiles for the argument
+    types it sees).
     """
     key = _key(method, n, normcontrol, explicit, kernel_fn)
     if key in _LOOPS:
@@ -121,17 +137,41 @@ def compiled_loop(method, n, normcontrol, explicit, kernel_fn):
 
     source = loop_source(method, n, normcontrol, explicit, kernel_fn)
     namespace = module_globals()
-    exec(compile(source, f"<dynalab numba {method.name} n={n}>", "exec"), namespace)
-    # error_model="numpy": 1/0 gives inf (as IEEE), no exception; never fastmath.
-    jit = numba.njit(namespace["integrate"], error_model="numpy", cache=False)
+    jit = None
+    try:
+        jit = compiled_cache.load(compiled_cache.entry_for(method, n, normcontrol, explicit,
+                                                           kernel_fn), source, namespace)
+    except (OSError, ValueError, ImportError, AttributeError):
+        jit = None  # (any cache problem: a compile in memory)
+    if jit is None:
+        exec(compile(source, f"<dynalab numba {method.name} n={n}>", "exec"), namespace)
+        # error_model="numpy": 1/0 gives inf (as IEEE), no exception; never fastmath.
+        jit = numba.njit(namespace["integrate"], error_model="numpy", cache=False)
     _LOOPS[key] = jit
     return jit
+
+
+def _say_compiling(method, n, normcontrol, explicit, kernel_fn) -> None:
+    """One line on stderr before a compile the user asked for (2-15 s)."""
+    if compiled_ready(method, n, normcontrol, explicit, kernel_fn):
+        return
+    model = getattr(kernel_fn, "__qualname__", "").split(".")[0] or "?"
+    where = compiled_cache.folder(create=True)
+    if where is None:
+        text = _("compiling the {solver} loop for {model} (once per process: no usable "
+                 "cache folder)")
+    else:
+        text = _("compiling the {solver} loop for {model} (once; cached in {folder})")
+    print(text.format(solver=method.name, model=model, folder=where), file=sys.stderr,
+          flush=True)
 
 
 def make_driver(jit):
     """A callable with the Python loop's signature and return value (``fast``'s
     ``integrate``) that runs ``jit`` and calls the monitor in Python at each checkpoint."""
     import numpy as np
+
+    first = [True]
 
     def integrate(f, t0, tf, x, k0, dt, direction, rtol, atol, maxstep, spacing, times,
                   __c=None, __u=None, ufun=None, comp=0.0, rejected=0, next_out=1,
@@ -145,6 +185,9 @@ def make_driver(jit):
              k0) = jit(t0, float(tf), x, k0, dt, direction, float(rtol), atol, float(maxstep),
                        times_a, __c, __u, comp, rejected, next_out, max_attempts - attempts,
                        max_accepted - accepted, checkpoint - attempts, FIRST_ROWS)
+            if first[0]:  # (numba has compiled or loaded it now: tag what it wrote)
+                first[0] = False
+                compiled_cache.after_first_call(jit)
             chunks.append(steps[:m].tobytes())
             attempts += att
             accepted += acc
@@ -186,13 +229,15 @@ def loop_for(backend: str):
             return None
         if backend == "auto":
             if not (numba_imported() and kernel is not None and kernel[2] is not None
-                    and loop_ready(method, n, normcontrol, explicit, kernel[0])):
+                    and _why_not(kernel, n) is None
+                    and compiled_ready(method, n, normcontrol, explicit, kernel[0])):
                 return None
         else:
             _require_numba()
             why = _why_not(kernel, n)
             if why is not None:
                 raise refuse(why)
+            _say_compiling(method, n, normcontrol, explicit, kernel[0])
         jit = compiled_loop(method, n, normcontrol, explicit, kernel[0])
         extra = {"__c": tuple(map(float, kernel[1])), "__u": tuple(map(float, kernel[2]))}
         return make_driver(jit), extra

@@ -339,6 +339,12 @@ def _generation_inputs(method, n, normcontrol, explicit, kernel, time_varying_u)
     return parts
 
 
+def generation_inputs(method, n, normcontrol, explicit, kernel, time_varying_u=False) -> list:
+    """Everything the generated loop depends on, as bytes (what cache entries are named
+    from: :mod:`.code_cache`, :mod:`.compiled_cache`)."""
+    return _generation_inputs(method, n, normcontrol, explicit, kernel, time_varying_u)
+
+
 def integrate_scalar(method: AdaptiveMethod, f, tspan, y0, options=None,
                      kernel=None, loop_for=None) -> OdeResult:
     """Solve ``y' = f(t, y)`` with ``f`` in scalar form (lists of floats in and out).

@@ -6,7 +6,7 @@ numba needs to give the numbers of Python's floats bit for bit
 (``docs/compiled-loop-design.md``, "libm, not LLVM"):
 
 * ``a ** b`` -> ``__libm_pow(float(a), float(b))`` and ``lib.pow`` -> ``__libm_pow``:
-  libm's ``pow`` called through a ``ctypes`` pointer, which LLVM cannot see into (numba's
+  libm's ``pow`` called through a symbol of our own, which LLVM cannot see into (numba's
   own ``**`` multiplies for integer exponents and LLVM folds ``x ** 2.0`` to ``x * x`` and
   ``x ** 0.5`` to ``sqrt``: up to 4 ulp away from Python);
 * every other ``lib.f`` stays ``__lib_f``, bound to ``math.f``: numba calls the same libm,
@@ -34,24 +34,38 @@ __all__ = ["NumbaInliner", "module_globals", "libm_pow", "libm_function",
 #: The kernel functions compiled code cannot compute as Python does (refused).
 NOT_AS_PYTHON = frozenset({"hypot"})
 
-_LIBM: list = []
+_LIBM: dict = {}
 
 
 def libm_function(name: str, nargs: int):
-    """libm's ``name`` as a ctypes function of ``nargs`` doubles (numba calls its pointer)."""
+    """libm's ``name`` of ``nargs`` doubles, for compiled code: a ``numba`` external function.
+
+    The address of libm's function is registered with LLVM under a name of our own,
+    ``dynalab_<name>`` (``llvmlite.binding.add_symbol``, once per process), and compiled
+    code calls that symbol. So the cached object (numba's ``cache=True``) refers to a name
+    resolved again in each process (a ctypes pointer is an address of one process: numba
+    refuses to cache code that holds one), and LLVM, which does not know the name, cannot
+    rewrite the call (``pow(x, 2.0)`` to ``x * x``). Imports numba.
+    """
+    if name in _LIBM:
+        return _LIBM[name]
     import ctypes
     import ctypes.util
 
-    if not _LIBM:
-        _LIBM.append(ctypes.CDLL(ctypes.util.find_library("m") or "libm.so.6"))
-    fn = getattr(_LIBM[0], name)
-    fn.restype = ctypes.c_double
-    fn.argtypes = [ctypes.c_double] * nargs
-    return fn
+    import llvmlite.binding
+    from numba import types
+
+    if "" not in _LIBM:
+        _LIBM[""] = ctypes.CDLL(ctypes.util.find_library("m") or "libm.so.6")
+    symbol = f"dynalab_{name}"
+    address = ctypes.cast(getattr(_LIBM[""], name), ctypes.c_void_p).value
+    llvmlite.binding.add_symbol(symbol, address)
+    _LIBM[name] = types.ExternalFunction(symbol, types.float64(*[types.float64] * nargs))
+    return _LIBM[name]
 
 
 def libm_pow():
-    """libm's ``pow(a, b)`` through ctypes."""
+    """libm's ``pow(a, b)`` for compiled code (see :func:`libm_function`)."""
     return libm_function("pow", 2)
 
 
@@ -75,7 +89,7 @@ _SWALLOWING = (ast.Compare, ast.IfExp, ast.BoolOp)
 
 class _ToLibm(ast.NodeTransformer):
     """``a ** b`` -> ``__libm_pow(float(a), float(b))``; ``__lib_pow`` -> libm's through
-    ctypes; ``lib.hypot`` and the forms that could hide a failed evaluation refused."""
+    a symbol of ours; ``lib.hypot`` and the forms that could hide a failed evaluation refused."""
 
     def visit_BinOp(self, node):
         self.generic_visit(node)

@@ -1,0 +1,269 @@
+"""numba's disk cache of the compiled loop, under :mod:`.code_cache`'s rule.
+
+numba's cache (``cache=True``) keeps a compiled function as an index (``.nbi``) and its
+object code (``.nbc``), both **pickles**: loading them runs code. So dynalab never lets
+numba read a file it has not checked (``docs/compiled-loop-design.md``, "numba's cache,
+under dynalab's rule"):
+
+* the generated loop is a real file ``<cache>/numba/<entry>.py`` inside dynalab's private
+  cache folder (:func:`.code_cache.private_folder`: a real folder of this user, 0700);
+  numba's in-tree locator puts its ``__pycache__/<entry>.*.nbi/.nbc`` beside it;
+* the entry name is a hash of everything generation reads (``fast.generation_inputs``),
+  the numba dialect's generator, numba's and llvmlite's versions;
+* after a compile, ``<entry>.tags`` holds a keyed BLAKE2b tag (the folder's secret, kept
+  by :mod:`.code_cache`) of the module and of each of numba's files;
+* before the module is run, every file of the entry is checked against its tag: if any
+  fails, or has no tag, numba's files of the entry are deleted (a failing module too, and
+  written again), so numba compiles afresh. The module's text is run from the bytes that
+  were checked (never through Python's import, which would write and later trust a
+  ``.pyc``).
+
+Any problem (no private folder, a foreign or linked ``numba`` folder, ``NUMBA_CACHE_DIR``
+set, which would send numba's files elsewhere, numba choosing another folder) only means
+the loop is compiled in memory: a solve never fails because of the cache.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+from . import code_cache
+
+__all__ = ["SUBFOLDER", "entry_for", "folder", "verified", "load", "after_first_call",
+           "entry_files", "cached_bytes"]
+
+#: The folder inside dynalab's cache folder.
+SUBFOLDER = "numba"
+#: The generator's own modules (their text is part of every entry's name).
+_GENERATOR = ("numba_kernel.py", "loop_dialect.py", "compiled.py", "compiled_cache.py")
+_LIMIT = 256 << 20       # bytes read of one file at most
+_SOURCES: list = []
+_ENTRIES: dict = {}      # the loop's key -> its entry name (hashing reads files: once)
+_UNSEALED: dict = {}     # id(jit) -> (jit, entry): tag numba's files after the first call
+
+
+def _generator_sources() -> list:
+    if not _SOURCES:
+        here = os.path.dirname(__file__)
+        for module in _GENERATOR:
+            try:
+                with open(os.path.join(here, module), "rb") as handle:
+                    _SOURCES.append(handle.read())
+            except OSError:  # (no source next to the bytecode: the versions must do)
+                _SOURCES.append(b"")
+    return _SOURCES
+
+
+def entry_for(method, n, normcontrol, explicit, kernel_fn) -> str:
+    """The entry name of this compiled loop (``nb_<hash>``; imports numba)."""
+    key = (method.name, n, bool(normcontrol), bool(explicit), kernel_fn)
+    if key not in _ENTRIES:
+        import llvmlite
+        import numba
+
+        from . import fast
+
+        parts = fast.generation_inputs(method, n, normcontrol, explicit, kernel_fn, False)
+        parts = [*parts, repr(("numba dialect", numba.__version__, llvmlite.__version__,
+                               sys.version)).encode(), *_generator_sources()]
+        _ENTRIES[key] = "nb_" + code_cache.digest(parts)
+    return _ENTRIES[key]
+
+
+def _safe_dir(path: str, create: bool) -> bool:
+    """Whether ``path`` is a real folder of this user (closed to others: 0700), made if
+    ``create``; a folder of ours open to others is closed first (code_cache's rule)."""
+    import stat
+
+    if create:
+        try:
+            os.mkdir(path, 0o700)
+        except FileExistsError:
+            pass
+        except OSError:
+            return False
+    try:
+        info = os.lstat(path)
+    except OSError:
+        return False
+    if not stat.S_ISDIR(info.st_mode) or info.st_uid != os.geteuid():
+        return False
+    if info.st_mode & 0o077:
+        try:
+            os.chmod(path, 0o700)
+        except OSError:
+            return False
+    return True
+
+
+def folder(create: bool = False):
+    """``<cache>/numba`` if it (and its ``__pycache__``) can be used, else None."""
+    base = code_cache.private_folder(create)
+    if base is None:
+        return None
+    path = os.path.join(base, SUBFOLDER)
+    if not (_safe_dir(path, create) and _safe_dir(os.path.join(path, "__pycache__"), create)):
+        return None
+    return path
+
+
+def entry_files(path: str, entry: str) -> list:
+    """numba's files of ``entry`` (names inside ``__pycache__``), sorted."""
+    try:
+        names = os.listdir(os.path.join(path, "__pycache__"))
+    except OSError:
+        return []
+    return sorted(name for name in names if name.startswith(entry + "."))
+
+
+def _read_tags(path: str, entry: str) -> dict:
+    blob = code_cache.read_own_file(os.path.join(path, entry + ".tags"), 1 << 20)
+    tags = {}
+    for line in (blob or b"").decode("ascii", "replace").splitlines():
+        name, _sep, value = line.partition(" ")
+        tags[name] = value
+    return tags
+
+
+def _file_ok(path: str, name: str, tags: dict):
+    """The bytes of ``name`` (relative to ``path``) if they match their tag, else None."""
+    if name not in tags:
+        return None
+    data = code_cache.read_own_file(os.path.join(path, name), _LIMIT)
+    if data is None or not code_cache.verify(name, data, tags[name]):
+        return None
+    return data
+
+
+def _numba_names(path: str, entry: str) -> list:
+    return ["__pycache__/" + name for name in entry_files(path, entry)]
+
+
+def verified(entry: str) -> bool:
+    """Whether ``entry`` is on disk with numba's index and every file matching its tag
+    (nothing is deleted, imported or unpickled; imports nothing)."""
+    path = folder(create=False)
+    if path is None:
+        return False
+    tags = _read_tags(path, entry)
+    names = _numba_names(path, entry)
+    if not any(name.endswith(".nbi") for name in names):
+        return False
+    return all(_file_ok(path, name, tags) is not None for name in [entry + ".py", *names])
+
+
+def cached_bytes(entry: str) -> int:
+    """Bytes on disk of ``entry`` (module, tags, numba's files); 0 if none."""
+    path = folder(create=False)
+    if path is None:
+        return 0
+    total = 0
+    for name in [entry + ".py", entry + ".tags", *_numba_names(path, entry)]:
+        try:
+            total += os.lstat(os.path.join(path, name)).st_size
+        except OSError:
+            pass
+    return total
+
+
+def _remove(path: str, names) -> None:
+    for name in names:
+        try:
+            os.unlink(os.path.join(path, name))
+        except OSError:
+            pass
+
+
+def _write(path: str, name: str, data: bytes) -> bool:
+    """``data`` as ``path/name`` (0600), written to a temporary file then renamed."""
+    import tempfile
+
+    tmp = None
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path, suffix=".tmp")
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+        os.replace(tmp, os.path.join(path, name))
+        tmp = None
+        return True
+    except OSError:
+        return False
+    finally:
+        if tmp is not None:
+            _remove(path, [tmp])
+
+
+def _checked_module(path: str, entry: str, text: bytes):
+    """The module's bytes, checked: what fails its tag is deleted (numba's files of the
+    entry with it), and the module written and tagged again. None: the cache cannot be
+    used."""
+    tags = _read_tags(path, entry)
+    module = entry + ".py"
+    names = _numba_names(path, entry)
+    data = _file_ok(path, module, tags)
+    if data != text or not all(_file_ok(path, name, tags) is not None for name in names):
+        _remove(path, names + [entry + ".tags"])
+        if data != text:
+            _remove(path, [module])
+            tag = code_cache.tag(module, text)
+            if tag is None or not _write(path, module, text):
+                return None
+            if not _write(path, entry + ".tags", f"{module} {tag}\n".encode()):
+                return None
+        else:
+            _write(path, entry + ".tags", f"{module} {tags[module]}\n".encode())
+        data = _file_ok(path, module, _read_tags(path, entry))
+    return data
+
+
+def _seal(path: str, entry: str) -> None:
+    """Tag the module and numba's files of ``entry`` (after numba wrote them)."""
+    lines = []
+    for name in [entry + ".py", *_numba_names(path, entry)]:
+        data = code_cache.read_own_file(os.path.join(path, name), _LIMIT)
+        tag = None if data is None else code_cache.tag(name, data)
+        if tag is None:  # (unreadable: leave no tags, so nothing of it is ever loaded)
+            _remove(path, _numba_names(path, entry) + [entry + ".tags"])
+            return
+        lines.append(f"{name} {tag}\n")
+    _write(path, entry + ".tags", "".join(lines).encode())
+
+
+def load(entry: str, source: str, namespace: dict):
+    """The loop ``integrate`` of ``source`` under ``numba.njit(cache=True)``, its module
+    written as ``<cache>/numba/<entry>.py`` and checked first (see the module docstring);
+    None when the disk cache cannot be used (compile in memory then)."""
+    import types
+
+    import numba
+
+    if getattr(numba.config, "CACHE_DIR", ""):  # (numba would write and read elsewhere)
+        return None
+    path = folder(create=True)
+    if path is None:
+        return None
+    text = ("# generated by dynalab (the compiled loop); checked against "
+            f"{entry}.tags before each use\n{source}").encode()
+    data = _checked_module(path, entry, text)
+    if data is None:
+        return None
+    module = types.ModuleType(entry)
+    module.__file__ = os.path.join(path, entry + ".py")
+    module.__dict__.update(namespace)
+    sys.modules[entry] = module  # (numba rebuilds the cached code's environment by name)
+    exec(compile(data, module.__file__, "exec"), module.__dict__)
+    jit = numba.njit(module.integrate, error_model="numpy", cache=True)
+    cache_path = getattr(getattr(jit, "_cache", None), "_cache_path", None)
+    if cache_path is None or (os.path.realpath(cache_path)
+                              != os.path.realpath(os.path.join(path, "__pycache__"))):
+        return None  # numba chose another folder (not writable?): nothing read from it
+    _UNSEALED[id(jit)] = (jit, entry, path)
+    return jit
+
+
+def after_first_call(jit) -> None:
+    """Tag numba's new files once ``jit`` has compiled (and saved) its code."""
+    pending = _UNSEALED.pop(id(jit), None)
+    if pending is not None and sum(pending[0].stats.cache_misses.values()):
+        _seal(pending[2], pending[1])
