@@ -1,5 +1,5 @@
 """The ``dynalab`` command line: ``list``, ``show``, ``run``, ``animate``, ``sweep``,
-``paper``, ``demo``, ``export-m``, ``compare``, ``serve``.
+``paper``, ``demo``, ``export-m``, ``compare``, ``serve``, ``compile``.
 
 Every failure ends in one clear line on stderr and exit code 2, never a traceback
 (Ctrl-C: one line and exit code 130). Exit code 1 means the run finished but with a
@@ -14,7 +14,8 @@ on any command, read before the parser is built, else the environment (``LANGUAG
 This module is the parser and `main`; the commands live beside it: `cli_show`
 (``list``, ``show``), `cli_run` (``run``, ``animate``, ``paper``, ``demo``), `cli_sweep`
 (``sweep``),
-`cli_octave` (``export-m``, ``compare``), `cli_serve` (``serve``), `cli_control`
+`cli_octave` (``export-m``, ``compare``), `cli_serve` (``serve``), `cli_compile`
+(``compile``), `cli_control`
 (``--control``, ``show --linear``), on the shared `cli_common` (errors, argument
 checks), `cli_text` (what is printed) and `cli_outputs` (the files written).
 """
@@ -241,6 +242,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_sweep_parser(sub)
     _add_other_parsers(sub)
+    from .cli_compile import add_compile_parser
+
+    add_compile_parser(sub)
     return parser
 
 
