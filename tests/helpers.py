@@ -329,3 +329,28 @@ def pyarrow_usable() -> bool:
     except ImportError:
         return False
     return True
+
+
+def own_cache_folder(path) -> "contextlib.AbstractContextManager":
+    """``DYNALAB_CACHE_DIR`` set to ``path`` while a test module runs, then restored.
+
+    Modules that compile with ``backend="numba"`` keep their loops in a folder of their own:
+    once numba is imported, ``backend="auto"`` runs any loop verified in the cache folder
+    (dynalab.solvers.compiled_cache), and the other modules of the process test the Python
+    loop under "auto".
+    """
+    import contextlib
+
+    @contextlib.contextmanager
+    def scope():
+        old = os.environ.get("DYNALAB_CACHE_DIR")
+        os.environ["DYNALAB_CACHE_DIR"] = str(path)
+        try:
+            yield path
+        finally:
+            if old is None:
+                os.environ.pop("DYNALAB_CACHE_DIR", None)
+            else:
+                os.environ["DYNALAB_CACHE_DIR"] = old
+
+    return scope()

@@ -22,14 +22,15 @@ import pytest
 
 import dynalab
 from dynalab.solvers import compiled
-from helpers import require_numba
+from helpers import own_cache_folder, require_numba
 
 SRC = str(Path(__file__).resolve().parent.parent / "src")
 
 
 @pytest.fixture(scope="module", autouse=True)
-def _forget_loops():
-    yield
+def _forget_loops(tmp_path_factory):
+    with own_cache_folder(tmp_path_factory.mktemp("numba-selection")):  # (see helpers)
+        yield
     # (as in test_compiled_parity.py: no loop left for "auto"; compiled again if needed)
     compiled.clear_loops()
 

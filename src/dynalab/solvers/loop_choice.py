@@ -41,8 +41,8 @@ class LoopChoice:
     backend : {"python", "numba", "auto"}
         Who runs the scalar loop (:mod:`dynalab.solvers.compiled`): "python", the generated
         Python loop; "numba", the compiled loop; "auto", the compiled loop if it is in
-        memory when the run starts (numba already imported, a kernel, a constant input),
-        else the Python loop.
+        memory or verified in the disk cache when the run starts (numba already imported,
+        a kernel, a constant input), else the Python loop.
     """
 
     __slots__ = ("loop", "method", "f", "kernel", "backend")

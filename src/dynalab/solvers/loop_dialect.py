@@ -15,7 +15,7 @@ keeps hashes of its text). numba (:data:`NUMBA`, see ``docs/compiled-loop-design
   (IEEE arithmetic), which fails the attempt through the error norm, as the exception does;
 * at a checkpoint the loop returns its resume state with the stop code :data:`CHECK`
   and the caller runs the monitor in Python, then calls the loop again;
-* ``(1.0 / err) ** exponent`` is libm's ``pow`` called through a pointer, so that LLVM
+* ``(1.0 / err) ** exponent`` is libm's ``pow`` called through a symbol of ours, so that LLVM
   cannot rewrite it (``x ** 0.25`` into square roots).
 """
 
