@@ -109,6 +109,19 @@ def test_compile_in_spanish_and_bad_arguments(warm):
         assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
 
 
+def test_compile_without_numba_says_how_to_install(tmp_path):
+    run = _run("""
+        import sys
+        sys.modules["numba"] = None
+        from dynalab.cli import main
+        raise SystemExit(main(["compile", "--check"]))
+        """, tmp_path)
+    assert run.returncode == 2
+    (line,) = run.stderr.strip().splitlines()
+    assert 'pip install "dynalab[fast]"' in line and "apt install python3-numba" in line
+    assert run.stdout == ""
+
+
 # --------------------------------------------------------------- tampering, in this process
 
 VDP = dict(u=None, solver="ode23")
