@@ -354,3 +354,23 @@ def own_cache_folder(path) -> "contextlib.AbstractContextManager":
                 os.environ["DYNALAB_CACHE_DIR"] = old
 
     return scope()
+
+
+#: A cold ``dynalab run scara --format csv`` that says on its last stderr line whether it
+#: imported numba (issue 19: a cold run never waits for numba it did not ask for).
+COLD_RUN = """
+import sys
+from dynalab.cli import main
+code = main(["run", "scara", "--format", "csv"])
+print("numba imported" if "numba" in sys.modules else "no numba", file=sys.stderr)
+raise SystemExit(code)
+"""
+
+
+def assert_cold_run_without_numba(run, folder) -> None:
+    """``run`` (a finished :data:`COLD_RUN` in ``folder``) wrote its CSV and never imported
+    numba."""
+    assert run.returncode == 0, run.stderr
+    assert run.stderr.strip().splitlines()[-1] == "no numba"
+    assert (pathlib.Path(folder) / "out" / "scara.csv").stat().st_size > 1000
+

@@ -27,7 +27,7 @@ import pytest
 
 import dynalab
 from dynalab.solvers import compiled, compiled_cache
-from helpers import require_numba
+from helpers import COLD_RUN, assert_cold_run_without_numba, require_numba
 
 SRC = str(Path(__file__).resolve().parent.parent / "src")
 SCARA = dict(u=[3, 2, 0, 30])
@@ -88,16 +88,7 @@ def test_second_process_loads_without_compiling(warm):
 
 
 def test_cold_run_with_warm_cache_never_imports_numba(warm, tmp_path):
-    run = _run("""
-        import sys
-        from dynalab.cli import main
-        code = main(["run", "scara", "--format", "csv"])
-        print("numba imported" if "numba" in sys.modules else "no numba", file=sys.stderr)
-        raise SystemExit(code)
-        """, warm, cwd=tmp_path)
-    assert run.returncode == 0, run.stderr
-    assert run.stderr.strip().splitlines()[-1] == "no numba"
-    assert (tmp_path / "out" / "scara.csv").stat().st_size > 1000
+    assert_cold_run_without_numba(_run(COLD_RUN, warm, cwd=tmp_path), tmp_path)
 
 
 def test_compile_in_spanish_and_bad_arguments(warm):

@@ -22,7 +22,7 @@ import pytest
 
 import dynalab
 from dynalab.solvers import compiled
-from helpers import own_cache_folder, require_numba
+from helpers import COLD_RUN, assert_cold_run_without_numba, own_cache_folder, require_numba
 
 SRC = str(Path(__file__).resolve().parent.parent / "src")
 
@@ -70,16 +70,7 @@ def test_numba_blocked():
 
 
 def test_cold_run_never_imports_numba(tmp_path):
-    run = _python("""
-        import sys
-        from dynalab.cli import main
-        code = main(["run", "scara", "--format", "csv"])
-        print("numba imported" if "numba" in sys.modules else "no numba", file=sys.stderr)
-        raise SystemExit(code)
-        """, cwd=tmp_path)
-    assert run.returncode == 0, run.stderr
-    assert run.stderr.strip().splitlines()[-1] == "no numba"
-    assert (tmp_path / "out" / "scara.csv").stat().st_size > 1000
+    assert_cold_run_without_numba(_python(COLD_RUN, cwd=tmp_path), tmp_path)
 
 
 def test_auto_runs_compiled_only_once_it_is_in_memory():

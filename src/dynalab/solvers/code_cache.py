@@ -29,7 +29,7 @@ except ImportError:  # pragma: no cover - every CPython build we know has it
     from hashlib import blake2b
 
 __all__ = ["cache_folder", "entry_name", "digest", "load", "store", "private_folder",
-           "read_own_file", "tag", "verify"]
+           "safe_folder", "read_own_file", "tag", "verify"]
 
 _TAG = 32      # bytes of the tag in front of each entry
 _SECRET = 32   # bytes of the folder's secret
@@ -62,28 +62,42 @@ def entry_name(parts) -> str:
 
 def _private_folder(create: bool):
     """The cache folder if it is safe to use (made if ``create``), else None."""
-    import stat
-
     if not hasattr(os, "geteuid"):  # (no owners to check: keep the cache in memory only)
         return None
     folder = cache_folder()
+    return folder if safe_folder(folder, create, parents=True) else None
+
+
+def safe_folder(path: str, create: bool, parents: bool = False) -> bool:
+    """Whether ``path`` is a real folder (not a link) of this user, closed to others
+    (0700), made if ``create`` (with its parents if ``parents``); a folder of ours that is
+    open to others (made by an older dynalab) is closed first."""
+    import stat
+
+    if not hasattr(os, "geteuid"):
+        return False
     if create:
         try:
-            os.makedirs(folder, mode=0o700, exist_ok=True)
+            if parents:
+                os.makedirs(path, mode=0o700, exist_ok=True)
+            else:
+                os.mkdir(path, 0o700)
+        except FileExistsError:
+            pass
         except OSError:
-            return None
+            return False
     try:
-        info = os.lstat(folder)
+        info = os.lstat(path)
     except OSError:
-        return None
+        return False
     if not stat.S_ISDIR(info.st_mode) or info.st_uid != os.geteuid():
-        return None
+        return False
     if info.st_mode & 0o077:
-        try:  # ours, but open to others (made by an older dynalab): close it
-            os.chmod(folder, 0o700)
+        try:
+            os.chmod(path, 0o700)
         except OSError:
-            return None
-    return folder
+            return False
+    return True
 
 
 def _read_own_file(path: str, limit: int):

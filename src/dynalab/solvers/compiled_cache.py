@@ -71,39 +71,14 @@ def entry_for(method, n, normcontrol, explicit, kernel_fn) -> str:
     return _ENTRIES[key]
 
 
-def _safe_dir(path: str, create: bool) -> bool:
-    """Whether ``path`` is a real folder of this user (closed to others: 0700), made if
-    ``create``; a folder of ours open to others is closed first (code_cache's rule)."""
-    import stat
-
-    if create:
-        try:
-            os.mkdir(path, 0o700)
-        except FileExistsError:
-            pass
-        except OSError:
-            return False
-    try:
-        info = os.lstat(path)
-    except OSError:
-        return False
-    if not stat.S_ISDIR(info.st_mode) or info.st_uid != os.geteuid():
-        return False
-    if info.st_mode & 0o077:
-        try:
-            os.chmod(path, 0o700)
-        except OSError:
-            return False
-    return True
-
-
 def folder(create: bool = False):
     """``<cache>/numba`` if it (and its ``__pycache__``) can be used, else None."""
     base = code_cache.private_folder(create)
     if base is None:
         return None
     path = os.path.join(base, SUBFOLDER)
-    if not (_safe_dir(path, create) and _safe_dir(os.path.join(path, "__pycache__"), create)):
+    pycache = os.path.join(path, "__pycache__")
+    if not (code_cache.safe_folder(path, create) and code_cache.safe_folder(pycache, create)):
         return None
     return path
 
