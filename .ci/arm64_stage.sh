@@ -9,7 +9,8 @@
 #   stand-in   build the root, or reuse it when it is complete and has the apt packages
 #              asked for (the root lives outside the clone: $ARM64_ROOT)
 #   copy-in    copy this clone to /src/dynalab-ci inside (no .git, venvs, caches)
-#   install    pip install '.[test]' into the root's venv (/opt/venv, PyPI wheels)
+#   install    pip install '.[test,fast]' into the root's venv (/opt/venv, PyPI wheels; fast:
+#              numba, so the compiled loop's tests run here too, DYNALAB_REQUIRE_NUMBA=1)
 #   suite      python -m pytest -q over the whole suite inside, summary line printed
 #   suite-debian  (ARM64_WITH_DEBIAN_PY=1) the apt-only set-up: Debian's python3-numpy,
 #              -scipy, -matplotlib, -sympy, -pytest, a --system-site-packages venv made
@@ -25,7 +26,9 @@
 #   stand-in from scratch, + octave and Debian's python3-* (ARM64_WITH_OCTAVE=1
 #     ARM64_WITH_DEBIAN_PY=1) ......................... 2186 s (apt-get install alone 1164 s)
 #   stand-in reused ................................... 0 s (a dpkg -s check when apt packages are asked for)
-#   copy-in 0 s; install 34-43 s
+#   copy-in 0 s; install 34-43 s (+27 s for numba, `fast`)
+#   the compiled loop's tests alone (66, PyPI's numba 0.68.1 under emulation): 640 s
+#     with the machine loaded by other work, 2026-12-16 (a compile takes 10-60 s here)
 #   suite, PyPI wheels, no Octave: 748 passed, 172 skipped, 733 s wall
 #   suite, Debian's python3-* (numpy 1.24.2) + Octave 7.3, all 923 tests: 984 s wall
 #     (1 failure, not the sweep's: test_export_m.py::...[vanderpol], Octave vs dynalab
@@ -108,7 +111,8 @@ run_pytest() {
 
 suite() {
     local env=(env MPLBACKEND=Agg DYNALAB_CACHE_DIR=/tmp/dynalab-ci-cache
-               DYNALAB_TEST_TIME_FACTOR="${ARM64_TIME_FACTOR:-30}" DYNALAB_REQUIRE_DASK=1)
+               DYNALAB_TEST_TIME_FACTOR="${ARM64_TIME_FACTOR:-30}" DYNALAB_REQUIRE_DASK=1
+               DYNALAB_REQUIRE_NUMBA=1)
     [ "$with_octave" = 1 ] && env+=(DYNALAB_REQUIRE_OCTAVE=1)
     inside rm -rf /tmp/dynalab-ci-cache
     run_pytest "$logs/suite.log" "${env[@]}" python -m pytest -q -p no:cacheprovider "${pytest_args[@]}"
@@ -126,7 +130,7 @@ suite_debian() {
 stage stand-in build_or_reuse
 if [ ${#failed[@]} -eq 0 ]; then
     stage copy-in copy_in
-    stage install inside python -m pip install -q '.[test]'
+    stage install inside python -m pip install -q '.[test,fast]'
     stage suite suite
     # The apt-only set-up last, and only while the CI's time allows (ARM64_DEBIAN_BEFORE:
     # a time in epoch seconds; a cold build of the stand-in leaves no room for it).
