@@ -20,13 +20,13 @@ numbers (:mod:`dynalab.ensembles.chunks`, :mod:`dynalab.ensembles.outputs`).
 from __future__ import annotations
 
 import sys
-import warnings
 from typing import Any, Mapping
 
 import numpy as np
 
 from ._progress import Progress
-from .i18n import _, check_language, language, ngettext
+from .compiled_batch import compiled_sweep, takes_compiled
+from .i18n import _, check_language, language
 from ._validation import check_options, check_tspan
 from .ensembles.chunks import ChunkSpec, check_chunk, run_ensemble
 from .ensembles.distributed import check_client
@@ -37,14 +37,15 @@ from .result import OdeResult
 from .signals import as_input
 from .simulate import SimulationResult, options_from_keywords, resolve_model, simulate
 from .solvers.array_kernel import ArrayKernel, NotCompilable
+from .solvers.compiled import check_backend
 from .solvers.column_output import states_at_times
 from .solvers.dense import PiecewiseInterpolant
 from .solvers.libm_arrays import array_lib
 from .solvers.loop_choice import choose_loop
-from .solvers.step_control import STOP_CODES, SolverWarning, step_stats, stop_message
+from .solvers.step_control import STOP_CODES, step_stats, stop_message
 from .solvers.store import assemble_output
 from .solvers.vectorised import SCALAR_TAIL, integrate_columns
-from .sweep_result import SweepResult
+from .sweep_result import SweepResult, warn_stopped
 
 __all__ = ["sweep", "SweepResult", "STAGE_SUMS"]
 
@@ -151,7 +152,7 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
           refine=None, max_step=None, initial_step=None, max_steps=None,
           max_rows=None, scalar_tail=SCALAR_TAIL, stage_sums="auto",
           lang=None, n=None, seed=None, chunk=None, output="full", client=None,
-          store=None):
+          store=None, backend="auto"):
     """Simulate many variants of ``model`` at once.
 
     Parameters
@@ -232,6 +233,15 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
         MATLAB: ``parquetread``). The folder must be new or empty. Read it back with
         ``dynalab.ensembles.store.load_store(path)`` (``variant(i)``, ``table()``,
         ``to_csv(i, path)`` for Octave).
+    backend : {"auto", "numba", "python"}, optional
+        Who runs the variants (keyword only): "python", the vectorised loop; "numba", the
+        compiled sweep (``pip install "dynalab[fast]"``: each variant in the compiled loop
+        of ``simulate(..., backend="numba")``, one after the other, the same numbers bit
+        for bit; compiled once per process, 2-15 s), for ode45/ode23 on a model's kernel
+        with a constant input (one line why not elsewhere); "auto", the compiled sweep only
+        if numba is already imported and this sweep's code is already compiled, else the
+        vectorised loop (never a compile nor an import of numba unasked). Runs in chunks
+        and on a cluster too (each worker compiles once).
 
     Returns
     -------
@@ -277,21 +287,21 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
                         scalar_tail, stage_sums, reltol=reltol, abstol=abstol, refine=refine,
                         max_step=max_step, initial_step=initial_step, max_steps=max_steps,
                         max_rows=max_rows, n=n, seed=seed, chunk=chunk, output=output,
-                        client=client, store=store)
+                        client=client, store=store, backend=backend)
     result.lang = lang
     return result
 
 
 def _sweep(model, tspan, x0, u, params, options, solver, progress, scalar_tail, stage_sums,
            n=None, seed=None, chunk=None, output="full", client=None, store=None,
-           **keywords):
+           backend="auto", **keywords):
     """:func:`sweep` in the language chosen (``keywords``: the option shortcuts)."""
     seed = None if seed is None else check_seed(seed)
     chunk, output = check_chunk(chunk), check_output(output)
     client = check_client(client)
     model = resolve_model(model)
     options = options_from_keywords(options, solver, **keywords)
-    tuning = _vectorised_tuning(scalar_tail, stage_sums)
+    tuning = _vectorised_tuning(scalar_tail, stage_sums, backend)
     tspan_arr = check_tspan(tspan)
     opts = check_options(options)
     if isinstance(output, Summary):  # its time grid, where the chunks' runs give output
@@ -326,15 +336,23 @@ def _run(model, solver, tspan_arr, opts, size, X0, U, signal, P, progress, tunin
         progress = size >= 100 and hasattr(sys.stderr, "isatty") and sys.stderr.isatty()
     # Together exactly where each variant's own run takes the scalar loop with the kernel:
     # the vectorised loop has that loop's arithmetic, so the same steps and values.
+    tuning = dict(tuning)
+    backend = tuning.pop("backend", "auto")
+    if signal is not None and backend == "numba":  # (says why the compiled sweep cannot)
+        choose_loop(model, solver, opts, as_input(signal, model.n_inputs), backend=backend)
     choice = None if signal is not None else choose_loop(
-        model, solver, opts, as_input(U[0], model.n_inputs))
+        model, solver, opts, as_input(U[0], model.n_inputs), backend=backend)
     if choice is None or not choice.vectorisable:
         return _one_by_one(model, tspan_arr, X0, U, signal, P, opts, solver, progress)
+    if takes_compiled(backend, choice, model, opts, tspan_arr):
+        return compiled_sweep(model, choice.method, tspan_arr, X0, U, P, opts, progress,
+                              tuning.get("keep_steps", True))
     return _vectorised(model, choice.method, tspan_arr, X0, U, P, opts, progress, tuning)
 
 
-def _vectorised_tuning(scalar_tail, stage_sums) -> dict:
-    """The keywords `scalar_tail` and `stage_sums` checked, as integrate_columns takes them."""
+def _vectorised_tuning(scalar_tail, stage_sums, backend="auto") -> dict:
+    """The keywords `scalar_tail`, `stage_sums` and `backend` checked: integrate_columns'
+    keywords, and the backend (picklable: a chunk's runner reads it)."""
     if isinstance(scalar_tail, bool) or not isinstance(scalar_tail, (int, np.integer)) \
             or scalar_tail < 0:
         raise ValueError(_("scalar_tail must be an integer >= 0 (a number of variants), "
@@ -342,7 +360,8 @@ def _vectorised_tuning(scalar_tail, stage_sums) -> dict:
     if not isinstance(stage_sums, str) or stage_sums not in STAGE_SUMS:
         raise ValueError(_("stage_sums must be one of {choices}, got {got!r}")
                          .format(choices=", ".join(map(repr, STAGE_SUMS)), got=stage_sums))
-    return {"scalar_tail": int(scalar_tail), "multiply_add": stage_sums == "multiply-add"}
+    return {"scalar_tail": int(scalar_tail), "multiply_add": stage_sums == "multiply-add",
+            "backend": check_backend(backend)}
 
 
 def _one_by_one(model, tspan, X0, U, signal, P, opts, solver, progress):
@@ -431,13 +450,7 @@ def _collect(model, method, tspan, X0, U, P, run, opts):
     def stats_of(i):
         return step_stats(stages, int(accepted[i]), int(attempts[i]))
     success = stop == 0
-    if not success.all():
-        warnings.warn(ngettext("sweep: {failed} of {size} variant stopped before the end of "
-                               "tspan (see batch[i].message)",
-                               "sweep: {failed} of {size} variants stopped before the end of "
-                               "tspan (see batch[i].message)", size)
-                      .format(failed=int(np.sum(~success)), size=size), SolverWarning,
-                      stacklevel=3)
+    warn_stopped(success, stacklevel=3)
     t0, tf = float(tspan[0]), float(tspan[-1])
 
     def build(i):

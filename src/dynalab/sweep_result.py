@@ -2,13 +2,28 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
-from .i18n import _, language
+from .i18n import _, language, ngettext
 from .simulation_result import SimulationResult
 from .solvers.column_output import rows_at
+from .solvers.step_control import SolverWarning
 
-__all__ = ["SweepResult"]
+__all__ = ["SweepResult", "warn_stopped"]
+
+
+def warn_stopped(success: np.ndarray, stacklevel: int = 3) -> None:
+    """The sweep's one warning when some variants stopped before the end of tspan."""
+    if not success.all():
+        size = len(success)
+        warnings.warn(ngettext("sweep: {failed} of {size} variant stopped before the end of "
+                               "tspan (see batch[i].message)",
+                               "sweep: {failed} of {size} variants stopped before the end of "
+                               "tspan (see batch[i].message)", size)
+                      .format(failed=int(np.sum(~success)), size=size), SolverWarning,
+                      stacklevel=stacklevel + 1)
 
 
 class SweepResult:

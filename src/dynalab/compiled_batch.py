@@ -1,0 +1,140 @@
+"""``dynalab.sweep(..., backend=)``: the variants through the compiled sweep.
+
+:mod:`dynalab.solvers.compiled_sweep` runs the variants one after the other in compiled
+code, each in the compiled scalar loop (the loop ``simulate(..., backend="numba")`` runs);
+here its rows become a :class:`~dynalab.SweepResult` of the same kind as the vectorised
+loop's (runs built on demand, ``final_states``, ``ends``, messages), each run's ``loop``
+saying "compiled". Which backend a sweep takes (:func:`takes_compiled`):
+
+* "python": the vectorised loop (as before the compiled backend);
+* "numba": the compiled sweep wherever the vectorised loop runs (a model's kernel, a
+  constant input, ode45 or ode23); one line why not elsewhere or without numba
+  (:func:`dynalab.solvers.loop_choice.choose_loop`'s checks);
+* "auto": the compiled sweep only when numba is already imported and this sweep's
+  function is compiled in memory already; never an import of numba or a compile unasked.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._progress import Progress
+from .i18n import _
+from .result import OdeResult
+from .simulation_result import SimulationResult
+from .solvers import compiled
+from .solvers.compiled_sweep import SweepBlock, run_sweep, sweep_ready
+from .solvers.dense import PiecewiseInterpolant
+from .solvers.step_control import STOP_CODES, run_settings, step_stats, stop_message
+from .solvers.store import assemble_output, unpack_steps
+from .sweep_result import SweepResult, warn_stopped
+
+__all__ = ["takes_compiled", "compiled_sweep", "sweep_block"]
+
+
+def _constants(model, P, size):
+    """The kernel's constants of every variant, shape (size, nc), as the vectorised loop
+    makes them (the swept parameters as arrays)."""
+    params = dict(model.params)
+    params.update(P)
+    values = [np.broadcast_to(np.asarray(v, dtype=float), (size,))
+              for v in model.kernel_constants(params)]
+    return np.column_stack(values) if values else np.empty((size, 0))
+
+
+def sweep_block(model, method, opts, explicit: bool) -> SweepBlock:
+    """The compiled sweep's configuration for this model, solver and options."""
+    normcontrol = bool(dict(opts.items()).get("NormControl"))  # (as run_settings reads it)
+    return SweepBlock(method, model.n_states, normcontrol, bool(explicit), type(model).kernel,
+                      len(model.kernel_constants()), model.n_inputs)
+
+
+def takes_compiled(backend: str, choice, model, opts, tspan) -> bool:
+    """Whether a vectorisable sweep (``choice``: its runs' :class:`LoopChoice`) runs in the
+    compiled sweep: always for "numba" (``choose_loop`` checked it can), for "auto" only if
+    numba is imported and the function is in memory."""
+    if backend == "numba":
+        return True
+    if backend != "auto" or not compiled.numba_imported():
+        return False
+    return sweep_ready(sweep_block(model, choice.method, opts, len(tspan) > 2))
+
+
+def compiled_sweep(model, method, tspan, X0, U, P, opts, progress, keep_steps=True):
+    """The variants through the compiled sweep: a :class:`SweepResult`."""
+    size, n = X0.shape
+    settings = run_settings(method, opts, tspan, n, stacklevel=5)
+    block = sweep_block(model, method, opts, settings.explicit)
+    if block.normcontrol != settings.normcontrol:  # pragma: no cover - one reading of it
+        raise AssertionError("NormControl")
+    times = tspan if settings.explicit else np.array([settings.t0])
+    h_given = 0.0 if opts.InitialStep is None else float(opts.InitialStep)
+    Uc = np.empty((size, 0)) if U is None else U
+    bar = Progress(size, progress)
+    with np.errstate(all="ignore"):
+        run = run_sweep(block, X0, _constants(model, P, size), Uc, settings, times, h_given,
+                        keep_steps, bar)
+    bar.close()
+    bad = np.flatnonzero(run.stop < 0)
+    if bad.size:  # (the vectorised loop's line)
+        raise ValueError(_("the right-hand side is not finite at t0 for variant {i}")
+                         .format(i=int(bad[0])))
+    return _result(model, method, tspan, X0, U, P, run, opts, settings, keep_steps)
+
+
+def _variant(model, P, i):
+    if not P:
+        return model
+    return model.with_params(**{name: float(arr[i]) for name, arr in P.items()})
+
+
+def _solution(method, run, i, x0, tspan, settings, keep_steps):
+    """Variant ``i``'s OdeResult from its rows (as ``fast.integrate_scalar`` makes it)."""
+    if not keep_steps:
+        raise RuntimeError("no steps kept (keep_steps=False)")  # i18n: not translated (internal)
+    n = len(x0)
+    rows = run.rows[run.offsets[i]:run.offsets[i + 1]]
+    t0, t_end = settings.t0, float(run.final_t[i])
+    if len(rows):
+        t_olds, hs, x_olds, x_news, stages, t_news = unpack_steps(
+            method, [rows.tobytes()], t0, x0, run.k_final[i], n)
+        interpolant = PiecewiseInterpolant(t_olds, hs, x_olds, x_news, stages, method.kernel,
+                                           t_end)
+    else:
+        t_olds = hs = x_olds = x_news = stages = t_news = []
+        interpolant = None
+    t_out, y_out = assemble_output(method.kernel, t0, x0, t_olds, hs, x_olds, x_news, stages,
+                                   interpolant, settings.refine,
+                                   tspan if settings.explicit else None, settings.direction,
+                                   None, t_news)
+    return OdeResult(t=t_out, y=y_out, stats=step_stats(method.pair.stages,
+                                                        int(run.accepted[i]),
+                                                        int(run.attempts[i])),
+                     solver=method.name, interpolant=interpolant, loop="compiled")
+
+
+def _result(model, method, tspan, X0, U, P, run, opts, settings, keep_steps):
+    size = len(X0)
+    stages, tf = method.pair.stages, settings.tf
+    success = run.stop == 0
+    warn_stopped(success, stacklevel=5)
+
+    def message_of(i):
+        return stop_message(STOP_CODES[run.stop[i]], run.final_t[i], tf, opts)
+
+    def build(i):
+        solution = _solution(method, run, i, X0[i], tspan, settings, keep_steps)
+        solution.success, solution.message = bool(success[i]), message_of(i)
+        if model.n_inputs:
+            u_hist = np.repeat(U[i][None, :], len(solution.t), axis=0)
+        else:
+            u_hist = np.empty((len(solution.t), 0))
+        return SimulationResult(_variant(model, P, i), solution, u_hist, method.name)
+
+    def all_stats():
+        return [step_stats(stages, a, t) for a, t in zip(run.accepted.tolist(),
+                                                          run.attempts.tolist())]
+
+    ends = None if settings.explicit else (run.final_t.astype(float), run.x_final)
+    return SweepResult(model, size, X0, U, P, build, all_stats, success, vectorised=True,
+                       final_states=run.x_final, ends=ends, message_of=message_of)

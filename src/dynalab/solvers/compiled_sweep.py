@@ -1,0 +1,269 @@
+"""The compiled sweep: a block of variants run one after the other inside compiled code.
+
+One ``numba.njit`` function per configuration (method, states, NormControl, explicit
+times, kernel, and the kernel's numbers of constants and inputs) runs, per variant: its
+first slope, Octave's initial step, the compiled scalar loop of :mod:`.compiled` (the
+same dispatcher ``simulate(..., backend="numba")`` runs: one Dormand-Prince text for
+every loop), and stores the variant's rows into its part of one output array (or, with
+``keep_steps=False``, only its end state), its counts, end time and stop code.
+
+The first slope and the initial step's probe are the kernel's lines as the compiled loop
+pastes them into its stages (:class:`~.numba_kernel.NumbaInliner`); the initial step is
+:func:`.step_control.initial_step_scalar`'s operations in its order, written out by
+:func:`initial_step_source` (``(0.01 / dmax) ** exponent`` through libm's ``pow``). One
+difference: where the Python probe raises (1/0, overflow, a math domain error) its
+estimate is inf; compiled code sees IEEE values, so a probe slope that is not finite is
+taken as that inf (a probe that is not finite without raising in Python would differ;
+no built-in model has one).
+
+Compiled in memory once per process (``cache=False``, as :mod:`.compiled`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import compiled
+from .loop_dialect import CHECK
+from .numba_kernel import NumbaInliner, module_globals
+from .step_control import step_law
+from .store import stored_stages
+
+__all__ = ["SweepBlock", "sweep_key", "sweep_ready", "sweep_function", "sweep_source",
+           "initial_step_source", "run_sweep", "clear_sweeps", "restore_sweeps",
+           "BLOCK_CALL", "BlockRun"]
+
+#: Variants per call of the compiled function (the progress is updated between calls).
+BLOCK_CALL = 1024
+#: Rows the loop's own step buffer starts with when only the ends are kept (it doubles).
+END_ROWS = 16
+
+_SWEEPS: dict = {}
+
+
+@dataclass(frozen=True)
+class SweepBlock:
+    """A configuration of the compiled sweep (what one compiled function serves)."""
+
+    method: object
+    n: int
+    normcontrol: bool
+    explicit: bool
+    kernel: object
+    n_constants: int
+    n_inputs: int
+
+
+def sweep_key(block: SweepBlock) -> tuple:
+    return (block.method.name, block.n, bool(block.normcontrol), bool(block.explicit),
+            block.kernel, block.n_constants, block.n_inputs)
+
+
+def sweep_ready(block: SweepBlock) -> bool:
+    """Whether this configuration's function is compiled in memory (what "auto" asks)."""
+    key = sweep_key(block)
+    return key in _SWEEPS and _SWEEPS[key][1]
+
+
+def clear_sweeps() -> dict:
+    """Forget the compiled sweeps (as a new process would start); returns them."""
+    forgotten = dict(_SWEEPS)
+    _SWEEPS.clear()
+    return forgotten
+
+
+def restore_sweeps(sweeps: dict) -> None:
+    """Keep again what :func:`clear_sweeps` returned."""
+    _SWEEPS.update(sweeps)
+
+
+def _names(prefix: str, n: int) -> str:
+    return ", ".join(f"{prefix}{i}" for i in range(n))
+
+
+def _tuple(names: str, n: int) -> str:
+    return "(" + names + ("," if n else "") + ")"
+
+
+def _unpack(prefix: str, n: int, value: str) -> str:
+    return _names(prefix, n) + (", = " if n == 1 else " = ") + value
+
+
+def _norm_lines(prefix: str, n: int, normcontrol: bool, out: str) -> list:
+    """:func:`.step_control.norm_vv_scalar` of the components ``<prefix>0..`` into ``out``
+    (the same operations in the same order; ``at<m>`` the tolerances)."""
+    if normcontrol:
+        squares = " + ".join(f"{prefix}{m} * {prefix}{m}" for m in range(n))
+        lines = [f"nv = sqrt({squares})", "amax = at0"]
+        lines += [f"if at{m} > amax: amax = at{m}" for m in range(1, n)]
+        return lines + ["sc = rtol * nv", f"{out} = nv / (sc if sc > amax else amax)"]
+    lines = ["worst = 0.0"]
+    for m in range(n):
+        lines += [f"av = abs({prefix}{m}); sc = rtol * av",
+                  f"q = av / (sc if sc > at{m} else at{m})",
+                  "if q > worst or q != q: worst = q"]
+    return lines + [f"{out} = worst"]
+
+
+def initial_step_source(n: int, normcontrol: bool, order: int) -> list:
+    """``initial(t0, x, f0, rtol, atol, __c, __u)``: Octave's automatic first step,
+    :func:`.step_control.initial_step_scalar` written out for ``n`` states (``slope`` is
+    the kernel's function)."""
+    exponent = step_law(order)[0]
+    body = [_unpack("x", n, "x"), _unpack("f", n, "f0"), _unpack("at", n, "atol")]
+    body += _norm_lines("x", n, normcontrol, "d0") + _norm_lines("f", n, normcontrol, "d1")
+    body.append("h0 = 1e-06 if (d0 < 1e-05 or d1 < 1e-05) else 0.01 * (d0 / d1)")
+    probe = ", ".join(f"x{m} + h0 * f{m}" for m in range(n))
+    body.append(_unpack("p", n, f"slope(t0 + h0, {_tuple(probe, n)}, __c, __u)"))
+    body.append("if " + " or ".join(f"p{m} - p{m} != 0.0" for m in range(n)) + ":")
+    body.append("    d2 = np.inf  # (the Python probe raised: its estimate is inf)")
+    body.append("else:")
+    body += ["    " + line for line in [f"g{m} = p{m} - f{m}" for m in range(n)]
+             + _norm_lines("g", n, normcontrol, "dg") + ["d2 = (1.0 / h0) * dg"]]
+    body += ["dmax = d1 if d1 > d2 else d2",
+             "if dmax <= 1e-15:",
+             "    h1 = h0 * 0.001",
+             "    if not h1 > 1e-06: h1 = 1e-06",
+             "else:",
+             f"    h1 = __libm_pow(0.01 / dmax, {exponent!r})",
+             "big = 100.0 * h0",
+             "return h1 if h1 < big else big"]
+    return (["def initial(t0, x, f0, rtol, atol, __c, __u):"]
+            + ["    " + line for line in body])
+
+
+def _slope_source(inliner, n: int) -> list:
+    """``slope(t, x, __c, __u)``: the kernel's lines (as the loop's stages paste them)."""
+    lines = [_unpack("x", n, "x")] + inliner.setup_lines(False)
+    lines += inliner.stage_lines("t", [f"x{m}" for m in range(n)],
+                                 [f"o{m}" for m in range(n)], False)
+    lines.append("return " + _tuple(_names("o", n), n))
+    return ["def slope(t, x, __c, __u):"] + ["    " + line for line in lines]
+
+
+def _block_source(block: SweepBlock, width: int) -> list:
+    """``run_block(...)``: the variants of ``X`` one after the other."""
+    n, nc, nu = block.n, block.n_constants, block.n_inputs
+    row = lambda name, k: _tuple(", ".join(f"{name}[i, {j}]" for j in range(k)), k)  # noqa: E731
+    body = [
+        "k = X.shape[0]",
+        "stats = np.zeros((k, 3), dtype=np.int64)  # attempts, accepted, stop",
+        f"ends = np.empty((k, {2 * n + 1}))  # t_end, x_end, k_last",
+        "offsets = np.zeros(k + 1, dtype=np.int64)",
+        f"out = np.empty((cap if keep else 0, {width})); used = 0",
+        "for i in range(k):",
+        f"    x = {row('X', n)}; __c = {row('C', nc)}; __u = {row('U', nu)}",
+        "    f0 = slope(t0, x, __c, __u)",
+        "    if " + " or ".join(f"f0[{m}] - f0[{m}] != 0.0" for m in range(n)) + ":",
+        "        stats[i, 2] = -1; offsets[i + 1] = used; continue",
+        "    h = h_given if h_given > 0.0 else initial(t0, x, f0, rtol, atol, __c, __u)",
+        "    ah = abs(h)",
+        "    dt = direction * (maxstep if maxstep < ah else ah)",
+        "    (steps, m, att, acc, stop, t_end, dt, comp, rejected, next_out, h_seen, x_end,",
+        "     k_last) = integrate(t0, tf, x, f0, dt, direction, rtol, atol, maxstep, times,",
+        "                         __c, __u, 0.0, 0, 1, max_attempts, max_accepted,",
+        "                         max_attempts, rows)",
+        f"    if stop == {CHECK}: stop = 0  # (tf reached at the MaxSteps-th attempt)",
+        "    stats[i, 0] = att; stats[i, 1] = acc; stats[i, 2] = stop",
+        "    ends[i, 0] = t_end",
+        f"    for j in range({n}):",
+        "        ends[i, 1 + j] = x_end[j]",
+        f"        ends[i, {1 + n} + j] = k_last[j]",
+        "    if keep:",
+        "        if used + m > out.shape[0]:",
+        "            bigger = np.empty((max(2 * out.shape[0], used + m), out.shape[1]))",
+        "            bigger[:used] = out[:used]; out = bigger",
+        "        out[used:used + m] = steps[:m]",
+        "        used += m",
+        "    offsets[i + 1] = used",
+        "return stats, ends, offsets, out[:used]"]
+    return (["def run_block(X, C, U, t0, tf, h_given, direction, rtol, atol, maxstep, times,"
+             " max_attempts, max_accepted, keep, cap, rows):"]
+            + ["    " + line for line in body])
+
+
+def sweep_source(block: SweepBlock) -> str:
+    """The compiled sweep's source: the kernel's slope, the initial step, the block loop
+    (the loop itself is :func:`.compiled.compiled_loop`'s, a global ``integrate``)."""
+    inliner = NumbaInliner(block.kernel, block.n)
+    width = 1 + block.n + len(stored_stages(block.method)) * block.n
+    lines = (_slope_source(inliner, block.n) + [""]
+             + initial_step_source(block.n, block.normcontrol, block.method.pair.order)
+             + [""] + _block_source(block, width))
+    return "\n".join(lines) + "\n"
+
+
+def sweep_function(block: SweepBlock):
+    """The ``numba.njit`` block function of this configuration, made once per process."""
+    key = sweep_key(block)
+    if key in _SWEEPS:
+        return _SWEEPS[key][0]
+    import numba
+
+    integrate = compiled.compiled_loop(block.method, block.n, block.normcontrol,
+                                       block.explicit, block.kernel)
+    namespace = module_globals()
+    exec(compile(sweep_source(block), f"<dynalab numba sweep {block.method.name} n={block.n}>",
+                 "exec"), namespace)
+    for name in ("slope", "initial"):
+        namespace[name] = numba.njit(namespace[name], error_model="numpy", cache=False)
+    namespace["integrate"] = integrate
+    jit = numba.njit(namespace["run_block"], error_model="numpy", cache=False)
+    _SWEEPS[key] = [jit, False]  # (compiled at its first call: then "ready")
+    return jit
+
+
+@dataclass
+class BlockRun:
+    """What the compiled sweep leaves: per variant ``attempts``, ``accepted``, ``stop``
+    (an index into ``STOP_CODES``; -1: its first slope is not finite), ``final_t``,
+    ``x_final``, ``k_final`` (the first stage after its last step); its rows
+    ``rows[offsets[i]:offsets[i + 1]]`` (the loop's packed rows: ``store.unpack_steps``),
+    empty when no steps were kept."""
+
+    attempts: np.ndarray
+    accepted: np.ndarray
+    stop: np.ndarray
+    final_t: np.ndarray
+    x_final: np.ndarray
+    k_final: np.ndarray
+    offsets: np.ndarray
+    rows: np.ndarray
+
+
+def run_sweep(block: SweepBlock, X0, C, U, settings, times, h_given, keep_steps=True,
+              bar=None) -> BlockRun:
+    """All the variants (``X0`` (k, n), ``C`` (k, nc), ``U`` (k, nu)) through the compiled
+    function, :data:`BLOCK_CALL` per call; ``settings``: :class:`.step_control.RunSettings`;
+    ``h_given``: the option InitialStep (0.0: Octave's automatic step)."""
+    jit = sweep_function(block)
+    n, size = block.n, len(X0)
+    atol = np.broadcast_to(np.asarray(settings.atol, dtype=float), (n,))
+    atol = tuple(float(a) for a in atol)
+    times = np.asarray(times, dtype=float)
+    parts = []
+    for lo in range(0, size, BLOCK_CALL):
+        hi = min(lo + BLOCK_CALL, size)
+        rows_each = compiled.FIRST_ROWS if keep_steps else END_ROWS
+        parts.append(jit(np.ascontiguousarray(X0[lo:hi], dtype=float),
+                         np.ascontiguousarray(C[lo:hi], dtype=float),
+                         np.ascontiguousarray(U[lo:hi], dtype=float),
+                         float(settings.t0), float(settings.tf), float(h_given),
+                         float(settings.direction), float(settings.rtol), atol,
+                         float(settings.maxstep), times, int(settings.max_attempts),
+                         int(settings.max_accepted), bool(keep_steps),
+                         64 * (hi - lo) if keep_steps else 0, rows_each))
+        _SWEEPS[sweep_key(block)][1] = True
+        if bar is not None:
+            bar.update(hi)
+    stats = np.concatenate([p[0] for p in parts])
+    ends = np.concatenate([p[1] for p in parts])
+    offsets, start = [np.zeros(1, dtype=np.int64)], 0
+    for p in parts:
+        offsets.append(p[2][1:] + start)
+        start += len(p[3])
+    rows = np.concatenate([p[3] for p in parts]) if keep_steps else parts[0][3]
+    return BlockRun(stats[:, 0], stats[:, 1], stats[:, 2], ends[:, 0], ends[:, 1:1 + n],
+                    ends[:, 1 + n:], np.concatenate(offsets), rows)
