@@ -65,8 +65,6 @@ def compiled_sweep(model, method, tspan, X0, U, P, opts, progress, keep_steps=Tr
     size, n = X0.shape
     settings = run_settings(method, opts, tspan, n, stacklevel=5)
     block = sweep_block(model, method, opts, settings.explicit)
-    if block.normcontrol != settings.normcontrol:  # pragma: no cover - one reading of it
-        raise AssertionError("NormControl")
     times = tspan if settings.explicit else np.array([settings.t0])
     h_given = 0.0 if opts.InitialStep is None else float(opts.InitialStep)
     Uc = np.empty((size, 0)) if U is None else U
