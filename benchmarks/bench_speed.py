@@ -26,6 +26,9 @@ table quotes medians of many repeats and ratios; read those, never one time):
 5. When numba is installed: the compiled loop (``backend="numba"``) against the Python
    loop, ``simulate`` and the loop alone, and the C limit (``c_limit.c``, built with
    ``cc -O2 -ffp-contract=off``, timed inside C): see ``compiled_rows.py``.
+6. When numba is installed: the compiled sweep (``sweep(..., backend="numba")``) of 10^4
+   SCARA variants against the vectorised loop and the C limit per variant: see
+   ``compiled_sweep_rows.py``. Target <= 2x the C limit per variant on one core.
 
 It prints a table with the target of each line and PASS/MISS and writes the
 results with a description of the machine to ``benchmarks/results/speed-<date>.json``
@@ -53,6 +56,7 @@ import types
 import numpy as np
 
 import compiled_rows
+import compiled_sweep_rows
 import dynalab
 from dynalab.export_m import export_m
 from dynalab.models import FurutaPendulum, Scara
@@ -586,6 +590,8 @@ def verdicts(res):
         out.append(("sweep (issue 6 target 4): dynalab.sweep not available", "skipped", ">= 10x", None))
     if res.get("compiled") is not None:
         out += compiled_rows.verdict_rows(res["compiled"], _ratio, _fmt_t, _fmt_x)
+    if res.get("compiled_sweep") is not None:
+        out += compiled_sweep_rows.verdict_rows(res["compiled_sweep"], _ratio, _fmt_t, _fmt_x)
     return out
 
 
@@ -633,6 +639,10 @@ def main(argv=None):
         print("[5] compiled loop ...", file=sys.stderr, flush=True)
         res["compiled"] = compiled_rows.compiled_bench(3 if quick else 9, 20 if quick else 100,
                                                        tmp)
+        print("[6] compiled sweep ...", file=sys.stderr, flush=True)
+        c_limit = res["compiled"].get("c_limit") if "skipped" not in res["compiled"] else None
+        res["compiled_sweep"] = compiled_sweep_rows.sweep_bench(
+            1000 if quick else 10_000, 2 if quick else 5, tmp, c_limit)
     res["verdicts"] = verdicts(res)
     text = table(res)
     res["table"] = text

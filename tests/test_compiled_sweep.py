@@ -222,3 +222,22 @@ def test_spanish_warning_and_messages():
     stopped = int(np.flatnonzero(~fast.success)[0])
     assert fast.message(stopped) == slow.message(stopped) == fast[stopped].message
     assert fast.message(stopped).startswith("la integración")
+
+
+@pytest.mark.filterwarnings("ignore:.*(stopped|failed):dynalab.solvers.step_control.SolverWarning")
+def test_prange_sweep_equals_the_serial_one(monkeypatch):
+    """The prange function (output "final", ends only) gives the serial one's numbers bit
+    for bit, MaxSteps stops included."""
+    from dynalab import compiled_batch
+
+    u = np.repeat(U_SCARA, 8, axis=0)  # 320 variants: one chunk
+    options = _half_stopping()
+    runs = {}
+    for parallel in (False, True):
+        monkeypatch.setattr(compiled_batch, "parallel_pays", lambda size, keep: parallel)
+        runs[parallel] = dynalab.sweep(Scara(), (0, 10), u=u, options=options, chunk=len(u),
+                                       output="final", backend="numba")
+    for key in ("t_final", "x_final", "success"):
+        np.testing.assert_array_equal(getattr(runs[True], key), getattr(runs[False], key))
+    assert list(runs[True].messages) == list(runs[False].messages)
+    assert 0 < int(np.sum(~runs[True].success)) < len(u)

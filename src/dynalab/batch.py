@@ -346,7 +346,7 @@ def _run(model, solver, tspan_arr, opts, size, X0, U, signal, P, progress, tunin
         return _one_by_one(model, tspan_arr, X0, U, signal, P, opts, solver, progress)
     if takes_compiled(backend, choice, model, opts, tspan_arr):
         return compiled_sweep(model, choice.method, tspan_arr, X0, U, P, opts, progress,
-                              tuning.get("keep_steps", True))
+                              tuning.get("keep_steps", True), backend)
     return _vectorised(model, choice.method, tspan_arr, X0, U, P, opts, progress, tuning)
 
 

@@ -23,7 +23,7 @@ from .i18n import _
 from .result import OdeResult
 from .simulation_result import SimulationResult
 from .solvers import compiled
-from .solvers.compiled_sweep import SweepBlock, run_sweep, sweep_ready
+from .solvers.compiled_sweep import SweepBlock, parallel_pays, run_sweep, sweep_ready
 from .solvers.dense import PiecewiseInterpolant
 from .solvers.step_control import STOP_CODES, run_settings, step_stats, stop_message
 from .solvers.store import assemble_output, unpack_steps
@@ -60,18 +60,25 @@ def takes_compiled(backend: str, choice, model, opts, tspan) -> bool:
     return sweep_ready(sweep_block(model, choice.method, opts, len(tspan) > 2))
 
 
-def compiled_sweep(model, method, tspan, X0, U, P, opts, progress, keep_steps=True):
-    """The variants through the compiled sweep: a :class:`SweepResult`."""
+def compiled_sweep(model, method, tspan, X0, U, P, opts, progress, keep_steps=True,
+                   backend="numba"):
+    """The variants through the compiled sweep: a :class:`SweepResult`. Only the ends
+    kept (``keep_steps=False``) and enough variants: over ``prange`` where it pays
+    (:func:`~dynalab.solvers.compiled_sweep.parallel_pays`; with "auto", if that function
+    is compiled already)."""
     size, n = X0.shape
     settings = run_settings(method, opts, tspan, n, stacklevel=5)
     block = sweep_block(model, method, opts, settings.explicit)
     times = tspan if settings.explicit else np.array([settings.t0])
     h_given = 0.0 if opts.InitialStep is None else float(opts.InitialStep)
     Uc = np.empty((size, 0)) if U is None else U
+    parallel = parallel_pays(size, keep_steps)
+    if backend == "auto":
+        parallel = parallel and sweep_ready(block, parallel=True)
     bar = Progress(size, progress)
     with np.errstate(all="ignore"):
         run = run_sweep(block, X0, _constants(model, P, size), Uc, settings, times, h_given,
-                        keep_steps, bar)
+                        keep_steps, bar, parallel)
     bar.close()
     bad = np.flatnonzero(run.stop < 0)
     if bad.size:  # (the vectorised loop's line)

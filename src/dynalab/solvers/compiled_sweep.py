@@ -33,12 +33,15 @@ from .store import stored_stages
 
 __all__ = ["SweepBlock", "sweep_key", "sweep_ready", "sweep_function", "sweep_source",
            "initial_step_source", "run_sweep", "clear_sweeps", "restore_sweeps",
-           "BLOCK_CALL", "BlockRun"]
+           "BLOCK_CALL", "BlockRun", "threads", "parallel_pays", "PARALLEL_PER_THREAD"]
 
-#: Variants per call of the compiled function (the progress is updated between calls).
+#: Variants per call of the compiled function when the progress is shown (updated between
+#: calls; else one call for all).
 BLOCK_CALL = 1024
 #: Rows the loop's own step buffer starts with when only the ends are kept (it doubles).
 END_ROWS = 16
+#: The prange sweep runs from 2 x threads x this many variants (design, "the sweep").
+PARALLEL_PER_THREAD = 64
 
 _SWEEPS: dict = {}
 
@@ -61,10 +64,11 @@ def sweep_key(block: SweepBlock) -> tuple:
             block.kernel, block.n_constants, block.n_inputs)
 
 
-def sweep_ready(block: SweepBlock) -> bool:
-    """Whether this configuration's function is compiled in memory (what "auto" asks)."""
-    key = sweep_key(block)
-    return key in _SWEEPS and _SWEEPS[key][1]
+def sweep_ready(block: SweepBlock, parallel: bool = False) -> bool:
+    """Whether this configuration's (serial or ``prange``) function is compiled in memory:
+    what "auto" asks."""
+    entry = _SWEEPS.get(sweep_key(block))
+    return entry is not None and parallel in entry["ran"]
 
 
 def clear_sweeps() -> dict:
@@ -143,34 +147,49 @@ def _slope_source(inliner, n: int) -> list:
     return ["def slope(t, x, __c, __u):"] + ["    " + line for line in lines]
 
 
-def _block_source(block: SweepBlock, width: int) -> list:
-    """``run_block(...)``: the variants of ``X`` one after the other."""
+#: The arguments every variant's run takes (the block functions hand them on).
+_SHARED = ("X, C, U, t0, tf, h_given, direction, rtol, atol, maxstep, times, max_attempts,"
+           " max_accepted, rows")
+
+
+def _variant_source(block: SweepBlock, width: int) -> list:
+    """``one(i, ..., stats, ends)``: variant ``i``'s run; its counts and end into ``stats``
+    and ``ends``, its rows returned (the loop's buffer and how many rows it holds)."""
     n, nc, nu = block.n, block.n_constants, block.n_inputs
     row = lambda name, k: _tuple(", ".join(f"{name}[i, {j}]" for j in range(k)), k)  # noqa: E731
     body = [
-        "k = X.shape[0]",
-        "stats = np.zeros((k, 3), dtype=np.int64)  # attempts, accepted, stop",
-        f"ends = np.empty((k, {2 * n + 1}))  # t_end, x_end, k_last",
+        f"x = {row('X', n)}; __c = {row('C', nc)}; __u = {row('U', nu)}",
+        "f0 = slope(t0, x, __c, __u)",
+        "if " + " or ".join(f"f0[{m}] - f0[{m}] != 0.0" for m in range(n)) + ":",
+        f"    stats[i, 2] = -1; return np.empty((0, {width})), 0",
+        "h = h_given if h_given > 0.0 else initial(t0, x, f0, rtol, atol, __c, __u)",
+        "ah = abs(h)",
+        "dt = direction * (maxstep if maxstep < ah else ah)",
+        "(steps, m, att, acc, stop, t_end, dt, comp, rejected, next_out, h_seen, x_end,",
+        " k_last) = integrate(t0, tf, x, f0, dt, direction, rtol, atol, maxstep, times,",
+        "                     __c, __u, 0.0, 0, 1, max_attempts, max_accepted,",
+        "                     max_attempts, rows)",
+        f"if stop == {CHECK}: stop = 0  # (tf reached at the MaxSteps-th attempt)",
+        "stats[i, 0] = att; stats[i, 1] = acc; stats[i, 2] = stop",
+        "ends[i, 0] = t_end",
+        f"for j in range({n}):",
+        "    ends[i, 1 + j] = x_end[j]",
+        f"    ends[i, {1 + n} + j] = k_last[j]",
+        "return steps, m"]
+    return ([f"def one(i, {_SHARED}, stats, ends):"] + ["    " + line for line in body])
+
+
+def _block_source(block: SweepBlock, width: int) -> list:
+    """``run_block(...)``: the variants of ``X`` one after the other, their rows into one
+    array; ``run_parallel(...)``: the same runs over ``prange`` (only their ends)."""
+    setup = ["k = X.shape[0]",
+             "stats = np.zeros((k, 3), dtype=np.int64)  # attempts, accepted, stop",
+             f"ends = np.empty((k, {2 * block.n + 1}))  # t_end, x_end, k_last"]
+    serial = setup + [
         "offsets = np.zeros(k + 1, dtype=np.int64)",
         f"out = np.empty((cap if keep else 0, {width})); used = 0",
         "for i in range(k):",
-        f"    x = {row('X', n)}; __c = {row('C', nc)}; __u = {row('U', nu)}",
-        "    f0 = slope(t0, x, __c, __u)",
-        "    if " + " or ".join(f"f0[{m}] - f0[{m}] != 0.0" for m in range(n)) + ":",
-        "        stats[i, 2] = -1; offsets[i + 1] = used; continue",
-        "    h = h_given if h_given > 0.0 else initial(t0, x, f0, rtol, atol, __c, __u)",
-        "    ah = abs(h)",
-        "    dt = direction * (maxstep if maxstep < ah else ah)",
-        "    (steps, m, att, acc, stop, t_end, dt, comp, rejected, next_out, h_seen, x_end,",
-        "     k_last) = integrate(t0, tf, x, f0, dt, direction, rtol, atol, maxstep, times,",
-        "                         __c, __u, 0.0, 0, 1, max_attempts, max_accepted,",
-        "                         max_attempts, rows)",
-        f"    if stop == {CHECK}: stop = 0  # (tf reached at the MaxSteps-th attempt)",
-        "    stats[i, 0] = att; stats[i, 1] = acc; stats[i, 2] = stop",
-        "    ends[i, 0] = t_end",
-        f"    for j in range({n}):",
-        "        ends[i, 1 + j] = x_end[j]",
-        f"        ends[i, {1 + n} + j] = k_last[j]",
+        f"    steps, m = one(i, {_SHARED}, stats, ends)",
         "    if keep:",
         "        if used + m > out.shape[0]:",
         "            bigger = np.empty((max(2 * out.shape[0], used + m), out.shape[1]))",
@@ -179,9 +198,11 @@ def _block_source(block: SweepBlock, width: int) -> list:
         "        used += m",
         "    offsets[i + 1] = used",
         "return stats, ends, offsets, out[:used]"]
-    return (["def run_block(X, C, U, t0, tf, h_given, direction, rtol, atol, maxstep, times,"
-             " max_attempts, max_accepted, keep, cap, rows):"]
-            + ["    " + line for line in body])
+    parallel = setup + ["for i in prange(k):",
+                        f"    one(i, {_SHARED}, stats, ends)",
+                        "return stats, ends"]
+    return ([f"def run_block({_SHARED}, keep, cap):"] + ["    " + line for line in serial]
+            + ["", f"def run_parallel({_SHARED}):"] + ["    " + line for line in parallel])
 
 
 def sweep_source(block: SweepBlock) -> str:
@@ -191,28 +212,56 @@ def sweep_source(block: SweepBlock) -> str:
     width = 1 + block.n + len(stored_stages(block.method)) * block.n
     lines = (_slope_source(inliner, block.n) + [""]
              + initial_step_source(block.n, block.normcontrol, block.method.pair.order)
-             + [""] + _block_source(block, width))
+             + [""] + _variant_source(block, width) + [""] + _block_source(block, width))
     return "\n".join(lines) + "\n"
 
 
-def sweep_function(block: SweepBlock):
-    """The ``numba.njit`` block function of this configuration, made once per process."""
+def sweep_function(block: SweepBlock, parallel: bool = False):
+    """The ``numba.njit`` block function of this configuration (``parallel``: the
+    ``prange`` one, ends only), made once per process."""
     key = sweep_key(block)
-    if key in _SWEEPS:
-        return _SWEEPS[key][0]
+    entry = _SWEEPS.get(key)
+    if entry is None:
+        import numba
+
+        integrate = compiled.compiled_loop(block.method, block.n, block.normcontrol,
+                                           block.explicit, block.kernel)
+        namespace = module_globals()
+        namespace["prange"] = numba.prange
+        exec(compile(sweep_source(block),
+                     f"<dynalab numba sweep {block.method.name} n={block.n}>", "exec"), namespace)
+        for name in ("slope", "initial", "one"):
+            namespace[name] = numba.njit(namespace[name], error_model="numpy", cache=False)
+        namespace["integrate"] = integrate
+        entry = _SWEEPS[key] = {"namespace": namespace, "ran": set(),
+                                False: numba.njit(namespace["run_block"], error_model="numpy",
+                                                  cache=False)}
+    if parallel not in entry:
+        import numba
+
+        entry[True] = numba.njit(entry["namespace"]["run_parallel"], error_model="numpy",
+                                 cache=False, parallel=True)
+    return entry[parallel]
+
+
+def threads() -> int:
+    """The threads a ``prange`` sweep would use here (numba's, at most the usable cores)."""
+    import os
+
     import numba
 
-    integrate = compiled.compiled_loop(block.method, block.n, block.normcontrol,
-                                       block.explicit, block.kernel)
-    namespace = module_globals()
-    exec(compile(sweep_source(block), f"<dynalab numba sweep {block.method.name} n={block.n}>",
-                 "exec"), namespace)
-    for name in ("slope", "initial"):
-        namespace[name] = numba.njit(namespace[name], error_model="numpy", cache=False)
-    namespace["integrate"] = integrate
-    jit = numba.njit(namespace["run_block"], error_model="numpy", cache=False)
-    _SWEEPS[key] = [jit, False]  # (compiled at its first call: then "ready")
-    return jit
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, min(numba.get_num_threads(), cores or 1))
+
+
+def parallel_pays(size: int, keep_steps: bool) -> bool:
+    """Whether the ``prange`` function runs a sweep of ``size`` variants: only their ends
+    kept, more than one thread, and at least :data:`PARALLEL_PER_THREAD` x 2 variants per
+    thread (the design's rule)."""
+    if keep_steps:
+        return False
+    count = threads()
+    return count > 1 and size >= 2 * count * PARALLEL_PER_THREAD
 
 
 @dataclass
@@ -234,28 +283,37 @@ class BlockRun:
 
 
 def run_sweep(block: SweepBlock, X0, C, U, settings, times, h_given, keep_steps=True,
-              bar=None) -> BlockRun:
+              bar=None, parallel=None) -> BlockRun:
     """All the variants (``X0`` (k, n), ``C`` (k, nc), ``U`` (k, nu)) through the compiled
-    function, :data:`BLOCK_CALL` per call; ``settings``: :class:`.step_control.RunSettings`;
-    ``h_given``: the option InitialStep (0.0: Octave's automatic step)."""
-    jit = sweep_function(block)
+    function (:data:`BLOCK_CALL` per call when ``bar`` shows the progress); ``settings``:
+    :class:`.step_control.RunSettings`; ``h_given``: the option InitialStep (0.0: Octave's
+    automatic step); ``parallel``: the ``prange`` function (only with ``keep_steps=False``;
+    None: where :func:`parallel_pays`)."""
+    if parallel is None:
+        parallel = parallel_pays(len(X0), keep_steps)
+    parallel = bool(parallel and not keep_steps)
+    jit = sweep_function(block, parallel)
     n, size = block.n, len(X0)
     atol = np.broadcast_to(np.asarray(settings.atol, dtype=float), (n,))
-    atol = tuple(float(a) for a in atol)
-    times = np.asarray(times, dtype=float)
+    shared = (float(settings.t0), float(settings.tf), float(h_given),
+              float(settings.direction), float(settings.rtol),
+              tuple(float(a) for a in atol), float(settings.maxstep),
+              np.asarray(times, dtype=float), int(settings.max_attempts),
+              int(settings.max_accepted), compiled.FIRST_ROWS if keep_steps else END_ROWS)
     parts = []
-    for lo in range(0, size, BLOCK_CALL):
-        hi = min(lo + BLOCK_CALL, size)
-        rows_each = compiled.FIRST_ROWS if keep_steps else END_ROWS
-        parts.append(jit(np.ascontiguousarray(X0[lo:hi], dtype=float),
-                         np.ascontiguousarray(C[lo:hi], dtype=float),
-                         np.ascontiguousarray(U[lo:hi], dtype=float),
-                         float(settings.t0), float(settings.tf), float(h_given),
-                         float(settings.direction), float(settings.rtol), atol,
-                         float(settings.maxstep), times, int(settings.max_attempts),
-                         int(settings.max_accepted), bool(keep_steps),
-                         64 * (hi - lo) if keep_steps else 0, rows_each))
-        _SWEEPS[sweep_key(block)][1] = True
+    # (one call unless a progress bar is shown: no copy of the rows to join the parts)
+    per_call = BLOCK_CALL if bar is not None and bar.enabled else size
+    for lo in range(0, size, per_call):
+        hi = min(lo + per_call, size)
+        arrays = [np.ascontiguousarray(a[lo:hi], dtype=float) for a in (X0, C, U)]
+        if parallel:
+            stats, ends = jit(*arrays, *shared)
+            parts.append((stats, ends, np.zeros(hi - lo + 1, dtype=np.int64),
+                          np.empty((0, 0))))
+        else:
+            parts.append(jit(*arrays, *shared, bool(keep_steps),
+                             64 * (hi - lo) if keep_steps else 0))
+        _SWEEPS[sweep_key(block)]["ran"].add(parallel)
         if bar is not None:
             bar.update(hi)
     stats = np.concatenate([p[0] for p in parts])
@@ -264,6 +322,6 @@ def run_sweep(block: SweepBlock, X0, C, U, settings, times, h_given, keep_steps=
     for p in parts:
         offsets.append(p[2][1:] + start)
         start += len(p[3])
-    rows = np.concatenate([p[3] for p in parts]) if keep_steps else parts[0][3]
+    rows = np.concatenate([p[3] for p in parts]) if len(parts) > 1 else parts[0][3]
     return BlockRun(stats[:, 0], stats[:, 1], stats[:, 2], ends[:, 0], ends[:, 1:1 + n],
                     ends[:, 1 + n:], np.concatenate(offsets), rows)
