@@ -6,12 +6,18 @@ interleaved in one process:
 
 * output "full" (every run's rows kept): the compiled sweep vs the vectorised loop
   (``backend="python"``);
-* output "final" (only each variant's end: ``keep_steps=False``): the same two;
+* output "final" (only each variant's end: ``keep_steps=False``): the same two (the
+  serial compiled function: one core);
 * the C limit per variant: ``c_limit.c``'s time per attempt on the paper's run (part 5's
   C loop, timed inside C) times the sweep's mean attempts per variant.
 
 Checked: the two backends' final states are equal bit for bit. The issue's target: the
 compiled sweep <= 2x the C limit per variant on one core.
+
+And the ``prange`` function (output "final", :func:`parallel_bench`) against the serial one
+on the same variants, with CPU/wall of each (a CPU/wall near 1 for the parallel run says
+the second core was busy with something else: contention, not the split). Target: >= 1.7x
+on 2 cores.
 
 Run alone: ``python benchmarks/compiled_sweep_rows.py [--variants N] [--rounds R]``.
 """
@@ -28,7 +34,8 @@ import numpy as np
 import compiled_rows
 import dynalab
 from dynalab.models import Scara
-from dynalab.solvers import compiled
+from dynalab import compiled_batch
+from dynalab.solvers import compiled, compiled_sweep
 
 TSPAN = (0.0, 10.0)
 
@@ -68,11 +75,16 @@ def sweep_bench(n_variants, rounds, tmp, c_limit=None):
     }
     times = {k: [] for k in contenders}
     last = {}
-    for _ in range(rounds):
-        for k, fn in contenders.items():
-            t = time.perf_counter()
-            last[k] = fn()
-            times[k].append((time.perf_counter() - t) / n_variants)
+    per_thread = compiled_sweep.PARALLEL_PER_THREAD
+    compiled_sweep.PARALLEL_PER_THREAD = 1 << 62  # (one core: the serial function)
+    try:
+        for _ in range(rounds):
+            for k, fn in contenders.items():
+                t = time.perf_counter()
+                last[k] = fn()
+                times[k].append((time.perf_counter() - t) / n_variants)
+    finally:
+        compiled_sweep.PARALLEL_PER_THREAD = per_thread
     res = {k: {"per_variant_s": statistics.median(v), "min_s": min(v)}
            for k, v in times.items()}
     full = last["full_numba"]
@@ -83,6 +95,7 @@ def sweep_bench(n_variants, rounds, tmp, c_limit=None):
     attempts = np.array([s.nsteps + s.nfailed for s in full.stats], dtype=float)
     res.update(n_variants=n_variants, rounds=rounds, first_compile_s=compile_s,
                mean_attempts=float(attempts.mean()))
+    res["parallel"] = parallel_bench(n_variants, rounds)
     c = c_limit_per_attempt(tmp) if c_limit is None else c_limit
     if "skipped" in c:
         res["c_limit"] = c
@@ -92,6 +105,58 @@ def sweep_bench(n_variants, rounds, tmp, c_limit=None):
         res["c_limit"] = {"per_variant_s": per * attempts.mean(),
                           "min_s": low * attempts.mean(), "paper_attempts": c["attempts"]}
     return res
+
+
+def parallel_bench(n_variants, rounds):
+    """Output "final" through the prange function vs the serial one (same variants, one
+    chunk), per variant, with CPU/wall; ``{"skipped": why}`` with one thread."""
+    threads = compiled_sweep.threads()
+    if threads < 2:
+        return {"skipped": "one thread"}
+    u, model = variants(n_variants), Scara()
+    pays = compiled_batch.parallel_pays
+    times, cpu, ends = {True: [], False: []}, {True: [], False: []}, {}
+    start = time.perf_counter()
+    try:
+        for parallel in (True, False):  # (warm-up: compiles the prange function)
+            compiled_batch.parallel_pays = lambda size, keep, p=parallel: p
+            dynalab.sweep(model, TSPAN, u=u[:512], backend="numba", output="final", chunk=512)
+        compile_s = time.perf_counter() - start
+        for _ in range(rounds):
+            for parallel in (True, False):
+                compiled_batch.parallel_pays = lambda size, keep, p=parallel: p
+                wall, clock = time.perf_counter(), time.process_time()
+                ends[parallel] = dynalab.sweep(model, TSPAN, u=u, backend="numba",
+                                               output="final", chunk=n_variants)
+                wall = time.perf_counter() - wall
+                times[parallel].append(wall / n_variants)
+                cpu[parallel].append((time.process_time() - clock) / wall)
+    finally:
+        compiled_batch.parallel_pays = pays
+    return {"threads": threads, "first_compile_s": compile_s,
+            "parallel_per_variant_s": statistics.median(times[True]),
+            "serial_per_variant_s": statistics.median(times[False]),
+            "parallel_cpu_per_wall": statistics.median(cpu[True]),
+            "serial_cpu_per_wall": statistics.median(cpu[False]),
+            "same": bool(np.array_equal(ends[True].x_final, ends[False].x_final)
+                         and np.array_equal(ends[True].t_final, ends[False].t_final))}
+
+
+def _parallel_rows(par, ratio, fmt_t):
+    if par is None:
+        return []
+    if "skipped" in par:
+        return [("compiled sweep, prange", "skipped: " + par["skipped"], "-", None)]
+    speedup = ratio(par["serial_per_variant_s"], par["parallel_per_variant_s"])
+    return [(f"compiled sweep, final: prange ({par['threads']} threads) / serial per variant",
+             f"{fmt_t(par['parallel_per_variant_s'])} / {fmt_t(par['serial_per_variant_s'])}",
+             "-", None),
+            ("compiled sweep, final: CPU/wall prange, serial",
+             f"{par['parallel_cpu_per_wall']:.2f}, {par['serial_cpu_per_wall']:.2f}", "-", None),
+            ("compiled sweep, final: prange speed-up", f"{speedup:.2f}x", ">= 1.7x",
+             speedup >= 1.7),
+            ("compiled sweep, final: prange equals serial", "yes" if par["same"] else "NO",
+             "same", par["same"])]
 
 
 def verdict_rows(sw, ratio, fmt_t, fmt_x):
@@ -111,6 +176,7 @@ def verdict_rows(sw, ratio, fmt_t, fmt_x):
             "yes" if sw["same_final_states"] else "NO", "same", sw["same_final_states"]),
            ("compiled sweep: first compile (sweep function and loop)",
             fmt_t(sw["first_compile_s"]), "-", None)]
+    out += _parallel_rows(sw.get("parallel"), ratio, fmt_t)
     c = sw["c_limit"]
     if "skipped" in c:
         return out + [("compiled sweep: C limit", "skipped: " + c["skipped"], "-", None)]

@@ -302,6 +302,7 @@ def _sweep(model, tspan, x0, u, params, options, solver, progress, scalar_tail, 
     model = resolve_model(model)
     options = options_from_keywords(options, solver, **keywords)
     tuning = _vectorised_tuning(scalar_tail, stage_sums, backend)
+    tuning["parallel"] = client is None  # (a cluster's workers share the cores already)
     tspan_arr = check_tspan(tspan)
     opts = check_options(options)
     if isinstance(output, Summary):  # its time grid, where the chunks' runs give output
@@ -337,7 +338,7 @@ def _run(model, solver, tspan_arr, opts, size, X0, U, signal, P, progress, tunin
     # Together exactly where each variant's own run takes the scalar loop with the kernel:
     # the vectorised loop has that loop's arithmetic, so the same steps and values.
     tuning = dict(tuning)
-    backend = tuning.pop("backend", "auto")
+    backend, parallel = tuning.pop("backend", "auto"), tuning.pop("parallel", True)
     if signal is not None and backend == "numba":  # (says why the compiled sweep cannot)
         choose_loop(model, solver, opts, as_input(signal, model.n_inputs), backend=backend)
     choice = None if signal is not None else choose_loop(
@@ -346,7 +347,7 @@ def _run(model, solver, tspan_arr, opts, size, X0, U, signal, P, progress, tunin
         return _one_by_one(model, tspan_arr, X0, U, signal, P, opts, solver, progress)
     if takes_compiled(backend, choice, model, opts, tspan_arr):
         return compiled_sweep(model, choice.method, tspan_arr, X0, U, P, opts, progress,
-                              tuning.get("keep_steps", True), backend)
+                              tuning.get("keep_steps", True), backend, parallel)
     return _vectorised(model, choice.method, tspan_arr, X0, U, P, opts, progress, tuning)
 
 

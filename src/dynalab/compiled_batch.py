@@ -61,18 +61,18 @@ def takes_compiled(backend: str, choice, model, opts, tspan) -> bool:
 
 
 def compiled_sweep(model, method, tspan, X0, U, P, opts, progress, keep_steps=True,
-                   backend="numba"):
+                   backend="numba", parallel=True):
     """The variants through the compiled sweep: a :class:`SweepResult`. Only the ends
     kept (``keep_steps=False``) and enough variants: over ``prange`` where it pays
     (:func:`~dynalab.solvers.compiled_sweep.parallel_pays`; with "auto", if that function
-    is compiled already)."""
+    is compiled already; never with ``parallel=False``: a cluster's chunk)."""
     size, n = X0.shape
     settings = run_settings(method, opts, tspan, n, stacklevel=5)
     block = sweep_block(model, method, opts, settings.explicit)
     times = tspan if settings.explicit else np.array([settings.t0])
     h_given = 0.0 if opts.InitialStep is None else float(opts.InitialStep)
     Uc = np.empty((size, 0)) if U is None else U
-    parallel = parallel_pays(size, keep_steps)
+    parallel = parallel and parallel_pays(size, keep_steps)
     if backend == "auto":
         parallel = parallel and sweep_ready(block, parallel=True)
     bar = Progress(size, progress)
