@@ -30,7 +30,6 @@ It prints the table and writes the figures and the machine to
 from __future__ import annotations
 
 import argparse
-import datetime as _dt
 import json
 import os
 import platform
@@ -43,11 +42,10 @@ import time
 import numpy as np
 
 import dynalab
+from results_file import results_path
 from dynalab import dist
 from dynalab.models import Scara
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-RESULTS = os.path.join(HERE, "results")
 PAPER_U = [3.0, 2.0, 0.0, 30.0]
 SAMPLED = {"m1": dist.normal(15.0, 1.5), "B1": dist.uniform(0.4, 0.6)}
 WORKERS = 2
@@ -222,15 +220,6 @@ def table(res):
     return "\n".join(lines)
 
 
-def _results_path():
-    os.makedirs(RESULTS, exist_ok=True)
-    stem = os.path.join(RESULTS, f"ensembles-{_dt.date.today().isoformat()}")
-    path, k = stem + ".json", 2
-    while os.path.exists(path):
-        path, k = f"{stem}-{k}.json", k + 1
-    return path
-
-
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=100_000, help="variants timed (10^5)")
@@ -259,7 +248,7 @@ def main(argv=None):
     print(table(res))
     if not res["summary_output"]:
         print("output='summary' is not there yet: memory measured with a callable output")
-    path = args.out or _results_path()
+    path = args.out or results_path("ensembles")
     with open(path, "w", encoding="utf-8") as fh:
         json.dump(res, fh, indent=2)
     print(f"results: {path}")

@@ -57,13 +57,13 @@ import numpy as np
 
 import compiled_rows
 import compiled_sweep_rows
+from results_file import results_path
 import dynalab
 from dynalab.export_m import export_m
 from dynalab.models import FurutaPendulum, Scara
 from dynalab.signals import as_input
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-RESULTS = os.path.join(HERE, "results")
 OCTAVE = os.environ.get("DYNALAB_OCTAVE", "octave-cli")
 OCTAVE_FLAGS = ("--no-gui", "--quiet", "--norc", "--no-window-system")
 GNU_TIME = "/usr/bin/time"
@@ -595,15 +595,6 @@ def verdicts(res):
     return out
 
 
-def _results_path():
-    os.makedirs(RESULTS, exist_ok=True)
-    stem = os.path.join(RESULTS, f"speed-{_dt.date.today().isoformat()}")
-    path, k = stem + ".json", 2
-    while os.path.exists(path):
-        path, k = f"{stem}-{k}.json", k + 1
-    return path
-
-
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats (a rough look)")
@@ -647,7 +638,7 @@ def main(argv=None):
     text = table(res)
     res["table"] = text
     print(text)
-    path = args.out or _results_path()
+    path = args.out or results_path("speed")
     with open(path, "w") as handle:
         json.dump(res, handle, indent=2, default=str)
         handle.write("\n")
