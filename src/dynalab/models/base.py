@@ -297,7 +297,7 @@ class Model:
         c = tuple(float(v) for v in self.kernel_constants())
         if u.kind == "constant":
             return type(self).kernel, c, tuple(float(v) for v in u(0.0, None)), None
-        return type(self).kernel, c, None, lambda t, x: u(t, x).tolist()
+        return type(self).kernel, c, None, u.values_list  # (the Input: see solvers/compiled_signals)
 
     def scalar_rhs(self, u):
         """``rhs`` in scalar form for the fast solver path: ``f(t, x) -> list``.

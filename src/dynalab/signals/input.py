@@ -37,6 +37,11 @@ class Input:
     def __call__(self, t: float, x: Any) -> np.ndarray:
         return self._call(t, x)
 
+    def values_list(self, t: float, x: Any) -> list:
+        """``u(t, x)`` as a list of floats (what the scalar loops take; the compiled loop
+        finds the signal behind it as ``ufun.__self__.source``)."""
+        return self._call(t, x).tolist()
+
     def __repr__(self) -> str:
         return f"Input(kind={self.kind!r}, n_inputs={self.n_inputs}, source={self.source!r})"
 

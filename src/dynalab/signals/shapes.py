@@ -61,6 +61,14 @@ def _broadcast(**named: np.ndarray) -> list[np.ndarray]:
     return [np.broadcast_to(v, (n,)).copy() for v in named.values()]
 
 
+def _libm_sin(angles: np.ndarray) -> np.ndarray:
+    """``sin`` of each angle as libm computes it (``math.sin``), not ``np.sin``: Octave and
+    the compiled loop call libm, and NumPy's own ``sin`` need not be libm's (NumPy 1.24 of
+    Debian 12, on an x86-64 CPU with AVX-512: 37 775 of 65 001 samples differed; NumPy 2.4
+    there: none)."""
+    return np.array([math.sin(a) for a in angles.tolist()])
+
+
 def _time(t: Any) -> float:
     try:
         return float(t)
@@ -187,7 +195,7 @@ class Sine(Signal):
         self.size = self.amplitude.size
 
     def __call__(self, t: float) -> np.ndarray:
-        return self.offset + self.amplitude * np.sin(self.omega * _time(t) + self.phase)
+        return self.offset + self.amplitude * _libm_sin(self.omega * _time(t) + self.phase)
 
     def _fields(self) -> dict[str, Any]:
         return {"amplitude": self.amplitude, "frequency": self.frequency, "phase": self.phase, "offset": self.offset}
@@ -221,7 +229,7 @@ class Chirp(Signal):
         return 2.0 * math.pi * f0 * t1 / math.log(r) * (r ** (t / t1) - 1.0)
 
     def __call__(self, t: float) -> np.ndarray:
-        return self.offset + self.amplitude * np.sin(self._angle(_time(t)) + self.phase)
+        return self.offset + self.amplitude * _libm_sin(self._angle(_time(t)) + self.phase)
 
     def _fields(self) -> dict[str, Any]:
         return {"f0": self.f0, "f1": self.f1, "t1": self.t1, "amplitude": self.amplitude, "method": self.method}

@@ -12,8 +12,9 @@ Backends (``backend=`` of ``simulate``, ``ode45``, ``ode23``), :data:`BACKENDS`:
 
 * "python": the Python loops of today;
 * "numba": the compiled loop (compiles it if needed, 2-15 s); one clear error when the
-  run cannot take it (no kernel, a time-varying input, an option the scalar loop does not
-  take) or numba is not installed;
+  run cannot take it (no kernel, an input that is Python code: a function ``u(t)`` of the
+  user's or a feedback law; an option the scalar loop does not take) or numba is not
+  installed. The signals of :mod:`dynalab.signals` run compiled (:mod:`.compiled_signals`);
 * "auto" (default): the compiled loop only if ``numba`` is already imported in the process
   and this loop is in memory or verified in the disk cache (:func:`compiled_ready`); else
   the Python loop. So nothing a user did not ask for imports numba or waits for a compile.
@@ -25,7 +26,7 @@ import importlib.util
 import sys
 
 from ..i18n import _
-from . import compiled_cache, fast
+from . import compiled_cache, compiled_signals, fast
 from .kernel_ir import NotCompilable
 from .loop_dialect import CHECK, NUMBA
 from .numba_kernel import NumbaInliner, module_globals
@@ -33,7 +34,7 @@ from .step_control import STOP_CODES
 
 __all__ = ["BACKENDS", "numba_installed", "numba_imported", "check_backend", "compiled_loop",
            "loop_ready", "compiled_ready", "make_driver", "loop_for", "refuse", "clear_loops", "restore_loops", "INSTALL",
-           "check_numba_run", "loop_source", "refuse_function"]
+           "check_numba_run", "loop_source", "refuse_function", "signal_of"]
 
 #: The ``backend=`` values.
 BACKENDS = ("auto", "numba", "python")
@@ -81,23 +82,30 @@ def _require_numba():
                             "(or apt install python3-numba)").format(pip=INSTALL))
 
 
-def _key(method, n, normcontrol, explicit, kernel_fn) -> tuple:
-    return (method.name, n, bool(normcontrol), bool(explicit), kernel_fn)
+def _key(method, n, normcontrol, explicit, kernel_fn, signal=None) -> tuple:
+    return (method.name, n, bool(normcontrol), bool(explicit), kernel_fn,
+            None if signal is None else signal.key)
 
 
-def loop_ready(method, n, normcontrol, explicit, kernel_fn) -> bool:
-    """Whether this compiled loop is in memory already (no compile would be needed)."""
-    return _key(method, n, normcontrol, explicit, kernel_fn) in _LOOPS
+def loop_ready(method, n, normcontrol, explicit, kernel_fn, signal=None) -> bool:
+    """Whether this compiled loop is in memory already (no compile would be needed).
+    ``signal``: a time-varying input's :class:`~.compiled_signals.CompiledInput`."""
+    return _key(method, n, normcontrol, explicit, kernel_fn, signal) in _LOOPS
 
 
-def compiled_ready(method, n, normcontrol, explicit, kernel_fn) -> bool:
+def _entry(method, n, normcontrol, explicit, kernel_fn, signal) -> str:
+    return compiled_cache.entry_for(method, n, normcontrol, explicit, kernel_fn,
+                                    "" if signal is None else signal.key)
+
+
+def compiled_ready(method, n, normcontrol, explicit, kernel_fn, signal=None) -> bool:
     """Whether this loop runs without a compile: in memory, or verified in the disk cache
     (reads the cache's files; imports numba: call it only when numba is imported)."""
-    if loop_ready(method, n, normcontrol, explicit, kernel_fn):
+    if loop_ready(method, n, normcontrol, explicit, kernel_fn, signal):
         return True
     try:
-        return compiled_cache.verified(compiled_cache.entry_for(method, n, normcontrol,
-                                                                explicit, kernel_fn))
+        return compiled_cache.verified(_entry(method, n, normcontrol, explicit, kernel_fn,
+                                              signal))
     except (OSError, ValueError):
         return False
 
@@ -115,32 +123,35 @@ def restore_loops(loops: dict) -> None:
     _LOOPS.update(loops)
 
 
-def loop_source(method, n, normcontrol, explicit, kernel_fn) -> str:
-    """The compiled loop's Python source (numba dialect, kernel pasted in)."""
-    inliner = NumbaInliner(kernel_fn, n)
-    return fast.integrator_source(method, n, normcontrol, explicit, inliner, False, NUMBA)
+def loop_source(method, n, normcontrol, explicit, kernel_fn, signal=None) -> str:
+    """The compiled loop's Python source (numba dialect, kernel pasted in; with ``signal``,
+    a time-varying input's lines in each stage)."""
+    inliner = NumbaInliner(kernel_fn, n, signal)
+    return fast.integrator_source(method, n, normcontrol, explicit, inliner,
+                                  signal is not None, NUMBA)
 
 
-def compiled_loop(method, n, normcontrol, explicit, kernel_fn):
+def compiled_loop(method, n, normcontrol, explicit, kernel_fn, signal=None):
     """The ``numba.njit`` loop for this configuration, once per process: from the verified
     disk cache (:mod:`.compiled_cache`), else compiled (and cached; in memory only when the
     cache cannot be used).
 
     Raises ``NotCompilable`` for a kernel the compiled loop does not take. The compile (or
     the load from the cache) happens at the first call (numba compiles for the argument
-    types it sees).
+    types it sees). ``signal``: a time-varying input's
+    :class:`~.compiled_signals.CompiledInput` (its parameters are the loop's ``__u``).
     """
-    key = _key(method, n, normcontrol, explicit, kernel_fn)
+    key = _key(method, n, normcontrol, explicit, kernel_fn, signal)
     if key in _LOOPS:
         return _LOOPS[key]
     import numba
 
-    source = loop_source(method, n, normcontrol, explicit, kernel_fn)
+    source = loop_source(method, n, normcontrol, explicit, kernel_fn, signal)
     namespace = module_globals()
     jit = None
     try:
-        jit = compiled_cache.load(compiled_cache.entry_for(method, n, normcontrol, explicit,
-                                                           kernel_fn), source, namespace)
+        jit = compiled_cache.load(_entry(method, n, normcontrol, explicit, kernel_fn, signal),
+                                  source, namespace)
     except (OSError, ValueError, ImportError, AttributeError):
         jit = None  # (any cache problem: a compile in memory)
     if jit is None:
@@ -151,9 +162,9 @@ def compiled_loop(method, n, normcontrol, explicit, kernel_fn):
     return jit
 
 
-def _say_compiling(method, n, normcontrol, explicit, kernel_fn) -> None:
+def _say_compiling(method, n, normcontrol, explicit, kernel_fn, signal=None) -> None:
     """One line on stderr before a compile the user asked for (2-15 s)."""
-    if compiled_ready(method, n, normcontrol, explicit, kernel_fn):
+    if compiled_ready(method, n, normcontrol, explicit, kernel_fn, signal):
         return
     model = getattr(kernel_fn, "__qualname__", "").split(".")[0] or "?"
     where = compiled_cache.folder(create=True)
@@ -203,16 +214,26 @@ def make_driver(jit):
     return integrate
 
 
+def signal_of(kernel):
+    """The compiled form of a kernel spec's time-varying input (None for a constant one);
+    ``NotCompilable`` with the reason for an input that is Python code."""
+    if kernel[2] is not None:
+        return None
+    return compiled_signals.compiled_input(kernel[3])
+
+
 def _why_not(kernel, n) -> str | None:
     """Why the compiled loop cannot run this (None: it can)."""
     if kernel is None:
         return _("the model has no kernel (the compiled loop runs a model's kernel)")
-    if kernel[2] is None:
-        return _("a time-varying input (compiled inputs come in a later version)")
-    key = (kernel[0], n)
+    try:
+        signal = signal_of(kernel)
+    except NotCompilable as exc:
+        return _("its input cannot be compiled ({reason})").format(reason=str(exc))
+    key = (kernel[0], n, None if signal is None else signal.key)
     if key not in _REFUSED:  # (reading a kernel costs milliseconds: once per process)
         try:
-            NumbaInliner(kernel[0], n)
+            NumbaInliner(kernel[0], n, signal)
             _REFUSED[key] = None
         except NotCompilable as exc:
             _REFUSED[key] = str(exc)
@@ -228,19 +249,22 @@ def loop_for(backend: str):
         if backend == "python":
             return None
         if backend == "auto":
-            if not (numba_imported() and kernel is not None and kernel[2] is not None
-                    and _why_not(kernel, n) is None
-                    and compiled_ready(method, n, normcontrol, explicit, kernel[0])):
+            if not (numba_imported() and kernel is not None and _why_not(kernel, n) is None
+                    and compiled_ready(method, n, normcontrol, explicit, kernel[0],
+                                       signal_of(kernel))):
                 return None
         else:
             _require_numba()
             why = _why_not(kernel, n)
             if why is not None:
                 raise refuse(why)
-            _say_compiling(method, n, normcontrol, explicit, kernel[0])
-        jit = compiled_loop(method, n, normcontrol, explicit, kernel[0])
-        extra = {"__c": tuple(map(float, kernel[1])), "__u": tuple(map(float, kernel[2]))}
-        return make_driver(jit), extra
+        signal = signal_of(kernel)
+        if backend != "auto":
+            _say_compiling(method, n, normcontrol, explicit, kernel[0], signal)
+        jit = compiled_loop(method, n, normcontrol, explicit, kernel[0], signal)
+        # (a time-varying input: the loop's __u is the signal's parameters, one array)
+        u = tuple(map(float, kernel[2])) if signal is None else signal.params
+        return make_driver(jit), {"__c": tuple(map(float, kernel[1])), "__u": u}
 
     return choose
 
@@ -256,7 +280,8 @@ def refuse_function(solver: str) -> None:
 def check_numba_run(kernel, n, fits: bool, solver_fits: bool = True) -> None:
     """Raise the one-line reason why ``backend="numba"`` cannot take a run (before it runs):
     numba missing, not ode45/ode23 (``solver_fits``), options or a size the scalar loop
-    does not take (``fits``), no kernel, a time-varying input, a kernel it cannot compile."""
+    does not take (``fits``), no kernel, an input that is Python code, a kernel it cannot
+    compile."""
     _require_numba()
     if not solver_fits:
         raise refuse(_("the compiled loop runs ode45 and ode23"))

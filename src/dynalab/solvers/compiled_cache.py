@@ -36,7 +36,8 @@ __all__ = ["SUBFOLDER", "entry_for", "folder", "verified", "load", "after_first_
 #: The folder inside dynalab's cache folder.
 SUBFOLDER = "numba"
 #: The generator's own modules (their text is part of every entry's name).
-_GENERATOR = ("numba_kernel.py", "loop_dialect.py", "compiled.py", "compiled_cache.py")
+_GENERATOR = ("numba_kernel.py", "loop_dialect.py", "compiled.py", "compiled_cache.py",
+              "compiled_signals.py")
 _LIMIT = 256 << 20       # bytes read of one file at most
 _SOURCES: list = []
 _ENTRIES: dict = {}      # the loop's key -> its entry name (hashing reads files: once)
@@ -55,18 +56,23 @@ def _generator_sources() -> list:
     return _SOURCES
 
 
-def entry_for(method, n, normcontrol, explicit, kernel_fn) -> str:
-    """The entry name of this compiled loop (``nb_<hash>``; imports numba)."""
-    key = (method.name, n, bool(normcontrol), bool(explicit), kernel_fn)
+def entry_for(method, n, normcontrol, explicit, kernel_fn, signal_key: str = "") -> str:
+    """The entry name of this compiled loop (``nb_<hash>``; imports numba).
+    ``signal_key``: a time-varying input's shape (``compiled_signals.CompiledInput.key``;
+    "" for a constant input)."""
+    key = (method.name, n, bool(normcontrol), bool(explicit), kernel_fn, signal_key)
     if key not in _ENTRIES:
         import llvmlite
         import numba
 
         from . import fast
 
-        parts = fast.generation_inputs(method, n, normcontrol, explicit, kernel_fn, False)
+        parts = fast.generation_inputs(method, n, normcontrol, explicit, kernel_fn,
+                                       bool(signal_key))
         parts = [*parts, repr(("numba dialect", numba.__version__, llvmlite.__version__,
                                sys.version)).encode(), *_generator_sources()]
+        if signal_key:  # (the shape, its channels and flags: not the parameters' values)
+            parts.append(("input " + signal_key).encode())
         _ENTRIES[key] = "nb_" + code_cache.digest(parts)
     return _ENTRIES[key]
 

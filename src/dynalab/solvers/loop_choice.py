@@ -115,7 +115,6 @@ def choose_loop(model, solver, options, u, loop: str = "auto",
     kernel = model.kernel_spec(u) if f is not None and hasattr(model, "kernel_spec") else None
     if backend == "numba":
         compiled.check_numba_run(kernel, model.n_states, True)
-    elif backend == "auto" and not (compiled.numba_imported() and kernel is not None
-                                    and kernel[2] is not None):
+    elif backend == "auto" and not (compiled.numba_imported() and kernel is not None):
         backend = "python"  # (the compiled loop cannot be in memory)
     return LoopChoice("scalar", method, f, kernel, backend)

@@ -80,6 +80,10 @@ def module_globals() -> dict:
                   "__libm_pow": libm_pow()})
     # numba 0.56 (Debian 12's) does not compile math.log2: libm's, the one CPython calls
     names["__lib_log2"] = libm_function("log2", 1)
+    # the signals' libm (solvers/compiled_signals.py): math.sin, math.fmod, math.log as
+    # CPython calls them, never an LLVM intrinsic numba could lower to code of its own
+    names.update({f"__libm_{name}": libm_function(name, nargs)
+                  for name, nargs in (("sin", 1), ("fmod", 2), ("log", 1))})
     return names
 
 
@@ -89,7 +93,12 @@ _SWALLOWING = (ast.Compare, ast.IfExp, ast.BoolOp)
 
 class _ToLibm(ast.NodeTransformer):
     """``a ** b`` -> ``__libm_pow(float(a), float(b))``; ``__lib_pow`` -> libm's through
-    a symbol of ours; ``lib.hypot`` and the forms that could hide a failed evaluation refused."""
+    a symbol of ours; ``lib.hypot`` and the forms that could hide a failed evaluation refused;
+    with ``signal``, the kernel's ``u`` (``__u``) read as ``__uv`` (the signal's values: ``__u``
+    holds its parameters)."""
+
+    def __init__(self, signal: bool = False):
+        self.signal = signal
 
     def visit_BinOp(self, node):
         self.generic_visit(node)
@@ -101,6 +110,8 @@ class _ToLibm(ast.NodeTransformer):
                                           args=args, keywords=[]), node)
 
     def visit_Name(self, node):
+        if self.signal and node.id == "__u":
+            return ast.copy_location(ast.Name(id="__uv", ctx=node.ctx), node)
         if node.id == "__lib_pow":
             return ast.copy_location(ast.Name(id="__libm_pow", ctx=node.ctx), node)
         if node.id.startswith("__lib_") and node.id[6:] in NOT_AS_PYTHON:
@@ -118,39 +129,61 @@ class _ToLibm(ast.NodeTransformer):
         return super().generic_visit(node)
 
 
-def _rewrite(lines: list) -> list:
+def _rewrite(lines: list, signal: bool = False) -> list:
     out = []
     for line in lines:
         tree = ast.parse(line)
-        tree = _ToLibm().visit(tree)
+        tree = _ToLibm(signal).visit(tree)
         ast.fix_missing_locations(tree)
         out.append(ast.unparse(tree))
     return out
 
 
+#: The line of the Python loop's stage that calls the input (``inline.KernelInliner``).
+_INPUT_CALL = "__u = ufun("
+
+
 class NumbaInliner:
     """:class:`~dynalab.solvers.inline.KernelInliner`'s lines for the compiled loop.
 
-    Raises ``NotCompilable`` (with one line saying why) for a kernel compiled code
-    cannot run with Python's numbers.
+    ``signal``: a time-varying input's compiled form
+    (:class:`~dynalab.solvers.compiled_signals.CompiledInput`): each stage computes it where
+    the Python loop calls ``ufun`` (the same time expression), into ``__uv``, which the
+    kernel reads as ``u``. Raises ``NotCompilable`` (with one line saying why) for a kernel
+    compiled code cannot run with Python's numbers, or a time-varying input without
+    ``signal``.
     """
 
-    def __init__(self, kernel, n: int):
+    def __init__(self, kernel, n: int, signal=None):
         self._inliner = KernelInliner(kernel, n)
         self.n = n
+        self.signal = signal
         # (the rewrite checked once here, on the setup and one stage: all stages are alike)
-        self.setup_lines(False)
+        varying = signal is not None
+        self.setup_lines(varying)
         self.stage_lines("t", [f"__i{m}" for m in range(n)], [f"__o{m}" for m in range(n)],
-                         False)
+                         varying)
+
+    def _check(self, time_varying_u: bool) -> None:
+        if time_varying_u and self.signal is None:
+            raise NotCompilable("a time-varying input")  # i18n: not translated (internal)
 
     def setup_lines(self, time_varying_u: bool) -> list:
         """The kernel's constant unpacking, run once before the loop."""
-        if time_varying_u:
-            raise NotCompilable("a time-varying input")  # i18n: not translated (internal)
-        return _rewrite(self._inliner.setup_lines(False))
+        self._check(time_varying_u)
+        return _rewrite(self._inliner.setup_lines(time_varying_u), time_varying_u)
 
     def stage_lines(self, t_expr, inputs, outputs, time_varying_u: bool) -> list:
-        """The kernel's body for one stage (see ``KernelInliner.stage_lines``)."""
-        if time_varying_u:
-            raise NotCompilable("a time-varying input")  # i18n: not translated (internal)
-        return _rewrite(self._inliner.stage_lines(t_expr, inputs, outputs, False))
+        """The kernel's body for one stage (see ``KernelInliner.stage_lines``), with the
+        signal's lines in place of the Python loop's ``ufun`` call."""
+        self._check(time_varying_u)
+        lines = self._inliner.stage_lines(t_expr, inputs, outputs, time_varying_u)
+        if not time_varying_u:
+            return _rewrite(lines)
+        out = []
+        for line in lines:
+            if line.startswith(_INPUT_CALL):
+                out += self.signal.lines(t_expr)
+            else:
+                out += _rewrite([line], True)
+        return out

@@ -1,0 +1,242 @@
+"""Time-varying inputs in the compiled loop (issue 19): the signals as compiled code.
+
+References: each shape's scalar ``__call__`` (``dynalab.signals.shapes``), compared bit for
+bit with its compiled form (``solvers/compiled_signals.py``) on seeded samples, the
+switching instants and their neighbours 1 and 2 ulp away; ``backend="python"`` (the
+generated Python loop, itself checked against Octave), compared with ``backend="numba"``
+bit for bit (t, x, stats, message) on the Furuta pendulum's default pulse (the paper's run),
+SCARA with a step and with a sine, a logarithmic chirp and a linearly interpolated sampled
+input; Octave's ode45 on the exported Furuta run (same steps, values within the bound of
+``test_export_m.py``). Seven compiles in all: one for every shape at once, five loops, none
+for a second pulse of other parameters.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import dynalab
+from dynalab import signals
+from dynalab.i18n import _
+from dynalab.models import FurutaPendulum
+from dynalab.solvers import compiled, compiled_cache
+from dynalab.solvers.compiled_signals import compiled_input
+from dynalab.solvers.kernel_ir import NotCompilable
+from dynalab.solvers.loop_choice import LOOP_METHODS
+from dynalab.solvers.numba_kernel import module_globals
+from helpers import SCARA_TAU, export_and_run, own_cache_folder, require_numba
+
+_KEPT: dict = {}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _numba(tmp_path_factory):
+    numba = require_numba()
+    compiled.restore_loops(_KEPT)
+    with own_cache_folder(tmp_path_factory.mktemp("numba-signals")):  # (see helpers)
+        yield numba
+    _KEPT.update(compiled.clear_loops())
+
+
+# ------------------------------------------------------------------ each shape, bit for bit
+
+#: Every shape and flag, several channels where a shape has them.
+SIGNALS = {
+    "constant": signals.constant([3.0, -2.5, 0.1]),
+    "step": signals.step(0.3, [2.0, -1.0], offset=[0.5, 1e-3]),
+    "pulse": signals.pulse(0.0, 0.1, 0.01),
+    "pulse train": signals.pulse(0.25, 0.3, [1.5, -2.0], offset=[0.1, 0.0], period=0.7),
+    "ramp": signals.ramp(0.4, [2.0, -0.3], offset=[-1.0, 0.25]),
+    "sine": signals.sine([2.0, 0.5, 1e-3], [0.5, 3.3, 0.0], phase=[0.3, -1.0, 2.0],
+                         offset=[0.1, 0.0, -4.0]),
+    "chirp": signals.chirp(0.1, 2.0, 10.0, amplitude=[2.0, 0.01], offset=[1.0, 0.0],
+                           phase=[0.0, 0.4]),
+    "chirp log": signals.chirp(0.1, 2.0, 10.0, amplitude=1.5, method="logarithmic"),
+    "chirp log flat": signals.chirp(0.7, 0.7, 3.0, method="logarithmic"),
+    "sampled hold": signals.sampled([0.0, 0.3, 1.0, 2.5], [[0.0, 1.0], [1.0, -2.0],
+                                                           [-1.0, 3.0], [0.5, 0.5]]),
+    "sampled linear": signals.sampled([0.1, 0.3, 1.0, 2.5, 2.6], [0.0, 1.0, -1.0, 0.5, 7.0],
+                                      hold=False),
+}
+
+
+def _instants(signal) -> list:
+    """The times where the shape switches (or interpolates between samples)."""
+    kind = type(signal).__name__
+    if kind in ("Step", "Ramp"):
+        return [signal.t0]
+    if kind == "Pulse":
+        ends = [signal.t0, signal.t0 + signal.width]
+        if signal.period is not None:
+            ends += [signal.t0 + k * signal.period + d for k in range(1, 15)
+                     for d in (0.0, signal.width)]
+        return ends
+    if kind == "Sampled":
+        return list(signal.times)
+    return [0.0, getattr(signal, "t1", 1.0)]
+
+
+def _times(signal, rng) -> np.ndarray:
+    near = []
+    for t in _instants(signal):
+        for side in (-math.inf, math.inf):
+            a = b = t
+            for _step in range(2):
+                a = math.nextafter(a, side)
+                near.append(a)
+            near.append(b)
+    spread = np.concatenate([rng.uniform(-1.0, 12.0, 2000), rng.uniform(0.0, 1e-3, 200),
+                             np.linspace(-0.5, 11.0, 1001), [0.0, -0.0]])
+    return np.concatenate([np.array(near), spread])
+
+
+def _probe():
+    """One compiled function computing every signal of SIGNALS at the given times."""
+    numba = require_numba()
+    forms = {name: compiled_input(signals.as_input(sig, sig.size).values_list)
+             for name, sig in SIGNALS.items()}
+    params = ", ".join(f"p{i}" for i in range(len(forms)))
+    lines, col = [f"def probe(ts, {params}):",
+                  f"    out = np.empty((ts.shape[0], {sum(f.size for f in forms.values())}))",
+                  "    for i in range(ts.shape[0]):"], 0
+    for i, form in enumerate(forms.values()):
+        lines.append(f"        __u = p{i}")
+        lines += ["        " + line for line in form.lines("ts[i]")[:-1]]  # (not the tuple)
+        lines += [f"        out[i, {col + j}] = __uv{j}" for j in range(form.size)]
+        col += form.size
+    lines.append("    return out")
+    namespace = module_globals()
+    exec("\n".join(lines), namespace)
+    jit = numba.njit(namespace["probe"], error_model="numpy")
+    return forms, jit
+
+
+def test_every_shape_is_compiled_bit_for_bit():
+    assert {type(s).__name__ for s in SIGNALS.values()} == {
+        name for name in signals.__all__ if name[0].isupper()} - {"Signal", "Input"}
+    rng = np.random.default_rng(19)
+    forms, probe = _probe()
+    times = {name: _times(sig, rng) for name, sig in SIGNALS.items()}
+    ts = np.concatenate(list(times.values()))
+    got = probe(ts, *[form.params for form in forms.values()])
+    col = 0
+    for name, sig in SIGNALS.items():
+        expected = np.array([sig(t) for t in ts.tolist()])
+        mine = got[:, col:col + sig.size]
+        col += sig.size
+        # (the bits: -0.0 is not 0.0 here)
+        unequal = np.count_nonzero(mine.view(np.int64) != expected.view(np.int64))
+        print(f"{name}: {ts.size} times, {unequal} values not bit-equal")
+        assert unequal == 0, name
+
+
+def test_parameters_are_arguments_and_the_shape_names_the_entry():
+    a = compiled_input(signals.as_input(signals.pulse(0.0, 0.1, 0.01), 1).values_list)
+    b = compiled_input(signals.as_input(signals.pulse(2.0, 0.5, -3.0), 1).values_list)
+    c = compiled_input(signals.as_input(signals.pulse(2.0, 0.5, -3.0, period=1.0), 1)
+                       .values_list)
+    assert a.key == b.key == "Pulse[1]" and c.key == "Pulse[1]+periodic"
+    np.testing.assert_array_equal(b.params, [2.0, 0.5, 0.0, -3.0, 0.0])
+    method, kernel = LOOP_METHODS["ode45"], FurutaPendulum.kernel
+    names = {key: compiled_cache.entry_for(method, 4, False, False, kernel, key)
+             for key in ("", a.key, c.key, "Sine[1]")}
+    assert len(set(names.values())) == 4
+
+
+# ------------------------------------------------------------------ runs, compiled vs Python
+
+
+def _compare(name, a, b):
+    sa, sb = a.solution, b.solution
+    assert (sa.loop, sb.loop) == ("scalar-kernel", "compiled"), name
+    assert (sa.stats.nsteps, sa.stats.nfailed, sa.stats.nfevals) == \
+        (sb.stats.nsteps, sb.stats.nfailed, sb.stats.nfevals), name
+    assert np.array_equal(sa.t, sb.t), name
+    assert sa.y.shape == sb.y.shape and np.array_equal(sa.y, sb.y), name
+    assert (sa.success, sa.message) == (sb.success, sb.message), name
+    np.testing.assert_array_equal(a.u, b.u)
+    print(f"{name}: {sa.stats.nsteps}/{sa.stats.nfailed}/{sa.stats.nfevals}, bit-equal")
+
+
+RUNS = {
+    "furuta pulse (the paper's run)": ("furuta", (0, 10), None),
+    "scara step": ("scara", (0, 10), signals.step(1.0, SCARA_TAU, offset=[0.5, 0.0, 0.0, 29.0])),
+    "scara sine": ("scara", (0, 10), signals.sine([3.0, 2.0, 0.0, 1.0], [0.5, 0.2, 1.0, 2.0],
+                                                  phase=[0.0, 1.0, 0.0, 0.5],
+                                                  offset=[0.0, 0.0, 0.0, 30.0])),
+    "furuta chirp log": ("furuta", (0, 5), signals.chirp(0.2, 3.0, 5.0, amplitude=0.02,
+                                                         method="logarithmic")),
+    "furuta sampled linear": ("furuta", (0, 5), signals.sampled(
+        [0.0, 0.5, 1.0, 2.5, 4.0], [0.0, 0.01, -0.02, 0.005, 0.0], hold=False)),
+}
+
+
+@pytest.mark.parametrize("case", RUNS)
+def test_compiled_run_equals_python_loop(case):
+    model, tspan, u = RUNS[case]
+    a = dynalab.simulate(model, tspan, u=u, backend="python")
+    b = dynalab.simulate(model, tspan, u=u, backend="numba")
+    _compare(case, a, b)
+
+
+def test_other_parameters_reuse_the_loop_and_auto_takes_it():
+    method = LOOP_METHODS["ode45"]
+    u = signals.pulse(0.5, 0.3, -0.02)
+    spec = FurutaPendulum().kernel_spec(signals.as_input(u, 1))
+    assert compiled.loop_ready(method, 4, False, False, spec[0], compiled.signal_of(spec))
+    a = dynalab.simulate("furuta", (0, 4), u=u, backend="python")
+    b = dynalab.simulate("furuta", (0, 4), u=u)  # "auto": numba imported, loop in memory
+    _compare("furuta other pulse, auto", a, b)
+
+
+# ------------------------------------------------------------------ refusals
+
+
+def test_a_function_of_the_user_is_refused_in_one_line():
+    def u(t):
+        return [0.01 if t < 0.1 else 0.0]
+
+    with pytest.raises(ValueError) as info:
+        dynalab.simulate("furuta", (0, 1), u=u, backend="numba")
+    text = str(info.value)
+    assert "\n" not in text and "u(t)" in text and "dynalab.signals" in text
+    assert dynalab.simulate("furuta", (0, 1), u=u).solution.loop == "scalar-kernel"
+    with pytest.raises(ValueError, match=r"u\(t, x\)"):
+        dynalab.simulate("furuta", (0, 1), u=lambda t, x: [-0.1 * x[1]], backend="numba")
+
+
+def test_a_subclass_of_a_shape_is_refused():
+    class Doubled(signals.Step):
+        def __call__(self, t):
+            return 2.0 * super().__call__(t)
+
+    with pytest.raises(NotCompilable):
+        compiled_input(signals.as_input(Doubled(0.0, 1.0, 0.0), 1).values_list)
+
+
+def test_the_refusal_in_spanish():
+    with pytest.raises(ValueError) as info:
+        dynalab.simulate("furuta", (0, 1), u=lambda t: [0.0], backend="numba", lang="es")
+    if _("a feedback law u(t, x): Python code") == "a feedback law u(t, x): Python code":
+        pytest.skip("the Spanish catalog does not have this part's messages yet")
+    assert "función u(t) propia" in str(info.value)
+
+
+# ------------------------------------------------------------------ against Octave
+
+
+@pytest.mark.requires_octave
+def test_furuta_paper_run_matches_octave(tmp_path, requires_octave):
+    from dynalab.compare import compare_result, read_results
+
+    model = FurutaPendulum()
+    folder = export_and_run({"furuta": (model, {}, 1e-7)}, tmp_path, requires_octave)
+    t, x = read_results(folder / "furuta_octave.csv", model)
+    res = dynalab.simulate(model, (0, 10), backend="numba")
+    assert res.solution.loop == "compiled"
+    assert len(t) == res.stats.nsteps + 1  # Octave 7.3: one row per step, the same steps
+    cmp = compare_result(res, t, x, "octave")
+    assert cmp.max_rel_diff < 1e-7, cmp.table()  # (test_export_m.py's bound: it falls over)
