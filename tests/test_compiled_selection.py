@@ -98,8 +98,8 @@ def _refusal(call):
 
 
 def test_refusals_say_why():
-    assert "time-varying" in _refusal(lambda: dynalab.simulate("furuta", (0, 1),
-                                                               backend="numba"))
+    assert "u(t)" in _refusal(lambda: dynalab.simulate("furuta", (0, 1), u=lambda t: [0.0],
+                                                       backend="numba"))  # (a signal runs)
     assert "ode45 and ode23" in _refusal(lambda: dynalab.simulate(
         "scara", (0, 1), solver="ode15s", backend="numba"))
     assert "Events" in _refusal(lambda: dynalab.simulate(

@@ -20,7 +20,6 @@ import pytest
 
 import dynalab
 from dynalab import signals
-from dynalab.i18n import _
 from dynalab.models import FurutaPendulum
 from dynalab.solvers import compiled, compiled_cache
 from dynalab.solvers.compiled_signals import compiled_input
@@ -129,7 +128,7 @@ def test_every_shape_is_compiled_bit_for_bit():
         col += sig.size
         # (the bits: -0.0 is not 0.0 here)
         unequal = np.count_nonzero(mine.view(np.int64) != expected.view(np.int64))
-        print(f"{name}: {ts.size} times, {unequal} values not bit-equal")
+        print(f"{name}: {ts.size} times, {unequal} values not bit-equal")  # i18n: not translated (test log)
         assert unequal == 0, name
 
 
@@ -158,7 +157,8 @@ def _compare(name, a, b):
     assert sa.y.shape == sb.y.shape and np.array_equal(sa.y, sb.y), name
     assert (sa.success, sa.message) == (sb.success, sb.message), name
     np.testing.assert_array_equal(a.u, b.u)
-    print(f"{name}: {sa.stats.nsteps}/{sa.stats.nfailed}/{sa.stats.nfevals}, bit-equal")
+    print(f"{name}: {sa.stats.nsteps}/{sa.stats.nfailed}/{sa.stats.nfevals}, "  # i18n: not translated (test log)
+          "bit-equal")
 
 
 RUNS = {
@@ -220,9 +220,11 @@ def test_a_subclass_of_a_shape_is_refused():
 def test_the_refusal_in_spanish():
     with pytest.raises(ValueError) as info:
         dynalab.simulate("furuta", (0, 1), u=lambda t: [0.0], backend="numba", lang="es")
-    if _("a feedback law u(t, x): Python code") == "a feedback law u(t, x): Python code":
+    text = str(info.value)
+    if "of your own" in text:  # (before the lead merges /work/po-parts/csignal.po)
         pytest.skip("the Spanish catalog does not have this part's messages yet")
-    assert "función u(t) propia" in str(info.value)
+    assert "\n" not in text
+    assert "su entrada no se puede compilar (una función u(t) propia: código de Python" in text
 
 
 # ------------------------------------------------------------------ against Octave
