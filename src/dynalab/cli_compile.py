@@ -1,7 +1,8 @@
 """``dynalab compile``: the compiled loops (numba) made ahead of time, into dynalab's cache.
 
 ``dynalab compile [MODEL ...] [--solver ode45,ode23] [--check]``: for each model (default:
-every built-in model with a kernel) and solver, the loop a run with a constant input and
+every built-in model with a kernel) and solver, the loop a run with the model's default
+input (a constant, or a signal of :mod:`dynalab.signals`: the Furuta pendulum's pulse) and
 the default options takes is compiled (2-15 s each) into the verified disk cache
 (:mod:`dynalab.solvers.compiled_cache`), one line each: the model, the solver, the time
 taken, and whether it was cached or why it failed. ``--check`` says what is cached
@@ -50,11 +51,14 @@ def _solvers(text: str) -> list:
     return list(dict.fromkeys(names))
 
 
-def _constant_input(model):
+def _default_input(model):
+    """The model's default input, or zeros where it is a function the loop cannot compile."""
     import numpy as np
 
+    from .signals import Signal
+
     u = model.default_u
-    return np.zeros(model.n_inputs) if callable(u) else u  # (time-varying default: zeros)
+    return np.zeros(model.n_inputs) if callable(u) and not isinstance(u, Signal) else u
 
 
 def _loop_of(model, solver: str):
@@ -63,7 +67,7 @@ def _loop_of(model, solver: str):
     from .solvers import compiled
     from .solvers.loop_choice import LOOP_METHODS
 
-    u = as_input(_constant_input(model), model.n_inputs)
+    u = as_input(_default_input(model), model.n_inputs)
     spec = model.kernel_spec(u) if hasattr(model, "kernel_spec") else None
     if spec is None or model.scalar_rhs(u) is None:
         spec = None
@@ -71,7 +75,8 @@ def _loop_of(model, solver: str):
         compiled.check_numba_run(spec, model.n_states, True)
     except ValueError as exc:
         return one_line(exc)
-    return LOOP_METHODS[solver], model.n_states, spec[0]
+    signal = compiled.signal_of(spec)
+    return LOOP_METHODS[solver], model.n_states, spec[0], "" if signal is None else signal.key
 
 
 def _size(entry: str) -> str:
@@ -93,12 +98,12 @@ def _compile_one(name: str, model, solver: str) -> tuple:
     if isinstance(loop, str):
         return _("{model} {solver}: failed: {reason}").format(model=name, solver=solver,
                                                               reason=loop), False
-    entry = compiled_cache.entry_for(loop[0], loop[1], False, False, loop[2])
+    entry = compiled_cache.entry_for(loop[0], loop[1], False, False, loop[2], loop[3])
     was_cached = compiled_cache.verified(entry)
     start = time.perf_counter()
     try:
         with contextlib.redirect_stderr(io.StringIO()):  # (its "compiling ..." line: ours)
-            res = simulate(model, (0.0, 1e-3), u=_constant_input(model), solver=solver,
+            res = simulate(model, (0.0, 1e-3), u=_default_input(model), solver=solver,
                            backend="numba")
     except (ValueError, ArithmeticError, ImportError, RuntimeError) as exc:
         return _("{model} {solver}: failed: {reason}").format(
@@ -126,7 +131,7 @@ def _check_one(name: str, model, solver: str) -> tuple:
     if isinstance(loop, str):
         return _("{model} {solver}: cannot be compiled: {reason}").format(
             model=name, solver=solver, reason=loop), False
-    entry = compiled_cache.entry_for(loop[0], loop[1], False, False, loop[2])
+    entry = compiled_cache.entry_for(loop[0], loop[1], False, False, loop[2], loop[3])
     if compiled_cache.verified(entry):
         return _("{model} {solver}: cached ({size} kB)").format(
             model=name, solver=solver, size=_size(entry)), True
