@@ -199,9 +199,11 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
         Who runs the scalar loop (keyword only; :mod:`dynalab.solvers.compiled`): "python",
         the generated Python loop; "numba", the loop compiled by numba (``pip install
         "dynalab[fast]"``; the same numbers bit for bit; compiled once per process, 2-15
-        s; one clear error when the run cannot take it: no kernel, a time-varying input,
-        options the scalar loop does not take); "auto" (default), the compiled loop only
-        if numba is already imported and this loop already compiled in the process.
+        s; the signals of :mod:`dynalab.signals` run compiled; one clear error when the run
+        cannot take it: no kernel, an input that is a Python function ``u(t)`` or
+        ``u(t, x)``, options the scalar loop does not take); "auto" (default), the compiled
+        loop only if numba is already imported and this loop is in memory or verified in
+        the disk cache.
         ``res.solution.loop`` is "compiled" when it ran.
     lang : {"en", "es"} or None, optional
         The language of the messages raised and warned while it runs (keyword only;

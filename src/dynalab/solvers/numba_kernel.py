@@ -14,6 +14,11 @@ numba needs to give the numbers of Python's floats bit for bit
   (not libm's; numba has a third), and libm's differs from it (16 of 4000 samples,
   ``tests/test_compiled_libm.py``).
 
+A time-varying input (a signal of :mod:`dynalab.signals`) is computed in each stage by the
+lines of :mod:`.compiled_signals`, where the Python loop calls ``ufun``; the kernel reads it
+as ``__uv`` (the loop's ``__u`` holds the signal's parameters). libm's ``sin``, ``fmod``
+and ``log`` for those lines are symbols of ours too (:func:`module_globals`).
+
 A kernel that could turn a failed evaluation back into a finite number (a comparison,
 ``min``, ``max``, ``a if b else c``, ``and``/``or``) is refused (``NotCompilable``): Python
 fails such an attempt by its exception, compiled code would see only IEEE values (the
