@@ -5,9 +5,9 @@ bit with its compiled form (``solvers/compiled_signals.py``) on seeded samples, 
 switching instants and their neighbours 1 and 2 ulp away; ``backend="python"`` (the
 generated Python loop, itself checked against Octave), compared with ``backend="numba"``
 bit for bit (t, x, stats, message) on the Furuta pendulum's default pulse (the paper's run),
-SCARA with a step and with a sine, a logarithmic chirp and a linearly interpolated sampled
-input; Octave's ode45 on the exported Furuta run (same steps, values within the bound of
-``test_export_m.py``). Seven compiles in all: one for every shape at once, five loops, none
+SCARA with a step and with a sine, a logarithmic chirp, a linearly interpolated sampled
+input and a pulse train under ode23; Octave's ode45 on the exported Furuta run (same steps, values within the bound of
+``test_export_m.py``). Seven compiles in all: one for every shape at once, six loops, none
 for a second pulse of other parameters.
 """
 
@@ -171,14 +171,17 @@ RUNS = {
                                                          method="logarithmic")),
     "furuta sampled linear": ("furuta", (0, 5), signals.sampled(
         [0.0, 0.5, 1.0, 2.5, 4.0], [0.0, 0.01, -0.02, 0.005, 0.0], hold=False)),
+    "furuta pulse train, ode23": ("furuta", (0, 5), signals.pulse(0.1, 0.2, 0.01, period=0.9),
+                                  "ode23"),
 }
 
 
 @pytest.mark.parametrize("case", RUNS)
 def test_compiled_run_equals_python_loop(case):
-    model, tspan, u = RUNS[case]
-    a = dynalab.simulate(model, tspan, u=u, backend="python")
-    b = dynalab.simulate(model, tspan, u=u, backend="numba")
+    model, tspan, u, *solver = RUNS[case]
+    kw = {"solver": solver[0]} if solver else {}
+    a = dynalab.simulate(model, tspan, u=u, backend="python", **kw)
+    b = dynalab.simulate(model, tspan, u=u, backend="numba", **kw)
     _compare(case, a, b)
 
 
