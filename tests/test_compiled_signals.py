@@ -187,6 +187,7 @@ def test_compiled_run_equals_python_loop(case):
 
 def test_other_parameters_reuse_the_loop_and_auto_takes_it():
     method = LOOP_METHODS["ode45"]
+    dynalab.simulate("furuta", (0, 0.1), backend="numba")  # the default pulse's loop
     u = signals.pulse(0.5, 0.3, -0.02)
     spec = FurutaPendulum().kernel_spec(signals.as_input(u, 1))
     assert compiled.loop_ready(method, 4, False, False, spec[0], compiled.signal_of(spec))

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..i18n import _
-from ..signals import shapes
+from ..signals import Input, shapes
 from .kernel_ir import NotCompilable
 
 __all__ = ["CompiledInput", "compiled_input", "input_of", "LIBM_NAMES"]
@@ -40,7 +40,7 @@ LIBM_NAMES = {"sin": 1, "fmod": 2, "log": 1, "pow": 2}
 _PI = repr(math.pi)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class CompiledInput:
     """A signal in the compiled loop: its shape, channels, flags and parameters.
 
@@ -177,8 +177,6 @@ def _params(signal) -> tuple:
 
 def input_of(ufun):
     """The :class:`dynalab.signals.Input` behind a kernel spec's ``ufun`` (None if none)."""
-    from ..signals import Input
-
     owner = getattr(ufun, "__self__", None)
     return owner if isinstance(owner, Input) else None
 
@@ -187,9 +185,9 @@ def compiled_input(ufun) -> CompiledInput:
     """The compiled form of the time-varying input behind ``ufun`` (a kernel spec's fourth
     item, ``Input.values_list``), or ``NotCompilable`` saying in one line why not."""
     source = input_of(ufun)
-    if source is None or source.kind == "feedback":
+    if source is not None and source.kind == "feedback":
         raise NotCompilable(_("a feedback law u(t, x): Python code"))
-    signal = source.source
+    signal = None if source is None else source.source
     kind = type(signal).__name__
     if kind not in _EMITTERS or type(signal) is not getattr(shapes, kind, None):
         raise NotCompilable(_("a function u(t) of your own: Python code; the compiled loop "
