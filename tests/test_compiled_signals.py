@@ -194,6 +194,16 @@ def test_other_parameters_reuse_the_loop_and_auto_takes_it():
     a = dynalab.simulate("furuta", (0, 4), u=u, backend="python")
     b = dynalab.simulate("furuta", (0, 4), u=u)  # "auto": numba imported, loop in memory
     _compare("furuta other pulse, auto", a, b)
+    loops = compiled.clear_loops()  # (as a new process: the loop only in the disk cache)
+    try:
+        assert compiled.compiled_ready(method, 4, False, False, spec[0],
+                                       compiled.signal_of(spec))
+        assert not compiled.compiled_ready(method, 4, False, False, spec[0], compiled_input(
+            signals.as_input(signals.ramp(0.0, 1.0), 1).values_list))
+        _compare("furuta other pulse, auto from the cache", a,
+                 dynalab.simulate("furuta", (0, 4), u=u))
+    finally:
+        compiled.restore_loops(loops)
 
 
 # ------------------------------------------------------------------ refusals
