@@ -238,7 +238,8 @@ def test_the_refusal_in_spanish():
     if "of your own" in text:  # (before the lead merges /work/po-parts/csignal.po)
         pytest.skip("the Spanish catalog does not have this part's messages yet")
     assert "\n" not in text
-    assert "su entrada no se puede compilar (una función u(t) propia: código de Python" in text
+    assert ("su entrada no se puede compilar (una entrada que varía con el tiempo dada como "
+            "función u(t) propia: código de Python") in text
 
 
 # ------------------------------------------------------------------ against Octave

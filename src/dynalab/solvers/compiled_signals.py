@@ -190,8 +190,9 @@ def compiled_input(ufun) -> CompiledInput:
     signal = None if source is None else source.source
     kind = type(signal).__name__
     if kind not in _EMITTERS or type(signal) is not getattr(shapes, kind, None):
-        raise NotCompilable(_("a function u(t) of your own: Python code; the compiled loop "
-                              "takes the signals of dynalab.signals"))
+        raise NotCompilable(_("a time-varying input given as a function u(t) of your own: "
+                              "Python code; the compiled loop takes the signals of "
+                              "dynalab.signals"))
     flags, parts = _params(signal)
     params = np.concatenate([np.asarray(part, dtype=np.float64).reshape(-1) for part in parts])
     return CompiledInput(kind, int(signal.size), flags, np.ascontiguousarray(params))
