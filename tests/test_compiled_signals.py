@@ -257,3 +257,11 @@ def test_furuta_paper_run_matches_octave(tmp_path, requires_octave):
     assert len(t) == res.stats.nsteps + 1  # Octave 7.3: one row per step, the same steps
     cmp = compare_result(res, t, x, "octave")
     assert cmp.max_rel_diff < 1e-7, cmp.table()  # (test_export_m.py's bound: it falls over)
+
+
+def test_dynalab_compile_takes_the_default_input(capsys):
+    from dynalab.cli import main
+
+    dynalab.simulate("furuta", (0, 0.1), backend="numba")  # (its pulse's loop, on disk)
+    assert main(["compile", "furuta", "--solver", "ode45", "--check"]) == 0
+    assert capsys.readouterr().out.splitlines()[-1].startswith("furuta ode45: cached (")
