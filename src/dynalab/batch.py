@@ -238,7 +238,8 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
         compiled sweep (``pip install "dynalab[fast]"``: each variant in the compiled loop
         of ``simulate(..., backend="numba")``, one after the other, the same numbers bit
         for bit; compiled once per process, 2-15 s), for ode45/ode23 on a model's kernel
-        with a constant input (one line why not elsewhere); "auto", the compiled sweep only
+        with a constant input (a signal input: each variant's own compiled run; one line
+        why not elsewhere); "auto", the compiled sweep only
         if numba is already imported and this sweep's code is already compiled, else the
         vectorised loop (never a compile nor an import of numba unasked). Runs in chunks
         and on a cluster too (each worker compiles once).
@@ -344,7 +345,7 @@ def _run(model, solver, tspan_arr, opts, size, X0, U, signal, P, progress, tunin
     choice = None if signal is not None else choose_loop(
         model, solver, opts, as_input(U[0], model.n_inputs), backend=backend)
     if choice is None or not choice.vectorisable:
-        return _one_by_one(model, tspan_arr, X0, U, signal, P, opts, solver, progress)
+        return _one_by_one(model, tspan_arr, X0, U, signal, P, opts, solver, progress, backend)
     if takes_compiled(backend, choice, model, opts, tspan_arr):
         return compiled_sweep(model, choice.method, tspan_arr, X0, U, P, opts, progress,
                               tuning.get("keep_steps", True), backend, parallel)
@@ -365,13 +366,13 @@ def _vectorised_tuning(scalar_tail, stage_sums, backend="auto") -> dict:
             "backend": check_backend(backend)}
 
 
-def _one_by_one(model, tspan, X0, U, signal, P, opts, solver, progress):
+def _one_by_one(model, tspan, X0, U, signal, P, opts, solver, progress, backend="auto"):
     results = []
     bar = Progress(len(X0), progress)
     for i in range(len(X0)):
         u_i = signal if U is None else U[i]
         results.append(simulate(_variant_model(model, P, i), tspan, x0=X0[i], u=u_i,
-                                solver=solver, options=opts))
+                                solver=solver, options=opts, backend=backend))
         bar.update(i + 1)
     bar.close()
     return SweepResult(model, len(X0), X0, U, P, lambda i: results[i],
