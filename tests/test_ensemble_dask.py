@@ -20,7 +20,7 @@ import dynalab
 from dynalab.solvers.step_control import SolverWarning
 from dynalab import dist
 from dynalab.ensembles import distributed as ens_distributed
-from dynalab.ensembles.chunks import PILOT, chunk_bounds, sized_chunk
+from dynalab.ensembles.chunks import PILOT, chunk_bounds, guided_bounds
 from dynalab.i18n import language
 from dynalab.models import Scara
 
@@ -119,13 +119,17 @@ def test_full_is_chunked_on_a_cluster_and_equal(client):
 
 
 def test_chunks_sized_from_the_pilot_by_hand():
-    # 0.25 s of work at 13 us a variant: 19230, but 4 chunks per worker of 98976 on 2
-    # workers is at most ceil(98976 / 8) = 12372; outputs that keep steps: 4096 at most
-    assert sized_chunk(98_976, 13e-6, 2, keeps_steps=False) == 12_372
-    assert sized_chunk(98_976, 13e-6, 2, keeps_steps=True) == 4096
-    assert sized_chunk(10**7, 13e-6, 2, keeps_steps=False) == 19_230
-    assert sized_chunk(10**6, 1e-3, 8, keeps_steps=True) == 250  # a slow model: 0.25 s
-    assert sized_chunk(5, 1.0, 4, keeps_steps=False) == 1
+    # 0.01 s a variant, 2 workers: at most 25 variants (0.25 s), at least 10 (0.1 s), each
+    # a quarter of those left: ceil(100/4) = 25, ceil(75/4) = 19, 14, 11, then 10, 10 and
+    # the last 11 (10 would leave 1, below the floor)
+    assert guided_bounds(0, 100, 0.01, 2, keeps_steps=False) == [
+        (0, 25), (25, 44), (44, 58), (58, 69), (69, 79), (79, 89), (89, 100)]
+    # outputs that keep every step: 4096 variants at most, whatever the time
+    assert guided_bounds(0, 20_000, 1e-6, 1, keeps_steps=True)[0] == (0, 4096)
+    # a slow model (1 s a variant): one variant a chunk; a sweep too small to split: one
+    assert guided_bounds(512, 515, 1.0, 4, keeps_steps=False) == [(512, 513), (513, 514),
+                                                                  (514, 515)]
+    assert guided_bounds(512, 1212, 13e-6, 2, keeps_steps=False) == [(512, 1212)]
 
 
 @pytest.mark.parametrize("output", ["final", "callable", "summary"])

@@ -22,20 +22,20 @@ from ..solvers.step_control import SolverWarning
 from .outputs import chunk_output, output_fold
 from .sampling import draw_all, place_draws
 
-__all__ = ["CHUNK_SECONDS", "ChunkSpec", "DEFAULT_CHUNK", "OrderedFold", "PILOT",
-           "check_chunk", "chunk_bounds", "run_chunk", "run_ensemble", "sized_chunk"]
+__all__ = ["CHUNK_SECONDS", "ChunkSpec", "DEFAULT_CHUNK", "FLOOR_SECONDS", "OrderedFold",
+           "PILOT", "check_chunk", "chunk_bounds", "guided_bounds", "run_chunk",
+           "run_ensemble"]
 
 #: Variants per chunk when ``chunk=None`` and the output is not "full" (memory stays flat).
 DEFAULT_CHUNK = 4096
 #: With a cluster, output "full" and ``chunk=None``: this many chunks (about 4 per worker
 #: of a few machines), of at least FULL_CHUNK_MIN variants (not many tiny tasks).
 FULL_CHUNKS, FULL_CHUNK_MIN = 16, 256
-#: On a cluster, ``chunk=None`` and output "final" or a callable: chunks sized for this
-#: many seconds of work each (a Dask task costs milliseconds: many tiny tasks are Dask's
-#: known anti-pattern), from the time of a first chunk of PILOT variants run here.
-CHUNK_SECONDS, PILOT = 0.25, 512
-#: ... and at least this many chunks per worker (the last ones even out the workers).
-CHUNKS_PER_WORKER = 4
+#: On a cluster, ``chunk=None`` and output "final" or a callable: chunks sized for at most
+#: CHUNK_SECONDS and at least FLOOR_SECONDS of work each (a Dask task costs milliseconds:
+#: many tiny tasks are Dask's known anti-pattern), from the time of a first chunk of PILOT
+#: variants run here (:func:`guided_bounds`).
+CHUNK_SECONDS, FLOOR_SECONDS, PILOT = 0.25, 0.1, 512
 
 
 def check_chunk(chunk):
@@ -166,16 +166,28 @@ def _only_ends(spec: ChunkSpec) -> bool:
             and len(spec.tspan) == 2)
 
 
-def sized_chunk(rest: int, per_variant: float, workers: int, keeps_steps: bool) -> int:
-    """Variants per chunk on a cluster of ``workers`` for ``rest`` variants that take
-    ``per_variant`` seconds each: :data:`CHUNK_SECONDS` of work, at most a
-    :data:`CHUNKS_PER_WORKER`-th of each worker's share, and at most
-    :data:`DEFAULT_CHUNK` for outputs whose chunks keep every step (memory)."""
-    chunk = CHUNK_SECONDS / max(per_variant, 1e-9)
-    chunk = min(chunk, -(-rest // (CHUNKS_PER_WORKER * max(workers, 1))))
+def guided_bounds(start: int, size: int, per_variant: float, workers: int,
+                  keeps_steps: bool) -> list:
+    """The chunks of variants ``[start, size)`` on a cluster of ``workers``, for variants
+    that take ``per_variant`` seconds each: large first, smaller towards the end (guided
+    self-scheduling: each a ``1 / (2 x workers)`` share of the variants left), so that no
+    worker waits long for the last one. Each chunk holds :data:`CHUNK_SECONDS` of work at
+    most (and :data:`DEFAULT_CHUNK` variants at most for outputs whose chunks keep every
+    step: memory) and :data:`FLOOR_SECONDS` at least, but for the last."""
+    per_variant = max(per_variant, 1e-9)
+    cap = max(1, int(CHUNK_SECONDS / per_variant))
     if keeps_steps:
-        chunk = min(chunk, DEFAULT_CHUNK)
-    return max(1, int(chunk))
+        cap = min(cap, DEFAULT_CHUNK)
+    floor = max(1, min(cap, int(FLOOR_SECONDS / per_variant)))
+    bounds, lo = [], start
+    while lo < size:
+        rest = size - lo
+        chunk = min(cap, max(floor, -(-rest // (2 * max(workers, 1)))))
+        if rest - chunk < floor:  # (no last chunk smaller than the floor)
+            chunk = rest
+        bounds.append((lo, lo + chunk))
+        lo += chunk
+    return bounds
 
 
 class OrderedFold:
@@ -246,7 +258,7 @@ def run_ensemble(spec: ChunkSpec, chunk, progress, client=None):
 
 class _Pilot:
     """The first :data:`PILOT` variants run here and timed; the other chunks sized from
-    that time (:func:`sized_chunk`) for the cluster's workers."""
+    that time (:func:`guided_bounds`) for the cluster's workers."""
 
     def __init__(self, spec, fold, bar):
         self.spec, self.fold, self.bar = spec, fold, bar
@@ -259,7 +271,6 @@ class _Pilot:
         self.fold.add(run_chunk(spec, 0, PILOT))
         per_variant = (time.perf_counter() - start) / PILOT
         self.bar.update(PILOT)
-        chunk = sized_chunk(size - PILOT, per_variant, workers, not _only_ends(spec))
-        bounds = [(lo, min(lo + chunk, size)) for lo in range(PILOT, size, chunk)]
+        bounds = guided_bounds(PILOT, size, per_variant, workers, not _only_ends(spec))
         self.fold.expect(bounds)
         return bounds
