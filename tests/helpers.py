@@ -16,6 +16,7 @@ from one another or from ``conftest.py``.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import pathlib
@@ -373,4 +374,41 @@ def assert_cold_run_without_numba(run, folder) -> None:
     assert run.returncode == 0, run.stderr
     assert run.stderr.strip().splitlines()[-1] == "no numba"
     assert (pathlib.Path(folder) / "out" / "scara.csv").stat().st_size > 1000
+
+
+def caught_chunk_spec(run_sweep):
+    """The ``ChunkSpec`` a chunked sweep builds: ``run_sweep()`` runs it, and the spec its
+    first chunk gets (at ``dynalab.ensembles.chunks.run_chunk``) is returned."""
+    from dynalab.ensembles import chunks
+
+    caught = {}
+    original = chunks.run_chunk
+
+    def spy(spec, start, stop):
+        caught.setdefault("spec", spec)
+        return original(spec, start, stop)
+
+    chunks.run_chunk = spy
+    try:
+        run_sweep()
+    finally:
+        chunks.run_chunk = original
+    assert isinstance(caught["spec"], chunks.ChunkSpec)
+    return caught["spec"]
+
+
+@contextlib.contextmanager
+def compiled_loops_of_this_module(kept: dict, folder):
+    """A compiled-loop test module's set-up (a module-scoped fixture's body): numba
+    required, the module's loops of an earlier pass back in memory (no compile again),
+    its own cache folder (see :func:`own_cache_folder`); afterwards its loops leave memory
+    into ``kept`` (backend="auto" runs a loop in memory: the other modules of the process
+    must not find this module's loops, so that their runs take the Python loop they test)."""
+    from dynalab.solvers import compiled
+
+    numba = require_numba()
+    compiled.restore_loops(kept)
+    with own_cache_folder(folder):
+        yield numba
+    kept.update(compiled.clear_loops())
 

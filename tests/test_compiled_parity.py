@@ -30,7 +30,7 @@ from dynalab.solvers import compiled, fast, monitor
 from dynalab.solvers.inline import KernelInliner
 from dynalab.solvers.ode23 import ODE23
 from dynalab.solvers.ode45 import ODE45
-from helpers import SCARA_TAU, own_cache_folder, require_numba, scara_octave_rhs
+from helpers import SCARA_TAU, compiled_loops_of_this_module, scara_octave_rhs
 from octave import OdeCase
 
 # ------------------------------------------------------------------ the Python loop's text
@@ -130,13 +130,8 @@ _KEPT: dict = {}
 
 @pytest.fixture(scope="module", autouse=True)
 def _numba(tmp_path_factory):
-    numba = require_numba()
-    compiled.restore_loops(_KEPT)
-    with own_cache_folder(tmp_path_factory.mktemp("numba-parity")):  # (see helpers)
+    with compiled_loops_of_this_module(_KEPT, tmp_path_factory.mktemp("numba-parity")) as numba:
         yield numba
-    # (backend="auto" runs a loop in memory: the other modules of this process must not
-    # find this module's loops, so that their runs take the Python loop they test)
-    _KEPT.update(compiled.clear_loops())
 
 
 @pytest.mark.parametrize("solver", ["ode45", "ode23"])

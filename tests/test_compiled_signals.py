@@ -26,18 +26,15 @@ from dynalab.solvers.compiled_signals import compiled_input
 from dynalab.solvers.kernel_ir import NotCompilable
 from dynalab.solvers.loop_choice import LOOP_METHODS
 from dynalab.solvers.numba_kernel import module_globals
-from helpers import SCARA_TAU, export_and_run, own_cache_folder, require_numba
+from helpers import SCARA_TAU, compiled_loops_of_this_module, export_and_run, require_numba
 
 _KEPT: dict = {}
 
 
 @pytest.fixture(scope="module", autouse=True)
 def _numba(tmp_path_factory):
-    numba = require_numba()
-    compiled.restore_loops(_KEPT)
-    with own_cache_folder(tmp_path_factory.mktemp("numba-signals")):  # (see helpers)
+    with compiled_loops_of_this_module(_KEPT, tmp_path_factory.mktemp("numba-signals")) as numba:
         yield numba
-    _KEPT.update(compiled.clear_loops())
 
 
 # ------------------------------------------------------------------ each shape, bit for bit

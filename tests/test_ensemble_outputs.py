@@ -16,10 +16,11 @@ import pytest
 import dynalab
 from dynalab import dist
 from dynalab.ensembles import EnsembleFinal, EnsembleValues, run_chunk
-from dynalab.ensembles.chunks import ChunkSpec, chunk_bounds
+from dynalab.ensembles.chunks import chunk_bounds
 from dynalab.i18n import language
 from dynalab.models import Scara
 from dynalab.solvers.step_control import SolverWarning
+from helpers import caught_chunk_spec
 
 N = 23
 U0 = [3.0, 2.0, 0.0, 30.0]
@@ -120,20 +121,7 @@ def test_the_whole_chunk_spec_pickles():
 
 def _spec_of_final():
     """The ChunkSpec the sweep builds for _sweep(output="final"), caught at run_chunks."""
-    from dynalab.ensembles import chunks
-    caught = {}
-    original = chunks.run_chunk
-
-    def spy(spec, start, stop):
-        caught.setdefault("spec", spec)
-        return original(spec, start, stop)
-    chunks.run_chunk = spy
-    try:
-        _sweep(output="final")
-    finally:
-        chunks.run_chunk = original
-    assert isinstance(caught["spec"], ChunkSpec)
-    return caught["spec"]
+    return caught_chunk_spec(lambda: _sweep(output="final"))
 
 
 def _read_csv(path):

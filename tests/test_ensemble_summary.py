@@ -22,10 +22,11 @@ import pytest
 import dynalab
 from dynalab import dist
 from dynalab.ensembles import EnsembleSummary, Summary, run_chunk
-from dynalab.ensembles.chunks import ChunkSpec, OrderedFold, chunk_bounds
+from dynalab.ensembles.chunks import OrderedFold, chunk_bounds
 from dynalab.i18n import language
 from dynalab.models import MassSpringDamper
 from dynalab.solvers.step_control import SolverWarning
+from helpers import caught_chunk_spec
 
 TSPAN = (0.0, 1.0)
 TIMES = np.linspace(0.0, 1.0, 21)
@@ -119,20 +120,7 @@ def test_beyond_capacity_each_quantile_within_the_stated_rank_error():
 
 def _spec(**kw):
     """The ChunkSpec the sweep builds, caught at run_chunk."""
-    from dynalab.ensembles import chunks
-    caught = {}
-    original = chunks.run_chunk
-
-    def spy(spec, start, stop):
-        caught.setdefault("spec", spec)
-        return original(spec, start, stop)
-    chunks.run_chunk = spy
-    try:
-        _sweep(**kw)
-    finally:
-        chunks.run_chunk = original
-    assert isinstance(caught["spec"], ChunkSpec)
-    return caught["spec"]
+    return caught_chunk_spec(lambda: _sweep(**kw))
 
 
 @pytest.mark.parametrize("capacity", [200, 20])
