@@ -11,8 +11,9 @@ quotes medians of ``--repeat`` runs and the ratio of those medians; read those):
    * in this process (``client=None``, chunks of 4096 variants);
    * on two plain processes (a ``ProcessPoolExecutor``, half the variants each): the
      peer, what this machine's two cores give now without Dask;
-   * on a ``LocalCluster`` of 2 single-threaded worker processes (started once, not
-     timed; one warm-up sweep), the same call with ``client=``.
+   * on a ``LocalCluster`` of 2 single-threaded worker processes, as ``client="local"``
+     starts it (``ensembles.distributed.local_cluster``: Dask's dashboard-only activity
+     off); started once, not timed, one warm-up sweep; the same call with ``client=``.
    The three are taken in turn, ``--repeat`` times. Variants per second of each, the
    parallel efficiency ``local / (2 x cluster)`` (target >= 80 % on a 2-core machine),
    the machine's own ``local / (2 x plain)``, and the CPU seconds of each (the workers',
@@ -44,6 +45,7 @@ import numpy as np
 import dynalab
 from results_file import results_path
 from dynalab import dist
+from dynalab.ensembles.distributed import local_cluster
 from dynalab.models import Scara
 
 PAPER_U = [3.0, 2.0, 0.0, 30.0]
@@ -108,8 +110,7 @@ def throughput(n, tspan, repeat):
     local_all, pair_all, there_all = [], [], []
     local_cpu, pair_cpu, workers_cpu, client_cpu = [], [], [], []
     with concurrent.futures.ProcessPoolExecutor(WORKERS) as pool, \
-            distributed.LocalCluster(n_workers=WORKERS, threads_per_worker=1, processes=True,
-                                     dashboard_address=None) as cluster, \
+            local_cluster(WORKERS) as cluster, \
             distributed.Client(cluster) as client:
         list(pool.map(_half_sweep, [64] * WORKERS, [tspan] * WORKERS))  # warm-up
         _sweep(2 * 4096, tspan, output="final", client=client)  # warm-up on every worker

@@ -184,6 +184,32 @@ def test_client_local_starts_and_closes_its_cluster(scara_full):
     _assert_final_equal(_scara(output="final", chunk=10, client="local"), scara_full)
 
 
+def _worker_settings():
+    import dask
+
+    return {"profiler": dask.config.get("distributed.worker.profile.enabled"),
+            "trim": os.environ.get("MALLOC_TRIM_THRESHOLD_"),
+            "omp": os.environ.get("OMP_NUM_THREADS")}
+
+
+def test_local_cluster_runs_without_what_only_a_dashboard_needs(scara_full):
+    # client="local" starts this cluster: no profiler in the workers, no malloc trim
+    # threshold set by Dask (unless this process has one), no work stealing, the event
+    # loop checked every 0.5 s; BLAS still one thread per worker
+    distributed = _require_distributed()
+    with ens_distributed.local_cluster(2) as cluster, distributed.Client(cluster) as c:
+        settings = c.run(_worker_settings)
+        assert len(settings) == 2
+        for got in settings.values():
+            assert got == {"profiler": False, "omp": "1",
+                           "trim": os.environ.get("MALLOC_TRIM_THRESHOLD_")}
+        assert "stealing" not in cluster.scheduler.extensions
+        assert cluster.scheduler.io_loop is not None
+        assert {w.address.split("://")[1].split(":")[0]
+                for w in cluster.workers.values()} == {"127.0.0.1"}
+        _assert_final_equal(_scara(output="final", chunk=10, client=c), scara_full)
+
+
 # ------------------------------------------------------------ reproducible, robust, reported
 
 

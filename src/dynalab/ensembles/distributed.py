@@ -25,13 +25,37 @@ import warnings
 from ..i18n import _
 from .chunks import run_chunk
 
-__all__ = ["CONNECT_TIMEOUT", "RETRIES", "check_client", "local_workers", "run_on_cluster"]
+__all__ = ["CONNECT_TIMEOUT", "LEAN_SETTINGS", "RETRIES", "check_client", "local_cluster",
+           "local_workers", "run_on_cluster"]
 
 #: Seconds to wait for a scheduler given by its address before giving up (one line).
 CONNECT_TIMEOUT = 10.0
 #: Times a chunk that raises (not for a variant's own reason) is run again before the
 #: sweep stops. A lost worker's chunks are recomputed by Dask apart from these.
 RETRIES = 2
+
+#: Dask settings of the cluster that ``client="local"`` starts (and
+#: :func:`local_cluster`): what a sweep's short-lived cluster without a dashboard does
+#: not need, measured on 2 cores to take CPU from the chunks. Idle, the scheduler's process
+#: and 2 workers used 22 % of a core with Dask's defaults and 6 % with these; in a
+#: 10^5-variant sweep, the calling process 0.42-0.48 s of CPU against 0.29 s, and the
+#: workers without the trim threshold 1.13-1.16x the CPU of two plain processes against
+#: 1.21-1.28x (docs/ensembles-design.md, "Dask's own cost").
+LEAN_SETTINGS = {
+    # the statistical profiler samples each worker's stack every 10 ms: for the dashboard
+    "distributed.worker.profile.enabled": False,
+    # the event loop's health check, every 20 ms by default
+    "distributed.admin.tick.interval": "500ms",
+    # host CPU/memory/disk readings for the dashboard, every 500 ms by default
+    "distributed.admin.system-monitor.interval": "2s",
+    # chunks are queued on the scheduler and sized by the sweep: nothing to steal
+    "distributed.scheduler.work-stealing": False,
+    # Dask sets MALLOC_TRIM_THRESHOLD_=65536 in its workers, which also fixes glibc's mmap
+    # threshold at 128 KiB: the loop's column arrays are then mapped and faulted afresh at
+    # every step. The cluster lives for one sweep; its memory goes back when it closes.
+    "distributed.nanny.pre-spawn-environ": {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1,
+                                            "OPENBLAS_NUM_THREADS": 1},
+}
 
 # What Dask's comms accept as a scheduler address (the CLI's --client): scheme://host:port.
 _ADDRESS = re.compile(r"^(tcp|tls)://[^\s/:]+(:\d+)?$|^(tcp|tls)://\[[0-9a-fA-F:]+\](:\d+)?$")
@@ -85,6 +109,24 @@ def local_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def local_cluster(workers: int | None = None):
+    """A ``distributed.LocalCluster`` as ``client="local"`` starts it: ``workers``
+    single-threaded worker processes (default :func:`local_workers`) on 127.0.0.1, no
+    dashboard, :data:`LEAN_SETTINGS`. Close it (``with``) when done.
+
+    One single-threaded process per core: the loop holds the GIL, threads would not run
+    chunks side by side. A benchmark or a session that runs many sweeps keeps one open
+    and passes its ``distributed.Client(cluster)`` as ``client=``."""
+    distributed = _distributed()
+    import dask
+
+    with dask.config.set(LEAN_SETTINGS):  # read as the scheduler, nannies and workers start
+        return distributed.LocalCluster(
+            n_workers=workers or local_workers(), threads_per_worker=1, processes=True,
+            host="127.0.0.1", dashboard_address="127.0.0.1:0",  # any free port
+            scheduler_kwargs={"dashboard": False})
+
+
 class _Connection:
     """The client of ``client`` for the sweep, and what to close afterwards (``with``)."""
 
@@ -97,12 +139,7 @@ class _Connection:
         if isinstance(given, distributed.Client):
             self.client = given
         elif given == "local":
-            # One single-threaded process per core: the loop holds the GIL, threads would
-            # not run chunks side by side. No dashboard; everything on 127.0.0.1 only.
-            self.cluster = distributed.LocalCluster(
-                n_workers=local_workers(), threads_per_worker=1, processes=True,
-                host="127.0.0.1", dashboard_address="127.0.0.1:0",  # any free port
-                scheduler_kwargs={"dashboard": False})
+            self.cluster = local_cluster()
             self.client = distributed.Client(self.cluster)
         else:
             self.client = _connect(distributed, given)
