@@ -11,9 +11,10 @@
 #   copy-in    copy this clone to /src/dynalab-ci inside (no .git, venvs, caches)
 #   install    pip install '.[test,fast]' into the root's venv (/opt/venv, PyPI wheels; fast:
 #              numba, so the compiled loop's tests run here too, DYNALAB_REQUIRE_NUMBA=1)
-#   suite      python -m pytest -q over the whole suite inside, summary line printed
+#   suite      python -m pytest -q -n auto over the whole suite inside (one xdist worker
+#              per core, ARM64_TEST_WORKERS to choose), summary line printed
 #   suite-debian  (ARM64_WITH_DEBIAN_PY=1) the apt-only set-up: Debian's python3-numpy,
-#              -scipy, -matplotlib, -sympy, -pytest, a --system-site-packages venv made
+#              -scipy, -matplotlib, -sympy, -pytest(-xdist), a --system-site-packages venv made
 #              by `sh dl test` (the README's way on Raspberry Pi OS)
 #
 # Knobs: ARM64_SETUP (the set-up script; default /work/shared/arm64/setup_arm64.sh),
@@ -49,7 +50,7 @@ logs=$(mktemp -d)
 apt=()
 [ "$with_octave" = 1 ] && apt+=(octave octave-control)
 [ "$with_debian" = 1 ] && apt+=(python3-numpy python3-scipy python3-matplotlib python3-sympy python3-pytest
-                                python3-dask python3-distributed python3-tqdm)
+                                python3-pytest-xdist python3-dask python3-distributed python3-tqdm)
 
 times=()
 failed=()
@@ -115,7 +116,9 @@ suite() {
                DYNALAB_REQUIRE_NUMBA=1)
     [ "$with_octave" = 1 ] && env+=(DYNALAB_REQUIRE_OCTAVE=1)
     inside rm -rf /tmp/dynalab-ci-cache
-    run_pytest "$logs/suite.log" "${env[@]}" python -m pytest -q -p no:cacheprovider "${pytest_args[@]}"
+    # one pytest-xdist worker per core, as sh dl test runs them (each emulated apart)
+    run_pytest "$logs/suite.log" "${env[@]}" python -m pytest -q -p no:cacheprovider \
+        -n "${ARM64_TEST_WORKERS:-auto}" --dist loadfile "${pytest_args[@]}"
 }
 
 suite_debian() {

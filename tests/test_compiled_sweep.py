@@ -29,7 +29,7 @@ from dynalab.ensembles.chunks import ChunkSpec, run_chunk
 from dynalab.models import FurutaPendulum, Scara
 from dynalab.solvers import compiled, compiled_sweep
 from dynalab.symbolic import load_model
-from helpers import derived_double_pendulum, require_numba
+from helpers import compiled_loops_of_this_module, derived_double_pendulum
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "models"
 B = 40
@@ -58,14 +58,13 @@ _KEPT: dict = {}
 
 
 @pytest.fixture(scope="module", autouse=True)
-def _numba():
-    numba = require_numba()
+def _numba(tmp_path_factory):
+    # (backend="auto" runs what is in memory or cached: other modules must not find these)
+    folder = _KEPT.setdefault("folder", tmp_path_factory.mktemp("compiled-sweep-cache"))
     compiled_sweep.restore_sweeps(_KEPT.get("sweeps", {}))
-    compiled.restore_loops(_KEPT.get("loops", {}))
-    yield numba
-    # (backend="auto" runs what is in memory: other modules must not find these)
+    with compiled_loops_of_this_module(_KEPT.setdefault("loops", {}), folder) as numba:
+        yield numba
     _KEPT["sweeps"] = compiled_sweep.clear_sweeps()
-    _KEPT["loops"] = compiled.clear_loops()
 
 
 def _assert_same_run(run, single, what):
@@ -164,10 +163,12 @@ def test_final_output_through_run_chunk_keeps_no_steps():
     np.testing.assert_array_equal(ends.x_final, slow["x_final"])
 
 
-def test_auto_takes_the_compiled_sweep_only_once_in_memory():
+def test_auto_takes_the_compiled_sweep_only_once_in_memory_or_cached(tmp_path, monkeypatch):
     kept = compiled_sweep.clear_sweeps()
     try:
-        assert dynalab.sweep(Scara(), (0, 10), u=U_SCARA)[0].solution.loop == "vectorised"
+        with monkeypatch.context() as env:
+            env.setenv("DYNALAB_CACHE_DIR", str(tmp_path))  # (an empty cache)
+            assert dynalab.sweep(Scara(), (0, 10), u=U_SCARA)[0].solution.loop == "vectorised"
     finally:
         compiled_sweep.restore_sweeps(kept)
     dynalab.sweep(Scara(), (0, 10), u=U_SCARA[:2], backend="numba")  # (compiled already)

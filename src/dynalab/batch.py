@@ -20,12 +20,13 @@ numbers (:mod:`dynalab.ensembles.chunks`, :mod:`dynalab.ensembles.outputs`).
 from __future__ import annotations
 
 import sys
+import time
 from typing import Any, Mapping
 
 import numpy as np
 
 from ._progress import Progress
-from .compiled_batch import compiled_sweep, takes_compiled
+from .compiled_batch import background_hint, compiled_sweep, takes_compiled
 from .i18n import _, check_language, language
 from ._validation import check_options, check_tspan
 from .ensembles.chunks import ChunkSpec, check_chunk, run_ensemble
@@ -321,13 +322,20 @@ def _sweep(model, tspan, x0, u, params, options, solver, progress, scalar_tail, 
             from .ensembles.store import open_store
 
             spec.store = open_store(store, spec)
-        return run_ensemble(spec, chunk, progress, client)
+        later = None if client is not None else background_hint(
+            model, solver, opts, tspan_arr, U, signal, output, tuning["backend"])
+        return run_ensemble(spec, chunk, progress, client, later=later)
     # one run of all the variants: arrays of their own (X0, U, P are broadcast views)
     X0, U = X0.copy(), None if U is None else U.copy()
     P = {name: arr.copy() for name, arr in P.items()}
     if randoms:
         samples = draw_variants(model.parameters, randoms, seed, X0, U, P)
+    later = background_hint(model, solver, opts, tspan_arr, U, signal, output,
+                            tuning["backend"])
+    start = time.perf_counter()
     result = _run(model, solver, tspan_arr, opts, size, X0, U, signal, P, progress, tuning)
+    if later is not None:  # (for the next sweeps: this one is done)
+        later(time.perf_counter() - start)
     result.seed, result.samples = seed, samples
     return result
 

@@ -1,11 +1,13 @@
 """``dynalab compile``: the compiled loops (numba) made ahead of time, into dynalab's cache.
 
-``dynalab compile [MODEL ...] [--solver ode45,ode23] [--check]``: for each model (default:
+``dynalab compile [MODEL ...] [--solver ode45,ode23] [--sweep] [--check]``: for each model (default:
 every built-in model with a kernel) and solver, the loop a run with the model's default
 input (a constant, or a signal of :mod:`dynalab.signals`: the Furuta pendulum's pulse) and
 the default options takes is compiled (2-15 s each) into the verified disk cache
 (:mod:`dynalab.solvers.compiled_cache`), one line each: the model, the solver, the time
-taken, and whether it was cached or why it failed. ``--check`` says what is cached
+taken, and whether it was cached or why it failed. ``--sweep`` also compiles the compiled
+sweep's functions (``sweep(..., backend="numba")``, serial and ``prange``: what a sweep
+of constant inputs with the default options runs). ``--check`` says what is cached
 (every file matching its tag) and compiles nothing. Without numba: one line naming the
 install, exit code 2. Exit code 1 when an entry failed.
 """
@@ -38,6 +40,9 @@ def add_compile_parser(sub) -> None:
                                                  "kernel)"))
     p.add_argument("--solver", default="ode45,ode23",
                    help=_("ode45, ode23 or both, comma-separated (default ode45,ode23)"))
+    p.add_argument("--sweep", action="store_true",
+                   help=_("also compile the functions of dynalab.sweep (serial and "
+                          "parallel)"))
     p.add_argument("--check", action="store_true",
                    help=_("only say which loops are cached (verified); compile nothing"))
     p.set_defaults(func=cmd_compile)
@@ -138,6 +143,45 @@ def _check_one(name: str, model, solver: str) -> tuple:
     return _("{model} {solver}: not cached").format(model=name, solver=solver), False
 
 
+def _sweep_one(name: str, model, solver: str, check: bool) -> tuple:
+    """``(line, ok)`` for the compiled sweep's functions of one model and solver: compiled
+    (or loaded) into the cache, or with ``check`` only whether they are cached."""
+    import time
+
+    from ._validation import check_options
+    from .compiled_batch import sweep_block
+    from .solvers import background_compile, compiled_cache
+    from .solvers.compiled_sweep import sweep_cached, sweep_entry
+    from .solvers.loop_choice import LOOP_METHODS
+
+    block = sweep_block(model, LOOP_METHODS[solver], check_options(None), False)
+    entry = sweep_entry(block)
+    cached = sweep_cached(block) and sweep_cached(block, parallel=True)
+    size = f"{compiled_cache.cached_bytes(entry) / 1024:.0f}"
+    if check:
+        line = (_("{model} {solver} sweep: cached ({size} kB)") if cached
+                else _("{model} {solver} sweep: not cached"))
+        return line.format(model=name, solver=solver, size=size), cached
+    start = time.perf_counter()
+    try:
+        background_compile.compile_sweep(model, solver, check_options(None), False, True)
+    except (ValueError, ArithmeticError, ImportError, RuntimeError) as exc:
+        return _("{model} {solver} sweep: failed: {reason}").format(
+            model=name, solver=solver, reason=one_line(exc)), False
+    seconds = time.perf_counter() - start
+    if not (sweep_cached(block) and sweep_cached(block, parallel=True)):
+        return _("{model} {solver} sweep: compiled in {seconds:.1f} s, in memory only (the "
+                 "cache folder cannot be used)").format(model=name, solver=solver,
+                                                        seconds=seconds), False
+    size = f"{compiled_cache.cached_bytes(entry) / 1024:.0f}"
+    if cached:
+        return _("{model} {solver} sweep: already cached ({size} kB), loaded in "
+                 "{seconds:.1f} s").format(model=name, solver=solver, size=size,
+                                           seconds=seconds), True
+    return _("{model} {solver} sweep: compiled in {seconds:.1f} s, cached ({size} kB)").format(
+        model=name, solver=solver, seconds=seconds, size=size), True
+
+
 def cmd_compile(args) -> int:
     """``dynalab compile``: compile (or ``--check``) each model's loops; one line each."""
     from .models.registry import MODELS
@@ -162,4 +206,8 @@ def cmd_compile(args) -> int:
             line, ok = (_check_one if args.check else _compile_one)(name, model, solver)
             print(line, flush=True)
             failed = failed or not ok
+            if args.sweep and (ok or args.check):
+                line, ok = _sweep_one(name, model, solver, args.check)
+                print(line, flush=True)
+                failed = failed or not ok
     return 1 if failed and not args.check else 0

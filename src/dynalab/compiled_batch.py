@@ -10,11 +10,16 @@ saying "compiled". Which backend a sweep takes (:func:`takes_compiled`):
 * "numba": the compiled sweep wherever the vectorised loop runs (a model's kernel, a
   constant input, ode45 or ode23); one line why not elsewhere or without numba
   (:func:`dynalab.solvers.loop_choice.choose_loop`'s checks);
-* "auto": the compiled sweep only when numba is already imported and this sweep's
-  function is compiled in memory already; never an import of numba or a compile unasked.
+* "auto": the compiled sweep only when it runs without a compile: numba is already
+  imported and this sweep's function is compiled in memory or verified in the disk cache,
+  or a background compile this process started for it has finished
+  (:func:`compile_later`, :mod:`dynalab.solvers.background_compile`); never a compile in
+  the sweep's own process unasked.
 """
 
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 
@@ -22,17 +27,20 @@ from ._progress import Progress
 from .i18n import _
 from .result import OdeResult
 from .simulation_result import SimulationResult
-from .solvers import compiled
-from .solvers.compiled_sweep import SweepBlock, parallel_pays, run_sweep, sweep_ready
+from .signals import as_input
+from .solvers import background_compile, compiled
+from .solvers.compiled_sweep import (SweepBlock, parallel_pays, run_sweep, sweep_key,
+                                     sweep_ready)
 from .solvers.dense import PiecewiseInterpolant
 from .solvers.step_control import STOP_CODES, run_settings, step_stats, stop_message
 from .solvers.store import assemble_output, unpack_steps
 from .sweep_result import SweepResult, warn_stopped
 
-__all__ = ["takes_compiled", "compiled_sweep", "sweep_block"]
+__all__ = ["takes_compiled", "compiled_sweep", "sweep_block", "variant_constants",
+           "background_hint", "compile_later"]
 
 
-def _constants(model, P, size):
+def variant_constants(model, P, size):
     """The kernel's constants of every variant, shape (size, nc), as the vectorised loop
     makes them (the swept parameters as arrays)."""
     params = dict(model.params)
@@ -51,13 +59,63 @@ def sweep_block(model, method, opts, explicit: bool) -> SweepBlock:
 
 def takes_compiled(backend: str, choice, model, opts, tspan) -> bool:
     """Whether a vectorisable sweep (``choice``: its runs' :class:`LoopChoice`) runs in the
-    compiled sweep: always for "numba" (``choose_loop`` checked it can), for "auto" only if
-    numba is imported and the function is in memory."""
+    compiled sweep: always for "numba" (``choose_loop`` checked it can); for "auto" if
+    its function runs without a compile (see the module's docstring)."""
     if backend == "numba":
         return True
-    if backend != "auto" or not compiled.numba_imported():
+    if backend != "auto":
         return False
-    return sweep_ready(sweep_block(model, choice.method, opts, len(tspan) > 2))
+    block = sweep_block(model, choice.method, opts, len(tspan) > 2)
+    if not compiled.numba_imported() and not background_compile.finished(sweep_key(block)):
+        return False
+    return sweep_ready(block)
+
+
+def background_hint(model, solver, opts, tspan, U, signal, output, backend):
+    """For an "auto" sweep of constant inputs: ``later(seconds, bar=None)``, which starts
+    the background compile of its compiled function when ``seconds`` of vectorised work
+    are left (:func:`compile_later`); None otherwise."""
+    if backend != "auto" or signal is not None:
+        return None
+    ends_only = isinstance(output, str) and output == "final"
+    return functools.partial(compile_later, model, solver, opts, tspan,
+                             None if U is None else U[0], ends_only)
+
+
+def compile_later(model, solver, opts, tspan, u0, ends_only: bool, seconds: float,
+                  bar=None) -> bool:
+    """For an "auto" sweep expected to run ``seconds`` more in the vectorised loop: its
+    compiled function made by a background process when that pays
+    (:data:`~dynalab.solvers.background_compile.BACKGROUND_SECONDS`), numba is installed
+    and the compiled sweep can take the sweep; one line says so (through ``bar``, above a
+    progress bar). Whether a background compile runs (or ran) for it."""
+    from .solvers.loop_choice import choose_loop
+
+    if seconds < background_compile.BACKGROUND_SECONDS or not compiled.numba_installed():
+        return False
+    try:
+        choice = choose_loop(model, solver, opts, as_input(u0, model.n_inputs),
+                             backend="numba")
+    except (ValueError, ImportError):
+        return False  # (the compiled sweep cannot take it)
+    if not choice.vectorisable:
+        return False
+    explicit = len(tspan) > 2
+    key = sweep_key(sweep_block(model, choice.method, opts, explicit))
+    if background_compile.started(key):
+        return True
+    if not background_compile.start(key, model, choice.method.name, opts, explicit,
+                                    ends_only):
+        return False
+    line = _("compiling the sweep's loop with numba in the background (once; cached for "
+             "the next chunks and sweeps)")
+    if bar is not None and bar.enabled:
+        bar.note(line)
+    else:
+        import sys
+
+        print(line, file=sys.stderr)
+    return True
 
 
 def compiled_sweep(model, method, tspan, X0, U, P, opts, progress, keep_steps=True,
@@ -77,7 +135,7 @@ def compiled_sweep(model, method, tspan, X0, U, P, opts, progress, keep_steps=Tr
         parallel = parallel and sweep_ready(block, parallel=True)
     bar = Progress(size, progress)
     with np.errstate(all="ignore"):
-        run = run_sweep(block, X0, _constants(model, P, size), Uc, settings, times, h_given,
+        run = run_sweep(block, X0, variant_constants(model, P, size), Uc, settings, times, h_given,
                         keep_steps, bar, parallel)
     bar.close()
     bad = np.flatnonzero(run.stop < 0)

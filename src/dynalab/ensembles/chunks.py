@@ -226,9 +226,11 @@ class OrderedFold:
         return self.fold.result()
 
 
-def run_ensemble(spec: ChunkSpec, chunk, progress, client=None):
+def run_ensemble(spec: ChunkSpec, chunk, progress, client=None, later=None):
     """All the chunks of ``spec``: here one after the other (``client`` None), or on a
-    Dask cluster (:mod:`.distributed`); their parts folded into the sweep's result."""
+    Dask cluster (:mod:`.distributed`); their parts folded into the sweep's result.
+    ``later(seconds, bar)``: told once, after the first chunk here, how many seconds the
+    chunks left should take (an "auto" sweep's background compile)."""
     size = spec.size
     if progress is None:  # as the unchunked sweep
         progress = size >= 100 and hasattr(sys.stderr, "isatty") and sys.stderr.isatty()
@@ -245,9 +247,14 @@ def run_ensemble(spec: ChunkSpec, chunk, progress, client=None):
     else:  # sized on the cluster, once its workers are known
         bounds = _Pilot(spec, fold, bar).plan
     if client is None:
+        began, done = time.perf_counter(), 0
         for start, stop in bounds:
             fold.add(run_chunk(spec, start, stop))
             bar.update(stop)
+            done += stop - start
+            if later is not None and done < size:
+                later((time.perf_counter() - began) / done * (size - done), bar)
+                later = None
     else:
         from .distributed import run_on_cluster
 

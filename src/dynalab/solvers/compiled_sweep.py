@@ -16,7 +16,10 @@ estimate is inf; compiled code sees IEEE values, so a probe slope that is not fi
 taken as that inf (a probe that is not finite without raising in Python would differ;
 no built-in model has one).
 
-Compiled in memory once per process (``cache=False``, as :mod:`.compiled`).
+Kept on disk as the loop is (:mod:`.compiled_cache`: the module
+``<cache>/numba/nbs_<hash>.py``, numba's files beside it, every file checked against its
+keyed tag before numba reads it; the entry's name covers the loop's entry and the
+sweep's source); in memory only where the cache cannot be used.
 """
 
 from __future__ import annotations
@@ -25,13 +28,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import compiled
+import threading
+
+from . import code_cache, compiled, compiled_cache
 from .loop_dialect import CHECK
 from .numba_kernel import NumbaInliner, module_globals
 from .step_control import step_law
 from .store import stored_stages
 
-__all__ = ["SweepBlock", "sweep_key", "sweep_ready", "sweep_function", "sweep_source",
+__all__ = ["SweepBlock", "sweep_key", "sweep_ready", "sweep_cached", "sweep_entry",
+           "sweep_function", "sweep_source",
            "initial_step_source", "run_sweep", "clear_sweeps", "restore_sweeps",
            "BLOCK_CALL", "BlockRun", "threads", "parallel_pays", "PARALLEL_PER_THREAD"]
 
@@ -44,6 +50,8 @@ END_ROWS = 16
 PARALLEL_PER_THREAD = 64
 
 _SWEEPS: dict = {}
+_ENTRIES: dict = {}       # sweep_key -> the disk cache's entry name (hashing: once)
+_LOCK = threading.RLock()  # (a background compile and the sweep share _SWEEPS)
 
 
 @dataclass(frozen=True)
@@ -65,10 +73,13 @@ def sweep_key(block: SweepBlock) -> tuple:
 
 
 def sweep_ready(block: SweepBlock, parallel: bool = False) -> bool:
-    """Whether this configuration's (serial or ``prange``) function is compiled in memory:
-    what "auto" asks."""
+    """Whether this configuration's (serial or ``prange``) function runs without a
+    compile: compiled in memory, or in the verified disk cache (:func:`sweep_cached`).
+    What "auto" asks (only once numba is imported)."""
     entry = _SWEEPS.get(sweep_key(block))
-    return entry is not None and parallel in entry["ran"]
+    if entry is not None and parallel in entry["ran"]:
+        return True
+    return sweep_cached(block, parallel)
 
 
 def clear_sweeps() -> dict:
@@ -216,32 +227,97 @@ def sweep_source(block: SweepBlock) -> str:
     return "\n".join(lines) + "\n"
 
 
+def sweep_entry(block: SweepBlock) -> str:
+    """The disk cache's entry of this configuration's functions (``nbs_<hash>``: the
+    loop's own entry, which names numba's version and the generator, and the sweep's
+    source; imports numba)."""
+    key = sweep_key(block)
+    if key not in _ENTRIES:
+        loop = compiled_cache.entry_for(block.method, block.n, block.normcontrol,
+                                        block.explicit, block.kernel)
+        _ENTRIES[key] = "nbs_" + code_cache.digest([loop.encode(),
+                                                    sweep_source(block).encode()])
+    return _ENTRIES[key]
+
+
+def sweep_cached(block: SweepBlock, parallel: bool = False) -> bool:
+    """Whether this configuration's (serial or ``prange``) function is in the verified
+    disk cache (reads the cache's files; imports numba)."""
+    try:
+        return compiled_cache.verified(sweep_entry(block),
+                                       "run_parallel" if parallel else "run_block")
+    except (OSError, ValueError, ImportError, AttributeError):
+        return False
+
+
+def _namespace(block: SweepBlock) -> dict:
+    import numba
+
+    namespace = module_globals()
+    namespace["prange"] = numba.prange
+    namespace["integrate"] = compiled.compiled_loop(block.method, block.n, block.normcontrol,
+                                                    block.explicit, block.kernel)
+    return namespace
+
+
+def _from_disk(block: SweepBlock):
+    """The functions from the disk cache's module (checked; numba compiles and saves them
+    at their first call if they are not there): a dict, or None (cache not usable)."""
+    try:
+        module = compiled_cache.load_module(sweep_entry(block), sweep_source(block),
+                                            _namespace(block), "the compiled sweep")
+        if module is None:
+            return None
+        for name in ("slope", "initial", "one"):
+            jit = compiled_cache.cached_jit(module, name)
+            if jit is None:
+                return None
+            setattr(module, name, jit)
+        serial = compiled_cache.cached_jit(module, "run_block")
+    except (OSError, ValueError, ImportError, AttributeError):
+        return None
+    if serial is None:
+        return None
+    return {"module": module, "namespace": module.__dict__, False: serial}
+
+
+def _in_memory(block: SweepBlock) -> dict:
+    import numba
+
+    namespace = _namespace(block)
+    exec(compile(sweep_source(block),
+                 f"<dynalab numba sweep {block.method.name} n={block.n}>", "exec"), namespace)
+    for name in ("slope", "initial", "one"):
+        namespace[name] = numba.njit(namespace[name], error_model="numpy", cache=False)
+    return {"module": None, "namespace": namespace,
+            False: numba.njit(namespace["run_block"], error_model="numpy", cache=False)}
+
+
 def sweep_function(block: SweepBlock, parallel: bool = False):
     """The ``numba.njit`` block function of this configuration (``parallel``: the
-    ``prange`` one, ends only), made once per process."""
+    ``prange`` one, ends only), made once per process: from the verified disk cache
+    (:mod:`.compiled_cache`; compiled and saved there at its first call if it is not
+    there), in memory where the cache cannot be used. Thread-safe (a sweep may compile
+    one in the background)."""
     key = sweep_key(block)
-    entry = _SWEEPS.get(key)
-    if entry is None:
-        import numba
+    with _LOCK:
+        entry = _SWEEPS.get(key)
+        if entry is None:
+            entry = _from_disk(block) or _in_memory(block)
+            entry["ran"] = set()
+            _SWEEPS[key] = entry
+        if parallel not in entry:
+            jit = None
+            if entry["module"] is not None:
+                jit = compiled_cache.cached_jit(entry["module"], "run_parallel",
+                                                parallel=True)
+            if jit is None:
+                import numba
 
-        integrate = compiled.compiled_loop(block.method, block.n, block.normcontrol,
-                                           block.explicit, block.kernel)
-        namespace = module_globals()
-        namespace["prange"] = numba.prange
-        exec(compile(sweep_source(block),
-                     f"<dynalab numba sweep {block.method.name} n={block.n}>", "exec"), namespace)
-        for name in ("slope", "initial", "one"):
-            namespace[name] = numba.njit(namespace[name], error_model="numpy", cache=False)
-        namespace["integrate"] = integrate
-        entry = _SWEEPS[key] = {"namespace": namespace, "ran": set(),
-                                False: numba.njit(namespace["run_block"], error_model="numpy",
-                                                  cache=False)}
-    if parallel not in entry:
-        import numba
-
-        entry[True] = numba.njit(entry["namespace"]["run_parallel"], error_model="numpy",
+                jit = numba.njit(entry["namespace"]["run_parallel"], error_model="numpy",
                                  cache=False, parallel=True)
-    return entry[parallel]
+            entry[parallel] = jit
+        return entry[parallel]
 
 
 def threads() -> int:
@@ -313,7 +389,12 @@ def run_sweep(block: SweepBlock, X0, C, U, settings, times, h_given, keep_steps=
         else:
             parts.append(jit(*arrays, *shared, bool(keep_steps),
                              64 * (hi - lo) if keep_steps else 0))
-        _SWEEPS[sweep_key(block)]["ran"].add(parallel)
+        entry = _SWEEPS[sweep_key(block)]
+        entry["ran"].add(parallel)
+        # tag what numba saved (once): this function's files, and the loop's, compiled
+        # as its callee
+        compiled_cache.after_first_call(jit)
+        compiled_cache.after_first_call(entry["namespace"]["integrate"])
         if bar is not None:
             bar.update(hi)
     stats = np.concatenate([p[0] for p in parts])
