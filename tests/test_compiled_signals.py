@@ -20,7 +20,7 @@ import pytest
 
 import dynalab
 from dynalab import signals
-from dynalab.models import FurutaPendulum
+from dynalab.models import FurutaPendulum, Scara
 from dynalab.solvers import compiled, compiled_cache
 from dynalab.solvers.compiled_signals import compiled_input
 from dynalab.solvers.kernel_ir import NotCompilable
@@ -203,16 +203,29 @@ def test_other_parameters_reuse_the_loop_and_auto_takes_it():
         compiled.restore_loops(loops)
 
 
-def test_a_sweep_with_a_signal_input_runs_each_variant_compiled():
-    # sweep(backend="numba") with a pulse for every variant: each variant's own compiled
-    # run (the sweep's arrays take constant inputs only), bit for bit its Python run
-    masses = np.linspace(0.05, 0.12, 3)
-    u = signals.pulse(0.5, 0.3, -0.02)
-    swept = dynalab.sweep("furuta", (0, 2), u=u, params={"m1": masses}, backend="numba")
-    for i, m1 in enumerate(masses):
-        alone = dynalab.simulate(FurutaPendulum().with_params(m1=m1), (0, 2), u=u,
+@pytest.mark.parametrize("which", ["furuta pulse", "scara sine, explicit times"])
+def test_a_sweep_with_a_signal_input_runs_in_the_compiled_sweep(which):
+    # sweep(backend="numba") with one signal for every variant: the compiled sweep (the
+    # signal's parameters are its input), each variant bit for bit its own Python run
+    # (steps, values, the input it records), the ends of output "final" too
+    if which == "furuta pulse":
+        model, tspan, u = FurutaPendulum(), (0, 2), signals.pulse(0.5, 0.3, -0.02)
+        params = {"m1": np.linspace(0.05, 0.12, 3)}
+    else:
+        model, tspan = Scara(), np.linspace(0, 2, 41)
+        u = signals.sine(2.0, [1.0, 0.5, 0.0, 3.0], offset=SCARA_TAU)
+        params = {"m1": np.linspace(14.0, 16.0, 3)}
+    swept = dynalab.sweep(model, tspan, u=u, params=params, backend="numba")
+    ends = dynalab.sweep(model, tspan, u=u, params=params, backend="numba", output="final")
+    auto = dynalab.sweep(model, tspan, u=u, params=params)   # (in memory now)
+    (name, values), = params.items()
+    for i, value in enumerate(values):
+        alone = dynalab.simulate(model.with_params(**{name: value}), tspan, u=u,
                                  backend="python")
-        _compare(f"sweep variant {i}", alone, swept[i])
+        _compare(f"{which}: sweep variant {i}", alone, swept[i])
+        assert auto[i].solution.loop == "compiled"
+        np.testing.assert_array_equal(ends.x_final[i], alone.x[-1])
+        assert ends.t_final[i] == alone.t[-1]
 
 
 # ------------------------------------------------------------------ refusals
@@ -274,3 +287,29 @@ def test_dynalab_compile_takes_the_default_input(capsys):
     dynalab.simulate("furuta", (0, 0.1), backend="numba")  # (its pulse's loop, on disk)
     assert main(["compile", "furuta", "--solver", "ode45", "--check"]) == 0
     assert capsys.readouterr().out.splitlines()[-1].startswith("furuta ode45: cached (")
+
+
+def test_a_long_auto_sweep_with_a_signal_compiles_it_in_the_background(monkeypatch, capsys):
+    # compile_later hands the child the shared signal; what the child then runs
+    # (compile_sweep) makes the function "auto" takes (here in this process: the child's
+    # own process is tested in test_compiled_sweep_cache.py)
+    from dynalab.options import OdeOptions
+    from dynalab.solvers import background_compile
+
+    asked = []
+    monkeypatch.setattr(background_compile, "start",
+                        lambda key, *args: asked.append((key, args)) or True)
+    monkeypatch.setattr(background_compile, "BACKGROUND_SECONDS", 0.0)
+    u = signals.pulse(0.2, 0.3, 0.01)
+    dynalab.sweep("furuta", (0, 1), u=u, x0=np.zeros((2, 4)), backend="auto", chunk=1)
+    ((key, args),) = asked
+    model, solver, opts, explicit, ends_only, signal = args
+    assert (solver, explicit, ends_only, signal) == ("ode45", False, False, u)
+    assert key[-1] == "Pulse[1]"
+    assert "compiling the sweep's loop with numba in the background" in capsys.readouterr().err
+    background_compile.compile_sweep(model, solver, OdeOptions(), explicit, ends_only, signal)
+    swept = dynalab.sweep("furuta", (0, 1), u=u, params={"m1": [0.06, 0.08]})
+    for i, m1 in enumerate((0.06, 0.08)):
+        _compare(f"auto after the background compile, variant {i}",
+                 dynalab.simulate(FurutaPendulum().with_params(m1=m1), (0, 1), u=u,
+                                  backend="python"), swept[i])

@@ -126,8 +126,7 @@ def test_no_background_compile_where_the_compiled_sweep_cannot_run(tmp_path):
     require_numba()
     run = _run("""
         background_compile.BACKGROUND_SECONDS = 0.0
-        from dynalab.signals import step
-        dynalab.sweep("scara", (0, 0.5), u=step(0.1, [3, 2, 0, 30]), x0=np.zeros((3, 8)))
+        dynalab.sweep("scara", (0, 0.5), u=lambda t: [3, 2, 0, 30], x0=np.zeros((3, 8)))
         dynalab.sweep("scara", (0, 0.5), u=[[3, 2, 0, 30]] * 3, solver="ode15s")
         dynalab.sweep("scara", (0, 0.5), u=[[3, 2, 0, 30]] * 3, backend="python")
         import os
@@ -159,6 +158,8 @@ def test_a_tampered_sweep_index_is_never_loaded(warm, tmp_path):
         print(np.array_equal(got.x_final, python.x_final))
         """, cache)
     assert _lines(run)[0] == "True"
+    assert f"compiling the sweep's ode45 loop for Scara (once; cached in {cache / 'numba'})" \
+        in run.stderr
     assert not marker.exists()
     assert index.read_bytes() != _planted_pickle(marker)   # compiled and saved again
 

@@ -26,7 +26,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ._progress import Progress
-from .compiled_batch import background_hint, compiled_sweep, takes_compiled
+from .compiled_batch import background_hint, compiled_signal, compiled_sweep, takes_compiled
 from .i18n import _, check_language, language
 from ._validation import check_options, check_tspan
 from .ensembles.chunks import ChunkSpec, check_chunk, run_ensemble
@@ -238,12 +238,14 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
         Who runs the variants (keyword only): "python", the vectorised loop; "numba", the
         compiled sweep (``pip install "dynalab[fast]"``: each variant in the compiled loop
         of ``simulate(..., backend="numba")``, one after the other, the same numbers bit
-        for bit; compiled once per process, 2-15 s), for ode45/ode23 on a model's kernel
-        with a constant input (a signal input: each variant's own compiled run; one line
-        why not elsewhere); "auto", the compiled sweep only
-        if numba is already imported and this sweep's code is already compiled, else the
-        vectorised loop (never a compile nor an import of numba unasked). Runs in chunks
-        and on a cluster too (each worker compiles once).
+        for bit; compiled once, 2-15 s, and cached on disk), for ode45/ode23 on a model's
+        kernel with a constant input or a built-in signal every variant shares (one line
+        why not elsewhere); "auto", the compiled sweep only where it runs without a
+        compile here (numba imported and the code in memory or in the verified cache),
+        else the vectorised loop; an "auto" sweep with 20 s or more of work left compiles
+        it in a background process (``DYNALAB_NO_BACKGROUND_COMPILE=1``: never) and takes
+        it for its later chunks. Runs in chunks and on a cluster too (each worker compiles
+        or loads once).
 
     Returns
     -------
@@ -348,15 +350,23 @@ def _run(model, solver, tspan_arr, opts, size, X0, U, signal, P, progress, tunin
     # the vectorised loop has that loop's arithmetic, so the same steps and values.
     tuning = dict(tuning)
     backend, parallel = tuning.pop("backend", "auto"), tuning.pop("parallel", True)
-    if signal is not None and backend == "numba":  # (says why the compiled sweep cannot)
-        choose_loop(model, solver, opts, as_input(signal, model.n_inputs), backend=backend)
-    choice = None if signal is not None else choose_loop(
-        model, solver, opts, as_input(U[0], model.n_inputs), backend=backend)
-    if choice is None or not choice.vectorisable:
+    # (backend="numba": choose_loop says why the compiled sweep cannot take the runs)
+    choice = choose_loop(model, solver, opts,
+                         as_input(signal if U is None else U[0], model.n_inputs),
+                         backend=backend)
+    keep = tuning.get("keep_steps", True)
+    if signal is not None:  # a signal every variant shares: compiled, or one by one
+        compiled_u = compiled_signal(choice)
+        if compiled_u is not None and takes_compiled(backend, choice, model, opts, tspan_arr,
+                                                     compiled_u):
+            return compiled_sweep(model, choice.method, tspan_arr, X0, U, P, opts, progress,
+                                  keep, backend, parallel, compiled_u, signal)
+        return _one_by_one(model, tspan_arr, X0, U, signal, P, opts, solver, progress, backend)
+    if not choice.vectorisable:
         return _one_by_one(model, tspan_arr, X0, U, signal, P, opts, solver, progress, backend)
     if takes_compiled(backend, choice, model, opts, tspan_arr):
         return compiled_sweep(model, choice.method, tspan_arr, X0, U, P, opts, progress,
-                              tuning.get("keep_steps", True), backend, parallel)
+                              keep, backend, parallel)
     return _vectorised(model, choice.method, tspan_arr, X0, U, P, opts, progress, tuning)
 
 

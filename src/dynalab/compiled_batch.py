@@ -32,11 +32,13 @@ from .solvers import background_compile, compiled
 from .solvers.compiled_sweep import (SweepBlock, parallel_pays, run_sweep, sweep_key,
                                      sweep_ready)
 from .solvers.dense import PiecewiseInterpolant
+from .solvers.kernel_ir import NotCompilable
 from .solvers.step_control import STOP_CODES, run_settings, step_stats, stop_message
 from .solvers.store import assemble_output, unpack_steps
 from .sweep_result import SweepResult, warn_stopped
 
-__all__ = ["takes_compiled", "compiled_sweep", "sweep_block", "variant_constants",
+__all__ = ["takes_compiled", "compiled_sweep", "sweep_block", "compiled_signal",
+           "variant_constants",
            "background_hint", "compile_later"]
 
 
@@ -50,14 +52,27 @@ def variant_constants(model, P, size):
     return np.column_stack(values) if values else np.empty((size, 0))
 
 
-def sweep_block(model, method, opts, explicit: bool) -> SweepBlock:
-    """The compiled sweep's configuration for this model, solver and options."""
+def sweep_block(model, method, opts, explicit: bool, signal=None) -> SweepBlock:
+    """The compiled sweep's configuration for this model, solver and options (``signal``:
+    a time-varying input's :class:`~dynalab.solvers.compiled_signals.CompiledInput`)."""
     normcontrol = bool(dict(opts.items()).get("NormControl"))  # (as run_settings reads it)
     return SweepBlock(method, model.n_states, normcontrol, bool(explicit), type(model).kernel,
-                      len(model.kernel_constants()), model.n_inputs)
+                      len(model.kernel_constants()), model.n_inputs, signal)
 
 
-def takes_compiled(backend: str, choice, model, opts, tspan) -> bool:
+def compiled_signal(choice):
+    """The compiled form of the time-varying input of a run (``choice``: its
+    :class:`LoopChoice`) the compiled sweep can take, or None (a constant input, no kernel,
+    an input that is Python code)."""
+    if choice.loop != "scalar" or choice.kernel is None or choice.kernel[3] is None:
+        return None
+    try:
+        return compiled.signal_of(choice.kernel)
+    except NotCompilable:
+        return None
+
+
+def takes_compiled(backend: str, choice, model, opts, tspan, signal=None) -> bool:
     """Whether a vectorisable sweep (``choice``: its runs' :class:`LoopChoice`) runs in the
     compiled sweep: always for "numba" (``choose_loop`` checked it can); for "auto" if
     its function runs without a compile (see the module's docstring)."""
@@ -65,27 +80,28 @@ def takes_compiled(backend: str, choice, model, opts, tspan) -> bool:
         return True
     if backend != "auto":
         return False
-    block = sweep_block(model, choice.method, opts, len(tspan) > 2)
+    block = sweep_block(model, choice.method, opts, len(tspan) > 2, signal)
     if not compiled.numba_imported() and not background_compile.finished(sweep_key(block)):
         return False
     return sweep_ready(block)
 
 
 def background_hint(model, solver, opts, tspan, U, signal, output, backend):
-    """For an "auto" sweep of constant inputs: ``later(seconds, bar=None)``, which starts
-    the background compile of its compiled function when ``seconds`` of vectorised work
-    are left (:func:`compile_later`); None otherwise."""
-    if backend != "auto" or signal is not None:
+    """For an "auto" sweep: ``later(seconds, bar=None)``, which starts the background
+    compile of its compiled function when ``seconds`` of work are left
+    (:func:`compile_later`); None for other backends."""
+    if backend != "auto":
         return None
     ends_only = isinstance(output, str) and output == "final"
     return functools.partial(compile_later, model, solver, opts, tspan,
-                             None if U is None else U[0], ends_only)
+                             signal if U is None else U[0], ends_only)
 
 
-def compile_later(model, solver, opts, tspan, u0, ends_only: bool, seconds: float,
+def compile_later(model, solver, opts, tspan, u, ends_only: bool, seconds: float,
                   bar=None) -> bool:
-    """For an "auto" sweep expected to run ``seconds`` more in the vectorised loop: its
-    compiled function made by a background process when that pays
+    """For an "auto" sweep expected to run ``seconds`` more without its compiled function
+    (``u``: its first variant's constant input, or the signal its variants share): that
+    function made by a background process when that pays
     (:data:`~dynalab.solvers.background_compile.BACKGROUND_SECONDS`), numba is installed
     and the compiled sweep can take the sweep; one line says so (through ``bar``, above a
     progress bar). Whether a background compile runs (or ran) for it."""
@@ -94,18 +110,19 @@ def compile_later(model, solver, opts, tspan, u0, ends_only: bool, seconds: floa
     if seconds < background_compile.BACKGROUND_SECONDS or not compiled.numba_installed():
         return False
     try:
-        choice = choose_loop(model, solver, opts, as_input(u0, model.n_inputs),
+        choice = choose_loop(model, solver, opts, as_input(u, model.n_inputs),
                              backend="numba")
     except (ValueError, ImportError):
         return False  # (the compiled sweep cannot take it)
-    if not choice.vectorisable:
+    signal = compiled_signal(choice)
+    if not (choice.vectorisable or signal is not None):
         return False
     explicit = len(tspan) > 2
-    key = sweep_key(sweep_block(model, choice.method, opts, explicit))
+    key = sweep_key(sweep_block(model, choice.method, opts, explicit, signal))
     if background_compile.started(key):
         return True
     if not background_compile.start(key, model, choice.method.name, opts, explicit,
-                                    ends_only):
+                                    ends_only, u if signal is not None else None):
         return False
     line = _("compiling the sweep's loop with numba in the background (once; cached for "
              "the next chunks and sweeps)")
@@ -119,20 +136,24 @@ def compile_later(model, solver, opts, tspan, u0, ends_only: bool, seconds: floa
 
 
 def compiled_sweep(model, method, tspan, X0, U, P, opts, progress, keep_steps=True,
-                   backend="numba", parallel=True):
-    """The variants through the compiled sweep: a :class:`SweepResult`. Only the ends
-    kept (``keep_steps=False``) and enough variants: over ``prange`` where it pays
-    (:func:`~dynalab.solvers.compiled_sweep.parallel_pays`; with "auto", if that function
-    is compiled already; never with ``parallel=False``: a cluster's chunk)."""
+                   backend="numba", parallel=True, signal=None, u_signal=None):
+    """The variants through the compiled sweep: a :class:`SweepResult`. Enough variants:
+    on every core where it pays (:func:`~dynalab.solvers.compiled_sweep.parallel_pays`;
+    never with ``parallel=False``: a cluster's chunk): only the ends kept
+    (``keep_steps=False``), over ``prange`` (with "auto", if that function is compiled
+    already), else in threads. ``signal``: the
+    compiled form of ``u_signal``, a time-varying input every variant shares."""
     size, n = X0.shape
     settings = run_settings(method, opts, tspan, n, stacklevel=5)
-    block = sweep_block(model, method, opts, settings.explicit)
+    block = sweep_block(model, method, opts, settings.explicit, signal)
     times = tspan if settings.explicit else np.array([settings.t0])
     h_given = 0.0 if opts.InitialStep is None else float(opts.InitialStep)
-    Uc = np.empty((size, 0)) if U is None else U
+    Uc = signal.params if signal is not None else np.empty((size, 0)) if U is None else U
     parallel = parallel and parallel_pays(size, keep_steps)
-    if backend == "auto":
+    if backend == "auto" and not keep_steps:  # (rows kept: threads, no other function)
         parallel = parallel and sweep_ready(block, parallel=True)
+    if backend == "numba" and not sweep_ready(block, parallel and not keep_steps):
+        _say_compiling(block)
     bar = Progress(size, progress)
     with np.errstate(all="ignore"):
         run = run_sweep(block, X0, variant_constants(model, P, size), Uc, settings, times, h_given,
@@ -142,7 +163,22 @@ def compiled_sweep(model, method, tspan, X0, U, P, opts, progress, keep_steps=Tr
     if bad.size:  # (the vectorised loop's line)
         raise ValueError(_("the right-hand side is not finite at t0 for variant {i}")
                          .format(i=int(bad[0])))
-    return _result(model, method, tspan, X0, U, P, run, opts, settings, keep_steps)
+    return _result(model, method, tspan, X0, U, P, run, opts, settings, keep_steps, u_signal)
+
+
+def _say_compiling(block) -> None:
+    """One line on stderr before the compile ``backend="numba"`` asked for (5-20 s)."""
+    import sys
+
+    from .solvers import compiled_cache
+
+    model = getattr(block.kernel, "__qualname__", "").split(".")[0] or "?"
+    if block.signal is not None:
+        model = f"{model} ({block.signal.key})"
+    print(_("compiling the sweep's {solver} loop for {model} (once; cached in {folder})")
+          .format(solver=block.method.name, model=model,
+                  folder=compiled_cache.folder(create=True) or "-"), file=sys.stderr,
+          flush=True)
 
 
 def _variant(model, P, i):
@@ -176,7 +212,7 @@ def _solution(method, run, i, x0, tspan, settings, keep_steps):
                      solver=method.name, interpolant=interpolant, loop="compiled")
 
 
-def _result(model, method, tspan, X0, U, P, run, opts, settings, keep_steps):
+def _result(model, method, tspan, X0, U, P, run, opts, settings, keep_steps, u_signal=None):
     size = len(X0)
     stages, tf = method.pair.stages, settings.tf
     success = run.stop == 0
@@ -188,7 +224,11 @@ def _result(model, method, tspan, X0, U, P, run, opts, settings, keep_steps):
     def build(i):
         solution = _solution(method, run, i, X0[i], tspan, settings, keep_steps)
         solution.success, solution.message = bool(success[i]), message_of(i)
-        if model.n_inputs:
+        if model.n_inputs and u_signal is not None:  # (as simulate records it)
+            u_fun = as_input(u_signal, model.n_inputs)
+            u_hist = np.array([u_fun(t, x) for t, x in zip(solution.t, solution.y)],
+                              dtype=float).reshape(len(solution.t), model.n_inputs)
+        elif model.n_inputs:
             u_hist = np.repeat(U[i][None, :], len(solution.t), axis=0)
         else:
             u_hist = np.empty((len(solution.t), 0))

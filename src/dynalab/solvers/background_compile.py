@@ -65,21 +65,27 @@ def forget() -> dict:
     return children
 
 
-def start(key, model, solver: str, opts, explicit: bool, ends_only: bool) -> bool:
-    """The child for ``key`` started (once per process); False if it could not start."""
+def start(key, model, solver: str, opts, explicit: bool, ends_only: bool,
+          signal=None) -> bool:
+    """The child for ``key`` started (once per process); False if it could not start.
+    ``signal``: the time-varying input the sweep's variants share (None: constant)."""
     if key in _CHILDREN:
         return True
     if os.environ.get("DYNALAB_NO_BACKGROUND_COMPILE", "").strip() not in ("", "0"):
         return False
     try:
-        payload = pickle.dumps((model, solver, opts, bool(explicit), bool(ends_only)))
+        payload = pickle.dumps((model, solver, opts, bool(explicit), bool(ends_only),
+                                signal))
     except (pickle.PicklingError, TypeError, AttributeError):
         return False  # (a model class that cannot travel: no background compile)
+    # (the child imports this dynalab, wherever it was imported from)
+    here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    path = os.pathsep.join(p for p in (here, os.environ.get("PYTHONPATH", "")) if p)
     try:
         child = subprocess.Popen(
             [sys.executable, "-m", __name__], stdin=subprocess.PIPE,
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
-            env=dict(os.environ, PYTHONWARNINGS="ignore"))
+            env=dict(os.environ, PYTHONWARNINGS="ignore", PYTHONPATH=path))
         child.stdin.write(payload)
         child.stdin.close()
     except OSError:
@@ -88,23 +94,31 @@ def start(key, model, solver: str, opts, explicit: bool, ends_only: bool) -> boo
     return True
 
 
-def compile_sweep(model, solver: str, opts, explicit: bool, ends_only: bool) -> None:
+def compile_sweep(model, solver: str, opts, explicit: bool, ends_only: bool,
+                  signal=None) -> None:
     """The compiled sweep's functions of this configuration compiled (or loaded) and run
-    once on one variant (numba compiles for the argument types of a first call)."""
+    once on one variant (numba compiles for the argument types of a first call);
+    ``signal``: a time-varying input the variants share (None: constant inputs)."""
     import numpy as np
 
-    from ..compiled_batch import sweep_block, variant_constants
+    from ..compiled_batch import compiled_signal, sweep_block, variant_constants
+    from ..signals import as_input
     from .compiled_sweep import run_sweep
-    from .loop_choice import LOOP_METHODS
+    from .loop_choice import LOOP_METHODS, choose_loop
     from .step_control import run_settings
 
     method = LOOP_METHODS[solver]
-    block = sweep_block(model, method, opts, explicit)
+    compiled_u = None
+    if signal is not None:
+        compiled_u = compiled_signal(choose_loop(model, solver, opts,
+                                                 as_input(signal, model.n_inputs),
+                                                 backend="numba"))
+    block = sweep_block(model, method, opts, explicit, compiled_u)
     tspan = np.array([0.0, 5e-4, 1e-3]) if explicit else np.array([0.0, 1e-3])
     settings = run_settings(method, opts, tspan, model.n_states)
     times = tspan if explicit else np.array([settings.t0])
     x0 = np.asarray(model.default_x0, dtype=float)[None, :]
-    u = np.zeros((1, model.n_inputs))
+    u = compiled_u.params if compiled_u is not None else np.zeros((1, model.n_inputs))
     h_given = 0.0 if opts.InitialStep is None else float(opts.InitialStep)
     with np.errstate(all="ignore"):
         for parallel in (False, True) if ends_only else (False,):
@@ -117,8 +131,8 @@ def _main() -> int:
         os.nice(10)
     except (AttributeError, OSError):  # (not on this system: the default priority)
         pass
-    model, solver, opts, explicit, ends_only = pickle.loads(sys.stdin.buffer.read())
-    compile_sweep(model, solver, opts, explicit, ends_only)
+    model, solver, opts, explicit, ends_only, signal = pickle.loads(sys.stdin.buffer.read())
+    compile_sweep(model, solver, opts, explicit, ends_only, signal)
     return 0
 
 

@@ -167,6 +167,8 @@ def _say_compiling(method, n, normcontrol, explicit, kernel_fn, signal=None) -> 
     if compiled_ready(method, n, normcontrol, explicit, kernel_fn, signal):
         return
     model = getattr(kernel_fn, "__qualname__", "").split(".")[0] or "?"
+    if signal is not None:  # (a time-varying input: its shape, e.g. "Pulse[1]")
+        model = f"{model} ({signal.key})"
     where = compiled_cache.folder(create=True)
     if where is None:
         text = _("compiling the {solver} loop for {model} (once per process: no usable "

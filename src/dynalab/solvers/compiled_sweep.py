@@ -24,7 +24,7 @@ sweep's source); in memory only where the cache cannot be used.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -56,7 +56,10 @@ _LOCK = threading.RLock()  # (a background compile and the sweep share _SWEEPS)
 
 @dataclass(frozen=True)
 class SweepBlock:
-    """A configuration of the compiled sweep (what one compiled function serves)."""
+    """A configuration of the compiled sweep (what one compiled function serves).
+    ``signal``: a time-varying input shared by the variants
+    (:class:`~.compiled_signals.CompiledInput`; its parameters are the sweep's ``U``), or
+    None for constant inputs (one row of ``U`` per variant)."""
 
     method: object
     n: int
@@ -65,11 +68,16 @@ class SweepBlock:
     kernel: object
     n_constants: int
     n_inputs: int
+    signal: object = field(default=None, compare=False)
+
+    @property
+    def signal_key(self) -> str:
+        return "" if self.signal is None else self.signal.key
 
 
 def sweep_key(block: SweepBlock) -> tuple:
     return (block.method.name, block.n, bool(block.normcontrol), bool(block.explicit),
-            block.kernel, block.n_constants, block.n_inputs)
+            block.kernel, block.n_constants, block.n_inputs, block.signal_key)
 
 
 def sweep_ready(block: SweepBlock, parallel: bool = False) -> bool:
@@ -149,11 +157,12 @@ def initial_step_source(n: int, normcontrol: bool, order: int) -> list:
             + ["    " + line for line in body])
 
 
-def _slope_source(inliner, n: int) -> list:
-    """``slope(t, x, __c, __u)``: the kernel's lines (as the loop's stages paste them)."""
-    lines = [_unpack("x", n, "x")] + inliner.setup_lines(False)
+def _slope_source(inliner, n: int, varying: bool) -> list:
+    """``slope(t, x, __c, __u)``: the kernel's lines (as the loop's stages paste them;
+    ``varying``: with the signal's lines, ``__u`` its parameters)."""
+    lines = [_unpack("x", n, "x")] + inliner.setup_lines(varying)
     lines += inliner.stage_lines("t", [f"x{m}" for m in range(n)],
-                                 [f"o{m}" for m in range(n)], False)
+                                 [f"o{m}" for m in range(n)], varying)
     lines.append("return " + _tuple(_names("o", n), n))
     return ["def slope(t, x, __c, __u):"] + ["    " + line for line in lines]
 
@@ -168,8 +177,9 @@ def _variant_source(block: SweepBlock, width: int) -> list:
     and ``ends``, its rows returned (the loop's buffer and how many rows it holds)."""
     n, nc, nu = block.n, block.n_constants, block.n_inputs
     row = lambda name, k: _tuple(", ".join(f"{name}[i, {j}]" for j in range(k)), k)  # noqa: E731
+    inputs = "U" if block.signal is not None else row("U", nu)  # (a signal's parameters)
     body = [
-        f"x = {row('X', n)}; __c = {row('C', nc)}; __u = {row('U', nu)}",
+        f"x = {row('X', n)}; __c = {row('C', nc)}; __u = {inputs}",
         "f0 = slope(t0, x, __c, __u)",
         "if " + " or ".join(f"f0[{m}] - f0[{m}] != 0.0" for m in range(n)) + ":",
         f"    stats[i, 2] = -1; return np.empty((0, {width})), 0",
@@ -219,9 +229,9 @@ def _block_source(block: SweepBlock, width: int) -> list:
 def sweep_source(block: SweepBlock) -> str:
     """The compiled sweep's source: the kernel's slope, the initial step, the block loop
     (the loop itself is :func:`.compiled.compiled_loop`'s, a global ``integrate``)."""
-    inliner = NumbaInliner(block.kernel, block.n)
+    inliner = NumbaInliner(block.kernel, block.n, block.signal)
     width = 1 + block.n + len(stored_stages(block.method)) * block.n
-    lines = (_slope_source(inliner, block.n) + [""]
+    lines = (_slope_source(inliner, block.n, block.signal is not None) + [""]
              + initial_step_source(block.n, block.normcontrol, block.method.pair.order)
              + [""] + _variant_source(block, width) + [""] + _block_source(block, width))
     return "\n".join(lines) + "\n"
@@ -234,7 +244,7 @@ def sweep_entry(block: SweepBlock) -> str:
     key = sweep_key(block)
     if key not in _ENTRIES:
         loop = compiled_cache.entry_for(block.method, block.n, block.normcontrol,
-                                        block.explicit, block.kernel)
+                                        block.explicit, block.kernel, block.signal_key)
         _ENTRIES[key] = "nbs_" + code_cache.digest([loop.encode(),
                                                     sweep_source(block).encode()])
     return _ENTRIES[key]
@@ -256,7 +266,7 @@ def _namespace(block: SweepBlock) -> dict:
     namespace = module_globals()
     namespace["prange"] = numba.prange
     namespace["integrate"] = compiled.compiled_loop(block.method, block.n, block.normcontrol,
-                                                    block.explicit, block.kernel)
+                                                    block.explicit, block.kernel, block.signal)
     return namespace
 
 
@@ -273,7 +283,7 @@ def _from_disk(block: SweepBlock):
             if jit is None:
                 return None
             setattr(module, name, jit)
-        serial = compiled_cache.cached_jit(module, "run_block")
+        serial = compiled_cache.cached_jit(module, "run_block", nogil=True)
     except (OSError, ValueError, ImportError, AttributeError):
         return None
     if serial is None:
@@ -290,7 +300,8 @@ def _in_memory(block: SweepBlock) -> dict:
     for name in ("slope", "initial", "one"):
         namespace[name] = numba.njit(namespace[name], error_model="numpy", cache=False)
     return {"module": None, "namespace": namespace,
-            False: numba.njit(namespace["run_block"], error_model="numpy", cache=False)}
+            False: numba.njit(namespace["run_block"], error_model="numpy", cache=False,
+                              nogil=True)}
 
 
 def sweep_function(block: SweepBlock, parallel: bool = False):
@@ -331,11 +342,9 @@ def threads() -> int:
 
 
 def parallel_pays(size: int, keep_steps: bool) -> bool:
-    """Whether the ``prange`` function runs a sweep of ``size`` variants: only their ends
-    kept, more than one thread, and at least :data:`PARALLEL_PER_THREAD` x 2 variants per
-    thread (the design's rule)."""
-    if keep_steps:
-        return False
+    """Whether a sweep of ``size`` variants runs on every core (:func:`run_sweep`): more
+    than one thread, and at least :data:`PARALLEL_PER_THREAD` x 2 variants per thread
+    (the design's rule). ``keep_steps``: the same rule (the threads' share, not prange)."""
     count = threads()
     return count > 1 and size >= 2 * count * PARALLEL_PER_THREAD
 
@@ -360,14 +369,18 @@ class BlockRun:
 
 def run_sweep(block: SweepBlock, X0, C, U, settings, times, h_given, keep_steps=True,
               bar=None, parallel=None) -> BlockRun:
-    """All the variants (``X0`` (k, n), ``C`` (k, nc), ``U`` (k, nu)) through the compiled
+    """All the variants (``X0`` (k, n), ``C`` (k, nc), ``U`` (k, nu), or a signal's
+    parameters (``block.signal``)) through the compiled
     function (:data:`BLOCK_CALL` per call when ``bar`` shows the progress); ``settings``:
     :class:`.step_control.RunSettings`; ``h_given``: the option InitialStep (0.0: Octave's
-    automatic step); ``parallel``: the ``prange`` function (only with ``keep_steps=False``;
-    None: where :func:`parallel_pays`)."""
+    automatic step); ``parallel``: on every core (:func:`threads`): the ``prange``
+    function with ``keep_steps=False``, else shares of the variants in threads (the
+    serial function releases the GIL); None: where :func:`parallel_pays`."""
     if parallel is None:
         parallel = parallel_pays(len(X0), keep_steps)
-    parallel = bool(parallel and not keep_steps)
+    # rows kept: the serial function (it releases the GIL) on shares of the variants in
+    # threads; only the ends: the prange function
+    threaded, parallel = bool(parallel and keep_steps), bool(parallel and not keep_steps)
     jit = sweep_function(block, parallel)
     n, size = block.n, len(X0)
     atol = np.broadcast_to(np.asarray(settings.atol, dtype=float), (n,))
@@ -376,27 +389,45 @@ def run_sweep(block: SweepBlock, X0, C, U, settings, times, h_given, keep_steps=
               tuple(float(a) for a in atol), float(settings.maxstep),
               np.asarray(times, dtype=float), int(settings.max_attempts),
               int(settings.max_accepted), compiled.FIRST_ROWS if keep_steps else END_ROWS)
-    parts = []
-    # (one call unless a progress bar is shown: no copy of the rows to join the parts)
-    per_call = BLOCK_CALL if bar is not None and bar.enabled else size
-    for lo in range(0, size, per_call):
-        hi = min(lo + per_call, size)
-        arrays = [np.ascontiguousarray(a[lo:hi], dtype=float) for a in (X0, C, U)]
+    entry = _SWEEPS[sweep_key(block)]
+
+    def part(bounds):
+        lo, hi = bounds
+        arrays = [np.ascontiguousarray(a[lo:hi], dtype=float) for a in (X0, C)]
+        # (a signal's parameters are every variant's)
+        arrays.append(np.ascontiguousarray(U if block.signal is not None else U[lo:hi],
+                                           dtype=float))
         if parallel:
             stats, ends = jit(*arrays, *shared)
-            parts.append((stats, ends, np.zeros(hi - lo + 1, dtype=np.int64),
-                          np.empty((0, 0))))
-        else:
-            parts.append(jit(*arrays, *shared, bool(keep_steps),
-                             64 * (hi - lo) if keep_steps else 0))
-        entry = _SWEEPS[sweep_key(block)]
-        entry["ran"].add(parallel)
-        # tag what numba saved (once): this function's files, and the loop's, compiled
-        # as its callee
-        compiled_cache.after_first_call(jit)
-        compiled_cache.after_first_call(entry["namespace"]["integrate"])
-        if bar is not None:
-            bar.update(hi)
+            return stats, ends, np.zeros(hi - lo + 1, dtype=np.int64), np.empty((0, 0))
+        return jit(*arrays, *shared, bool(keep_steps), 64 * (hi - lo) if keep_steps else 0)
+
+    # (one call, or one per thread, unless a progress bar is shown: no copy of the rows
+    # to join the parts)
+    count = threads() if threaded else 1
+    per_call = (BLOCK_CALL if bar is not None and bar.enabled
+                else max(1, -(-size // count)))
+    bounds = [(lo, min(lo + per_call, size)) for lo in range(0, size, per_call)]
+    parts = []
+    if threaded and len(bounds) > 1:
+        import concurrent.futures
+
+        # (numba compiles under its own lock: a first call from two threads compiles once)
+        with concurrent.futures.ThreadPoolExecutor(count) as pool:
+            for (_lo, hi), done in zip(bounds, pool.map(part, bounds)):
+                parts.append(done)
+                if bar is not None:
+                    bar.update(hi)
+    else:
+        for lo_hi in bounds:
+            parts.append(part(lo_hi))
+            if bar is not None:
+                bar.update(lo_hi[1])
+    entry["ran"].add(parallel)
+    # tag what numba saved (once): this function's files, and the loop's, compiled as
+    # its callee
+    compiled_cache.after_first_call(jit)
+    compiled_cache.after_first_call(entry["namespace"]["integrate"])
     stats = np.concatenate([p[0] for p in parts])
     ends = np.concatenate([p[1] for p in parts])
     offsets, start = [np.zeros(1, dtype=np.int64)], 0
