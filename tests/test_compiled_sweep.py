@@ -226,31 +226,6 @@ def test_spanish_warning_and_messages():
 
 
 @pytest.mark.filterwarnings("ignore:.*(stopped|failed):dynalab.solvers.step_control.SolverWarning")
-@pytest.mark.parametrize("progress", [False, True])
-def test_threads_with_the_rows_kept_equal_the_serial_sweep(monkeypatch, capsys, progress):
-    """Output "full" on every core (shares of the variants in threads, or blocks of
-    BLOCK_CALL under a progress bar): each variant's steps and values bit for bit the
-    serial run's, MaxSteps stops included."""
-    from dynalab import compiled_batch
-
-    u = np.repeat(U_SCARA, 8 if progress else 2, axis=0)
-    options = _half_stopping()
-    monkeypatch.setattr(compiled_sweep, "BLOCK_CALL", 37)  # (several blocks per thread)
-    runs = {}
-    for parallel in (False, True):
-        monkeypatch.setattr(compiled_batch, "parallel_pays", lambda size, keep: parallel)
-        runs[parallel] = dynalab.sweep(Scara(), (0, 10), u=u, options=options,
-                                       backend="numba", progress=progress)
-    np.testing.assert_array_equal(runs[True].success, runs[False].success)
-    assert 0 < int(np.sum(~runs[True].success)) < len(u)
-    for i in range(len(u)):
-        a, b = runs[True][i], runs[False][i]
-        assert a.stats == b.stats and a.solution.message == b.solution.message, i
-        assert np.array_equal(a.t, b.t) and np.array_equal(a.x, b.x), i
-    if progress:
-        assert f"{len(u)}/{len(u)}" in capsys.readouterr().err
-
-
 def test_prange_sweep_equals_the_serial_one(monkeypatch):
     """The prange function (output "final", ends only) gives the serial one's numbers bit
     for bit, MaxSteps stops included."""

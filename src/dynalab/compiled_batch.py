@@ -137,11 +137,10 @@ def compile_later(model, solver, opts, tspan, u, ends_only: bool, seconds: float
 
 def compiled_sweep(model, method, tspan, X0, U, P, opts, progress, keep_steps=True,
                    backend="numba", parallel=True, signal=None, u_signal=None):
-    """The variants through the compiled sweep: a :class:`SweepResult`. Enough variants:
-    on every core where it pays (:func:`~dynalab.solvers.compiled_sweep.parallel_pays`;
-    never with ``parallel=False``: a cluster's chunk): only the ends kept
-    (``keep_steps=False``), over ``prange`` (with "auto", if that function is compiled
-    already), else in threads. ``signal``: the
+    """The variants through the compiled sweep: a :class:`SweepResult`. Only the ends
+    kept (``keep_steps=False``) and enough variants: over ``prange`` where it pays
+    (:func:`~dynalab.solvers.compiled_sweep.parallel_pays`; with "auto", if that function
+    is compiled already; never with ``parallel=False``: a cluster's chunk). ``signal``: the
     compiled form of ``u_signal``, a time-varying input every variant shares."""
     size, n = X0.shape
     settings = run_settings(method, opts, tspan, n, stacklevel=5)
@@ -150,7 +149,7 @@ def compiled_sweep(model, method, tspan, X0, U, P, opts, progress, keep_steps=Tr
     h_given = 0.0 if opts.InitialStep is None else float(opts.InitialStep)
     Uc = signal.params if signal is not None else np.empty((size, 0)) if U is None else U
     parallel = parallel and parallel_pays(size, keep_steps)
-    if backend == "auto" and not keep_steps:  # (rows kept: threads, no other function)
+    if backend == "auto":
         parallel = parallel and sweep_ready(block, parallel=True)
     if backend == "numba" and not sweep_ready(block, parallel and not keep_steps):
         _say_compiling(block)

@@ -283,7 +283,7 @@ def _from_disk(block: SweepBlock):
             if jit is None:
                 return None
             setattr(module, name, jit)
-        serial = compiled_cache.cached_jit(module, "run_block", nogil=True)
+        serial = compiled_cache.cached_jit(module, "run_block")
     except (OSError, ValueError, ImportError, AttributeError):
         return None
     if serial is None:
@@ -300,8 +300,7 @@ def _in_memory(block: SweepBlock) -> dict:
     for name in ("slope", "initial", "one"):
         namespace[name] = numba.njit(namespace[name], error_model="numpy", cache=False)
     return {"module": None, "namespace": namespace,
-            False: numba.njit(namespace["run_block"], error_model="numpy", cache=False,
-                              nogil=True)}
+            False: numba.njit(namespace["run_block"], error_model="numpy", cache=False)}
 
 
 def sweep_function(block: SweepBlock, parallel: bool = False):
@@ -342,9 +341,11 @@ def threads() -> int:
 
 
 def parallel_pays(size: int, keep_steps: bool) -> bool:
-    """Whether a sweep of ``size`` variants runs on every core (:func:`run_sweep`): more
-    than one thread, and at least :data:`PARALLEL_PER_THREAD` x 2 variants per thread
-    (the design's rule). ``keep_steps``: the same rule (the threads' share, not prange)."""
+    """Whether the ``prange`` function runs a sweep of ``size`` variants: only their ends
+    kept, more than one thread, and at least :data:`PARALLEL_PER_THREAD` x 2 variants per
+    thread (the design's rule)."""
+    if keep_steps:
+        return False
     count = threads()
     return count > 1 and size >= 2 * count * PARALLEL_PER_THREAD
 
@@ -373,14 +374,11 @@ def run_sweep(block: SweepBlock, X0, C, U, settings, times, h_given, keep_steps=
     parameters (``block.signal``)) through the compiled
     function (:data:`BLOCK_CALL` per call when ``bar`` shows the progress); ``settings``:
     :class:`.step_control.RunSettings`; ``h_given``: the option InitialStep (0.0: Octave's
-    automatic step); ``parallel``: on every core (:func:`threads`): the ``prange``
-    function with ``keep_steps=False``, else shares of the variants in threads (the
-    serial function releases the GIL); None: where :func:`parallel_pays`."""
+    automatic step); ``parallel``: the ``prange`` function (only with ``keep_steps=False``;
+    None: where :func:`parallel_pays`)."""
     if parallel is None:
         parallel = parallel_pays(len(X0), keep_steps)
-    # rows kept: the serial function (it releases the GIL) on shares of the variants in
-    # threads; only the ends: the prange function
-    threaded, parallel = bool(parallel and keep_steps), bool(parallel and not keep_steps)
+    parallel = bool(parallel and not keep_steps)
     jit = sweep_function(block, parallel)
     n, size = block.n, len(X0)
     atol = np.broadcast_to(np.asarray(settings.atol, dtype=float), (n,))
@@ -390,39 +388,24 @@ def run_sweep(block: SweepBlock, X0, C, U, settings, times, h_given, keep_steps=
               np.asarray(times, dtype=float), int(settings.max_attempts),
               int(settings.max_accepted), compiled.FIRST_ROWS if keep_steps else END_ROWS)
     entry = _SWEEPS[sweep_key(block)]
-
-    def part(bounds):
-        lo, hi = bounds
+    parts = []
+    # (one call unless a progress bar is shown: no copy of the rows to join the parts)
+    per_call = BLOCK_CALL if bar is not None and bar.enabled else size
+    for lo in range(0, size, per_call):
+        hi = min(lo + per_call, size)
         arrays = [np.ascontiguousarray(a[lo:hi], dtype=float) for a in (X0, C)]
         # (a signal's parameters are every variant's)
         arrays.append(np.ascontiguousarray(U if block.signal is not None else U[lo:hi],
                                            dtype=float))
         if parallel:
             stats, ends = jit(*arrays, *shared)
-            return stats, ends, np.zeros(hi - lo + 1, dtype=np.int64), np.empty((0, 0))
-        return jit(*arrays, *shared, bool(keep_steps), 64 * (hi - lo) if keep_steps else 0)
-
-    # (one call, or one per thread, unless a progress bar is shown: no copy of the rows
-    # to join the parts)
-    count = threads() if threaded else 1
-    per_call = (BLOCK_CALL if bar is not None and bar.enabled
-                else max(1, -(-size // count)))
-    bounds = [(lo, min(lo + per_call, size)) for lo in range(0, size, per_call)]
-    parts = []
-    if threaded and len(bounds) > 1:
-        import concurrent.futures
-
-        # (numba compiles under its own lock: a first call from two threads compiles once)
-        with concurrent.futures.ThreadPoolExecutor(count) as pool:
-            for (_lo, hi), done in zip(bounds, pool.map(part, bounds)):
-                parts.append(done)
-                if bar is not None:
-                    bar.update(hi)
-    else:
-        for lo_hi in bounds:
-            parts.append(part(lo_hi))
-            if bar is not None:
-                bar.update(lo_hi[1])
+            parts.append((stats, ends, np.zeros(hi - lo + 1, dtype=np.int64),
+                          np.empty((0, 0))))
+        else:
+            parts.append(jit(*arrays, *shared, bool(keep_steps),
+                             64 * (hi - lo) if keep_steps else 0))
+        if bar is not None:
+            bar.update(hi)
     entry["ran"].add(parallel)
     # tag what numba saved (once): this function's files, and the loop's, compiled as
     # its callee
