@@ -51,7 +51,7 @@ PARALLEL_PER_THREAD = 64
 
 _SWEEPS: dict = {}
 _ENTRIES: dict = {}       # sweep_key -> the disk cache's entry name (hashing: once)
-_LOCK = threading.RLock()  # (a background compile and the sweep share _SWEEPS)
+_LOCK = threading.RLock()  # (sweeps in threads of the user's share _SWEEPS)
 
 
 @dataclass(frozen=True)
@@ -307,8 +307,8 @@ def sweep_function(block: SweepBlock, parallel: bool = False):
     """The ``numba.njit`` block function of this configuration (``parallel``: the
     ``prange`` one, ends only), made once per process: from the verified disk cache
     (:mod:`.compiled_cache`; compiled and saved there at its first call if it is not
-    there), in memory where the cache cannot be used. Thread-safe (a sweep may compile
-    one in the background)."""
+    there), in memory where the cache cannot be used. Thread-safe (sweeps in threads of
+    the user's; the background compile is a process of its own)."""
     key = sweep_key(block)
     with _LOCK:
         entry = _SWEEPS.get(key)
