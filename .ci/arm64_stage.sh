@@ -50,7 +50,8 @@ logs=$(mktemp -d)
 apt=()
 [ "$with_octave" = 1 ] && apt+=(octave octave-control)
 [ "$with_debian" = 1 ] && apt+=(python3-numpy python3-scipy python3-matplotlib python3-sympy python3-pytest
-                                python3-pytest-xdist python3-dask python3-distributed python3-tqdm)
+                                python3-pytest-xdist python3-dask python3-distributed python3-tqdm
+                                python3-numba)
 
 times=()
 failed=()
@@ -124,7 +125,8 @@ suite() {
 suite_debian() {
     local env=(env MPLBACKEND=Agg DYNALAB_CACHE_DIR=/tmp/dynalab-ci-cache-deb PYTHON=/usr/bin/python3
                DYNALAB_TEST_TIME_FACTOR="${ARM64_TIME_FACTOR:-30}" DYNALAB_REQUIRE_DASK=1
-               DYNALAB_VENV=/opt/dynalab-ci-debvenv DYNALAB_VENV_FLAGS=--system-site-packages)
+               DYNALAB_VENV=/opt/dynalab-ci-debvenv DYNALAB_VENV_FLAGS=--system-site-packages
+               DYNALAB_REQUIRE_NUMBA=1)
     [ "$with_octave" = 1 ] && env+=(DYNALAB_REQUIRE_OCTAVE=1)
     inside rm -rf /opt/dynalab-ci-debvenv /tmp/dynalab-ci-cache-deb
     run_pytest "$logs/suite-debian.log" "${env[@]}" sh dl test -q -p no:cacheprovider "${pytest_args[@]}"

@@ -29,7 +29,7 @@ from .i18n import _
 from .cli_outputs import finish_outputs, plot_figures
 from .cli_text import numbers_text, run_summary, scenario_line
 
-__all__ = ["add_control_flags", "run_control", "show_linear", "plot_extras", "write_csv",
+__all__ = ["add_control_flags", "run_control", "control_scenario", "show_linear", "plot_extras", "write_csv",
            "CONTROL_FLAGS", "EQUILIBRIUM_TOL"]
 
 #: The flags that only mean something with --control.
@@ -79,6 +79,12 @@ def check_control_flags(args) -> None:
     if getattr(args, "check", False):
         raise CliError(_("--check cannot be used with --control (a closed loop is not rerun "
                          "tighter); remove it, or tighten with --reltol"))
+
+
+def control_scenario(args):
+    """The scenario of ``--control`` (``run``, ``sweep``), every flag checked."""
+    check_control_flags(args)
+    return _build(args)
 
 
 def _build(args):

@@ -8,7 +8,9 @@ size x N variants, variant ``g * N + k`` is sample ``k`` of grid point ``g``. Th
 run through :func:`dynalab.sweep` (here, ``--local`` or ``--client ADDR``: the same
 numbers) and the tables and the figure land in ``--out``: ``final.csv`` (one row per
 variant) or ``summary.csv`` and ``summary.png`` (the quantile bands), ``--format parquet``
-for the tables, ``--store`` to keep every run in ``OUT/runs/``.
+for the tables, ``--store`` to keep every run in ``OUT/runs/``. ``--control NAME`` (with
+``--track``, ``--umax``, ``--Ts``, as ``dynalab run`` takes them) runs a ready closed-loop
+scenario's controller, designed once on the nominal model, on every variant: its robustness.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import numpy as np
 from .cli_common import (CliError, add_option_flags, check_out_folder, input_from_args,
                          model_from_args, one_line, options_from_args, time_and_state,
                          u_count_error, wrote_line)
+from .cli_control import add_control_flags, check_control_flags, control_scenario
 from .i18n import _, ngettext
 
 __all__ = ["add_sweep_parser", "cmd_sweep", "parse_vary", "parse_times", "parse_quantiles"]
@@ -45,9 +48,10 @@ def add_sweep_parser(sub) -> None:
                                      "Dask cluster. Exit code 0: done; 1: some variants "
                                      "failed (the others are written); 2: an error."))
     p.add_argument("model", help=_(MODEL_HELP))
-    p.add_argument("--t", default="0,10", help=_("time span t0,tf (s), default 0,10"))
+    p.add_argument("--t", help=_("time span t0,tf (s), default 0,10 (with --control: the "
+                                 "scenario's span)"))
     p.add_argument("--x0", help=_("initial state, comma-separated, in state order (default: "
-                                  "the model's)"))
+                                  "the model's, or the scenario's with --control)"))
     p.add_argument("--u", help=_("input: numbers '3,2,0,30' or expressions of t and the "
                                  "states, e.g. '0.02*sin(2*pi*t)'"))
     p.add_argument("--set", action="append", metavar=_("NAME=VALUE"),
@@ -72,6 +76,7 @@ def add_sweep_parser(sub) -> None:
                    .format(n=DEFAULT_CHUNK))
     p.add_argument("--solver", default="ode45", choices=("ode45", "ode23"),
                    help=_("ode45 (default) or ode23"))
+    add_control_flags(p)  # a closed loop's variants: the robustness of its controller
     add_option_flags(p)
     p.add_argument("--output", default="summary", choices=("summary", "final"),
                    help=_("summary (default): mean, std and quantiles on a time grid; "
@@ -156,6 +161,9 @@ def _randoms(args, model, x0, u):
         if where == "params":
             params[key] = distribution
             continue
+        if where == "u" and args.control is not None:
+            raise CliError(_("--sample {text!r}: u[{i}] cannot be sampled with --control (the "
+                             "controller computes the input)").format(text=text, i=key))
         values, size, flag = (x0, model.n_states, "x0") if where == "x0" else (u, model.n_inputs,
                                                                                "u")
         if where == "u" and values is None and not callable(model.default_u):
@@ -170,12 +178,16 @@ def _randoms(args, model, x0, u):
     return params, x0, u
 
 
-def _variants(args, model):
-    """Everything sweep needs from the flags: x0, u, params, n and seed (checked)."""
+def _variants(args, model, scn=None):
+    """Everything sweep needs from the flags: x0, u, params, n and seed (checked); with
+    ``scn`` (``--control``), its initial state and controller."""
     from .ensembles.sampling import fresh_seed
 
-    _tspan, x0 = time_and_state(args, model)
-    u = input_from_args(model, args.u)
+    if scn is not None:
+        x0, u = list(scn.x0), scn.controller
+    else:
+        _tspan, x0 = time_and_state(args, model)
+        u = input_from_args(model, args.u)
     if isinstance(u, np.ndarray):
         if u.size != model.n_inputs:
             raise CliError(u_count_error(model, u.size))
@@ -229,9 +241,12 @@ def cmd_sweep(args) -> int:
     from . import sweep
 
     _check_before_running(args)
-    model = model_from_args(args.model, args.set)
-    tspan, _x0 = time_and_state(args, model)
-    x0, u, params, n, seed = _variants(args, model)
+    check_control_flags(args)
+    scn = None if args.control is None else control_scenario(args)
+    model = model_from_args(args.model, args.set) if scn is None else scn.model
+    tspan = time_and_state(args, model)[0] if scn is None else scn.tspan
+    tspan = (0.0, 10.0) if tspan is None else tspan
+    x0, u, params, n, seed = _variants(args, model, scn)
     output = "final"
     if args.output == "summary":
         output = _summary_output(args, tspan)
@@ -250,7 +265,7 @@ def cmd_sweep(args) -> int:
         warnings.simplefilter("ignore", SolverWarning)  # the failures: one line below
         try:
             result = sweep(model, tspan, x0=x0, u=u, params=params or None,
-                           solver=args.solver, options=options_from_args(args), n=n,
+                           solver=args.solver, options=_options(args, scn), n=n,
                            seed=seed, chunk=args.chunk, output=output, client=client,
                            store=store)
         except ImportError as exc:
@@ -259,6 +274,14 @@ def cmd_sweep(args) -> int:
     lines = _write(args, result)
     size = n if n is not None else (len(next(iter(params.values()))) if params else 1)
     return _report(result, lines, store, size)
+
+
+def _options(args, scn):
+    """The solver flags' options (a scenario's own when none is given)."""
+    options = options_from_args(args)
+    if scn is not None and scn.options is not None and not list(options.items()):
+        return scn.options
+    return options
 
 
 def _summary_output(args, tspan):
