@@ -29,8 +29,8 @@ from .i18n import _
 from .cli_outputs import finish_outputs, plot_figures
 from .cli_text import numbers_text, run_summary, scenario_line
 
-__all__ = ["add_control_flags", "run_control", "control_scenario", "show_linear", "plot_extras", "write_csv",
-           "CONTROL_FLAGS", "EQUILIBRIUM_TOL"]
+__all__ = ["add_control_flags", "run_control", "control_scenario", "show_linear",
+           "plot_extras", "write_csv", "CONTROL_FLAGS", "EQUILIBRIUM_TOL"]
 
 #: The flags that only mean something with --control.
 CONTROL_FLAGS = ("track", "umax", "Ts")
@@ -82,9 +82,10 @@ def check_control_flags(args) -> None:
 
 
 def control_scenario(args):
-    """The scenario of ``--control`` (``run``, ``sweep``), every flag checked."""
+    """The scenario of ``--control`` (``sweep``), every flag checked; None without
+    ``--control`` (then ``--track``, ``--umax``, ``--Ts`` are refused)."""
     check_control_flags(args)
-    return _build(args)
+    return None if args.control is None else _build(args)
 
 
 def _build(args):

@@ -24,7 +24,7 @@ import numpy as np
 from .cli_common import (CliError, add_option_flags, check_out_folder, input_from_args,
                          model_from_args, one_line, options_from_args, time_and_state,
                          u_count_error, wrote_line)
-from .cli_control import add_control_flags, check_control_flags, control_scenario
+from .cli_control import add_control_flags, control_scenario
 from .i18n import _, ngettext
 
 __all__ = ["add_sweep_parser", "cmd_sweep", "parse_vary", "parse_times", "parse_quantiles"]
@@ -241,8 +241,7 @@ def cmd_sweep(args) -> int:
     from . import sweep
 
     _check_before_running(args)
-    check_control_flags(args)
-    scn = None if args.control is None else control_scenario(args)
+    scn = control_scenario(args)  # (None without --control)
     model = model_from_args(args.model, args.set) if scn is None else scn.model
     tspan = time_and_state(args, model)[0] if scn is None else scn.tspan
     tspan = (0.0, 10.0) if tspan is None else tspan
