@@ -321,6 +321,21 @@ def require_numba():
     return numba
 
 
+def reload_in_process_crashes() -> bool:
+    """Whether calling a compiled loop loaded from the disk cache crashes in a process that
+    already compiled the same loop: numba older than 0.57 on aarch64 (Debian 12's 0.56.4,
+    measured in the arm64 stand-in, 2026-12-17: a segmentation fault at the call; a new
+    process loads and runs it fine). dynalab keeps one loop per configuration and process
+    (``compiled.compiled_loop``), so only tests meet it: the ones that stand in for a new
+    process with ``compiled.clear_loops()`` skip that step there."""
+    import platform
+
+    import numba
+
+    major, minor = (int(part) for part in numba.__version__.split(".")[:2])
+    return platform.machine().lower() in ("aarch64", "arm64") and (major, minor) < (0, 57)
+
+
 def pyarrow_usable() -> bool:
     """pyarrow imports (it may be installed yet broken: PyPI's builds for NumPy 2 under
     Debian 12's NumPy 1.24)."""

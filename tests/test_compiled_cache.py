@@ -27,7 +27,8 @@ import pytest
 
 import dynalab
 from dynalab.solvers import compiled, compiled_cache
-from helpers import COLD_RUN, assert_cold_run_without_numba, require_numba
+from helpers import (COLD_RUN, assert_cold_run_without_numba, reload_in_process_crashes,
+                     require_numba)
 
 SRC = str(Path(__file__).resolve().parent.parent / "src")
 SCARA = dict(u=[3, 2, 0, 30])
@@ -172,6 +173,9 @@ def _run_here(cache, monkeypatch) -> tuple:
 
 
 def test_copy_with_its_tags_loads(source_cache, tmp_path, monkeypatch):
+    if reload_in_process_crashes():  # (test_second_process_loads_without_compiling: a new one)
+        pytest.skip("this numba crashes running a cached loop loaded again in one process "
+                    "(numba < 0.57 on aarch64: helpers.reload_in_process_crashes)")
     cache, *_rest = _copy(source_cache, tmp_path)
     assert _run_here(cache, monkeypatch)[1:] == (1, 0)
 

@@ -26,7 +26,8 @@ from dynalab.solvers.compiled_signals import compiled_input
 from dynalab.solvers.kernel_ir import NotCompilable
 from dynalab.solvers.loop_choice import LOOP_METHODS
 from dynalab.solvers.numba_kernel import module_globals
-from helpers import SCARA_TAU, compiled_loops_of_this_module, export_and_run, require_numba
+from helpers import (SCARA_TAU, compiled_loops_of_this_module, export_and_run,
+                     reload_in_process_crashes, require_numba)
 
 _KEPT: dict = {}
 
@@ -191,6 +192,8 @@ def test_other_parameters_reuse_the_loop_and_auto_takes_it():
     a = dynalab.simulate("furuta", (0, 4), u=u, backend="python")
     b = dynalab.simulate("furuta", (0, 4), u=u)  # "auto": numba imported, loop in memory
     _compare("furuta other pulse, auto", a, b)
+    if reload_in_process_crashes():
+        return  # (numba < 0.57 on aarch64 crashes on it: helpers.reload_in_process_crashes)
     loops = compiled.clear_loops()  # (as a new process: the loop only in the disk cache)
     try:
         assert compiled.compiled_ready(method, 4, False, False, spec[0],

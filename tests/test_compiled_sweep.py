@@ -230,7 +230,11 @@ def test_prange_sweep_equals_the_serial_one(monkeypatch):
     """The prange function (output "final", ends only) gives the serial one's numbers bit
     for bit, MaxSteps stops included."""
     from dynalab import compiled_batch
+    from dynalab.solvers.compiled_sweep import parallel_supported
 
+    if not parallel_supported():
+        pytest.skip("this numba crashes in prange code here (numba < 0.57 on aarch64: "
+                    "compiled_sweep.parallel_supported); sweeps run the serial function")
     u = np.repeat(U_SCARA, 8, axis=0)  # 320 variants: one chunk
     options = _half_stopping()
     runs = {}
@@ -242,3 +246,23 @@ def test_prange_sweep_equals_the_serial_one(monkeypatch):
         np.testing.assert_array_equal(getattr(runs[True], key), getattr(runs[False], key))
     assert list(runs[True].messages) == list(runs[False].messages)
     assert 0 < int(np.sum(~runs[True].success)) < len(u)
+
+
+@pytest.mark.parametrize("machine, version, supported", [
+    ("aarch64", "0.56.4", False), ("aarch64", "0.57.0", True), ("aarch64", "0.68.1", True),
+    ("x86_64", "0.56.4", True), ("arm64", "0.56.4", False)])
+def test_prange_only_where_this_numba_runs_it(monkeypatch, machine, version, supported):
+    """Debian 12's numba 0.56.4 segfaults in the prange sweep on aarch64 (measured in the
+    arm64 stand-in): there the sweep never picks it, and the serial function runs."""
+    import platform
+
+    import numba
+
+    from dynalab.solvers import compiled_sweep
+
+    monkeypatch.setattr(platform, "machine", lambda: machine)
+    monkeypatch.setattr(numba, "__version__", version)
+    assert compiled_sweep.parallel_supported() is supported
+    monkeypatch.setattr(compiled_sweep, "threads", lambda: 4)
+    assert compiled_sweep.parallel_pays(10_000, keep_steps=False) is supported
+    assert compiled_sweep.parallel_pays(10_000, keep_steps=True) is False

@@ -89,7 +89,9 @@ def test_a_later_session_loads_the_sweep_without_compiling(warm):
         from dynalab.options import OdeOptions
         from dynalab.models import Scara
         block = sweep_block(Scara(), LOOP_METHODS["ode45"], OdeOptions(), False)
-        print(compiled_sweep.sweep_cached(block), compiled_sweep.sweep_cached(block, True))
+        supported = compiled_sweep.parallel_supported()
+        print(compiled_sweep.sweep_cached(block), compiled_sweep.sweep_cached(block, True),
+              supported)
         for backend in ("auto", "numba"):  # (one chunk of 600: the prange function)
             got = dynalab.sweep("scara", (0, 2), backend=backend, **dict(KW, chunk=None))
             print(backend, np.array_equal(got.x_final, python.x_final),
@@ -99,14 +101,18 @@ def test_a_later_session_loads_the_sweep_without_compiling(warm):
         one = dynalab.simulate("scara", (0, 2), u=[3, 1, 0, 20], backend="python")
         print(whole[1].solution.loop, np.array_equal(whole[1].x, one.x))
         entry = compiled_sweep.clear_sweeps()[compiled_sweep.sweep_key(block)]
-        for fn in (entry[False], entry[True]):
+        for fn in [entry[False]] + ([entry[True]] if supported else []):
             print(sum(fn.stats.cache_hits.values()), sum(fn.stats.cache_misses.values()))
         """, warm)
     lines = _lines(run)
-    assert lines[0] == "True True"                 # serial and prange, verified on disk
+    serial, prange, supported = lines[0].split()
+    # serial and prange verified on disk (prange where this numba runs it:
+    # compiled_sweep.parallel_supported, not numba 0.56 on aarch64)
+    assert serial == "True" and prange == supported
     assert lines[1:3] == ["auto True True", "numba True True"]
     assert lines[3] == "compiled True"             # rows kept too: the serial function
-    assert lines[4:6] == ["1 0", "1 0"]            # loaded, never compiled
+    counters = [line for line in lines[4:] if line]
+    assert counters == ["1 0"] * (2 if supported == "True" else 1)  # loaded, never compiled
     assert "compiling" not in run.stderr
 
 

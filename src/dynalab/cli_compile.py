@@ -151,12 +151,14 @@ def _sweep_one(name: str, model, solver: str, check: bool) -> tuple:
     from ._validation import check_options
     from .compiled_batch import sweep_block
     from .solvers import background_compile, compiled_cache
-    from .solvers.compiled_sweep import sweep_cached, sweep_entry
+    from .solvers.compiled_sweep import parallel_supported, sweep_cached, sweep_entry
     from .solvers.loop_choice import LOOP_METHODS
 
     block = sweep_block(model, LOOP_METHODS[solver], check_options(None), False)
     entry = sweep_entry(block)
-    cached = sweep_cached(block) and sweep_cached(block, parallel=True)
+    # (the prange function too, where this numba runs it: compiled_sweep.parallel_supported)
+    both = parallel_supported()
+    cached = sweep_cached(block) and (not both or sweep_cached(block, parallel=True))
     size = f"{compiled_cache.cached_bytes(entry) / 1024:.0f}"
     if check:
         line = (_("{model} {solver} sweep: cached ({size} kB)") if cached
@@ -169,7 +171,7 @@ def _sweep_one(name: str, model, solver: str, check: bool) -> tuple:
         return _("{model} {solver} sweep: failed: {reason}").format(
             model=name, solver=solver, reason=one_line(exc)), False
     seconds = time.perf_counter() - start
-    if not (sweep_cached(block) and sweep_cached(block, parallel=True)):
+    if not (sweep_cached(block) and (not both or sweep_cached(block, parallel=True))):
         return _("{model} {solver} sweep: compiled in {seconds:.1f} s, in memory only (the "
                  "cache folder cannot be used)").format(model=name, solver=solver,
                                                         seconds=seconds), False

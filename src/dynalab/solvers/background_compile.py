@@ -103,7 +103,7 @@ def compile_sweep(model, solver: str, opts, explicit: bool, ends_only: bool,
 
     from ..compiled_batch import compiled_signal, sweep_block, variant_constants
     from ..signals import as_input
-    from .compiled_sweep import run_sweep
+    from .compiled_sweep import parallel_supported, run_sweep
     from .loop_choice import LOOP_METHODS, choose_loop
     from .step_control import run_settings
 
@@ -121,7 +121,7 @@ def compile_sweep(model, solver: str, opts, explicit: bool, ends_only: bool,
     u = compiled_u.params if compiled_u is not None else np.zeros((1, model.n_inputs))
     h_given = 0.0 if opts.InitialStep is None else float(opts.InitialStep)
     with np.errstate(all="ignore"):
-        for parallel in (False, True) if ends_only else (False,):
+        for parallel in (False, True) if ends_only and parallel_supported() else (False,):
             run_sweep(block, x0, variant_constants(model, {}, 1), u, settings, times, h_given,
                       keep_steps=False, parallel=parallel)
 

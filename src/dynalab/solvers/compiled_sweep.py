@@ -39,7 +39,8 @@ from .store import stored_stages
 __all__ = ["SweepBlock", "sweep_key", "sweep_ready", "sweep_cached", "sweep_entry",
            "sweep_function", "sweep_source",
            "initial_step_source", "run_sweep", "clear_sweeps", "restore_sweeps",
-           "BLOCK_CALL", "BlockRun", "threads", "parallel_pays", "PARALLEL_PER_THREAD"]
+           "BLOCK_CALL", "BlockRun", "threads", "parallel_pays", "parallel_supported",
+           "PARALLEL_PER_THREAD"]
 
 #: Variants per call of the compiled function when the progress is shown (updated between
 #: calls; else one call for all).
@@ -340,11 +341,27 @@ def threads() -> int:
     return max(1, min(numba.get_num_threads(), cores or 1))
 
 
+def parallel_supported() -> bool:
+    """Whether this numba runs the ``prange`` function here: not numba older than 0.57 on
+    aarch64. Debian 12's python3-numba 0.56.4 (the Raspberry Pi OS path) crashes in the
+    ``prange`` sweep on aarch64 (a segmentation fault at its first call, in a fresh process:
+    measured in the arm64 stand-in, 2026-12-17); PyPI's 0.68 runs it there. Where it is not
+    supported, the sweep runs the serial compiled function: the same numbers."""
+    import platform
+
+    import numba
+
+    if platform.machine().lower() not in ("aarch64", "arm64"):
+        return True
+    major, minor = (int(part) for part in numba.__version__.split(".")[:2])
+    return (major, minor) >= (0, 57)
+
+
 def parallel_pays(size: int, keep_steps: bool) -> bool:
     """Whether the ``prange`` function runs a sweep of ``size`` variants: only their ends
     kept, more than one thread, and at least :data:`PARALLEL_PER_THREAD` x 2 variants per
-    thread (the design's rule)."""
-    if keep_steps:
+    thread (the design's rule), where this numba runs it (:func:`parallel_supported`)."""
+    if keep_steps or not parallel_supported():
         return False
     count = threads()
     return count > 1 and size >= 2 * count * PARALLEL_PER_THREAD
