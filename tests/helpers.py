@@ -321,6 +321,21 @@ def require_numba():
     return numba
 
 
+def require_distributed():
+    """Dask's ``distributed``, imported; the test skips when it is not installed, and fails
+    instead when ``DYNALAB_REQUIRE_DASK=1`` (CI: a missing Dask must not pass as a skip)."""
+    import pytest
+
+    try:
+        import distributed
+    except ImportError:
+        msg = "distributed (Dask) is not installed"
+        if os.environ.get("DYNALAB_REQUIRE_DASK", "").strip() not in ("", "0"):
+            pytest.fail(msg + " but DYNALAB_REQUIRE_DASK=1", pytrace=False)
+        pytest.skip(msg)
+    return distributed
+
+
 def reload_in_process_crashes() -> bool:
     """Whether calling a compiled loop loaded from the disk cache crashes in a process that
     already compiled the same loop: numba older than 0.57 on aarch64 (Debian 12's 0.56.4,

@@ -9,7 +9,6 @@ subprocesses.
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import re
 import subprocess
@@ -19,7 +18,7 @@ import numpy as np
 import pytest
 
 import dynalab
-from helpers import pyarrow_usable
+from helpers import pyarrow_usable, require_distributed
 from dynalab import cli, dist
 from dynalab.cli_sweep import parse_quantiles, parse_times
 from dynalab.ensembles.sample_text import parse_sample
@@ -257,11 +256,7 @@ def test_spanish_from_the_environment(tmp_path):
 
 
 def test_local_cluster_equals_the_local_run(tmp_path, capsys):
-    if importlib.util.find_spec("distributed") is None:
-        if os.environ.get("DYNALAB_REQUIRE_DASK", "").strip() not in ("", "0"):
-            pytest.fail("distributed (Dask) is not installed but DYNALAB_REQUIRE_DASK=1",
-                        pytrace=False)
-        pytest.skip("distributed (Dask) is not installed")
+    require_distributed()
     flags = [*BASE, "--sample", "m1=normal(15,1)", "-n", "6", "--seed", "5", "--chunk", "3"]
     assert _run(capsys, *flags, "--out", str(tmp_path / "here"))[0] == 0
     assert _run(capsys, *flags, "--local", "--out", str(tmp_path / "cluster"))[0] == 0

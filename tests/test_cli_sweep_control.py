@@ -9,15 +9,13 @@ physics of the design (the LQR brings the pendulum up: ``th1 -> 0``).
 
 from __future__ import annotations
 
-import importlib.util
-import os
-
 import numpy as np
 import pytest
 
 import dynalab
 from dynalab import cli, dist
 from dynalab.control.scenarios import scenario
+from helpers import require_distributed
 from dynalab.models import get_model
 
 M1 = get_model("furuta").params["m1"]  # kg, the pendulum's mass
@@ -107,11 +105,7 @@ def test_spanish_refusal(tmp_path, capsys):
 
 
 def test_local_cluster_runs_the_controller_on_the_workers(tmp_path, capsys):
-    if importlib.util.find_spec("distributed") is None:
-        if os.environ.get("DYNALAB_REQUIRE_DASK", "").strip() not in ("", "0"):
-            pytest.fail("distributed (Dask) is not installed but DYNALAB_REQUIRE_DASK=1",
-                        pytrace=False)
-        pytest.skip("distributed (Dask) is not installed")
+    require_distributed()
     flags = [*BASE, "--output", "final", "--chunk", "2"]
     assert _run(capsys, *flags, "--out", str(tmp_path / "here"))[0] == 0
     assert _run(capsys, *flags, "--local", "--out", str(tmp_path / "cluster"))[0] == 0

@@ -24,23 +24,12 @@ from dynalab.ensembles.chunks import PILOT, chunk_bounds, guided_bounds
 from dynalab.i18n import language
 from dynalab.models import Scara
 
-from helpers import EXAMPLES, derived_double_pendulum
+from helpers import EXAMPLES, derived_double_pendulum, require_distributed
 
 N = 40
 U_SCARA = [dist.normal(3.0, 0.2), 2.0, 0.0, 30.0]
 SAMPLED = {"m1": dist.normal(15.0, 1.5), "B1": dist.uniform(0.4, 0.6)}
 TSPAN = (0, 0.3)
-
-
-def _require_distributed():
-    try:
-        import distributed
-    except ImportError:
-        msg = "distributed (Dask) is not installed"
-        if os.environ.get("DYNALAB_REQUIRE_DASK", "").strip() not in ("", "0"):
-            pytest.fail(msg + " but DYNALAB_REQUIRE_DASK=1", pytrace=False)
-        pytest.skip(msg)
-    return distributed
 
 
 def _local_cluster(distributed, workers):
@@ -52,7 +41,7 @@ def _local_cluster(distributed, workers):
 
 @pytest.fixture(scope="module")
 def client():
-    distributed = _require_distributed()
+    distributed = require_distributed()
     with _local_cluster(distributed, 2) as cluster, distributed.Client(cluster) as c:
         yield c
 
@@ -180,7 +169,7 @@ def test_model_file_model_on_workers(client):
 
 
 def test_client_local_starts_and_closes_its_cluster(scara_full):
-    _require_distributed()
+    require_distributed()
     _assert_final_equal(_scara(output="final", chunk=10, client="local"), scara_full)
 
 
@@ -196,7 +185,7 @@ def test_local_cluster_runs_without_what_only_a_dashboard_needs(scara_full):
     # client="local" starts this cluster: no profiler in the workers, no malloc trim
     # threshold set by Dask (unless this process has one), no work stealing, the event
     # loop checked every 0.5 s; BLAS still one thread per worker
-    distributed = _require_distributed()
+    distributed = require_distributed()
     with ens_distributed.local_cluster(2) as cluster, distributed.Client(cluster) as c:
         settings = c.run(_worker_settings)
         assert len(settings) == 2
@@ -214,7 +203,7 @@ def test_local_cluster_runs_without_what_only_a_dashboard_needs(scara_full):
 
 
 def test_seeds_reproducible_across_chunks_and_workers(client, scara_full):
-    distributed = _require_distributed()
+    distributed = require_distributed()
     with _local_cluster(distributed, 1) as one, distributed.Client(one) as alone:
         for workers in (client, alone):
             for chunk in (3, 8, None):
@@ -314,7 +303,7 @@ def _free_port():
 
 
 def test_address_where_nothing_listens_one_line(monkeypatch):
-    _require_distributed()
+    require_distributed()
     monkeypatch.setattr(ens_distributed, "CONNECT_TIMEOUT", 1.0)
     address = f"tcp://127.0.0.1:{_free_port()}"
     with pytest.raises(OSError, match="no Dask scheduler answered") as err:
@@ -347,7 +336,7 @@ def test_generated_models_pickle_into_a_fresh_interpreter(which, tmp_path):
     is): the model is made again from its definition and runs the same steps."""
     import subprocess
 
-    _require_distributed()
+    require_distributed()
     import cloudpickle  # distributed's own dependency
 
     from dynalab.symbolic import load_model
@@ -394,7 +383,7 @@ def _always_killing(res):
 
 
 def test_chunk_that_keeps_failing_stops_with_one_line():
-    distributed = _require_distributed()
+    distributed = require_distributed()
     import dask
 
     # the scheduler gives up on a task after one death (the default is 3)
