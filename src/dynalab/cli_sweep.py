@@ -264,7 +264,7 @@ def cmd_sweep(args) -> int:
         warnings.simplefilter("ignore", SolverWarning)  # the failures: one line below
         try:
             result = sweep(model, tspan, x0=x0, u=u, params=params or None,
-                           solver=args.solver, options=_options(args, scn), n=n,
+                           solver=args.solver, options=options_from_args(args), n=n,
                            seed=seed, chunk=args.chunk, output=output, client=client,
                            store=store)
         except ImportError as exc:
@@ -273,14 +273,6 @@ def cmd_sweep(args) -> int:
     lines = _write(args, result)
     size = n if n is not None else (len(next(iter(params.values()))) if params else 1)
     return _report(result, lines, store, size)
-
-
-def _options(args, scn):
-    """The solver flags' options (a scenario's own when none is given)."""
-    options = options_from_args(args)
-    if scn is not None and scn.options is not None and not list(options.items()):
-        return scn.options
-    return options
 
 
 def _summary_output(args, tspan):
