@@ -108,11 +108,15 @@ def test_full_is_chunked_on_a_cluster_and_equal(client):
 
 
 def test_chunks_sized_from_the_pilot_by_hand():
-    # 0.01 s a variant, 2 workers: at most 25 variants (0.25 s), at least 10 (0.1 s), each
+    # 0.01 s a variant, 2 workers: at most 100 variants (1 s), at least 10 (0.1 s), each
     # a quarter of those left: ceil(100/4) = 25, ceil(75/4) = 19, 14, 11, then 10, 10 and
     # the last 11 (10 would leave 1, below the floor)
     assert guided_bounds(0, 100, 0.01, 2, keeps_steps=False) == [
         (0, 25), (25, 44), (44, 58), (58, 69), (69, 79), (79, 89), (89, 100)]
+    # 1000 of them: the cap while a quarter is more (seven of 100, down to 400 left), then
+    # ceil(300/4) = 75, 57, 42, 32, 24, 18, 13, 10, 10 and the last 19
+    sizes = [stop - start for start, stop in guided_bounds(0, 1000, 0.01, 2, keeps_steps=False)]
+    assert sizes == [100] * 7 + [75, 57, 42, 32, 24, 18, 13, 10, 10, 19]
     # outputs that keep every step: 4096 variants at most, whatever the time
     assert guided_bounds(0, 20_000, 1e-6, 1, keeps_steps=True)[0] == (0, 4096)
     # a slow model (1 s a variant): one variant a chunk; a sweep too small to split: one

@@ -220,7 +220,7 @@ def sweep(model, tspan, x0=None, u=None, params: Mapping[str, Any] | None = None
         address (``"tcp://HOST:8786"``, ``docs/cluster.md``), connected within
         ``CONNECT_TIMEOUT`` (10) s. The same numbers as here, variant by variant, bit for
         bit. With ``chunk=None``: output "full" in 16 chunks (at least 256 variants
-        each); "final" and callables in chunks of 0.25 s down to 0.1 s of work each, the
+        each); "final" and callables in chunks of 1 s down to 0.1 s of work each, the
         smaller last (timed on the first 512 variants, run here). A worker lost mid-sweep has its chunks run again; a chunk
         that keeps failing stops the sweep with one line naming it. Needs
         ``pip install "dynalab[cluster]"``.
