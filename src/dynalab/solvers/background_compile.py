@@ -17,8 +17,9 @@ disk cache (:mod:`.compiled_cache`) and exits. The child:
   the options and whether the times are explicit; nothing is read from a file.
 
 ``DYNALAB_NO_BACKGROUND_COMPILE=1`` turns it off. At most one child per configuration
-per process (two processes sweeping at once may each start one: numba's files are then
-written twice, and the tags follow the last).
+per process. Two processes sweeping at once may each start one: the second child waits
+for the first's compile (:func:`.compiled_cache.compile_lock`), then loads its files
+from the cache instead of compiling and writing them again.
 
 Once the child has exited with success, the sweep's later chunks (and later sweeps of
 this process) take the compiled function from the disk cache: numba is imported then,
@@ -103,7 +104,8 @@ def compile_sweep(model, solver: str, opts, explicit: bool, ends_only: bool,
 
     from ..compiled_batch import compiled_signal, sweep_block, variant_constants
     from ..signals import as_input
-    from .compiled_sweep import parallel_supported, run_sweep
+    from . import compiled_cache
+    from .compiled_sweep import parallel_supported, run_sweep, sweep_entry
     from .loop_choice import LOOP_METHODS, choose_loop
     from .step_control import run_settings
 
@@ -120,7 +122,8 @@ def compile_sweep(model, solver: str, opts, explicit: bool, ends_only: bool,
     x0 = np.asarray(model.default_x0, dtype=float)[None, :]
     u = compiled_u.params if compiled_u is not None else np.zeros((1, model.n_inputs))
     h_given = 0.0 if opts.InitialStep is None else float(opts.InitialStep)
-    with np.errstate(all="ignore"):
+    # (one compile of an entry at a time: a second process waits, then loads it)
+    with compiled_cache.compile_lock(sweep_entry(block)), np.errstate(all="ignore"):
         for parallel in (False, True) if ends_only and parallel_supported() else (False,):
             run_sweep(block, x0, variant_constants(model, {}, 1), u, settings, times, h_given,
                       keep_steps=False, parallel=parallel)

@@ -25,13 +25,14 @@ the loop is compiled in memory: a solve never fails because of the cache.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 
 from . import code_cache
 
 __all__ = ["SUBFOLDER", "entry_for", "folder", "verified", "load", "load_module",
-           "cached_jit", "after_first_call", "entry_files", "cached_bytes"]
+           "cached_jit", "after_first_call", "entry_files", "cached_bytes", "compile_lock"]
 
 #: The folder inside dynalab's cache folder.
 SUBFOLDER = "numba"
@@ -89,6 +90,38 @@ def folder(create: bool = False):
     if not (code_cache.safe_folder(path, create) and code_cache.safe_folder(pycache, create)):
         return None
     return path
+
+
+@contextlib.contextmanager
+def compile_lock(entry: str):
+    """Held while this process compiles ``entry`` into the cache: another process that
+    compiles the same entry (a second sweep's background child, ``dynalab compile
+    --sweep``) waits here, then loads what this one wrote instead of compiling it again
+    and writing the same files under this one's tags.
+
+    An advisory ``flock`` on ``<cache>/numba/<entry>.lock``, so it is released when the
+    process ends, however it ends. No lock (nothing waits) where the cache cannot be used
+    or the system has no ``fcntl``."""
+    try:
+        import fcntl
+    except ImportError:  # (not POSIX: two compiles may overlap, as without the lock)
+        fcntl = None
+    path = folder(create=True)
+    fd = None
+    if path is not None and fcntl is not None:
+        try:
+            fd = os.open(os.path.join(path, entry + ".lock"),
+                         os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o600)
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        except OSError:  # (a lock that cannot be taken never stops a compile)
+            if fd is not None:
+                os.close(fd)
+            fd = None
+    try:
+        yield
+    finally:
+        if fd is not None:
+            os.close(fd)  # (closing releases the lock)
 
 
 def entry_files(path: str, entry: str) -> list:
