@@ -72,8 +72,9 @@ def add_sweep_parser(sub) -> None:
                               "(needs dynalab[cluster])"))
     where.add_argument("--local", action="store_true",
                        help=_("run on a Dask cluster of this computer's cores"))
-    p.add_argument("--chunk", type=int, help=_("variants per chunk (default {n})")
-                   .format(n=DEFAULT_CHUNK))
+    p.add_argument("--chunk", type=int,
+                   help=_("variants per chunk (default {n}; on a cluster with --output final, "
+                          "sized from a first chunk timed here)").format(n=DEFAULT_CHUNK))
     p.add_argument("--solver", default="ode45", choices=("ode45", "ode23"),
                    help=_("ode45 (default) or ode23"))
     add_control_flags(p)  # a closed loop's variants: the robustness of its controller
