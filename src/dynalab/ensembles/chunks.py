@@ -34,12 +34,12 @@ FULL_CHUNKS, FULL_CHUNK_MIN = 16, 256
 #: On a cluster, ``chunk=None`` and output "final" or a callable: chunks sized for at most
 #: CHUNK_SECONDS and at least FLOOR_SECONDS of work each (a Dask task costs milliseconds:
 #: many tiny tasks are Dask's known anti-pattern), from the time of a first chunk of PILOT
-#: variants run here (:func:`guided_bounds`).
-#: 1 s, not less: a chunk's loop has a fixed cost per step, so small chunks are slower per
-#: variant (SCARA: 20 us a variant in chunks of 512, 14 us in chunks of 20 000), and the pilot
-#: (512 variants, its fixed cost included) sees a variant about twice as slow as it runs in
-#: the large chunks. With 0.25 s, 10^5 SCARA variants on 2 workers reached 76-79 % parallel
-#: efficiency; with 1 s, 81-84 % (docs/ensembles-design.md).
+#: variants run here (:func:`guided_bounds`). 1 s, not less: a chunk's loop has a fixed
+#: cost per step, so small chunks are slower per variant (SCARA: 20 us a variant in chunks
+#: of 512, 14 us in chunks of 20 000), and the pilot (512 variants, that cost included)
+#: sees a variant about twice as slow as it runs in large chunks. With 0.25 s, 10^5 SCARA
+#: variants on 2 workers reached 76-79 % parallel efficiency; with 1 s, 78-84 %, median
+#: 82 % (docs/ensembles-design.md).
 CHUNK_SECONDS, FLOOR_SECONDS, PILOT = 1.0, 0.1, 512
 
 
