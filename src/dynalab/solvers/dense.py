@@ -13,7 +13,7 @@ import numpy as np
 from ..i18n import _
 from .tableaus import DP5_MIDPOINT_WEIGHTS
 
-__all__ = ["dp5_quartic", "hermite_cubic", "PiecewiseInterpolant"]
+__all__ = ["dp5_quartic", "quartic_basis", "hermite_cubic", "PiecewiseInterpolant"]
 
 
 def dp5_quartic(x_old, x_new, K, h, s):
@@ -39,7 +39,7 @@ def dp5_quartic(x_old, x_new, K, h, s):
     u_half = x_old + (h / 2) * np.matmul(DP5_MIDPOINT_WEIGHTS, K)
     # s: (m, k) points per step, or (k,) the same fractions in every step (Refine rows).
     s = np.asarray(s, dtype=float)
-    basis = _quartic_basis(s)  # (m, k, 5) or (k, 5)
+    basis = quartic_basis(s)  # (m, k, 5) or (k, 5)
     m, n = x_old.shape
     if basis.ndim == 2:
         # The same points in every step: one matrix product (k, 5) @ (5, m*n) for all steps.
@@ -64,7 +64,7 @@ def dp5_quartic(x_old, x_new, K, h, s):
 _BASIS_CACHE: dict = {}
 
 
-def _quartic_basis(s):
+def quartic_basis(s):
     """P0..P4 of the DP5 interpolant at ``s``, stacked on a last axis of 5."""
     key = s.tobytes() if s.ndim == 1 and s.size <= 16 else None
     if key is not None and key in _BASIS_CACHE:
