@@ -3,7 +3,10 @@
 Rows, all on the paper's SCARA run (ode45, default tolerances), interleaved rounds in one
 process, ratios against the Python loop of the same run:
 
-* ``simulate(backend="python")`` vs ``simulate(backend="numba")``;
+* ``simulate(backend="python")`` vs ``simulate(backend="numba")``, repeated on one model
+  object, after a sweep has compiled (or loaded) the sweep's function: the repeated call's
+  lane (``dynalab/simulate_lane.py``); target <= 3x the C limit (medians), and the same
+  numbers bit for bit;
 * the loop alone, with the arguments ``simulate`` hands it: the generated Python loop vs
   the compiled loop through its driver (tuples in, the rows out as bytes);
 * the C limit: ``c_limit.c`` built with ``cc -O2 -ffp-contract=off``, timed inside C
@@ -114,6 +117,12 @@ def compiled_bench(rounds, calls, tmp):
     box = _captured_loop_call()                      # (compiles the SCARA ode45 loop)
     compile_s = time.perf_counter() - start
     model = Scara()
+    # A repeated simulate runs the sweep's compiled function for its one variant
+    # (dynalab/simulate_lane.py): compiled (or loaded from the cache) here, as
+    # `dynalab compile scara --sweep` would.
+    start = time.perf_counter()
+    dynalab.sweep(model, TSPAN, u=np.array([U, U]), backend="numba", progress=False)
+    sweep_s = time.perf_counter() - start
     py_loop = fast.compiled_loop(*box["config"][:4], box["config"][4][0], False)
     kw_py = dict(box["kw"], ufun=None)
     driver = box["driver"]
@@ -127,6 +136,10 @@ def compiled_bench(rounds, calls, tmp):
     a, b = contenders["loop_python"](), contenders["loop_compiled"]()
     res["loops_equal"] = bool(b"".join(a[0]) == b"".join(b[0]) and a[1:4] == b[1:4])
     res["first_compile_s"] = compile_s
+    res["sweep_function_s"] = sweep_s
+    sp, sn = (dynalab.simulate(model, TSPAN, u=U, backend=b) for b in ("python", "numba"))
+    res["simulate_equal"] = bool(np.array_equal(sp.t, sn.t) and np.array_equal(sp.x, sn.x)
+                                 and sp.stats == sn.stats and sn.solution.loop == "compiled")
     res["c_limit"] = _c_limit(box, tmp, 1000)
     return res
 
@@ -141,6 +154,8 @@ def verdict_rows(cb, ratio, fmt_t, fmt_x):
             f"{fmt_x(ratio(sp['time_s'], sn['time_s']))}, {fmt_x(ratio(sp['min_s'], sn['min_s']))}",
             "-", None),
            ("compiled: simulate(backend='numba'), median", fmt_t(sn["time_s"]), "-", None),
+           ("compiled: simulate numba = python, bit for bit", "yes" if cb["simulate_equal"]
+            else "NO", "same", cb["simulate_equal"]),
            ("compiled: loop alone, Python / compiled (median, min)",
             f"{fmt_x(ratio(lp['time_s'], lc['time_s']))}, {fmt_x(ratio(lp['min_s'], lc['min_s']))}",
             "-", None),
@@ -148,7 +163,9 @@ def verdict_rows(cb, ratio, fmt_t, fmt_x):
             f"{fmt_t(lc['time_s'])} / {fmt_t(lc['min_s'])}", "-", None),
            ("compiled: same steps and rows as the Python loop", "yes" if cb["loops_equal"]
             else "NO", "same", cb["loops_equal"]),
-           ("compiled: first compile (SCARA ode45 loop)", fmt_t(cb["first_compile_s"]), "-", None)]
+           ("compiled: first compile (SCARA ode45 loop)", fmt_t(cb["first_compile_s"]), "-", None),
+           ("compiled: the sweep's function, compiled or loaded", fmt_t(cb["sweep_function_s"]),
+            "-", None)]
     c = cb["c_limit"]
     if "skipped" in c:
         out.append(("C limit", "skipped: " + c["skipped"], "-", None))
@@ -159,4 +176,7 @@ def verdict_rows(cb, ratio, fmt_t, fmt_x):
                  "same", c["same_rows"]),
                 ("compiled loop / C limit (min)", f"{ratio(lc['min_s'], c['min_s']):.2f}", "-",
                  None)]
+        per_c = sn["time_s"] / c["time_s"]
+        out.append(("compiled: simulate(backend='numba') / C limit (medians)",
+                    f"{per_c:.2f}", "<= 3", per_c <= 3))
     return out

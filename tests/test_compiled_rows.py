@@ -1,9 +1,9 @@
 """The Refine rows computed by compiled code (``solvers/compiled_rows.py``).
 
 References: the rows NumPy makes from the same steps (``store.assemble_output``, the rows
-of every ``simulate``), for the paper's SCARA run and for random step tables. Equal bit
-for bit where the operations are the same (times, step ends, Hermite's cubic); within
-1e-13 of the row's scale where NumPy leaves the sums to BLAS (the quartic's interior rows).
+of every ``simulate``), for the paper's SCARA run and for random step tables: equal bit for
+bit (the same operations in the same order: :func:`dynalab.solvers.dense.dp5_quartic` adds
+element by element, not through BLAS).
 """
 
 from __future__ import annotations
@@ -43,13 +43,6 @@ def _numpy_rows(method, table, t0, x0, k_last, refine):
                            refine, None, 1.0, None, t_news)
 
 
-def _assert_close_rows(y, ref, refine):
-    scale = np.maximum(np.abs(ref).max(axis=0), 1e-300)
-    assert np.all(np.abs(y - ref) <= 1e-13 * scale)
-    ends = slice(0, None, refine)  # x0 and each step's end
-    assert np.array_equal(y[ends], ref[ends])
-
-
 def test_paper_scara_rows_against_simulate():
     res = dynalab.simulate(Scara(), (0, 10), u=SCARA_U, backend="python")
     sol = res.solution
@@ -57,11 +50,8 @@ def test_paper_scara_rows_against_simulate():
     t_news = sol.t[refine::refine]
     table, k_last = _table(ODE45, sol.interpolant, t_news)
     t, y = refine_rows(ODE45, table, 0.0, sol.y[0], k_last, refine)
-    assert np.array_equal(t, sol.t)
-    _assert_close_rows(y, sol.y, refine)
-    differ = int((y != sol.y).any(axis=1).sum())
-    assert differ < len(y)  # (most rows are the same bits; say how many in the log)
-    print(f"rows differing in some bit: {differ} of {len(y)}")
+    assert np.array_equal(t, sol.t) and np.array_equal(y, sol.y)
+    assert len(y) == 193  # (the paper's run: 48 steps, Refine 4)
 
 
 @pytest.mark.parametrize("refine", [1, 3])
@@ -84,11 +74,7 @@ def test_random_steps_against_numpy(method, refine):
     x0, k_last = rng.normal(size=n), rng.normal(size=n)
     t, y = refine_rows(method, table, 0.0, x0, k_last, refine)
     t_ref, y_ref = _numpy_rows(method, table, 0.0, x0, k_last, refine)
-    assert np.array_equal(t, t_ref)
-    if method is ODE23:
-        assert np.array_equal(y, y_ref)
-    else:
-        _assert_close_rows(y, y_ref, refine)
+    assert np.array_equal(t, t_ref) and np.array_equal(y, y_ref)
 
 
 CACHED_RUN = """

@@ -26,14 +26,15 @@ True
 
 from __future__ import annotations
 
+import warnings
 from typing import Callable
 
 import numpy as np
 
-from . import solvers as _solvers
+from . import simulate_lane, solvers as _solvers
 from .solvers import compiled, fast
 from .solvers.loop_choice import choose_loop
-from ._validation import check_y0
+from ._validation import check_options, check_y0
 from .i18n import _, check_language, language, ngettext
 from .models import Model, get_model
 from .signals import as_input
@@ -236,14 +237,42 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
     True
     """
     lang = None if lang is None else check_language(lang, "lang")
+    shortcuts = (reltol, abstol, refine, max_step, initial_step, max_steps, max_rows)
+    key = None
+    if backend == "numba" and loop == "auto" and h is None and check is False \
+            and check_band is None and check_tighten is None:
+        model = simulate_lane.named_model(model)
+        key = simulate_lane.lane_key(model, tspan, u, solver, options, shortcuts)
+        if key is not None:  # (a repeated call: its lane, if the first one left one)
+            result = simulate_lane.run_lane(model, key, x0, lang)
+            if result is not None:
+                return result
     with language(lang):
         result = _simulate(model, tspan, x0, u, solver, options, h, check, check_band,
-                           check_tighten, (loop, backend), reltol=reltol, abstol=abstol,
-                           refine=refine,
-                           max_step=max_step, initial_step=initial_step,
-                           max_steps=max_steps, max_rows=max_rows)
+                           check_tighten, (loop, backend),
+                           **dict(zip(KEYWORD_OPTIONS, shortcuts)))
     result.lang = lang
+    if key is not None and simulate_lane.should_learn(model, key):
+        _learn_lane(model, key, u, solver, options, shortcuts)
     return result
+
+
+def _learn_lane(model, key, u, solver, options, shortcuts):
+    """After a full run that a lane may repeat: keep its decisions
+    (:mod:`dynalab.simulate_lane`), read again as the run read them (without a word:
+    what warns is not kept, and the run has said it)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            opts = check_options(options_from_keywords(options, solver,
+                                                        **dict(zip(KEYWORD_OPTIONS,
+                                                                   shortcuts))))
+            name, _solve = _resolve_solver(solver)
+            u_fun = as_input(model.default_u if u is None else u, model.n_inputs)
+            choice = choose_loop(model, name, opts, u_fun, "auto", "numba")
+        except (ValueError, TypeError, ImportError):
+            return
+    simulate_lane.learn(model, key, choice, opts, name, bool(caught))
 
 
 def _simulate(model, tspan, x0, u, solver, options, h, check, check_band, check_tighten,

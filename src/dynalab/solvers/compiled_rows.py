@@ -1,20 +1,15 @@
-"""The Refine rows of a compiled run, computed by compiled code (issue 19, slice 5, step 1).
+"""The Refine rows of a compiled run, computed by compiled code (issue 19, slice 5).
 
 ``store.assemble_output`` makes a run's rows from its packed steps with NumPy: for the
 SCARA paper run that costs 36-48 us, three times the compiled loop itself. Here the same
 rows come from one numba function over the packed steps (``rows``), about 5 us.
 
-Same numbers, but for the last bits of the interior rows of ``ode45``:
-
-* the times, the rows at the step ends (the steps' own states) and every row of a Hermite
-  interpolant (``ode23``) are computed by the same operations in the same order as
-  NumPy's, so they are equal bit for bit;
-* the interior rows of the Dormand-Prince quartic are sums of five products (and the
-  midpoint's sum of seven) that NumPy leaves to BLAS's ``matmul``, whose order of
-  additions (and use of FMA) is the BLAS build's choice. Here they are added in their
-  natural order, so they can differ in the last bits: measured, at most 2.9e-15 relative
-  on the paper's SCARA run (``docs/compiled-loop-design.md``, "Slice 5"), within the
-  issue's 1e-13.
+The same numbers, bit for bit: every row is computed by the operations NumPy's rows
+(:mod:`.dense`) use, in the same order. The times, the step ends and the Hermite cubic
+(``ode23``) are element by element; the Dormand-Prince quartic's midpoint and its five
+products are added in stage order, as :func:`.dense.dp5_quartic` adds them (element by
+element there too, not a BLAS ``matmul``, whose order of additions is the BLAS build's).
+numba leaves ``a * b + c`` as two roundings (no FMA is formed without fastmath), as NumPy.
 
 The function's module goes into numba's verified disk cache
 (:mod:`.compiled_cache`, entry ``nbr_<hash>``): one compile (about a second here) serves
@@ -33,7 +28,8 @@ from .dense import quartic_basis, dp5_quartic, hermite_cubic
 from .store import refine_fractions, stored_stages
 from .tableaus import DP5_MIDPOINT_WEIGHTS
 
-__all__ = ["ROWS_SOURCE", "rows_entry", "rows_function", "refine_rows", "clear_rows"]
+__all__ = ["ROWS_SOURCE", "rows_entry", "rows_function", "row_constants", "after_first_rows",
+           "refine_rows", "clear_rows"]
 
 #: The compiled function's source (numba's ``njit`` of ``rows``).
 #: ``table``: the packed steps, one row per accepted step: ``t_new``, ``x_new`` (n),
@@ -46,8 +42,12 @@ def rows(table, n, t0, x0, k_last, refine, frac, basis, kept, weights, w_last, q
     t_out = np.empty(1 + refine * m)
     y_out = np.empty((1 + refine * m, n))
     t_out[0] = t0
+    # (the step's vectors, component by component: loops over c that LLVM vectorises)
+    x_old = np.empty(n); k_end = np.empty(n); v1 = np.empty(n); v4 = np.empty(n)
+    mid = np.empty(n)
     for c in range(n):
         y_out[0, c] = x0[c]
+        x_old[c] = x0[c]
     t_old = t0
     inner = refine - 1
     for i in range(m):
@@ -57,30 +57,38 @@ def rows(table, n, t0, x0, k_last, refine, frac, basis, kept, weights, w_last, q
         for q in range(inner):
             t_out[base + q] = h * frac[q] + t_old
         t_out[base + inner] = t_new
+        if i + 1 < m:  # (first same as last: the next step's first stage)
+            for c in range(n):
+                k_end[c] = table[i + 1, 1 + n + c]
+        else:
+            for c in range(n):
+                k_end[c] = k_last[c]
         for c in range(n):
-            x_old = table[i - 1, 1 + c] if i > 0 else x0[c]
-            x_new = table[i, 1 + c]
-            k0 = table[i, 1 + n + c]
-            k_end = table[i + 1, 1 + n + c] if i + 1 < m else k_last[c]
-            if quartic:
-                acc = 0.0
-                for slot in range(kept.shape[0]):
-                    acc += weights[slot] * table[i, 1 + n + slot * n + c]
-                acc += w_last * k_end
-                u_half = x_old + (h / 2) * acc
-                v1 = h * k0
-                v4 = h * k_end
-                for q in range(inner):
-                    y_out[base + q, c] = (basis[q, 0] * x_old + basis[q, 1] * v1
-                                          + basis[q, 2] * u_half + basis[q, 3] * x_new
-                                          + basis[q, 4] * v4)
-            else:
-                v1 = h * k0
-                v4 = h * k_end
-                for q in range(inner):
-                    y_out[base + q, c] = (basis[q, 0] * x_old + basis[q, 1] * v1
-                                          + basis[q, 2] * x_new + basis[q, 3] * v4)
-            y_out[base + inner, c] = x_new
+            v1[c] = h * table[i, 1 + n + c]
+            v4[c] = h * k_end[c]
+        if quartic:
+            for c in range(n):
+                mid[c] = weights[0] * table[i, 1 + n + c]
+            for slot in range(1, kept.shape[0]):
+                for c in range(n):
+                    mid[c] += weights[slot] * table[i, 1 + n + slot * n + c]
+            for c in range(n):
+                mid[c] = x_old[c] + (h / 2) * (mid[c] + w_last * k_end[c])
+            for q in range(inner):
+                b0 = basis[q, 0]; b1 = basis[q, 1]; b2 = basis[q, 2]; b3 = basis[q, 3]
+                b4 = basis[q, 4]
+                for c in range(n):
+                    y_out[base + q, c] = (b0 * x_old[c] + b1 * v1[c] + b2 * mid[c]
+                                          + b3 * table[i, 1 + c] + b4 * v4[c])
+        else:
+            for q in range(inner):
+                b0 = basis[q, 0]; b1 = basis[q, 1]; b2 = basis[q, 2]; b3 = basis[q, 3]
+                for c in range(n):
+                    y_out[base + q, c] = (b0 * x_old[c] + b1 * v1[c] + b2 * table[i, 1 + c]
+                                          + b3 * v4[c])
+        for c in range(n):
+            y_out[base + inner, c] = table[i, 1 + c]
+            x_old[c] = table[i, 1 + c]
         t_old = t_new
     return t_out, y_out
 '''
@@ -134,7 +142,7 @@ def clear_rows() -> list:
 _CONSTANTS: dict = {}
 
 
-def _constants(method, refine: int) -> tuple:
+def row_constants(method, refine: int) -> tuple:
     """``frac, basis, kept, weights, w_last, quartic`` of ``rows`` for a method and refine:
     the interpolant's weights at the interior fractions by NumPy, as :mod:`.dense`
     computes them ((refine - 1, 5) for the quartic, (refine - 1, 4) for Hermite's h00,
@@ -170,8 +178,14 @@ def refine_rows(method, table, t0, x0, k_last, refine: int):
     jit = rows_function()
     out = jit(np.ascontiguousarray(table, dtype=float), x0.shape[0], float(t0),
               np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(k_last, dtype=float),
-              int(refine), *_constants(method, refine))
-    if not _FUNCTION[1]:  # (numba has compiled or loaded it now: tag what it wrote, once)
-        _FUNCTION[1] = True
-        compiled_cache.after_first_call(jit)
+              int(refine), *row_constants(method, refine))
+    after_first_rows()
     return out
+
+
+def after_first_rows() -> None:
+    """After a call of :func:`rows_function`'s function: tag the files numba wrote (once
+    per process; numba has compiled or loaded it by then)."""
+    if _FUNCTION and not _FUNCTION[1]:
+        _FUNCTION[1] = True
+        compiled_cache.after_first_call(_FUNCTION[0])

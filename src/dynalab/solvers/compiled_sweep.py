@@ -40,7 +40,7 @@ __all__ = ["SweepBlock", "sweep_key", "sweep_ready", "sweep_cached", "sweep_entr
            "sweep_function", "sweep_source",
            "initial_step_source", "run_sweep", "clear_sweeps", "restore_sweeps",
            "BLOCK_CALL", "BlockRun", "threads", "parallel_pays", "parallel_supported",
-           "PARALLEL_PER_THREAD"]
+           "PARALLEL_PER_THREAD", "serial_in_memory", "sweeps_in_memory", "after_serial_call"]
 
 #: Variants per call of the compiled function when the progress is shown (updated between
 #: calls; else one call for all).
@@ -89,6 +89,28 @@ def sweep_ready(block: SweepBlock, parallel: bool = False) -> bool:
     if entry is not None and parallel in entry["ran"]:
         return True
     return sweep_cached(block, parallel)
+
+
+def serial_in_memory(key: tuple):
+    """The serial block function of the configuration ``key`` (:func:`sweep_key`) if it is
+    in memory now, else None (a dict lookup: what a repeated ``simulate`` asks per call)."""
+    entry = _SWEEPS.get(key)
+    return None if entry is None else entry.get(False)
+
+
+def sweeps_in_memory() -> int:
+    """How many configurations are in memory (changes when one is made or forgotten)."""
+    return len(_SWEEPS)
+
+
+def after_serial_call(block: SweepBlock) -> None:
+    """After a call of the serial function made outside :func:`run_sweep`: tag what numba
+    saved, once (the function's files and the loop's, compiled as its callee)."""
+    entry = _SWEEPS[sweep_key(block)]
+    if False not in entry["ran"]:
+        entry["ran"].add(False)
+        compiled_cache.after_first_call(entry[False])
+        compiled_cache.after_first_call(entry["namespace"]["integrate"])
 
 
 def clear_sweeps() -> dict:

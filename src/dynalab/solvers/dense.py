@@ -36,29 +36,33 @@ def dp5_quartic(x_old, x_new, K, h, s):
         Fourth-order accurate values; ``s = 1`` gives ``x_new`` to round-off.
     """
     h = h[:, None]
-    u_half = x_old + (h / 2) * np.matmul(DP5_MIDPOINT_WEIGHTS, K)
+    u_half = x_old + (h / 2) * _midpoint_slope(K)
     # s: (m, k) points per step, or (k,) the same fractions in every step (Refine rows).
     s = np.asarray(s, dtype=float)
     basis = quartic_basis(s)  # (m, k, 5) or (k, 5)
-    m, n = x_old.shape
-    if basis.ndim == 2:
-        # The same points in every step: one matrix product (k, 5) @ (5, m*n) for all steps.
-        vectors = np.empty((5, m, n))
-        vectors[0] = x_old
-        np.multiply(h, K[:, 0], out=vectors[1])
-        vectors[2] = u_half
-        vectors[3] = x_new
-        np.multiply(h, K[:, -1], out=vectors[4])
-        k = basis.shape[0]
-        return (basis @ vectors.reshape(5, m * n)).reshape(k, m, n).transpose(1, 0, 2)
-    # Points of their own in each step: (m, k, 5) @ (m, 5, n).
-    vectors = np.empty((m, 5, n))
-    vectors[:, 0] = x_old
-    np.multiply(h, K[:, 0], out=vectors[:, 1])
-    vectors[:, 2] = u_half
-    vectors[:, 3] = x_new
-    np.multiply(h, K[:, -1], out=vectors[:, 4])
-    return np.matmul(basis, vectors)
+    v1, v4 = h * K[:, 0], h * K[:, -1]
+    if basis.ndim == 2:  # the same points in every step: (k, 1, 1) against (m, n)
+        b = basis[:, None, None, :]
+        values = (b[..., 0] * x_old + b[..., 1] * v1 + b[..., 2] * u_half
+                  + b[..., 3] * x_new + b[..., 4] * v4)
+        return values.transpose(1, 0, 2)
+    b = basis[..., None, :]  # points of their own in each step: (m, k, 1) against (m, 1, n)
+    x_old, v1, u_half, x_new, v4 = (a[:, None, :] for a in (x_old, v1, u_half, x_new, v4))
+    return (b[..., 0] * x_old + b[..., 1] * v1 + b[..., 2] * u_half
+            + b[..., 3] * x_new + b[..., 4] * v4)
+
+
+def _midpoint_slope(K):
+    """``sum_j w_j K[:, j]`` (Shampine's midpoint weights), added stage by stage in stage
+    order, zero weights left out. Element by element, not a ``matmul``: BLAS chooses its
+    own order of additions (and FMA), so the bits would depend on the BLAS build and the
+    arrays' layout; this way every loop, and the compiled rows, get the same bits."""
+    total = None
+    for j, w in enumerate(DP5_MIDPOINT_WEIGHTS):
+        if w != 0:
+            term = w * K[:, j]
+            total = term if total is None else total + term
+    return total
 
 
 _BASIS_CACHE: dict = {}
