@@ -590,6 +590,12 @@ def verdicts(res):
         out.append(("sweep (issue 6 target 4): dynalab.sweep not available", "skipped", ">= 10x", None))
     if res.get("compiled") is not None:
         out += compiled_rows.verdict_rows(res["compiled"], _ratio, _fmt_t, _fmt_x)
+        scara = next((r for r in res["inprocess"] if r["model"] == "scara"), None)
+        if "skipped" not in res["compiled"] and scara and scara["octave_ode45"]:
+            r = _ratio(scara["octave_ode45"]["time_s"],
+                       res["compiled"]["simulate_numba"]["time_s"])
+            out.append(("compiled: simulate(backend='numba') vs Octave ode45 (medians)",
+                        _fmt_x(r) + " faster", ">= 1000x", r >= 1000))
     if res.get("compiled_sweep") is not None:
         out += compiled_sweep_rows.verdict_rows(res["compiled_sweep"], _ratio, _fmt_t, _fmt_x)
     return out
@@ -628,8 +634,7 @@ def main(argv=None):
             print("[4] sweep ...", file=sys.stderr, flush=True)
             res["sweep"] = sweep_bench(1000, rep["one_by_one"], rep["sweep"])
         print("[5] compiled loop ...", file=sys.stderr, flush=True)
-        res["compiled"] = compiled_rows.compiled_bench(3 if quick else 9, 20 if quick else 100,
-                                                       tmp)
+        res["compiled"] = compiled_rows.compiled_bench(5 if quick else 9, 100, tmp)
         print("[6] compiled sweep ...", file=sys.stderr, flush=True)
         c_limit = res["compiled"].get("c_limit") if "skipped" not in res["compiled"] else None
         res["compiled_sweep"] = compiled_sweep_rows.sweep_bench(

@@ -7,7 +7,8 @@ the default options takes is compiled (2-15 s each) into the verified disk cache
 (:mod:`dynalab.solvers.compiled_cache`), one line each: the model, the solver, the time
 taken, and whether it was cached or why it failed. ``--sweep`` also compiles the compiled
 sweep's functions (``sweep(..., backend="numba")``, serial and ``prange``: what a sweep
-of constant inputs with the default options runs). ``--check`` says what is cached
+of constant inputs with the default options runs; the serial one also runs the repeated
+calls of ``simulate(..., backend="numba")``, :mod:`dynalab.simulate_lane`). ``--check`` says what is cached
 (every file matching its tag) and compiles nothing. Without numba: one line naming the
 install, exit code 2. Exit code 1 when an entry failed.
 """
@@ -42,7 +43,8 @@ def add_compile_parser(sub) -> None:
                    help=_("ode45, ode23 or both, comma-separated (default ode45,ode23)"))
     p.add_argument("--sweep", action="store_true",
                    help=_("also compile the functions of dynalab.sweep (serial and "
-                          "parallel)"))
+                          "parallel; repeated simulate(..., backend=\"numba\") calls on a "
+                          "model run them too)"))
     p.add_argument("--check", action="store_true",
                    help=_("only say which loops are cached (verified); compile nothing"))
     p.set_defaults(func=cmd_compile)

@@ -205,7 +205,12 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
         ``u(t, x)``, options the scalar loop does not take); "auto" (default), the compiled
         loop only if numba is already imported and this loop is in memory or verified in
         the disk cache.
-        ``res.solution.loop`` is "compiled" when it ran.
+        ``res.solution.loop`` is "compiled" when it ran. Repeated "numba" calls on one
+        model object (or a built-in's name) with the same solver, options, constant input
+        and ``(t0, tf)`` (``x0`` may change) take a lane of two compiled calls, about 30 us
+        for the paper's SCARA run instead of 150 us, once the sweep's compiled function is
+        there (``dynalab compile scara --sweep``, or any ``sweep(..., backend="numba")``):
+        :mod:`dynalab.simulate_lane`. The same numbers, bit for bit.
     lang : {"en", "es"} or None, optional
         The language of the messages raised and warned while it runs (keyword only;
         None: the current one, ``--lang`` or the environment's). The result keeps it
