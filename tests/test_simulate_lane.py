@@ -190,3 +190,17 @@ def test_repeated_calls_by_name(scara, full_path):
     _assert_same(runs[2], dynalab.simulate("scara", (0, 10), u=SCARA_TAU, backend="python"))
     other = dynalab.simulate("SCARA", (0, 10), u=SCARA_TAU, backend="numba")  # (a new model)
     assert other.model is not runs[2].model and np.array_equal(other.x, runs[2].x)
+
+
+def test_inputs_change_from_call_to_call(scara, full_path):
+    """One lane serves every constant input given as numbers (a loop over a torque)."""
+    dynalab.simulate(scara, (0, 5), u=SCARA_TAU, backend="numba")
+    entered = len(full_path)
+    for tau in ([1.0, 2.0, 0.0, 30.0], (3.0, 1.5, 0.2, 25.0), np.array([4, 2, 0, 35])):
+        lane = dynalab.simulate(scara, (0, 5), u=tau, backend="numba")
+        _assert_same(lane, dynalab.simulate(scara, (0, 5), u=tau, backend="python"))
+    assert len(full_path) == entered + 3  # (only the Python references)
+    for bad, said in (([1.0, 2.0, 0.0], "4 values"), ([1.0, np.inf, 0.0, 1.0], "finite")):
+        for backend in ("numba", "python"):  # (the full path's messages, both backends)
+            with pytest.raises(ValueError, match=said):
+                dynalab.simulate(scara, (0, 5), u=bad, backend=backend)

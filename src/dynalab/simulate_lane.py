@@ -12,8 +12,8 @@ the next identical calls as two compiled calls:
 * the compiled Refine rows (:mod:`.solvers.compiled_rows`).
 
 Identical means the same model object (models are immutable), solver, options (by
-value), option keywords, input (a constant, by value) and ``(t0, tf)``; ``x0`` may differ
-from call to call. The numbers are the full path's, bit for bit: the sweep's variant
+value), option keywords and ``(t0, tf)``, and a constant input (the model's default, or
+given as numbers); ``x0`` and the input's values may differ from call to call. The numbers are the full path's, bit for bit: the sweep's variant
 takes ``simulate``'s steps with the same operations (``tests/test_sweep_bitwise.py``) and
 the compiled rows are NumPy's rows (``tests/test_compiled_rows.py``).
 
@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import warnings
 import weakref
+from math import isfinite
 
 import numpy as np
 
@@ -76,21 +77,35 @@ def _span(tspan):
     return None
 
 
-def _input_key(u):
-    """A constant input by value, or _REFUSED (anything else: the full path reads it)."""
+def _input_values(u, n_inputs):
+    """A constant input's values as floats (None: the model's default), or _REFUSED: what
+    ``as_input`` would refuse or take as a signal, and vectors of another length (the full
+    path reads them, and says why)."""
     if u is None:
-        return ()
+        return None
     kind = type(u)
     if kind in _NUMBERS:
-        return ("number", u)
-    if kind in (list, tuple):
-        for v in u:
-            if type(v) not in _NUMBERS:
-                return _REFUSED
-        return ("vector",) + tuple(u)
-    if kind is np.ndarray and u.ndim <= 1 and u.dtype.kind in "fiu":
-        return ("array", u.dtype.str) + tuple(u.tolist())
-    return _REFUSED
+        values = (u,)
+    elif kind in (list, tuple):
+        values = u
+    elif kind is np.ndarray and u.ndim <= 1 and u.dtype.kind in "fiu":
+        values = u.tolist()
+    else:
+        return _REFUSED
+    if len(values) != n_inputs:
+        return _REFUSED
+    out = []
+    for v in values:
+        if type(v) not in _NUMBERS:
+            return _REFUSED
+        try:
+            v = float(v)
+        except OverflowError:
+            return _REFUSED
+        if not isfinite(v):
+            return _REFUSED
+        out.append(v)
+    return tuple(out)
 
 
 def _options_key(options):
@@ -124,21 +139,23 @@ def named_model(model):
 
 
 def lane_key(model, tspan, u, solver, options, shortcuts):
-    """``(key, span)`` of a call the lane may take, or None. ``shortcuts``: the option
-    keywords (``reltol``, ...) as a tuple, None where not given."""
+    """``(key, span, values)`` of a call the lane may take, or None. ``shortcuts``: the
+    option keywords (``reltol``, ...) as a tuple, None where not given; ``values``: the
+    constant input's values, None for the model's default input."""
     if not isinstance(model, Model) or type(solver) is not str:
         return None
     span = _span(tspan)
     if span is None:
         return None
-    u_key = _input_key(u)
+    values = _input_values(u, model.n_inputs)
     options_key = _options_key(options)
-    if u_key is _REFUSED or options_key is _REFUSED:
+    if values is _REFUSED or options_key is _REFUSED:
         return None
     for v in shortcuts:
         if v is not None and type(v) not in _NUMBERS:
             return None  # (a vector AbsTol keyword: the full path each time)
-    return (solver, options_key, shortcuts, u_key), span
+    # (a constant input's values are the lane's U, per call: one lane for all of them)
+    return (solver, options_key, shortcuts, values is None), span, values
 
 
 def _lanes_of(model, create: bool):
@@ -167,7 +184,7 @@ class Lane:
     """What the first call decided, for the next identical ones (see the module)."""
 
     __slots__ = ("method", "solver", "block", "block_key", "jit", "loop_args", "C", "U",
-                 "u_row", "x0", "opts", "h_given", "spans", "rows", "first")
+                 "x0", "opts", "h_given", "spans", "rows", "first")
 
     def __init__(self, method, solver, block, jit, kernel, x0, opts):
         self.method, self.solver, self.block, self.jit = method, solver, block, jit
@@ -175,7 +192,6 @@ class Lane:
         self.loop_args = (method, block.n, block.normcontrol, False, block.kernel)
         self.C = np.asarray(kernel[1], dtype=float).reshape(1, len(kernel[1]))
         self.U = np.asarray(kernel[2], dtype=float).reshape(1, len(kernel[2]))
-        self.u_row = self.U[0]
         self.x0, self.opts = x0, opts
         initial = dict(opts.items()).get("InitialStep")
         self.h_given = 0.0 if initial is None else float(initial)
@@ -266,7 +282,8 @@ def run_lane(model, key, x0, lang):
             return None
         if x.size != lane.block.n:
             return None
-    stats, ends, _offsets, table = lane.jit(x.reshape(1, -1), lane.C, lane.U, *shared)
+    U = lane.U if key[2] is None else np.array((key[2],))
+    stats, ends, _offsets, table = lane.jit(x.reshape(1, -1), lane.C, U, *shared)
     first = lane.first
     if first:
         compiled_sweep.after_serial_call(lane.block)
@@ -289,7 +306,7 @@ def run_lane(model, key, x0, lang):
                          message=message, solver=lane.method.name, loop="compiled",
                          interpolant=_StepsInterpolant(lane.method, table, t0, x, k_last,
                                                        float(ends[0, 0])))
-    u = np.repeat(lane.u_row[None, :], len(t), axis=0)
+    u = np.repeat(U, len(t), axis=0)
     result = SimulationResult(model, solution, u, lane.solver)
     result.lang = lang
     return result
