@@ -204,3 +204,32 @@ def test_inputs_change_from_call_to_call(scara, full_path):
         for backend in ("numba", "python"):  # (the full path's messages, both backends)
             with pytest.raises(ValueError, match=said):
                 dynalab.simulate(scara, (0, 5), u=bad, backend=backend)
+
+
+def test_keys_tell_types_and_shapes_apart(scara, full_path):
+    """A keyword's type is part of the call (odeset reads refine=4.0 on its own), a bad
+    one gets odeset's message, and a one-input model takes a number or a 0-d array."""
+    for _ in range(2):
+        dynalab.simulate(scara, (0, 2), u=SCARA_TAU, refine=4, backend="numba")
+    for _ in range(2):
+        _assert_same(dynalab.simulate(scara, (0, 2), u=SCARA_TAU, refine=4.0, backend="numba"),
+                     dynalab.simulate(scara, (0, 2), u=SCARA_TAU, refine=4.0, backend="python"))
+    for backend in ("numba", "python"):
+        with pytest.raises(ValueError, match="Refine"):
+            dynalab.simulate(scara, (0, 2), u=SCARA_TAU, refine=4.5, backend=backend)
+    model = DrivenPendulum()
+    kw = dict(x0=[2.5, 0.0], solver="ode23")
+    for u in (0.3, np.array(0.3), np.array([0.3]), [0.3]):
+        _assert_same(dynalab.simulate(model, (0, 6), u=u, backend="numba", **kw),
+                     dynalab.simulate(model, (0, 6), u=0.3, backend="python", **kw))
+
+
+def test_a_lane_result_pickles_and_copies(scara):
+    import copy
+    import pickle
+
+    for _ in range(2):
+        res = dynalab.simulate(scara, (0, 10), u=SCARA_TAU, backend="numba")
+    reference = dynalab.simulate(scara, (0, 10), u=SCARA_TAU, backend="python")
+    for again in (pickle.loads(pickle.dumps(res)), copy.deepcopy(res)):
+        _assert_same(again, reference)

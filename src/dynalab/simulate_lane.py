@@ -89,7 +89,7 @@ def _input_values(u, n_inputs):
     elif kind in (list, tuple):
         values = u
     elif kind is np.ndarray and u.ndim <= 1 and u.dtype.kind in "fiu":
-        values = u.tolist()
+        values = u.reshape(-1).tolist()
     else:
         return _REFUSED
     if len(values) != n_inputs:
@@ -122,7 +122,7 @@ def _options_key(options):
             v = ("array", v.dtype.str, v.shape, v.tobytes())
         elif type(v) not in (float, int, str, bool):
             return _REFUSED  # (functions, ...: not options the lane takes)
-        values.append((name, v))
+        values.append((name, type(v), v))  # (the type too: 1 == 1.0 == True)
     return tuple(values)
 
 
@@ -154,8 +154,10 @@ def lane_key(model, tspan, u, solver, options, shortcuts):
     for v in shortcuts:
         if v is not None and type(v) not in _NUMBERS:
             return None  # (a vector AbsTol keyword: the full path each time)
-    # (a constant input's values are the lane's U, per call: one lane for all of them)
-    return (solver, options_key, shortcuts, values is None), span, values
+    # (the keywords' types too: refine=4.0 is refused where refine=4 is not; a constant
+    # input's values are the lane's U, per call: one lane for all of them)
+    keywords = tuple(map(type, shortcuts)) + shortcuts
+    return (solver, options_key, keywords, values is None), span, values
 
 
 def _lanes_of(model, create: bool):
@@ -209,7 +211,10 @@ class Lane:
         a span it refuses, or one whose options warn)."""
         found = self.spans.get(span)
         if found is not None:
-            return found
+            return found or None  # (False: a span the lane does not take)
+        if len(self.spans) >= MAX_SPANS:
+            self.spans.clear()
+        self.spans[span] = False
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
@@ -226,8 +231,6 @@ class Lane:
                   compiled.FIRST_ROWS, True, 64)
         found = (shared, float(s.t0), int(s.refine),
                  compiled_rows.row_constants(self.method, int(s.refine)))
-        if len(self.spans) >= MAX_SPANS:
-            self.spans.clear()
         self.spans[span] = found
         return found
 
