@@ -5,8 +5,9 @@ process, ratios against the Python loop of the same run:
 
 * ``simulate(backend="python")`` vs ``simulate(backend="numba")``, repeated on one model
   object, after a sweep has compiled (or loaded) the sweep's function: the repeated call's
-  lane (``dynalab/simulate_lane.py``); target <= 3x the C limit (medians), and the same
-  numbers bit for bit;
+  lane (``dynalab/simulate_lane.py``); target <= 3x the C limit, judged on paired rounds
+  (each round: 100 calls, then 100 C runs; the median of the rounds' ratios: a slow spell
+  of the shared machine then weighs on both), and the same numbers bit for bit;
 * the loop alone, with the arguments ``simulate`` hands it: the generated Python loop vs
   the compiled loop through its driver (tuples in, the rows out as bytes);
 * the C limit: ``c_limit.c`` built with ``cc -O2 -ffp-contract=off``, timed inside C
@@ -74,9 +75,10 @@ def _captured_loop_call():
 
 def _c_limit(box, tmp, reps):
     """The C loop's time per run (s, median and min of 7 rounds of ``reps`` runs inside C),
-    and whether its rows equal the Python loop's."""
+    and whether its rows equal the Python loop's; and ``timer(reps)``, the C loop's time
+    per run over ``reps`` runs (None without ``cc``)."""
     if shutil.which("cc") is None:
-        return {"skipped": "no cc"}
+        return {"skipped": "no cc"}, None
     so = os.path.join(tmp, "libclimit.so")
     subprocess.run(["cc", "-O2", "-ffp-contract=off", "-fPIC", "-shared",
                     os.path.join(HERE, "c_limit.c"), "-o", so, "-lm"], check=True)
@@ -105,8 +107,26 @@ def _c_limit(box, tmp, reps):
     rows = np.frombuffer(b"".join(steps), dtype=float).reshape(-1, width)[:, :9]
     same = bool(m == len(rows) and np.array_equal(out[:m], rows))
     times = [lib.dp5_repeat(reps, *call) for _ in range(7)]
-    return {"time_s": statistics.median(times), "min_s": min(times), "same_rows": same,
-            "steps": int(m), "attempts": int(att.value)}
+
+    def timer(n, _alive=(arrays, out, xend, att)):  # (the buffers the pointers point to)
+        return lib.dp5_repeat(n, *call)
+
+    return ({"time_s": statistics.median(times), "min_s": min(times), "same_rows": same,
+             "steps": int(m), "attempts": int(att.value)}, timer)
+
+
+def _paired(simulate, timer, rounds, calls):
+    """``simulate``'s time per call over the C loop's, round by round (each round: ``calls``
+    calls, then as many C runs), so that a slow spell of the shared machine weighs on both:
+    the median and the range of the rounds' ratios."""
+    ratios = []
+    for _ in range(rounds):
+        start = time.perf_counter()
+        for _ in range(calls):
+            simulate()
+        ratios.append((time.perf_counter() - start) / calls / timer(calls))
+    return {"median": statistics.median(ratios), "min": min(ratios), "max": max(ratios),
+            "rounds": rounds}
 
 
 def compiled_bench(rounds, calls, tmp):
@@ -140,7 +160,9 @@ def compiled_bench(rounds, calls, tmp):
     sp, sn = (dynalab.simulate(model, TSPAN, u=U, backend=b) for b in ("python", "numba"))
     res["simulate_equal"] = bool(np.array_equal(sp.t, sn.t) and np.array_equal(sp.x, sn.x)
                                  and sp.stats == sn.stats and sn.solution.loop == "compiled")
-    res["c_limit"] = _c_limit(box, tmp, 1000)
+    res["c_limit"], timer = _c_limit(box, tmp, 1000)
+    if timer is not None:
+        res["simulate_over_c"] = _paired(contenders["simulate_numba"], timer, 3 * rounds, calls)
     return res
 
 
@@ -177,6 +199,10 @@ def verdict_rows(cb, ratio, fmt_t, fmt_x):
                 ("compiled loop / C limit (min)", f"{ratio(lc['min_s'], c['min_s']):.2f}", "-",
                  None)]
         per_c = sn["time_s"] / c["time_s"]
-        out.append(("compiled: simulate(backend='numba') / C limit (medians)",
-                    f"{per_c:.2f}", "<= 3", per_c <= 3))
+        out.append(("compiled: simulate(backend='numba') / C limit (medians, info)",
+                    f"{per_c:.2f}", "-", None))
+        paired = cb["simulate_over_c"]
+        out.append(("compiled: simulate(backend='numba') / C limit, paired rounds "
+                    "(median; range)", f"{paired['median']:.2f}; {paired['min']:.2f}-"
+                    f"{paired['max']:.2f}", "<= 3", paired["median"] <= 3))
     return out

@@ -50,7 +50,7 @@ def variants(n: int) -> np.ndarray:
 def c_limit_per_attempt(tmp):
     """Part 5's C loop on the paper's run: ``{"per_attempt_s", "min_per_attempt_s", ...}``."""
     box = compiled_rows._captured_loop_call()
-    c = compiled_rows._c_limit(box, tmp, 1000)
+    c = compiled_rows._c_limit(box, tmp, 1000)[0]
     if "skipped" in c:
         return c
     return dict(c, per_attempt_s=c["time_s"] / c["attempts"],
