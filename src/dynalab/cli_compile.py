@@ -8,8 +8,8 @@ the default options takes is compiled (2-15 s each) into the verified disk cache
 taken, and whether it was cached or why it failed. ``--sweep`` also compiles the compiled
 sweep's functions (``sweep(..., backend="numba")``, serial and ``prange``: what a sweep
 of constant inputs with the default options runs; the serial one also runs the repeated
-calls of ``simulate(..., backend="numba")``, :mod:`dynalab.simulate_lane`). ``--check`` says what is cached
-(every file matching its tag) and compiles nothing. Without numba: one line naming the
+calls of ``simulate(..., backend="numba")``, :mod:`dynalab.simulate_lane`). ``--check``
+says what is cached (every file matching its tag) and compiles nothing. Without numba: one line naming the
 install, exit code 2. Exit code 1 when an entry failed.
 """
 

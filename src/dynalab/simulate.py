@@ -206,11 +206,12 @@ def simulate(model, tspan, x0=None, u=None, solver="ode45", options=None, h=None
         loop only if numba is already imported and this loop is in memory or verified in
         the disk cache.
         ``res.solution.loop`` is "compiled" when it ran. Repeated "numba" calls on one
-        model object (or a built-in's name) with the same solver, options, constant input
-        and ``(t0, tf)`` (``x0`` may change) take a lane of two compiled calls, about 30 us
-        for the paper's SCARA run instead of 150 us, once the sweep's compiled function is
-        there (``dynalab compile scara --sweep``, or any ``sweep(..., backend="numba")``):
-        :mod:`dynalab.simulate_lane`. The same numbers, bit for bit.
+        model object (or a built-in's name) with the same solver, options and ``(t0, tf)``
+        and a constant input (``x0`` and the input's values may change) take a lane of two
+        compiled calls, about 33 us for the paper's SCARA run instead of 150 us, once the
+        sweep's compiled function is there (``dynalab compile scara --sweep``, or any
+        ``sweep(..., backend="numba")``): :mod:`dynalab.simulate_lane`. The same numbers,
+        bit for bit.
     lang : {"en", "es"} or None, optional
         The language of the messages raised and warned while it runs (keyword only;
         None: the current one, ``--lang`` or the environment's). The result keeps it
