@@ -224,11 +224,9 @@ class Lane:
             return None
         if caught or s.explicit:
             return None
-        atol = np.broadcast_to(np.asarray(s.atol, dtype=float), (self.block.n,))
-        shared = (float(s.t0), float(s.tf), self.h_given, float(s.direction), float(s.rtol),
-                  tuple(float(a) for a in atol), float(s.maxstep), np.array([float(s.t0)]),
-                  min(int(s.max_attempts), CHECK_EVERY - 1), int(s.max_accepted),
-                  compiled.FIRST_ROWS, True, 64)
+        shared = compiled_sweep.shared_arguments(
+            self.block, s, [s.t0], self.h_given,
+            max_attempts=CHECK_EVERY - 1) + (True, 64)  # (keep the steps; 64 rows first)
         found = (shared, float(s.t0), int(s.refine),
                  compiled_rows.row_constants(self.method, int(s.refine)))
         self.spans[span] = found

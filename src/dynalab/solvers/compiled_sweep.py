@@ -40,7 +40,8 @@ __all__ = ["SweepBlock", "sweep_key", "sweep_ready", "sweep_cached", "sweep_entr
            "sweep_function", "sweep_source",
            "initial_step_source", "run_sweep", "clear_sweeps", "restore_sweeps",
            "BLOCK_CALL", "BlockRun", "threads", "parallel_pays", "parallel_supported",
-           "PARALLEL_PER_THREAD", "serial_in_memory", "sweeps_in_memory", "after_serial_call"]
+           "PARALLEL_PER_THREAD", "serial_in_memory", "sweeps_in_memory", "after_serial_call",
+           "shared_arguments"]
 
 #: Variants per call of the compiled function when the progress is shown (updated between
 #: calls; else one call for all).
@@ -407,6 +408,21 @@ class BlockRun:
     rows: np.ndarray
 
 
+def shared_arguments(block: SweepBlock, settings, times, h_given, keep_steps=True,
+                     max_attempts=None) -> tuple:
+    """The arguments every variant of a block function's call shares, after ``X, C, U``
+    and before ``keep, cap`` (``max_attempts``: a lower cap than the options' MaxSteps)."""
+    atol = np.broadcast_to(np.asarray(settings.atol, dtype=float), (block.n,))
+    attempts = int(settings.max_attempts)
+    if max_attempts is not None:
+        attempts = min(attempts, int(max_attempts))
+    return (float(settings.t0), float(settings.tf), float(h_given),
+            float(settings.direction), float(settings.rtol),
+            tuple(float(a) for a in atol), float(settings.maxstep),
+            np.asarray(times, dtype=float), attempts,
+            int(settings.max_accepted), compiled.FIRST_ROWS if keep_steps else END_ROWS)
+
+
 def run_sweep(block: SweepBlock, X0, C, U, settings, times, h_given, keep_steps=True,
               bar=None, parallel=None) -> BlockRun:
     """All the variants (``X0`` (k, n), ``C`` (k, nc), ``U`` (k, nu), or a signal's
@@ -420,12 +436,7 @@ def run_sweep(block: SweepBlock, X0, C, U, settings, times, h_given, keep_steps=
     parallel = bool(parallel and not keep_steps)
     jit = sweep_function(block, parallel)
     n, size = block.n, len(X0)
-    atol = np.broadcast_to(np.asarray(settings.atol, dtype=float), (n,))
-    shared = (float(settings.t0), float(settings.tf), float(h_given),
-              float(settings.direction), float(settings.rtol),
-              tuple(float(a) for a in atol), float(settings.maxstep),
-              np.asarray(times, dtype=float), int(settings.max_attempts),
-              int(settings.max_accepted), compiled.FIRST_ROWS if keep_steps else END_ROWS)
+    shared = shared_arguments(block, settings, times, h_given, keep_steps)
     entry = _SWEEPS[sweep_key(block)]
     parts = []
     # (one call unless a progress bar is shown: no copy of the rows to join the parts)
